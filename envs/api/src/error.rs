@@ -1,0 +1,81 @@
+//! Typed errors of the contract. Every variant names what was wrong and what is allowed.
+
+use thiserror::Error;
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum EnvError {
+    #[error("expected one action per agent ({expected} agents), got {got}")]
+    ActionCount { expected: usize, got: usize },
+
+    #[error("agent {agent}: continuous action has length {got}, expected {expected}")]
+    ActionLength {
+        agent: usize,
+        expected: usize,
+        got: usize,
+    },
+
+    #[error("agent {agent}: continuous action[{index}] is {value}, which is not finite")]
+    NonFinite {
+        agent: usize,
+        index: usize,
+        value: f32,
+    },
+
+    #[error("agent {agent}: continuous action[{index}] = {value} is outside [{low}, {high}]")]
+    OutOfRange {
+        agent: usize,
+        index: usize,
+        value: f32,
+        low: f32,
+        high: f32,
+    },
+
+    #[error("agent {agent}: discrete action {value} is outside {{{min}..{max}}}")]
+    DiscreteOutOfRange {
+        agent: usize,
+        value: i32,
+        min: i32,
+        max: i32,
+    },
+
+    #[error("agent {agent}: the action needs a discrete part in {{{min}..{max}}}")]
+    MissingDiscrete { agent: usize, min: i32, max: i32 },
+
+    #[error("agent {agent}: this backend has no discrete action part, got {value}")]
+    UnexpectedDiscrete { agent: usize, value: i32 },
+
+    #[error("the episode has finished (every agent terminated or truncated); call reset first")]
+    EpisodeFinished,
+
+    #[error("the environment has not been reset; call reset or set_state first")]
+    NotReset,
+
+    #[error("unknown parameter '{name}'; allowed: {allowed}")]
+    UnknownParameter { name: String, allowed: String },
+
+    #[error("parameter '{name}' = '{value}' is invalid: {allowed}")]
+    InvalidParameter {
+        name: String,
+        value: String,
+        allowed: String,
+    },
+
+    #[error("invalid state: {field}: {reason}")]
+    InvalidState { field: String, reason: String },
+
+    #[error("unknown environment '{name}'; known: {known}")]
+    UnknownEnv { name: String, known: String },
+
+    #[error("backend error: {0}")]
+    Backend(String),
+}
+
+impl EnvError {
+    /// Shorthand for [`EnvError::InvalidState`].
+    pub fn state(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        EnvError::InvalidState {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+}

@@ -1,0 +1,305 @@
+//! # The MA-POMDP contract of EFT-Bench
+//!
+//! Every backend (the driving world, the MPE port, the Python bridge) implements [`Env`]; every
+//! learner and the EFT agent talk to environments only through it. The paper's tuple
+//! `<E, S, {O_i}, {A_i}, T, {Omega_i}, {R_i}, gamma>` maps onto it like this:
+//!
+//! | paper | here |
+//! |---|---|
+//! | agents `E` | `spec().agents`, indices `0..n_agents()` |
+//! | `O_i`, `Omega_i(s)` | [`AgentSpec::observation`], [`Env::observe`] |
+//! | `A_i` (hybrid `{a^c, a^d}`) | [`AgentSpec::action`] ([`ActionSpace`]), [`Action`] |
+//! | `R_i(s, a, s'; c_i) = sum_k c_ik R_k + r_fail` | [`Env::reward_components`], [`Env::fixed_reward`], [`reward`] |
+//! | character `c_i in C subset R^K` | [`AgentSpec::default_character`], names in [`EnvSpec::reward_components`] |
+//! | the agents `i` can see | [`Env::visible_agents`] |
+//! | mental simulation `D` | [`Env::fork`] plus [`Env::null_action`] |
+//!
+//! ## Rules every backend keeps
+//!
+//! * **Reward components, not rewards.** After each step an agent has `K` components (the same `K`
+//!   names for every agent of a backend) and one fixed term. The harness forms
+//!   `R = c . components + fixed`; with [`AgentSpec::default_character`] that equals the original
+//!   environment's reward. Because `R` is linear in `c`, a stored transition can be relabelled with
+//!   any character.
+//! * **Hybrid actions.** An [`Action`] has a continuous vector (empty when the space has no box) and
+//!   an optional discrete value in `{start..start+n-1}`. The paper's `{-W..W}` is
+//!   [`DiscreteSpace::symmetric`]`(W)`.
+//! * **Errors, not panics.** A wrong number of actions, a wrong length, a NaN, a value out of range,
+//!   stepping a finished episode: each is an [`EnvError`] that names the agent, the field and what
+//!   is allowed. A failed step changes nothing.
+//! * **Determinism.** `reset(seed)` followed by the same actions gives the same trajectory bit for
+//!   bit, whatever the thread count. `set_state(state())` restores a state exactly.
+//! * **Forking.** [`Env::fork`] returns an independent copy (same state, same random stream) that
+//!   steps without touching the original.
+//! * **Episodes.** Each agent is terminated or truncated on its own ([`Env::status`]); once every
+//!   agent is, the episode is finished and `step` returns [`EnvError::EpisodeFinished`].
+//!
+//! ## A worked example
+//!
+//! [`toy::LineWorld`] is a complete small backend: agents on a line move toward their own goal.
+//!
+//! ```
+//! use eftb_api::{reward, toy::LineWorld, Action, Env};
+//!
+//! let mut env = LineWorld::new(2, 20);
+//! env.reset(7).unwrap();
+//! let spec = env.spec().clone();
+//! assert_eq!(spec.reward_components, ["progress", "effort"]);
+//!
+//! // A character weighting progress over effort, the same for both agents.
+//! let character = [1.0, 0.1];
+//! let mut obs = vec![0.0; spec.agents[0].observation.dim()];
+//! let mut total = [0.0f32; 2];
+//! while !env.is_finished() {
+//!     let actions: Vec<Action> = (0..env.n_agents())
+//!         .map(|i| {
+//!             env.observe(i, &mut obs);
+//!             // obs[0] is the signed distance to the goal: step toward it.
+//!             Action::new(vec![obs[0].clamp(-1.0, 1.0)], Some(0))
+//!         })
+//!         .collect();
+//!     env.step(&actions).unwrap();
+//!     for i in 0..env.n_agents() {
+//!         total[i] += reward(&character, env.reward_components(i), env.fixed_reward(i));
+//!     }
+//! }
+//!
+//! // Bad input is a typed error that names the problem, and changes nothing.
+//! env.reset(7).unwrap();
+//! let err = env.step(&[Action::new(vec![f32::NAN], Some(0)), Action::new(vec![0.0], Some(0))]);
+//! assert!(err.unwrap_err().to_string().contains("not finite"));
+//!
+//! // A fork steps without touching the original.
+//! let mut twin = env.fork();
+//! twin.step(&[Action::new(vec![1.0], Some(1)), Action::new(vec![1.0], Some(0))]).unwrap();
+//! assert_eq!(env.step_count(), 0);
+//! assert_eq!(twin.step_count(), 1);
+//! ```
+
+pub mod conformance;
+pub mod error;
+pub mod params;
+pub mod space;
+pub mod toy;
+
+pub use error::EnvError;
+pub use params::{parse_params, ParamReader, ParamSpec, Params};
+pub use space::{describe_box, ActionSpace, BoxSpace, DiscreteSpace};
+
+use serde::{Deserialize, Serialize};
+
+/// One agent's action: the continuous part (empty when the space has none) and the discrete part.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Action {
+    pub continuous: Vec<f32>,
+    pub discrete: Option<i32>,
+}
+
+impl Action {
+    pub fn new(continuous: Vec<f32>, discrete: Option<i32>) -> Self {
+        Self {
+            continuous,
+            discrete,
+        }
+    }
+
+    pub fn continuous(continuous: Vec<f32>) -> Self {
+        Self {
+            continuous,
+            discrete: None,
+        }
+    }
+
+    pub fn discrete(d: i32) -> Self {
+        Self {
+            continuous: Vec::new(),
+            discrete: Some(d),
+        }
+    }
+}
+
+/// What one agent is: its name, team, spaces, and the character that reproduces the original
+/// environment's reward.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AgentSpec {
+    /// Name as the original environment spells it (`agent_0`, `adversary_0`, `veh_3`, ...).
+    pub name: String,
+    /// Team or kind (`agent`, `adversary`, `good`, ...); agents of one team share a policy shape.
+    pub team: String,
+    pub observation: BoxSpace,
+    pub action: ActionSpace,
+    /// `c` such that `c . components + fixed` is the original environment's reward.
+    pub default_character: Vec<f32>,
+}
+
+/// What an environment is: its id, agents, reward components and parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EnvSpec {
+    /// `backend/scenario`, e.g. `mpe/simple_spread`, `driving/ring`.
+    pub id: String,
+    pub agents: Vec<AgentSpec>,
+    /// Names of the `K` reward components, in order.
+    pub reward_components: Vec<String>,
+    /// Name of the fixed term (e.g. `r_fail`), or `None` when it is always zero.
+    pub fixed_reward: Option<String>,
+    /// Steps after which every agent is truncated.
+    pub max_steps: usize,
+    /// Discount the paper's learners use on this environment.
+    pub gamma: f32,
+    /// The parameters this environment was built with, resolved (`name`, `value`).
+    pub params: Vec<(String, String)>,
+}
+
+impl EnvSpec {
+    pub fn n_agents(&self) -> usize {
+        self.agents.len()
+    }
+
+    /// `K`, the number of reward components.
+    pub fn n_components(&self) -> usize {
+        self.reward_components.len()
+    }
+}
+
+/// Whether an agent's episode has ended, and how.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AgentStatus {
+    /// Ended by the task (a crash, a capture, a goal).
+    pub terminated: bool,
+    /// Cut off by the time limit.
+    pub truncated: bool,
+}
+
+impl AgentStatus {
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// `R = c . components + fixed`, the paper's character-weighted reward.
+#[inline]
+pub fn reward(character: &[f32], components: &[f32], fixed: f32) -> f32 {
+    debug_assert_eq!(character.len(), components.len());
+    character
+        .iter()
+        .zip(components)
+        .map(|(c, r)| c * r)
+        .sum::<f32>()
+        + fixed
+}
+
+/// The MA-POMDP contract. See the [crate docs](crate) for the rules and a worked example.
+pub trait Env: Send {
+    /// The environment's agents, spaces, reward components and parameters.
+    fn spec(&self) -> &EnvSpec;
+
+    /// Start an episode from a random initial state drawn from `seed`. The seed also starts the
+    /// stream of any stochastic dynamics, so the same seed and actions give the same episode.
+    fn reset(&mut self, seed: u64) -> Result<(), EnvError>;
+
+    /// Start an episode from an explicit state (as [`Env::state`] writes it, JSON). The random
+    /// stream for stochastic dynamics is part of the state where a backend has one.
+    fn set_state(&mut self, state: &serde_json::Value) -> Result<(), EnvError>;
+
+    /// The full current state as JSON; `set_state(&state())` restores it exactly.
+    fn state(&self) -> serde_json::Value;
+
+    /// Advance one step with one action per agent (agents that are done take any valid action,
+    /// for example [`Env::null_action`]; it is ignored). A failed step changes nothing.
+    fn step(&mut self, actions: &[Action]) -> Result<(), EnvError>;
+
+    /// Write agent `agent`'s observation `Omega_agent(s)` of the current state into `out`, which
+    /// must have the observation space's length.
+    fn observe(&self, agent: usize, out: &mut [f32]);
+
+    /// The reward components agent `agent` received on the last step (`K` values; zeros before
+    /// the first step).
+    fn reward_components(&self, agent: usize) -> &[f32];
+
+    /// The fixed reward term (e.g. `r_fail`) agent `agent` received on the last step.
+    fn fixed_reward(&self, agent: usize) -> f32;
+
+    /// Whether agent `agent` is terminated or truncated.
+    fn status(&self, agent: usize) -> AgentStatus;
+
+    /// The agents that `agent` observes now (never itself), in a stable order. Their
+    /// observations are [`Env::observe`] of each.
+    fn visible_agents(&self, agent: usize, out: &mut Vec<usize>);
+
+    /// The paper's empty action: what an agent does when it "does nothing".
+    fn null_action(&self, agent: usize) -> Action;
+
+    /// An independent copy that steps without touching `self`.
+    fn fork(&self) -> Box<dyn Env>;
+
+    /// Steps taken since the episode started.
+    fn step_count(&self) -> usize;
+
+    // ---- provided ----
+
+    fn n_agents(&self) -> usize {
+        self.spec().agents.len()
+    }
+
+    /// Whether every agent is terminated or truncated.
+    fn is_finished(&self) -> bool {
+        (0..self.n_agents()).all(|i| self.status(i).done())
+    }
+
+    /// The agent's last reward under a character.
+    fn reward_with(&self, agent: usize, character: &[f32]) -> f32 {
+        reward(
+            character,
+            self.reward_components(agent),
+            self.fixed_reward(agent),
+        )
+    }
+
+    /// The agent's last reward under its default character (the original environment's reward).
+    fn default_reward(&self, agent: usize) -> f32 {
+        let c = &self.spec().agents[agent].default_character;
+        reward(c, self.reward_components(agent), self.fixed_reward(agent))
+    }
+
+    /// Check a joint action against the spaces, without stepping.
+    fn check_actions(&self, actions: &[Action]) -> Result<(), EnvError> {
+        let spec = self.spec();
+        if actions.len() != spec.agents.len() {
+            return Err(EnvError::ActionCount {
+                expected: spec.agents.len(),
+                got: actions.len(),
+            });
+        }
+        for (i, (a, s)) in actions.iter().zip(&spec.agents).enumerate() {
+            s.action.check(i, a)?;
+        }
+        Ok(())
+    }
+}
+
+/// Builds an environment from resolved parameters.
+pub type MakeFn = fn(&Params) -> Result<Box<dyn Env>, EnvError>;
+
+/// One named scenario a backend offers, as `eftb envs` lists it.
+#[derive(Clone)]
+pub struct Scenario {
+    /// `backend/scenario`, e.g. `mpe/simple_spread`.
+    pub id: String,
+    pub description: String,
+    pub params: Vec<ParamSpec>,
+    pub make: MakeFn,
+}
+
+impl Scenario {
+    /// Build with user parameters, refusing unknown keys.
+    pub fn build(&self, params: &Params) -> Result<Box<dyn Env>, EnvError> {
+        ParamReader::new(params, &self.params)?;
+        (self.make)(params)
+    }
+}
+
+impl std::fmt::Debug for Scenario {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Scenario").field("id", &self.id).finish()
+    }
+}

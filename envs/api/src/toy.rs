@@ -1,0 +1,196 @@
+//! `toy/line`: a small complete backend, used in the contract's docs and in fast learner tests.
+//!
+//! `n` agents live on the segment `[-1, 1]`, each with its own goal. Agent `i` observes
+//! `[goal_i - x_i, x_i, x_j - x_i for every other j]` and sees every other agent. Its action is a
+//! velocity in `[-1, 1]` (moved `0.1 * v` per step) plus an optional "boost" in `{0, 1}` that
+//! doubles the move and costs the fixed term `-0.05`. Components: `progress` (the reduction of
+//! the distance to the goal, times 10) and `effort` (`-v^2`). The default character is `[1, 0.1]`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::{
+    Action, ActionSpace, AgentSpec, AgentStatus, BoxSpace, DiscreteSpace, Env, EnvError, EnvSpec,
+};
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+struct LineState {
+    x: Vec<f32>,
+    goal: Vec<f32>,
+    step: usize,
+}
+
+/// See the [module docs](self).
+#[derive(Clone)]
+pub struct LineWorld {
+    spec: EnvSpec,
+    state: Option<LineState>,
+    components: Vec<f32>,
+    fixed: Vec<f32>,
+}
+
+impl LineWorld {
+    pub fn new(n: usize, max_steps: usize) -> Self {
+        assert!(n >= 1);
+        let agents = (0..n)
+            .map(|i| AgentSpec {
+                name: format!("agent_{i}"),
+                team: "agent".into(),
+                observation: BoxSpace::uniform(n + 1, -2.0, 2.0),
+                action: ActionSpace::hybrid(BoxSpace::uniform(1, -1.0, 1.0), DiscreteSpace::new(2)),
+                default_character: vec![1.0, 0.1],
+            })
+            .collect();
+        Self {
+            spec: EnvSpec {
+                id: "toy/line".into(),
+                agents,
+                reward_components: vec!["progress".into(), "effort".into()],
+                fixed_reward: Some("boost_cost".into()),
+                max_steps,
+                gamma: 0.95,
+                params: vec![
+                    ("n".into(), n.to_string()),
+                    ("max_steps".into(), max_steps.to_string()),
+                ],
+            },
+            state: None,
+            components: vec![0.0; 2 * n],
+            fixed: vec![0.0; n],
+        }
+    }
+
+    fn st(&self) -> &LineState {
+        self.state.as_ref().expect("LineWorld used before reset")
+    }
+}
+
+/// Tiny deterministic uniform draw without pulling a PRNG crate into the contract.
+fn splitmix(state: &mut u64) -> f32 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 40) as f32 / (1u64 << 24) as f32
+}
+
+impl Env for LineWorld {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64) -> Result<(), EnvError> {
+        let n = self.spec.agents.len();
+        let mut s = seed;
+        let x = (0..n).map(|_| splitmix(&mut s) * 2.0 - 1.0).collect();
+        let goal = (0..n).map(|_| splitmix(&mut s) * 2.0 - 1.0).collect();
+        self.state = Some(LineState { x, goal, step: 0 });
+        self.components.fill(0.0);
+        self.fixed.fill(0.0);
+        Ok(())
+    }
+
+    fn set_state(&mut self, state: &serde_json::Value) -> Result<(), EnvError> {
+        let s: LineState = serde_json::from_value(state.clone())
+            .map_err(|e| EnvError::state("state", e.to_string()))?;
+        let n = self.spec.agents.len();
+        if s.x.len() != n || s.goal.len() != n {
+            return Err(EnvError::state("x/goal", format!("need {n} values each")));
+        }
+        self.state = Some(s);
+        Ok(())
+    }
+
+    fn state(&self) -> serde_json::Value {
+        serde_json::to_value(self.st()).expect("state serialises")
+    }
+
+    fn step(&mut self, actions: &[Action]) -> Result<(), EnvError> {
+        let st = self.state.as_ref().ok_or(EnvError::NotReset)?;
+        if st.step >= self.spec.max_steps {
+            return Err(EnvError::EpisodeFinished);
+        }
+        self.check_actions(actions)?;
+        let st = self.state.as_mut().expect("checked");
+        for (i, a) in actions.iter().enumerate() {
+            let v = a.continuous[0];
+            let boost = a.discrete == Some(1);
+            let before = (st.goal[i] - st.x[i]).abs();
+            st.x[i] = (st.x[i] + 0.1 * v * if boost { 2.0 } else { 1.0 }).clamp(-1.0, 1.0);
+            let after = (st.goal[i] - st.x[i]).abs();
+            self.components[2 * i] = 10.0 * (before - after);
+            self.components[2 * i + 1] = -v * v;
+            self.fixed[i] = if boost { -0.05 } else { 0.0 };
+        }
+        st.step += 1;
+        Ok(())
+    }
+
+    fn observe(&self, agent: usize, out: &mut [f32]) {
+        let st = self.st();
+        out[0] = st.goal[agent] - st.x[agent];
+        out[1] = st.x[agent];
+        let mut k = 2;
+        for j in 0..st.x.len() {
+            if j != agent {
+                out[k] = st.x[j] - st.x[agent];
+                k += 1;
+            }
+        }
+    }
+
+    fn reward_components(&self, agent: usize) -> &[f32] {
+        &self.components[2 * agent..2 * agent + 2]
+    }
+
+    fn fixed_reward(&self, agent: usize) -> f32 {
+        self.fixed[agent]
+    }
+
+    fn status(&self, _agent: usize) -> AgentStatus {
+        AgentStatus {
+            terminated: false,
+            truncated: self
+                .state
+                .as_ref()
+                .is_some_and(|s| s.step >= self.spec.max_steps),
+        }
+    }
+
+    fn visible_agents(&self, agent: usize, out: &mut Vec<usize>) {
+        out.clear();
+        out.extend((0..self.spec.agents.len()).filter(|&j| j != agent));
+    }
+
+    fn null_action(&self, _agent: usize) -> Action {
+        Action::new(vec![0.0], Some(0))
+    }
+
+    fn fork(&self) -> Box<dyn Env> {
+        Box::new(self.clone())
+    }
+
+    fn step_count(&self) -> usize {
+        self.state.as_ref().map_or(0, |s| s.step)
+    }
+}
+
+/// The `toy/line` scenario entry.
+pub fn scenarios() -> Vec<crate::Scenario> {
+    vec![crate::Scenario {
+        id: "toy/line".into(),
+        description: "agents on a line move to their own goals (contract example, learner tests)"
+            .into(),
+        params: vec![
+            crate::ParamSpec::new("n", 2, "integer in 1..=16", "number of agents"),
+            crate::ParamSpec::new("max_steps", 25, "integer in 1..=100000", "episode length"),
+        ],
+        make: |p| {
+            let specs = &scenarios()[0].params;
+            let mut r = crate::ParamReader::new(p, specs)?;
+            let n = r.usize("n", 1, 16)?;
+            let max_steps = r.usize("max_steps", 1, 100_000)?;
+            Ok(Box::new(LineWorld::new(n, max_steps)))
+        },
+    }]
+}

@@ -1,0 +1,2 @@
+//! EFT-Bench: the harness (registry of environments, rollouts, statistics, CLI).
+pub mod registry;
