@@ -1,0 +1,92 @@
+//! Adam (Kingma & Ba) over a flat parameter vector, with bias correction.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Adam {
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    t: u64,
+    m: Vec<f32>,
+    v: Vec<f32>,
+}
+
+impl Adam {
+    /// Adam with the usual `beta1 = 0.9`, `beta2 = 0.999`, `eps = 1e-8` for `n` parameters.
+    pub fn new(n: usize, lr: f32) -> Self {
+        Self {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            t: 0,
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+        }
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> u64 {
+        self.t
+    }
+
+    /// One descent step: `params -= lr * m_hat / (sqrt(v_hat) + eps)`.
+    pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
+        assert_eq!(
+            params.len(),
+            self.m.len(),
+            "Adam built for another parameter count"
+        );
+        assert_eq!(grad.len(), self.m.len(), "gradient has the wrong length");
+        self.t += 1;
+        let (b1, b2) = (self.beta1, self.beta2);
+        let c1 = 1.0 - b1.powi(self.t.min(i32::MAX as u64) as i32);
+        let c2 = 1.0 - b2.powi(self.t.min(i32::MAX as u64) as i32);
+        let step = self.lr / c1;
+        let c2s = c2.sqrt();
+        for ((p, &g), (m, v)) in params
+            .iter_mut()
+            .zip(grad)
+            .zip(self.m.iter_mut().zip(self.v.iter_mut()))
+        {
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            *p -= step * *m / (v.sqrt() / c2s + self.eps);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn minimises_a_quadratic() {
+        // f(x) = sum (x_i - i)^2
+        let mut x = vec![5.0f32, -3.0, 0.5];
+        let mut opt = Adam::new(3, 0.05);
+        for _ in 0..2000 {
+            let g: Vec<f32> = x
+                .iter()
+                .enumerate()
+                .map(|(i, v)| 2.0 * (v - i as f32))
+                .collect();
+            opt.step(&mut x, &g);
+        }
+        for (i, v) in x.iter().enumerate() {
+            assert!((v - i as f32).abs() < 1e-2, "x[{i}] = {v}");
+        }
+    }
+
+    #[test]
+    fn first_step_moves_by_lr() {
+        // With bias correction the first step is lr * sign(g).
+        let mut x = vec![1.0f32, 1.0];
+        let mut opt = Adam::new(2, 0.1);
+        opt.step(&mut x, &[3.0, -0.001]);
+        assert!((x[0] - 0.9).abs() < 1e-5);
+        assert!((x[1] - 1.1).abs() < 1e-3);
+    }
+}

@@ -1,0 +1,405 @@
+//! A small f32 multi-layer perceptron with hand-written forward and backward passes.
+//!
+//! All parameters live in one flat vector (layer by layer: weights row-major `out x in`, then
+//! biases), so the optimiser, soft target updates and save/load are loops over one slice. Batch 1
+//! uses plain loops; larger batches use `matrixmultiply`'s sgemm (single-threaded, so it never
+//! competes with rayon).
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Elementwise activation after a linear layer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Activation {
+    Identity,
+    Relu,
+    Tanh,
+}
+
+impl Activation {
+    #[inline]
+    fn apply(self, v: f32) -> f32 {
+        match self {
+            Activation::Identity => v,
+            Activation::Relu => v.max(0.0),
+            Activation::Tanh => v.tanh(),
+        }
+    }
+
+    /// Derivative expressed through the activation's output `y`.
+    #[inline]
+    fn deriv_from_output(self, y: f32) -> f32 {
+        match self {
+            Activation::Identity => 1.0,
+            Activation::Relu => {
+                if y > 0.0 {
+                    1.0
+                } else {
+                    0.0
+                }
+            }
+            Activation::Tanh => 1.0 - y * y,
+        }
+    }
+}
+
+/// A fully connected network `sizes[0] -> sizes[1] -> ... -> sizes[L]`, with `hidden` after every
+/// layer but the last and `output` after the last.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Mlp {
+    pub sizes: Vec<usize>,
+    pub hidden: Activation,
+    pub output: Activation,
+    /// All parameters, layer by layer: `W_l` (row-major, `out x in`) then `b_l`.
+    pub params: Vec<f32>,
+}
+
+/// Activations kept by [`Mlp::forward`] for [`Mlp::backward`]; reuse one per network and batch
+/// size to avoid allocations.
+#[derive(Clone, Debug, Default)]
+pub struct MlpCache {
+    batch: usize,
+    /// `acts[0]` is the input, `acts[l + 1]` the output of layer `l` after its activation.
+    acts: Vec<Vec<f32>>,
+    /// Gradient buffers for the backward pass (two ping-pong buffers).
+    delta: Vec<f32>,
+    delta_prev: Vec<f32>,
+}
+
+impl MlpCache {
+    /// The network output of the last forward pass (`batch x out`).
+    pub fn output(&self) -> &[f32] {
+        self.acts.last().map_or(&[], |v| v.as_slice())
+    }
+
+    pub fn batch(&self) -> usize {
+        self.batch
+    }
+
+    /// Activations of the last forward pass: 0 is the input, `l + 1` the output of layer `l`.
+    pub fn activations(&self, l: usize) -> &[f32] {
+        &self.acts[l]
+    }
+}
+
+/// `C (m x n) = alpha * A (m x k) B (k x n) + beta * C`, with explicit row and column strides.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn gemm(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    rsa: isize,
+    csa: isize,
+    b: &[f32],
+    rsb: isize,
+    csb: isize,
+    beta: f32,
+    c: &mut [f32],
+    rsc: isize,
+    csc: isize,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    if m == 1 {
+        // Plain loops at batch 1: faster than the packing sgemm does for tiny sizes.
+        for j in 0..n {
+            let mut s = 0.0f32;
+            for p in 0..k {
+                s += a[(p as isize * csa) as usize]
+                    * b[(p as isize * rsb + j as isize * csb) as usize];
+            }
+            let ci = (j as isize * csc) as usize;
+            c[ci] = if beta == 0.0 { s } else { beta * c[ci] + s };
+        }
+        return;
+    }
+    assert!(a.len() >= (m - 1) * rsa.unsigned_abs() + k.saturating_sub(1) * csa.unsigned_abs() + 1);
+    assert!(b.len() >= k.saturating_sub(1) * rsb.unsigned_abs() + (n - 1) * csb.unsigned_abs() + 1);
+    assert!(c.len() >= (m - 1) * rsc.unsigned_abs() + (n - 1) * csc.unsigned_abs() + 1);
+    // SAFETY: the asserts above bound every index sgemm touches within the slices; strides are
+    // non-negative in every call in this module.
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            rsa,
+            csa,
+            b.as_ptr(),
+            rsb,
+            csb,
+            beta,
+            c.as_mut_ptr(),
+            rsc,
+            csc,
+        );
+    }
+}
+
+impl Mlp {
+    /// A network with PyTorch's default initialisation (`U(-1/sqrt(in), 1/sqrt(in))` for weights
+    /// and biases), drawn from `seed`.
+    pub fn new(sizes: &[usize], hidden: Activation, output: Activation, seed: u64) -> Self {
+        assert!(
+            sizes.len() >= 2,
+            "an MLP needs at least an input and an output size"
+        );
+        assert!(
+            sizes.iter().all(|&s| s > 0),
+            "MLP layer sizes must be positive"
+        );
+        let n_params = sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum();
+        let mut params = Vec::with_capacity(n_params);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for w in sizes.windows(2) {
+            let bound = 1.0 / (w[0] as f32).sqrt();
+            for _ in 0..w[0] * w[1] + w[1] {
+                params.push(rng.gen_range(-bound..bound));
+            }
+        }
+        Self {
+            sizes: sizes.to_vec(),
+            hidden,
+            output,
+            params,
+        }
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.sizes[0]
+    }
+
+    pub fn output_dim(&self) -> usize {
+        *self.sizes.last().expect("non-empty")
+    }
+
+    pub fn n_params(&self) -> usize {
+        self.params.len()
+    }
+
+    pub fn n_layers(&self) -> usize {
+        self.sizes.len() - 1
+    }
+
+    /// Offsets of layer `l`'s weights and biases in [`Mlp::params`].
+    fn layer_offsets(&self, l: usize) -> (usize, usize) {
+        let mut off = 0;
+        for w in self.sizes.windows(2).take(l) {
+            off += w[0] * w[1] + w[1];
+        }
+        (off, off + self.sizes[l] * self.sizes[l + 1])
+    }
+
+    fn act(&self, l: usize) -> Activation {
+        if l + 1 == self.n_layers() {
+            self.output
+        } else {
+            self.hidden
+        }
+    }
+
+    /// Forward a batch (`batch x input_dim`, row-major); returns the output (`batch x out`),
+    /// also kept in `cache` for [`Mlp::backward`].
+    pub fn forward<'c>(&self, x: &[f32], batch: usize, cache: &'c mut MlpCache) -> &'c [f32] {
+        assert_eq!(
+            x.len(),
+            batch * self.input_dim(),
+            "MLP input has the wrong length"
+        );
+        let nl = self.n_layers();
+        if cache.acts.len() != nl + 1 || cache.batch != batch {
+            cache.acts = self.sizes.iter().map(|&s| vec![0.0; s * batch]).collect();
+            cache.batch = batch;
+        }
+        cache.acts[0].copy_from_slice(x);
+        for l in 0..nl {
+            let (din, dout) = (self.sizes[l], self.sizes[l + 1]);
+            let (wo, bo) = self.layer_offsets(l);
+            let w = &self.params[wo..bo];
+            let b = &self.params[bo..bo + dout];
+            let (head, tail) = cache.acts.split_at_mut(l + 1);
+            let xin = &head[l];
+            let y = &mut tail[0];
+            for r in 0..batch {
+                y[r * dout..(r + 1) * dout].copy_from_slice(b);
+            }
+            // Y (batch x dout) += X (batch x din) * W^T (din x dout)
+            gemm(
+                batch,
+                din,
+                dout,
+                xin,
+                din as isize,
+                1,
+                w,
+                1,
+                din as isize,
+                1.0,
+                y,
+                dout as isize,
+                1,
+            );
+            let a = self.act(l);
+            if a != Activation::Identity {
+                for v in y.iter_mut() {
+                    *v = a.apply(*v);
+                }
+            }
+        }
+        cache.output()
+    }
+
+    /// Forward one input without keeping activations (`scratch` is reused between calls).
+    pub fn forward1(&self, x: &[f32], out: &mut [f32], scratch: &mut MlpCache) {
+        let y = self.forward(x, 1, scratch);
+        out.copy_from_slice(y);
+    }
+
+    /// Backward pass for the last [`Mlp::forward`] in `cache`: given `dout = dL/dY`
+    /// (`batch x out`), adds `dL/dparams` into `grad` (same layout as `params`) when given, and
+    /// writes `dL/dX` (`batch x in`) into `dinput` when given.
+    pub fn backward(
+        &self,
+        cache: &mut MlpCache,
+        dout: &[f32],
+        mut grad: Option<&mut [f32]>,
+        dinput: Option<&mut [f32]>,
+    ) {
+        let batch = cache.batch;
+        let nl = self.n_layers();
+        assert_eq!(
+            dout.len(),
+            batch * self.output_dim(),
+            "dL/dY has the wrong length"
+        );
+        if let Some(g) = grad.as_deref() {
+            assert_eq!(
+                g.len(),
+                self.params.len(),
+                "gradient buffer has the wrong length"
+            );
+        }
+        let mut delta = std::mem::take(&mut cache.delta);
+        let mut delta_prev = std::mem::take(&mut cache.delta_prev);
+        delta.clear();
+        delta.extend_from_slice(dout);
+        let need_input = dinput.is_some();
+        for l in (0..nl).rev() {
+            let (din, dlo) = (self.sizes[l], self.sizes[l + 1]);
+            let a = self.act(l);
+            let y = &cache.acts[l + 1];
+            if a != Activation::Identity {
+                for (d, &yv) in delta.iter_mut().zip(y.iter()) {
+                    *d *= a.deriv_from_output(yv);
+                }
+            }
+            let (wo, bo) = self.layer_offsets(l);
+            let xin = &cache.acts[l];
+            if let Some(g) = grad.as_deref_mut() {
+                // dW (dlo x din) += delta^T (dlo x batch) * X (batch x din)
+                gemm(
+                    dlo,
+                    batch,
+                    din,
+                    &delta,
+                    1,
+                    dlo as isize,
+                    xin,
+                    din as isize,
+                    1,
+                    1.0,
+                    &mut g[wo..bo],
+                    din as isize,
+                    1,
+                );
+                let gb = &mut g[bo..bo + dlo];
+                for r in 0..batch {
+                    for (gv, d) in gb.iter_mut().zip(&delta[r * dlo..(r + 1) * dlo]) {
+                        *gv += d;
+                    }
+                }
+            }
+            if l > 0 || need_input {
+                // dX (batch x din) = delta (batch x dlo) * W (dlo x din)
+                delta_prev.clear();
+                delta_prev.resize(batch * din, 0.0);
+                gemm(
+                    batch,
+                    dlo,
+                    din,
+                    &delta,
+                    dlo as isize,
+                    1,
+                    &self.params[wo..bo],
+                    din as isize,
+                    1,
+                    0.0,
+                    &mut delta_prev,
+                    din as isize,
+                    1,
+                );
+                std::mem::swap(&mut delta, &mut delta_prev);
+            }
+        }
+        if let Some(di) = dinput {
+            di.copy_from_slice(&delta);
+        }
+        cache.delta = delta;
+        cache.delta_prev = delta_prev;
+    }
+
+    /// Polyak averaging toward `online`: `self = tau * online + (1 - tau) * self`.
+    pub fn soft_update(&mut self, online: &Mlp, tau: f32) {
+        assert_eq!(
+            self.params.len(),
+            online.params.len(),
+            "soft update between different nets"
+        );
+        for (t, o) in self.params.iter_mut().zip(&online.params) {
+            *t += tau * (o - *t);
+        }
+    }
+
+    /// Whether every parameter is finite.
+    pub fn is_finite(&self) -> bool {
+        self.params.iter().all(|v| v.is_finite())
+    }
+
+    /// Check a deserialised network is consistent (parameter count matches the sizes).
+    pub fn validate(&self) -> Result<(), String> {
+        if self.sizes.len() < 2 || self.sizes.contains(&0) {
+            return Err(format!("bad layer sizes {:?}", self.sizes));
+        }
+        let n: usize = self.sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum();
+        if n != self.params.len() {
+            return Err(format!(
+                "sizes {:?} need {n} parameters, found {}",
+                self.sizes,
+                self.params.len()
+            ));
+        }
+        if !self.is_finite() {
+            return Err("non-finite parameter".into());
+        }
+        Ok(())
+    }
+}
+
+/// Mean squared error `mean((y - t)^2)` over `y.len()` values; writes `dL/dy` into `grad`.
+pub fn mse_loss(y: &[f32], target: &[f32], grad: &mut [f32]) -> f32 {
+    assert_eq!(y.len(), target.len());
+    let n = y.len() as f32;
+    let mut loss = 0.0;
+    for ((g, &a), &b) in grad.iter_mut().zip(y).zip(target) {
+        let d = a - b;
+        loss += d * d;
+        *g = 2.0 * d / n;
+    }
+    loss / n
+}

@@ -1,0 +1,217 @@
+//! A ring replay buffer that stores reward *components* and the fixed term, not rewards.
+//!
+//! A sampled reward is formed at sampling time as `c . components + fixed` from the transition's
+//! character, or (with probability `relabel`) from a fresh character drawn from the space. This is
+//! valid because the reward is linear in `c` and the character is an input of the policy, not of
+//! the world: the same `(o, a, o')` is a correct transition for any character.
+
+use rand::Rng;
+
+use crate::character::CharacterSpace;
+
+/// A sampled minibatch, row-major; `obs` and `next_obs` rows are `[o, c]` (the character appended,
+/// `K = 0` for plain TD3).
+#[derive(Clone, Debug, Default)]
+pub struct Batch {
+    pub size: usize,
+    pub obs: Vec<f32>,
+    pub action: Vec<f32>,
+    pub reward: Vec<f32>,
+    pub next_obs: Vec<f32>,
+    /// `1 - terminated` (truncation is not termination: it still bootstraps).
+    pub not_done: Vec<f32>,
+}
+
+#[derive(Clone, Debug)]
+pub struct ReplayBuffer {
+    capacity: usize,
+    obs_dim: usize,
+    act_dim: usize,
+    k: usize,
+    len: usize,
+    next: usize,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    action: Vec<f32>,
+    components: Vec<f32>,
+    fixed: Vec<f32>,
+    character: Vec<f32>,
+    terminal: Vec<bool>,
+}
+
+impl ReplayBuffer {
+    pub fn new(capacity: usize, obs_dim: usize, act_dim: usize, k: usize) -> Self {
+        assert!(capacity > 0, "replay capacity must be positive");
+        Self {
+            capacity,
+            obs_dim,
+            act_dim,
+            k,
+            len: 0,
+            next: 0,
+            obs: Vec::new(),
+            next_obs: Vec::new(),
+            action: Vec::new(),
+            components: Vec::new(),
+            fixed: Vec::new(),
+            character: Vec::new(),
+            terminal: Vec::new(),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    pub fn components_dim(&self) -> usize {
+        self.k
+    }
+
+    /// Store one transition; the oldest is overwritten once the buffer is full.
+    #[allow(clippy::too_many_arguments)]
+    pub fn push(
+        &mut self,
+        obs: &[f32],
+        action: &[f32],
+        components: &[f32],
+        fixed: f32,
+        next_obs: &[f32],
+        terminal: bool,
+        character: &[f32],
+    ) {
+        assert_eq!(obs.len(), self.obs_dim);
+        assert_eq!(next_obs.len(), self.obs_dim);
+        assert_eq!(action.len(), self.act_dim);
+        assert_eq!(components.len(), self.k);
+        assert_eq!(character.len(), self.k);
+        if self.len < self.capacity {
+            self.obs.extend_from_slice(obs);
+            self.next_obs.extend_from_slice(next_obs);
+            self.action.extend_from_slice(action);
+            self.components.extend_from_slice(components);
+            self.character.extend_from_slice(character);
+            self.fixed.push(fixed);
+            self.terminal.push(terminal);
+            self.len += 1;
+        } else {
+            let i = self.next;
+            self.obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(obs);
+            self.next_obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(next_obs);
+            self.action[i * self.act_dim..(i + 1) * self.act_dim].copy_from_slice(action);
+            self.components[i * self.k..(i + 1) * self.k].copy_from_slice(components);
+            self.character[i * self.k..(i + 1) * self.k].copy_from_slice(character);
+            self.fixed[i] = fixed;
+            self.terminal[i] = terminal;
+        }
+        self.next = (self.next + 1) % self.capacity;
+    }
+
+    /// Sample `size` transitions uniformly (with replacement). With `character_dim_in_input`
+    /// the character is appended to the observations (multi-character TD3); the reward is always
+    /// `c . components + fixed`. `relabel` in `[0, 1]` is the probability of replacing a
+    /// transition's character with a fresh draw from `space` (ignored when `space` is `None`).
+    /// When the character is not an input, `fixed_character` (length K) weights the components.
+    pub fn sample(
+        &self,
+        size: usize,
+        rng: &mut impl Rng,
+        character_in_input: bool,
+        relabel: f32,
+        space: Option<&CharacterSpace>,
+        fixed_character: Option<&[f32]>,
+        out: &mut Batch,
+    ) {
+        assert!(self.len > 0, "sampling an empty replay buffer");
+        let (od, ad, k) = (self.obs_dim, self.act_dim, self.k);
+        let row = od + if character_in_input { k } else { 0 };
+        out.size = size;
+        out.obs.clear();
+        out.next_obs.clear();
+        out.action.clear();
+        out.reward.clear();
+        out.not_done.clear();
+        let mut c = vec![0.0f32; k];
+        for _ in 0..size {
+            let i = rng.gen_range(0..self.len);
+            match (fixed_character, space) {
+                (Some(fc), _) => c.copy_from_slice(fc),
+                (None, Some(sp)) if relabel > 0.0 && rng.gen::<f32>() < relabel => {
+                    sp.sample(rng, &mut c)
+                }
+                _ => c.copy_from_slice(&self.character[i * k..(i + 1) * k]),
+            }
+            out.obs.extend_from_slice(&self.obs[i * od..(i + 1) * od]);
+            out.next_obs
+                .extend_from_slice(&self.next_obs[i * od..(i + 1) * od]);
+            if character_in_input {
+                out.obs.extend_from_slice(&c);
+                out.next_obs.extend_from_slice(&c);
+            }
+            out.action
+                .extend_from_slice(&self.action[i * ad..(i + 1) * ad]);
+            let comps = &self.components[i * k..(i + 1) * k];
+            out.reward.push(eftb_api::reward(&c, comps, self.fixed[i]));
+            out.not_done.push(if self.terminal[i] { 0.0 } else { 1.0 });
+        }
+        debug_assert_eq!(out.obs.len(), size * row);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn reward_is_formed_from_the_character_at_sampling_time() {
+        let mut buf = ReplayBuffer::new(4, 1, 1, 2);
+        buf.push(
+            &[0.0],
+            &[0.5],
+            &[2.0, -1.0],
+            0.25,
+            &[1.0],
+            false,
+            &[1.0, 0.0],
+        );
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mut b = Batch::default();
+        buf.sample(3, &mut rng, true, 0.0, None, None, &mut b);
+        assert_eq!(b.reward, vec![2.25; 3]);
+        assert_eq!(&b.obs[..3], &[0.0, 1.0, 0.0]);
+        // A fresh character relabels both the reward and the character input.
+        let space = CharacterSpace::Finite {
+            points: vec![vec![0.0, 2.0]],
+        };
+        buf.sample(3, &mut rng, true, 1.0, Some(&space), None, &mut b);
+        assert_eq!(b.reward, vec![-1.75; 3]);
+        assert_eq!(&b.next_obs[..3], &[1.0, 0.0, 2.0]);
+        // Plain TD3: no character input, a fixed weighting.
+        buf.sample(2, &mut rng, false, 0.0, None, Some(&[1.0, 1.0]), &mut b);
+        assert_eq!(b.obs, vec![0.0, 0.0]);
+        assert_eq!(b.reward, vec![1.25; 2]);
+    }
+
+    #[test]
+    fn ring_overwrites_oldest() {
+        let mut buf = ReplayBuffer::new(2, 1, 1, 1);
+        for i in 0..5 {
+            let v = i as f32;
+            buf.push(&[v], &[0.0], &[v], 0.0, &[v], i == 4, &[1.0]);
+        }
+        assert_eq!(buf.len(), 2);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut b = Batch::default();
+        buf.sample(50, &mut rng, false, 0.0, None, Some(&[1.0]), &mut b);
+        assert!(b.reward.iter().all(|&r| r == 3.0 || r == 4.0));
+        assert!(b.reward.contains(&4.0) && b.reward.contains(&3.0));
+        for (r, nd) in b.reward.iter().zip(&b.not_done) {
+            assert_eq!(*nd, if *r == 4.0 { 0.0 } else { 1.0 });
+        }
+    }
+}
