@@ -1,0 +1,148 @@
+//! Multi-character TD3 learns on `toy/line`; the post-processor matches the paper's g.
+
+use eftb_api::toy::LineWorld;
+use eftb_api::{Action, DiscreteSpace, Env};
+use eftb_baselines::td3::{
+    evaluate_policy, post_process, post_process_w, proto_bin_centre, Td3, Td3Config,
+};
+use eftb_baselines::CharacterSpace;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+#[test]
+fn post_processor_matches_the_paper_and_splits_bins_evenly() {
+    for w in 1..=4u32 {
+        let d = DiscreteSpace::symmetric(w);
+        for i in 0..=2000 {
+            let x = -1.0 + i as f32 / 1000.0;
+            assert_eq!(
+                post_process(x, &d),
+                post_process_w(w as f32 * x, w),
+                "W={w}, x={x}"
+            );
+        }
+        // Each value owns an equal share of [-W, W].
+        let mut counts = vec![0usize; d.n as usize];
+        for i in 0..100_000 {
+            let x = -1.0 + 2.0 * (i as f32 + 0.5) / 100_000.0;
+            counts[d.index_of(post_process(x, &d))] += 1;
+        }
+        for c in &counts {
+            assert!(
+                (*c as f32 - 100_000.0 / d.n as f32).abs() < 10.0,
+                "{counts:?}"
+            );
+        }
+        for v in d.min()..=d.max() {
+            assert_eq!(post_process(proto_bin_centre(v, &d), &d), v);
+        }
+    }
+    // W = 1, the lane change: the thresholds sit at +-1/3.
+    assert_eq!(post_process_w(-0.34, 1), -1);
+    assert_eq!(post_process_w(-0.32, 1), 0);
+    assert_eq!(post_process_w(0.32, 1), 0);
+    assert_eq!(post_process_w(0.34, 1), 1);
+    assert_eq!(post_process_w(1.0, 1), 1);
+    assert_eq!(post_process_w(-1.0, 1), -1);
+    // A two-valued space {0, 1} (toy/line's boost).
+    assert_eq!(post_process(-0.01, &DiscreteSpace::new(2)), 0);
+    assert_eq!(post_process(0.01, &DiscreteSpace::new(2)), 1);
+}
+
+#[test]
+fn bad_config_names_the_field() {
+    let env = LineWorld::new(2, 25);
+    let space = CharacterSpace::new_box(vec![0.2, 0.0], vec![1.0, 2.0]).unwrap();
+    let cfg = Td3Config {
+        tau: 0.0,
+        ..Td3Config::default()
+    };
+    let e = Td3::new(env.spec(), space.clone(), cfg, 0).err().unwrap();
+    assert!(e.to_string().contains("`tau`"), "{e}");
+    let wrong = CharacterSpace::new_box(vec![0.0], vec![1.0]).unwrap();
+    let e = Td3::new(env.spec(), wrong, Td3Config::default(), 0)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("expected 2"), "{e}");
+}
+
+fn random_return(env: &mut LineWorld, chars: &[Vec<Vec<f32>>]) -> f32 {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut total = 0.0;
+    for (k, ch) in chars.iter().enumerate() {
+        env.reset(10_000 + k as u64).unwrap();
+        while !env.is_finished() {
+            let acts: Vec<Action> = (0..2)
+                .map(|_| Action::new(vec![rng.gen_range(-1.0..1.0)], Some(rng.gen_range(0..2))))
+                .collect();
+            env.step(&acts).unwrap();
+            for (i, c) in ch.iter().enumerate() {
+                total += env.reward_with(i, c) / 2.0;
+            }
+        }
+    }
+    total / chars.len() as f32
+}
+
+#[test]
+fn multi_character_td3_beats_untrained_and_random_on_toy_line() {
+    let mut env = LineWorld::new(2, 25);
+    let space = CharacterSpace::new_box(vec![0.2, 0.0], vec![1.0, 2.0]).unwrap();
+    let cfg = Td3Config {
+        learning_starts: 256,
+        ..Td3Config::default()
+    };
+    let mut td3 = Td3::new(env.spec(), space.clone(), cfg, 0).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(999);
+    let chars: Vec<Vec<Vec<f32>>> = (0..20)
+        .map(|_| (0..2).map(|_| space.sample_vec(&mut rng)).collect())
+        .collect();
+    let eval = |td3: &Td3, env: &mut LineWorld| {
+        chars
+            .iter()
+            .enumerate()
+            .map(|(k, ch)| {
+                let r = evaluate_policy(&td3.policy, env, ch, 10_000 + k as u64, 25).unwrap();
+                r.iter().sum::<f32>() / 2.0
+            })
+            .sum::<f32>()
+            / chars.len() as f32
+    };
+    let untrained = eval(&td3, &mut env);
+    let random = random_return(&mut env, &chars);
+    for ep in 0..160 {
+        let st = td3.train_episode(&mut env, ep, 25).unwrap();
+        assert!(st.critic_loss.is_finite() || st.updates == 0);
+    }
+    let trained = eval(&td3, &mut env);
+    assert!(
+        trained > untrained + 1.0 && trained > random + 1.0,
+        "trained {trained}, untrained {untrained}, random {random}"
+    );
+    // The learned policy uses its character: a large effort weight makes it move more gently.
+    let mut cache = Default::default();
+    let obs = [0.8, -0.4, 0.3];
+    let eager = td3.policy.act(&obs, &[1.0, 0.0], &mut cache).continuous[0];
+    let lazy = td3.policy.act(&obs, &[0.2, 2.0], &mut cache).continuous[0];
+    assert!(eager > lazy, "eager {eager} vs lazy {lazy}");
+}
+
+#[test]
+fn training_is_deterministic_from_the_seed() {
+    let run = || {
+        let mut env = LineWorld::new(2, 10);
+        let space = CharacterSpace::new_box(vec![0.2, 0.0], vec![1.0, 2.0]).unwrap();
+        let cfg = Td3Config {
+            learning_starts: 32,
+            batch_size: 16,
+            relabel: 0.5,
+            ..Td3Config::default()
+        };
+        let mut td3 = Td3::new(env.spec(), space, cfg, 7).unwrap();
+        for ep in 0..6 {
+            td3.train_episode(&mut env, ep, 10).unwrap();
+        }
+        td3.policy.actor.params.clone()
+    };
+    assert_eq!(run(), run());
+}
