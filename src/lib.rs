@@ -1,2 +1,9 @@
-//! EFT-Bench: the harness (registry of environments, rollouts, statistics, CLI).
+//! EFT-Bench: the harness (registry of environments, rollouts, replay, statistics, CLI).
+
+pub mod cli;
+pub mod io;
 pub mod registry;
+pub mod replay;
+pub mod rollout;
+pub mod seed;
+pub mod stats;

@@ -1,1 +1,43 @@
-fn main() {}
+//! `eftb`: the EFT-Bench command line.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use eftb::cli;
+
+#[derive(Parser)]
+#[command(
+    name = "eftb",
+    version,
+    about = "EFT-Bench: multi-agent RL among heterogeneous characters"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List backends and scenarios with their spaces, reward components and parameters.
+    Envs(cli::envs::Args),
+    /// Roll out a fixed policy and print each agent's mean episode return with a 95% interval.
+    Rollout(cli::rollout::Args),
+    /// Replay an action sequence from an initial state and write every observation and reward.
+    Replay(cli::replay::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Envs(a) => cli::envs::run(a),
+        Command::Rollout(a) => cli::rollout::run(a),
+        Command::Replay(a) => cli::replay::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

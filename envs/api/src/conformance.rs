@@ -6,6 +6,9 @@
 
 use crate::{Action, Env, EnvError};
 
+/// What one agent sees after a step: observation, components, fixed term, terminated, truncated.
+pub type AgentSnapshot = (Vec<f32>, Vec<f32>, f32, bool, bool);
+
 /// A small deterministic generator so the checks need no PRNG crate.
 pub struct CheckRng(u64);
 
@@ -51,7 +54,7 @@ pub fn random_actions(env: &dyn Env, rng: &mut CheckRng) -> Vec<Action> {
 }
 
 /// Everything an agent sees after a step: observation, components, fixed term, status.
-pub fn snapshot(env: &dyn Env) -> Vec<(Vec<f32>, Vec<f32>, f32, bool, bool)> {
+pub fn snapshot(env: &dyn Env) -> Vec<AgentSnapshot> {
     (0..env.n_agents())
         .map(|i| {
             let mut o = vec![0.0; env.spec().agents[i].observation.dim()];
@@ -69,11 +72,7 @@ pub fn snapshot(env: &dyn Env) -> Vec<(Vec<f32>, Vec<f32>, f32, bool, bool)> {
 }
 
 /// Run `steps` random steps (stopping at the episode's end), returning each step's snapshot.
-pub fn run_random(
-    env: &mut dyn Env,
-    rng: &mut CheckRng,
-    steps: usize,
-) -> Vec<Vec<(Vec<f32>, Vec<f32>, f32, bool, bool)>> {
+pub fn run_random(env: &mut dyn Env, rng: &mut CheckRng, steps: usize) -> Vec<Vec<AgentSnapshot>> {
     let mut out = vec![snapshot(env)];
     for _ in 0..steps {
         if env.is_finished() {

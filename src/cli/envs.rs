@@ -1,0 +1,68 @@
+//! `eftb envs`: every scenario with its spaces, reward components and parameters.
+
+use anyhow::Result;
+use eftb_api::{describe_box, Params};
+
+use crate::registry;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Show only scenarios whose id contains this text.
+    pub filter: Option<String>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    for sc in registry::scenarios() {
+        if let Some(f) = &args.filter {
+            if !sc.id.contains(f.as_str()) {
+                continue;
+            }
+        }
+        println!("{}  {}", sc.id, sc.description);
+        match sc.build(&Params::new()) {
+            Ok(env) => {
+                let spec = env.spec();
+                println!(
+                    "  agents: {}   max steps: {}   gamma: {}",
+                    spec.n_agents(),
+                    spec.max_steps,
+                    spec.gamma
+                );
+                // Group agents of one team with identical spaces.
+                let mut seen: Vec<(String, String, String, Vec<f32>)> = Vec::new();
+                for a in &spec.agents {
+                    let key = (
+                        a.team.clone(),
+                        describe_box(&a.observation),
+                        a.action.describe(),
+                        a.default_character.clone(),
+                    );
+                    if !seen.contains(&key) {
+                        seen.push(key);
+                    }
+                }
+                for (team, obs, act, c) in seen {
+                    let count = spec.agents.iter().filter(|a| a.team == team).count();
+                    println!("  {team} x{count}: observation {obs}; action {act}; default character {c:?}");
+                }
+                let fixed = spec.fixed_reward.as_deref().unwrap_or("none");
+                println!(
+                    "  reward components: {} (fixed term: {fixed})",
+                    spec.reward_components.join(", ")
+                );
+            }
+            Err(e) => println!("  (cannot build with defaults: {e})"),
+        }
+        if !sc.params.is_empty() {
+            println!("  parameters:");
+            for p in &sc.params {
+                println!(
+                    "    {:<22} default {:<8} {}; {}",
+                    p.name, p.default, p.allowed, p.description
+                );
+            }
+        }
+        println!();
+    }
+    Ok(())
+}

@@ -1,0 +1,36 @@
+//! The `eftb` subcommands, one file each.
+
+pub mod envs;
+pub mod replay;
+pub mod rollout;
+
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// A progress bar on stderr (hidden when stderr is not a terminal).
+pub fn progress(len: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    pb.set_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({eta})")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    pb.set_message(what.to_string());
+    pb
+}
+
+/// Parse `c1,c2,...` into a character vector, naming the field on error.
+pub fn parse_character(s: &str) -> Result<Vec<f32>, String> {
+    s.split(',')
+        .map(|t| {
+            let v: f32 = t
+                .trim()
+                .parse()
+                .map_err(|_| format!("character: '{t}' is not a number (write c1,c2,...)"))?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(format!("character: '{t}' is not finite"))
+            }
+        })
+        .collect()
+}

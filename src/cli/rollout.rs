@@ -1,0 +1,93 @@
+//! `eftb rollout`: mean episode return per agent of a fixed policy, with 95% intervals.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use eftb_api::parse_params;
+
+use crate::io::write_csv_atomic;
+use crate::rollout::{rollout, FixedPolicy, RolloutConfig};
+use crate::{registry, stats};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Environment id (see `eftb envs`).
+    #[arg(long, default_value = "mpe/simple_spread")]
+    pub env: String,
+    /// Backend parameter KEY=VALUE (repeatable).
+    #[arg(long = "param", value_name = "KEY=VALUE")]
+    pub params: Vec<String>,
+    /// random or zero (the backend's null action).
+    #[arg(long, default_value = "random")]
+    pub policy: FixedPolicy,
+    /// Number of episodes (at least 1).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    pub episodes: u64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Character c1,c2,... for every agent (default: each agent's default character, which
+    /// reproduces the original environment's reward).
+    #[arg(long, value_parser = super::parse_character)]
+    pub character: Option<Vec<f32>>,
+    /// Write one row per episode and agent: episode,agent,return (plus agent_name,seed,steps).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let params = parse_params(&args.params)?;
+    let env = registry::make(&args.env, &params)?;
+    let spec = env.spec().clone();
+    drop(env);
+    let cfg = RolloutConfig {
+        policy: args.policy,
+        episodes: args.episodes as usize,
+        seed: args.seed,
+        character: args.character,
+    };
+    let pb = super::progress(args.episodes, "episodes");
+    let results = rollout(&args.env, &params, &cfg, &|| pb.inc(1))
+        .with_context(|| format!("rolling out {}", args.env))?;
+    pb.finish_and_clear();
+
+    if let Some(out) = &args.out {
+        let header: Vec<String> = ["episode", "agent", "return", "agent_name", "seed", "steps"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let rows = results.iter().flat_map(|r| {
+            r.returns.iter().enumerate().map(|(i, ret)| {
+                vec![
+                    r.episode.to_string(),
+                    i.to_string(),
+                    ret.to_string(),
+                    spec.agents[i].name.clone(),
+                    r.seed.to_string(),
+                    r.steps.to_string(),
+                ]
+            })
+        });
+        write_csv_atomic(out, &header, rows)?;
+    }
+
+    let mean_steps = results.iter().map(|r| r.steps as f64).sum::<f64>() / results.len() as f64;
+    println!(
+        "{} | policy {:?} | {} episodes | seed {} | mean length {:.1} steps",
+        spec.id,
+        args.policy,
+        results.len(),
+        args.seed,
+        mean_steps
+    );
+    println!("mean episode return per agent (95% t-interval):");
+    for (i, a) in spec.agents.iter().enumerate() {
+        let xs: Vec<f64> = results.iter().map(|r| r.returns[i]).collect();
+        println!("  {:>3} {:<16} {}", i, a.name, stats::ci95(&xs));
+    }
+    let all: Vec<f64> = results
+        .iter()
+        .map(|r| r.returns.iter().sum::<f64>() / r.returns.len() as f64)
+        .collect();
+    println!("  all agents (per-episode mean) {}", stats::ci95(&all));
+    Ok(())
+}

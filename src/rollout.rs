@@ -1,0 +1,192 @@
+//! Rollouts of fixed policies (`random`, `zero`) over many episodes, in parallel and reproducible.
+
+use std::str::FromStr;
+
+use eftb_api::{Action, ActionSpace, Env, EnvError, Params};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::{registry, seed};
+
+/// A policy that needs no training.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FixedPolicy {
+    /// Uniform over the action space (box uniformly, each discrete choice equally likely).
+    Random,
+    /// The backend's null action (MPE: no-op / zero force; driving: zero accel, keep lane).
+    Zero,
+}
+
+impl FromStr for FixedPolicy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "random" => Ok(Self::Random),
+            "zero" => Ok(Self::Zero),
+            _ => Err(format!("unknown policy '{s}'; allowed: random, zero")),
+        }
+    }
+}
+
+/// A uniformly random action from `space`.
+pub fn random_action<R: Rng>(space: &ActionSpace, rng: &mut R) -> Action {
+    let continuous = space.continuous.as_ref().map_or(Vec::new(), |b| {
+        b.low
+            .iter()
+            .zip(&b.high)
+            .map(|(&l, &h)| if l == h { l } else { rng.gen_range(l..=h) })
+            .collect()
+    });
+    let discrete = space
+        .discrete
+        .map(|d| d.value_at(rng.gen_range(0..d.n as usize)));
+    Action::new(continuous, discrete)
+}
+
+/// One finished episode: its index and seed, steps taken, and each agent's return.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeResult {
+    pub episode: usize,
+    pub seed: u64,
+    pub steps: usize,
+    pub returns: Vec<f64>,
+}
+
+/// What to roll out.
+#[derive(Clone, Debug)]
+pub struct RolloutConfig {
+    pub policy: FixedPolicy,
+    pub episodes: usize,
+    pub seed: u64,
+    /// One character for every agent; `None` uses each agent's default character (the original
+    /// environment's reward).
+    pub character: Option<Vec<f32>>,
+}
+
+/// Run one episode on `env` from `episode_seed`.
+pub fn run_episode(
+    env: &mut dyn Env,
+    policy: FixedPolicy,
+    episode_seed: u64,
+    character: Option<&[f32]>,
+) -> Result<(usize, Vec<f64>), EnvError> {
+    env.reset(episode_seed)?;
+    let n = env.n_agents();
+    let spec = env.spec().clone();
+    if let Some(c) = character {
+        if c.len() != spec.n_components() {
+            return Err(EnvError::InvalidParameter {
+                name: "character".into(),
+                value: format!("{c:?}"),
+                allowed: format!(
+                    "{} values, one per reward component ({})",
+                    spec.n_components(),
+                    spec.reward_components.join(", ")
+                ),
+            });
+        }
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed::derive(episode_seed, 0xAC71));
+    let mut returns = vec![0.0f64; n];
+    let mut actions: Vec<Action> = (0..n).map(|i| env.null_action(i)).collect();
+    while !env.is_finished() {
+        if policy == FixedPolicy::Random {
+            for (i, a) in actions.iter_mut().enumerate() {
+                *a = random_action(&spec.agents[i].action, &mut rng);
+            }
+        }
+        env.step(&actions)?;
+        for (i, r) in returns.iter_mut().enumerate() {
+            let c = character.unwrap_or(&spec.agents[i].default_character);
+            *r += env.reward_with(i, c) as f64;
+        }
+    }
+    Ok((env.step_count(), returns))
+}
+
+/// Roll out `cfg.episodes` episodes of environment `id` in parallel. Episode `e` uses seed
+/// `seed::derive(cfg.seed, e)`, so results are identical on any number of threads.
+pub fn rollout(
+    id: &str,
+    params: &Params,
+    cfg: &RolloutConfig,
+    on_episode: &(dyn Fn() + Sync),
+) -> Result<Vec<EpisodeResult>, EnvError> {
+    // Build once up front so a bad id or parameter fails before any work.
+    registry::make(id, params)?;
+    (0..cfg.episodes)
+        .into_par_iter()
+        .map_init(
+            || registry::make(id, params),
+            |env, e| {
+                let env = env.as_mut().map_err(|err| err.clone())?;
+                let s = seed::derive(cfg.seed, e as u64);
+                let (steps, returns) =
+                    run_episode(env.as_mut(), cfg.policy, s, cfg.character.as_deref())?;
+                on_episode();
+                Ok(EpisodeResult {
+                    episode: e,
+                    seed: s,
+                    steps,
+                    returns,
+                })
+            },
+        )
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn same_results_on_any_thread_count() {
+        let params = Params::new();
+        let cfg = RolloutConfig {
+            policy: FixedPolicy::Random,
+            episodes: 16,
+            seed: 3,
+            character: None,
+        };
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(|| rollout("toy/line", &params, &cfg, &|| {}).unwrap());
+        let four = rayon::ThreadPoolBuilder::new()
+            .num_threads(4)
+            .build()
+            .unwrap()
+            .install(|| rollout("toy/line", &params, &cfg, &|| {}).unwrap());
+        assert_eq!(one, four);
+        assert_ne!(one[0].returns, one[1].returns);
+    }
+
+    #[test]
+    fn zero_policy_uses_null_action() {
+        let params = Params::new();
+        let cfg = RolloutConfig {
+            policy: FixedPolicy::Zero,
+            episodes: 2,
+            seed: 0,
+            character: Some(vec![1.0, 1.0]),
+        };
+        let r = rollout("toy/line", &params, &cfg, &|| {}).unwrap();
+        // Standing still: no progress, no effort.
+        assert!(r.iter().all(|e| e.returns.iter().all(|&x| x == 0.0)));
+        assert_eq!(r[0].steps, 25);
+    }
+
+    #[test]
+    fn wrong_character_length_is_an_error() {
+        let cfg = RolloutConfig {
+            policy: FixedPolicy::Random,
+            episodes: 1,
+            seed: 0,
+            character: Some(vec![1.0]),
+        };
+        let e = rollout("toy/line", &Params::new(), &cfg, &|| {}).unwrap_err();
+        assert!(e.to_string().contains("one per reward component"), "{e}");
+    }
+}
