@@ -1,6 +1,7 @@
 //! EFT-Bench: the harness (registry of environments, rollouts, replay, statistics, CLI).
 
 pub mod cli;
+pub mod eft;
 pub mod io;
 pub mod registry;
 pub mod replay;
