@@ -24,6 +24,12 @@ enum Command {
     Rollout(cli::rollout::Args),
     /// Replay an action sequence from an initial state and write every observation and reward.
     Replay(cli::replay::Args),
+    /// Train the multi-character policy (--algo eft) or plain TD3 (--algo td3).
+    Train(cli::train::Args),
+    /// Infer an agent's character from its trajectory (Algorithm 2) and write the trace.
+    Infer(cli::infer::Args),
+    /// Evaluate episodic future thinking in a society of character groups.
+    Eval(cli::eval::Args),
 }
 
 fn main() -> ExitCode {
@@ -32,6 +38,9 @@ fn main() -> ExitCode {
         Command::Envs(a) => cli::envs::run(a),
         Command::Rollout(a) => cli::rollout::run(a),
         Command::Replay(a) => cli::replay::run(a),
+        Command::Train(a) => cli::train::run(a),
+        Command::Infer(a) => cli::infer::run(a),
+        Command::Eval(a) => cli::eval::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,8 +1,11 @@
 //! The `eftb` subcommands, one file each.
 
 pub mod envs;
+pub mod eval;
+pub mod infer;
 pub mod replay;
 pub mod rollout;
+pub mod train;
 
 use indicatif::{ProgressBar, ProgressStyle};
 
