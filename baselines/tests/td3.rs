@@ -146,3 +146,36 @@ fn training_is_deterministic_from_the_seed() {
     };
     assert_eq!(run(), run());
 }
+
+#[test]
+fn plain_td3_without_character_input_learns_too() {
+    let mut env = LineWorld::new(2, 25);
+    let space = CharacterSpace::Finite {
+        points: vec![vec![1.0, 0.1]],
+    };
+    let cfg = Td3Config {
+        learning_starts: 256,
+        character_input: false,
+        ..Td3Config::default()
+    };
+    let mut td3 = Td3::new(env.spec(), space, cfg, 1).unwrap();
+    assert_eq!(td3.policy.input_dim(), 3);
+    let chars = vec![vec![1.0, 0.1]; 2];
+    let eval = |td3: &Td3, env: &mut LineWorld| {
+        (0..10)
+            .map(|k| {
+                evaluate_policy(&td3.policy, env, &chars, 500 + k, 25)
+                    .unwrap()
+                    .iter()
+                    .sum::<f32>()
+            })
+            .sum::<f32>()
+            / 20.0
+    };
+    let before = eval(&td3, &mut env);
+    for ep in 0..120 {
+        td3.train_episode(&mut env, ep, 25).unwrap();
+    }
+    let after = eval(&td3, &mut env);
+    assert!(after > before + 1.0, "before {before}, after {after}");
+}

@@ -1,0 +1,104 @@
+//! Learning-core speed: TD3 updates at batch 128, inference iterations at T = 1000, and one
+//! EFT decision for every agent of a 21-agent society.
+//!
+//! `cargo bench --bench learn`. Network sizes follow the driving task: 14 observations + 3
+//! character inputs, hidden [64, 64], continuous acceleration + one lane-change proto-action.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use eftb::eft::infer::{infer_character, InferConfig, Trajectory};
+use eftb::eft::think::{ExactImagination, Method, Society, Thinkers};
+use eftb_api::toy::LineWorld;
+use eftb_api::{Action, ActionSpace, AgentSpec, BoxSpace, DiscreteSpace, Env, EnvSpec};
+use eftb_baselines::td3::{Td3, Td3Config};
+use eftb_baselines::CharacterSpace;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn driving_like_spec() -> EnvSpec {
+    let agent = AgentSpec {
+        name: "veh_0".into(),
+        team: "vehicle".into(),
+        observation: BoxSpace::uniform(14, -1.0, 1.0),
+        action: ActionSpace::hybrid(BoxSpace::uniform(1, -3.0, 3.0), DiscreteSpace::symmetric(1)),
+        default_character: vec![1.0, 1.0, 1.0],
+    };
+    EnvSpec {
+        id: "bench/driving_like".into(),
+        agents: vec![agent; 21],
+        reward_components: vec!["r1".into(), "r2".into(), "r3".into()],
+        fixed_reward: Some("r_fail".into()),
+        max_steps: 3000,
+        gamma: 0.99,
+        params: vec![],
+    }
+}
+
+fn space() -> CharacterSpace {
+    CharacterSpace::new_box(vec![0.0; 3], vec![1.0; 3]).unwrap()
+}
+
+fn bench_td3(c: &mut Criterion) {
+    let spec = driving_like_spec();
+    let mut td3 = Td3::new(&spec, space(), Td3Config::default(), 0).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    for _ in 0..10_000 {
+        let o: Vec<f32> = (0..14).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let o2: Vec<f32> = (0..14).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let a = [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)];
+        let r = [rng.gen::<f32>(), rng.gen::<f32>(), rng.gen::<f32>()];
+        let ch = space().sample_vec(&mut rng);
+        td3.buffer.push(&o, &a, &r, 0.0, &o2, false, &ch);
+    }
+    c.bench_function("td3_update_batch128", |b| b.iter(|| td3.update()));
+}
+
+fn bench_infer(c: &mut Criterion) {
+    let spec = driving_like_spec();
+    let td3 = Td3::new(&spec, space(), Td3Config::default(), 0).unwrap();
+    let policy = td3.policy.clone();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let mut traj = Trajectory::new(14);
+    let truth = [0.3, 0.6, 0.9];
+    let mut cache = Default::default();
+    for _ in 0..1000 {
+        let o: Vec<f32> = (0..14).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let a: Action = policy.act(&o, &truth, &mut cache);
+        traj.push(&policy, &o, &a);
+    }
+    // 100 iterations per sample; criterion reports the time of 100.
+    let cfg = InferConfig {
+        iterations: 100,
+        ..InferConfig::default()
+    };
+    c.bench_function("infer_100_iterations_T1000", |b| {
+        b.iter(|| infer_character(&policy, &traj, &space(), &cfg, || {}).unwrap())
+    });
+}
+
+fn bench_eft_decision(c: &mut Criterion) {
+    // Stand-in world until the driving backend is wired in: toy/line with 21 agents
+    // (observation 22), every agent thinking ahead with D exact (21 forks and steps).
+    let mut env = LineWorld::new(21, 3000);
+    let sp = CharacterSpace::new_box(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap();
+    let td3 = Td3::new(env.spec(), sp.clone(), Td3Config::default(), 0).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let chars: Vec<Vec<f32>> = (0..21).map(|_| sp.sample_vec(&mut rng)).collect();
+    let soc = Society {
+        policy: &td3.policy,
+        characters: chars,
+        thinkers: Thinkers::All,
+        method: Method::Oracle,
+        imagination: &ExactImagination,
+        space: &sp,
+        infer: InferConfig::default(),
+        observe_steps: 0,
+        noise: 0.0,
+    };
+    env.reset(0).unwrap();
+    c.bench_function("eft_decision_21_agents_toy_line_exact", |b| {
+        b.iter(|| soc.run_episode(&mut env, 0, 1, None).unwrap())
+    });
+}
+
+criterion_group!(benches, bench_td3, bench_infer, bench_eft_decision);
+criterion_main!(benches);

@@ -1,0 +1,179 @@
+//! `eftb train`, `eftb infer`, `eftb eval` end to end on `toy/line`: files and columns, a clear
+//! error for a mismatched environment, identical results on 1 and 2 threads.
+
+use std::process::Command;
+
+fn eftb(args: &[&str], threads: &str) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_eftb"))
+        .args(args)
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .expect("eftb runs")
+}
+
+#[test]
+fn train_infer_eval_end_to_end() {
+    let dir = std::env::temp_dir().join(format!("eftb_cli_learn_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let d = dir.to_str().unwrap();
+    let space = r#"{"kind":"box","low":[0.2,0],"high":[1,2]}"#;
+    let out = eftb(
+        &[
+            "train",
+            "--env",
+            "toy/line",
+            "--algo",
+            "eft",
+            "--episodes",
+            "12",
+            "--steps",
+            "20",
+            "--seed",
+            "3",
+            "--out",
+            d,
+            "--space",
+            space,
+            "--config",
+            r#"{"learning_starts":64,"batch_size":32}"#,
+        ],
+        "1",
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let train = std::fs::read_to_string(dir.join("train.csv")).unwrap();
+    let mut lines = train.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "episode,env_steps,mean_return,critic_loss,actor_loss,updates"
+    );
+    assert_eq!(lines.count(), 12);
+    let ck = dir.join("checkpoint.json");
+    let ck = ck.to_str().unwrap();
+
+    let inf = dir.join("infer.csv");
+    let out = eftb(
+        &[
+            "infer",
+            "--checkpoint",
+            ck,
+            "--env",
+            "toy/line",
+            "--character",
+            "0.5,1.0",
+            "--steps",
+            "50",
+            "--iterations",
+            "20",
+            "--noise",
+            "0.05",
+            "--seed",
+            "1",
+            "--out",
+            inf.to_str().unwrap(),
+        ],
+        "1",
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&inf).unwrap();
+    assert!(text.starts_with("iteration,c_1,c_2,l1,loglik\n"));
+    assert_eq!(text.lines().count(), 21);
+
+    // A checkpoint for 2 agents does not fit 3.
+    let out = eftb(
+        &[
+            "infer",
+            "--checkpoint",
+            ck,
+            "--env",
+            "toy/line",
+            "--param",
+            "n=3",
+            "--character",
+            "0.5,1.0",
+            "--steps",
+            "5",
+            "--iterations",
+            "2",
+            "--seed",
+            "1",
+            "--out",
+            inf.to_str().unwrap(),
+        ],
+        "1",
+    );
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("observation size"), "{err}");
+    // A wrong character length names the flag.
+    let out = eftb(
+        &[
+            "infer",
+            "--checkpoint",
+            ck,
+            "--env",
+            "toy/line",
+            "--character",
+            "0.5",
+            "--steps",
+            "5",
+            "--iterations",
+            "2",
+            "--seed",
+            "1",
+            "--out",
+            inf.to_str().unwrap(),
+        ],
+        "1",
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--character"));
+
+    let run_eval = |threads: &str, name: &str| {
+        let p = dir.join(name);
+        let out = eftb(
+            &[
+                "eval",
+                "--checkpoint",
+                ck,
+                "--env",
+                "toy/line",
+                "--method",
+                "proposed",
+                "--groups",
+                "2",
+                "--seeds",
+                "4",
+                "--observe-steps",
+                "20",
+                "--iterations",
+                "10",
+                "--steps",
+                "20",
+                "--out",
+                p.to_str().unwrap(),
+            ],
+            threads,
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(String::from_utf8_lossy(&out.stdout).contains("95% CI"));
+        std::fs::read_to_string(p).unwrap()
+    };
+    let one = run_eval("1", "eval1.csv");
+    let two = run_eval("2", "eval2.csv");
+    assert!(one.starts_with("seed,agent,group,method,return\n"));
+    assert_eq!(one.lines().count(), 1 + 4 * 2);
+    assert!(one.contains(",proposed,") && one.contains(",policy,"));
+    assert_eq!(one, two, "results differ between 1 and 2 threads");
+    let _ = std::fs::remove_dir_all(&dir);
+}
