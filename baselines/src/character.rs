@@ -46,12 +46,8 @@ impl CharBox {
     }
 
     fn sample(&self, rng: &mut impl Rng, out: &mut [f32]) {
-        for i in 0..out.len() {
-            out[i] = if self.high[i] > self.low[i] {
-                rng.gen_range(self.low[i]..=self.high[i])
-            } else {
-                self.low[i]
-            };
+        for ((o, &l), &h) in out.iter_mut().zip(&self.low).zip(&self.high) {
+            *o = if h > l { rng.gen_range(l..=h) } else { l };
         }
     }
 }

@@ -117,9 +117,9 @@ fn gemm(
         }
         return;
     }
-    assert!(a.len() >= (m - 1) * rsa.unsigned_abs() + k.saturating_sub(1) * csa.unsigned_abs() + 1);
-    assert!(b.len() >= k.saturating_sub(1) * rsb.unsigned_abs() + (n - 1) * csb.unsigned_abs() + 1);
-    assert!(c.len() >= (m - 1) * rsc.unsigned_abs() + (n - 1) * csc.unsigned_abs() + 1);
+    assert!(a.len() > (m - 1) * rsa.unsigned_abs() + k.saturating_sub(1) * csa.unsigned_abs());
+    assert!(b.len() > k.saturating_sub(1) * rsb.unsigned_abs() + (n - 1) * csb.unsigned_abs());
+    assert!(c.len() > (m - 1) * rsc.unsigned_abs() + (n - 1) * csc.unsigned_abs());
     // SAFETY: the asserts above bound every index sgemm touches within the slices; strides are
     // non-negative in every call in this module.
     unsafe {

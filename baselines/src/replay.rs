@@ -115,6 +115,7 @@ impl ReplayBuffer {
     /// `c . components + fixed`. `relabel` in `[0, 1]` is the probability of replacing a
     /// transition's character with a fresh draw from `space` (ignored when `space` is `None`).
     /// When the character is not an input, `fixed_character` (length K) weights the components.
+    #[allow(clippy::too_many_arguments)]
     pub fn sample(
         &self,
         size: usize,

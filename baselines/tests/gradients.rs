@@ -48,7 +48,7 @@ fn check_net(hidden: Activation, output: Activation, batch: usize, seed: u64) {
     let mut errs = Vec::new();
     let mut skipped = 0usize;
     // parameters
-    for p in 0..net.n_params() {
+    for (p, &analytic) in grad.iter().enumerate() {
         let mut a = net.clone();
         a.params[p] += eps;
         let mut b = net.clone();
@@ -61,7 +61,7 @@ fn check_net(hidden: Activation, output: Activation, batch: usize, seed: u64) {
             skipped += 1;
             continue;
         };
-        let err = (fd - grad[p] as f64).abs() / (1.0 + fd.abs());
+        let err = (fd - analytic as f64).abs() / (1.0 + fd.abs());
         worst = worst.max(err);
         errs.push(err);
     }

@@ -45,11 +45,7 @@ impl Trajectory {
     }
 
     pub fn len(&self) -> usize {
-        if self.obs_dim == 0 {
-            0
-        } else {
-            self.obs.len() / self.obs_dim
-        }
+        self.obs.len().checked_div(self.obs_dim).unwrap_or(0)
     }
 
     pub fn is_empty(&self) -> bool {
