@@ -1,0 +1,368 @@
+//! Scenarios as data: every knob of the ring road, with documented defaults, read from TOML.
+//!
+//! A scenario file lists only what differs from [`ScenarioConfig::default`]; unknown keys are
+//! refused. The named scenarios live in `envs/driving/scenarios/*.toml` and are embedded in the
+//! binary. `--param KEY=VALUE` overrides a field of the chosen scenario (see
+//! [`crate::scenarios`]), and `--param file=PATH` starts from a user's own TOML file instead.
+
+use eftb_api::EnvError;
+use serde::{Deserialize, Serialize};
+
+/// How vehicles are placed at reset.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Placement {
+    /// Each vehicle gets a uniformly random lane, then each lane's vehicles a uniformly random
+    /// configuration with at least `min_spacing` metres between bumpers, rotated at random.
+    Random,
+    /// Vehicles are dealt to lanes in turn and spaced evenly in each lane (FLOW's "uniform").
+    Uniform,
+}
+
+/// Constants of the reward terms (Appendix G, authors' code where the paper is silent).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RewardConfig {
+    /// `t*`, the minimum time headway in `s*` (s). Authors' code: 1.
+    pub t_star: f64,
+    /// `|A_max|` in `s*`'s `2 sqrt(|A_min A_max|)` (m/s^2). Authors' code: IDM a = 1.
+    pub a: f64,
+    /// `|A_min|` in `s*` (m/s^2). Authors' code: IDM b = 1.
+    pub b: f64,
+    /// `s0`, the minimum gap in `s*` (m). Authors' code: 2.
+    pub s0: f64,
+    /// Lower bound of R2. Authors' code: -5.
+    pub r2_floor: f64,
+    /// The fixed term for an infeasible lane change. Authors' code: -0.3.
+    pub r_fail: f64,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            t_star: 1.0,
+            a: 1.0,
+            b: 1.0,
+            s0: 2.0,
+            r2_floor: -5.0,
+            r_fail: -0.3,
+        }
+    }
+}
+
+/// The Intelligent Driver Model of the human drivers (FLOW's `IDMController` defaults, with the
+/// authors' desired-speed range and noise).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IdmConfig {
+    /// Each human's desired speed `v0` is drawn uniformly in `[v0_min, v0_max]` per episode (m/s).
+    pub v0_min: f64,
+    pub v0_max: f64,
+    /// Safe time headway `T` (s).
+    pub time_headway: f64,
+    /// Maximum acceleration `a` (m/s^2).
+    pub accel: f64,
+    /// Comfortable deceleration `b` (m/s^2).
+    pub decel: f64,
+    /// Acceleration exponent `delta`.
+    pub delta: f64,
+    /// Jam distance `s0` (m).
+    pub s0: f64,
+    /// Standard deviation of the acceleration noise, per sqrt(s): each step adds
+    /// `sqrt(dt) * N(0, noise)` to the IDM acceleration (FLOW's convention).
+    pub noise: f64,
+}
+
+impl Default for IdmConfig {
+    fn default() -> Self {
+        Self {
+            v0_min: 3.0,
+            v0_max: 4.0,
+            time_headway: 1.0,
+            accel: 1.0,
+            decel: 1.5,
+            delta: 4.0,
+            s0: 2.0,
+            noise: 0.2,
+        }
+    }
+}
+
+/// MOBIL lane changing (Kesting, Treiber & Helbing 2007), symmetric rules, for the `lc` humans.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MobilConfig {
+    /// Politeness factor `p`.
+    pub politeness: f64,
+    /// Changing threshold `Delta a_th` (m/s^2).
+    pub threshold: f64,
+    /// Maximum safe deceleration imposed on the new follower `b_safe` (m/s^2).
+    pub b_safe: f64,
+    /// Seconds a human waits after a lane change before it considers another.
+    pub cooldown: f64,
+}
+
+impl Default for MobilConfig {
+    fn default() -> Self {
+        Self {
+            politeness: 0.5,
+            threshold: 0.1,
+            b_safe: 4.0,
+            cooldown: 2.0,
+        }
+    }
+}
+
+/// One driving scenario. Every field has a documented default; see the module docs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScenarioConfig {
+    /// Scenario name (the id is `driving/<name>`).
+    pub name: String,
+    pub description: String,
+    /// Number of lanes `L`; lane 0 is the outermost (rightmost), lane `L-1` the innermost.
+    pub lanes: usize,
+    /// Ring length along the road's centre line (m). Every lane has this length (SUMO's rule:
+    /// positions are comparable across lanes).
+    pub length: f64,
+    /// Lane width (m).
+    pub lane_width: f64,
+    /// Speed limit, also every vehicle's maximum speed `v_max` (m/s).
+    pub speed_limit: f64,
+    /// Step length (s).
+    pub dt: f64,
+    /// Steps per episode after warm-up (every agent is truncated then).
+    pub horizon: usize,
+    /// Steps simulated inside `reset` before the episode starts, agents driven by IDM with their
+    /// own `v*` as desired speed and no lane changes.
+    pub warmup_steps: usize,
+    /// Vehicle length and width (m).
+    pub vehicle_length: f64,
+    pub vehicle_width: f64,
+    /// Policy-driven vehicles (the contract's agents), IDM humans and lane-changing humans.
+    pub agents: usize,
+    pub idm_humans: usize,
+    pub lc_humans: usize,
+    /// Every agent's target speed `v*` (m/s), unless `target_speeds` lists one per agent.
+    pub target_speed: f64,
+    /// Per-agent `v*`; empty means `target_speed` for all.
+    pub target_speeds: Vec<f64>,
+    /// Acceleration bounds `[a_min, a_max]` (m/s^2), for agents and humans alike; `-a_min` is also
+    /// the braking capability the safety layer assumes of every vehicle.
+    pub a_min: f64,
+    pub a_max: f64,
+    /// Duration of a lane change's lateral move (s); `0` moves in one step. A lane-change command
+    /// while a lane change is under way is ignored (not refused, no `r_fail`).
+    pub lane_change_time: f64,
+    pub placement: Placement,
+    /// Smallest bumper-to-bumper gap at placement (m).
+    pub min_spacing: f64,
+    /// Initial speed of every vehicle (m/s).
+    pub initial_speed: f64,
+    /// The safety layer (SUMO's default speed mode): caps each vehicle's speed so that it can
+    /// always stop behind its leaders. Off: collisions can happen and end the episode.
+    pub safety: bool,
+    /// Gap the safety layer keeps to every leader even at standstill (m).
+    pub safety_gap: f64,
+    /// Agents see leaders and followers within this bumper-to-bumper distance (m); `None` (the
+    /// default) sees the nearest ones wherever they are on the ring, as FLOW does.
+    pub sensing_range: Option<f64>,
+    /// The character `c = [c1, c2, c3]` the contract reports as each agent's default.
+    pub default_character: Vec<f32>,
+    /// Discount the paper's learners use.
+    pub gamma: f32,
+    pub reward: RewardConfig,
+    pub idm: IdmConfig,
+    pub mobil: MobilConfig,
+}
+
+impl Default for ScenarioConfig {
+    fn default() -> Self {
+        Self {
+            name: "ring".into(),
+            description: String::new(),
+            lanes: 5,
+            length: 300.0,
+            lane_width: 3.2,
+            speed_limit: 5.0,
+            dt: 0.1,
+            horizon: 3000,
+            warmup_steps: 0,
+            vehicle_length: 5.0,
+            vehicle_width: 1.8,
+            agents: 21,
+            idm_humans: 0,
+            lc_humans: 0,
+            target_speed: 3.5,
+            target_speeds: Vec::new(),
+            a_min: -3.0,
+            a_max: 3.0,
+            lane_change_time: 1.0,
+            placement: Placement::Random,
+            min_spacing: 1.0,
+            initial_speed: 0.0,
+            safety: true,
+            safety_gap: 0.5,
+            sensing_range: None,
+            default_character: vec![1.75, 0.3, 0.3],
+            gamma: 0.99,
+            reward: RewardConfig::default(),
+            idm: IdmConfig::default(),
+            mobil: MobilConfig::default(),
+        }
+    }
+}
+
+fn bad(name: &str, value: impl std::fmt::Display, allowed: &str) -> EnvError {
+    EnvError::InvalidParameter {
+        name: name.into(),
+        value: value.to_string(),
+        allowed: allowed.into(),
+    }
+}
+
+fn finite_in(name: &str, v: f64, lo: f64, hi: f64) -> Result<(), EnvError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(bad(name, v, &format!("a finite number in [{lo}, {hi}]")))
+    }
+}
+
+impl ScenarioConfig {
+    /// Parse a scenario from TOML (unknown keys refused) and validate it.
+    pub fn from_toml(text: &str) -> Result<Self, EnvError> {
+        let c: Self = toml::from_str(text).map_err(|e| bad("scenario", "TOML", &e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Every vehicle: agents, IDM humans and lane-changing humans.
+    pub fn n_vehicles(&self) -> usize {
+        self.agents + self.idm_humans + self.lc_humans
+    }
+
+    /// Agent `i`'s target speed `v*`.
+    pub fn target_speed_of(&self, agent: usize) -> f64 {
+        self.target_speeds
+            .get(agent)
+            .copied()
+            .unwrap_or(self.target_speed)
+    }
+
+    /// Check every field; the error names the field and the allowed range.
+    pub fn validate(&self) -> Result<(), EnvError> {
+        if !(1..=16).contains(&self.lanes) {
+            return Err(bad("lanes", self.lanes, "an integer in 1..=16"));
+        }
+        finite_in("length", self.length, 20.0, 100_000.0)?;
+        finite_in("lane_width", self.lane_width, 1.0, 10.0)?;
+        finite_in("speed_limit", self.speed_limit, 0.1, 100.0)?;
+        finite_in("dt", self.dt, 0.001, 1.0)?;
+        if !(1..=10_000_000).contains(&self.horizon) {
+            return Err(bad("horizon", self.horizon, "an integer in 1..=10000000"));
+        }
+        if self.warmup_steps > 1_000_000 {
+            return Err(bad("warmup_steps", self.warmup_steps, "an integer in 0..=1000000"));
+        }
+        finite_in("vehicle_length", self.vehicle_length, 0.5, 30.0)?;
+        finite_in("vehicle_width", self.vehicle_width, 0.1, 10.0)?;
+        if self.vehicle_width >= self.lane_width {
+            return Err(bad(
+                "vehicle_width",
+                self.vehicle_width,
+                &format!("less than lane_width ({})", self.lane_width),
+            ));
+        }
+        finite_in("target_speed", self.target_speed, 0.01, self.speed_limit)?;
+        if !self.target_speeds.is_empty() && self.target_speeds.len() != self.agents {
+            return Err(bad(
+                "target_speeds",
+                format!("{} values", self.target_speeds.len()),
+                &format!("empty or exactly one value per agent ({})", self.agents),
+            ));
+        }
+        for &v in &self.target_speeds {
+            finite_in("target_speeds", v, 0.01, self.speed_limit)?;
+        }
+        finite_in("a_min", self.a_min, -50.0, -0.01)?;
+        finite_in("a_max", self.a_max, 0.01, 50.0)?;
+        finite_in("lane_change_time", self.lane_change_time, 0.0, 60.0)?;
+        finite_in("min_spacing", self.min_spacing, 0.0, 1000.0)?;
+        finite_in("initial_speed", self.initial_speed, 0.0, self.speed_limit)?;
+        finite_in("safety_gap", self.safety_gap, 0.0, 100.0)?;
+        if self.min_spacing < self.safety_gap {
+            return Err(bad(
+                "min_spacing",
+                self.min_spacing,
+                &format!("at least safety_gap ({})", self.safety_gap),
+            ));
+        }
+        if let Some(r) = self.sensing_range {
+            finite_in("sensing_range", r, 0.0, 1e9)?;
+        }
+        if self.default_character.len() != 3 || self.default_character.iter().any(|c| !c.is_finite())
+        {
+            return Err(bad(
+                "default_character",
+                format!("{:?}", self.default_character),
+                "three finite numbers [c1, c2, c3]",
+            ));
+        }
+        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
+            return Err(bad("gamma", self.gamma, "a number in (0, 1]"));
+        }
+        let r = &self.reward;
+        finite_in("reward.t_star", r.t_star, 0.0, 100.0)?;
+        finite_in("reward.a", r.a, 1e-6, 100.0)?;
+        finite_in("reward.b", r.b, 1e-6, 100.0)?;
+        finite_in("reward.s0", r.s0, 0.0, 100.0)?;
+        finite_in("reward.r2_floor", r.r2_floor, -1e6, 0.0)?;
+        finite_in("reward.r_fail", r.r_fail, -1e6, 1e6)?;
+        let h = &self.idm;
+        finite_in("idm.v0_min", h.v0_min, 0.01, 1000.0)?;
+        finite_in("idm.v0_max", h.v0_max, h.v0_min, 1000.0)?;
+        finite_in("idm.time_headway", h.time_headway, 0.0, 100.0)?;
+        finite_in("idm.accel", h.accel, 1e-3, 100.0)?;
+        finite_in("idm.decel", h.decel, 1e-3, 100.0)?;
+        finite_in("idm.delta", h.delta, 0.1, 100.0)?;
+        finite_in("idm.s0", h.s0, 0.0, 100.0)?;
+        finite_in("idm.noise", h.noise, 0.0, 100.0)?;
+        let m = &self.mobil;
+        finite_in("mobil.politeness", m.politeness, 0.0, 10.0)?;
+        finite_in("mobil.threshold", m.threshold, 0.0, 100.0)?;
+        finite_in("mobil.b_safe", m.b_safe, 0.0, 100.0)?;
+        finite_in("mobil.cooldown", m.cooldown, 0.0, 1000.0)?;
+        // Room: every lane's share of the vehicles must fit with min_spacing between them.
+        let per_lane = self.n_vehicles().div_ceil(self.lanes);
+        let need = per_lane as f64 * (self.vehicle_length + self.min_spacing);
+        if need > self.length {
+            return Err(bad(
+                "length",
+                self.length,
+                &format!(
+                    "room for {} vehicles per lane needs at least {need} m (vehicle_length + \
+                     min_spacing each); lengthen the ring or use fewer vehicles",
+                    per_lane
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_unknown_keys_refused() {
+        ScenarioConfig::default().validate().unwrap();
+        let err = ScenarioConfig::from_toml("lanez = 3").unwrap_err();
+        assert!(err.to_string().contains("lanez"), "{err}");
+        let err = ScenarioConfig::from_toml("lanes = 0").unwrap_err();
+        assert!(err.to_string().contains("lanes"), "{err}");
+        let err = ScenarioConfig::from_toml("agents = 200\nlanes = 1").unwrap_err();
+        assert!(err.to_string().contains("length"), "{err}");
+    }
+}

@@ -1,0 +1,347 @@
+//! [`DrivingEnv`]: the ring road as a backend of the MA-POMDP contract.
+
+use std::sync::Arc;
+
+use eftb_api::{
+    Action, ActionSpace, AgentSpec, AgentStatus, BoxSpace, DiscreteSpace, Env, EnvError, EnvSpec,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::config::ScenarioConfig;
+use crate::observation::{write_observation, Neighbours, RoadView, VehicleState, OBS_DIM, SAME};
+use crate::world::{Command, Vehicle, VehicleKind, World, WorldSnapshot};
+
+/// Names of the reward components, in order.
+pub const COMPONENTS: [&str; 3] = ["R1", "R2", "R3"];
+
+/// The three reward components of Appendix G for one agent and one step `t -> t+1`.
+///
+/// * `R1 = 1 - |v_{t+1} - v*| / v*`.
+/// * `R2 = max(floor, min(0, 1 - (s* / dp_fS)^2))` with
+///   `s* = s0 + max(0, v_fS (t* + dv_fS / (2 sqrt(|A_min A_max|))))`, where `dp_fS` is the
+///   bumper-to-bumper gap (m) to the follower in the same lane at `t+1`, `v_fS` its speed and
+///   `dv_fS = v_fS - v` its approach rate (IDM's convention seen from the follower). No
+///   follower: 0; a gap at or below 0: the floor.
+/// * `R3 = |a^d| dp_lS,t min(0, dp_lS,t+1 - dp_lS,t)`, with `dp_lS` the *normalised* gap to the
+///   leader in the same lane (the observation's value, gap / ring length, 1 when there is none)
+///   and `|a^d|` 1 when a lane change was executed on this step (a refused or ignored command
+///   counts 0).
+pub fn reward_components(
+    cfg: &ScenarioConfig,
+    target_speed: f64,
+    ego_after: &VehicleState,
+    after: &Neighbours,
+    leader_gap_before: f64,
+    lane_changed: bool,
+) -> [f32; 3] {
+    let r1 = 1.0 - (ego_after.speed - target_speed).abs() / target_speed;
+    let rc = &cfg.reward;
+    let r2 = match after.follower[SAME] {
+        None => 0.0,
+        Some(f) if f.gap <= 0.0 => rc.r2_floor,
+        Some(f) => {
+            let dv = f.speed - ego_after.speed;
+            let s_star =
+                rc.s0 + (f.speed * (rc.t_star + dv / (2.0 * (rc.a * rc.b).sqrt()))).max(0.0);
+            (1.0 - (s_star / f.gap).powi(2)).min(0.0).max(rc.r2_floor)
+        }
+    };
+    let r3 = if lane_changed {
+        let after_gap = normalised_leader_gap(cfg, after);
+        leader_gap_before * (after_gap - leader_gap_before).min(0.0)
+    } else {
+        0.0
+    };
+    [r1 as f32, r2 as f32, r3 as f32]
+}
+
+/// `dp_lS` as the observation has it: gap / ring length, 1 when no leader is sensed.
+pub fn normalised_leader_gap(cfg: &ScenarioConfig, nb: &Neighbours) -> f64 {
+    nb.leader[SAME].map_or(1.0, |l| l.gap / cfg.length)
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct EnvState {
+    world: WorldSnapshot,
+    step: usize,
+    terminated: bool,
+    components: Vec<f32>,
+    fixed: Vec<f32>,
+}
+
+/// The driving world behind the contract. Agent `i` is vehicle `i`; humans follow.
+#[derive(Clone)]
+pub struct DrivingEnv {
+    spec: Arc<EnvSpec>,
+    cfg: ScenarioConfig,
+    world: Option<World>,
+    step: usize,
+    terminated: bool,
+    components: Vec<f32>,
+    fixed: Vec<f32>,
+    commands: Vec<Command>,
+    gaps_before: Vec<f64>,
+}
+
+impl DrivingEnv {
+    /// An environment for a validated scenario; `params` are recorded in the spec.
+    pub fn new(cfg: ScenarioConfig, params: Vec<(String, String)>) -> Result<Self, EnvError> {
+        cfg.validate()?;
+        if cfg.agents == 0 {
+            return Err(EnvError::InvalidParameter {
+                name: "agents".into(),
+                value: "0".into(),
+                allowed: "at least 1 policy-driven agent (humans are not agents)".into(),
+            });
+        }
+        let agents = (0..cfg.agents)
+            .map(|i| AgentSpec {
+                name: format!("veh_{i}"),
+                team: "agent".into(),
+                observation: obs_space(),
+                action: ActionSpace::hybrid(
+                    BoxSpace::uniform(1, cfg.a_min as f32, cfg.a_max as f32),
+                    DiscreteSpace::symmetric(1),
+                ),
+                default_character: cfg.default_character.clone(),
+            })
+            .collect();
+        let spec = EnvSpec {
+            id: format!("driving/{}", cfg.name),
+            agents,
+            reward_components: COMPONENTS.iter().map(|s| s.to_string()).collect(),
+            fixed_reward: Some("r_fail".into()),
+            max_steps: cfg.horizon,
+            gamma: cfg.gamma,
+            params,
+        };
+        let n = cfg.agents;
+        Ok(Self {
+            spec: Arc::new(spec),
+            world: None,
+            step: 0,
+            terminated: false,
+            components: vec![0.0; 3 * n],
+            fixed: vec![0.0; n],
+            commands: vec![Command::default(); n],
+            gaps_before: vec![1.0; n],
+            cfg,
+        })
+    }
+
+    pub fn config(&self) -> &ScenarioConfig {
+        &self.cfg
+    }
+
+    /// The world (after a reset).
+    pub fn world(&self) -> Option<&World> {
+        self.world.as_ref()
+    }
+
+    fn w(&self) -> &World {
+        self.world
+            .as_ref()
+            .expect("DrivingEnv used before reset or set_state")
+    }
+
+    /// The road as the observation sees it.
+    pub fn road(&self) -> RoadView {
+        RoadView {
+            lanes: self.cfg.lanes,
+            length: self.cfg.length,
+            vehicle_length: self.cfg.vehicle_length,
+            speed_limit: self.cfg.speed_limit,
+            sensing_range: self.cfg.sensing_range,
+        }
+    }
+
+    /// Every vehicle's `(lane, position, speed)` (agents first, then IDM, then lane-changing
+    /// humans), for the EFT agent's kinematic `D`.
+    pub fn vehicle_states(&self) -> Vec<VehicleState> {
+        self.w().vehicle_states()
+    }
+
+    /// Every vehicle's full state.
+    pub fn vehicles(&self) -> &[Vehicle] {
+        self.w().vehicles()
+    }
+
+    /// Safety-layer interventions of agent `agent` since reset.
+    pub fn interventions(&self, agent: usize) -> u64 {
+        self.w().vehicles()[agent].interventions
+    }
+
+    /// Target speed `v*` of agent `agent`.
+    pub fn target_speed(&self, agent: usize) -> f64 {
+        self.cfg.target_speed_of(agent)
+    }
+
+    /// The neighbours agent `agent` senses now.
+    pub fn neighbours(&self, agent: usize) -> Neighbours {
+        self.w().neighbours(agent)
+    }
+
+    fn finish_step_rewards(&mut self) {
+        let world = self.world.as_ref().expect("reset");
+        for i in 0..self.cfg.agents {
+            let v = &world.vehicles()[i];
+            let nb = world.neighbours(i);
+            let c = reward_components(
+                &self.cfg,
+                self.cfg.target_speed_of(i),
+                &v.state(),
+                &nb,
+                self.gaps_before[i],
+                v.lane_change != 0,
+            );
+            self.components[3 * i..3 * i + 3].copy_from_slice(&c);
+            self.fixed[i] = if v.lane_change_failed {
+                self.cfg.reward.r_fail as f32
+            } else {
+                0.0
+            };
+        }
+    }
+}
+
+fn obs_space() -> BoxSpace {
+    let mut low = vec![-1.0f32; OBS_DIM];
+    let mut high = vec![1.0f32; OBS_DIM];
+    low[0] = 0.0;
+    low[13] = 0.0;
+    // Gaps: a vehicle alongside in a next lane gives a small negative value.
+    for k in 7..13 {
+        low[k] = -1.0;
+        high[k] = 1.0;
+    }
+    high[0] = 1.0;
+    high[13] = 1.0;
+    BoxSpace::new(low, high)
+}
+
+impl Env for DrivingEnv {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64) -> Result<(), EnvError> {
+        let mut world = World::new(self.cfg.clone(), seed);
+        for _ in 0..self.cfg.warmup_steps {
+            world.step(None);
+        }
+        self.world = Some(world);
+        self.step = 0;
+        self.terminated = false;
+        self.components.fill(0.0);
+        self.fixed.fill(0.0);
+        Ok(())
+    }
+
+    fn set_state(&mut self, state: &serde_json::Value) -> Result<(), EnvError> {
+        let s: EnvState = serde_json::from_value(state.clone())
+            .map_err(|e| EnvError::state("state", e.to_string()))?;
+        let n = self.cfg.agents;
+        if s.components.len() != 3 * n || s.fixed.len() != n {
+            return Err(EnvError::state(
+                "components/fixed",
+                format!("need {} and {n} values", 3 * n),
+            ));
+        }
+        if s.step > self.cfg.horizon {
+            return Err(EnvError::state(
+                "step",
+                format!("{} is past the horizon {}", s.step, self.cfg.horizon),
+            ));
+        }
+        let world = World::from_snapshot(self.cfg.clone(), s.world)
+            .map_err(|e| EnvError::state("world.vehicles", e))?;
+        self.world = Some(world);
+        self.step = s.step;
+        self.terminated = s.terminated;
+        self.components = s.components;
+        self.fixed = s.fixed;
+        Ok(())
+    }
+
+    fn state(&self) -> serde_json::Value {
+        let s = EnvState {
+            world: self.w().snapshot(),
+            step: self.step,
+            terminated: self.terminated,
+            components: self.components.clone(),
+            fixed: self.fixed.clone(),
+        };
+        serde_json::to_value(s).expect("state serialises")
+    }
+
+    fn step(&mut self, actions: &[Action]) -> Result<(), EnvError> {
+        if self.world.is_none() {
+            return Err(EnvError::NotReset);
+        }
+        if self.is_finished() {
+            return Err(EnvError::EpisodeFinished);
+        }
+        self.check_actions(actions)?;
+        for (c, a) in self.commands.iter_mut().zip(actions) {
+            c.accel = a.continuous[0] as f64;
+            c.lane_change = a.discrete.unwrap_or(0);
+        }
+        let world = self.world.as_mut().expect("checked");
+        for i in 0..self.cfg.agents {
+            self.gaps_before[i] = normalised_leader_gap(&self.cfg, &world.neighbours(i));
+        }
+        world.step(Some(&self.commands));
+        if !world.touching().is_empty() {
+            // A crash ends the episode for everyone (as in FLOW). With the safety layer on this
+            // does not happen; the no-overlap test checks it.
+            self.terminated = true;
+        }
+        self.step += 1;
+        self.finish_step_rewards();
+        Ok(())
+    }
+
+    fn observe(&self, agent: usize, out: &mut [f32]) {
+        let world = self.w();
+        let ego = world.vehicles()[agent].state();
+        write_observation(&world.road(), &ego, &world.neighbours(agent), out);
+    }
+
+    fn reward_components(&self, agent: usize) -> &[f32] {
+        &self.components[3 * agent..3 * agent + 3]
+    }
+
+    fn fixed_reward(&self, agent: usize) -> f32 {
+        self.fixed[agent]
+    }
+
+    fn status(&self, _agent: usize) -> AgentStatus {
+        AgentStatus {
+            terminated: self.terminated,
+            truncated: !self.terminated && self.world.is_some() && self.step >= self.cfg.horizon,
+        }
+    }
+
+    fn visible_agents(&self, agent: usize, out: &mut Vec<usize>) {
+        let nb = self.w().neighbours(agent);
+        nb.ids(out);
+        out.retain(|&j| j < self.cfg.agents && j != agent);
+    }
+
+    fn null_action(&self, _agent: usize) -> Action {
+        Action::new(vec![0.0], Some(0))
+    }
+
+    fn fork(&self) -> Box<dyn Env> {
+        Box::new(self.clone())
+    }
+
+    fn step_count(&self) -> usize {
+        self.step
+    }
+}
+
+/// Whether `kind` is a policy-driven vehicle.
+pub fn is_agent(kind: VehicleKind) -> bool {
+    kind == VehicleKind::Agent
+}

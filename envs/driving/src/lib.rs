@@ -1,0 +1,297 @@
+//! # The driving world: a multi-lane ring road on rapier2d and parry2d
+//!
+//! The paper's main testbed (Appendix G; FLOW/SUMO in the authors' code) as a native backend of
+//! the MA-POMDP contract ([`eftb_api::Env`]): vehicles with different driving characters on an
+//! `L`-lane ring, each deciding an acceleration and a lane change from a 14-value observation of
+//! its neighbours, rewarded by three components weighted by its character.
+//!
+//! ## Scenarios (data, not code)
+//!
+//! | id | what |
+//! |---|---|
+//! | `driving/ring` | the paper's text: 21 policy agents, 5 lanes, 300 m, speed limit 5 m/s, dt 0.1 s, horizon 3000 |
+//! | `driving/ring-humans` | the authors' code: 1 agent + 10 IDM + 10 lane-changing humans, 750 warm-up steps |
+//! | `driving/ring-single` | one lane, 230 m, 1 agent + 21 IDM humans (the Sugiyama et al. 2008 ring) |
+//!
+//! Each is a TOML file in `envs/driving/scenarios/`, parsed into [`ScenarioConfig`] (every field
+//! and its default documented there). `--param KEY=VALUE` overrides fields (see [`param_specs`]),
+//! `--param file=PATH` starts from a TOML file of one's own.
+//!
+//! ## Geometry and physics
+//!
+//! The road is parametrised by arc length and lane (SUMO's rule: every lane has the ring's
+//! length). Every vehicle is a kinematic rapier2d rigid body with a box collider in that chart
+//! ([`physics`]); rapier's collision pipeline says which vehicles touch, and parry2d's box test
+//! decides whether a lane change is feasible ([`World::lane_change_feasible`]). A lane change
+//! moves the vehicle sideways over `lane_change_time` seconds. Longitudinal motion integrates the
+//! commanded acceleration, clipped to `[a_min, a_max]` and the speed to `[0, v_max]`, through a
+//! safety layer like SUMO's default speed mode that prevents rear-end collisions and counts its
+//! interventions per vehicle ([`models::safe_speed`]). See [`world`] for the order of one step.
+//!
+//! ## The POMDP (Appendix G)
+//!
+//! * **Observation** (14 values, about `[-1, 1]`): own speed, the relative speed and position of
+//!   the leader and follower in the left, same and right lanes, the lane index. Normalisation
+//!   and the missing-neighbour convention: [`observation`].
+//! * **Action**: `ActionSpace::hybrid(BoxSpace::uniform(1, a_min, a_max), DiscreteSpace::symmetric(1))`:
+//!   acceleration in `[-3, 3]` and lane change in `{-1, 0, 1}` (-1 right/outwards, +1
+//!   left/inwards). The null action is `(0, 0)`.
+//! * **Reward components** `["R1", "R2", "R3"]` and the fixed term `r_fail`
+//!   ([`env::reward_components`]), with the authors' constants where the paper is silent: IDM
+//!   `t* = 1`, `a = b = 1`, `s0 = 2`, `R2 >= -5`, `r_fail = -0.3`, `v* = 3.5` m/s (per agent
+//!   configurable: `target_speeds`).
+//! * **Default character** `[1.75, 0.3, 0.3]`: the middle of the authors' training ranges
+//!   (`c1` in 1.5-2.0, `c2` and `c3` in 0.1-0.5). The paper defines no single "original" reward,
+//!   so this is a choice; learners sample characters anyway.
+//! * **Visible agents**: the policy agents among the six sensed neighbours; their observations
+//!   are [`eftb_api::Env::observe`] of each.
+//! * **Episodes**: every agent is truncated after `horizon` steps; warm-up steps run inside
+//!   `reset` with the agents driven by IDM toward their `v*`. A collision (only possible with
+//!   `safety=false`) terminates every agent, as a crash ends a FLOW episode.
+//!
+//! ## Choices and deviations, in one place
+//!
+//! * The paper's `R3` multiplies two relative positions; in metres it would dwarf `R1`, so it
+//!   uses the observation's normalised gaps (gap / ring length). `|a^d|` is the executed lane
+//!   change (a refused or ignored command counts 0; a refused one costs `r_fail` instead).
+//! * `R2`'s `dv_fS` is the follower's approach rate `v_fS - v` (IDM's sign convention seen from
+//!   the follower), and `dp_fS` the bumper-to-bumper gap in metres.
+//! * Lane changes take `lane_change_time` (1 s by default; SUMO's default is instantaneous);
+//!   during one the vehicle occupies both lanes, and new commands are ignored (FLOW likewise
+//!   ignores lane changes within its `lane_change_duration`).
+//! * Humans: IDM with FLOW's defaults (`T = 1`, `a = 1`, `b = 1.5`, `delta = 4`, `s0 = 2`), desired
+//!   speed drawn in `[v0_min, v0_max]`, noise `sqrt(dt) N(0, 0.2)` on the acceleration; lane
+//!   changers use MOBIL (politeness 0.5, threshold 0.1 m/s^2, `b_safe` 4 m/s^2, 2 s cooldown) in
+//!   place of SUMO's LC2013.
+//! * The safety layer assumes every vehicle can brake by `-a_min` per second and never brakes a
+//!   vehicle harder than that.
+
+pub mod config;
+pub mod env;
+pub mod models;
+pub mod observation;
+pub mod physics;
+pub mod svg;
+pub mod trace;
+pub mod world;
+
+pub use config::{Placement, ScenarioConfig};
+pub use env::{DrivingEnv, COMPONENTS};
+pub use observation::{
+    find_neighbours, observation_from_neighbours, write_observation, Neighbour, Neighbours,
+    RoadView, VehicleState, OBS_DIM,
+};
+pub use trace::{trace_rows, TraceRow, TraceWriter, TRACE_HEADER};
+pub use world::{Command, Vehicle, VehicleKind, World};
+
+use eftb_api::{Env, EnvError, ParamReader, ParamSpec, Params, Scenario};
+
+const RING: &str = include_str!("../scenarios/ring.toml");
+const RING_HUMANS: &str = include_str!("../scenarios/ring-humans.toml");
+const RING_SINGLE: &str = include_str!("../scenarios/ring-single.toml");
+
+/// The built-in scenario files, by name.
+pub const BUILTIN: [(&str, &str); 3] = [
+    ("ring", RING),
+    ("ring-humans", RING_HUMANS),
+    ("ring-single", RING_SINGLE),
+];
+
+/// The built-in scenario `name` (`ring`, `ring-humans`, `ring-single`; `driving/` optional).
+pub fn builtin(name: &str) -> Result<ScenarioConfig, EnvError> {
+    let short = name.strip_prefix("driving/").unwrap_or(name);
+    let text = BUILTIN
+        .iter()
+        .find(|(n, _)| *n == short)
+        .map(|(_, t)| *t)
+        .ok_or_else(|| EnvError::UnknownEnv {
+            name: name.into(),
+            known: BUILTIN
+                .iter()
+                .map(|(n, _)| format!("driving/{n}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+        })?;
+    ScenarioConfig::from_toml(text)
+}
+
+fn list<T: std::fmt::Display>(v: &[T]) -> String {
+    v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",")
+}
+
+/// The `--param` keys of a driving scenario, with `base`'s values as defaults.
+pub fn param_specs(base: &ScenarioConfig) -> Vec<ParamSpec> {
+    vec![
+        ParamSpec::new("file", "", "path to a scenario TOML file, or empty", "start from this scenario file instead of the built-in one (other keys still override it)"),
+        ParamSpec::new("lanes", base.lanes, "integer in 1..=16", "number of lanes"),
+        ParamSpec::new("length", base.length, "metres in [20, 100000]", "ring length"),
+        ParamSpec::new("speed_limit", base.speed_limit, "m/s in [0.1, 100]", "speed limit = v_max"),
+        ParamSpec::new("dt", base.dt, "seconds in [0.001, 1]", "step length"),
+        ParamSpec::new("horizon", base.horizon, "integer in 1..=10000000", "steps per episode"),
+        ParamSpec::new("warmup_steps", base.warmup_steps, "integer in 0..=1000000", "steps simulated inside reset"),
+        ParamSpec::new("agents", base.agents, "integer in 1..=1000", "policy-driven vehicles"),
+        ParamSpec::new("idm_humans", base.idm_humans, "integer in 0..=1000", "IDM human drivers"),
+        ParamSpec::new("lc_humans", base.lc_humans, "integer in 0..=1000", "lane-changing (IDM + MOBIL) human drivers"),
+        ParamSpec::new("v_star", base.target_speed, "m/s in (0, speed_limit], or one comma-separated value per agent", "agents' target speed v*"),
+        ParamSpec::new("placement", match base.placement { Placement::Random => "random", Placement::Uniform => "uniform" }, "random or uniform", "initial placement"),
+        ParamSpec::new("initial_speed", base.initial_speed, "m/s in [0, speed_limit]", "initial speed of every vehicle"),
+        ParamSpec::new("lane_change_time", base.lane_change_time, "seconds in [0, 60]", "duration of a lane change"),
+        ParamSpec::new("safety", base.safety, "true or false", "the safety layer (off: collisions can happen and end the episode)"),
+        ParamSpec::new("safety_gap", base.safety_gap, "metres in [0, min_spacing]", "gap the safety layer keeps at standstill"),
+        ParamSpec::new("sensing_range", base.sensing_range.map_or("none".to_string(), |r| r.to_string()), "none or metres >= 0", "how far agents see leaders and followers"),
+        ParamSpec::new("idm_noise", base.idm.noise, "number in [0, 100]", "humans' acceleration noise (per sqrt(s))"),
+        ParamSpec::new("default_character", list(&base.default_character), "three comma-separated numbers", "the character reported as each agent's default"),
+    ]
+}
+
+fn floats(name: &str, raw: &str) -> Result<Vec<f64>, EnvError> {
+    raw.split(',')
+        .map(|s| {
+            s.trim().parse::<f64>().map_err(|_| EnvError::InvalidParameter {
+                name: name.into(),
+                value: raw.into(),
+                allowed: "comma-separated numbers".into(),
+            })
+        })
+        .collect()
+}
+
+/// Build the driving environment `name` (`ring`, `ring-humans`, `ring-single`, with or without
+/// `driving/`) with `--param` overrides, as the concrete type (for callers that need the
+/// driving-specific API: vehicle states, traces, pictures).
+pub fn build(name: &str, params: &Params) -> Result<DrivingEnv, EnvError> {
+    let base = builtin(name)?;
+    let specs = param_specs(&base);
+    let mut r = ParamReader::new(params, &specs)?;
+    let file = r.string("file")?;
+    let mut cfg = if file.is_empty() {
+        base.clone()
+    } else {
+        let text = std::fs::read_to_string(&file).map_err(|e| EnvError::InvalidParameter {
+            name: "file".into(),
+            value: file.clone(),
+            allowed: format!("a readable scenario TOML file ({e})"),
+        })?;
+        ScenarioConfig::from_toml(&text)?
+    };
+    let given = |k: &str| params.contains_key(k);
+    if given("lanes") {
+        cfg.lanes = r.usize("lanes", 1, 16)?;
+    }
+    if given("length") {
+        cfg.length = r.float("length", 20.0, 100_000.0)?;
+    }
+    if given("speed_limit") {
+        cfg.speed_limit = r.float("speed_limit", 0.1, 100.0)?;
+    }
+    if given("dt") {
+        cfg.dt = r.float("dt", 0.001, 1.0)?;
+    }
+    if given("horizon") {
+        cfg.horizon = r.usize("horizon", 1, 10_000_000)?;
+    }
+    if given("warmup_steps") {
+        cfg.warmup_steps = r.usize("warmup_steps", 0, 1_000_000)?;
+    }
+    if given("agents") {
+        cfg.agents = r.usize("agents", 1, 1000)?;
+        if !given("v_star") && !cfg.target_speeds.is_empty() {
+            cfg.target_speeds.clear();
+        }
+    }
+    if given("idm_humans") {
+        cfg.idm_humans = r.usize("idm_humans", 0, 1000)?;
+    }
+    if given("lc_humans") {
+        cfg.lc_humans = r.usize("lc_humans", 0, 1000)?;
+    }
+    if given("v_star") {
+        let v = floats("v_star", &r.string("v_star")?)?;
+        if v.len() == 1 {
+            cfg.target_speed = v[0];
+            cfg.target_speeds.clear();
+        } else {
+            cfg.target_speeds = v;
+        }
+    }
+    if given("placement") {
+        cfg.placement = match r.string("placement")?.as_str() {
+            "random" => Placement::Random,
+            "uniform" => Placement::Uniform,
+            other => {
+                return Err(EnvError::InvalidParameter {
+                    name: "placement".into(),
+                    value: other.into(),
+                    allowed: "random or uniform".into(),
+                })
+            }
+        };
+    }
+    if given("initial_speed") {
+        cfg.initial_speed = r.float("initial_speed", 0.0, 100.0)?;
+    }
+    if given("lane_change_time") {
+        cfg.lane_change_time = r.float("lane_change_time", 0.0, 60.0)?;
+    }
+    if given("safety") {
+        cfg.safety = r.bool("safety")?;
+    }
+    if given("safety_gap") {
+        cfg.safety_gap = r.float("safety_gap", 0.0, 100.0)?;
+    }
+    if given("sensing_range") {
+        let raw = r.string("sensing_range")?;
+        cfg.sensing_range = if raw == "none" {
+            None
+        } else {
+            Some(r.float("sensing_range", 0.0, 1e9)?)
+        };
+    }
+    if given("idm_noise") {
+        cfg.idm.noise = r.float("idm_noise", 0.0, 100.0)?;
+    }
+    if given("default_character") {
+        cfg.default_character = floats("default_character", &r.string("default_character")?)?
+            .into_iter()
+            .map(|c| c as f32)
+            .collect();
+    }
+    cfg.name = base.name.clone();
+    cfg.validate()?;
+    let mut resolved: Vec<(String, String)> = specs
+        .iter()
+        .map(|s| (s.name.clone(), params.get(&s.name).cloned().unwrap_or_else(|| s.default.clone())))
+        .collect();
+    resolved.retain(|(k, v)| !(k == "file" && v.is_empty()));
+    DrivingEnv::new(cfg, resolved)
+}
+
+fn make_ring(p: &Params) -> Result<Box<dyn Env>, EnvError> {
+    Ok(Box::new(build("ring", p)?))
+}
+
+fn make_ring_humans(p: &Params) -> Result<Box<dyn Env>, EnvError> {
+    Ok(Box::new(build("ring-humans", p)?))
+}
+
+fn make_ring_single(p: &Params) -> Result<Box<dyn Env>, EnvError> {
+    Ok(Box::new(build("ring-single", p)?))
+}
+
+/// The driving scenarios, as `eftb envs` lists them.
+pub fn scenarios() -> Vec<Scenario> {
+    let makers: [eftb_api::MakeFn; 3] = [make_ring, make_ring_humans, make_ring_single];
+    BUILTIN
+        .iter()
+        .zip(makers)
+        .map(|((name, _), make)| {
+            let cfg = builtin(name).expect("built-in scenario files are valid");
+            Scenario {
+                id: format!("driving/{name}"),
+                description: cfg.description.clone(),
+                params: param_specs(&cfg),
+                make,
+            }
+        })
+        .collect()
+}
