@@ -11,7 +11,10 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::eft::infer::InferConfig;
-use crate::eft::think::{group_characters, ExactImagination, Method, Society, Thinkers};
+use crate::eft::kinematic::KinematicImagination;
+use crate::eft::think::{
+    group_characters, ExactImagination, Imagination, Method, Society, Thinkers,
+};
 use crate::eft::Checkpoint;
 use crate::io::write_csv_atomic;
 use crate::{registry, seed, stats};
@@ -59,6 +62,10 @@ pub struct Args {
     /// Observation noise std during the observation episode (proposed).
     #[arg(long, default_value_t = 0.0)]
     pub noise: f32,
+    /// The mental simulator D: exact (fork the world and step it) or kinematic (the authors'
+    /// one-step approximation; driving scenarios only).
+    #[arg(long, default_value = "exact")]
+    pub imagination: String,
 }
 
 fn parse_thinkers(s: &str) -> Result<Thinkers, String> {
@@ -99,6 +106,17 @@ pub fn run(args: Args) -> Result<()> {
         bail!("--noise {}: must be a finite value >= 0", args.noise);
     }
     let steps = args.steps.map_or(horizon, |s| s as usize);
+    let kinematic;
+    let imagination: &dyn Imagination = match args.imagination.as_str() {
+        "exact" => &ExactImagination,
+        "kinematic" => {
+            kinematic = KinematicImagination::for_driving(&args.env, &params).with_context(|| {
+                format!("--imagination kinematic needs a driving scenario, not {}", args.env)
+            })?;
+            &kinematic
+        }
+        other => bail!("--imagination {other}: allowed exact, kinematic"),
+    };
     let infer = InferConfig {
         iterations: args.iterations as usize,
         restarts: args.restarts.max(1) as usize,
@@ -126,7 +144,7 @@ pub fn run(args: Args) -> Result<()> {
                 characters,
                 thinkers: args.thinkers,
                 method: args.method,
-                imagination: &ExactImagination,
+                imagination,
                 space: &ck.character_space,
                 infer: InferConfig {
                     seed: seed::derive(base, 2),
@@ -194,8 +212,12 @@ pub fn run(args: Args) -> Result<()> {
         .map(|rows| stats::mean(&rows.iter().map(|r| r.3 as f64).collect::<Vec<_>>()))
         .collect();
     println!(
-        "{} | method {method} | groups {} | {} seeds x {steps} steps | thinkers {:?}",
-        ck.env.id, args.groups, args.seeds, args.thinkers
+        "{} | method {method} | groups {} | {} seeds x {steps} steps | thinkers {:?} | D {}",
+        ck.env.id,
+        args.groups,
+        args.seeds,
+        args.thinkers,
+        imagination.name()
     );
     println!("  return of the {method} agent(s): {}", stats::ci95(&focal));
     println!("  return of all agents:        {}", stats::ci95(&all));

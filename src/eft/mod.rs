@@ -3,6 +3,7 @@
 
 pub mod checkpoint;
 pub mod infer;
+pub mod kinematic;
 pub mod think;
 
 pub use checkpoint::{Checkpoint, CheckpointError};
