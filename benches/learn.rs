@@ -93,6 +93,7 @@ fn bench_eft_decision(c: &mut Criterion) {
         infer: InferConfig::default(),
         observe_steps: 0,
         noise: 0.0,
+        without_policy: None,
     };
     env.reset(0).unwrap();
     c.bench_function("eft_decision_21_agents_toy_line_exact", |b| {
@@ -100,5 +101,63 @@ fn bench_eft_decision(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench_td3, bench_infer, bench_eft_decision);
+fn bench_eft_decision_driving(c: &mut Criterion) {
+    // driving/ring, 21 agents, an untrained multi-character policy (speed does not depend on
+    // the weights), every agent thinking ahead once: 21 predictions per visible neighbour set,
+    // 21 imagined next observations, 21 decisions, then the real step.
+    let params = eftb_api::Params::new();
+    let mut env = eftb::registry::make("driving/ring", &params).unwrap();
+    let sp = space();
+    let td3 = Td3::new(env.spec(), sp.clone(), Td3Config::default(), 0).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let chars: Vec<Vec<f32>> = (0..21).map(|_| sp.sample_vec(&mut rng)).collect();
+    let kinematic =
+        eftb::eft::kinematic::KinematicImagination::for_driving("driving/ring", &params).unwrap();
+    for (name, imagination) in [
+        (
+            "eft_decision_21_agents_driving_exact",
+            &ExactImagination as &dyn eftb::eft::think::Imagination,
+        ),
+        ("eft_decision_21_agents_driving_kinematic", &kinematic),
+    ] {
+        let soc = Society {
+            policy: &td3.policy,
+            characters: chars.clone(),
+            thinkers: Thinkers::All,
+            method: Method::Oracle,
+            imagination,
+            space: &sp,
+            infer: InferConfig::default(),
+            observe_steps: 0,
+            noise: 0.0,
+            without_policy: None,
+        };
+        c.bench_function(name, |b| {
+            b.iter(|| soc.run_episode(env.as_mut(), 0, 1, None).unwrap())
+        });
+    }
+    let soc = Society {
+        policy: &td3.policy,
+        characters: chars.clone(),
+        thinkers: Thinkers::All,
+        method: Method::Without,
+        imagination: &ExactImagination,
+        space: &sp,
+        infer: InferConfig::default(),
+        observe_steps: 0,
+        noise: 0.0,
+        without_policy: None,
+    };
+    c.bench_function("no_thinking_step_21_agents_driving", |b| {
+        b.iter(|| soc.run_episode(env.as_mut(), 0, 1, None).unwrap())
+    });
+}
+
+criterion_group!(
+    benches,
+    bench_td3,
+    bench_infer,
+    bench_eft_decision,
+    bench_eft_decision_driving
+);
 criterion_main!(benches);

@@ -182,6 +182,7 @@ fn future_thinking_runs_every_method_deterministically() {
                 },
                 observe_steps: 25,
                 noise: 0.0,
+                without_policy: None,
             };
             let inferred = (method == Method::Proposed)
                 .then(|| soc.infer_characters(&mut env2, 77, || {}).unwrap());
@@ -211,4 +212,36 @@ fn future_thinking_runs_every_method_deterministically() {
     // where the others will be): `without` differs from `oracle`.
     assert_ne!(results[0], results[4]);
     let _ = env.reset(0);
+}
+
+#[test]
+fn without_can_use_a_plain_td3_policy_for_the_focal_agent() {
+    let p = policy();
+    let sp = space();
+    let mut env = LineWorld::new(2, 25);
+    let cfg = Td3Config {
+        character_input: false,
+        ..Td3Config::default()
+    };
+    let plain = Td3::new(env.spec(), sp.clone(), cfg, 5).unwrap().policy;
+    let chars = vec![vec![0.9, 0.2], vec![0.3, 1.8]];
+    let run = |wp: Option<&Policy>, env: &mut LineWorld| {
+        let soc = Society {
+            policy: p,
+            characters: chars.clone(),
+            thinkers: Thinkers::One,
+            method: Method::Without,
+            imagination: &ExactImagination,
+            space: &sp,
+            infer: InferConfig::default(),
+            observe_steps: 0,
+            noise: 0.0,
+            without_policy: wp,
+        };
+        soc.run_episode(env, 4, 25, None).unwrap().returns
+    };
+    let shared = run(None, &mut env);
+    let own = run(Some(&plain), &mut env);
+    // Agent 0 acts with the other policy, so its return changes.
+    assert_ne!(shared[0], own[0]);
 }

@@ -213,7 +213,14 @@ impl Mlp {
             "MLP input has the wrong length"
         );
         let nl = self.n_layers();
-        if cache.acts.len() != nl + 1 || cache.batch != batch {
+        let fits = cache.batch == batch
+            && cache.acts.len() == nl + 1
+            && cache
+                .acts
+                .iter()
+                .zip(&self.sizes)
+                .all(|(a, &s)| a.len() == s * batch);
+        if !fits {
             cache.acts = self.sizes.iter().map(|&s| vec![0.0; s * batch]).collect();
             cache.batch = batch;
         }

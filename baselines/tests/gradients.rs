@@ -193,3 +193,15 @@ fn seeded_init_soft_update_and_save_load() {
     broken.params.pop();
     assert!(broken.validate().unwrap_err().contains("parameters"));
 }
+
+#[test]
+fn one_cache_serves_networks_of_different_shapes() {
+    let a = Mlp::new(&[3, 8, 2], Activation::Relu, Activation::Tanh, 1);
+    let b = Mlp::new(&[5, 8, 2], Activation::Relu, Activation::Tanh, 2);
+    let mut shared = MlpCache::default();
+    let mut own = MlpCache::default();
+    let ya = a.forward(&[0.1, 0.2, 0.3], 1, &mut shared).to_vec();
+    let yb = b.forward(&[0.1, 0.2, 0.3, 0.4, 0.5], 1, &mut shared).to_vec();
+    assert_eq!(yb, b.forward(&[0.1, 0.2, 0.3, 0.4, 0.5], 1, &mut own).to_vec());
+    assert_eq!(ya, a.forward(&[0.1, 0.2, 0.3], 1, &mut shared).to_vec());
+}

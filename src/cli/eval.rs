@@ -66,6 +66,10 @@ pub struct Args {
     /// one-step approximation; driving scenarios only).
     #[arg(long, default_value = "exact")]
     pub imagination: String,
+    /// With --method without: the thinking agent(s) act with this checkpoint's policy (e.g. a
+    /// plain TD3 one from `eftb train --algo td3`) instead of the shared multi-character policy.
+    #[arg(long)]
+    pub without_checkpoint: Option<PathBuf>,
 }
 
 fn parse_thinkers(s: &str) -> Result<Thinkers, String> {
@@ -106,13 +110,28 @@ pub fn run(args: Args) -> Result<()> {
         bail!("--noise {}: must be a finite value >= 0", args.noise);
     }
     let steps = args.steps.map_or(horizon, |s| s as usize);
+    let without_ck = match &args.without_checkpoint {
+        Some(p) if args.method == Method::Without => {
+            let w = Checkpoint::load(p)?;
+            let env = registry::make(&args.env, &params)?;
+            w.check_env(env.spec(), &[])
+                .with_context(|| format!("--without-checkpoint {}", p.display()))?;
+            Some(w)
+        }
+        Some(_) => bail!("--without-checkpoint is only used with --method without"),
+        None => None,
+    };
     let kinematic;
     let imagination: &dyn Imagination = match args.imagination.as_str() {
         "exact" => &ExactImagination,
         "kinematic" => {
-            kinematic = KinematicImagination::for_driving(&args.env, &params).with_context(|| {
-                format!("--imagination kinematic needs a driving scenario, not {}", args.env)
-            })?;
+            kinematic =
+                KinematicImagination::for_driving(&args.env, &params).with_context(|| {
+                    format!(
+                        "--imagination kinematic needs a driving scenario, not {}",
+                        args.env
+                    )
+                })?;
             &kinematic
         }
         other => bail!("--imagination {other}: allowed exact, kinematic"),
@@ -152,6 +171,7 @@ pub fn run(args: Args) -> Result<()> {
                 },
                 observe_steps: args.observe_steps as usize,
                 noise: args.noise,
+                without_policy: without_ck.as_ref().map(|w| &w.policy),
             };
             let inferred = if args.method == Method::Proposed {
                 Some(soc.infer_characters(env.as_mut(), seed::derive(base, 3), || {})?)

@@ -45,7 +45,10 @@ impl Imagination for KinematicImagination {
                 )
             })?;
         if me >= vehicles.len() {
-            return Err(EnvError::state("world.vehicles", "fewer vehicles than agents"));
+            return Err(EnvError::state(
+                "world.vehicles",
+                "fewer vehicles than agents",
+            ));
         }
         let st = |v: &Vehicle| VehicleState {
             lane: v.lane,
@@ -99,20 +102,29 @@ mod tests {
         let mut vis = Vec::new();
         env.visible_agents(0, &mut vis);
         assert!(!vis.is_empty());
-        let predicted: Vec<(usize, Action)> =
-            vis.iter().map(|&j| (j, Action::new(vec![0.5], Some(0)))).collect();
+        let predicted: Vec<(usize, Action)> = vis
+            .iter()
+            .map(|&j| (j, Action::new(vec![0.5], Some(0))))
+            .collect();
         let mut a = vec![0.0; 14];
         let mut b = vec![0.0; 14];
         let mut now = vec![0.0; 14];
         kin.imagine(env.as_ref(), 0, &predicted, &mut a).unwrap();
-        ExactImagination.imagine(env.as_ref(), 0, &predicted, &mut b).unwrap();
+        ExactImagination
+            .imagine(env.as_ref(), 0, &predicted, &mut b)
+            .unwrap();
         env.observe(0, &mut now);
         // Same lane index, same own speed (ego keeps its speed in both), and the gaps within
         // one step's travel of each other.
         assert_eq!(a[13], b[13]);
         let max_step = 5.0 * 0.1 / 300.0 * 2.0 + 1e-4;
         for i in 7..13 {
-            assert!((a[i] - b[i]).abs() <= max_step + 0.02, "slot {i}: {} vs {}", a[i], b[i]);
+            assert!(
+                (a[i] - b[i]).abs() <= max_step + 0.02,
+                "slot {i}: {} vs {}",
+                a[i],
+                b[i]
+            );
         }
         // And it is an imagined future, not the present.
         assert_ne!(a, now);

@@ -125,6 +125,9 @@ pub struct Society<'a> {
     pub observe_steps: usize,
     /// Std of the Gaussian noise on observed observations.
     pub noise: f32,
+    /// With `without`, the would-be thinkers act with this policy instead of the shared
+    /// multi-character one (e.g. plain TD3, the paper's "without EFT" learner).
+    pub without_policy: Option<&'a Policy>,
 }
 
 /// What an evaluated episode produced.
@@ -241,6 +244,14 @@ impl<'a> Society<'a> {
                 }
             }
             let mut chosen = actions.clone();
+            if let (Method::Without, Some(wp)) = (self.method, self.without_policy) {
+                for (i, a) in chosen.iter_mut().enumerate() {
+                    if self.is_thinker(i) && !env.status(i).done() {
+                        env.observe(i, &mut obs);
+                        *a = wp.act(&obs, &self.characters[i], &mut cache);
+                    }
+                }
+            }
             for i in 0..n {
                 if !thinking[i] || env.status(i).done() {
                     continue;

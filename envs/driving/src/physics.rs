@@ -36,7 +36,12 @@ pub struct Physics {
 
 impl Physics {
     /// One body (and its two colliders) per vehicle, at `poses` (chart x, y).
-    pub fn new(poses: &[(f64, f64)], ring_length: f64, vehicle_length: f64, vehicle_width: f64) -> Self {
+    pub fn new(
+        poses: &[(f64, f64)],
+        ring_length: f64,
+        vehicle_length: f64,
+        vehicle_width: f64,
+    ) -> Self {
         let mut p = Self {
             bodies: RigidBodySet::new(),
             colliders: ColliderSet::new(),

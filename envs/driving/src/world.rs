@@ -199,14 +199,19 @@ impl World {
         for (i, v) in snap.vehicles.iter().enumerate() {
             let want = kind_of(&cfg, i);
             if v.kind != want {
-                return Err(format!("vehicle {i} is {:?}, the scenario has {want:?}", v.kind));
+                return Err(format!(
+                    "vehicle {i} is {:?}, the scenario has {want:?}",
+                    v.kind
+                ));
             }
             if v.lane >= cfg.lanes
                 || !(v.position.is_finite() && (0.0..cfg.length).contains(&v.position))
                 || !(v.speed.is_finite() && (0.0..=cfg.speed_limit).contains(&v.speed))
                 || !v.lateral.is_finite()
             {
-                return Err(format!("vehicle {i} has a lane, position, speed or lateral out of range"));
+                return Err(format!(
+                    "vehicle {i} has a lane, position, speed or lateral out of range"
+                ));
             }
         }
         let cfg = Arc::new(cfg);
@@ -287,7 +292,10 @@ impl World {
         let (lo, hi) = (y_body.min(y_lane) - hw, y_body.max(y_lane) + hw);
         (
             (dx as f32, ((lo + hi) * 0.5) as f32),
-            ((self.cfg.vehicle_length * 0.5) as f32, ((hi - lo) * 0.5) as f32),
+            (
+                (self.cfg.vehicle_length * 0.5) as f32,
+                ((hi - lo) * 0.5) as f32,
+            ),
         )
     }
 
@@ -304,10 +312,8 @@ impl World {
         let y_target = (target as f64 + 0.5) * cfg.lane_width;
         let half_lane = (cfg.lane_width * 0.5 - 1e-4) as f32;
         // The farthest any clearance box reaches, to skip far vehicles cheaply.
-        let reach = cfg.vehicle_length
-            + brake_distance(cfg.speed_limit, b, cfg.dt)
-            + cfg.safety_gap
-            + 1.0;
+        let reach =
+            cfg.vehicle_length + brake_distance(cfg.speed_limit, b, cfg.dt) + cfg.safety_gap + 1.0;
         for &j in &self.lane_lists[target] {
             let j = j as usize;
             if j == i {
@@ -344,7 +350,12 @@ impl World {
 
     /// Leader of a vehicle at `position` (not `exclude`) among those occupying `lane`:
     /// `(index, bumper gap, speed)`.
-    pub fn leader_in_lane(&self, lane: usize, position: f64, exclude: usize) -> Option<(usize, f64, f64)> {
+    pub fn leader_in_lane(
+        &self,
+        lane: usize,
+        position: f64,
+        exclude: usize,
+    ) -> Option<(usize, f64, f64)> {
         let list = &self.lane_lists[lane];
         if list.is_empty() {
             return None;
@@ -361,7 +372,12 @@ impl World {
     }
 
     /// Follower of a vehicle at `position` (not `exclude`) among those occupying `lane`.
-    pub fn follower_in_lane(&self, lane: usize, position: f64, exclude: usize) -> Option<(usize, f64, f64)> {
+    pub fn follower_in_lane(
+        &self,
+        lane: usize,
+        position: f64,
+        exclude: usize,
+    ) -> Option<(usize, f64, f64)> {
         let list = &self.lane_lists[lane];
         if list.is_empty() {
             return None;
@@ -387,10 +403,17 @@ impl World {
     fn idm_accel_in(&self, i: usize, lane: usize, skip: usize) -> f64 {
         let v = &self.vehicles[i];
         let leader = self.leader_skipping(lane, v.position, i, skip);
-        self.idm_of(i).acceleration(v.speed, leader.map(|(_, g, s)| (g, s)))
+        self.idm_of(i)
+            .acceleration(v.speed, leader.map(|(_, g, s)| (g, s)))
     }
 
-    fn leader_skipping(&self, lane: usize, position: f64, a: usize, b: usize) -> Option<(usize, f64, f64)> {
+    fn leader_skipping(
+        &self,
+        lane: usize,
+        position: f64,
+        a: usize,
+        b: usize,
+    ) -> Option<(usize, f64, f64)> {
         let list = &self.lane_lists[lane];
         if list.is_empty() {
             return None;
@@ -471,8 +494,7 @@ impl World {
                 VehicleKind::LaneChanger => {
                     let v = &self.vehicles[i];
                     if v.lc_steps_left == 0 && v.cooldown == 0 {
-                        self.mobil_choice(i)
-                            .map_or(0, |t| t as i32 - v.lane as i32)
+                        self.mobil_choice(i).map_or(0, |t| t as i32 - v.lane as i32)
                     } else {
                         0
                     }
@@ -525,7 +547,10 @@ impl World {
             if cfg.safety {
                 let floor = (v.speed - b * cfg.dt).max(0.0);
                 let mut capped = false;
-                for lane in occupied_lanes(v, self.half_body_lanes, cfg.lanes).into_iter().flatten() {
+                for lane in occupied_lanes(v, self.half_body_lanes, cfg.lanes)
+                    .into_iter()
+                    .flatten()
+                {
                     if let Some((_, gap, vl)) = self.leader_in_lane(lane, v.position, i) {
                         let cap = safe_speed(gap, vl, b, cfg.dt, cfg.safety_gap);
                         if v_new > cap {
@@ -597,7 +622,6 @@ impl World {
             }
         }
     }
-
 }
 
 fn insert_sorted(list: &mut Vec<u32>, i: u32, vs: &[Vehicle]) {
