@@ -204,6 +204,15 @@ impl DrivingEnv {
     }
 }
 
+impl std::fmt::Debug for DrivingEnv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DrivingEnv")
+            .field("id", &self.spec.id)
+            .field("step", &self.step)
+            .finish()
+    }
+}
+
 fn obs_space() -> BoxSpace {
     let mut low = vec![-1.0f32; OBS_DIM];
     let mut high = vec![1.0f32; OBS_DIM];
