@@ -24,6 +24,8 @@ enum Command {
     Rollout(cli::rollout::Args),
     /// Replay an action sequence from an initial state and write every observation and reward.
     Replay(cli::replay::Args),
+    /// Draw the driving world (SVG frames and an animated SVG).
+    Render(cli::render::Args),
 }
 
 fn main() -> ExitCode {
@@ -32,6 +34,7 @@ fn main() -> ExitCode {
         Command::Envs(a) => cli::envs::run(a),
         Command::Rollout(a) => cli::rollout::run(a),
         Command::Replay(a) => cli::replay::run(a),
+        Command::Render(a) => cli::render::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

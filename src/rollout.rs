@@ -71,7 +71,21 @@ pub fn run_episode(
     episode_seed: u64,
     character: Option<&[f32]>,
 ) -> Result<(usize, Vec<f64>), EnvError> {
+    run_episode_observed(env, policy, episode_seed, character, &mut |_| Ok(()))
+}
+
+/// [`run_episode`], calling `on_step` with the environment after the reset and after every
+/// step (e.g. to write a trace from a concrete backend's own API). An error from `on_step`
+/// stops the episode.
+pub fn run_episode_observed<E: Env + ?Sized>(
+    env: &mut E,
+    policy: FixedPolicy,
+    episode_seed: u64,
+    character: Option<&[f32]>,
+    on_step: &mut dyn FnMut(&E) -> Result<(), EnvError>,
+) -> Result<(usize, Vec<f64>), EnvError> {
     env.reset(episode_seed)?;
+    on_step(env)?;
     let n = env.n_agents();
     let spec = env.spec().clone();
     if let Some(c) = character {
@@ -97,6 +111,7 @@ pub fn run_episode(
             }
         }
         env.step(&actions)?;
+        on_step(env)?;
         for (i, r) in returns.iter_mut().enumerate() {
             let c = character.unwrap_or(&spec.agents[i].default_character);
             *r += env.reward_with(i, c) as f64;

@@ -1,8 +1,10 @@
 //! The `eftb` subcommands, one file each.
 
 pub mod envs;
+pub mod render;
 pub mod replay;
 pub mod rollout;
+pub mod trace;
 
 use indicatif::{ProgressBar, ProgressStyle};
 

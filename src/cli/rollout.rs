@@ -32,6 +32,10 @@ pub struct Args {
     /// Write one row per episode and agent: episode,agent,return (plus agent_name,seed,steps).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Driving envs: write one row per step and vehicle (the same episodes, replayed in order):
+    /// step,vehicle,kind,lane,position,speed,accel,lane_change,safety_intervention,collision.
+    #[arg(long, value_name = "FILE.csv")]
+    pub trace: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -49,6 +53,12 @@ pub fn run(args: Args) -> Result<()> {
     let results = rollout(&args.env, &params, &cfg, &|| pb.inc(1))
         .with_context(|| format!("rolling out {}", args.env))?;
     pb.finish_and_clear();
+
+    if let Some(path) = &args.trace {
+        let seeds: Vec<u64> = results.iter().map(|r| r.seed).collect();
+        super::trace::write_driving_trace(&args.env, &params, &cfg, &seeds, path)?;
+        println!("trace written to {}", path.display());
+    }
 
     if let Some(out) = &args.out {
         let header: Vec<String> = ["episode", "agent", "return", "agent_name", "seed", "steps"]
