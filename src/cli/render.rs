@@ -41,10 +41,16 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     if !args.env.starts_with("driving/") {
-        bail!("render draws driving environments (driving/...), not '{}'", args.env);
+        bail!(
+            "render draws driving environments (driving/...), not '{}'",
+            args.env
+        );
     }
     if !(args.frame_seconds.is_finite() && args.frame_seconds > 0.0) {
-        bail!("--frame-seconds must be a positive number, got {}", args.frame_seconds);
+        bail!(
+            "--frame-seconds must be a positive number, got {}",
+            args.frame_seconds
+        );
     }
     let params = parse_params(&args.params)?;
     let mut env = eftb_driving::build(&args.env, &params)?;
@@ -69,7 +75,9 @@ pub fn run(args: Args) -> Result<()> {
             env.step(&actions)?;
         }
         if step as u64 % args.every == 0 {
-            let world = env.world().context("the environment has no world after reset")?;
+            let world = env
+                .world()
+                .context("the environment has no world after reset")?;
             let path = args.out.join(format!("frame_{step:05}.svg"));
             fs::write(&path, frame(world, step))
                 .with_context(|| format!("writing {}", path.display()))?;

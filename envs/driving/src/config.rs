@@ -263,7 +263,11 @@ impl ScenarioConfig {
             return Err(bad("horizon", self.horizon, "an integer in 1..=10000000"));
         }
         if self.warmup_steps > 1_000_000 {
-            return Err(bad("warmup_steps", self.warmup_steps, "an integer in 0..=1000000"));
+            return Err(bad(
+                "warmup_steps",
+                self.warmup_steps,
+                "an integer in 0..=1000000",
+            ));
         }
         finite_in("vehicle_length", self.vehicle_length, 0.5, 30.0)?;
         finite_in("vehicle_width", self.vehicle_width, 0.1, 10.0)?;
@@ -301,7 +305,8 @@ impl ScenarioConfig {
         if let Some(r) = self.sensing_range {
             finite_in("sensing_range", r, 0.0, 1e9)?;
         }
-        if self.default_character.len() != 3 || self.default_character.iter().any(|c| !c.is_finite())
+        if self.default_character.len() != 3
+            || self.default_character.iter().any(|c| !c.is_finite())
         {
             return Err(bad(
                 "default_character",

@@ -166,6 +166,14 @@ impl DrivingEnv {
         self.w().vehicles()
     }
 
+    /// Every touching pair by rapier's full collision pipeline, an independent cross-check of
+    /// the step's own contact test (which the trace's `collision` column reports).
+    pub fn rapier_contacts(&mut self) -> Vec<(usize, usize)> {
+        self.world
+            .as_mut()
+            .map_or(Vec::new(), World::rapier_contacts)
+    }
+
     /// Safety-layer interventions of agent `agent` since reset.
     pub fn interventions(&self, agent: usize) -> u64 {
         self.w().vehicles()[agent].interventions
@@ -179,6 +187,13 @@ impl DrivingEnv {
     /// The neighbours agent `agent` senses now.
     pub fn neighbours(&self, agent: usize) -> Neighbours {
         self.w().neighbours(agent)
+    }
+
+    fn refresh_gaps(&mut self) {
+        let world = self.world.as_ref().expect("reset");
+        for i in 0..self.cfg.agents {
+            self.gaps_before[i] = normalised_leader_gap(&self.cfg, &world.neighbours(i));
+        }
     }
 
     fn finish_step_rewards(&mut self) {
@@ -195,6 +210,7 @@ impl DrivingEnv {
                 v.lane_change != 0,
             );
             self.components[3 * i..3 * i + 3].copy_from_slice(&c);
+            self.gaps_before[i] = normalised_leader_gap(&self.cfg, &nb);
             self.fixed[i] = if v.lane_change_failed {
                 self.cfg.reward.r_fail as f32
             } else {
@@ -243,6 +259,7 @@ impl Env for DrivingEnv {
         self.terminated = false;
         self.components.fill(0.0);
         self.fixed.fill(0.0);
+        self.refresh_gaps();
         Ok(())
     }
 
@@ -269,6 +286,7 @@ impl Env for DrivingEnv {
         self.terminated = s.terminated;
         self.components = s.components;
         self.fixed = s.fixed;
+        self.refresh_gaps();
         Ok(())
     }
 
@@ -296,9 +314,8 @@ impl Env for DrivingEnv {
             c.lane_change = a.discrete.unwrap_or(0);
         }
         let world = self.world.as_mut().expect("checked");
-        for i in 0..self.cfg.agents {
-            self.gaps_before[i] = normalised_leader_gap(&self.cfg, &world.neighbours(i));
-        }
+        // gaps_before holds each agent's dp_lS of the current state (set at reset/set_state and
+        // by the previous step's reward pass).
         world.step(Some(&self.commands));
         if !world.touching().is_empty() {
             // A crash ends the episode for everyone (as in FLOW). With the safety layer on this

@@ -116,7 +116,10 @@ pub fn builtin(name: &str) -> Result<ScenarioConfig, EnvError> {
 }
 
 fn list<T: std::fmt::Display>(v: &[T]) -> String {
-    v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",")
+    v.iter()
+        .map(|x| x.to_string())
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 /// The `--param` keys of a driving scenario, with `base`'s values as defaults.
@@ -147,11 +150,13 @@ pub fn param_specs(base: &ScenarioConfig) -> Vec<ParamSpec> {
 fn floats(name: &str, raw: &str) -> Result<Vec<f64>, EnvError> {
     raw.split(',')
         .map(|s| {
-            s.trim().parse::<f64>().map_err(|_| EnvError::InvalidParameter {
-                name: name.into(),
-                value: raw.into(),
-                allowed: "comma-separated numbers".into(),
-            })
+            s.trim()
+                .parse::<f64>()
+                .map_err(|_| EnvError::InvalidParameter {
+                    name: name.into(),
+                    value: raw.into(),
+                    allowed: "comma-separated numbers".into(),
+                })
         })
         .collect()
 }
@@ -260,7 +265,15 @@ pub fn build(name: &str, params: &Params) -> Result<DrivingEnv, EnvError> {
     cfg.validate()?;
     let mut resolved: Vec<(String, String)> = specs
         .iter()
-        .map(|s| (s.name.clone(), params.get(&s.name).cloned().unwrap_or_else(|| s.default.clone())))
+        .map(|s| {
+            (
+                s.name.clone(),
+                params
+                    .get(&s.name)
+                    .cloned()
+                    .unwrap_or_else(|| s.default.clone()),
+            )
+        })
         .collect();
     resolved.retain(|(k, v)| !(k == "file" && v.is_empty()));
     DrivingEnv::new(cfg, resolved)

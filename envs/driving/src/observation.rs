@@ -62,12 +62,7 @@ impl RoadView {
     /// `x` wrapped into `[0, length)`.
     #[inline]
     pub fn wrap(&self, x: f64) -> f64 {
-        let r = x.rem_euclid(self.length);
-        if r >= self.length {
-            0.0
-        } else {
-            r
-        }
+        crate::world::wrap(x, self.length)
     }
 
     /// Move one vehicle one step kinematically, as the authors' `D` does:
@@ -126,11 +121,7 @@ where
 {
     let k = ego.lane as i64;
     let mut nb = Neighbours {
-        lane_exists: [
-            k + 1 < road.lanes as i64,
-            true,
-            k >= 1 && road.lanes > 1,
-        ],
+        lane_exists: [k + 1 < road.lanes as i64, true, k >= 1 && road.lanes > 1],
         ..Default::default()
     };
     let mut best_ahead = [f64::INFINITY; 3];
@@ -145,7 +136,11 @@ where
         };
         // Distances going around the ring, centre to centre, in [0, L).
         let ahead = road.wrap(o.position - ego.position);
-        let behind = road.wrap(ego.position - o.position);
+        let behind = if ahead > 0.0 {
+            road.length - ahead
+        } else {
+            0.0
+        };
         if ahead < best_ahead[slot] {
             let gap = ahead - road.vehicle_length;
             if gap <= range {
@@ -174,7 +169,12 @@ where
 
 /// `(dv, dp)` of one slot, normalised, with the missing-neighbour convention.
 #[inline]
-pub fn slot_values(road: &RoadView, ego_speed: f64, n: Option<Neighbour>, exists: bool) -> (f32, f32) {
+pub fn slot_values(
+    road: &RoadView,
+    ego_speed: f64,
+    n: Option<Neighbour>,
+    exists: bool,
+) -> (f32, f32) {
     match (exists, n) {
         (false, _) => (0.0, 0.0),
         (true, None) => (0.0, 1.0),
@@ -187,7 +187,11 @@ pub fn slot_values(road: &RoadView, ego_speed: f64, n: Option<Neighbour>, exists
 
 /// Write the 14 observation values (see the module docs) for `ego` with neighbours `nb`.
 pub fn write_observation(road: &RoadView, ego: &VehicleState, nb: &Neighbours, out: &mut [f32]) {
-    assert_eq!(out.len(), OBS_DIM, "observation buffer must have {OBS_DIM} values");
+    assert_eq!(
+        out.len(),
+        OBS_DIM,
+        "observation buffer must have {OBS_DIM} values"
+    );
     out[0] = (ego.speed / road.speed_limit) as f32;
     for slot in 0..3 {
         let (dv, dp) = slot_values(road, ego.speed, nb.leader[slot], nb.lane_exists[slot]);

@@ -1,6 +1,10 @@
 //! The rapier2d side: every vehicle is a kinematic rigid body with a box collider in the road's
-//! own chart (x = arc length along the ring, y = lateral offset from the outer edge), and
-//! rapier's collision pipeline reports which bodies touch.
+//! own chart (x = arc length along the ring, y = lateral offset from the outer edge). Each step
+//! moves the bodies; whether two vehicles touch is parry2d's exact test of their colliders at
+//! their bodies' poses, for the candidate pairs the world's lane lists give
+//! ([`Physics::touching_pairs`]). Rapier's own collision pipeline (BVH broad phase and narrow
+//! phase) gives the same answer for all pairs at once ([`Physics::rapier_contacts`]); it costs
+//! more than the whole rest of a step, so the tests use it as an independent cross-check.
 //!
 //! The ring is periodic in x: each body carries a second, identical collider shifted by the ring
 //! length, so two vehicles on either side of the seam (`x` near `L` and near `0`) still meet in
@@ -36,7 +40,12 @@ pub struct Physics {
 
 impl Physics {
     /// One body (and its two colliders) per vehicle, at `poses` (chart x, y).
-    pub fn new(poses: &[(f64, f64)], ring_length: f64, vehicle_length: f64, vehicle_width: f64) -> Self {
+    pub fn new(
+        poses: &[(f64, f64)],
+        ring_length: f64,
+        vehicle_length: f64,
+        vehicle_width: f64,
+    ) -> Self {
         let mut p = Self {
             bodies: RigidBodySet::new(),
             colliders: ColliderSet::new(),
@@ -66,18 +75,52 @@ impl Physics {
             }
             p.handles.push(h);
         }
-        p.detect(&mut Vec::new());
         p
     }
 
-    /// Move every body to its new pose and run rapier's collision detection; `touching` receives
-    /// each touching pair `(i, j)`, `i < j`, once, ascending.
-    pub fn update(&mut self, poses: &[(f64, f64)], touching: &mut Vec<(usize, usize)>) {
+    /// Move every body to its new pose (chart x, y).
+    pub fn update(&mut self, poses: &[(f64, f64)]) {
         for (h, &(x, y)) in self.handles.iter().zip(poses) {
-            let body = &mut self.bodies[*h];
-            body.set_position(Pose::translation(x as f32, y as f32), false);
+            self.bodies[*h].set_position(Pose::translation(x as f32, y as f32), false);
         }
-        self.detect(touching);
+    }
+
+    /// Of the `candidates` pairs, those whose colliders touch or overlap at their bodies' poses
+    /// (parry2d's exact test, periodic in x), into `out` as `(i, j)` with `i < j`, ascending.
+    pub fn touching_pairs<I>(&self, candidates: I, out: &mut Vec<(usize, usize)>)
+    where
+        I: IntoIterator<Item = (usize, usize)>,
+    {
+        out.clear();
+        let shape = self.vehicle_shape();
+        for (i, j) in candidates {
+            let pi = self.bodies[self.handles[i]].position();
+            let pj = self.bodies[self.handles[j]].position();
+            let mut dx = pj.translation.x - pi.translation.x;
+            if dx > self.length * 0.5 {
+                dx -= self.length;
+            } else if dx < -self.length * 0.5 {
+                dx += self.length;
+            }
+            let a = Pose::translation(0.0, pi.translation.y);
+            let b = Pose::translation(dx, pj.translation.y);
+            let hit = parry2d::query::intersection_test(&a, &shape, &b, &shape)
+                .map(|r| r.intersecting)
+                .unwrap_or(true);
+            if hit {
+                out.push((i.min(j), i.max(j)));
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+    }
+
+    /// Every touching pair by rapier's collision pipeline (broad phase, narrow phase, sensor
+    /// intersections; the ghost colliders close the ring), `(i, j)` with `i < j`, ascending.
+    pub fn rapier_contacts(&mut self) -> Vec<(usize, usize)> {
+        let mut out = Vec::new();
+        self.detect(&mut out);
+        out
     }
 
     fn detect(&mut self, touching: &mut Vec<(usize, usize)>) {

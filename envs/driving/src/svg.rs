@@ -96,7 +96,11 @@ fn vehicles(world: &World, g: &Geometry, out: &mut String) {
     for (i, v) in world.vehicles().iter().enumerate() {
         let (x, y) = world.chart_pose(i);
         let (px, py, heading) = g.screen(x, y);
-        let fill = if v.collided { "#e02020" } else { colour(v.kind) };
+        let fill = if v.collided {
+            "#e02020"
+        } else {
+            colour(v.kind)
+        };
         let stroke = if v.intervened { "#e02020" } else { "#101010" };
         let _ = write!(
             out,

@@ -29,18 +29,22 @@ pub struct TraceRow {
 
 /// Rows for every vehicle of `world`, labelled `step`.
 pub fn trace_rows(world: &World, step: usize) -> impl Iterator<Item = TraceRow> + '_ {
-    world.vehicles().iter().enumerate().map(move |(i, v)| TraceRow {
-        step,
-        vehicle: i,
-        kind: v.kind,
-        lane: v.lane,
-        position: v.position,
-        speed: v.speed,
-        accel: v.accel,
-        lane_change: v.lane_change,
-        safety_intervention: v.intervened,
-        collision: v.collided,
-    })
+    world
+        .vehicles()
+        .iter()
+        .enumerate()
+        .map(move |(i, v)| TraceRow {
+            step,
+            vehicle: i,
+            kind: v.kind,
+            lane: v.lane,
+            position: v.position,
+            speed: v.speed,
+            accel: v.accel,
+            lane_change: v.lane_change,
+            safety_intervention: v.intervened,
+            collision: v.collided,
+        })
 }
 
 /// Writes trace rows as CSV under [`TRACE_HEADER`].

@@ -127,6 +127,7 @@ pub struct World {
     touching: Vec<(usize, usize)>,
     scratch_speed: Vec<f64>,
     scratch_pose: Vec<(f64, f64)>,
+    scratch_pairs: Vec<(usize, usize)>,
     lc_steps: u32,
     half_body_lanes: f64,
 }
@@ -179,6 +180,7 @@ impl World {
             touching: Vec::new(),
             scratch_speed: vec![0.0; n],
             scratch_pose: Vec::with_capacity(n),
+            scratch_pairs: Vec::new(),
             lc_steps,
             half_body_lanes,
         };
@@ -199,14 +201,19 @@ impl World {
         for (i, v) in snap.vehicles.iter().enumerate() {
             let want = kind_of(&cfg, i);
             if v.kind != want {
-                return Err(format!("vehicle {i} is {:?}, the scenario has {want:?}", v.kind));
+                return Err(format!(
+                    "vehicle {i} is {:?}, the scenario has {want:?}",
+                    v.kind
+                ));
             }
             if v.lane >= cfg.lanes
                 || !(v.position.is_finite() && (0.0..cfg.length).contains(&v.position))
                 || !(v.speed.is_finite() && (0.0..=cfg.speed_limit).contains(&v.speed))
                 || !v.lateral.is_finite()
             {
-                return Err(format!("vehicle {i} has a lane, position, speed or lateral out of range"));
+                return Err(format!(
+                    "vehicle {i} has a lane, position, speed or lateral out of range"
+                ));
             }
         }
         let cfg = Arc::new(cfg);
@@ -247,9 +254,15 @@ impl World {
         }
     }
 
-    /// The touching pairs rapier reported after the last step.
+    /// The touching pairs after the last step (parry2d's test of the rapier colliders).
     pub fn touching(&self) -> &[(usize, usize)] {
         &self.touching
+    }
+
+    /// Every touching pair by rapier's full collision pipeline (an independent cross-check of
+    /// [`World::touching`]; costs more than a step).
+    pub fn rapier_contacts(&mut self) -> Vec<(usize, usize)> {
+        self.physics.rapier_contacts()
     }
 
     /// The rapier side (bodies and colliders), for inspection.
@@ -287,7 +300,10 @@ impl World {
         let (lo, hi) = (y_body.min(y_lane) - hw, y_body.max(y_lane) + hw);
         (
             (dx as f32, ((lo + hi) * 0.5) as f32),
-            ((self.cfg.vehicle_length * 0.5) as f32, ((hi - lo) * 0.5) as f32),
+            (
+                (self.cfg.vehicle_length * 0.5) as f32,
+                ((hi - lo) * 0.5) as f32,
+            ),
         )
     }
 
@@ -304,10 +320,8 @@ impl World {
         let y_target = (target as f64 + 0.5) * cfg.lane_width;
         let half_lane = (cfg.lane_width * 0.5 - 1e-4) as f32;
         // The farthest any clearance box reaches, to skip far vehicles cheaply.
-        let reach = cfg.vehicle_length
-            + brake_distance(cfg.speed_limit, b, cfg.dt)
-            + cfg.safety_gap
-            + 1.0;
+        let reach =
+            cfg.vehicle_length + brake_distance(cfg.speed_limit, b, cfg.dt) + cfg.safety_gap + 1.0;
         for &j in &self.lane_lists[target] {
             let j = j as usize;
             if j == i {
@@ -344,7 +358,12 @@ impl World {
 
     /// Leader of a vehicle at `position` (not `exclude`) among those occupying `lane`:
     /// `(index, bumper gap, speed)`.
-    pub fn leader_in_lane(&self, lane: usize, position: f64, exclude: usize) -> Option<(usize, f64, f64)> {
+    pub fn leader_in_lane(
+        &self,
+        lane: usize,
+        position: f64,
+        exclude: usize,
+    ) -> Option<(usize, f64, f64)> {
         let list = &self.lane_lists[lane];
         if list.is_empty() {
             return None;
@@ -361,7 +380,12 @@ impl World {
     }
 
     /// Follower of a vehicle at `position` (not `exclude`) among those occupying `lane`.
-    pub fn follower_in_lane(&self, lane: usize, position: f64, exclude: usize) -> Option<(usize, f64, f64)> {
+    pub fn follower_in_lane(
+        &self,
+        lane: usize,
+        position: f64,
+        exclude: usize,
+    ) -> Option<(usize, f64, f64)> {
         let list = &self.lane_lists[lane];
         if list.is_empty() {
             return None;
@@ -387,10 +411,17 @@ impl World {
     fn idm_accel_in(&self, i: usize, lane: usize, skip: usize) -> f64 {
         let v = &self.vehicles[i];
         let leader = self.leader_skipping(lane, v.position, i, skip);
-        self.idm_of(i).acceleration(v.speed, leader.map(|(_, g, s)| (g, s)))
+        self.idm_of(i)
+            .acceleration(v.speed, leader.map(|(_, g, s)| (g, s)))
     }
 
-    fn leader_skipping(&self, lane: usize, position: f64, a: usize, b: usize) -> Option<(usize, f64, f64)> {
+    fn leader_skipping(
+        &self,
+        lane: usize,
+        position: f64,
+        a: usize,
+        b: usize,
+    ) -> Option<(usize, f64, f64)> {
         let list = &self.lane_lists[lane];
         if list.is_empty() {
             return None;
@@ -471,8 +502,7 @@ impl World {
                 VehicleKind::LaneChanger => {
                     let v = &self.vehicles[i];
                     if v.lc_steps_left == 0 && v.cooldown == 0 {
-                        self.mobil_choice(i)
-                            .map_or(0, |t| t as i32 - v.lane as i32)
+                        self.mobil_choice(i).map_or(0, |t| t as i32 - v.lane as i32)
                     } else {
                         0
                     }
@@ -525,7 +555,10 @@ impl World {
             if cfg.safety {
                 let floor = (v.speed - b * cfg.dt).max(0.0);
                 let mut capped = false;
-                for lane in occupied_lanes(v, self.half_body_lanes, cfg.lanes).into_iter().flatten() {
+                for lane in occupied_lanes(v, self.half_body_lanes, cfg.lanes)
+                    .into_iter()
+                    .flatten()
+                {
                     if let Some((_, gap, vl)) = self.leader_in_lane(lane, v.position, i) {
                         let cap = safe_speed(gap, vl, b, cfg.dt, cfg.safety_gap);
                         if v_new > cap {
@@ -565,8 +598,30 @@ impl World {
         let mut poses = std::mem::take(&mut self.scratch_pose);
         poses.clear();
         poses.extend(self.vehicles.iter().map(|v| chart_pose(&self.cfg, v)));
-        self.physics.update(&poses, &mut self.touching);
+        self.physics.update(&poses);
         self.scratch_pose = poses;
+        // Two bodies can only overlap if they share a lane they occupy and are less than a
+        // vehicle length apart: scan each lane's list (sorted by position, cyclic) for such pairs.
+        let mut cand = std::mem::take(&mut self.scratch_pairs);
+        cand.clear();
+        let (len, ring) = (self.cfg.vehicle_length, self.cfg.length);
+        for list in &self.lane_lists {
+            let n = list.len();
+            for a in 0..n {
+                for step in 1..n {
+                    let b = (a + step) % n;
+                    let (i, j) = (list[a] as usize, list[b] as usize);
+                    let d = wrap(self.vehicles[j].position - self.vehicles[i].position, ring);
+                    if d > len {
+                        break;
+                    }
+                    cand.push((i, j));
+                }
+            }
+        }
+        self.physics
+            .touching_pairs(cand.iter().copied(), &mut self.touching);
+        self.scratch_pairs = cand;
         for &(i, j) in &self.touching {
             self.vehicles[i].collided = true;
             self.vehicles[j].collided = true;
@@ -597,7 +652,6 @@ impl World {
             }
         }
     }
-
 }
 
 fn insert_sorted(list: &mut Vec<u32>, i: u32, vs: &[Vehicle]) {
@@ -612,6 +666,17 @@ fn insert_sorted(list: &mut Vec<u32>, i: u32, vs: &[Vehicle]) {
 /// `x` wrapped into `[0, length)`.
 #[inline]
 pub fn wrap(x: f64, length: f64) -> f64 {
+    // Fast path: differences of two positions in [0, L) and one-step moves.
+    if (0.0..length).contains(&x) {
+        return x;
+    }
+    if x < 0.0 && x >= -length {
+        let r = x + length;
+        return if r >= length { 0.0 } else { r };
+    }
+    if x >= length && x < 2.0 * length {
+        return x - length;
+    }
     let r = x.rem_euclid(length);
     if r >= length {
         0.0

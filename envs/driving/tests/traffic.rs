@@ -45,13 +45,19 @@ fn idm_uniform_flow_equilibrium_holds() {
     // The equilibrium solves 1 - (v/v0)^4 = ((s0 + v T) / gap)^2.
     let lhs = 1.0 - (v_eq / 30.0).powi(4);
     let rhs = ((2.0 + v_eq) / gap).powi(2);
-    assert!((lhs - rhs).abs() < 1e-9 && v_eq > 3.0 && v_eq < 3.6, "v_eq = {v_eq}");
+    assert!(
+        (lhs - rhs).abs() < 1e-9 && v_eq > 3.0 && v_eq < 3.6,
+        "v_eq = {v_eq}"
+    );
 
     let mut w = World::new(single_lane(0.0, v_eq), 5);
     for _ in 0..3000 {
         w.step(None);
         for s in speeds(&w) {
-            assert!((s - v_eq).abs() < 1e-6, "speed {s} left the equilibrium {v_eq}");
+            assert!(
+                (s - v_eq).abs() < 1e-6,
+                "speed {s} left the equilibrium {v_eq}"
+            );
         }
     }
     // Still evenly spaced, and the safety layer never had to act.
@@ -99,7 +105,10 @@ fn sugiyama_ring_develops_stop_and_go_waves() {
 /// Brute-force overlap check of every pair of bodies, with parry2d, in the ring's chart.
 fn overlapping_pairs(w: &World) -> Vec<(usize, usize)> {
     let c = w.config();
-    let h = ((c.vehicle_length * 0.5) as f32, (c.vehicle_width * 0.5) as f32);
+    let h = (
+        (c.vehicle_length * 0.5) as f32,
+        (c.vehicle_width * 0.5) as f32,
+    );
     let n = w.vehicles().len();
     let mut out = Vec::new();
     for i in 0..n {
@@ -128,10 +137,21 @@ fn random_steps_without_overlap(name: &str, extra: &[(&str, &str)], steps: usize
         }
         let a = random_actions(&env, &mut rng);
         env.step(&a).unwrap();
+        if t % 10 == 0 {
+            // Rapier's own broad + narrow phase agrees (no contact).
+            let c = env.rapier_contacts();
+            assert!(
+                c.is_empty(),
+                "{name}: step {t}: rapier reports contact {c:?}"
+            );
+        }
         let w = env.world().unwrap();
         let bad = overlapping_pairs(w);
         assert!(bad.is_empty(), "{name}: step {t}: bodies overlap: {bad:?}");
-        assert!(w.touching().is_empty(), "{name}: step {t}: rapier reports contact");
+        assert!(
+            w.touching().is_empty(),
+            "{name}: step {t}: contact reported"
+        );
         for (i, v) in w.vehicles().iter().enumerate() {
             lane_changes += (v.lane_change != 0) as usize;
             refusals += v.lane_change_failed as usize;
@@ -140,9 +160,14 @@ fn random_steps_without_overlap(name: &str, extra: &[(&str, &str)], steps: usize
             }
         }
     }
-    let interventions = (0..env.n_agents()).map(|i| env.interventions(i)).sum::<u64>();
+    let interventions = (0..env.n_agents())
+        .map(|i| env.interventions(i))
+        .sum::<u64>();
     // The random policy really exercised lane changes, refusals and the safety layer.
-    assert!(lane_changes > steps / 50, "{name}: only {lane_changes} lane changes");
+    assert!(
+        lane_changes > steps / 50,
+        "{name}: only {lane_changes} lane changes"
+    );
     assert!(
         refusals > steps * env.n_agents() / 50,
         "{name}: only {refusals} refusals"
@@ -162,7 +187,12 @@ fn random_actions_with_humans_never_overlap() {
     random_steps_without_overlap("ring-humans", &[("warmup_steps", "100")], 20_000, 4);
     random_steps_without_overlap(
         "ring",
-        &[("length", "150"), ("lanes", "3"), ("agents", "21"), ("lane_change_time", "0")],
+        &[
+            ("length", "150"),
+            ("lanes", "3"),
+            ("agents", "21"),
+            ("lane_change_time", "0"),
+        ],
         20_000,
         5,
     );
@@ -179,6 +209,10 @@ fn without_the_safety_layer_random_driving_crashes() {
         let a = random_actions(&env, &mut rng);
         env.step(&a).unwrap();
         steps += 1;
+        // The step's contact test, the brute-force parry check and rapier's pipeline agree.
+        let own = env.world().unwrap().touching().to_vec();
+        assert_eq!(own, overlapping_pairs(env.world().unwrap()), "step {steps}");
+        assert_eq!(own, env.rapier_contacts(), "step {steps}");
     }
     assert!(env.status(0).terminated, "no crash in {steps} steps");
     assert!(env.vehicles().iter().any(|v| v.collided));
@@ -211,9 +245,16 @@ fn lane_change_into_an_occupied_gap_is_refused_with_r_fail() {
     let p = params(&[("lanes", "2"), ("agents", "3"), ("placement", "uniform")]);
     let mut env = build("ring", &p).unwrap();
     // Agent 0 in lane 0 at 100 m; agent 1 alongside in lane 1 (2 m ahead); agent 2 far away.
-    place(&mut env, &[(0, 100.0, 2.0), (1, 102.0, 2.0), (1, 200.0, 2.0)]);
+    place(
+        &mut env,
+        &[(0, 100.0, 2.0), (1, 102.0, 2.0), (1, 200.0, 2.0)],
+    );
     env.step(&[act(0.0, 1), act(0.0, 0), act(0.0, 1)]).unwrap();
-    assert_eq!(env.vehicles()[0].lane, 0, "the change into the occupied gap happened");
+    assert_eq!(
+        env.vehicles()[0].lane,
+        0,
+        "the change into the occupied gap happened"
+    );
     assert!((env.fixed_reward(0) - -0.3).abs() < 1e-7);
     // Agent 2 asked for lane 2, which does not exist: refused too.
     assert_eq!(env.vehicles()[2].lane, 1);
@@ -222,13 +263,19 @@ fn lane_change_into_an_occupied_gap_is_refused_with_r_fail() {
 
     // A gap that is free geometrically but too short for the follower's speed is refused too:
     // agent 1 behind in lane 1 at 5 m/s, 6.5 m behind (gap 1.5 m < the room it needs).
-    place(&mut env, &[(0, 100.0, 0.0), (1, 93.5, 5.0), (1, 200.0, 2.0)]);
+    place(
+        &mut env,
+        &[(0, 100.0, 0.0), (1, 93.5, 5.0), (1, 200.0, 2.0)],
+    );
     env.step(&[act(0.0, 1), act(0.0, 0), act(0.0, 0)]).unwrap();
     assert_eq!(env.vehicles()[0].lane, 0);
     assert!((env.fixed_reward(0) - -0.3).abs() < 1e-7);
 
     // A free gap: accepted, no r_fail, and the vehicle moves sideways over lane_change_time.
-    place(&mut env, &[(0, 100.0, 2.0), (1, 140.0, 2.0), (1, 200.0, 2.0)]);
+    place(
+        &mut env,
+        &[(0, 100.0, 2.0), (1, 140.0, 2.0), (1, 200.0, 2.0)],
+    );
     env.step(&[act(0.0, 1), act(0.0, 0), act(0.0, 0)]).unwrap();
     let v = &env.vehicles()[0];
     assert_eq!((v.lane, v.lane_change), (1, 1));
@@ -283,7 +330,10 @@ fn reward_components_match_hand_computation() {
 
     // R3: ego (agent 0) in lane 0 at 100 m behind a leader 25 m ahead (gap 25 - 5 = 20 m)
     // changes into lane 1 behind a leader 10 m ahead (gap 5 m): less room, so R3 < 0.
-    place(&mut env, &[(0, 100.0, 2.0), (0, 125.0, 2.0), (1, 110.0, 2.0)]);
+    place(
+        &mut env,
+        &[(0, 100.0, 2.0), (0, 125.0, 2.0), (1, 110.0, 2.0)],
+    );
     env.step(&[act(0.0, 1), act(0.0, 0), act(0.0, 0)]).unwrap();
     assert_eq!(env.vehicles()[0].lane_change, 1);
     let before = 20.0 / 300.0;
@@ -295,7 +345,10 @@ fn reward_components_match_hand_computation() {
     // The only follower in the new lane is agent 2 going around the ring, 285 m back: R2 = 0.
     assert_eq!(r[1], 0.0);
     // A change into more room costs nothing.
-    place(&mut env, &[(0, 100.0, 2.0), (0, 110.0, 2.0), (1, 140.0, 2.0)]);
+    place(
+        &mut env,
+        &[(0, 100.0, 2.0), (0, 110.0, 2.0), (1, 140.0, 2.0)],
+    );
     env.step(&[act(0.0, 1), act(0.0, 0), act(0.0, 0)]).unwrap();
     assert_eq!(env.vehicles()[0].lane_change, 1);
     assert_eq!(env.reward_components(0)[2], 0.0);
@@ -308,14 +361,17 @@ fn observation_layout_and_missing_neighbours() {
     let p = params(&[("lanes", "3"), ("agents", "3"), ("placement", "uniform")]);
     let mut env = build("ring", &p).unwrap();
     // Ego in lane 0 (no right lane); leader in lane 1 20 m ahead; follower in lane 0 10 m behind.
-    place(&mut env, &[(0, 100.0, 2.0), (1, 120.0, 3.0), (0, 90.0, 4.0)]);
+    place(
+        &mut env,
+        &[(0, 100.0, 2.0), (1, 120.0, 3.0), (0, 90.0, 4.0)],
+    );
     let mut o = vec![0.0f32; 14];
     env.observe(0, &mut o);
     let l = 300.0f32;
     assert!((o[0] - 0.4).abs() < 1e-6); // 2 / 5
     assert!((o[1] - 0.2).abs() < 1e-6); // left leader dv (3 - 2) / 5
     assert!((o[7] - 15.0 / l).abs() < 1e-6); // left leader gap 20 - 5
-    // Left follower: the same vehicle going around the ring: 280 m behind.
+                                             // Left follower: the same vehicle going around the ring: 280 m behind.
     assert!((o[10] - 275.0 / l).abs() < 1e-5);
     // Same lane: follower 10 m behind (gap 5) at 4 m/s, and it is also the leader around.
     assert!((o[5] - 0.4).abs() < 1e-6);
@@ -341,7 +397,10 @@ fn observation_layout_and_missing_neighbours() {
     assert_eq!(o, o2);
     // The authors' one-step D: move the others kinematically, rebuild the ego's observation.
     let road = env.road();
-    let moved: Vec<_> = others.iter().map(|s| road.advance(s, 1.0, 0, 0.1)).collect();
+    let moved: Vec<_> = others
+        .iter()
+        .map(|s| road.advance(s, 1.0, 0, 0.1))
+        .collect();
     eftb_driving::observation_from_neighbours(&road, &states[0], &moved, &mut o2);
     let nb = find_neighbours(&road, &states[0], moved.iter().copied().enumerate());
     assert!((nb.follower[SAME].unwrap().gap - (5.0 - 0.1 * 4.1)).abs() < 1e-9);
@@ -355,7 +414,10 @@ fn observation_layout_and_missing_neighbours() {
 fn every_scenario_conforms_to_the_contract() {
     for (name, extra) in [
         ("ring", vec![("horizon", "40")]),
-        ("ring-humans", vec![("horizon", "40"), ("warmup_steps", "30")]),
+        (
+            "ring-humans",
+            vec![("horizon", "40"), ("warmup_steps", "30")],
+        ),
         ("ring-single", vec![("horizon", "40")]),
     ] {
         let mut env = build(name, &params(&extra)).unwrap();
@@ -376,13 +438,24 @@ fn scenario_files_and_params() {
     assert_eq!((ring.lanes, ring.agents, ring.length), (5, 21, 300.0));
     let h = builtin("driving/ring-humans").unwrap();
     assert_eq!(
-        (h.lanes, h.length, h.speed_limit, h.dt, h.horizon, h.warmup_steps),
+        (
+            h.lanes,
+            h.length,
+            h.speed_limit,
+            h.dt,
+            h.horizon,
+            h.warmup_steps
+        ),
         (5, 300.0, 5.0, 0.1, 3000, 750)
     );
     assert_eq!((h.agents, h.idm_humans, h.lc_humans), (1, 10, 10));
     assert_eq!(builtin("ring-single").unwrap().lanes, 1);
 
-    let env = build("ring", &params(&[("agents", "4"), ("v_star", "3,3.5,4,4.5")])).unwrap();
+    let env = build(
+        "ring",
+        &params(&[("agents", "4"), ("v_star", "3,3.5,4,4.5")]),
+    )
+    .unwrap();
     assert_eq!(env.n_agents(), 4);
     assert_eq!(env.target_speed(3), 4.5);
     assert_eq!(env.spec().reward_components, ["R1", "R2", "R3"]);
@@ -391,15 +464,21 @@ fn scenario_files_and_params() {
     assert_eq!(a.describe(), "box[1] in [-3,3] + discrete {-1..1}");
 
     // Bad input names the field and the allowed range.
-    let err = build("ring", &params(&[("lanes", "0")])).unwrap_err().to_string();
+    let err = build("ring", &params(&[("lanes", "0")]))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("lanes") && err.contains("1..=16"), "{err}");
-    let err = build("ring", &params(&[("v_star", "9")])).unwrap_err().to_string();
+    let err = build("ring", &params(&[("v_star", "9")]))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("target_speed"), "{err}");
     let err = build("ring", &params(&[("agents", "4"), ("v_star", "3,4")]))
         .unwrap_err()
         .to_string();
     assert!(err.contains("target_speeds"), "{err}");
-    let err = build("ring", &params(&[("lanez", "2")])).unwrap_err().to_string();
+    let err = build("ring", &params(&[("lanez", "2")]))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("lanez"), "{err}");
     let err = build("ring", &params(&[("agents", "90"), ("length", "100")]))
         .unwrap_err()
@@ -410,7 +489,11 @@ fn scenario_files_and_params() {
     let dir = std::env::temp_dir().join(format!("eftb-driving-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let f = dir.join("mine.toml");
-    std::fs::write(&f, "lanes = 2\nlength = 120.0\nagents = 3\nidm_humans = 2\n").unwrap();
+    std::fs::write(
+        &f,
+        "lanes = 2\nlength = 120.0\nagents = 3\nidm_humans = 2\n",
+    )
+    .unwrap();
     let env = build("ring", &params(&[("file", f.to_str().unwrap())])).unwrap();
     assert_eq!((env.config().lanes, env.config().idm_humans), (2, 2));
     std::fs::write(&f, "lanes = 2\nbogus = 1\n").unwrap();
