@@ -74,7 +74,7 @@ pub fn run(args: Args) -> Result<()> {
             }
             env.step(&actions)?;
         }
-        if step as u64 % args.every == 0 {
+        if (step as u64).is_multiple_of(args.every) {
             let world = env
                 .world()
                 .context("the environment has no world after reset")?;

@@ -206,11 +206,11 @@ impl World {
                     v.kind
                 ));
             }
-            if v.lane >= cfg.lanes
-                || !(v.position.is_finite() && (0.0..cfg.length).contains(&v.position))
-                || !(v.speed.is_finite() && (0.0..=cfg.speed_limit).contains(&v.speed))
-                || !v.lateral.is_finite()
-            {
+            let ok = v.lane < cfg.lanes
+                && (0.0..cfg.length).contains(&v.position)
+                && (0.0..=cfg.speed_limit).contains(&v.speed)
+                && v.lateral.is_finite();
+            if !ok {
                 return Err(format!(
                     "vehicle {i} has a lane, position, speed or lateral out of range"
                 ));
@@ -476,7 +476,11 @@ impl World {
                 new_gain = after - before;
             }
             let incentive = a_me_new - a_me + m.politeness * (new_gain + old_gain);
-            if incentive > m.threshold && best.map_or(true, |(b, _)| incentive > b) {
+            let better = match best {
+                None => true,
+                Some((b, _)) => incentive > b,
+            };
+            if incentive > m.threshold && better {
                 best = Some((incentive, t));
             }
         }
