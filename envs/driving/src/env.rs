@@ -73,7 +73,7 @@ struct EnvState {
 #[derive(Clone)]
 pub struct DrivingEnv {
     spec: Arc<EnvSpec>,
-    cfg: ScenarioConfig,
+    cfg: Arc<ScenarioConfig>,
     world: Option<World>,
     step: usize,
     terminated: bool,
@@ -125,7 +125,7 @@ impl DrivingEnv {
             fixed: vec![0.0; n],
             commands: vec![Command::default(); n],
             gaps_before: vec![1.0; n],
-            cfg,
+            cfg: Arc::new(cfg),
         })
     }
 
@@ -250,7 +250,7 @@ impl Env for DrivingEnv {
     }
 
     fn reset(&mut self, seed: u64) -> Result<(), EnvError> {
-        let mut world = World::new(self.cfg.clone(), seed);
+        let mut world = World::new(Arc::clone(&self.cfg), seed);
         for _ in 0..self.cfg.warmup_steps {
             world.step(None);
         }
@@ -279,7 +279,7 @@ impl Env for DrivingEnv {
                 format!("{} is past the horizon {}", s.step, self.cfg.horizon),
             ));
         }
-        let world = World::from_snapshot(self.cfg.clone(), s.world)
+        let world = World::from_snapshot(Arc::clone(&self.cfg), s.world)
             .map_err(|e| EnvError::state("world.vehicles", e))?;
         self.world = Some(world);
         self.step = s.step;

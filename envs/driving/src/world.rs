@@ -151,8 +151,8 @@ fn occupied_lanes(v: &Vehicle, hw: f64, lanes: usize) -> [Option<usize>; 2] {
 
 impl World {
     /// A world for `cfg`, reset from `seed`.
-    pub fn new(cfg: ScenarioConfig, seed: u64) -> Self {
-        let cfg = Arc::new(cfg);
+    pub fn new(cfg: impl Into<Arc<ScenarioConfig>>, seed: u64) -> Self {
+        let cfg: Arc<ScenarioConfig> = cfg.into();
         let lc_steps = (cfg.lane_change_time / cfg.dt).round().max(1.0) as u32;
         let half_body_lanes = cfg.vehicle_width / cfg.lane_width * 0.5;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -190,7 +190,11 @@ impl World {
     }
 
     /// Restore a world from a [`World::snapshot`] of one with the same configuration.
-    pub fn from_snapshot(cfg: ScenarioConfig, snap: WorldSnapshot) -> Result<Self, String> {
+    pub fn from_snapshot(
+        cfg: impl Into<Arc<ScenarioConfig>>,
+        snap: WorldSnapshot,
+    ) -> Result<Self, String> {
+        let cfg: Arc<ScenarioConfig> = cfg.into();
         if snap.vehicles.len() != cfg.n_vehicles() {
             return Err(format!(
                 "{} vehicles, the scenario has {}",
@@ -216,7 +220,6 @@ impl World {
                 ));
             }
         }
-        let cfg = Arc::new(cfg);
         let lc_steps = (cfg.lane_change_time / cfg.dt).round().max(1.0) as u32;
         let hw = cfg.vehicle_width / cfg.lane_width * 0.5;
         Ok(Self::from_parts(cfg, snap.vehicles, snap.rng, lc_steps, hw))

@@ -523,3 +523,31 @@ fn fork_is_independent_and_bodies_follow_the_road() {
         assert!((x as f64 - cx).abs() < 1e-3 && (y as f64 - cy).abs() < 1e-3);
     }
 }
+
+/// A sensing range hides far neighbours: they read as missing and are not visible.
+#[test]
+fn sensing_range_limits_what_an_agent_sees() {
+    let p = params(&[
+        ("lanes", "2"),
+        ("agents", "3"),
+        ("placement", "uniform"),
+        ("sensing_range", "10"),
+    ]);
+    let mut env = build("ring", &p).unwrap();
+    // Agent 1 is 8 m ahead in lane 1 (gap 3 m: seen); agent 2 is 60 m ahead in lane 0 (not).
+    place(
+        &mut env,
+        &[(0, 100.0, 2.0), (1, 108.0, 2.0), (0, 160.0, 2.0)],
+    );
+    let mut vis = Vec::new();
+    env.visible_agents(0, &mut vis);
+    assert_eq!(vis, vec![1]);
+    let mut o = vec![0.0f32; 14];
+    env.observe(0, &mut o);
+    assert!((o[7] - 3.0 / 300.0).abs() < 1e-6, "left leader gap");
+    assert_eq!(
+        (o[2], o[8]),
+        (0.0, 1.0),
+        "same-lane leader out of range reads as missing"
+    );
+}

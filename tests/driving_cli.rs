@@ -1,0 +1,191 @@
+//! The driving world through the `eftb` command line: envs, rollout --trace, render.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::process::Command;
+
+fn eftb(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
+        .args(args)
+        .output()
+        .expect("eftb runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("eftb-driving-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+#[test]
+fn envs_lists_the_driving_scenarios() {
+    let (ok, out, _) = eftb(&["envs"]);
+    assert!(ok);
+    for id in ["driving/ring", "driving/ring-humans", "driving/ring-single"] {
+        assert!(out.contains(id), "{id} missing");
+    }
+    assert!(out.contains("reward components: R1, R2, R3 (fixed term: r_fail)"));
+}
+
+struct Row {
+    step: usize,
+    vehicle: usize,
+    kind: String,
+    lane: usize,
+    position: f64,
+    collision: u8,
+}
+
+fn read_trace(text: &str) -> Vec<Row> {
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "step,vehicle,kind,lane,position,speed,accel,lane_change,safety_intervention,collision"
+    );
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            assert_eq!(f.len(), 10, "{l}");
+            Row {
+                step: f[0].parse().unwrap(),
+                vehicle: f[1].parse().unwrap(),
+                kind: f[2].to_string(),
+                lane: f[3].parse().unwrap(),
+                position: f[4].parse().unwrap(),
+                collision: f[9].parse().unwrap(),
+            }
+        })
+        .collect()
+}
+
+/// The "done when": `eftb rollout --env driving/ring --policy random --episodes 3
+/// --trace t.csv` writes a trace in which no two vehicles overlap.
+#[test]
+fn rollout_trace_has_one_row_per_step_and_vehicle_and_no_overlap() {
+    let p = tmp("t.csv");
+    let ps = p.to_str().unwrap();
+    let (ok, out, err) = eftb(&[
+        "rollout",
+        "--env",
+        "driving/ring",
+        "--policy",
+        "random",
+        "--episodes",
+        "3",
+        "--trace",
+        ps,
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("trace written"), "{out}");
+    let rows = read_trace(&std::fs::read_to_string(&p).unwrap());
+    assert_eq!(rows.len(), 3 * 3001 * 21);
+    assert!(rows.iter().all(|r| r.kind == "agent" && r.collision == 0));
+    // Group by (episode, step); a step number going down starts the next episode.
+    let mut groups: Vec<Vec<&Row>> = Vec::new();
+    let mut last = usize::MAX;
+    for r in &rows {
+        if r.step != last {
+            groups.push(Vec::new());
+            last = r.step;
+        }
+        groups.last_mut().unwrap().push(r);
+    }
+    assert_eq!(groups.len(), 3 * 3001);
+    let (ring, len) = (300.0, 5.0);
+    for g in &groups {
+        assert_eq!(g.len(), 21);
+        let mut by_lane: HashMap<usize, Vec<f64>> = HashMap::new();
+        for r in g {
+            assert!(r.vehicle < 21);
+            by_lane.entry(r.lane).or_default().push(r.position);
+        }
+        for pos in by_lane.values_mut() {
+            pos.sort_by(f64::total_cmp);
+            for k in 0..pos.len() {
+                if pos.len() < 2 {
+                    break;
+                }
+                let d = (pos[(k + 1) % pos.len()] - pos[k]).rem_euclid(ring);
+                assert!(
+                    d >= len,
+                    "two vehicles {d} m apart in one lane at step {}",
+                    g[0].step
+                );
+            }
+        }
+    }
+
+    // Humans show up with their kinds.
+    let p2 = tmp("h.csv");
+    let (ok, _, err) = eftb(&[
+        "rollout",
+        "--env",
+        "driving/ring-humans",
+        "--param",
+        "horizon=20",
+        "--param",
+        "warmup_steps=10",
+        "--episodes",
+        "1",
+        "--trace",
+        p2.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let rows = read_trace(&std::fs::read_to_string(&p2).unwrap());
+    let kinds: Vec<&str> = rows[..21].iter().map(|r| r.kind.as_str()).collect();
+    assert_eq!(kinds.iter().filter(|k| **k == "agent").count(), 1);
+    assert_eq!(kinds.iter().filter(|k| **k == "idm").count(), 10);
+    assert_eq!(kinds.iter().filter(|k| **k == "lc").count(), 10);
+
+    // --trace is for driving environments.
+    let (ok, _, err) = eftb(&[
+        "rollout",
+        "--env",
+        "toy/line",
+        "--episodes",
+        "1",
+        "--trace",
+        ps,
+    ]);
+    assert!(!ok);
+    assert!(err.contains("driving"), "{err}");
+}
+
+#[test]
+fn render_writes_svg_frames_and_an_animation() {
+    let dir = tmp("render");
+    let ds = dir.to_str().unwrap();
+    let (ok, out, err) = eftb(&[
+        "render",
+        "--env",
+        "driving/ring",
+        "--seed",
+        "1",
+        "--steps",
+        "20",
+        "--every",
+        "5",
+        "--out",
+        ds,
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("5 frames"), "{out}");
+    for s in [0, 5, 10, 15, 20] {
+        let f = std::fs::read_to_string(dir.join(format!("frame_{s:05}.svg"))).unwrap();
+        assert!(f.starts_with("<svg"));
+        assert_eq!(f.matches("<title>vehicle").count(), 21);
+        assert!(f.contains(&format!("step {s}")));
+    }
+    let anim = std::fs::read_to_string(dir.join("ring.svg")).unwrap();
+    assert_eq!(anim.matches("<animate ").count(), 5);
+    assert_eq!(anim.matches("<title>vehicle").count(), 5 * 21);
+
+    let (ok, _, err) = eftb(&["render", "--env", "toy/line", "--out", ds]);
+    assert!(!ok);
+    assert!(err.contains("driving"), "{err}");
+}
