@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::ScenarioConfig;
 use crate::observation::{write_observation, Neighbours, RoadView, VehicleState, OBS_DIM, SAME};
-use crate::world::{Command, Vehicle, VehicleKind, World, WorldSnapshot};
+use crate::world::{Command, Vehicle, World, WorldSnapshot};
 
 /// Names of the reward components, in order.
 pub const COMPONENTS: [&str; 3] = ["R1", "R2", "R3"];
@@ -229,19 +229,13 @@ impl std::fmt::Debug for DrivingEnv {
     }
 }
 
+/// Own speed and lane index in `[0, 1]`; relative speeds and gaps in `[-1, 1]` (a gap is
+/// slightly negative for a vehicle alongside in a next lane).
 fn obs_space() -> BoxSpace {
     let mut low = vec![-1.0f32; OBS_DIM];
-    let mut high = vec![1.0f32; OBS_DIM];
     low[0] = 0.0;
     low[13] = 0.0;
-    // Gaps: a vehicle alongside in a next lane gives a small negative value.
-    for k in 7..13 {
-        low[k] = -1.0;
-        high[k] = 1.0;
-    }
-    high[0] = 1.0;
-    high[13] = 1.0;
-    BoxSpace::new(low, high)
+    BoxSpace::new(low, vec![1.0f32; OBS_DIM])
 }
 
 impl Env for DrivingEnv {
@@ -365,9 +359,4 @@ impl Env for DrivingEnv {
     fn step_count(&self) -> usize {
         self.step
     }
-}
-
-/// Whether `kind` is a policy-driven vehicle.
-pub fn is_agent(kind: VehicleKind) -> bool {
-    kind == VehicleKind::Agent
 }

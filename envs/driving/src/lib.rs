@@ -49,6 +49,43 @@
 //!   `reset` with the agents driven by IDM toward their `v*`. A collision (only possible with
 //!   `safety=false`) terminates every agent, as a crash ends a FLOW episode.
 //!
+//! ## For the EFT agent (Algorithm 3)
+//!
+//! * Exact `D`: [`eftb_api::Env::fork`] clones the world (a few microseconds for 21 vehicles),
+//!   steps without touching the original.
+//! * The authors' one-step kinematic `D`: build the concrete env with [`build`], read every
+//!   vehicle's `(lane, position, speed)` with [`DrivingEnv::vehicle_states`] (vehicle `j` is
+//!   agent `j`), move the visible ones with [`RoadView::advance`] (`DrivingEnv::road`), keep
+//!   the ego still, and call [`observation_from_neighbours`] with the ego's state and the others':
+//!   the environment's own `observe` is that same function over every other vehicle.
+//!
+//! ```
+//! use eftb_api::{Env, Params};
+//! let mut env = eftb_driving::build("ring", &Params::new()).unwrap();
+//! env.reset(3).unwrap();
+//! let (road, states) = (env.road(), env.vehicle_states());
+//! let mut vis = Vec::new();
+//! env.visible_agents(0, &mut vis);
+//! // Others as the ego would predict them one step ahead (here: every visible agent brakes).
+//! let others: Vec<_> = (1..states.len())
+//!     .map(|j| if vis.contains(&j) { road.advance(&states[j], -1.0, 0, 0.1) } else { states[j] })
+//!     .collect();
+//! let mut predicted = vec![0.0f32; eftb_driving::OBS_DIM];
+//! eftb_driving::observation_from_neighbours(&road, &states[0], &others, &mut predicted);
+//! // With the others left where they are it is exactly the current observation.
+//! let mut now = vec![0.0f32; eftb_driving::OBS_DIM];
+//! eftb_driving::observation_from_neighbours(&road, &states[0], &states[1..], &mut now);
+//! let mut obs = vec![0.0f32; eftb_driving::OBS_DIM];
+//! env.observe(0, &mut obs);
+//! assert_eq!(now, obs);
+//! ```
+//!
+//! ## Throughput
+//!
+//! `cargo bench -p eftb-driving --bench throughput` measures env-steps/s of the 21-vehicle
+//! `ring` on one thread (random actions), with and without every agent's observation, the same
+//! for `ring-humans`, and `fork`.
+//!
 //! ## Choices and deviations, in one place
 //!
 //! * The paper's `R3` multiplies two relative positions; in metres it would dwarf `R1`, so it
