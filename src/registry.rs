@@ -9,6 +9,7 @@ use eftb_api::{Env, EnvError, Params, Scenario};
 pub fn scenarios() -> Vec<Scenario> {
     let mut all = Vec::new();
     all.extend(eftb_api::toy::scenarios());
+    all.extend(eftb_mpe::scenarios());
     all
 }
 

@@ -1,0 +1,674 @@
+//! [`MpeEnv`]: the three scenarios behind one [`Env`] implementation.
+
+use eftb_api::{
+    Action, ActionSpace, AgentSpec, AgentStatus, BoxSpace, DiscreteSpace, Env, EnvError, EnvSpec,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::rng::NumpyRng;
+use crate::world::{self, dist, AgentProps, Layout};
+
+/// Number of action choices / continuous action dimension: `[no_action, left, right, down, up]`.
+pub const ACTION_DIM: usize = 5;
+/// Discount the paper's learners use on MPE.
+pub const GAMMA: f32 = 0.95;
+
+/// Which mpe2 scenario an [`MpeEnv`] runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// `simple_spread_v3`: `N` agents cover `N` landmarks without colliding.
+    Spread,
+    /// `simple_adversary_v3`: one adversary, `N` good agents, `N` landmarks (one is the goal).
+    Adversary,
+    /// `simple_tag_v3`: adversaries (slow) chase good agents (fast) around obstacles.
+    Tag,
+}
+
+impl Kind {
+    /// The scenario id, e.g. `mpe/simple_spread`.
+    pub fn id(self) -> &'static str {
+        match self {
+            Kind::Spread => "mpe/simple_spread",
+            Kind::Adversary => "mpe/simple_adversary",
+            Kind::Tag => "mpe/simple_tag",
+        }
+    }
+
+    /// Names of the two reward components.
+    pub fn components(self) -> [&'static str; 2] {
+        match self {
+            Kind::Spread => ["distance", "collision"],
+            Kind::Adversary => ["good_distance", "adversary_distance"],
+            Kind::Tag => ["tag", "boundary"],
+        }
+    }
+}
+
+/// The resolved parameters of one MPE scenario (mpe2's constructor arguments).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MpeConfig {
+    pub kind: Kind,
+    /// Spread: agents = landmarks = `N`. Adversary: good agents = landmarks = `N`.
+    pub n: usize,
+    /// Tag only.
+    pub num_good: usize,
+    /// Tag only (adversary always has one).
+    pub num_adversaries: usize,
+    /// Tag only.
+    pub num_obstacles: usize,
+    /// Spread only: weight of the local (collision) reward.
+    pub local_ratio: f64,
+    pub max_cycles: usize,
+    pub continuous_actions: bool,
+}
+
+impl MpeConfig {
+    /// mpe2's defaults for a scenario.
+    pub fn default_for(kind: Kind) -> Self {
+        Self {
+            kind,
+            n: match kind {
+                Kind::Spread => 3,
+                _ => 2,
+            },
+            num_good: 1,
+            num_adversaries: 3,
+            num_obstacles: 2,
+            local_ratio: 0.5,
+            max_cycles: 25,
+            continuous_actions: false,
+        }
+    }
+
+    pub fn continuous(mut self, yes: bool) -> Self {
+        self.continuous_actions = yes;
+        self
+    }
+}
+
+/// The world state as JSON ([`Env::state`] / [`Env::set_state`]).
+///
+/// ```json
+/// {
+///   "scenario": "mpe/simple_adversary",
+///   "step": 0,
+///   "agents": [ { "name": "adversary_0", "pos": [0.1, -0.3], "vel": [0.0, 0.0] }, ... ],
+///   "landmarks": [ { "pos": [0.5, 0.2] }, ... ],
+///   "goal": 1
+/// }
+/// ```
+///
+/// * `agents`: every agent in mpe2's order (see [`Env::spec`]), position and velocity (f64).
+/// * `landmarks`: every landmark (spread's landmarks, adversary's landmarks, tag's obstacles);
+///   landmarks never move.
+/// * `goal`: simple_adversary only, the index of the goal landmark.
+/// * `step`: steps taken since the episode started (the episode is truncated at `max_cycles`).
+/// * `scenario` and each agent's `name` may be left out; when given they must match.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldState {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scenario: Option<String>,
+    pub step: usize,
+    pub agents: Vec<AgentState>,
+    pub landmarks: Vec<LandmarkState>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal: Option<usize>,
+}
+
+/// One agent's part of [`WorldState`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentState {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    pub pos: [f64; 2],
+    pub vel: [f64; 2],
+}
+
+/// One landmark's part of [`WorldState`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LandmarkState {
+    pub pos: [f64; 2],
+}
+
+/// One of mpe2's simple_spread / simple_adversary / simple_tag, with mpe2 1.1.1's physics,
+/// observations and rewards. See the [crate docs](crate).
+#[derive(Clone, Debug)]
+pub struct MpeEnv {
+    spec: EnvSpec,
+    cfg: MpeConfig,
+    layout: Layout,
+    n_adversaries: usize,
+    /// Every entity: agents first, then landmarks.
+    pos: Vec<[f64; 2]>,
+    vel: Vec<[f64; 2]>,
+    force: Vec<[f64; 2]>,
+    goal: usize,
+    steps: usize,
+    ready: bool,
+    /// `K = 2` components per agent, agent-major.
+    components: Vec<f32>,
+}
+
+fn bound(x: f64) -> f64 {
+    if x < 0.9 {
+        0.0
+    } else if x < 1.0 {
+        (x - 0.9) * 10.0
+    } else {
+        (2.0 * x - 2.0).exp().min(10.0)
+    }
+}
+
+impl MpeEnv {
+    /// Build a scenario. Parameters are assumed range-checked (see [`crate::scenarios`]).
+    pub fn new(cfg: MpeConfig) -> Self {
+        let (agents, n_landmarks, landmark_size, landmark_collide, names) = match cfg.kind {
+            Kind::Spread => {
+                let a = AgentProps {
+                    size: 0.15,
+                    sensitivity: world::DEFAULT_SENSITIVITY,
+                    max_speed: None,
+                    collide: true,
+                    adversary: false,
+                };
+                let names: Vec<(String, &str)> =
+                    (0..cfg.n).map(|i| (format!("agent_{i}"), "agent")).collect();
+                (vec![a; cfg.n], cfg.n, 0.05, false, names)
+            }
+            Kind::Adversary => {
+                let props = |adversary| AgentProps {
+                    size: 0.15,
+                    sensitivity: world::DEFAULT_SENSITIVITY,
+                    max_speed: None,
+                    collide: false,
+                    adversary,
+                };
+                let mut agents = vec![props(true)];
+                agents.extend(std::iter::repeat_n(props(false), cfg.n));
+                let mut names = vec![("adversary_0".to_string(), "adversary")];
+                names.extend((0..cfg.n).map(|i| (format!("agent_{i}"), "good")));
+                (agents, cfg.n, 0.08, false, names)
+            }
+            Kind::Tag => {
+                let props = |adversary: bool| AgentProps {
+                    size: if adversary { 0.075 } else { 0.05 },
+                    sensitivity: if adversary { 3.0 } else { 4.0 },
+                    max_speed: Some(if adversary { 1.0 } else { 1.3 }),
+                    collide: true,
+                    adversary,
+                };
+                let mut agents = vec![props(true); cfg.num_adversaries];
+                agents.extend(std::iter::repeat_n(props(false), cfg.num_good));
+                let mut names: Vec<(String, &str)> = (0..cfg.num_adversaries)
+                    .map(|i| (format!("adversary_{i}"), "adversary"))
+                    .collect();
+                names.extend((0..cfg.num_good).map(|i| (format!("agent_{i}"), "good")));
+                (agents, cfg.num_obstacles, 0.2, true, names)
+            }
+        };
+        let n_adversaries = agents.iter().filter(|a| a.adversary).count();
+        let layout = Layout::new(agents, n_landmarks, landmark_size, landmark_collide);
+        let na = layout.n_agents();
+        let n_good = na - n_adversaries;
+
+        let action = if cfg.continuous_actions {
+            ActionSpace::continuous(BoxSpace::uniform(ACTION_DIM, 0.0, 1.0))
+        } else {
+            ActionSpace::discrete(DiscreteSpace::new(ACTION_DIM as u32))
+        };
+        let lr = cfg.local_ratio as f32;
+        let agent_specs = names
+            .into_iter()
+            .enumerate()
+            .map(|(i, (name, team))| {
+                let adversary = layout.agents[i].adversary;
+                let obs_dim = match cfg.kind {
+                    Kind::Spread => 4 + 2 * n_landmarks + 4 * (na - 1),
+                    Kind::Adversary if adversary => 2 * n_landmarks + 2 * (na - 1),
+                    Kind::Adversary => 2 + 2 * n_landmarks + 2 * (na - 1),
+                    Kind::Tag => {
+                        4 + 2 * n_landmarks + 2 * (na - 1) + 2 * (n_good - usize::from(!adversary))
+                    }
+                };
+                let default_character = match cfg.kind {
+                    Kind::Spread => vec![1.0 - lr, lr],
+                    Kind::Adversary if adversary => vec![0.0, -1.0],
+                    Kind::Adversary => vec![1.0, 1.0],
+                    Kind::Tag if adversary => vec![1.0, 0.0],
+                    Kind::Tag => vec![1.0, 1.0],
+                };
+                AgentSpec {
+                    name,
+                    team: team.to_string(),
+                    observation: BoxSpace::unbounded(obs_dim),
+                    action: action.clone(),
+                    default_character,
+                }
+            })
+            .collect();
+        let mut params = Vec::new();
+        match cfg.kind {
+            Kind::Spread => {
+                params.push(("N".into(), cfg.n.to_string()));
+                params.push(("local_ratio".into(), cfg.local_ratio.to_string()));
+            }
+            Kind::Adversary => params.push(("N".into(), cfg.n.to_string())),
+            Kind::Tag => {
+                params.push(("num_good".into(), cfg.num_good.to_string()));
+                params.push(("num_adversaries".into(), cfg.num_adversaries.to_string()));
+                params.push(("num_obstacles".into(), cfg.num_obstacles.to_string()));
+            }
+        }
+        params.push(("max_cycles".into(), cfg.max_cycles.to_string()));
+        params.push((
+            "continuous_actions".into(),
+            cfg.continuous_actions.to_string(),
+        ));
+        let spec = EnvSpec {
+            id: cfg.kind.id().into(),
+            agents: agent_specs,
+            reward_components: cfg.kind.components().iter().map(|s| s.to_string()).collect(),
+            fixed_reward: None,
+            max_steps: cfg.max_cycles,
+            gamma: GAMMA,
+            params,
+        };
+        let ne = layout.n_entities();
+        Self {
+            spec,
+            n_adversaries,
+            pos: vec![[0.0; 2]; ne],
+            vel: vec![[0.0; 2]; na],
+            force: vec![[0.0; 2]; na],
+            goal: 0,
+            steps: 0,
+            ready: false,
+            components: vec![0.0; 2 * na],
+            layout,
+            cfg,
+        }
+    }
+
+    pub fn config(&self) -> &MpeConfig {
+        &self.cfg
+    }
+
+    /// The current world state (as [`Env::state`] writes it, typed).
+    pub fn world_state(&self) -> WorldState {
+        let na = self.layout.n_agents();
+        WorldState {
+            scenario: Some(self.spec.id.clone()),
+            step: self.steps,
+            agents: (0..na)
+                .map(|i| AgentState {
+                    name: Some(self.spec.agents[i].name.clone()),
+                    pos: self.pos[i],
+                    vel: self.vel[i],
+                })
+                .collect(),
+            landmarks: self.pos[na..]
+                .iter()
+                .map(|&pos| LandmarkState { pos })
+                .collect(),
+            goal: (self.cfg.kind == Kind::Adversary).then_some(self.goal),
+        }
+    }
+
+    /// Start from a typed world state (checked: counts, names, goal, finiteness, step).
+    pub fn set_world_state(&mut self, s: &WorldState) -> Result<(), EnvError> {
+        let na = self.layout.n_agents();
+        let nl = self.layout.n_landmarks;
+        if let Some(id) = &s.scenario {
+            if id != &self.spec.id {
+                return Err(EnvError::state(
+                    "scenario",
+                    format!("state is for '{id}', this environment is '{}'", self.spec.id),
+                ));
+            }
+        }
+        if s.agents.len() != na {
+            return Err(EnvError::state(
+                "agents",
+                format!("need {na} agents, got {}", s.agents.len()),
+            ));
+        }
+        if s.landmarks.len() != nl {
+            return Err(EnvError::state(
+                "landmarks",
+                format!("need {nl} landmarks, got {}", s.landmarks.len()),
+            ));
+        }
+        for (i, a) in s.agents.iter().enumerate() {
+            if let Some(name) = &a.name {
+                if name != &self.spec.agents[i].name {
+                    return Err(EnvError::state(
+                        format!("agents[{i}].name"),
+                        format!("expected '{}', got '{name}'", self.spec.agents[i].name),
+                    ));
+                }
+            }
+            if !a.pos.iter().chain(&a.vel).all(|v| v.is_finite()) {
+                return Err(EnvError::state(
+                    format!("agents[{i}]"),
+                    "pos and vel must be finite",
+                ));
+            }
+        }
+        for (j, l) in s.landmarks.iter().enumerate() {
+            if !l.pos.iter().all(|v| v.is_finite()) {
+                return Err(EnvError::state(
+                    format!("landmarks[{j}].pos"),
+                    "must be finite",
+                ));
+            }
+        }
+        let goal = match (self.cfg.kind, s.goal) {
+            (Kind::Adversary, Some(g)) if g < nl => g,
+            (Kind::Adversary, Some(g)) => {
+                return Err(EnvError::state(
+                    "goal",
+                    format!("{g} is not a landmark index in 0..{nl}"),
+                ))
+            }
+            (Kind::Adversary, None) => {
+                return Err(EnvError::state(
+                    "goal",
+                    "simple_adversary needs the goal landmark index",
+                ))
+            }
+            (_, Some(_)) => {
+                return Err(EnvError::state(
+                    "goal",
+                    "only simple_adversary has a goal landmark",
+                ))
+            }
+            (_, None) => 0,
+        };
+        if s.step > self.cfg.max_cycles {
+            return Err(EnvError::state(
+                "step",
+                format!("{} is past max_cycles = {}", s.step, self.cfg.max_cycles),
+            ));
+        }
+        for (i, a) in s.agents.iter().enumerate() {
+            self.pos[i] = a.pos;
+            self.vel[i] = a.vel;
+        }
+        for (j, l) in s.landmarks.iter().enumerate() {
+            self.pos[na + j] = l.pos;
+        }
+        self.goal = goal;
+        self.steps = s.step;
+        self.components.fill(0.0);
+        self.ready = true;
+        Ok(())
+    }
+
+    /// The action force of one agent (`SimpleEnv._set_action`).
+    #[inline]
+    fn action_force(&self, agent: usize, a: &Action) -> [f64; 2] {
+        let mut u = [0.0f64; 2];
+        if self.cfg.continuous_actions {
+            let c = &a.continuous;
+            // mpe2 takes the differences in f32 (the action's dtype), then widens.
+            u[0] += (c[2] - c[1]) as f64;
+            u[1] += (c[4] - c[3]) as f64;
+        } else {
+            match a.discrete {
+                Some(1) => u[0] = -1.0,
+                Some(2) => u[0] = 1.0,
+                Some(3) => u[1] = -1.0,
+                Some(4) => u[1] = 1.0,
+                _ => {}
+            }
+        }
+        let s = self.layout.agents[agent].sensitivity;
+        [u[0] * s, u[1] * s]
+    }
+
+    fn is_collision(&self, a: usize, b: usize) -> bool {
+        dist(self.pos[a], self.pos[b]) < self.layout.agents[a].size + self.layout.agents[b].size
+    }
+
+    /// Each agent's reward components on the current state.
+    fn compute_rewards(&mut self) {
+        let na = self.layout.n_agents();
+        match self.cfg.kind {
+            Kind::Spread => {
+                let mut global = 0.0f64;
+                for l in na..self.pos.len() {
+                    let mut m = f64::INFINITY;
+                    for a in 0..na {
+                        let d = dist(self.pos[a], self.pos[l]);
+                        if d < m {
+                            m = d;
+                        }
+                    }
+                    global -= m;
+                }
+                for i in 0..na {
+                    let mut collisions = 0.0f64;
+                    for j in 0..na {
+                        if j != i && self.is_collision(j, i) {
+                            collisions -= 1.0;
+                        }
+                    }
+                    self.components[2 * i] = global as f32;
+                    self.components[2 * i + 1] = collisions as f32;
+                }
+            }
+            Kind::Adversary => {
+                let goal = self.pos[na + self.goal];
+                let mut adv = 0.0f64;
+                for a in 0..self.n_adversaries {
+                    adv += dist(self.pos[a], goal);
+                }
+                let mut good = f64::INFINITY;
+                for a in self.n_adversaries..na {
+                    let d = dist(self.pos[a], goal);
+                    if d < good {
+                        good = d;
+                    }
+                }
+                for i in 0..na {
+                    self.components[2 * i] = (-good) as f32;
+                    self.components[2 * i + 1] = adv as f32;
+                }
+            }
+            Kind::Tag => {
+                let nadv = self.n_adversaries;
+                let mut pairs = 0usize;
+                for g in nadv..na {
+                    for a in 0..nadv {
+                        if self.is_collision(g, a) {
+                            pairs += 1;
+                        }
+                    }
+                }
+                for i in 0..na {
+                    let tag = if i < nadv {
+                        10.0 * pairs as f64
+                    } else {
+                        let mut rew = 0.0f64;
+                        for a in 0..nadv {
+                            if self.is_collision(a, i) {
+                                rew -= 10.0;
+                            }
+                        }
+                        rew
+                    };
+                    let p = self.pos[i];
+                    let boundary = -bound(p[0].abs()) - bound(p[1].abs());
+                    self.components[2 * i] = tag as f32;
+                    self.components[2 * i + 1] = boundary as f32;
+                }
+            }
+        }
+    }
+
+    /// Draw mpe2's initial state from `rng` (`Scenario.reset_world`).
+    fn draw_initial(&mut self, rng: &mut NumpyRng) {
+        let na = self.layout.n_agents();
+        let nl = self.layout.n_landmarks;
+        if self.cfg.kind == Kind::Adversary {
+            self.goal = rng.integers(nl as u32) as usize;
+        }
+        for i in 0..na {
+            self.pos[i] = [rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)];
+            self.vel[i] = [0.0, 0.0];
+        }
+        let r = if self.cfg.kind == Kind::Tag { 0.9 } else { 1.0 };
+        for j in 0..nl {
+            self.pos[na + j] = [rng.uniform(-r, r), rng.uniform(-r, r)];
+        }
+    }
+}
+
+/// Write `to - from` into `out[0..2]`, as f32.
+#[inline]
+fn rel(out: &mut [f32], to: [f64; 2], from: [f64; 2]) {
+    out[0] = (to[0] - from[0]) as f32;
+    out[1] = (to[1] - from[1]) as f32;
+}
+
+impl Env for MpeEnv {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    /// Exactly mpe2's `env.reset(seed=seed)`: the same initial world state.
+    fn reset(&mut self, seed: u64) -> Result<(), EnvError> {
+        let mut rng = NumpyRng::new(seed);
+        self.draw_initial(&mut rng);
+        self.steps = 0;
+        self.components.fill(0.0);
+        self.ready = true;
+        Ok(())
+    }
+
+    fn set_state(&mut self, state: &serde_json::Value) -> Result<(), EnvError> {
+        let s = WorldState::deserialize(state).map_err(|e| EnvError::state("state", e.to_string()))?;
+        self.set_world_state(&s)
+    }
+
+    fn state(&self) -> serde_json::Value {
+        serde_json::to_value(self.world_state()).expect("a world state serialises")
+    }
+
+    fn step(&mut self, actions: &[Action]) -> Result<(), EnvError> {
+        if !self.ready {
+            return Err(EnvError::NotReset);
+        }
+        if self.steps >= self.cfg.max_cycles {
+            return Err(EnvError::EpisodeFinished);
+        }
+        self.check_actions(actions)?;
+        for (i, a) in actions.iter().enumerate() {
+            self.force[i] = self.action_force(i, a);
+        }
+        world::step(&self.layout, &mut self.pos, &mut self.vel, &mut self.force);
+        self.steps += 1;
+        self.compute_rewards();
+        Ok(())
+    }
+
+    fn observe(&self, agent: usize, out: &mut [f32]) {
+        let na = self.layout.n_agents();
+        let me = self.pos[agent];
+        let mut k = 0;
+        let put_vel_pos = |out: &mut [f32], k: &mut usize| {
+            let v = self.vel[agent];
+            out[0] = v[0] as f32;
+            out[1] = v[1] as f32;
+            out[2] = me[0] as f32;
+            out[3] = me[1] as f32;
+            *k += 4;
+        };
+        match self.cfg.kind {
+            Kind::Spread => {
+                put_vel_pos(out, &mut k);
+                for l in na..self.pos.len() {
+                    rel(&mut out[k..], self.pos[l], me);
+                    k += 2;
+                }
+                for j in (0..na).filter(|&j| j != agent) {
+                    rel(&mut out[k..], self.pos[j], me);
+                    k += 2;
+                }
+                // The others' communication state: spread's agents are silent, so zeros.
+                out[k..k + 2 * (na - 1)].fill(0.0);
+            }
+            Kind::Adversary => {
+                if agent >= self.n_adversaries {
+                    rel(&mut out[k..], self.pos[na + self.goal], me);
+                    k += 2;
+                }
+                for l in na..self.pos.len() {
+                    rel(&mut out[k..], self.pos[l], me);
+                    k += 2;
+                }
+                for j in (0..na).filter(|&j| j != agent) {
+                    rel(&mut out[k..], self.pos[j], me);
+                    k += 2;
+                }
+            }
+            Kind::Tag => {
+                put_vel_pos(out, &mut k);
+                for l in na..self.pos.len() {
+                    rel(&mut out[k..], self.pos[l], me);
+                    k += 2;
+                }
+                for j in (0..na).filter(|&j| j != agent) {
+                    rel(&mut out[k..], self.pos[j], me);
+                    k += 2;
+                }
+                for j in (self.n_adversaries..na).filter(|&j| j != agent) {
+                    out[k] = self.vel[j][0] as f32;
+                    out[k + 1] = self.vel[j][1] as f32;
+                    k += 2;
+                }
+            }
+        }
+    }
+
+    fn reward_components(&self, agent: usize) -> &[f32] {
+        &self.components[2 * agent..2 * agent + 2]
+    }
+
+    fn fixed_reward(&self, _agent: usize) -> f32 {
+        0.0
+    }
+
+    fn status(&self, _agent: usize) -> AgentStatus {
+        AgentStatus {
+            terminated: false,
+            truncated: self.ready && self.steps >= self.cfg.max_cycles,
+        }
+    }
+
+    /// Every other agent: each scenario's observation holds every other agent's position.
+    fn visible_agents(&self, agent: usize, out: &mut Vec<usize>) {
+        out.clear();
+        out.extend((0..self.layout.n_agents()).filter(|&j| j != agent));
+    }
+
+    /// Discrete 0 (`no_action`), or the zero vector in continuous mode.
+    fn null_action(&self, _agent: usize) -> Action {
+        if self.cfg.continuous_actions {
+            Action::continuous(vec![0.0; ACTION_DIM])
+        } else {
+            Action::discrete(0)
+        }
+    }
+
+    fn fork(&self) -> Box<dyn Env> {
+        Box::new(self.clone())
+    }
+
+    fn step_count(&self) -> usize {
+        self.steps
+    }
+}

@@ -1,0 +1,220 @@
+//! mpe2 1.1.1's world physics (`mpe2/_mpe_utils/core.py`), in f64 with the same operation order.
+//!
+//! Entities are the agents followed by the landmarks. Per step:
+//! 1. each agent's force is its action `u` (already scaled by its sensitivity);
+//! 2. every pair of colliding entities `(a, b)`, `a < b`, adds the soft contact force
+//!    `F = contact_force * (p_a - p_b) / |p_a - p_b| * k * logaddexp(0, -(|p_a - p_b| - (s_a + s_b)) / k)`
+//!    to `a` and `-F` to `b` (only movable entities receive forces), in mpe2's pair order;
+//! 3. each agent integrates `p += v dt`, `v = v (1 - damping) + (F / m) dt`, and its speed is
+//!    clipped to `max_speed` when it has one.
+
+/// Simulation step (`World.dt`).
+pub const DT: f64 = 0.1;
+/// Velocity damping per step (`World.damping`).
+pub const DAMPING: f64 = 0.25;
+/// Contact stiffness (`World.contact_force`).
+pub const CONTACT_FORCE: f64 = 1e2;
+/// Contact softness (`World.contact_margin`).
+pub const CONTACT_MARGIN: f64 = 1e-3;
+/// Mass of every entity (`Entity.initial_mass`).
+pub const MASS: f64 = 1.0;
+/// Action sensitivity of agents without their own `accel`.
+pub const DEFAULT_SENSITIVITY: f64 = 5.0;
+
+/// Below this argument `exp` is exactly zero in f64, so the contact term vanishes.
+const EXP_UNDERFLOW: f64 = -750.0;
+
+/// Fixed properties of one agent.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AgentProps {
+    pub size: f64,
+    /// Multiplies the action into a force (`accel`, or 5.0).
+    pub sensitivity: f64,
+    pub max_speed: Option<f64>,
+    pub collide: bool,
+    pub adversary: bool,
+}
+
+/// The world's fixed layout: agents, landmarks and the precomputed contact pairs.
+#[derive(Clone, Debug)]
+pub struct Layout {
+    pub agents: Vec<AgentProps>,
+    pub n_landmarks: usize,
+    pub landmark_size: f64,
+    pub landmark_collide: bool,
+    /// Entity pairs `(a, b, s_a + s_b)` with `a < b` that exert contact forces, in mpe2's order.
+    pairs: Vec<(usize, usize, f64)>,
+}
+
+impl Layout {
+    pub fn new(
+        agents: Vec<AgentProps>,
+        n_landmarks: usize,
+        landmark_size: f64,
+        landmark_collide: bool,
+    ) -> Self {
+        let na = agents.len();
+        let size = |e: usize| {
+            if e < na {
+                agents[e].size
+            } else {
+                landmark_size
+            }
+        };
+        let collide = |e: usize| {
+            if e < na {
+                agents[e].collide
+            } else {
+                landmark_collide
+            }
+        };
+        let mut pairs = Vec::new();
+        for a in 0..na + n_landmarks {
+            for b in a + 1..na + n_landmarks {
+                // Landmarks never move, so landmark-landmark pairs change nothing.
+                if collide(a) && collide(b) && a < na {
+                    pairs.push((a, b, size(a) + size(b)));
+                }
+            }
+        }
+        Self {
+            agents,
+            n_landmarks,
+            landmark_size,
+            landmark_collide,
+            pairs,
+        }
+    }
+
+    pub fn n_agents(&self) -> usize {
+        self.agents.len()
+    }
+
+    pub fn n_entities(&self) -> usize {
+        self.agents.len() + self.n_landmarks
+    }
+}
+
+/// `numpy.logaddexp(0, x)`, same branches as NumPy's `npy_logaddexp`.
+#[inline]
+pub fn logaddexp0(x: f64) -> f64 {
+    if x == 0.0 {
+        std::f64::consts::LN_2
+    } else if -x > 0.0 {
+        x.exp().ln_1p()
+    } else {
+        x + (-x).exp().ln_1p()
+    }
+}
+
+/// One physics step. `pos` holds every entity (agents first), `vel` and `force` the agents;
+/// `force` must hold each agent's action force on entry and is consumed.
+#[inline]
+pub fn step(layout: &Layout, pos: &mut [[f64; 2]], vel: &mut [[f64; 2]], force: &mut [[f64; 2]]) {
+    let na = layout.agents.len();
+    for &(a, b, dist_min) in &layout.pairs {
+        let dx = pos[a][0] - pos[b][0];
+        let dy = pos[a][1] - pos[b][1];
+        let dist = (dx * dx + dy * dy).sqrt();
+        let x = -(dist - dist_min) / CONTACT_MARGIN;
+        if x < EXP_UNDERFLOW {
+            continue;
+        }
+        let penetration = logaddexp0(x) * CONTACT_MARGIN;
+        let fx = CONTACT_FORCE * dx / dist * penetration;
+        let fy = CONTACT_FORCE * dy / dist * penetration;
+        force[a][0] += fx;
+        force[a][1] += fy;
+        if b < na {
+            force[b][0] += -fx;
+            force[b][1] += -fy;
+        }
+    }
+    for (i, props) in layout.agents.iter().enumerate() {
+        let p = &mut pos[i];
+        let v = &mut vel[i];
+        p[0] += v[0] * DT;
+        p[1] += v[1] * DT;
+        v[0] *= 1.0 - DAMPING;
+        v[1] *= 1.0 - DAMPING;
+        v[0] += force[i][0] / MASS * DT;
+        v[1] += force[i][1] / MASS * DT;
+        if let Some(max) = props.max_speed {
+            let speed = (v[0] * v[0] + v[1] * v[1]).sqrt();
+            if speed > max {
+                v[0] = v[0] / speed * max;
+                v[1] = v[1] / speed * max;
+            }
+        }
+    }
+}
+
+/// Euclidean distance between two points, as mpe2 computes it.
+#[inline]
+pub fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    let dx = a[0] - b[0];
+    let dy = a[1] - b[1];
+    (dx * dx + dy * dy).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn logaddexp_matches_definition() {
+        for &x in &[-800.0f64, -30.0, -1.0, -1e-9, 0.0, 1e-9, 1.0, 30.0, 800.0] {
+            let direct = (1.0f64 + x.exp()).ln();
+            let got = logaddexp0(x);
+            if x.abs() < 700.0 {
+                assert!((got - direct).abs() <= 1e-12 * direct.abs().max(1.0), "{x}");
+            }
+            assert!(got.is_finite());
+        }
+        assert_eq!(logaddexp0(-800.0), 0.0);
+        assert_eq!(logaddexp0(800.0), 800.0);
+    }
+
+    #[test]
+    fn free_agent_integrates_like_mpe2() {
+        // One agent, no contacts: p += v dt; v = 0.75 v + F dt.
+        let layout = Layout::new(
+            vec![AgentProps {
+                size: 0.15,
+                sensitivity: 5.0,
+                max_speed: None,
+                collide: true,
+                adversary: false,
+            }],
+            0,
+            0.05,
+            false,
+        );
+        let mut pos = [[0.0, 0.0]];
+        let mut vel = [[1.0, -2.0]];
+        let mut force = [[5.0, 0.0]];
+        step(&layout, &mut pos, &mut vel, &mut force);
+        assert_eq!(pos[0], [0.1, -0.2]);
+        assert_eq!(vel[0], [0.75 + 0.5, -1.5]);
+    }
+
+    #[test]
+    fn contact_pushes_apart_and_speed_is_capped() {
+        let props = AgentProps {
+            size: 0.1,
+            sensitivity: 3.0,
+            max_speed: Some(1.0),
+            collide: true,
+            adversary: false,
+        };
+        let layout = Layout::new(vec![props.clone(), props], 0, 0.05, false);
+        let mut pos = [[0.0, 0.0], [0.1, 0.0]];
+        let mut vel = [[0.0, 0.0], [0.0, 0.0]];
+        let mut force = [[0.0, 0.0], [0.0, 0.0]];
+        step(&layout, &mut pos, &mut vel, &mut force);
+        // Overlap 0.1: penetration ~ 0.1, force ~ 10 along x: v = 1.0 before the cap.
+        assert!(vel[0][0] < 0.0 && vel[1][0] > 0.0);
+        assert!((vel[0][0] + vel[1][0]).abs() < 1e-12, "equal and opposite");
+        assert!(vel[1][0] <= 1.0 + 1e-12);
+    }
+}
