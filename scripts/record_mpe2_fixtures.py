@@ -224,7 +224,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="envs/mpe/tests/fixtures")
     ap.add_argument("--steps", type=int, default=25)
-    ap.add_argument("--random-episodes", type=int, default=1000)
+    ap.add_argument("--random-episodes", type=int, default=10000)
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -174,8 +174,9 @@ impl MpeEnv {
                     collide: true,
                     adversary: false,
                 };
-                let names: Vec<(String, &str)> =
-                    (0..cfg.n).map(|i| (format!("agent_{i}"), "agent")).collect();
+                let names: Vec<(String, &str)> = (0..cfg.n)
+                    .map(|i| (format!("agent_{i}"), "agent"))
+                    .collect();
                 (vec![a; cfg.n], cfg.n, 0.05, false, names)
             }
             Kind::Adversary => {
@@ -270,7 +271,12 @@ impl MpeEnv {
         let spec = EnvSpec {
             id: cfg.kind.id().into(),
             agents: agent_specs,
-            reward_components: cfg.kind.components().iter().map(|s| s.to_string()).collect(),
+            reward_components: cfg
+                .kind
+                .components()
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
             fixed_reward: None,
             max_steps: cfg.max_cycles,
             gamma: GAMMA,
@@ -325,7 +331,10 @@ impl MpeEnv {
             if id != &self.spec.id {
                 return Err(EnvError::state(
                     "scenario",
-                    format!("state is for '{id}', this environment is '{}'", self.spec.id),
+                    format!(
+                        "state is for '{id}', this environment is '{}'",
+                        self.spec.id
+                    ),
                 ));
             }
         }
@@ -550,7 +559,8 @@ impl Env for MpeEnv {
     }
 
     fn set_state(&mut self, state: &serde_json::Value) -> Result<(), EnvError> {
-        let s = WorldState::deserialize(state).map_err(|e| EnvError::state("state", e.to_string()))?;
+        let s =
+            WorldState::deserialize(state).map_err(|e| EnvError::state("state", e.to_string()))?;
         self.set_world_state(&s)
     }
 

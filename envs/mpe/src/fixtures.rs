@@ -92,10 +92,11 @@ pub fn replay(env: &mut dyn Env, actions: &[Vec<Action>]) -> Result<Vec<StepReco
 }
 
 fn agent_index(spec: &EnvSpec, cell: &str) -> Option<usize> {
-    spec.agents
-        .iter()
-        .position(|a| a.name == cell)
-        .or_else(|| cell.parse::<usize>().ok().filter(|&i| i < spec.agents.len()))
+    spec.agents.iter().position(|a| a.name == cell).or_else(|| {
+        cell.parse::<usize>()
+            .ok()
+            .filter(|&i| i < spec.agents.len())
+    })
 }
 
 fn agent_names(spec: &EnvSpec) -> String {
@@ -114,14 +115,20 @@ fn rows<'a>(
     leading: &[&str],
     prefix: char,
 ) -> Result<(usize, Vec<(usize, Vec<&'a str>)>), FixtureError> {
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
     let (_, header) = lines.next().ok_or_else(|| csv_err(file, 1, "empty file"))?;
     let cols: Vec<&str> = header.split(',').map(str::trim).collect();
     if cols.len() < leading.len() || cols[..leading.len()] != *leading {
         return Err(csv_err(
             file,
             1,
-            format!("header must be {},{prefix}0,{prefix}1,...", leading.join(",")),
+            format!(
+                "header must be {},{prefix}0,{prefix}1,...",
+                leading.join(",")
+            ),
         ));
     }
     for (k, c) in cols[leading.len()..].iter().enumerate() {
@@ -129,7 +136,10 @@ fn rows<'a>(
             return Err(csv_err(
                 file,
                 1,
-                format!("column {} is '{c}', expected '{prefix}{k}'", leading.len() + k + 1),
+                format!(
+                    "column {} is '{c}', expected '{prefix}{k}'",
+                    leading.len() + k + 1
+                ),
             ));
         }
     }
@@ -153,7 +163,13 @@ fn parse_f32(file: &str, line: usize, col: &str, cell: &str) -> Result<f32, Fixt
     cell.parse::<f32>()
         .ok()
         .filter(|v| v.is_finite())
-        .ok_or_else(|| csv_err(file, line, format!("{col} = '{cell}' is not a finite number")))
+        .ok_or_else(|| {
+            csv_err(
+                file,
+                line,
+                format!("{col} = '{cell}' is not a finite number"),
+            )
+        })
 }
 
 /// Put a per-(step, agent) row into a dense `[step][agent]` table, refusing gaps and repeats.
@@ -180,7 +196,11 @@ fn place<T: Clone>(
     Ok(())
 }
 
-fn dense<T>(file: &str, table: Vec<Vec<Option<T>>>, spec: &EnvSpec) -> Result<Vec<Vec<T>>, FixtureError> {
+fn dense<T>(
+    file: &str,
+    table: Vec<Vec<Option<T>>>,
+    spec: &EnvSpec,
+) -> Result<Vec<Vec<T>>, FixtureError> {
     table
         .into_iter()
         .enumerate()
@@ -212,9 +232,13 @@ pub fn parse_actions_csv(
     let n = spec.agents.len();
     let mut table: Vec<Vec<Option<Action>>> = Vec::new();
     for (line, cells) in rows {
-        let step: usize = cells[0]
-            .parse()
-            .map_err(|_| csv_err(file, line, format!("step = '{}' is not a step number", cells[0])))?;
+        let step: usize = cells[0].parse().map_err(|_| {
+            csv_err(
+                file,
+                line,
+                format!("step = '{}' is not a step number", cells[0]),
+            )
+        })?;
         let agent = agent_index(spec, cells[1]).ok_or_else(|| {
             csv_err(
                 file,
@@ -223,19 +247,25 @@ pub fn parse_actions_csv(
             )
         })?;
         let space = &spec.agents[agent].action;
-        let discrete = match (cells[2], space.discrete) {
-            ("", None) => None,
-            ("", Some(d)) => {
-                return Err(csv_err(
-                    file,
-                    line,
-                    format!("discrete is empty; agent {} needs one in {{{}..{}}}", cells[1], d.min(), d.max()),
-                ))
-            }
-            (c, _) => Some(c.parse::<i32>().map_err(|_| {
-                csv_err(file, line, format!("discrete = '{c}' is not an integer"))
-            })?),
-        };
+        let discrete =
+            match (cells[2], space.discrete) {
+                ("", None) => None,
+                ("", Some(d)) => {
+                    return Err(csv_err(
+                        file,
+                        line,
+                        format!(
+                            "discrete is empty; agent {} needs one in {{{}..{}}}",
+                            cells[1],
+                            d.min(),
+                            d.max()
+                        ),
+                    ))
+                }
+                (c, _) => Some(c.parse::<i32>().map_err(|_| {
+                    csv_err(file, line, format!("discrete = '{c}' is not an integer"))
+                })?),
+            };
         let dim = space.continuous_dim();
         if dim > n_cont {
             return Err(csv_err(
@@ -253,7 +283,10 @@ pub fn parse_actions_csv(
                 return Err(csv_err(
                     file,
                     line,
-                    format!("a{k} must be empty: agent {} has {dim} continuous values", cells[1]),
+                    format!(
+                        "a{k} must be empty: agent {} has {dim} continuous values",
+                        cells[1]
+                    ),
                 ));
             }
         }
@@ -276,9 +309,13 @@ pub fn parse_trajectory_csv(
     let n = spec.agents.len();
     let mut table: Vec<Vec<Option<(f32, Vec<f32>)>>> = Vec::new();
     for (line, cells) in rows {
-        let step: usize = cells[0]
-            .parse()
-            .map_err(|_| csv_err(file, line, format!("step = '{}' is not a step number", cells[0])))?;
+        let step: usize = cells[0].parse().map_err(|_| {
+            csv_err(
+                file,
+                line,
+                format!("step = '{}' is not a step number", cells[0]),
+            )
+        })?;
         let agent = agent_index(spec, cells[1]).ok_or_else(|| {
             csv_err(
                 file,
@@ -292,7 +329,10 @@ pub fn parse_trajectory_csv(
             return Err(csv_err(
                 file,
                 line,
-                format!("agent {} observes {dim} values, the file has {n_obs} o-columns", cells[1]),
+                format!(
+                    "agent {} observes {dim} values, the file has {n_obs} o-columns",
+                    cells[1]
+                ),
             ));
         }
         let mut obs = Vec::with_capacity(dim);
@@ -304,7 +344,10 @@ pub fn parse_trajectory_csv(
                 return Err(csv_err(
                     file,
                     line,
-                    format!("o{k} must be empty: agent {} observes {dim} values", cells[1]),
+                    format!(
+                        "o{k} must be empty: agent {} observes {dim} values",
+                        cells[1]
+                    ),
                 ));
             }
         }
@@ -479,7 +522,11 @@ pub fn list(dir: &Path) -> Result<Vec<String>, FixtureError> {
             path: dir.to_path_buf(),
             source,
         })?;
-        if let Some(n) = e.file_name().to_str().and_then(|f| f.strip_suffix(".meta.json")) {
+        if let Some(n) = e
+            .file_name()
+            .to_str()
+            .and_then(|f| f.strip_suffix(".meta.json"))
+        {
             names.push(n.to_string());
         }
     }

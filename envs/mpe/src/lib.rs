@@ -74,14 +74,24 @@ fn adversary_params() -> Vec<ParamSpec> {
 
 fn tag_params() -> Vec<ParamSpec> {
     let mut p = vec![
-        ParamSpec::new("num_good", 1, "integer in 1..=32", "number of good agents (prey)"),
+        ParamSpec::new(
+            "num_good",
+            1,
+            "integer in 1..=32",
+            "number of good agents (prey)",
+        ),
         ParamSpec::new(
             "num_adversaries",
             3,
             "integer in 1..=32",
             "number of adversaries (predators)",
         ),
-        ParamSpec::new("num_obstacles", 2, "integer in 0..=32", "number of obstacles"),
+        ParamSpec::new(
+            "num_obstacles",
+            2,
+            "integer in 0..=32",
+            "number of obstacles",
+        ),
     ];
     common_params(&mut p);
     p

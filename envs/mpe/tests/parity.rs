@@ -22,16 +22,17 @@ fn build(f: &Fixture) -> Box<dyn Env> {
 #[test]
 fn every_fixture_matches_mpe2() {
     let names = fixtures::list(&dir()).unwrap();
-    assert!(names.len() >= 24, "expected the recorded fixtures, found {names:?}");
+    assert!(
+        names.len() >= 24,
+        "expected the recorded fixtures, found {names:?}"
+    );
     let mut scenarios_modes = std::collections::BTreeSet::new();
+    let (mut max_obs, mut max_rew) = (0.0f32, 0.0f32);
     for name in &names {
         let f = Fixture::load(&dir(), name).unwrap();
         let mut env = build(&f);
         let spec = env.spec().clone();
-        scenarios_modes.insert((
-            spec.id.clone(),
-            spec.agents[0].action.continuous.is_some(),
-        ));
+        scenarios_modes.insert((spec.id.clone(), spec.agents[0].action.continuous.is_some()));
         let actions = f.actions(&spec).unwrap();
         let expected = f.expected(&spec).unwrap();
         assert_eq!(expected.len(), actions.len() + 1, "{name}: steps");
@@ -41,14 +42,20 @@ fn every_fixture_matches_mpe2() {
         for (t, (g, e)) in got.iter().zip(&expected).enumerate() {
             for i in 0..spec.n_agents() {
                 let who = &spec.agents[i].name;
+                max_rew = max_rew.max((g.rewards[i] - e.rewards[i]).abs());
                 assert!(
                     (g.rewards[i] - e.rewards[i]).abs() <= TOL,
                     "{name}: step {t}, {who}: reward {} vs mpe2 {}",
                     g.rewards[i],
                     e.rewards[i]
                 );
-                assert_eq!(g.observations[i].len(), e.observations[i].len(), "{name}: obs dim");
+                assert_eq!(
+                    g.observations[i].len(),
+                    e.observations[i].len(),
+                    "{name}: obs dim"
+                );
                 for (k, (a, b)) in g.observations[i].iter().zip(&e.observations[i]).enumerate() {
+                    max_obs = max_obs.max((a - b).abs());
                     assert!(
                         (a - b).abs() <= TOL,
                         "{name}: step {t}, {who}: o{k} = {a} vs mpe2 {b}"
@@ -56,8 +63,15 @@ fn every_fixture_matches_mpe2() {
                 }
             }
         }
-        assert!(env.is_finished(), "{name}: truncated after max_cycles like mpe2");
+        assert!(
+            env.is_finished(),
+            "{name}: truncated after max_cycles like mpe2"
+        );
     }
+    eprintln!(
+        "{} fixtures: max |obs - mpe2| = {max_obs:e}, max |reward - mpe2| = {max_rew:e}",
+        names.len()
+    );
     // All three scenarios in both action modes.
     assert_eq!(scenarios_modes.len(), 6, "{scenarios_modes:?}");
 }
