@@ -6,8 +6,9 @@
 //! sensitivity 5 or the agent's `accel`, speed caps), observation layouts, rewards, initial-state
 //! distribution and seeding (`reset(seed)` gives the same initial state as mpe2's
 //! `env.reset(seed=seed)`: [`rng::NumpyRng`] is NumPy's PCG64 bit for bit). Parity with the real
-//! mpe2 is tested against recorded episodes (`tests/fixtures/`, recorded by
-//! `scripts/record_mpe2_fixtures.py`).
+//! mpe2 is tested against recorded episodes (`envs/mpe/tests/fixtures/`, recorded by
+//! `scripts/record_mpe2_fixtures.py`) by the harness's `tests/mpe_parity.rs`, through the same
+//! replay code as `eftb replay`.
 //!
 //! | id | agents (order) | observation | components (default character) |
 //! |---|---|---|---|
@@ -22,7 +23,6 @@
 //! [`eftb_api::Env::state`] is [`WorldState`].
 
 pub mod env;
-pub mod fixtures;
 pub mod rng;
 pub mod world;
 
