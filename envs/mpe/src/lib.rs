@@ -21,6 +21,10 @@
 //! The null action is discrete 0 / the zero vector. Every agent sees every other agent. The
 //! episode is truncated after `max_cycles` steps; nothing terminates early. The state layout of
 //! [`eftb_api::Env::state`] is [`WorldState`].
+//!
+//! `step`, `observe` and the reward accessors allocate nothing (tested). Throughput:
+//! `cargo bench -p eftb-mpe --bench mpe_step` (one thread, and 64 copies with rayon); mpe2's own
+//! figure on the same machine: `.venv/bin/python scripts/bench_mpe2.py`.
 
 pub mod env;
 pub mod rng;
