@@ -163,8 +163,18 @@ fn bound(x: f64) -> f64 {
 }
 
 impl MpeEnv {
-    /// Build a scenario. Parameters are assumed range-checked (see [`crate::scenarios`]).
+    /// Build a scenario. User parameters go through [`crate::config_from_params`], which
+    /// range-checks them; a config built by hand must have at least one agent of each kind the
+    /// scenario needs and `max_cycles >= 1` (a programmer error panics here).
     pub fn new(cfg: MpeConfig) -> Self {
+        let needs = match cfg.kind {
+            Kind::Spread | Kind::Adversary => cfg.n >= 1,
+            Kind::Tag => cfg.num_good >= 1 && cfg.num_adversaries >= 1,
+        };
+        assert!(
+            needs && cfg.max_cycles >= 1,
+            "MpeConfig needs at least one agent of each kind and max_cycles >= 1: {cfg:?}"
+        );
         let (agents, n_landmarks, landmark_size, landmark_collide, names) = match cfg.kind {
             Kind::Spread => {
                 let a = AgentProps {
