@@ -1,0 +1,122 @@
+//! Environment ids the bridge understands.
+//!
+//! * `pz/<module>` builds `<module>.parallel_env(**params)`, e.g. `pz/mpe2.simple_spread_v3`;
+//! * `pz/<module>:<callable>` names another constructor, e.g. `pz/mypkg.envs:make_parallel`;
+//! * `highway/<gymnasium id>` builds a highway-env environment, e.g. `highway/highway-fast-v0`.
+
+use eftb_api::EnvError;
+
+/// The PettingZoo prefix.
+pub const PZ_PREFIX: &str = "pz/";
+/// The highway-env prefix.
+pub const HIGHWAY_PREFIX: &str = "highway/";
+/// The constructor `pz/<module>` calls when none is named.
+pub const DEFAULT_PZ_CTOR: &str = "parallel_env";
+
+/// A parsed bridge id.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum PyEnvId {
+    /// A PettingZoo ParallelEnv: `module.ctor(**params)`.
+    Pz { module: String, ctor: String },
+    /// A highway-env environment registered with gymnasium under `gym_id`.
+    Highway { gym_id: String },
+}
+
+/// Whether `id` is one of the bridge's (starts with `pz/` or `highway/`).
+pub fn is_python_id(id: &str) -> bool {
+    id.starts_with(PZ_PREFIX) || id.starts_with(HIGHWAY_PREFIX)
+}
+
+fn is_identifier(s: &str) -> bool {
+    let mut chars = s.chars();
+    matches!(chars.next(), Some(c) if c == '_' || c.is_ascii_alphabetic())
+        && chars.all(|c| c == '_' || c.is_ascii_alphanumeric())
+}
+
+fn bad(id: &str, allowed: &str) -> EnvError {
+    EnvError::UnknownEnv {
+        name: id.to_string(),
+        known: allowed.to_string(),
+    }
+}
+
+/// Parse a bridge id; `None` when `id` has neither prefix.
+pub fn parse_id(id: &str) -> Option<Result<PyEnvId, EnvError>> {
+    if let Some(rest) = id.strip_prefix(PZ_PREFIX) {
+        let (module, ctor) = match rest.split_once(':') {
+            Some((m, c)) => (m, c),
+            None => (rest, DEFAULT_PZ_CTOR),
+        };
+        let ok = !module.is_empty() && module.split('.').all(is_identifier) && is_identifier(ctor);
+        return Some(if ok {
+            Ok(PyEnvId::Pz {
+                module: module.to_string(),
+                ctor: ctor.to_string(),
+            })
+        } else {
+            Err(bad(
+                id,
+                "pz/<python.module> or pz/<python.module>:<constructor>, \
+                 e.g. pz/mpe2.simple_spread_v3",
+            ))
+        });
+    }
+    if let Some(rest) = id.strip_prefix(HIGHWAY_PREFIX) {
+        let ok = !rest.is_empty()
+            && rest
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_./:".contains(c));
+        return Some(if ok {
+            Ok(PyEnvId::Highway {
+                gym_id: rest.to_string(),
+            })
+        } else {
+            Err(bad(
+                id,
+                "highway/<gymnasium id>, e.g. highway/highway-fast-v0",
+            ))
+        });
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_pz_ids() {
+        assert_eq!(
+            parse_id("pz/mpe2.simple_spread_v3"),
+            Some(Ok(PyEnvId::Pz {
+                module: "mpe2.simple_spread_v3".into(),
+                ctor: "parallel_env".into()
+            }))
+        );
+        assert_eq!(
+            parse_id("pz/pkg.mod:make_env"),
+            Some(Ok(PyEnvId::Pz {
+                module: "pkg.mod".into(),
+                ctor: "make_env".into()
+            }))
+        );
+        for bad in ["pz/", "pz/mpe2..x", "pz/1mod", "pz/a:b:c", "pz/a:", "pz/a b"] {
+            let err = parse_id(bad).unwrap().unwrap_err();
+            assert!(err.to_string().contains("pz/<python.module>"), "{bad}: {err}");
+        }
+    }
+
+    #[test]
+    fn parses_highway_ids() {
+        assert_eq!(
+            parse_id("highway/highway-fast-v0"),
+            Some(Ok(PyEnvId::Highway {
+                gym_id: "highway-fast-v0".into()
+            }))
+        );
+        assert!(parse_id("highway/").unwrap().is_err());
+        assert!(parse_id("highway/a b").unwrap().is_err());
+        assert_eq!(parse_id("mpe/simple_spread"), None);
+        assert!(is_python_id("pz/x") && is_python_id("highway/x") && !is_python_id("toy/line"));
+    }
+}

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Create (or update) the Python virtual environment the eftb-python bridge uses.
+#
+#   scripts/setup-python.sh            # creates ./.venv at the repository root
+#   VENV=/some/where scripts/setup-python.sh
+#
+# The bridge finds the environment through $VIRTUAL_ENV when it is set, else ./.venv (searched
+# from the working directory upwards). The interpreter that creates the venv must be the one
+# pyo3 builds against (python3 on PATH, or $PYO3_PYTHON): same major.minor version.
+set -euo pipefail
+
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+venv="${VENV:-$root/.venv}"
+python="${PYO3_PYTHON:-python3}"
+
+if ! command -v "$python" >/dev/null 2>&1; then
+    echo "setup-python: '$python' not found; install CPython 3.10+ or set PYO3_PYTHON" >&2
+    exit 1
+fi
+
+if [ ! -x "$venv/bin/python" ]; then
+    echo "setup-python: creating $venv with $("$python" --version 2>&1)"
+    "$python" -m venv "$venv"
+fi
+
+# Quiet, reproducible installs: exact pins, no version check chatter.
+export PIP_DISABLE_PIP_VERSION_CHECK=1
+"$venv/bin/python" -m pip install --quiet -r "$root/requirements-python.txt"
+
+# Fail early, with the versions, if anything the bridge imports is missing.
+SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy "$venv/bin/python" - <<'PY'
+import importlib.metadata as m
+import sys
+for name in ("pettingzoo", "mpe2", "highway-env", "gymnasium", "numpy"):
+    print(f"setup-python: {name} {m.version(name)}")
+import mpe2.simple_spread_v3, highway_env  # noqa: F401  (import check)
+print(f"setup-python: ok ({sys.version.split()[0]} at {sys.prefix})")
+PY
