@@ -13,7 +13,7 @@ fn bridge_params(pz: bool) -> Vec<ParamSpec> {
     if pz {
         v.push(ParamSpec::new(
             "bridge.max_steps",
-            "the env's max_cycles",
+            "(max_cycles)",
             "integer in 1..=10000000",
             "episode length, for envs without max_cycles",
         ));
