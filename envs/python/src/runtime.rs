@@ -18,7 +18,10 @@ static BRIDGE: OnceLock<Result<Py<PyModule>, String>> = OnceLock::new();
 pub(crate) fn format_err(py: Python<'_>, err: &PyErr) -> String {
     let formatted = (|| -> PyResult<String> {
         let tb = PyModule::import(py, "traceback")?;
-        let lines = tb.call_method1("format_exception", (err.value(py),))?;
+        let lines = tb.call_method1(
+            "format_exception",
+            (err.get_type(py), err.value(py), err.traceback(py)),
+        )?;
         let parts: Vec<String> = lines.extract()?;
         Ok(parts.concat())
     })();
@@ -136,4 +139,20 @@ pub(crate) fn bridge(py_context: &str) -> Result<Py<PyModule>, EnvError> {
             "{py_context}: the Python bridge is unavailable: {msg}"
         ))),
     }
+}
+
+/// Put `dir` at the front of the embedded interpreter's `sys.path` (starting it if needed), so
+/// `pz/<module>` can name a module of your own. `PYTHONPATH` works as well, read once at start.
+pub fn add_python_path(dir: &std::path::Path) -> Result<(), EnvError> {
+    let dir = dir.to_string_lossy().into_owned();
+    bridge("add_python_path")?;
+    Python::attach(|py| {
+        let sys = PyModule::import(py, "sys")?;
+        let path = sys.getattr("path")?.cast_into::<PyList>()?;
+        if !path.contains(&dir)? {
+            path.insert(0, &dir)?;
+        }
+        Ok(())
+    })
+    .map_err(|e: PyErr| Python::attach(|py| backend_err(py, "add_python_path", &e)))
 }
