@@ -331,39 +331,27 @@ class PzAdapter(_Adapter):
 # ---------------------------------------------------------------- highway-env
 
 # How each supported highway-env family forms its scalar reward from `_rewards()`, so that it can
-# be written as `character . components + fixed`. Every one has the shape
+# be written as `character . components`. Each has the shape
 #     R = G * (sum_k w_k r_k - a) / (b - a)          (the lmap onto [0, 1], when it normalises)
-# with w_k = config[name_k] and G = on_road (the vehicle's on-road flag) where the family gates.
-# Components are then G * r_k (G * on_road = on_road, which carries the -a/(b-a) offset);
-# families that do not gate put -a/(b-a) in the fixed term.
+# with w_k = config[name_k] and G = on_road, the vehicle's on-road flag (0 or 1). Components are
+# G * r_k, and since G * on_road = on_road, the on_road component also carries the -a / (b - a)
+# offset: R = sum_k (w_k / (b - a)) (G r_k) + (-a / (b - a)) G, exactly linear.
 def _bounds_highway(cfg):
     if not cfg["normalize_reward"]:
         return None
     return cfg["collision_reward"], cfg["high_speed_reward"] + cfg["right_lane_reward"]
 
 
-def _bounds_roundabout(cfg):
-    if not cfg["normalize_reward"]:
-        return None
-    return cfg["collision_reward"], cfg["high_speed_reward"]
-
-
 def _bounds_racetrack(cfg):
     return cfg["collision_reward"], 1.0
 
 
-def _bounds_merge(cfg):
-    return (
-        cfg["collision_reward"] + cfg["merging_speed_reward"],
-        cfg["high_speed_reward"] + cfg["right_lane_reward"],
-    )
-
-
+# Families with `controlled_vehicles` (multi-agent) whose reward has this shape. (roundabout and
+# merge have it too, with a single ego vehicle; intersection and exit do not: they override or
+# clip.)
 _REWARD_FORMS = {
-    "HighwayEnv": (_bounds_highway, True),
-    "RoundaboutEnv": (_bounds_roundabout, True),
-    "RacetrackEnv": (_bounds_racetrack, True),
-    "MergeEnv": (_bounds_merge, False),
+    "HighwayEnv": _bounds_highway,
+    "RacetrackEnv": _bounds_racetrack,
 }
 
 _ACTION_SHORTHAND = {
@@ -459,23 +447,19 @@ class HighwayAdapter(_Adapter):
         self.max_steps = int(np.ceil(cfg["duration"] * freq - 1e-9))
 
         # Reward components: the family's `_rewards` names, in its order.
-        bounds_fn, self.gated = form
         first = self._with_first(0, lambda: self.env._rewards(self._null_native(0)))
         self.reward_names = list(first.keys())
-        if self.gated and "on_road_reward" not in self.reward_names:
+        if "on_road_reward" not in self.reward_names:
             raise ValueError(f"{gym_id}: expected an on_road_reward term")
-        bounds = bounds_fn(cfg)
+        self.on_road = self.reward_names.index("on_road_reward")
+        bounds = form(cfg)
         if bounds is None:
             scale, offset = 1.0, 0.0
         else:
             a, b = bounds
             scale, offset = 1.0 / (b - a), -a / (b - a)
         character = [float(cfg.get(name, 0)) * scale for name in self.reward_names]
-        self.fixed_value = 0.0
-        if self.gated:
-            character[self.reward_names.index("on_road_reward")] += offset
-        else:
-            self.fixed_value = offset
+        character[self.on_road] += offset
         components = [n[: -len("_reward")] if n.endswith("_reward") else n for n in self.reward_names]
         self.components = components
 
@@ -505,7 +489,7 @@ class HighwayAdapter(_Adapter):
         return {
             "agents": self._agents,
             "components": self.components,
-            "fixed": "normalisation_offset" if not self.gated else None,
+            "fixed": None,
             "max_steps": self.max_steps,
             "params": self.cfg_params,
         }
@@ -573,10 +557,9 @@ class HighwayAdapter(_Adapter):
                 )
 
             values, native, term, trunc = self._with_first(i, evaluate)
-            gate = values[self.reward_names.index("on_road_reward")] if self.gated else 1.0
+            gate = values[self.on_road]
             w = k + 1
             self.comps[i * w:i * w + k] = [v * gate for v in values]
-            self.comps[i * w + k] = self.fixed_value
             self.native[i] = native
             if term:
                 self.status[i] = 1
