@@ -253,8 +253,7 @@ pub(crate) fn build(id: &str, params: &Params) -> Result<PyEnv, EnvError> {
         };
         let (spec, nulls) = read_spec(py, id, &adapter, gamma, extra)
             .map_err(|e| backend_err(py, &format!("reading the spaces of {id}"), &e))?;
-        let handles =
-            Handles::new(adapter).map_err(|e| backend_err(py, "bridge buffers", &e))?;
+        let handles = Handles::new(adapter).map_err(|e| backend_err(py, "bridge buffers", &e))?;
         Ok(PyEnv::from_parts(spec, handles, nulls))
     })
 }
@@ -295,9 +294,9 @@ impl PyEnv {
         if let Some(msg) = &self.broken {
             return Err(EnvError::Backend(msg.clone()));
         }
-        self.py.as_ref().ok_or_else(|| {
-            EnvError::Backend(format!("{}: no Python environment", self.spec.id))
-        })
+        self.py
+            .as_ref()
+            .ok_or_else(|| EnvError::Backend(format!("{}: no Python environment", self.spec.id)))
     }
 
     /// Copy the adapter's buffers into Rust.
@@ -312,7 +311,11 @@ impl PyEnv {
             let r = b.try_readonly().map_err(|e| e.to_string())?;
             let s = r.as_slice().map_err(|e| e.to_string())?;
             if s.len() != out.len() {
-                return Err(format!("buffer has {} values, expected {}", s.len(), out.len()));
+                return Err(format!(
+                    "buffer has {} values, expected {}",
+                    s.len(),
+                    out.len()
+                ));
             }
             out.copy_from_slice(s);
             Ok(())
@@ -464,9 +467,9 @@ impl Env for PyEnv {
         let t = self.steps;
         Python::attach(|py| {
             let called = (|| -> PyResult<()> {
-                let h = self.handles().map_err(|e| {
-                    pyo3::exceptions::PyRuntimeError::new_err(e.to_string())
-                })?;
+                let h = self
+                    .handles()
+                    .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
                 let mut items = Vec::with_capacity(actions.len());
                 for (i, a) in actions.iter().enumerate() {
                     let a = if self.status[i].done() {

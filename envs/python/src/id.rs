@@ -100,9 +100,19 @@ mod tests {
                 ctor: "make_env".into()
             }))
         );
-        for bad in ["pz/", "pz/mpe2..x", "pz/1mod", "pz/a:b:c", "pz/a:", "pz/a b"] {
+        for bad in [
+            "pz/",
+            "pz/mpe2..x",
+            "pz/1mod",
+            "pz/a:b:c",
+            "pz/a:",
+            "pz/a b",
+        ] {
             let err = parse_id(bad).unwrap().unwrap_err();
-            assert!(err.to_string().contains("pz/<python.module>"), "{bad}: {err}");
+            assert!(
+                err.to_string().contains("pz/<python.module>"),
+                "{bad}: {err}"
+            );
         }
     }
 

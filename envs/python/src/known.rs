@@ -36,7 +36,12 @@ fn mpe_common(v: &mut Vec<ParamSpec>) {
     ));
 }
 
-fn highway_params(controlled: usize, vehicles: usize, lanes: usize, duration: usize) -> Vec<ParamSpec> {
+fn highway_params(
+    controlled: usize,
+    vehicles: usize,
+    lanes: usize,
+    duration: usize,
+) -> Vec<ParamSpec> {
     let mut v = vec![
         ParamSpec::new(
             "controlled_vehicles",

@@ -25,11 +25,11 @@ pub use id::{is_python_id, parse_id, PyEnvId};
 pub use backend::{PyEnv, BRIDGE_PARAMS};
 #[cfg(feature = "python")]
 pub use known::scenarios;
-#[cfg(feature = "python")]
-pub use runtime::add_python_path;
 /// The pyo3 this crate uses (for [`PyEnv::with_python_env`] callers).
 #[cfg(feature = "python")]
 pub use pyo3;
+#[cfg(feature = "python")]
+pub use runtime::add_python_path;
 
 /// Build the bridge environment `id` (`pz/...` or `highway/...`) with `--param` values.
 ///

@@ -46,9 +46,7 @@ pub fn parse_value(raw: &str) -> PyValue {
     if let Ok(v) = s.parse::<i64>() {
         return PyValue::Int(v);
     }
-    let numeric = s
-        .chars()
-        .all(|c| c.is_ascii_digit() || "+-.eE".contains(c))
+    let numeric = s.chars().all(|c| c.is_ascii_digit() || "+-.eE".contains(c))
         && s.chars().any(|c| c.is_ascii_digit());
     if numeric {
         if let Ok(v) = s.parse::<f64>() {
@@ -84,7 +82,10 @@ mod tests {
         assert_eq!(parse_value("true"), Bool(true));
         assert_eq!(parse_value("False"), Bool(false));
         assert_eq!(parse_value("None"), None);
-        assert_eq!(parse_value("ContinuousAction"), Str("ContinuousAction".into()));
+        assert_eq!(
+            parse_value("ContinuousAction"),
+            Str("ContinuousAction".into())
+        );
         assert_eq!(parse_value("'3'"), Str("3".into()));
         // Words Rust would read as floats stay strings.
         assert_eq!(parse_value("inf"), Str("inf".into()));

@@ -119,6 +119,9 @@ mod tests {
     #[test]
     fn missing_venv_is_a_clear_error() {
         let err = locate_from(None, Path::new("/")).unwrap_err();
-        assert!(err.contains("VIRTUAL_ENV") && err.contains("setup-python.sh"), "{err}");
+        assert!(
+            err.contains("VIRTUAL_ENV") && err.contains("setup-python.sh"),
+            "{err}"
+        );
     }
 }

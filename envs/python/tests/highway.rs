@@ -49,7 +49,10 @@ fn rollout_checking_rewards(env: &mut eftb_python::PyEnv, seed: u64) -> bool {
                 assert!(env.status(i).done(), "a done vehicle came back");
             } else {
                 let native = env.native_rewards()[i];
-                assert!((r as f64 - native).abs() < 1e-5, "vehicle {i}: {r} vs env {native}");
+                assert!(
+                    (r as f64 - native).abs() < 1e-5,
+                    "vehicle {i}: {r} vs env {native}"
+                );
             }
         }
         if !before[0] {
@@ -59,7 +62,11 @@ fn rollout_checking_rewards(env: &mut eftb_python::PyEnv, seed: u64) -> bool {
         }
         let crash = crashed(env);
         for (i, &c) in crash.iter().enumerate() {
-            assert_eq!(env.status(i).terminated, c, "vehicle {i}: terminated vs crashed");
+            assert_eq!(
+                env.status(i).terminated,
+                c,
+                "vehicle {i}: terminated vs crashed"
+            );
         }
         let done = (0..n).filter(|&i| env.status(i).terminated).count();
         partial |= done > 0 && done < n;
@@ -86,7 +93,10 @@ fn multi_agent_discrete_meta_rollouts() {
     // highway-fast: collision -1, right lane 0.1, high speed 0.4, normalised over [-1, 0.5].
     let c = &spec.agents[0].default_character;
     let want = [-1.0 / 1.5, 0.1 / 1.5, 0.4 / 1.5, 1.0 / 1.5];
-    assert!(c.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-6), "{c:?}");
+    assert!(
+        c.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-6),
+        "{c:?}"
+    );
     for a in &spec.agents {
         assert_eq!(a.observation.dim(), 25);
         let d = a.action.discrete.unwrap();
@@ -114,7 +124,10 @@ fn multi_agent_continuous_rollouts() {
     let mut env = eftb_python::make_py(FAST, &p).unwrap();
     for a in &env.spec().agents {
         let b = a.action.continuous.as_ref().unwrap();
-        assert_eq!((b.low.as_slice(), b.high.as_slice()), (&[-1.0, -1.0][..], &[1.0, 1.0][..]));
+        assert_eq!(
+            (b.low.as_slice(), b.high.as_slice()),
+            (&[-1.0, -1.0][..], &[1.0, 1.0][..])
+        );
         assert!(a.action.discrete.is_none());
     }
     assert_eq!(env.null_action(1), Action::continuous(vec![0.0, 0.0]));
@@ -132,10 +145,16 @@ fn multi_agent_continuous_rollouts() {
     env.reset(1).unwrap();
     let mut fast = env.fork();
     for _ in 0..3 {
-        env.step(&[Action::continuous(vec![-1.0, 0.0]), Action::continuous(vec![0.0, 0.0])])
-            .unwrap();
-        fast.step(&[Action::continuous(vec![1.0, 0.0]), Action::continuous(vec![0.0, 0.0])])
-            .unwrap();
+        env.step(&[
+            Action::continuous(vec![-1.0, 0.0]),
+            Action::continuous(vec![0.0, 0.0]),
+        ])
+        .unwrap();
+        fast.step(&[
+            Action::continuous(vec![1.0, 0.0]),
+            Action::continuous(vec![0.0, 0.0]),
+        ])
+        .unwrap();
     }
     let slow_speed = speed(&env);
     let mut o_slow = vec![0.0; 25];
@@ -169,7 +188,10 @@ fn fork_determinism_and_independence() {
         let a = conformance::random_actions(env, &mut rng);
         env.step(&a).unwrap();
         fork.step(&a).unwrap();
-        assert_eq!(conformance::snapshot(env), conformance::snapshot(fork.as_ref()));
+        assert_eq!(
+            conformance::snapshot(env),
+            conformance::snapshot(fork.as_ref())
+        );
     }
 }
 
@@ -204,7 +226,11 @@ fn visible_agents_are_the_controlled_vehicles_in_view() {
         env.observe(i, &mut o);
         // Rows 1.. of the Kinematics observation: presence flags of the observed vehicles.
         let present = (1..5).filter(|r| o[r * 5] == 1.0).count();
-        assert_eq!(vis.len(), present, "agent {i}: {vis:?} vs {present} observed rows");
+        assert_eq!(
+            vis.len(),
+            present,
+            "agent {i}: {vis:?} vs {present} observed rows"
+        );
         seen += vis.len();
     }
     assert!(seen > 0, "no vehicle saw another");
@@ -225,13 +251,22 @@ fn config_keys_are_checked() {
     let err = make_err(FAST, &params(&[("bridge.max_steps", "9")]));
     assert!(err.to_string().contains("duration"), "{err}");
     let err = make_err("highway/intersection-v0", &Params::new());
-    assert!(err.to_string().contains("HighwayEnv, RacetrackEnv"), "{err}");
+    assert!(
+        err.to_string().contains("HighwayEnv, RacetrackEnv"),
+        "{err}"
+    );
     let err = make_err("highway/no-such-env-v0", &Params::new());
-    assert!(err.to_string().contains("NameNotFound") || err.to_string().contains("doesn't exist"), "{err}");
+    assert!(
+        err.to_string().contains("NameNotFound") || err.to_string().contains("doesn't exist"),
+        "{err}"
+    );
     // Dotted keys reach the per-agent configs.
     let env = eftb_python::make(
         FAST,
-        &params(&[("controlled_vehicles", "2"), ("observation.vehicles_count", "7")]),
+        &params(&[
+            ("controlled_vehicles", "2"),
+            ("observation.vehicles_count", "7"),
+        ]),
     )
     .unwrap();
     assert_eq!(env.spec().agents[0].observation.dim(), 35);

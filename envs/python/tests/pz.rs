@@ -45,7 +45,10 @@ fn mpe2_spaces_map_onto_the_contract() {
                 assert_eq!(a.default_character, [1.0]);
                 if cont == "true" {
                     let b = a.action.continuous.as_ref().unwrap();
-                    assert_eq!((b.low.as_slice(), b.high.as_slice()), (&[0.0; 5][..], &[1.0; 5][..]));
+                    assert_eq!(
+                        (b.low.as_slice(), b.high.as_slice()),
+                        (&[0.0; 5][..], &[1.0; 5][..])
+                    );
                     assert!(a.action.discrete.is_none());
                     assert_eq!(env.null_action(0), Action::continuous(vec![0.0; 5]));
                 } else {
@@ -59,7 +62,12 @@ fn mpe2_spaces_map_onto_the_contract() {
     let tag = eftb_python::make(MPE[2], &Params::new()).unwrap();
     let teams: Vec<&str> = tag.spec().agents.iter().map(|a| a.team.as_str()).collect();
     assert_eq!(teams, ["adversary", "adversary", "adversary", "agent"]);
-    let dims: Vec<usize> = tag.spec().agents.iter().map(|a| a.observation.dim()).collect();
+    let dims: Vec<usize> = tag
+        .spec()
+        .agents
+        .iter()
+        .map(|a| a.observation.dim())
+        .collect();
     assert_eq!(dims, [16, 16, 16, 14]);
 }
 
@@ -144,7 +152,10 @@ fn unknown_and_bad_parameters_are_named() {
     let err = make_err(MPE[0], &params(&[("local_ratio", "2.0")]));
     let text = err.to_string();
     assert!(matches!(err, EnvError::Backend(_)), "{text}");
-    assert!(text.contains("AssertionError") && text.contains("Traceback"), "{text}");
+    assert!(
+        text.contains("AssertionError") && text.contains("Traceback"),
+        "{text}"
+    );
     // A module that does not exist.
     let err = make_err("pz/no_such_module_here", &Params::new());
     assert!(err.to_string().contains("ModuleNotFoundError"), "{err}");
@@ -155,9 +166,11 @@ fn generic_spaces_reshape_and_convert() {
     test_envs();
     let err = make_err("pz/eftb_test_envs:counter", &Params::new());
     assert!(err.to_string().contains("bridge.max_steps"), "{err}");
-    let mut env =
-        eftb_python::make_py("pz/eftb_test_envs:counter", &params(&[("bridge.max_steps", "8")]))
-            .unwrap();
+    let mut env = eftb_python::make_py(
+        "pz/eftb_test_envs:counter",
+        &params(&[("bridge.max_steps", "8")]),
+    )
+    .unwrap();
     let spec = env.spec().clone();
     assert_eq!(spec.agents[0].action.continuous_dim(), 4);
     let d = spec.agents[1].action.discrete.unwrap();
@@ -186,7 +199,11 @@ fn generic_spaces_reshape_and_convert() {
 #[test]
 fn agents_leaving_and_terminating_are_tracked() {
     test_envs();
-    let p = params(&[("bridge.max_steps", "8"), ("stop_at", "2"), ("leave_at", "5")]);
+    let p = params(&[
+        ("bridge.max_steps", "8"),
+        ("stop_at", "2"),
+        ("leave_at", "5"),
+    ]);
     let mut env = eftb_python::make_py("pz/eftb_test_envs:counter", &p).unwrap();
     env.reset(0).unwrap();
     let acts = [Action::continuous(vec![1.0; 4]), Action::discrete(1)];
@@ -221,14 +238,23 @@ fn python_exceptions_stay_contained() {
     let text = err.to_string();
     assert!(matches!(err, EnvError::Backend(_)));
     assert!(text.contains("RuntimeError: boom at step 2"), "{text}");
-    assert!(text.contains("Traceback") && text.contains("eftb_test_envs.py"), "{text}");
+    assert!(
+        text.contains("Traceback") && text.contains("eftb_test_envs.py"),
+        "{text}"
+    );
     assert!(text.contains("step 2"), "{text}");
     // The broken env keeps refusing, with the same error, and so does a fork of it.
     assert_eq!(env.step(&acts).unwrap_err(), err);
     let mut twin = env.fork();
     assert!(twin.step(&acts).unwrap_err().to_string().contains("boom"));
     // Other environments in the process are unaffected.
-    healthy.step(&[Action::discrete(1), Action::discrete(2), Action::discrete(3)]).unwrap();
+    healthy
+        .step(&[
+            Action::discrete(1),
+            Action::discrete(2),
+            Action::discrete(3),
+        ])
+        .unwrap();
     // A successful reset recovers.
     env.reset(0).unwrap();
     env.step(&acts).unwrap();
@@ -249,7 +275,10 @@ fn fork_of_mpe2_is_independent_and_identical() {
         let a = conformance::random_actions(env.as_ref(), &mut rng);
         env.step(&a).unwrap();
         fork.step(&a).unwrap();
-        assert_eq!(conformance::snapshot(env.as_ref()), conformance::snapshot(fork.as_ref()));
+        assert_eq!(
+            conformance::snapshot(env.as_ref()),
+            conformance::snapshot(fork.as_ref())
+        );
     }
     // The second-generation fork was not moved by either.
     assert_eq!(fork2.step_count(), 5);
