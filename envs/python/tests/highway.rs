@@ -42,9 +42,9 @@ fn rollout_checking_rewards(env: &mut eftb_python::PyEnv, seed: u64) -> bool {
         let before: Vec<bool> = (0..n).map(|i| env.status(i).done()).collect();
         let a = conformance::random_actions(env, &mut rng);
         env.step(&a).unwrap();
-        for i in 0..n {
+        for (i, &was_done) in before.iter().enumerate() {
             let r = env.default_reward(i);
-            if before[i] {
+            if was_done {
                 assert!(env.reward_components(i).iter().all(|&c| c == 0.0));
                 assert!(env.status(i).done(), "a done vehicle came back");
             } else {
