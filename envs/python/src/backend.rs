@@ -308,14 +308,13 @@ impl PyEnv {
             out: &mut [T],
         ) -> Result<(), String> {
             let b = arr.bind(py);
-            let r = b.try_readonly().map_err(|e| e.to_string())?;
-            let s = r.as_slice().map_err(|e| e.to_string())?;
+            // SAFETY: these buffers belong to our adapter alone (no other array aliases them) and
+            // no Python code runs while we copy (we hold the GIL and call nothing), so nothing
+            // modifies them concurrently. This skips numpy's borrow tracking, which costs about
+            // as much as the copy itself.
+            let s = unsafe { b.as_slice() }.map_err(|e| e.to_string())?;
             if s.len() != out.len() {
-                return Err(format!(
-                    "buffer has {} values, expected {}",
-                    s.len(),
-                    out.len()
-                ));
+                return Err(format!("buffer has {} values, expected {}", s.len(), out.len()));
             }
             out.copy_from_slice(s);
             Ok(())
@@ -326,8 +325,11 @@ impl PyEnv {
         copy(py, &h.native, &mut self.native)?;
         {
             let b = h.visible.bind(py);
-            let r = b.try_readonly().map_err(|e| e.to_string())?;
-            let s = r.as_slice().map_err(|e| e.to_string())?;
+            // SAFETY: as in `copy` above.
+            let s = unsafe { b.as_slice() }.map_err(|e| e.to_string())?;
+            if s.len() != self.visible_raw.len() {
+                return Err(format!("visibility buffer has {} values", s.len()));
+            }
             if s != self.visible_raw.as_slice() {
                 self.visible_raw.copy_from_slice(s);
                 let n = self.n;

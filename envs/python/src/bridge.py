@@ -142,13 +142,18 @@ def _team(name):
     return head if head and tail.isdigit() else name
 
 
-def _native_action(space, continuous, discrete):
-    """The environment's own action value for one agent."""
+def _converter(space):
+    """A function (continuous, discrete) -> the environment's own action value for one agent,
+    made once per agent. Rust hands over a 1-D float32 array of the box's length (already
+    checked against the bounds) or an int."""
     from gymnasium import spaces
 
     if isinstance(space, spaces.Box):
-        return np.asarray(continuous, dtype=space.dtype).reshape(space.shape)
-    return int(discrete)
+        shape, dtype = tuple(space.shape), np.dtype(space.dtype)
+        if len(shape) == 1 and dtype == _F32:
+            return lambda continuous, discrete: continuous
+        return lambda continuous, discrete: np.asarray(continuous, dtype=dtype).reshape(shape)
+    return lambda continuous, discrete: discrete
 
 
 # ---------------------------------------------------------------- common buffers
@@ -161,6 +166,7 @@ class _Adapter:
         self.obs_dims = list(obs_dims)
         self.offsets = [int(v) for v in np.concatenate([[0], np.cumsum(obs_dims)])]
         self.obs = np.zeros(self.offsets[-1], dtype=_F32)
+        self._make_views()
         # Per agent: its K components, then its fixed term.
         self.comps = np.zeros(n * (n_components + 1), dtype=_F32)
         self.status = np.zeros(2 * n, dtype=np.uint8)
@@ -169,20 +175,38 @@ class _Adapter:
         np.fill_diagonal(self.visible, 0)
         self.t = 0
 
+    def _make_views(self):
+        # One view of `obs` per agent (a deep copy would turn views into separate arrays, so
+        # fork() makes them anew).
+        self.obs_views = [self.obs[lo:hi] for lo, hi in zip(self.offsets, self.offsets[1:])]
+
     def _write_obs(self, i, value):
-        flat = np.asarray(value, dtype=_F32).ravel()
-        lo, hi = self.offsets[i], self.offsets[i + 1]
-        if flat.shape[0] != hi - lo:
+        view = self.obs_views[i]
+        if np.ndim(value) != 1:
+            value = np.ravel(value)
+        if len(value) != len(view):
             raise ValueError(
-                f"agent {i}: observation has {flat.shape[0]} values, the space says {hi - lo}"
+                f"agent {i}: observation has {len(value)} values, the space says {len(view)}"
             )
-        self.obs[lo:hi] = flat
+        view[:] = value
 
     def _done(self, i):
         return bool(self.status[i] or self.status[self.n + i])
 
+    # Adapter attributes that never change after construction: forks share them.
+    _STATIC = ("_agents", "names", "index", "offsets", "obs_dims", "params", "convert",
+               "cfg_params", "reward_names", "components")
+
     def fork(self):
-        return copy.deepcopy(self, _render_memo(self.env))
+        memo = _render_memo(self.env)
+        for key in self._STATIC:
+            value = self.__dict__.get(key)
+            if value is not None:
+                memo[id(value)] = value
+        memo[id(self.obs_views)] = None
+        twin = copy.deepcopy(self, memo)
+        twin._make_views()
+        return twin
 
 
 # ---------------------------------------------------------------- PettingZoo ParallelEnv
@@ -271,6 +295,7 @@ class PzAdapter(_Adapter):
             )
         self._alloc([len(a["obs_low"]) for a in self._agents], 1)
         self.index = {name: i for i, name in enumerate(self.names)}
+        self.convert = [_converter(space) for space in self.act_spaces]
 
     def describe(self):
         return {
@@ -295,11 +320,11 @@ class PzAdapter(_Adapter):
 
     def step(self, actions):
         live = list(self.env.agents)
+        index, convert = self.index, self.convert
         joint = {}
         for name in live:
-            i = self.index[name]
-            cont, disc = actions[i]
-            joint[name] = _native_action(self.act_spaces[i], cont, disc)
+            i = index[name]
+            joint[name] = convert[i](*actions[i])
         obs, rewards, terms, truncs, _infos = self.env.step(joint)
         self.t += 1
         self._absorb(obs)
@@ -442,6 +467,7 @@ class HighwayAdapter(_Adapter):
             raise ValueError(f"{gym_id}: no controlled vehicles")
         self.act_spaces = list(self.env.action_space.spaces)
         self.obs_spaces = list(self.env.observation_space.spaces)
+        self.convert = [_converter(space) for space in self.act_spaces]
         self.action_kind = kind
         freq = cfg["policy_frequency"]
         self.max_steps = int(np.ceil(cfg["duration"] * freq - 1e-9))
@@ -584,7 +610,7 @@ class HighwayAdapter(_Adapter):
             if already[i]:
                 natives.append(self._null_native(i))
             else:
-                natives.append(_native_action(self.act_spaces[i], cont, disc))
+                natives.append(self.convert[i](cont, disc))
         obs, reward, _term, _trunc, _info = self.env.step(tuple(natives))
         self.t += 1
         self.step_reward = float(reward)
