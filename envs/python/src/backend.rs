@@ -4,9 +4,9 @@ use eftb_api::{
     Action, ActionSpace, AgentSpec, AgentStatus, BoxSpace, DiscreteSpace, Env, EnvError, EnvSpec,
     Params,
 };
-use numpy::{PyArray1, PyArray2, PyArrayMethods};
+use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyTuple};
+use pyo3::types::{PyDict, PyList, PyModule, PyTuple};
 
 use crate::id::{parse_id, PyEnvId};
 use crate::runtime::{backend_err, bridge, format_err};
@@ -41,26 +41,80 @@ struct Handles {
     adapter: Py<PyAny>,
     step_fn: Py<PyAny>,
     reset_fn: Py<PyAny>,
-    obs: Py<PyArray1<f32>>,
-    comps: Py<PyArray1<f32>>,
-    status: Py<PyArray1<u8>>,
-    native: Py<PyArray1<f64>>,
-    visible: Py<PyArray2<u8>>,
+    /// `eftb_bridge.flat32`: any observation as a contiguous 1-D float32 array.
+    flat32: Py<PyAny>,
 }
 
 impl Handles {
     fn new(adapter: Bound<'_, PyAny>) -> PyResult<Self> {
+        let py = adapter.py();
+        let module = PyModule::import(py, "eftb_bridge")?;
         Ok(Self {
             step_fn: adapter.getattr("step")?.unbind(),
             reset_fn: adapter.getattr("reset")?.unbind(),
-            obs: adapter.getattr("obs")?.cast_into()?.unbind(),
-            comps: adapter.getattr("comps")?.cast_into()?.unbind(),
-            status: adapter.getattr("status")?.cast_into()?.unbind(),
-            native: adapter.getattr("native")?.cast_into()?.unbind(),
-            visible: adapter.getattr("visible")?.cast_into()?.unbind(),
+            flat32: module.getattr("flat32")?.unbind(),
             adapter: adapter.unbind(),
         })
     }
+}
+
+/// Copy a list of Python floats into `out`.
+fn fill_f32(list: &Bound<'_, PyAny>, out: &mut [f32]) -> PyResult<()> {
+    let list = list.cast::<PyList>()?;
+    check_len(list.len(), out.len(), "reward list")?;
+    for (o, v) in out.iter_mut().zip(list.iter()) {
+        *o = v.extract::<f64>()? as f32;
+    }
+    Ok(())
+}
+
+fn fill_f64(list: &Bound<'_, PyAny>, out: &mut [f64]) -> PyResult<()> {
+    let list = list.cast::<PyList>()?;
+    check_len(list.len(), out.len(), "native reward list")?;
+    for (o, v) in out.iter_mut().zip(list.iter()) {
+        *o = v.extract::<f64>()?;
+    }
+    Ok(())
+}
+
+fn check_len(got: usize, want: usize, what: &str) -> PyResult<()> {
+    if got != want {
+        return Err(pyo3::exceptions::PyValueError::new_err(format!(
+            "{what} has {got} values, expected {want}"
+        )));
+    }
+    Ok(())
+}
+
+/// Copy one observation (a float32 1-D numpy array read in place, anything else converted with
+/// `flat32` first) into `out`.
+fn read_obs(flat32: &Bound<'_, PyAny>, value: &Bound<'_, PyAny>, out: &mut [f32]) -> PyResult<()> {
+    fn copy(arr: &Bound<'_, PyArray1<f32>>, out: &mut [f32]) -> PyResult<bool> {
+        // SAFETY: we hold the GIL and run no Python code while copying, so nothing modifies
+        // the array meanwhile, and no Rust reference aliases it mutably. (This skips numpy's
+        // borrow tracking, which costs about as much as the copy.)
+        match unsafe { arr.as_slice() } {
+            Ok(s) => {
+                check_len(s.len(), out.len(), "observation")?;
+                out.copy_from_slice(s);
+                Ok(true)
+            }
+            Err(_) => Ok(false), // not contiguous
+        }
+    }
+    if let Ok(arr) = value.cast::<PyArray1<f32>>() {
+        if copy(arr, out)? {
+            return Ok(());
+        }
+    }
+    let converted = flat32.call1((value,))?;
+    let arr = converted.cast::<PyArray1<f32>>()?;
+    if !copy(arr, out)? {
+        return Err(pyo3::exceptions::PyValueError::new_err(
+            "flat32 gave a non-contiguous array",
+        ));
+    }
+    Ok(())
 }
 
 /// A Python environment behind the contract. Build it with [`crate::make`].
@@ -78,9 +132,7 @@ pub struct PyEnv {
     obs: Vec<f32>,
     /// Per agent: K components then the fixed term.
     comps: Vec<f32>,
-    status_raw: Vec<u8>,
     status: Vec<AgentStatus>,
-    visible_raw: Vec<u8>,
     visible: Vec<Vec<usize>>,
     native: Vec<f64>,
     nulls: Vec<Action>,
@@ -278,9 +330,7 @@ impl PyEnv {
             offsets,
             obs: vec![0.0; total],
             comps: vec![0.0; n * (k + 1)],
-            status_raw: vec![0; 2 * n],
             status: vec![AgentStatus::default(); n],
-            visible_raw: vec![0; n * n],
             visible,
             native: vec![0.0; n],
             nulls,
@@ -299,52 +349,44 @@ impl PyEnv {
             .ok_or_else(|| EnvError::Backend(format!("{}: no Python environment", self.spec.id)))
     }
 
-    /// Copy the adapter's buffers into Rust.
-    fn pull(&mut self, py: Python<'_>) -> Result<(), String> {
-        let h = self.py.as_ref().ok_or("no Python environment")?;
-        fn copy<T: numpy::Element + Copy>(
-            py: Python<'_>,
-            arr: &Py<PyArray1<T>>,
-            out: &mut [T],
-        ) -> Result<(), String> {
-            let b = arr.bind(py);
-            // SAFETY: these buffers belong to our adapter alone (no other array aliases them) and
-            // no Python code runs while we copy (we hold the GIL and call nothing), so nothing
-            // modifies them concurrently. This skips numpy's borrow tracking, which costs about
-            // as much as the copy itself.
-            let s = unsafe { b.as_slice() }.map_err(|e| e.to_string())?;
-            if s.len() != out.len() {
-                return Err(format!("buffer has {} values, expected {}", s.len(), out.len()));
-            }
-            out.copy_from_slice(s);
-            Ok(())
-        }
-        copy(py, &h.obs, &mut self.obs)?;
-        copy(py, &h.comps, &mut self.comps)?;
-        copy(py, &h.status, &mut self.status_raw)?;
-        copy(py, &h.native, &mut self.native)?;
-        {
-            let b = h.visible.bind(py);
-            // SAFETY: as in `copy` above.
-            let s = unsafe { b.as_slice() }.map_err(|e| e.to_string())?;
-            if s.len() != self.visible_raw.len() {
-                return Err(format!("visibility buffer has {} values", s.len()));
-            }
-            if s != self.visible_raw.as_slice() {
-                self.visible_raw.copy_from_slice(s);
-                let n = self.n;
-                for (i, row) in self.visible.iter_mut().enumerate() {
-                    row.clear();
-                    row.extend((0..n).filter(|&j| s[i * n + j] != 0 && j != i));
-                }
+    /// Copy an adapter result `(obs, comps, native, term, trunc, visible)` into Rust.
+    fn pull(&mut self, result: &Bound<'_, PyAny>) -> PyResult<()> {
+        let h = self
+            .py
+            .as_ref()
+            .ok_or_else(|| pyo3::exceptions::PyRuntimeError::new_err("no Python environment"))?;
+        let flat32 = h.flat32.bind(result.py());
+        let t = result.cast::<PyTuple>()?;
+        check_len(t.len(), 6, "adapter result")?;
+        let obs = t.get_item(0)?;
+        let obs = obs.cast::<PyList>()?;
+        check_len(obs.len(), self.n, "observation list")?;
+        for (i, value) in obs.iter().enumerate() {
+            if !value.is_none() {
+                let (lo, hi) = (self.offsets[i], self.offsets[i + 1]);
+                read_obs(flat32, &value, &mut self.obs[lo..hi])?;
             }
         }
-        let n = self.n;
-        for i in 0..n {
-            self.status[i] = AgentStatus {
-                terminated: self.status_raw[i] != 0,
-                truncated: self.status_raw[n + i] != 0,
+        fill_f32(&t.get_item(1)?, &mut self.comps)?;
+        fill_f64(&t.get_item(2)?, &mut self.native)?;
+        let term: Vec<bool> = t.get_item(3)?.extract()?;
+        let trunc: Vec<bool> = t.get_item(4)?.extract()?;
+        check_len(term.len(), self.n, "terminated flags")?;
+        check_len(trunc.len(), self.n, "truncated flags")?;
+        for (i, s) in self.status.iter_mut().enumerate() {
+            *s = AgentStatus {
+                terminated: term[i],
+                truncated: trunc[i],
             };
+        }
+        let vis = t.get_item(5)?;
+        if !vis.is_none() {
+            let rows: Vec<Vec<usize>> = vis.extract()?;
+            check_len(rows.len(), self.n, "visibility rows")?;
+            for (i, mut row) in rows.into_iter().enumerate() {
+                row.retain(|&j| j != i && j < self.n);
+                self.visible[i] = row;
+            }
         }
         Ok(())
     }
@@ -404,7 +446,11 @@ impl Env for PyEnv {
         let id = self.spec.id.clone();
         Python::attach(|py| {
             let called = match &self.py {
-                Some(h) => h.reset_fn.call1(py, (seed,)).map(|_| ()),
+                Some(h) => h
+                    .reset_fn
+                    .bind(py)
+                    .call1((seed,))
+                    .and_then(|r| self.pull(&r)),
                 None => {
                     return Err(EnvError::Backend(
                         self.broken
@@ -420,8 +466,6 @@ impl Env for PyEnv {
                 };
                 return Err(self.fail(msg));
             }
-            self.pull(py)
-                .map_err(|m| self.fail(format!("{id}: reading results: {m}")))?;
             self.broken = None;
             self.started = true;
             self.steps = 0;
@@ -488,8 +532,8 @@ impl Env for PyEnv {
                     items.push(PyTuple::new(py, [cont, disc])?);
                 }
                 let list = PyList::new(py, items)?;
-                h.step_fn.call1(py, (list,))?;
-                Ok(())
+                let result = h.step_fn.bind(py).call1((list,))?;
+                self.pull(&result)
             })();
             if let Err(e) = called {
                 let msg = match backend_err(py, &format!("{id}: step {t}"), &e) {
@@ -498,8 +542,6 @@ impl Env for PyEnv {
                 };
                 return Err(self.fail(msg));
             }
-            self.pull(py)
-                .map_err(|m| self.fail(format!("{id}: reading results: {m}")))?;
             self.steps += 1;
             Ok(())
         })
@@ -558,9 +600,7 @@ impl Env for PyEnv {
             offsets: self.offsets.clone(),
             obs: self.obs.clone(),
             comps: self.comps.clone(),
-            status_raw: self.status_raw.clone(),
             status: self.status.clone(),
-            visible_raw: self.visible_raw.clone(),
             visible: self.visible.clone(),
             native: self.native.clone(),
             nulls: self.nulls.clone(),

@@ -6,11 +6,13 @@ Each adapter wraps one environment and presents the same small protocol to Rust:
   fixed term name, max_steps, resolved parameters;
 * `reset(seed)` and `step(actions)`, where `actions` is a list with one `(continuous, discrete)`
   pair per agent (`continuous` a float32 array or None, `discrete` an int or None);
-* after each, the results sit in preallocated numpy buffers that Rust reads in one go:
-  `obs` (float32, every agent's flattened observation back to back), `comps` (float32, per agent
-  its K reward components then its fixed term), `status` (uint8, n terminated flags then n truncated flags), `native`
-  (float64, each agent's reward as the original environment defines it) and `visible` (uint8,
-  n x n, row i marks the agents that agent i observes);
+* both return `(obs, comps, native, term, trunc, visible)`: `obs` a list with each agent's
+  observation as the env gave it (None where the env gave none; Rust reads numpy float32
+  arrays directly and converts anything else with `flat32`), `comps` a list of floats (per agent
+  its K reward components, then its fixed term), `native` each agent's reward as the original
+  environment defines it, `term`/`trunc` each agent's flags (once set they stay set), and
+  `visible` a list of lists (agent i's visible agents) or None when unchanged.
+  Plain Python lists are cheaper to fill and to read from Rust than small numpy arrays;
 * `fork()` -> an independent deep copy (same state, same random stream).
 
 Exceptions propagate to Rust, which turns them into `EnvError::Backend` with the traceback.
@@ -158,44 +160,30 @@ def _converter(space):
 
 # ---------------------------------------------------------------- common buffers
 
+def flat32(value):
+    """An observation as a contiguous 1-D float32 array."""
+    return np.ascontiguousarray(value, dtype=_F32).ravel()
+
+
 class _Adapter:
-    def _alloc(self, obs_dims, n_components):
-        n = len(obs_dims)
+    def _alloc(self, n, n_components):
         self.n = n
         self.k = n_components
-        self.obs_dims = list(obs_dims)
-        self.offsets = [int(v) for v in np.concatenate([[0], np.cumsum(obs_dims)])]
-        self.obs = np.zeros(self.offsets[-1], dtype=_F32)
-        self._make_views()
-        # Per agent: its K components, then its fixed term.
-        self.comps = np.zeros(n * (n_components + 1), dtype=_F32)
-        self.status = np.zeros(2 * n, dtype=np.uint8)
-        self.native = np.zeros(n, dtype=np.float64)
-        self.visible = np.ones((n, n), dtype=np.uint8)
-        np.fill_diagonal(self.visible, 0)
+        self.term = [False] * n
+        self.trunc = [False] * n
         self.t = 0
 
-    def _make_views(self):
-        # One view of `obs` per agent (a deep copy would turn views into separate arrays, so
-        # fork() makes them anew).
-        self.obs_views = [self.obs[lo:hi] for lo, hi in zip(self.offsets, self.offsets[1:])]
-
-    def _write_obs(self, i, value):
-        view = self.obs_views[i]
-        if np.ndim(value) != 1:
-            value = np.ravel(value)
-        if len(value) != len(view):
-            raise ValueError(
-                f"agent {i}: observation has {len(value)} values, the space says {len(view)}"
-            )
-        view[:] = value
-
     def _done(self, i):
-        return bool(self.status[i] or self.status[self.n + i])
+        return self.term[i] or self.trunc[i]
+
+    def _clear(self):
+        self.term = [False] * self.n
+        self.trunc = [False] * self.n
+        self.t = 0
 
     # Adapter attributes that never change after construction: forks share them.
-    _STATIC = ("_agents", "names", "index", "offsets", "obs_dims", "params", "convert",
-               "cfg_params", "reward_names", "components")
+    _STATIC = ("_agents", "names", "index", "params", "convert", "cfg_params", "reward_names",
+               "components")
 
     def fork(self):
         memo = _render_memo(self.env)
@@ -203,10 +191,7 @@ class _Adapter:
             value = self.__dict__.get(key)
             if value is not None:
                 memo[id(value)] = value
-        memo[id(self.obs_views)] = None
-        twin = copy.deepcopy(self, memo)
-        twin._make_views()
-        return twin
+        return copy.deepcopy(self, memo)
 
 
 # ---------------------------------------------------------------- PettingZoo ParallelEnv
@@ -293,7 +278,7 @@ class PzAdapter(_Adapter):
                     **act,
                 }
             )
-        self._alloc([len(a["obs_low"]) for a in self._agents], 1)
+        self._alloc(len(self._agents), 1)
         self.index = {name: i for i, name in enumerate(self.names)}
         self.convert = [_converter(space) for space in self.act_spaces]
 
@@ -306,51 +291,54 @@ class PzAdapter(_Adapter):
             "params": self.params,
         }
 
-    def _absorb(self, obs):
-        for name, value in obs.items():
-            self._write_obs(self.index[name], value)
-
     def reset(self, seed):
         obs, _infos = self.env.reset(seed=int(seed))
-        self.status[:] = 0
-        self.comps[:] = 0
-        self.native[:] = 0
-        self.t = 0
-        self._absorb(obs)
+        self._clear()
+        zeros = [0.0] * self.n
+        return (
+            [obs.get(name) for name in self.names],
+            [0.0] * (2 * self.n),
+            zeros,
+            self.term,
+            self.trunc,
+            None,
+        )
 
     def step(self, actions):
-        live = list(self.env.agents)
+        # The hot path: kept lean (the benchmark holds the bridge to a few percent of a step).
+        env = self.env
+        live = list(env.agents)
         index, convert = self.index, self.convert
         joint = {}
         for name in live:
             i = index[name]
             joint[name] = convert[i](*actions[i])
-        obs, rewards, terms, truncs, _infos = self.env.step(joint)
+        obs, rewards, terms, truncs, _infos = env.step(joint)
         self.t += 1
-        self._absorb(obs)
-        self.comps[:] = 0
-        self.native[:] = 0
-        for name, r in rewards.items():
-            i = self.index[name]
-            self.comps[2 * i] = r
-            self.native[i] = r
-        n = self.n
-        for name, v in terms.items():
-            if v:
-                self.status[self.index[name]] = 1
-        for name, v in truncs.items():
-            if v:
-                self.status[n + self.index[name]] = 1
+        native = [rewards.get(name, 0.0) for name in self.names]
+        comps = [0.0] * (2 * self.n)
+        comps[0::2] = native
+        term, trunc = self.term, self.trunc
+        if any(terms.values()):
+            for name, v in terms.items():
+                if v:
+                    term[index[name]] = True
+        if any(truncs.values()):
+            for name, v in truncs.items():
+                if v:
+                    trunc[index[name]] = True
         if self.t >= self.max_steps:
-            for i in range(n):
-                if not self.status[i]:
-                    self.status[n + i] = 1
+            for i in range(self.n):
+                if not term[i]:
+                    trunc[i] = True
         # An agent the env removed without saying why is done: count it as terminated.
-        remaining = set(self.env.agents)
-        for name in live:
-            i = self.index[name]
-            if name not in remaining and not self._done(i):
-                self.status[i] = 1
+        if len(env.agents) < len(live):
+            remaining = set(env.agents)
+            for name in live:
+                i = index[name]
+                if name not in remaining and not self._done(i):
+                    term[i] = True
+        return [obs.get(name) for name in self.names], comps, native, term, trunc, None
 
 
 # ---------------------------------------------------------------- highway-env
@@ -508,7 +496,7 @@ class HighwayAdapter(_Adapter):
                     **act,
                 }
             )
-        self._alloc([len(a["obs_low"]) for a in self._agents], len(components))
+        self._alloc(len(self._agents), len(components))
         self.step_reward = 0.0
 
     def describe(self):
@@ -546,7 +534,7 @@ class HighwayAdapter(_Adapter):
         vehicles = env.controlled_vehicles
         ids = {id(v): j for j, v in enumerate(vehicles)}
         types = getattr(env.observation_type, "agents_observation_types", [])
-        self.visible[:] = 0
+        visible = []
         for i, observer in enumerate(vehicles):
             ot = types[i] if i < len(types) else None
             count = getattr(ot, "vehicles_count", None)
@@ -558,16 +546,17 @@ class HighwayAdapter(_Adapter):
                 sort=getattr(ot, "order", "sorted") == "sorted",
                 vehicles_only=not getattr(ot, "include_obstacles", True),
             )
-            for v in close:
-                j = ids.get(id(v))
-                if j is not None and j != i:
-                    self.visible[i, j] = 1
+            seen = sorted({ids[id(v)] for v in close if id(v) in ids} - {i})
+            visible.append(seen)
+        return visible
 
     def _score(self, natives, already_done):
+        """Per-vehicle components, native rewards and flags, through the env's own functions."""
         env = self.env
         n, k = self.n, self.k
-        self.comps[:] = 0
-        self.native[:] = 0
+        w = k + 1
+        comps = [0.0] * (n * w)
+        native = [0.0] * n
         for i in range(n):
             if already_done[i]:
                 continue
@@ -582,26 +571,29 @@ class HighwayAdapter(_Adapter):
                     bool(env._is_truncated()),
                 )
 
-            values, native, term, trunc = self._with_first(i, evaluate)
+            values, reward, term, trunc = self._with_first(i, evaluate)
             gate = values[self.on_road]
-            w = k + 1
-            self.comps[i * w:i * w + k] = [v * gate for v in values]
-            self.native[i] = native
+            comps[i * w:i * w + k] = [v * gate for v in values]
+            native[i] = reward
             if term:
-                self.status[i] = 1
+                self.term[i] = True
             if trunc or self.t >= self.max_steps:
-                self.status[n + i] = 1
+                self.trunc[i] = True
+        return comps, native
 
     def reset(self, seed):
         obs, _info = self.env.reset(seed=int(seed))
-        self.t = 0
-        self.status[:] = 0
-        self.comps[:] = 0
-        self.native[:] = 0
+        self._clear()
         self.step_reward = 0.0
-        for i, o in enumerate(obs):
-            self._write_obs(i, o)
-        self._visible()
+        n = self.n
+        return (
+            list(obs),
+            [0.0] * (n * (self.k + 1)),
+            [0.0] * n,
+            self.term,
+            self.trunc,
+            self._visible(),
+        )
 
     def step(self, actions):
         already = [self._done(i) for i in range(self.n)]
@@ -614,7 +606,5 @@ class HighwayAdapter(_Adapter):
         obs, reward, _term, _trunc, _info = self.env.step(tuple(natives))
         self.t += 1
         self.step_reward = float(reward)
-        for i, o in enumerate(obs):
-            self._write_obs(i, o)
-        self._score(natives, already)
-        self._visible()
+        comps, native = self._score(natives, already)
+        return list(obs), comps, native, self.term, self.trunc, self._visible()
