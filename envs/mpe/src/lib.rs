@@ -6,8 +6,9 @@
 //! sensitivity 5 or the agent's `accel`, speed caps), observation layouts, rewards, initial-state
 //! distribution and seeding (`reset(seed)` gives the same initial state as mpe2's
 //! `env.reset(seed=seed)`: [`rng::NumpyRng`] is NumPy's PCG64 bit for bit). Parity with the real
-//! mpe2 is tested against recorded episodes (`tests/fixtures/`, recorded by
-//! `scripts/record_mpe2_fixtures.py`).
+//! mpe2 is tested against recorded episodes (`envs/mpe/tests/fixtures/`, recorded by
+//! `scripts/record_mpe2_fixtures.py`) by the harness's `tests/mpe_parity.rs`, through the same
+//! replay code as `eftb replay`.
 //!
 //! | id | agents (order) | observation | components (default character) |
 //! |---|---|---|---|
@@ -20,9 +21,12 @@
 //! The null action is discrete 0 / the zero vector. Every agent sees every other agent. The
 //! episode is truncated after `max_cycles` steps; nothing terminates early. The state layout of
 //! [`eftb_api::Env::state`] is [`WorldState`].
+//!
+//! `step`, `observe` and the reward accessors allocate nothing (tested). Throughput:
+//! `cargo bench -p eftb-mpe --bench mpe_step` (one thread, and 64 copies with rayon); mpe2's own
+//! figure on the same machine: `.venv/bin/python scripts/bench_mpe2.py`.
 
 pub mod env;
-pub mod fixtures;
 pub mod rng;
 pub mod world;
 
