@@ -1,0 +1,102 @@
+//! The harness with the Python bridge: registry prefix dispatch, `eftb envs`, and rollouts of
+//! PettingZoo and highway-env environments through the same code as the Rust backends. With the
+//! `python` feature off, the same ids are a clear error.
+
+use std::process::Command;
+
+use eftb::registry;
+use eftb_api::Params;
+
+#[cfg(not(feature = "python"))]
+#[test]
+fn python_ids_need_the_feature() {
+    let err = match registry::make("pz/mpe2.simple_spread_v3", &Params::new()) {
+        Ok(_) => panic!("built a Python env without the python feature"),
+        Err(e) => e.to_string(),
+    };
+    assert!(err.contains("--features python"), "{err}");
+    assert!(registry::scenarios().iter().all(|s| !s.id.starts_with("pz/")));
+}
+
+#[cfg(feature = "python")]
+mod with_python {
+    use super::*;
+    use eftb::rollout::{rollout, FixedPolicy, RolloutConfig};
+
+    #[test]
+    fn registry_lists_and_dispatches_python_ids() {
+        let ids: Vec<String> = registry::scenarios().into_iter().map(|s| s.id).collect();
+        for id in ["pz/mpe2.simple_spread_v3", "highway/highway-fast-v0"] {
+            assert!(ids.iter().any(|i| i == id), "{id} not listed: {ids:?}");
+        }
+        // Not listed, still built (open-ended ids).
+        let env = registry::make("pz/mpe2.simple_push_v3", &Params::new()).unwrap();
+        assert_eq!(env.spec().id, "pz/mpe2.simple_push_v3");
+        assert_eq!(env.n_agents(), 2);
+    }
+
+    #[test]
+    fn python_rollouts_are_reproducible_on_any_thread_count() {
+        let cfg = RolloutConfig {
+            policy: FixedPolicy::Random,
+            episodes: 6,
+            seed: 9,
+            character: None,
+        };
+        let mut p = Params::new();
+        p.insert("continuous_actions".into(), "true".into());
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| rollout("pz/mpe2.simple_spread_v3", &p, &cfg, &|| {}).unwrap())
+        };
+        let one = run(1);
+        assert_eq!(one, run(3));
+        assert_eq!(one[0].steps, 25);
+        assert_ne!(one[0].returns, one[1].returns);
+    }
+
+    #[test]
+    fn cli_rollouts_of_python_envs() {
+        let out_csv = std::env::temp_dir().join(format!("eftb-py-{}.csv", std::process::id()));
+        let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
+            .args(["rollout", "--env", "pz/mpe2.simple_spread_v3", "--policy", "random"])
+            .args(["--episodes", "100", "--out"])
+            .arg(&out_csv)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let csv = std::fs::read_to_string(&out_csv).unwrap();
+        assert_eq!(csv.lines().count(), 1 + 100 * 3);
+        assert!(csv.starts_with("episode,agent,return,agent_name,seed,steps"));
+        std::fs::remove_file(&out_csv).unwrap();
+
+        let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
+            .args(["rollout", "--env", "highway/highway-fast-v0"])
+            .args(["--param", "controlled_vehicles=4", "--param", "duration=8"])
+            .args(["--policy", "random", "--episodes", "2"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("vehicle_3"), "{text}");
+
+        let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
+            .args(["envs", "highway"])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("collision, right_lane, high_speed, on_road"), "{text}");
+
+        // A bad config key: a clear error naming it, exit status 2.
+        let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
+            .args(["rollout", "--env", "highway/highway-fast-v0", "--param", "lanes=3"])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("unknown parameter 'lanes'") && err.contains("lanes_count"), "{err}");
+    }
+}
