@@ -2,8 +2,6 @@
 //! PettingZoo and highway-env environments through the same code as the Rust backends. With the
 //! `python` feature off, the same ids are a clear error.
 
-use std::process::Command;
-
 use eftb::registry;
 use eftb_api::Params;
 
@@ -15,13 +13,16 @@ fn python_ids_need_the_feature() {
         Err(e) => e.to_string(),
     };
     assert!(err.contains("--features python"), "{err}");
-    assert!(registry::scenarios().iter().all(|s| !s.id.starts_with("pz/")));
+    assert!(registry::scenarios()
+        .iter()
+        .all(|s| !s.id.starts_with("pz/")));
 }
 
 #[cfg(feature = "python")]
 mod with_python {
     use super::*;
     use eftb::rollout::{rollout, FixedPolicy, RolloutConfig};
+    use std::process::Command;
 
     #[test]
     fn registry_lists_and_dispatches_python_ids() {
@@ -62,12 +63,22 @@ mod with_python {
     fn cli_rollouts_of_python_envs() {
         let out_csv = std::env::temp_dir().join(format!("eftb-py-{}.csv", std::process::id()));
         let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
-            .args(["rollout", "--env", "pz/mpe2.simple_spread_v3", "--policy", "random"])
+            .args([
+                "rollout",
+                "--env",
+                "pz/mpe2.simple_spread_v3",
+                "--policy",
+                "random",
+            ])
             .args(["--episodes", "100", "--out"])
             .arg(&out_csv)
             .output()
             .unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let csv = std::fs::read_to_string(&out_csv).unwrap();
         assert_eq!(csv.lines().count(), 1 + 100 * 3);
         assert!(csv.starts_with("episode,agent,return,agent_name,seed,steps"));
@@ -79,7 +90,11 @@ mod with_python {
             .args(["--policy", "random", "--episodes", "2"])
             .output()
             .unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let text = String::from_utf8_lossy(&out.stdout);
         assert!(text.contains("vehicle_3"), "{text}");
 
@@ -88,15 +103,27 @@ mod with_python {
             .output()
             .unwrap();
         let text = String::from_utf8_lossy(&out.stdout);
-        assert!(text.contains("collision, right_lane, high_speed, on_road"), "{text}");
+        assert!(
+            text.contains("collision, right_lane, high_speed, on_road"),
+            "{text}"
+        );
 
         // A bad config key: a clear error naming it, exit status 2.
         let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
-            .args(["rollout", "--env", "highway/highway-fast-v0", "--param", "lanes=3"])
+            .args([
+                "rollout",
+                "--env",
+                "highway/highway-fast-v0",
+                "--param",
+                "lanes=3",
+            ])
             .output()
             .unwrap();
         assert_eq!(out.status.code(), Some(2));
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains("unknown parameter 'lanes'") && err.contains("lanes_count"), "{err}");
+        assert!(
+            err.contains("unknown parameter 'lanes'") && err.contains("lanes_count"),
+            "{err}"
+        );
     }
 }
