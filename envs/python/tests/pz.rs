@@ -236,6 +236,7 @@ fn python_exceptions_stay_contained() {
     env.step(&acts).unwrap();
     let err = env.step(&acts).unwrap_err();
     let text = err.to_string();
+    eprintln!("{text}");
     assert!(matches!(err, EnvError::Backend(_)));
     assert!(text.contains("RuntimeError: boom at step 2"), "{text}");
     assert!(
