@@ -21,11 +21,18 @@ fn make_err(id: &str, p: &Params) -> EnvError {
     }
 }
 
-fn crashed(env: &eftb_python::PyEnv) -> Vec<bool> {
+/// Each controlled vehicle's (crashed, on_road).
+fn crashed(env: &eftb_python::PyEnv) -> Vec<(bool, bool)> {
     env.with_python_env(|_py, e| {
         e.getattr("controlled_vehicles")?
             .try_iter()?
-            .map(|v| v?.getattr("crashed")?.extract::<bool>())
+            .map(|v| {
+                let v = v?;
+                Ok((
+                    v.getattr("crashed")?.extract::<bool>()?,
+                    v.getattr("on_road")?.extract::<bool>()?,
+                ))
+            })
             .collect()
     })
     .unwrap()
@@ -34,6 +41,12 @@ fn crashed(env: &eftb_python::PyEnv) -> Vec<bool> {
 /// Step to the end with random actions, checking the per-vehicle rewards against highway-env's
 /// own reward function at every step. Returns whether some step had some, not all, crashed.
 fn rollout_checking_rewards(env: &mut eftb_python::PyEnv, seed: u64) -> bool {
+    rollout_checking(env, seed, true)
+}
+
+/// `first_is_env_reward`: whether `env.step`'s own reward is vehicle 0's (highway; racetrack
+/// scores vehicle 0 with the norm of the *joint* action, so it is not).
+fn rollout_checking(env: &mut eftb_python::PyEnv, seed: u64, first_is_env_reward: bool) -> bool {
     env.reset(seed).unwrap();
     let mut rng = CheckRng::new(seed);
     let n = env.n_agents();
@@ -55,18 +68,23 @@ fn rollout_checking_rewards(env: &mut eftb_python::PyEnv, seed: u64) -> bool {
                 );
             }
         }
-        if !before[0] {
+        if first_is_env_reward && !before[0] {
             // highway's env.step reward describes the first controlled vehicle.
             let first = env.env_step_reward().unwrap().unwrap();
             assert!((env.default_reward(0) as f64 - first).abs() < 1e-5);
         }
-        let crash = crashed(env);
-        for (i, &c) in crash.iter().enumerate() {
-            assert_eq!(
-                env.status(i).terminated,
-                c,
-                "vehicle {i}: terminated vs crashed"
-            );
+        // Terminated exactly when crashed, or off the road where the env ends episodes there
+        // (racetrack's terminate_off_road); never because another vehicle crashed.
+        for (i, &(crash, on_road)) in crashed(env).iter().enumerate() {
+            let t = env.status(i).terminated;
+            if crash {
+                assert!(t, "vehicle {i} crashed but is not terminated");
+            } else if t {
+                assert!(
+                    !on_road || before[i],
+                    "vehicle {i} terminated, not crashed, on road"
+                );
+            }
         }
         let done = (0..n).filter(|&i| env.status(i).terminated).count();
         partial |= done > 0 && done < n;
@@ -270,4 +288,23 @@ fn config_keys_are_checked() {
     )
     .unwrap();
     assert_eq!(env.spec().agents[0].observation.dim(), 35);
+}
+
+#[test]
+fn racetrack_per_vehicle_rewards() {
+    let p = params(&[("controlled_vehicles", "2"), ("duration", "3")]);
+    let mut env = eftb_python::make_py("highway/racetrack-v1", &p).unwrap();
+    let spec = env.spec().clone();
+    assert_eq!(
+        spec.reward_components,
+        ["lane_centering", "action", "collision", "on_road"]
+    );
+    // Racetrack steers only: one continuous value per vehicle.
+    assert_eq!(spec.agents[1].action.continuous_dim(), 1);
+    rollout_checking(&mut env, 3, false);
+    // Vehicle 0 earns something on its first step (it starts on the road, centred).
+    env.reset(3).unwrap();
+    env.step(&[env.null_action(0), env.null_action(1)]).unwrap();
+    assert!(env.native_rewards()[0] > 0.0, "{:?}", env.native_rewards());
+    assert!((env.default_reward(0) as f64 - env.native_rewards()[0]).abs() < 1e-5);
 }
