@@ -84,6 +84,28 @@ mod with_python {
         assert!(csv.starts_with("episode,agent,return,agent_name,seed,steps"));
         std::fs::remove_file(&out_csv).unwrap();
 
+        // Same command in a fresh process (a fresh interpreter): the same numbers.
+        let highway = |out: &std::path::Path| {
+            let o = Command::new(env!("CARGO_BIN_EXE_eftb"))
+                .args([
+                    "rollout",
+                    "--env",
+                    "highway/highway-fast-v0",
+                    "--policy",
+                    "random",
+                ])
+                .args(["--param", "controlled_vehicles=2", "--param", "duration=6"])
+                .args(["--episodes", "3", "--seed", "4", "--out"])
+                .arg(out)
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            let text = std::fs::read_to_string(out).unwrap();
+            std::fs::remove_file(out).unwrap();
+            text
+        };
+        assert_eq!(highway(&out_csv), highway(&out_csv));
+
         let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
             .args(["rollout", "--env", "highway/highway-fast-v0"])
             .args(["--param", "controlled_vehicles=4", "--param", "duration=8"])
