@@ -10,9 +10,9 @@ pub fn scenarios() -> Vec<Scenario> {
     let mut all = Vec::new();
     all.extend(eftb_api::toy::scenarios());
     all.extend(eftb_mpe::scenarios());
+    all.extend(eftb_driving::scenarios());
     #[cfg(feature = "python")]
     all.extend(eftb_python::scenarios());
-    all.extend(eftb_driving::scenarios());
     all
 }
 
