@@ -1,4 +1,5 @@
-//! Records the git commit the binary was built from (`EFTB_GIT_COMMIT`), for checkpoints.
+//! Records the git commit the binary was built from (`EFTB_GIT_COMMIT`, for checkpoints) and,
+//! with the `python` feature, links the libpython that pyo3 was configured against.
 use std::process::Command;
 
 fn main() {
@@ -22,4 +23,8 @@ fn main() {
         println!("cargo:rerun-if-changed={dir}/index");
     }
     println!("cargo:rerun-if-changed=build.rs");
+    // With the `python` feature, the `eftb` binary embeds CPython: give it an rpath to the
+    // libpython pyo3 was configured against, or the loader may pick an older system libpython.
+    #[cfg(feature = "python")]
+    pyo3_build_config::add_libpython_rpath_link_args();
 }

@@ -3,8 +3,10 @@
 pub mod envs;
 pub mod eval;
 pub mod infer;
+pub mod render;
 pub mod replay;
 pub mod rollout;
+pub mod trace;
 pub mod train;
 
 use indicatif::{ProgressBar, ProgressStyle};

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::ScenarioConfig;
 use crate::observation::{write_observation, Neighbours, RoadView, VehicleState, OBS_DIM, SAME};
-use crate::world::{Command, Vehicle, VehicleKind, World, WorldSnapshot};
+use crate::world::{Command, Vehicle, World, WorldSnapshot};
 
 /// Names of the reward components, in order.
 pub const COMPONENTS: [&str; 3] = ["R1", "R2", "R3"];
@@ -73,7 +73,7 @@ struct EnvState {
 #[derive(Clone)]
 pub struct DrivingEnv {
     spec: Arc<EnvSpec>,
-    cfg: ScenarioConfig,
+    cfg: Arc<ScenarioConfig>,
     world: Option<World>,
     step: usize,
     terminated: bool,
@@ -125,7 +125,7 @@ impl DrivingEnv {
             fixed: vec![0.0; n],
             commands: vec![Command::default(); n],
             gaps_before: vec![1.0; n],
-            cfg,
+            cfg: Arc::new(cfg),
         })
     }
 
@@ -166,6 +166,14 @@ impl DrivingEnv {
         self.w().vehicles()
     }
 
+    /// Every touching pair by rapier's full collision pipeline, an independent cross-check of
+    /// the step's own contact test (which the trace's `collision` column reports).
+    pub fn rapier_contacts(&mut self) -> Vec<(usize, usize)> {
+        self.world
+            .as_mut()
+            .map_or(Vec::new(), World::rapier_contacts)
+    }
+
     /// Safety-layer interventions of agent `agent` since reset.
     pub fn interventions(&self, agent: usize) -> u64 {
         self.w().vehicles()[agent].interventions
@@ -179,6 +187,13 @@ impl DrivingEnv {
     /// The neighbours agent `agent` senses now.
     pub fn neighbours(&self, agent: usize) -> Neighbours {
         self.w().neighbours(agent)
+    }
+
+    fn refresh_gaps(&mut self) {
+        let world = self.world.as_ref().expect("reset");
+        for i in 0..self.cfg.agents {
+            self.gaps_before[i] = normalised_leader_gap(&self.cfg, &world.neighbours(i));
+        }
     }
 
     fn finish_step_rewards(&mut self) {
@@ -195,6 +210,7 @@ impl DrivingEnv {
                 v.lane_change != 0,
             );
             self.components[3 * i..3 * i + 3].copy_from_slice(&c);
+            self.gaps_before[i] = normalised_leader_gap(&self.cfg, &nb);
             self.fixed[i] = if v.lane_change_failed {
                 self.cfg.reward.r_fail as f32
             } else {
@@ -204,19 +220,22 @@ impl DrivingEnv {
     }
 }
 
+impl std::fmt::Debug for DrivingEnv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DrivingEnv")
+            .field("id", &self.spec.id)
+            .field("step", &self.step)
+            .finish()
+    }
+}
+
+/// Own speed and lane index in `[0, 1]`; relative speeds and gaps in `[-1, 1]` (a gap is
+/// slightly negative for a vehicle alongside in a next lane).
 fn obs_space() -> BoxSpace {
     let mut low = vec![-1.0f32; OBS_DIM];
-    let mut high = vec![1.0f32; OBS_DIM];
     low[0] = 0.0;
     low[13] = 0.0;
-    // Gaps: a vehicle alongside in a next lane gives a small negative value.
-    for k in 7..13 {
-        low[k] = -1.0;
-        high[k] = 1.0;
-    }
-    high[0] = 1.0;
-    high[13] = 1.0;
-    BoxSpace::new(low, high)
+    BoxSpace::new(low, vec![1.0f32; OBS_DIM])
 }
 
 impl Env for DrivingEnv {
@@ -225,7 +244,7 @@ impl Env for DrivingEnv {
     }
 
     fn reset(&mut self, seed: u64) -> Result<(), EnvError> {
-        let mut world = World::new(self.cfg.clone(), seed);
+        let mut world = World::new(Arc::clone(&self.cfg), seed);
         for _ in 0..self.cfg.warmup_steps {
             world.step(None);
         }
@@ -234,6 +253,7 @@ impl Env for DrivingEnv {
         self.terminated = false;
         self.components.fill(0.0);
         self.fixed.fill(0.0);
+        self.refresh_gaps();
         Ok(())
     }
 
@@ -253,13 +273,14 @@ impl Env for DrivingEnv {
                 format!("{} is past the horizon {}", s.step, self.cfg.horizon),
             ));
         }
-        let world = World::from_snapshot(self.cfg.clone(), s.world)
+        let world = World::from_snapshot(Arc::clone(&self.cfg), s.world)
             .map_err(|e| EnvError::state("world.vehicles", e))?;
         self.world = Some(world);
         self.step = s.step;
         self.terminated = s.terminated;
         self.components = s.components;
         self.fixed = s.fixed;
+        self.refresh_gaps();
         Ok(())
     }
 
@@ -287,9 +308,8 @@ impl Env for DrivingEnv {
             c.lane_change = a.discrete.unwrap_or(0);
         }
         let world = self.world.as_mut().expect("checked");
-        for i in 0..self.cfg.agents {
-            self.gaps_before[i] = normalised_leader_gap(&self.cfg, &world.neighbours(i));
-        }
+        // gaps_before holds each agent's dp_lS of the current state (set at reset/set_state and
+        // by the previous step's reward pass).
         world.step(Some(&self.commands));
         if !world.touching().is_empty() {
             // A crash ends the episode for everyone (as in FLOW). With the safety layer on this
@@ -339,9 +359,4 @@ impl Env for DrivingEnv {
     fn step_count(&self) -> usize {
         self.step
     }
-}
-
-/// Whether `kind` is a policy-driven vehicle.
-pub fn is_agent(kind: VehicleKind) -> bool {
-    kind == VehicleKind::Agent
 }

@@ -62,12 +62,7 @@ impl RoadView {
     /// `x` wrapped into `[0, length)`.
     #[inline]
     pub fn wrap(&self, x: f64) -> f64 {
-        let r = x.rem_euclid(self.length);
-        if r >= self.length {
-            0.0
-        } else {
-            r
-        }
+        crate::world::wrap(x, self.length)
     }
 
     /// Move one vehicle one step kinematically, as the authors' `D` does:
@@ -141,7 +136,11 @@ where
         };
         // Distances going around the ring, centre to centre, in [0, L).
         let ahead = road.wrap(o.position - ego.position);
-        let behind = road.wrap(ego.position - o.position);
+        let behind = if ahead > 0.0 {
+            road.length - ahead
+        } else {
+            0.0
+        };
         if ahead < best_ahead[slot] {
             let gap = ahead - road.vehicle_length;
             if gap <= range {

@@ -127,6 +127,7 @@ pub struct World {
     touching: Vec<(usize, usize)>,
     scratch_speed: Vec<f64>,
     scratch_pose: Vec<(f64, f64)>,
+    scratch_pairs: Vec<(usize, usize)>,
     lc_steps: u32,
     half_body_lanes: f64,
 }
@@ -150,8 +151,8 @@ fn occupied_lanes(v: &Vehicle, hw: f64, lanes: usize) -> [Option<usize>; 2] {
 
 impl World {
     /// A world for `cfg`, reset from `seed`.
-    pub fn new(cfg: ScenarioConfig, seed: u64) -> Self {
-        let cfg = Arc::new(cfg);
+    pub fn new(cfg: impl Into<Arc<ScenarioConfig>>, seed: u64) -> Self {
+        let cfg: Arc<ScenarioConfig> = cfg.into();
         let lc_steps = (cfg.lane_change_time / cfg.dt).round().max(1.0) as u32;
         let half_body_lanes = cfg.vehicle_width / cfg.lane_width * 0.5;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -179,6 +180,7 @@ impl World {
             touching: Vec::new(),
             scratch_speed: vec![0.0; n],
             scratch_pose: Vec::with_capacity(n),
+            scratch_pairs: Vec::new(),
             lc_steps,
             half_body_lanes,
         };
@@ -188,7 +190,11 @@ impl World {
     }
 
     /// Restore a world from a [`World::snapshot`] of one with the same configuration.
-    pub fn from_snapshot(cfg: ScenarioConfig, snap: WorldSnapshot) -> Result<Self, String> {
+    pub fn from_snapshot(
+        cfg: impl Into<Arc<ScenarioConfig>>,
+        snap: WorldSnapshot,
+    ) -> Result<Self, String> {
+        let cfg: Arc<ScenarioConfig> = cfg.into();
         if snap.vehicles.len() != cfg.n_vehicles() {
             return Err(format!(
                 "{} vehicles, the scenario has {}",
@@ -204,17 +210,16 @@ impl World {
                     v.kind
                 ));
             }
-            if v.lane >= cfg.lanes
-                || !(v.position.is_finite() && (0.0..cfg.length).contains(&v.position))
-                || !(v.speed.is_finite() && (0.0..=cfg.speed_limit).contains(&v.speed))
-                || !v.lateral.is_finite()
-            {
+            let ok = v.lane < cfg.lanes
+                && (0.0..cfg.length).contains(&v.position)
+                && (0.0..=cfg.speed_limit).contains(&v.speed)
+                && v.lateral.is_finite();
+            if !ok {
                 return Err(format!(
                     "vehicle {i} has a lane, position, speed or lateral out of range"
                 ));
             }
         }
-        let cfg = Arc::new(cfg);
         let lc_steps = (cfg.lane_change_time / cfg.dt).round().max(1.0) as u32;
         let hw = cfg.vehicle_width / cfg.lane_width * 0.5;
         Ok(Self::from_parts(cfg, snap.vehicles, snap.rng, lc_steps, hw))
@@ -252,9 +257,15 @@ impl World {
         }
     }
 
-    /// The touching pairs rapier reported after the last step.
+    /// The touching pairs after the last step (parry2d's test of the rapier colliders).
     pub fn touching(&self) -> &[(usize, usize)] {
         &self.touching
+    }
+
+    /// Every touching pair by rapier's full collision pipeline (an independent cross-check of
+    /// [`World::touching`]; costs more than a step).
+    pub fn rapier_contacts(&mut self) -> Vec<(usize, usize)> {
+        self.physics.rapier_contacts()
     }
 
     /// The rapier side (bodies and colliders), for inspection.
@@ -468,7 +479,11 @@ impl World {
                 new_gain = after - before;
             }
             let incentive = a_me_new - a_me + m.politeness * (new_gain + old_gain);
-            if incentive > m.threshold && best.map_or(true, |(b, _)| incentive > b) {
+            let better = match best {
+                None => true,
+                Some((b, _)) => incentive > b,
+            };
+            if incentive > m.threshold && better {
                 best = Some((incentive, t));
             }
         }
@@ -590,8 +605,30 @@ impl World {
         let mut poses = std::mem::take(&mut self.scratch_pose);
         poses.clear();
         poses.extend(self.vehicles.iter().map(|v| chart_pose(&self.cfg, v)));
-        self.physics.update(&poses, &mut self.touching);
+        self.physics.update(&poses);
         self.scratch_pose = poses;
+        // Two bodies can only overlap if they share a lane they occupy and are less than a
+        // vehicle length apart: scan each lane's list (sorted by position, cyclic) for such pairs.
+        let mut cand = std::mem::take(&mut self.scratch_pairs);
+        cand.clear();
+        let (len, ring) = (self.cfg.vehicle_length, self.cfg.length);
+        for list in &self.lane_lists {
+            let n = list.len();
+            for a in 0..n {
+                for step in 1..n {
+                    let b = (a + step) % n;
+                    let (i, j) = (list[a] as usize, list[b] as usize);
+                    let d = wrap(self.vehicles[j].position - self.vehicles[i].position, ring);
+                    if d > len {
+                        break;
+                    }
+                    cand.push((i, j));
+                }
+            }
+        }
+        self.physics
+            .touching_pairs(cand.iter().copied(), &mut self.touching);
+        self.scratch_pairs = cand;
         for &(i, j) in &self.touching {
             self.vehicles[i].collided = true;
             self.vehicles[j].collided = true;
@@ -636,6 +673,17 @@ fn insert_sorted(list: &mut Vec<u32>, i: u32, vs: &[Vehicle]) {
 /// `x` wrapped into `[0, length)`.
 #[inline]
 pub fn wrap(x: f64, length: f64) -> f64 {
+    // Fast path: differences of two positions in [0, L) and one-step moves.
+    if (0.0..length).contains(&x) {
+        return x;
+    }
+    if x < 0.0 && x >= -length {
+        let r = x + length;
+        return if r >= length { 0.0 } else { r };
+    }
+    if x >= length && x < 2.0 * length {
+        return x - length;
+    }
     let r = x.rem_euclid(length);
     if r >= length {
         0.0
