@@ -201,7 +201,12 @@ fn one_cache_serves_networks_of_different_shapes() {
     let mut shared = MlpCache::default();
     let mut own = MlpCache::default();
     let ya = a.forward(&[0.1, 0.2, 0.3], 1, &mut shared).to_vec();
-    let yb = b.forward(&[0.1, 0.2, 0.3, 0.4, 0.5], 1, &mut shared).to_vec();
-    assert_eq!(yb, b.forward(&[0.1, 0.2, 0.3, 0.4, 0.5], 1, &mut own).to_vec());
+    let yb = b
+        .forward(&[0.1, 0.2, 0.3, 0.4, 0.5], 1, &mut shared)
+        .to_vec();
+    assert_eq!(
+        yb,
+        b.forward(&[0.1, 0.2, 0.3, 0.4, 0.5], 1, &mut own).to_vec()
+    );
     assert_eq!(ya, a.forward(&[0.1, 0.2, 0.3], 1, &mut shared).to_vec());
 }
