@@ -112,6 +112,34 @@ fn train_infer_eval_end_to_end() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("observation size"), "{err}");
+    // Another episode length is fine: it changes neither observation nor action.
+    let out = eftb(
+        &[
+            "infer",
+            "--checkpoint",
+            ck,
+            "--env",
+            "toy/line",
+            "--param",
+            "max_steps=7",
+            "--character",
+            "0.5,1.0",
+            "--steps",
+            "5",
+            "--iterations",
+            "2",
+            "--seed",
+            "1",
+            "--out",
+            inf.to_str().unwrap(),
+        ],
+        "1",
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // A wrong character length names the flag.
     let out = eftb(
         &[

@@ -10,6 +10,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+use crate::eft::checkpoint::FREE_PARAMS;
 use crate::eft::infer::InferConfig;
 use crate::eft::kinematic::KinematicImagination;
 use crate::eft::think::{
@@ -87,7 +88,7 @@ pub fn run(args: Args) -> Result<()> {
     let ck = Checkpoint::load(&args.checkpoint)?;
     let params = parse_params(&args.params)?;
     let env = registry::make(&args.env, &params)?;
-    ck.check_env(env.spec(), &[])?;
+    ck.check_env(env.spec(), FREE_PARAMS)?;
     let n_agents = env.n_agents();
     let horizon = env.spec().max_steps;
     drop(env);
@@ -114,7 +115,7 @@ pub fn run(args: Args) -> Result<()> {
         Some(p) if args.method == Method::Without => {
             let w = Checkpoint::load(p)?;
             let env = registry::make(&args.env, &params)?;
-            w.check_env(env.spec(), &[])
+            w.check_env(env.spec(), FREE_PARAMS)
                 .with_context(|| format!("--without-checkpoint {}", p.display()))?;
             Some(w)
         }

@@ -12,6 +12,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
+use crate::eft::checkpoint::FREE_PARAMS;
 use crate::eft::infer::{infer_character, l1, InferConfig, Trajectory};
 use crate::eft::Checkpoint;
 use crate::io::write_csv_atomic;
@@ -127,7 +128,7 @@ pub fn run(args: Args) -> Result<()> {
     let ck = Checkpoint::load(&args.checkpoint)?;
     let params = parse_params(&args.params)?;
     let mut env = registry::make(&args.env, &params)?;
-    ck.check_env(env.spec(), &[])?;
+    ck.check_env(env.spec(), FREE_PARAMS)?;
     let k = ck.env.reward_components.len();
     let truth = parse_character(&args.character, k, "--character")?;
     if args.agent >= env.n_agents() {

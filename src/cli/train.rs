@@ -52,7 +52,8 @@ pub struct Args {
     /// Probability of relabelling a sampled transition with a fresh character.
     #[arg(long)]
     pub relabel: Option<f32>,
-    /// Write the checkpoint every N episodes as well as at the end (0: only at the end).
+    /// Write the checkpoint and train.csv every N episodes as well as at the end (0: only at
+    /// the end).
     #[arg(long, default_value_t = 0)]
     pub checkpoint_every: u64,
 }
@@ -103,6 +104,17 @@ pub fn run(args: Args) -> Result<()> {
         let text = ck.to_json();
         write_atomic(&ck_path, |w| Ok(w.write_all(text.as_bytes())?))
     };
+    let header: Vec<String> = [
+        "episode",
+        "env_steps",
+        "mean_return",
+        "critic_loss",
+        "actor_loss",
+        "updates",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
     let pb = super::progress(args.episodes, "training episodes");
     let mut rows = Vec::with_capacity(args.episodes as usize);
     for ep in 0..args.episodes {
@@ -121,21 +133,11 @@ pub fn run(args: Args) -> Result<()> {
         ]);
         if args.checkpoint_every > 0 && (ep + 1) % args.checkpoint_every == 0 {
             save(&td3)?;
+            write_csv_atomic(&args.out.join("train.csv"), &header, rows.iter())?;
         }
     }
     pb.finish_and_clear();
     save(&td3)?;
-    let header: Vec<String> = [
-        "episode",
-        "env_steps",
-        "mean_return",
-        "critic_loss",
-        "actor_loss",
-        "updates",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
     write_csv_atomic(&args.out.join("train.csv"), &header, rows.iter())?;
     let last: Vec<f32> = rows
         .iter()

@@ -15,6 +15,10 @@ use serde::{Deserialize, Serialize};
 pub const FORMAT: &str = "eftb-checkpoint";
 pub const VERSION: u32 = 1;
 
+/// Scenario parameters that may differ between training and use: episode lengths change
+/// neither the observation nor the action.
+pub const FREE_PARAMS: &[&str] = &["horizon", "max_steps"];
+
 /// The commit this binary was built from (`-dirty` when the tree had changes).
 pub fn build_commit() -> &'static str {
     option_env!("EFTB_GIT_COMMIT").unwrap_or("unknown")
