@@ -1,26 +1,13 @@
 //! The driving world through the `eftb` command line: envs, rollout --trace, render.
 
+mod common;
+use common::eftb;
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    common::tmp("driving-cli", name)
+}
+
 use std::collections::HashMap;
-use std::path::PathBuf;
-use std::process::Command;
-
-fn eftb(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
-        .args(args)
-        .output()
-        .expect("eftb runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("eftb-driving-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
-}
 
 #[test]
 fn envs_lists_the_driving_scenarios() {
