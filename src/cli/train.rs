@@ -42,7 +42,7 @@ pub struct Args {
     #[arg(long)]
     pub out: PathBuf,
     /// Character space as JSON (or @FILE): {"kind":"box","low":[..],"high":[..]},
-    /// {"kind":"union","boxes":[..]} or {"kind":"finite","points":[..]}. Default: [0,1]^K.
+    /// {"kind":"union","boxes":[..]} or {"kind":"finite","points":[..]}. Default: `[0,1]^K`.
     #[arg(long)]
     pub space: Option<String>,
     /// TD3 hyperparameters as JSON (or @FILE), any subset of the fields; the rest follow the

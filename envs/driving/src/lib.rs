@@ -21,8 +21,11 @@
 //!
 //! The road is parametrised by arc length and lane (SUMO's rule: every lane has the ring's
 //! length). Every vehicle is a kinematic rapier2d rigid body with a box collider in that chart
-//! ([`physics`]); rapier's collision pipeline says which vehicles touch, and parry2d's box test
-//! decides whether a lane change is feasible ([`World::lane_change_feasible`]). A lane change
+//! ([`physics`]), moved every step. Whether vehicles touch is parry2d's exact box test on the
+//! candidate pairs from the lane lists (rapier's full collision pipeline,
+//! [`DrivingEnv::rapier_contacts`], gives the same answer and the tests check it; running it every
+//! step would halve the throughput), and parry2d's box test decides whether a lane change is
+//! feasible ([`World::lane_change_feasible`]). A lane change
 //! moves the vehicle sideways over `lane_change_time` seconds. Longitudinal motion integrates the
 //! commanded acceleration, clipped to `[a_min, a_max]` and the speed to `[0, v_max]`, through a
 //! safety layer like SUMO's default speed mode that prevents rear-end collisions and counts its

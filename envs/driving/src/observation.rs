@@ -2,7 +2,7 @@
 //!
 //! One code path builds every observation: [`find_neighbours`] picks, among a set of vehicle
 //! states, the nearest leader and follower in the ego's left, same and right lanes, and
-//! [`write_observation`] turns them into the 14 values. [`crate::DrivingEnv::observe`] calls
+//! [`write_observation`] turns them into the 14 values. `DrivingEnv::observe` ([`eftb_api::Env::observe`]) calls
 //! [`observation_from_neighbours`] with every other vehicle; the EFT agent's kinematic `D`
 //! (Algorithm 3) calls it with the one-step-moved visible vehicles.
 //!
