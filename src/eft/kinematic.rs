@@ -3,12 +3,11 @@
 //! `lane' = clip(lane + lc)`), the agents I see with their predicted actions and every other
 //! vehicle (humans, agents I do not see) at constant speed in its lane; I stay where I am; my
 //! observation is rebuilt from the moved vehicles with the driving crate's own observation
-//! code. It reads vehicle states through the contract (`Env::state`), so it needs nothing but
-//! the environment it is handed.
+//! code. It reads the vehicle states from the driving world it is handed (`Env::as_any`).
 
 use eftb_api::{Action, Env, EnvError, Params};
 use eftb_driving::observation::{observation_from_neighbours, RoadView, VehicleState};
-use eftb_driving::Vehicle;
+use eftb_driving::{DrivingEnv, Vehicle};
 
 use super::think::Imagination;
 
@@ -36,14 +35,16 @@ impl Imagination for KinematicImagination {
         predicted: &[(usize, Action)],
         out: &mut [f32],
     ) -> Result<(), EnvError> {
-        let state = env.state();
-        let vehicles: Vec<Vehicle> = serde_json::from_value(state["world"]["vehicles"].clone())
-            .map_err(|e| {
+        let driving = env
+            .as_any()
+            .and_then(|a| a.downcast_ref::<DrivingEnv>())
+            .ok_or_else(|| {
                 EnvError::state(
-                    "world.vehicles",
-                    format!("D kinematic needs the driving world's state ({e})"),
+                    "env",
+                    "D kinematic needs a driving environment (driving/...)",
                 )
             })?;
+        let vehicles = driving.vehicles();
         if me >= vehicles.len() {
             return Err(EnvError::state(
                 "world.vehicles",

@@ -235,6 +235,13 @@ pub trait Env: Send {
     /// Steps taken since the episode started.
     fn step_count(&self) -> usize;
 
+    /// The concrete backend, for code that knows it (e.g. the driving world's kinematic `D`
+    /// reads vehicle states directly). Backends that offer nothing beyond the contract keep the
+    /// default `None`.
+    fn as_any(&self) -> Option<&dyn std::any::Any> {
+        None
+    }
+
     // ---- provided ----
 
     fn n_agents(&self) -> usize {

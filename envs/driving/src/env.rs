@@ -359,4 +359,8 @@ impl Env for DrivingEnv {
     fn step_count(&self) -> usize {
         self.step
     }
+
+    fn as_any(&self) -> Option<&dyn std::any::Any> {
+        Some(self)
+    }
 }
