@@ -146,13 +146,7 @@ impl DrivingEnv {
 
     /// The road as the observation sees it.
     pub fn road(&self) -> RoadView {
-        RoadView {
-            lanes: self.cfg.lanes,
-            length: self.cfg.length,
-            vehicle_length: self.cfg.vehicle_length,
-            speed_limit: self.cfg.speed_limit,
-            sensing_range: self.cfg.sensing_range,
-        }
+        RoadView::of(&self.cfg)
     }
 
     /// Every vehicle's `(lane, position, speed)` (agents first, then IDM, then lane-changing

@@ -59,6 +59,17 @@ pub struct RoadView {
 }
 
 impl RoadView {
+    /// The road of a scenario.
+    pub fn of(cfg: &crate::ScenarioConfig) -> Self {
+        Self {
+            lanes: cfg.lanes,
+            length: cfg.length,
+            vehicle_length: cfg.vehicle_length,
+            speed_limit: cfg.speed_limit,
+            sensing_range: cfg.sensing_range,
+        }
+    }
+
     /// `x` wrapped into `[0, length)`.
     #[inline]
     pub fn wrap(&self, x: f64) -> f64 {

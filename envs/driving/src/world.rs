@@ -248,13 +248,7 @@ impl World {
 
     /// The road as the observation sees it.
     pub fn road(&self) -> RoadView {
-        RoadView {
-            lanes: self.cfg.lanes,
-            length: self.cfg.length,
-            vehicle_length: self.cfg.vehicle_length,
-            speed_limit: self.cfg.speed_limit,
-            sensing_range: self.cfg.sensing_range,
-        }
+        RoadView::of(&self.cfg)
     }
 
     /// The touching pairs after the last step (parry2d's test of the rapier colliders).
@@ -367,19 +361,7 @@ impl World {
         position: f64,
         exclude: usize,
     ) -> Option<(usize, f64, f64)> {
-        let list = &self.lane_lists[lane];
-        if list.is_empty() {
-            return None;
-        }
-        let start = list.partition_point(|&j| self.vehicles[j as usize].position <= position);
-        for k in 0..list.len() {
-            let j = list[(start + k) % list.len()] as usize;
-            if j != exclude {
-                let d = wrap(self.vehicles[j].position - position, self.cfg.length);
-                return Some((j, d - self.cfg.vehicle_length, self.vehicles[j].speed));
-            }
-        }
-        None
+        self.leader_skipping(lane, position, exclude, exclude)
     }
 
     /// Follower of a vehicle at `position` (not `exclude`) among those occupying `lane`.
