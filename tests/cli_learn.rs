@@ -87,80 +87,35 @@ fn train_infer_eval_end_to_end() {
     assert_eq!(text.lines().count(), 21);
 
     // A checkpoint for 2 agents does not fit 3.
-    let out = eftb(
-        &[
-            "infer",
-            "--checkpoint",
-            ck,
-            "--env",
-            "toy/line",
-            "--param",
-            "n=3",
+    // `eftb infer` on the trained checkpoint with extra flags and a character.
+    let infer = |extra: &[&str], character: &str| {
+        let mut args = vec!["infer", "--checkpoint", ck, "--env", "toy/line"];
+        args.extend_from_slice(extra);
+        let inf = inf.to_str().unwrap();
+        args.extend([
             "--character",
-            "0.5,1.0",
+            character,
             "--steps",
             "5",
             "--iterations",
             "2",
-            "--seed",
-            "1",
-            "--out",
-            inf.to_str().unwrap(),
-        ],
-        "1",
-    );
+        ]);
+        args.extend(["--seed", "1", "--out", inf]);
+        eftb(&args, "1")
+    };
+    let out = infer(&["--param", "n=3"], "0.5,1.0");
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("observation size"), "{err}");
     // Another episode length is fine: it changes neither observation nor action.
-    let out = eftb(
-        &[
-            "infer",
-            "--checkpoint",
-            ck,
-            "--env",
-            "toy/line",
-            "--param",
-            "max_steps=7",
-            "--character",
-            "0.5,1.0",
-            "--steps",
-            "5",
-            "--iterations",
-            "2",
-            "--seed",
-            "1",
-            "--out",
-            inf.to_str().unwrap(),
-        ],
-        "1",
-    );
+    let out = infer(&["--param", "max_steps=7"], "0.5,1.0");
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
     // A wrong character length names the flag.
-    let out = eftb(
-        &[
-            "infer",
-            "--checkpoint",
-            ck,
-            "--env",
-            "toy/line",
-            "--character",
-            "0.5",
-            "--steps",
-            "5",
-            "--iterations",
-            "2",
-            "--seed",
-            "1",
-            "--out",
-            inf.to_str().unwrap(),
-        ],
-        "1",
-    );
+    let out = infer(&[], "0.5");
     assert!(String::from_utf8_lossy(&out.stderr).contains("--character"));
 
     let run_eval = |threads: &str, name: &str| {
