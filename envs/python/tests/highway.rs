@@ -1,25 +1,14 @@
 //! The highway-env backend: multi-agent rollouts, per-vehicle rewards and crashes, forks.
 #![cfg(feature = "python")]
 
+mod common;
+use common::{make_err, params};
+
 use eftb_api::conformance::{self, CheckRng};
 use eftb_api::{Action, Env, EnvError, Params};
 use eftb_python::pyo3::prelude::*;
 
 const FAST: &str = "highway/highway-fast-v0";
-
-fn params(pairs: &[(&str, &str)]) -> Params {
-    pairs
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect()
-}
-
-fn make_err(id: &str, p: &Params) -> EnvError {
-    match eftb_python::make(id, p) {
-        Ok(_) => panic!("{id} built"),
-        Err(e) => e,
-    }
-}
 
 /// Each controlled vehicle's (crashed, on_road).
 fn crashed(env: &eftb_python::PyEnv) -> Vec<(bool, bool)> {

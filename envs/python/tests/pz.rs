@@ -1,26 +1,15 @@
 //! The generic PettingZoo backend, live against mpe2 and a small test env of our own.
 #![cfg(feature = "python")]
 
+mod common;
+use common::{make_err, params};
+
 use std::path::Path;
 
 use eftb_api::conformance::{self, CheckRng};
 use eftb_api::{Action, Env, EnvError, Params};
 use eftb_python::pyo3::prelude::*;
 use eftb_python::pyo3::types::PyDict;
-
-fn params(pairs: &[(&str, &str)]) -> Params {
-    pairs
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect()
-}
-
-fn make_err(id: &str, p: &Params) -> EnvError {
-    match eftb_python::make(id, p) {
-        Ok(_) => panic!("{id} built"),
-        Err(e) => e,
-    }
-}
 
 fn test_envs() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python");
