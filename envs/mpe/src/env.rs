@@ -607,17 +607,18 @@ impl Env for MpeEnv {
             out[3] = me[1] as f32;
             *k += 4;
         };
+        // Every landmark's, then every other agent's position relative to mine.
+        let put_landmarks_and_others = |out: &mut [f32], k: &mut usize| {
+            let others = (na..self.pos.len()).chain((0..na).filter(|&j| j != agent));
+            for e in others {
+                rel(&mut out[*k..], self.pos[e], me);
+                *k += 2;
+            }
+        };
         match self.cfg.kind {
             Kind::Spread => {
                 put_vel_pos(out, &mut k);
-                for l in na..self.pos.len() {
-                    rel(&mut out[k..], self.pos[l], me);
-                    k += 2;
-                }
-                for j in (0..na).filter(|&j| j != agent) {
-                    rel(&mut out[k..], self.pos[j], me);
-                    k += 2;
-                }
+                put_landmarks_and_others(out, &mut k);
                 // The others' communication state: spread's agents are silent, so zeros.
                 out[k..k + 2 * (na - 1)].fill(0.0);
             }
@@ -626,25 +627,11 @@ impl Env for MpeEnv {
                     rel(&mut out[k..], self.pos[na + self.goal], me);
                     k += 2;
                 }
-                for l in na..self.pos.len() {
-                    rel(&mut out[k..], self.pos[l], me);
-                    k += 2;
-                }
-                for j in (0..na).filter(|&j| j != agent) {
-                    rel(&mut out[k..], self.pos[j], me);
-                    k += 2;
-                }
+                put_landmarks_and_others(out, &mut k);
             }
             Kind::Tag => {
                 put_vel_pos(out, &mut k);
-                for l in na..self.pos.len() {
-                    rel(&mut out[k..], self.pos[l], me);
-                    k += 2;
-                }
-                for j in (0..na).filter(|&j| j != agent) {
-                    rel(&mut out[k..], self.pos[j], me);
-                    k += 2;
-                }
+                put_landmarks_and_others(out, &mut k);
                 for j in (self.n_adversaries..na).filter(|&j| j != agent) {
                     out[k] = self.vel[j][0] as f32;
                     out[k + 1] = self.vel[j][1] as f32;
