@@ -26,13 +26,17 @@ fi
 # Quiet, reproducible installs: exact pins, no version check chatter.
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 "$venv/bin/python" -m pip install --quiet -r "$root/requirements-python.txt"
+# The statistics check (tests/stats_python.rs): rliable, statsmodels, marl-eval.
+"$venv/bin/python" -m pip install --quiet -r "$root/requirements-stats.txt"
+"$venv/bin/python" -m pip install --quiet --no-deps id-marl-eval==0.0.4
 
 # Fail early, with the versions, if anything the bridge imports is missing.
 SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy "$venv/bin/python" - <<'PY'
 import importlib.metadata as m
 import sys
-for name in ("pettingzoo", "mpe2", "highway-env", "gymnasium", "numpy"):
+for name in ("pettingzoo", "mpe2", "highway-env", "gymnasium", "numpy", "rliable", "id-marl-eval"):
     print(f"setup-python: {name} {m.version(name)}")
 import mpe2.simple_spread_v3, highway_env  # noqa: F401  (import check)
+import rliable.library, statsmodels.stats.multitest, marl_eval.utils.data_processing_utils  # noqa: F401
 print(f"setup-python: ok ({sys.version.split()[0]} at {sys.prefix})")
 PY

@@ -7,4 +7,6 @@ pub mod registry;
 pub mod replay;
 pub mod rollout;
 pub mod seed;
+pub mod report;
 pub mod stats;
+pub mod suite;

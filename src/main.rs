@@ -32,6 +32,10 @@ enum Command {
     Infer(cli::infer::Args),
     /// Evaluate episodic future thinking in a society of character groups.
     Eval(cli::eval::Args),
+    /// Run a benchmark suite (resumable, parallel, shardable) or merge shard folders.
+    Suite(cli::suite::Args),
+    /// Tables, statistics and plots (Markdown, HTML) of a suite folder.
+    Report(cli::report::Args),
 }
 
 fn main() -> ExitCode {
@@ -44,6 +48,8 @@ fn main() -> ExitCode {
         Command::Train(a) => cli::train::run(a),
         Command::Infer(a) => cli::infer::run(a),
         Command::Eval(a) => cli::eval::run(a),
+        Command::Suite(a) => cli::suite::run(a),
+        Command::Report(a) => cli::report::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,6 +5,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use statrs::distribution::{ContinuousCDF, StudentsT};
+use serde::Serialize;
 
 /// Mean and a two-sided confidence interval.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -89,23 +90,16 @@ pub fn ci95(xs: &[f64]) -> Summary {
     t_interval(xs, 0.95)
 }
 
-/// Interquartile mean: the mean of the middle 50% of the sorted samples (rliable's IQM), with
-/// fractional weights at the cut points so it is defined for any n.
+/// Interquartile mean as rliable computes it (`scipy.stats.trim_mean(x, 0.25)`): sort, drop
+/// `floor(n / 4)` samples at each end, average the rest.
 pub fn iqm(xs: &[f64]) -> f64 {
     if xs.is_empty() {
         return f64::NAN;
     }
     let mut v = xs.to_vec();
     v.sort_by(f64::total_cmp);
-    let n = v.len() as f64;
-    let (lo, hi) = (0.25 * n, 0.75 * n);
-    let mut acc = 0.0;
-    for (i, x) in v.iter().enumerate() {
-        let (a, b) = (i as f64, i as f64 + 1.0);
-        let w = (b.min(hi) - a.max(lo)).max(0.0);
-        acc += w * x;
-    }
-    acc / (hi - lo)
+    let cut = v.len() / 4;
+    mean(&v[cut..v.len() - cut])
 }
 
 /// Percentile bootstrap interval of `statistic` at `level`, with `resamples` draws from `seed`.
@@ -132,6 +126,194 @@ pub fn bootstrap_interval(
     stats.sort_by(f64::total_cmp);
     let q = |p: f64| stats[((p * (resamples - 1) as f64).round() as usize).min(resamples - 1)];
     (q((1.0 - level) / 2.0), q(0.5 + level / 2.0))
+}
+
+/// The `p`-quantile of sorted samples with linear interpolation (numpy's default).
+pub fn quantile_sorted(v: &[f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let h = p.clamp(0.0, 1.0) * (v.len() - 1) as f64;
+    let lo = h.floor() as usize;
+    let hi = h.ceil() as usize;
+    v[lo] + (h - lo as f64) * (v[hi] - v[lo])
+}
+
+/// Welch's unequal-variance t-test of `a` against `b`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Welch {
+    pub t: f64,
+    pub df: f64,
+    /// Two-sided p-value.
+    pub p: f64,
+}
+
+/// Welch's t-test (as `scipy.stats.ttest_ind(a, b, equal_var=False)`); `None` when either side
+/// has fewer than two samples or both have no variance.
+pub fn welch_t_test(a: &[f64], b: &[f64]) -> Option<Welch> {
+    if a.len() < 2 || b.len() < 2 {
+        return None;
+    }
+    let (na, nb) = (a.len() as f64, b.len() as f64);
+    let (va, vb) = (std_dev(a).powi(2) / na, std_dev(b).powi(2) / nb);
+    let se2 = va + vb;
+    if se2 <= 0.0 || !se2.is_finite() {
+        return None;
+    }
+    let t = (mean(a) - mean(b)) / se2.sqrt();
+    let df = se2 * se2 / (va * va / (na - 1.0) + vb * vb / (nb - 1.0));
+    let dist = StudentsT::new(0.0, 1.0, df).ok()?;
+    let p = (2.0 * dist.cdf(-t.abs())).min(1.0);
+    Some(Welch { t, df, p })
+}
+
+/// Holm's step-down adjustment of `p` (family-wise error), in the input order
+/// (as `statsmodels.stats.multitest.multipletests(p, method="holm")`).
+pub fn holm(p: &[f64]) -> Vec<f64> {
+    let m = p.len();
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&i, &j| p[i].total_cmp(&p[j]));
+    let mut out = vec![0.0; m];
+    let mut running: f64 = 0.0;
+    for (rank, &i) in order.iter().enumerate() {
+        let adj = ((m - rank) as f64 * p[i]).min(1.0);
+        running = running.max(adj);
+        out[i] = running;
+    }
+    out
+}
+
+/// Scores of one method: `runs x tasks` (rliable's layout); every task has the same runs count.
+pub type ScoreMatrix = Vec<Vec<f64>>;
+
+fn flatten(m: &[Vec<f64>]) -> Vec<f64> {
+    m.iter().flatten().copied().collect()
+}
+
+/// rliable's aggregate IQM over all runs and tasks.
+pub fn aggregate_iqm(scores: &[Vec<f64>]) -> f64 {
+    iqm(&flatten(scores))
+}
+
+/// rliable's aggregate mean: the mean over tasks of the mean over runs.
+pub fn aggregate_mean(scores: &[Vec<f64>]) -> f64 {
+    let tasks = scores.first().map_or(0, Vec::len);
+    let per_task: Vec<f64> = (0..tasks)
+        .map(|t| mean(&scores.iter().map(|r| r[t]).collect::<Vec<_>>()))
+        .collect();
+    mean(&per_task)
+}
+
+/// One stratified resample: runs drawn with replacement within each task.
+fn stratified_resample(scores: &[Vec<f64>], rng: &mut ChaCha8Rng) -> ScoreMatrix {
+    let runs = scores.len();
+    let tasks = scores.first().map_or(0, Vec::len);
+    let mut out = vec![vec![0.0; tasks]; runs];
+    for t in 0..tasks {
+        for row in out.iter_mut() {
+            row[t] = scores[rng.gen_range(0..runs)][t];
+        }
+    }
+    out
+}
+
+/// Percentile interval of a sorted bootstrap distribution at `level`.
+fn percentile_interval(mut stats: Vec<f64>, level: f64) -> (f64, f64) {
+    stats.sort_by(f64::total_cmp);
+    let a = (1.0 - level) / 2.0;
+    (quantile_sorted(&stats, a), quantile_sorted(&stats, 1.0 - a))
+}
+
+/// A point estimate with a stratified bootstrap interval.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Estimate {
+    pub point: f64,
+    pub low: f64,
+    pub high: f64,
+}
+
+/// `statistic` of `scores` with a stratified percentile bootstrap interval (rliable's
+/// `get_interval_estimates`), `reps` resamples from `seed`.
+pub fn stratified_bootstrap(
+    scores: &[Vec<f64>],
+    statistic: fn(&[Vec<f64>]) -> f64,
+    level: f64,
+    reps: usize,
+    seed: u64,
+) -> Estimate {
+    let point = statistic(scores);
+    if scores.is_empty() || reps == 0 {
+        return Estimate {
+            point,
+            low: f64::NAN,
+            high: f64::NAN,
+        };
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let stats: Vec<f64> = (0..reps)
+        .map(|_| statistic(&stratified_resample(scores, &mut rng)))
+        .collect();
+    let (low, high) = percentile_interval(stats, level);
+    Estimate { point, low, high }
+}
+
+/// rliable's probability of improvement P(X > Y): per task the Mann-Whitney U statistic of X
+/// over Y divided by the number of pairs (ties count half; identical columns 0.5), averaged over
+/// tasks. `x` and `y` are `runs x tasks` with the same tasks.
+pub fn probability_of_improvement(x: &[Vec<f64>], y: &[Vec<f64>]) -> f64 {
+    let tasks = x.first().map_or(0, Vec::len);
+    let per_task: Vec<f64> = (0..tasks)
+        .map(|t| {
+            let xs: Vec<f64> = x.iter().map(|r| r[t]).collect();
+            let ys: Vec<f64> = y.iter().map(|r| r[t]).collect();
+            if xs == ys {
+                return 0.5;
+            }
+            let mut u = 0.0;
+            for a in &xs {
+                for b in &ys {
+                    if a > b {
+                        u += 1.0;
+                    } else if a == b {
+                        u += 0.5;
+                    }
+                }
+            }
+            u / (xs.len() * ys.len()) as f64
+        })
+        .collect();
+    mean(&per_task)
+}
+
+/// Probability of improvement with a stratified bootstrap interval: X's and Y's runs are
+/// resampled independently within each task (rliable's `StratifiedIndependentBootstrap`).
+pub fn probability_of_improvement_interval(
+    x: &[Vec<f64>],
+    y: &[Vec<f64>],
+    level: f64,
+    reps: usize,
+    seed: u64,
+) -> Estimate {
+    let point = probability_of_improvement(x, y);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let stats: Vec<f64> = (0..reps)
+        .map(|_| {
+            let xs = stratified_resample(x, &mut rng);
+            let ys = stratified_resample(y, &mut rng);
+            probability_of_improvement(&xs, &ys)
+        })
+        .collect();
+    let (low, high) = percentile_interval(stats, level);
+    Estimate { point, low, high }
+}
+
+/// rliable's performance profile (score distribution): for each `tau`, the fraction of all
+/// runs and tasks whose score is above `tau`.
+pub fn performance_profile(scores: &[Vec<f64>], taus: &[f64]) -> Vec<f64> {
+    let all = flatten(scores);
+    taus.iter()
+        .map(|&tau| all.iter().filter(|&&s| s > tau).count() as f64 / all.len().max(1) as f64)
+        .collect()
 }
 
 #[cfg(test)]
@@ -165,5 +347,33 @@ mod tests {
         let (lo, hi) = bootstrap_interval(&xs, mean, 0.95, 2000, 1);
         let m = mean(&xs);
         assert!(lo < m && m < hi && hi - lo < 2.0, "{lo} {m} {hi}");
+    }
+
+    #[test]
+    fn welch_and_holm() {
+        let a = [1.0, 2.0, 3.0, 4.0, 5.0];
+        let b = [2.0, 4.0, 6.0, 8.0, 10.0, 12.0];
+        let w = welch_t_test(&a, &b).unwrap();
+        assert!(w.t < 0.0 && w.p > 0.0 && w.p < 0.05, "{w:?}");
+        assert!(w.df > 4.0 && w.df < 9.0);
+        assert_eq!(welch_t_test(&a, &a).unwrap().p, 1.0);
+        assert!(welch_t_test(&[1.0], &b).is_none());
+        let adj = holm(&[0.01, 0.04, 0.03]);
+        assert!((adj[0] - 0.03).abs() < 1e-12);
+        assert!((adj[2] - 0.06).abs() < 1e-12);
+        assert!((adj[1] - 0.06).abs() < 1e-12, "step-down keeps the order");
+    }
+
+    #[test]
+    fn improvement_and_profiles() {
+        let x = vec![vec![3.0, 1.0], vec![4.0, 1.0]];
+        let y = vec![vec![1.0, 1.0], vec![2.0, 1.0]];
+        // task 0: X always above Y (1.0); task 1: identical columns (0.5)
+        assert_eq!(probability_of_improvement(&x, &y), 0.75);
+        assert_eq!(probability_of_improvement(&y, &x), 0.25);
+        assert_eq!(performance_profile(&x, &[0.0, 2.0, 5.0]), vec![1.0, 0.5, 0.0]);
+        let e = stratified_bootstrap(&x, aggregate_iqm, 0.95, 500, 3);
+        assert!(e.low <= e.point && e.point <= e.high);
+        assert_eq!(e, stratified_bootstrap(&x, aggregate_iqm, 0.95, 500, 3), "seeded");
     }
 }

@@ -5,7 +5,9 @@ pub mod eval;
 pub mod infer;
 pub mod render;
 pub mod replay;
+pub mod report;
 pub mod rollout;
+pub mod suite;
 pub mod trace;
 pub mod train;
 

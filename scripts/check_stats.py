@@ -1,0 +1,68 @@
+#!/usr/bin/env python3
+"""Reference statistics for tests/stats_python.rs: the same data through scipy, statsmodels,
+rliable and marl-eval. Reads a JSON request on stdin, writes a JSON answer on stdout.
+
+    .venv/bin/python scripts/check_stats.py < request.json
+"""
+import contextlib
+import json
+import sys
+
+import numpy as np
+import scipy.stats
+from rliable import library as rly
+from rliable import metrics
+from statsmodels.stats.multitest import multipletests
+
+req = json.load(sys.stdin)
+out = {}
+
+a, b = np.array(req["a"]), np.array(req["b"])
+lo, hi = scipy.stats.t.interval(0.95, len(a) - 1, loc=a.mean(), scale=scipy.stats.sem(a))
+out["t_interval"] = [lo, hi]
+w = scipy.stats.ttest_ind(a, b, equal_var=False)
+out["welch"] = {"t": float(w.statistic), "p": float(w.pvalue), "df": float(w.df)}
+out["holm"] = multipletests(req["p"], method="holm")[1].tolist()
+
+x, y = np.array(req["x"]), np.array(req["y"])  # runs x tasks
+out["iqm"] = float(metrics.aggregate_iqm(x))
+out["mean"] = float(metrics.aggregate_mean(x))
+out["poi"] = float(metrics.probability_of_improvement(x, y))
+taus = np.array(req["taus"])
+profiles, _ = rly.create_performance_profile({"x": x}, taus, reps=10)
+out["profile"] = profiles["x"].tolist()
+reps = req["reps"]
+rs = np.random.RandomState(0)
+pts, cis = rly.get_interval_estimates(
+    {"x": x}, lambda s: np.array([metrics.aggregate_iqm(s), metrics.aggregate_mean(s)]), reps=reps,
+    random_state=rs)
+out["iqm_ci"] = cis["x"][:, 0].tolist()
+out["mean_ci"] = cis["x"][:, 1].tolist()
+_, cis = rly.get_interval_estimates(
+    {"x,y": [x, y]}, metrics.probability_of_improvement, reps=reps, random_state=rs)
+out["poi_ci"] = np.asarray(cis["x,y"]).ravel().tolist()
+
+# marl-eval: its own pipeline must read our JSON and give back our scores as its matrices.
+if "marl_eval" in req:
+    from marl_eval.utils.data_processing_utils import (
+        create_matrices_for_rliable,
+        data_process_pipeline,
+    )
+    from marl_eval.utils.diagnose_data_errors import DiagnoseData
+
+    raw = req["marl_eval"]
+    env = req["marl_eval_env"]
+    with contextlib.redirect_stdout(sys.stderr):  # marl-eval prints its verdicts
+        checks = DiagnoseData(raw).check_data()
+        processed = data_process_pipeline(raw_data=raw, metrics_to_normalize=[])
+        if "extra" not in processed:
+            raise SystemExit("marl-eval could not process the JSON")
+        matrices, tensors = create_matrices_for_rliable(
+            data_dictionary=processed, environment_name=env, metrics_to_normalize=[])
+    out["marl_eval"] = {
+        "valid": bool(all(all(v.values()) if isinstance(v, dict) else bool(v) for v in checks.values())),
+        "return": {k: np.asarray(v).tolist() for k, v in matrices["mean_return"].items()},
+        "steps": tensors["mean_return"][next(iter(tensors["mean_return"]))].shape[-1],
+    }
+
+json.dump(out, sys.stdout)

@@ -1,0 +1,352 @@
+//! Small self-contained SVG charts: lines with interval bands, grouped bars with error bars,
+//! horizontal interval plots. Every chart is plain SVG text, inlined in the HTML report.
+
+use std::fmt::Write;
+
+const W: f64 = 560.0;
+const H: f64 = 320.0;
+const ML: f64 = 64.0;
+const MR: f64 = 150.0;
+const MT: f64 = 30.0;
+const MB: f64 = 44.0;
+
+pub const PALETTE: &[&str] = &[
+    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+    "#bcbd22", "#17becf",
+];
+
+/// Escape text for SVG/HTML.
+pub fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// A point with an optional interval.
+#[derive(Clone, Copy, Debug)]
+pub struct Pt {
+    pub x: f64,
+    pub y: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+pub struct Series {
+    pub name: String,
+    pub points: Vec<Pt>,
+}
+
+struct Scale {
+    min: f64,
+    max: f64,
+    a: f64,
+    b: f64,
+}
+
+impl Scale {
+    fn new(vals: impl Iterator<Item = f64>, a: f64, b: f64, zero: bool) -> Scale {
+        let (mut min, mut max) = (f64::INFINITY, f64::NEG_INFINITY);
+        for v in vals.filter(|v| v.is_finite()) {
+            min = min.min(v);
+            max = max.max(v);
+        }
+        if zero {
+            min = min.min(0.0);
+            max = max.max(0.0);
+        }
+        if !min.is_finite() {
+            (min, max) = (0.0, 1.0);
+        }
+        if max - min < 1e-12 {
+            let d = if min.abs() > 0.0 { min.abs() * 0.1 } else { 1.0 };
+            min -= d;
+            max += d;
+        }
+        let pad = (max - min) * 0.05;
+        Scale {
+            min: min - pad,
+            max: max + pad,
+            a,
+            b,
+        }
+    }
+
+    fn map(&self, v: f64) -> f64 {
+        self.a + (v - self.min) / (self.max - self.min) * (self.b - self.a)
+    }
+
+    fn ticks(&self) -> Vec<f64> {
+        let span = self.max - self.min;
+        let raw = span / 5.0;
+        let mag = 10f64.powf(raw.log10().floor());
+        let step = [1.0, 2.0, 5.0, 10.0]
+            .iter()
+            .map(|m| m * mag)
+            .find(|s| span / s <= 6.0)
+            .unwrap_or(10.0 * mag);
+        let mut t = (self.min / step).ceil() * step;
+        let mut out = Vec::new();
+        while t <= self.max + 1e-9 {
+            out.push(if t.abs() < step * 1e-9 { 0.0 } else { t });
+            t += step;
+        }
+        out
+    }
+}
+
+pub fn fmt_num(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if a >= 1e5 {
+        format!("{:.0}k", v / 1e3)
+    } else if a >= 100.0 {
+        format!("{v:.0}")
+    } else if a >= 1.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.3}")
+    }
+}
+
+fn frame(s: &mut String, title: &str, xlabel: &str, ylabel: &str, xs: &Scale, ys: &Scale, xticks: bool) {
+    let _ = write!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="11"><rect width="{W}" height="{H}" fill="white"/><text x="{}" y="18" font-size="13" text-anchor="middle" font-weight="bold">{}</text>"#,
+        (ML + W - MR) / 2.0,
+        esc(title)
+    );
+    for t in ys.ticks() {
+        let y = ys.map(t);
+        let _ = write!(
+            s,
+            r##"<line x1="{ML}" x2="{}" y1="{y:.1}" y2="{y:.1}" stroke="#e5e5e5"/><text x="{}" y="{:.1}" text-anchor="end">{}</text>"##,
+            W - MR,
+            ML - 4.0,
+            y + 4.0,
+            fmt_num(t)
+        );
+    }
+    if xticks {
+        for t in xs.ticks() {
+            let x = xs.map(t);
+            let _ = write!(
+                s,
+                r#"<text x="{x:.1}" y="{}" text-anchor="middle">{}</text>"#,
+                H - MB + 14.0,
+                fmt_num(t)
+            );
+        }
+    }
+    let _ = write!(
+        s,
+        r#"<rect x="{ML}" y="{MT}" width="{}" height="{}" fill="none" stroke="black"/><text x="{}" y="{}" text-anchor="middle">{}</text><text transform="translate(14,{}) rotate(-90)" text-anchor="middle">{}</text>"#,
+        W - MR - ML,
+        H - MT - MB,
+        (ML + W - MR) / 2.0,
+        H - 8.0,
+        esc(xlabel),
+        (MT + H - MB) / 2.0,
+        esc(ylabel)
+    );
+}
+
+fn legend(s: &mut String, names: &[String]) {
+    for (i, n) in names.iter().enumerate() {
+        let y = MT + 8.0 + i as f64 * 16.0;
+        let c = PALETTE[i % PALETTE.len()];
+        let _ = write!(
+            s,
+            r#"<rect x="{}" y="{}" width="12" height="10" fill="{c}"/><text x="{}" y="{}">{}</text>"#,
+            W - MR + 8.0,
+            y - 8.0,
+            W - MR + 24.0,
+            y + 1.0,
+            esc(n)
+        );
+    }
+}
+
+/// Lines (mean) with shaded interval bands.
+pub fn line_chart(title: &str, xlabel: &str, ylabel: &str, series: &[Series]) -> String {
+    let pts = || series.iter().flat_map(|s| s.points.iter());
+    let xs = Scale::new(pts().map(|p| p.x), ML, W - MR, false);
+    let ys = Scale::new(
+        pts().flat_map(|p| [p.y, p.lo, p.hi]),
+        H - MB,
+        MT,
+        false,
+    );
+    let mut s = String::new();
+    frame(&mut s, title, xlabel, ylabel, &xs, &ys, true);
+    for (i, se) in series.iter().enumerate() {
+        let c = PALETTE[i % PALETTE.len()];
+        let band: Vec<&Pt> = se
+            .points
+            .iter()
+            .filter(|p| p.lo.is_finite() && p.hi.is_finite())
+            .collect();
+        if band.len() > 1 {
+            let mut d = String::new();
+            for (k, p) in band.iter().enumerate() {
+                let _ = write!(
+                    d,
+                    "{}{:.1},{:.1} ",
+                    if k == 0 { "M" } else { "L" },
+                    xs.map(p.x),
+                    ys.map(p.hi)
+                );
+            }
+            for p in band.iter().rev() {
+                let _ = write!(d, "L{:.1},{:.1} ", xs.map(p.x), ys.map(p.lo));
+            }
+            let _ = write!(s, r#"<path d="{d}Z" fill="{c}" fill-opacity="0.18" stroke="none"/>"#);
+        }
+        let mut d = String::new();
+        for (k, p) in se.points.iter().filter(|p| p.y.is_finite()).enumerate() {
+            let _ = write!(
+                d,
+                "{}{:.1},{:.1} ",
+                if k == 0 { "M" } else { "L" },
+                xs.map(p.x),
+                ys.map(p.y)
+            );
+        }
+        let _ = write!(s, r#"<path d="{d}" fill="none" stroke="{c}" stroke-width="1.8"/>"#);
+        if se.points.len() <= 12 {
+            for p in &se.points {
+                let _ = write!(
+                    s,
+                    r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{c}"/>"#,
+                    xs.map(p.x),
+                    ys.map(p.y)
+                );
+            }
+        }
+    }
+    legend(&mut s, &series.iter().map(|x| x.name.clone()).collect::<Vec<_>>());
+    s.push_str("</svg>");
+    s
+}
+
+/// Grouped bars: one group per category, one bar per series, with interval whiskers.
+pub fn bar_chart(
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    categories: &[String],
+    series: &[(String, Vec<Option<Pt>>)],
+) -> String {
+    let vals = series
+        .iter()
+        .flat_map(|(_, v)| v.iter().flatten().flat_map(|p| [p.y, p.lo, p.hi]));
+    let ys = Scale::new(vals, H - MB, MT, true);
+    let xs = Scale::new([0.0, 1.0].into_iter(), ML, W - MR, false);
+    let mut s = String::new();
+    frame(&mut s, title, xlabel, ylabel, &xs, &ys, false);
+    let gw = (W - MR - ML) / categories.len().max(1) as f64;
+    let bw = gw * 0.8 / series.len().max(1) as f64;
+    let y0 = ys.map(0.0);
+    for (g, cat) in categories.iter().enumerate() {
+        let gx = ML + g as f64 * gw;
+        let _ = write!(
+            s,
+            r#"<text x="{:.1}" y="{}" text-anchor="middle">{}</text>"#,
+            gx + gw / 2.0,
+            H - MB + 14.0,
+            esc(cat)
+        );
+        for (k, (_, v)) in series.iter().enumerate() {
+            let Some(p) = v.get(g).copied().flatten() else {
+                continue;
+            };
+            let c = PALETTE[k % PALETTE.len()];
+            let x = gx + gw * 0.1 + k as f64 * bw;
+            let y = ys.map(p.y);
+            let _ = write!(
+                s,
+                r#"<rect x="{x:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="{c}"/>"#,
+                y.min(y0),
+                bw * 0.9,
+                (y - y0).abs()
+            );
+            if p.lo.is_finite() && p.hi.is_finite() {
+                let cx = x + bw * 0.45;
+                let _ = write!(
+                    s,
+                    r#"<line x1="{cx:.1}" x2="{cx:.1}" y1="{:.1}" y2="{:.1}" stroke="black"/>"#,
+                    ys.map(p.lo),
+                    ys.map(p.hi)
+                );
+            }
+        }
+    }
+    legend(&mut s, &series.iter().map(|x| x.0.clone()).collect::<Vec<_>>());
+    s.push_str("</svg>");
+    s
+}
+
+/// Horizontal intervals, one row per name (rliable's aggregate plots).
+pub fn interval_chart(title: &str, xlabel: &str, rows: &[(String, Pt)]) -> String {
+    let xs = Scale::new(
+        rows.iter().flat_map(|(_, p)| [p.x, p.lo, p.hi]),
+        ML + 60.0,
+        W - MR + 100.0,
+        false,
+    );
+    let h = MT + 26.0 * rows.len() as f64 + MB;
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{h}" viewBox="0 0 {W} {h}" font-family="sans-serif" font-size="11"><rect width="{W}" height="{h}" fill="white"/><text x="{}" y="18" font-size="13" text-anchor="middle" font-weight="bold">{}</text>"#,
+        W / 2.0,
+        esc(title)
+    );
+    for t in xs.ticks() {
+        let x = xs.map(t);
+        let _ = write!(
+            s,
+            r##"<line x1="{x:.1}" x2="{x:.1}" y1="{MT}" y2="{:.1}" stroke="#e5e5e5"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{}</text>"##,
+            h - MB,
+            h - MB + 14.0,
+            fmt_num(t)
+        );
+    }
+    for (i, (name, p)) in rows.iter().enumerate() {
+        let y = MT + 13.0 + i as f64 * 26.0;
+        let c = PALETTE[i % PALETTE.len()];
+        let _ = write!(
+            s,
+            r#"<text x="{}" y="{:.1}" text-anchor="end">{}</text>"#,
+            ML + 52.0,
+            y + 4.0,
+            esc(name)
+        );
+        if p.lo.is_finite() && p.hi.is_finite() {
+            let _ = write!(
+                s,
+                r#"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="14" fill="{c}" fill-opacity="0.45"/>"#,
+                xs.map(p.lo),
+                y - 7.0,
+                (xs.map(p.hi) - xs.map(p.lo)).max(1.0)
+            );
+        }
+        let _ = write!(
+            s,
+            r#"<line x1="{:.1}" x2="{:.1}" y1="{:.1}" y2="{:.1}" stroke="black" stroke-width="2"/>"#,
+            xs.map(p.x),
+            xs.map(p.x),
+            y - 8.0,
+            y + 8.0
+        );
+    }
+    let _ = write!(
+        s,
+        r#"<text x="{}" y="{}" text-anchor="middle">{}</text></svg>"#,
+        W / 2.0,
+        h - 8.0,
+        esc(xlabel)
+    );
+    s
+}

@@ -1,0 +1,533 @@
+//! Suite files (TOML): the schema, and validation that names the file, line, key and what is
+//! allowed before anything runs. `suites/README.md` documents the format.
+
+use std::collections::BTreeMap;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use toml::Spanned;
+
+use super::job;
+
+/// A bad suite file: where and what.
+#[derive(Debug, thiserror::Error)]
+pub enum SuiteError {
+    #[error("{file}: {detail}")]
+    Parse { file: String, detail: String },
+    #[error("{file}:{line}: `{key}`: {detail}")]
+    Value {
+        file: String,
+        line: usize,
+        key: String,
+        detail: String,
+    },
+    #[error("reading suite file {0}: {1}")]
+    Read(PathBuf, std::io::Error),
+}
+
+/// The whole file.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SuiteFile {
+    pub name: Spanned<String>,
+    #[serde(default)]
+    pub description: String,
+    #[serde(rename = "experiment")]
+    pub experiments: Vec<Spanned<Experiment>>,
+}
+
+/// One experiment: an environment, its learners, the EFT methods, the societies (n) and the
+/// training seeds, with the training, evaluation and inference settings.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Experiment {
+    pub name: Spanned<String>,
+    pub env: Spanned<String>,
+    /// Backend parameters, `KEY = VALUE`.
+    #[serde(default)]
+    pub params: Option<Spanned<toml::Table>>,
+    /// Training seeds.
+    pub seeds: Spanned<Vec<u64>>,
+    /// Learners to train (`eft` is the multi-character policy; the others are baselines).
+    pub learners: Vec<Spanned<String>>,
+    /// EFT methods evaluated with the `eft` policy (proposed, fce, without, oracle).
+    #[serde(default)]
+    pub methods: Vec<Spanned<String>>,
+    /// Diversity levels n (character groups) the policies are evaluated in.
+    #[serde(default = "default_groups")]
+    pub groups: Spanned<Vec<u64>>,
+    /// The method significance tests compare against (default `without` when evaluated).
+    #[serde(default)]
+    pub reference: Option<Spanned<String>>,
+    pub train: Train,
+    #[serde(default)]
+    pub eval: Option<Eval>,
+    #[serde(default)]
+    pub infer: Option<Infer>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Train {
+    pub episodes: Spanned<u64>,
+    /// Steps per episode (default: the environment's horizon).
+    #[serde(default)]
+    pub steps: Option<Spanned<u64>>,
+    /// Character space (as `eftb train --space`), e.g. `{ kind = "box", low = [..], high = [..] }`.
+    #[serde(default)]
+    pub space: Option<Spanned<toml::Table>>,
+    /// Hyperparameters per learner: `[experiment.train.config.td3]`.
+    #[serde(default)]
+    pub config: BTreeMap<String, Spanned<toml::Table>>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Eval {
+    /// Evaluation societies (seeds) per run.
+    pub seeds: Spanned<u64>,
+    #[serde(default)]
+    pub steps: Option<Spanned<u64>>,
+    #[serde(default = "default_observe")]
+    pub observe_steps: Spanned<u64>,
+    #[serde(default = "default_iterations")]
+    pub iterations: Spanned<u64>,
+    #[serde(default = "default_one")]
+    pub restarts: Spanned<u64>,
+    /// Observation-noise levels of the observation episode (method `proposed` only).
+    #[serde(default = "default_noise")]
+    pub noise: Spanned<Vec<f64>>,
+    #[serde(default = "default_imagination")]
+    pub imagination: Spanned<String>,
+    #[serde(default = "default_thinkers")]
+    pub thinkers: Spanned<String>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Infer {
+    /// True characters of the observed agent.
+    pub characters: Spanned<Vec<Vec<f64>>>,
+    /// Trajectory lengths T.
+    pub steps: Spanned<Vec<u64>>,
+    pub iterations: Spanned<u64>,
+    #[serde(default = "default_noise")]
+    pub noise: Spanned<Vec<f64>>,
+    #[serde(default = "default_one")]
+    pub agent: Spanned<u64>,
+}
+
+fn default_groups() -> Spanned<Vec<u64>> {
+    Spanned::new(0..0, vec![])
+}
+fn default_observe() -> Spanned<u64> {
+    Spanned::new(0..0, 1000)
+}
+fn default_iterations() -> Spanned<u64> {
+    Spanned::new(0..0, 500)
+}
+fn default_one() -> Spanned<u64> {
+    Spanned::new(0..0, 1)
+}
+fn default_noise() -> Spanned<Vec<f64>> {
+    Spanned::new(0..0, vec![0.0])
+}
+fn default_imagination() -> Spanned<String> {
+    Spanned::new(0..0, "exact".into())
+}
+fn default_thinkers() -> Spanned<String> {
+    Spanned::new(0..0, "one".into())
+}
+
+/// A parsed and validated suite: the file's text (for the plan's fingerprint) and its content.
+#[derive(Clone, Debug)]
+pub struct Suite {
+    pub path: PathBuf,
+    pub text: String,
+    pub file: SuiteFile,
+}
+
+/// Line (1-based) of byte offset `at` in `text`.
+pub fn line_of(text: &str, at: usize) -> usize {
+    text[..at.min(text.len())].matches('\n').count() + 1
+}
+
+struct Ctx<'a> {
+    file: String,
+    text: &'a str,
+}
+
+impl Ctx<'_> {
+    fn err(&self, span: Range<usize>, key: &str, detail: impl Into<String>) -> SuiteError {
+        SuiteError::Value {
+            file: self.file.clone(),
+            line: line_of(self.text, span.start),
+            key: key.to_string(),
+            detail: detail.into(),
+        }
+    }
+}
+
+/// A TOML scalar as the text `--param` / `--config` would take.
+pub fn scalar_text(v: &toml::Value) -> Option<String> {
+    match v {
+        toml::Value::String(s) => Some(s.clone()),
+        toml::Value::Integer(i) => Some(i.to_string()),
+        toml::Value::Float(f) => Some(f.to_string()),
+        toml::Value::Boolean(b) => Some(b.to_string()),
+        _ => None,
+    }
+}
+
+/// A TOML table as JSON (for `--space` / `--config`).
+pub fn table_json(t: &toml::Table) -> serde_json::Value {
+    serde_json::to_value(t).unwrap_or(serde_json::Value::Null)
+}
+
+fn is_name(s: &str) -> bool {
+    !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_' || c == '-')
+}
+
+impl Experiment {
+    /// `KEY=VALUE` backend parameters, sorted by key.
+    pub fn param_list(&self) -> Vec<(String, String)> {
+        self.params
+            .as_ref()
+            .map(|t| {
+                t.get_ref()
+                    .iter()
+                    .filter_map(|(k, v)| scalar_text(v).map(|s| (k.clone(), s)))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+}
+
+impl Suite {
+    /// Read and validate `path`; every error names the file, the line and the key.
+    pub fn load(path: &Path) -> Result<Suite, SuiteError> {
+        let text =
+            std::fs::read_to_string(path).map_err(|e| SuiteError::Read(path.to_path_buf(), e))?;
+        Self::parse(path, &text)
+    }
+
+    pub fn parse(path: &Path, text: &str) -> Result<Suite, SuiteError> {
+        let fname = path.display().to_string();
+        let file: SuiteFile = toml::from_str(text).map_err(|e| SuiteError::Parse {
+            file: fname.clone(),
+            detail: e.to_string().trim_end().to_string(),
+        })?;
+        let cx = Ctx {
+            file: fname,
+            text,
+        };
+        validate(&cx, &file)?;
+        Ok(Suite {
+            path: path.to_path_buf(),
+            text: text.to_string(),
+            file,
+        })
+    }
+
+    pub fn name(&self) -> &str {
+        self.file.name.get_ref()
+    }
+}
+
+fn validate(cx: &Ctx, f: &SuiteFile) -> Result<(), SuiteError> {
+    if !is_name(f.name.get_ref()) {
+        return Err(cx.err(
+            f.name.span(),
+            "name",
+            "allowed: lower-case letters, digits, `_` and `-`",
+        ));
+    }
+    if f.experiments.is_empty() {
+        return Err(SuiteError::Parse {
+            file: cx.file.clone(),
+            detail: "no [[experiment]]: a suite needs at least one".into(),
+        });
+    }
+    let mut names = BTreeMap::new();
+    for e in &f.experiments {
+        let name = e.get_ref().name.get_ref();
+        if names.insert(name.clone(), ()).is_some() {
+            return Err(cx.err(
+                e.get_ref().name.span(),
+                "experiment.name",
+                format!("`{name}` is used twice; experiment names must be unique"),
+            ));
+        }
+        validate_experiment(cx, e.get_ref())?;
+    }
+    Ok(())
+}
+
+fn positive(cx: &Ctx, v: &Spanned<u64>, key: &str) -> Result<(), SuiteError> {
+    if *v.get_ref() == 0 {
+        return Err(cx.err(v.span(), key, "must be at least 1"));
+    }
+    Ok(())
+}
+
+fn noise_levels(cx: &Ctx, v: &Spanned<Vec<f64>>, key: &str) -> Result<(), SuiteError> {
+    if v.get_ref().is_empty() {
+        return Err(cx.err(v.span(), key, "give at least one level (e.g. [0.0])"));
+    }
+    for x in v.get_ref() {
+        if !(x.is_finite() && *x >= 0.0) {
+            return Err(cx.err(v.span(), key, format!("{x}: allowed finite values >= 0")));
+        }
+    }
+    Ok(())
+}
+
+fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
+    if !is_name(e.name.get_ref()) {
+        return Err(cx.err(
+            e.name.span(),
+            "experiment.name",
+            "allowed: lower-case letters, digits, `_` and `-`",
+        ));
+    }
+    // The environment and its parameters: build it once (cheap) to know its spec.
+    let params: Vec<String> = e
+        .param_list()
+        .into_iter()
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect();
+    if let Some(p) = &e.params {
+        for (k, v) in p.get_ref() {
+            if scalar_text(v).is_none() {
+                return Err(cx.err(
+                    p.span(),
+                    &format!("params.{k}"),
+                    "allowed: a string, number or boolean",
+                ));
+            }
+        }
+    }
+    let ids: Vec<String> = crate::registry::scenarios()
+        .iter()
+        .map(|s| s.id.clone())
+        .collect();
+    if !ids.iter().any(|i| i == e.env.get_ref()) {
+        return Err(cx.err(
+            e.env.span(),
+            "env",
+            format!(
+                "unknown environment `{}`; allowed: {}",
+                e.env.get_ref(),
+                ids.join(", ")
+            ),
+        ));
+    }
+    let parsed = eftb_api::parse_params(&params).map_err(|er| {
+        cx.err(
+            e.params.as_ref().map_or(e.env.span(), |p| p.span()),
+            "params",
+            er.to_string(),
+        )
+    })?;
+    let env = crate::registry::make(e.env.get_ref(), &parsed).map_err(|er| {
+        cx.err(
+            e.params.as_ref().map_or(e.env.span(), |p| p.span()),
+            "params",
+            er.to_string(),
+        )
+    })?;
+    let spec = env.spec().clone();
+    let n_agents = env.n_agents();
+    drop(env);
+
+    if e.seeds.get_ref().is_empty() {
+        return Err(cx.err(e.seeds.span(), "seeds", "give at least one training seed"));
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for s in e.seeds.get_ref() {
+        if !seen.insert(*s) {
+            return Err(cx.err(e.seeds.span(), "seeds", format!("seed {s} is listed twice")));
+        }
+    }
+    if e.learners.is_empty() {
+        return Err(SuiteError::Value {
+            file: cx.file.clone(),
+            line: line_of(cx.text, e.name.span().start),
+            key: "learners".into(),
+            detail: format!("give at least one; allowed: {}", job::learners().join(", ")),
+        });
+    }
+    let mut learners = std::collections::BTreeSet::new();
+    for l in &e.learners {
+        job::check_learner(l.get_ref(), &spec)
+            .map_err(|d| cx.err(l.span(), "learners", d))?;
+        if !learners.insert(l.get_ref().clone()) {
+            return Err(cx.err(l.span(), "learners", "listed twice"));
+        }
+    }
+    for m in &e.methods {
+        if !job::EFT_METHODS.contains(&m.get_ref().as_str()) {
+            return Err(cx.err(
+                m.span(),
+                "methods",
+                format!(
+                    "unknown method `{}`; allowed: {}",
+                    m.get_ref(),
+                    job::EFT_METHODS.join(", ")
+                ),
+            ));
+        }
+        if !learners.contains(job::EFT_LEARNER) {
+            return Err(cx.err(
+                m.span(),
+                "methods",
+                format!(
+                    "EFT methods run the `{}` policy: add it to `learners`",
+                    job::EFT_LEARNER
+                ),
+            ));
+        }
+    }
+    let evaluates = !e.methods.is_empty() || learners.iter().any(|l| l != job::EFT_LEARNER);
+    for g in e.groups.get_ref() {
+        if *g == 0 || *g as usize > n_agents {
+            return Err(cx.err(
+                e.groups.span(),
+                "groups",
+                format!(
+                    "n = {g}: allowed 1..={n_agents} ({} has {n_agents} agents)",
+                    e.env.get_ref()
+                ),
+            ));
+        }
+    }
+    positive(cx, &e.train.episodes, "train.episodes")?;
+    if let Some(s) = &e.train.steps {
+        positive(cx, s, "train.steps")?;
+    }
+    if let Some(space) = &e.train.space {
+        let json = table_json(space.get_ref()).to_string();
+        eftb_baselines::CharacterSpace::from_json(&json, spec.n_components())
+            .map_err(|er| cx.err(space.span(), "train.space", er.to_string()))?;
+    }
+    for (learner, table) in &e.train.config {
+        if !learners.contains(learner) {
+            return Err(cx.err(
+                table.span(),
+                &format!("train.config.{learner}"),
+                format!(
+                    "not a learner of this experiment; allowed: {}",
+                    learners.iter().cloned().collect::<Vec<_>>().join(", ")
+                ),
+            ));
+        }
+        job::check_config(learner, table.get_ref())
+            .map_err(|d| cx.err(table.span(), &format!("train.config.{learner}"), d))?;
+    }
+    match (&e.eval, evaluates) {
+        (Some(ev), _) => {
+            if e.groups.get_ref().is_empty() {
+                return Err(cx.err(
+                    e.groups.span(),
+                    "groups",
+                    "an experiment with [experiment.eval] needs diversity levels, e.g. [1, 2]",
+                ));
+            }
+            positive(cx, &ev.seeds, "eval.seeds")?;
+            if let Some(s) = &ev.steps {
+                positive(cx, s, "eval.steps")?;
+            }
+            positive(cx, &ev.observe_steps, "eval.observe_steps")?;
+            positive(cx, &ev.iterations, "eval.iterations")?;
+            positive(cx, &ev.restarts, "eval.restarts")?;
+            noise_levels(cx, &ev.noise, "eval.noise")?;
+            job::check_imagination(ev.imagination.get_ref(), e.env.get_ref(), &parsed)
+                .map_err(|d| cx.err(ev.imagination.span(), "eval.imagination", d))?;
+            if !["one", "all"].contains(&ev.thinkers.get_ref().as_str()) {
+                return Err(cx.err(ev.thinkers.span(), "eval.thinkers", "allowed: one, all"));
+            }
+            if let Some(r) = &e.reference {
+                let methods = method_names(e);
+                if !methods.contains(r.get_ref()) {
+                    return Err(cx.err(
+                        r.span(),
+                        "reference",
+                        format!("allowed: a method evaluated here: {}", methods.join(", ")),
+                    ));
+                }
+            }
+        }
+        (None, true) if !e.groups.get_ref().is_empty() => {
+            return Err(cx.err(
+                e.groups.span(),
+                "eval",
+                "groups are given but there is no [experiment.eval] table (seeds = ...)",
+            ));
+        }
+        _ => {}
+    }
+    if let Some(inf) = &e.infer {
+        if !learners.contains(job::EFT_LEARNER) {
+            return Err(cx.err(
+                inf.iterations.span(),
+                "infer",
+                format!(
+                    "inference runs the `{}` policy: add it to `learners`",
+                    job::EFT_LEARNER
+                ),
+            ));
+        }
+        if inf.characters.get_ref().is_empty() {
+            return Err(cx.err(
+                inf.characters.span(),
+                "infer.characters",
+                "give at least one",
+            ));
+        }
+        let k = spec.n_components();
+        for c in inf.characters.get_ref() {
+            if c.len() != k || c.iter().any(|v| !v.is_finite()) {
+                return Err(cx.err(
+                    inf.characters.span(),
+                    "infer.characters",
+                    format!(
+                        "{c:?}: each character has K = {k} finite components ({})",
+                        spec.reward_components.join(", ")
+                    ),
+                ));
+            }
+        }
+        if inf.steps.get_ref().is_empty() || inf.steps.get_ref().contains(&0) {
+            return Err(cx.err(
+                inf.steps.span(),
+                "infer.steps",
+                "give trajectory lengths >= 1",
+            ));
+        }
+        positive(cx, &inf.iterations, "infer.iterations")?;
+        noise_levels(cx, &inf.noise, "infer.noise")?;
+        if *inf.agent.get_ref() as usize >= n_agents {
+            return Err(cx.err(
+                inf.agent.span(),
+                "infer.agent",
+                format!("allowed 0..{}", n_agents - 1),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Names of the methods an experiment evaluates: its EFT methods, then its baselines.
+pub fn method_names(e: &Experiment) -> Vec<String> {
+    let mut out: Vec<String> = e.methods.iter().map(|m| m.get_ref().clone()).collect();
+    out.extend(
+        e.learners
+            .iter()
+            .map(|l| l.get_ref().clone())
+            .filter(|l| l != job::EFT_LEARNER),
+    );
+    out
+}

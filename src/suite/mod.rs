@@ -1,0 +1,13 @@
+//! Benchmark suites: TOML files of experiments ([`file`]), their expansion into runs
+//! ([`plan`]), the adapter to the `eftb` commands ([`job`]), the resumable parallel runner
+//! ([`runner`]) and the joining of shard folders ([`merge`]).
+
+pub mod file;
+pub mod job;
+pub mod merge;
+pub mod plan;
+pub mod runner;
+
+pub use file::{Suite, SuiteError};
+pub use plan::{Job, Run};
+pub use runner::{run_suite, run_suite_with, Options, Outcome, State};

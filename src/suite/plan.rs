@@ -1,0 +1,322 @@
+//! Expansion of a suite into runs: training runs, and the evaluation and inference runs that
+//! depend on them, deduplicated, with stable ids and a fingerprint of each run's configuration.
+//!
+//! The society rules (`BASELINES.md`): the EFT policy is trained once per training seed and
+//! evaluated in every society n; a baseline that trains in a society (see
+//! [`job::trains_in_society`]) is trained once per n and seed.
+
+use std::collections::BTreeSet;
+
+use serde::{Deserialize, Serialize};
+
+use super::file::{method_names, table_json, Experiment, Suite};
+use super::job;
+
+/// What a run does.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum Job {
+    Train {
+        algo: String,
+        episodes: u64,
+        steps: Option<u64>,
+        /// Character space as JSON text.
+        space: Option<String>,
+        /// Learner hyperparameters as JSON text.
+        config: Option<String>,
+        /// The society trained in (baselines that train in one), else `None`.
+        groups: Option<u64>,
+    },
+    Eval {
+        /// An EFT method (`proposed`, ...) or a baseline learner's name.
+        method: String,
+        groups: u64,
+        seeds: u64,
+        steps: Option<u64>,
+        observe_steps: u64,
+        iterations: u64,
+        restarts: u64,
+        noise: f64,
+        imagination: String,
+        thinkers: String,
+        /// Run id of the EFT policy's training run (the society's policy).
+        policy: Option<String>,
+        /// Run id of the baseline's training run (for baseline methods).
+        baseline: Option<String>,
+    },
+    Infer {
+        character: Vec<f64>,
+        /// Index of the character in the suite's list.
+        character_index: usize,
+        steps: u64,
+        iterations: u64,
+        noise: f64,
+        agent: u64,
+        policy: String,
+    },
+}
+
+/// One run of a suite.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Run {
+    pub id: String,
+    pub suite: String,
+    pub experiment: String,
+    pub env: String,
+    pub params: Vec<(String, String)>,
+    /// The training seed this run belongs to.
+    pub seed: u64,
+    pub job: Job,
+    /// Runs that must finish first.
+    pub deps: Vec<String>,
+    /// Estimated cost in environment steps (frames), for the dry run and the progress bar.
+    pub cost: u64,
+}
+
+impl Run {
+    pub fn kind(&self) -> &'static str {
+        match self.job {
+            Job::Train { .. } => "train",
+            Job::Eval { .. } => "eval",
+            Job::Infer { .. } => "infer",
+        }
+    }
+
+    /// Which shard family the run belongs to: an experiment and training seed (every dependency
+    /// of a run is in its family, so a shard never waits on another).
+    pub fn family(&self) -> String {
+        format!("{}/s{}", self.experiment, self.seed)
+    }
+
+    /// Canonical JSON of everything that defines the run's results.
+    pub fn canonical(&self) -> String {
+        serde_json::to_string(self).expect("a run serialises")
+    }
+
+    /// A fingerprint of [`Self::canonical`] (FNV-1a, 64 bits, hex).
+    pub fn fingerprint(&self) -> String {
+        fnv1a(self.canonical().as_bytes())
+    }
+}
+
+pub fn fnv1a(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// A number as it appears in a run id: `0.05` stays `0.05`, `1` stays `1`.
+pub fn num_id(x: f64) -> String {
+    let s = format!("{x}");
+    s.replace('-', "m")
+}
+
+/// The experiment's default horizon, for cost estimates.
+fn horizon(e: &Experiment) -> u64 {
+    let params: Vec<String> = e
+        .param_list()
+        .into_iter()
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect();
+    eftb_api::parse_params(&params)
+        .ok()
+        .and_then(|p| crate::registry::make(e.env.get_ref(), &p).ok())
+        .map_or(1, |env| env.spec().max_steps as u64)
+}
+
+/// Expand a validated suite into its runs, in a stable order: per experiment, training runs,
+/// then evaluation runs, then inference runs.
+pub fn expand(suite: &Suite) -> Vec<Run> {
+    let mut runs = Vec::new();
+    for e in &suite.file.experiments {
+        let e = e.get_ref();
+        let exp = e.name.get_ref().clone();
+        let hz = horizon(e);
+        let base = |seed: u64, id: String, job: Job, deps: Vec<String>, cost: u64| Run {
+            id,
+            suite: suite.name().to_string(),
+            experiment: exp.clone(),
+            env: e.env.get_ref().clone(),
+            params: e.param_list(),
+            seed,
+            job,
+            deps,
+            cost,
+        };
+        let groups: Vec<u64> = e.groups.get_ref().clone();
+        let space = e
+            .train
+            .space
+            .as_ref()
+            .map(|s| table_json(s.get_ref()).to_string());
+        let train_steps = e.train.steps.as_ref().map(|s| *s.get_ref());
+        let train_cost = *e.train.episodes.get_ref() * train_steps.unwrap_or(hz).min(hz);
+        let learners: Vec<String> = e.learners.iter().map(|l| l.get_ref().clone()).collect();
+        let train_id = |algo: &str, n: Option<u64>, seed: u64| match n {
+            Some(n) => format!("{exp}.train.{algo}.n{n}.s{seed}"),
+            None => format!("{exp}.train.{algo}.s{seed}"),
+        };
+        let eft_id = |seed: u64| train_id(job::EFT_LEARNER, None, seed);
+        let has_eft = learners.iter().any(|l| l == job::EFT_LEARNER);
+        for &seed in e.seeds.get_ref() {
+            for algo in &learners {
+                let config = e
+                    .train
+                    .config
+                    .get(algo)
+                    .map(|t| table_json(t.get_ref()).to_string());
+                let per_society = algo != job::EFT_LEARNER && job::trains_in_society(algo);
+                let societies: Vec<Option<u64>> = if per_society {
+                    groups.iter().map(|&n| Some(n)).collect()
+                } else {
+                    vec![None]
+                };
+                for n in societies {
+                    let job = Job::Train {
+                        algo: algo.clone(),
+                        episodes: *e.train.episodes.get_ref(),
+                        steps: train_steps,
+                        space: space.clone(),
+                        config: config.clone(),
+                        groups: n,
+                    };
+                    runs.push(base(seed, train_id(algo, n, seed), job, vec![], train_cost));
+                }
+            }
+        }
+        if let Some(ev) = &e.eval {
+            let steps = ev.steps.as_ref().map(|s| *s.get_ref());
+            let ep = steps.unwrap_or(hz).min(hz);
+            for &seed in e.seeds.get_ref() {
+                for &n in &groups {
+                    for method in method_names(e) {
+                        let is_eft = job::EFT_METHODS.contains(&method.as_str());
+                        // Observation noise only changes what `proposed` infers from.
+                        let noises: Vec<f64> = if method == "proposed" {
+                            ev.noise.get_ref().clone()
+                        } else {
+                            vec![0.0]
+                        };
+                        let infers = method == "proposed";
+                        for noise in noises {
+                            let mut deps = Vec::new();
+                            let policy = (is_eft || job::baseline_eval_needs_policy())
+                                .then(|| eft_id(seed))
+                                .filter(|_| has_eft);
+                            deps.extend(policy.clone());
+                            let baseline = (!is_eft).then(|| {
+                                train_id(
+                                    &method,
+                                    job::trains_in_society(&method).then_some(n),
+                                    seed,
+                                )
+                            });
+                            deps.extend(baseline.clone());
+                            let id = if infers {
+                                format!("{exp}.eval.{method}.n{n}.x{}.s{seed}", num_id(noise))
+                            } else {
+                                format!("{exp}.eval.{method}.n{n}.s{seed}")
+                            };
+                            let seeds = *ev.seeds.get_ref();
+                            let observe = if infers {
+                                *ev.observe_steps.get_ref()
+                            } else {
+                                0
+                            };
+                            // Inference settings only matter to `proposed`: 0 elsewhere, so
+                            // that changing them does not change the other runs.
+                            let only = |v: u64| if infers { v } else { 0 };
+                            let job = Job::Eval {
+                                method: method.clone(),
+                                groups: n,
+                                seeds,
+                                steps,
+                                observe_steps: only(*ev.observe_steps.get_ref()),
+                                iterations: only(*ev.iterations.get_ref()),
+                                restarts: only(*ev.restarts.get_ref()),
+                                noise,
+                                imagination: ev.imagination.get_ref().clone(),
+                                thinkers: ev.thinkers.get_ref().clone(),
+                                policy,
+                                baseline,
+                            };
+                            runs.push(base(seed, id, job, deps, seeds * (ep + observe)));
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(inf) = &e.infer {
+            for &seed in e.seeds.get_ref() {
+                for (ci, c) in inf.characters.get_ref().iter().enumerate() {
+                    for &t in inf.steps.get_ref() {
+                        for &noise in inf.noise.get_ref() {
+                            let id = format!(
+                                "{exp}.infer.c{ci}.t{t}.x{}.s{seed}",
+                                num_id(noise)
+                            );
+                            let job = Job::Infer {
+                                character: c.clone(),
+                                character_index: ci,
+                                steps: t,
+                                iterations: *inf.iterations.get_ref(),
+                                noise,
+                                agent: *inf.agent.get_ref(),
+                                policy: eft_id(seed),
+                            };
+                            runs.push(base(seed, id, job, vec![eft_id(seed)], t));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // Deduplicate by id (identical specs collapse; the expansion never makes two different
+    // runs with one id, which the test below checks).
+    let mut seen = BTreeSet::new();
+    runs.retain(|r| seen.insert(r.id.clone()));
+    runs
+}
+
+/// Parse `i/N` (0-based shard i of N).
+pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (i, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("--shard {s}: write i/N, e.g. 0/4"))?;
+    let i: usize = i
+        .trim()
+        .parse()
+        .map_err(|_| format!("--shard {s}: i is not a number"))?;
+    let n: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("--shard {s}: N is not a number"))?;
+    if n == 0 || i >= n {
+        return Err(format!("--shard {s}: allowed 0 <= i < N"));
+    }
+    Ok((i, n))
+}
+
+/// The runs of shard `i` of `n`: whole families (experiment, training seed), dealt round-robin
+/// in the sorted order of the families.
+pub fn shard(runs: &[Run], i: usize, n: usize) -> Vec<Run> {
+    let families: Vec<String> = runs
+        .iter()
+        .map(Run::family)
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    runs.iter()
+        .filter(|r| {
+            let k = families
+                .iter()
+                .position(|f| *f == r.family())
+                .unwrap_or(0);
+            k % n == i
+        })
+        .cloned()
+        .collect()
+}

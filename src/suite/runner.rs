@@ -1,0 +1,596 @@
+//! Running a suite: `J` workers over the runs, each run built in a staging folder and moved into
+//! `DIR/runs/<run-id>/` in one rename once it has finished (or failed), so a `kill -9` at any
+//! moment loses no finished run and never leaves a partial folder that counts as finished.
+//!
+//! The state of a run is read from the file system: `runs/<id>/done.json` with the run's
+//! fingerprint means finished, `runs/<id>/error.json` failed, anything else pending.
+//! `DIR/manifest.json` and `DIR/manifest.csv` list every run and its state; they are rewritten
+//! after every change and rebuilt from the folders at each start.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::sync::{Condvar, Mutex};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+
+use super::file::Suite;
+use super::job;
+use super::plan::{self, Run};
+use crate::io::{write_atomic, write_csv_atomic};
+
+#[derive(Clone, Debug)]
+pub struct Options {
+    pub jobs: usize,
+    pub shard: Option<(usize, usize)>,
+    pub dry_run: bool,
+    pub force: bool,
+    /// Hide the progress bar and the per-run lines.
+    pub quiet: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum State {
+    Pending,
+    Done,
+    Failed,
+    /// A dependency failed; the run was not started.
+    Blocked,
+}
+
+impl State {
+    pub fn name(self) -> &'static str {
+        match self {
+            State::Pending => "pending",
+            State::Done => "done",
+            State::Failed => "failed",
+            State::Blocked => "blocked",
+        }
+    }
+}
+
+/// `runs/<id>/done.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Done {
+    pub id: String,
+    pub fingerprint: String,
+    pub commit: String,
+    pub wall_s: f64,
+}
+
+/// `runs/<id>/error.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Failure {
+    pub id: String,
+    pub fingerprint: String,
+    pub commit: String,
+    pub error: String,
+}
+
+/// `runs/<id>/run.json`: the resolved configuration.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunRecord {
+    pub run: Run,
+    pub fingerprint: String,
+    pub commit: String,
+    /// The `eftb` command line equivalent of the run's job.
+    pub outputs: Vec<String>,
+}
+
+/// One manifest row.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Entry {
+    pub id: String,
+    pub kind: String,
+    pub experiment: String,
+    pub seed: u64,
+    pub state: State,
+    pub deps: Vec<String>,
+    pub cost: u64,
+    pub wall_s: Option<f64>,
+    pub error: Option<String>,
+}
+
+/// `DIR/plan.json`: the runs of the whole suite (all shards) and the suite file's fingerprint.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PlanFile {
+    pub suite: String,
+    pub suite_file: String,
+    pub runs: Vec<Run>,
+}
+
+pub fn runs_dir(out: &Path) -> PathBuf {
+    out.join("runs")
+}
+
+/// The state of `run` as the folder says.
+pub fn state_on_disk(out: &Path, run: &Run) -> (State, Option<f64>, Option<String>) {
+    let d = runs_dir(out).join(&run.id);
+    if let Ok(t) = std::fs::read_to_string(d.join("done.json")) {
+        if let Ok(done) = serde_json::from_str::<Done>(&t) {
+            let complete = job::outputs(&run.job).iter().all(|f| d.join(f).is_file());
+            if done.fingerprint == run.fingerprint() && complete {
+                return (State::Done, Some(done.wall_s), None);
+            }
+        }
+    }
+    if let Ok(t) = std::fs::read_to_string(d.join("error.json")) {
+        if let Ok(f) = serde_json::from_str::<Failure>(&t) {
+            return (State::Failed, None, Some(f.error));
+        }
+    }
+    (State::Pending, None, None)
+}
+
+/// The runs whose configuration differs between two plans (changed, added or removed).
+pub fn plan_diff(old: &[Run], new: &[Run]) -> Vec<String> {
+    let o: BTreeMap<&str, String> = old
+        .iter()
+        .map(|r| (r.id.as_str(), r.fingerprint()))
+        .collect();
+    let n: BTreeMap<&str, String> = new
+        .iter()
+        .map(|r| (r.id.as_str(), r.fingerprint()))
+        .collect();
+    let mut out = Vec::new();
+    for (id, f) in &n {
+        match o.get(id) {
+            Some(g) if g == f => {}
+            Some(_) => out.push(format!("{id} (changed)")),
+            None => out.push(format!("{id} (added)")),
+        }
+    }
+    for id in o.keys() {
+        if !n.contains_key(id) {
+            out.push(format!("{id} (removed)"));
+        }
+    }
+    out
+}
+
+fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(v)?;
+    write_atomic(path, |w| Ok(w.write_all(text.as_bytes())?))
+}
+
+/// Write `DIR/manifest.json` and `DIR/manifest.csv`.
+pub fn write_manifest(out: &Path, entries: &[Entry]) -> Result<()> {
+    write_json(&out.join("manifest.json"), &entries)?;
+    let header: Vec<String> = [
+        "id",
+        "kind",
+        "experiment",
+        "seed",
+        "state",
+        "deps",
+        "cost",
+        "wall_s",
+        "error",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let rows = entries.iter().map(|e| {
+        vec![
+            e.id.clone(),
+            e.kind.clone(),
+            e.experiment.clone(),
+            e.seed.to_string(),
+            e.state.name().to_string(),
+            e.deps.join(" "),
+            e.cost.to_string(),
+            e.wall_s.map_or(String::new(), |w| format!("{w:.3}")),
+            e.error.clone().unwrap_or_default(),
+        ]
+    });
+    write_csv_atomic(&out.join("manifest.csv"), &header, rows)
+}
+
+fn entry(run: &Run, state: State, wall_s: Option<f64>, error: Option<String>) -> Entry {
+    Entry {
+        id: run.id.clone(),
+        kind: run.kind().to_string(),
+        experiment: run.experiment.clone(),
+        seed: run.seed,
+        state,
+        deps: run.deps.clone(),
+        cost: run.cost,
+        wall_s,
+        error,
+    }
+}
+
+/// What a suite run ended with.
+#[derive(Clone, Debug, Default)]
+pub struct Outcome {
+    pub done: usize,
+    pub failed: usize,
+    pub blocked: usize,
+    /// Runs that were already finished at the start.
+    pub skipped: usize,
+    pub ran: usize,
+}
+
+/// Check that `out` can be written (creating it), without touching anything in it.
+pub fn check_writable(out: &Path) -> Result<()> {
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("output folder {}: cannot create it", out.display()))?;
+    let probe = out.join(format!(".eftb-write-test-{}", std::process::id()));
+    std::fs::write(&probe, b"")
+        .with_context(|| format!("output folder {}: not writable", out.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Load a folder's plan, if it has one.
+pub fn load_plan(out: &Path) -> Result<Option<PlanFile>> {
+    let p = out.join("plan.json");
+    if !p.exists() {
+        return Ok(None);
+    }
+    let t = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+    Ok(Some(
+        serde_json::from_str(&t).with_context(|| format!("{}: not a suite plan", p.display()))?,
+    ))
+}
+
+/// Whether any run folder exists under `out` (a started suite).
+fn has_runs(out: &Path) -> bool {
+    std::fs::read_dir(runs_dir(out))
+        .map(|d| {
+            d.flatten()
+                .any(|e| !e.file_name().to_string_lossy().starts_with('.'))
+        })
+        .unwrap_or(false)
+}
+
+/// What runs one job: `(run, its staging folder, the runs folder)`.
+pub type Executor = dyn Fn(&Run, &Path, &Path) -> Result<()> + Sync;
+
+/// Run (or with `dry_run`, list) the suite into `out`.
+pub fn run_suite(suite: &Suite, out: &Path, opts: &Options) -> Result<Outcome> {
+    run_suite_with(suite, out, opts, &job::execute)
+}
+
+/// [`run_suite`] with another executor (tests inject failures through it).
+pub fn run_suite_with(
+    suite: &Suite,
+    out: &Path,
+    opts: &Options,
+    exec: &Executor,
+) -> Result<Outcome> {
+    let all = plan::expand(suite);
+    let runs = match opts.shard {
+        Some((i, n)) => plan::shard(&all, i, n),
+        None => all.clone(),
+    };
+    // A changed suite under a started folder: refuse, naming the runs, unless --force.
+    if let Some(old) = load_plan(out)? {
+        let diff = plan_diff(&old.runs, &all);
+        if !diff.is_empty() && has_runs(out) && !opts.force {
+            let shown: Vec<&str> = diff.iter().take(20).map(String::as_str).collect();
+            bail!(
+                "{} holds a suite whose runs differ from {} ({} runs differ: {}{}); use another --out, or --force to rerun the changed runs",
+                out.display(),
+                suite.path.display(),
+                diff.len(),
+                shown.join(", "),
+                if diff.len() > shown.len() { ", ..." } else { "" }
+            );
+        }
+    }
+    if opts.dry_run {
+        print_dry_run(out, &runs);
+        return Ok(Outcome::default());
+    }
+    check_writable(out)?;
+    let rdir = runs_dir(out);
+    std::fs::create_dir_all(&rdir).with_context(|| format!("creating {}", rdir.display()))?;
+    // Leftovers of runs killed mid-way never count: remove their staging folders.
+    for e in std::fs::read_dir(&rdir)?.flatten() {
+        if e.file_name().to_string_lossy().starts_with(".staging-") {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+    write_atomic(&out.join("suite.toml"), |w| {
+        Ok(w.write_all(suite.text.as_bytes())?)
+    })?;
+    write_json(
+        &out.join("plan.json"),
+        &PlanFile {
+            suite: suite.name().to_string(),
+            suite_file: suite.path.display().to_string(),
+            runs: all.clone(),
+        },
+    )?;
+    let states: Vec<(State, Option<f64>, Option<String>)> =
+        runs.iter().map(|r| state_on_disk(out, r)).collect();
+    // Under --force, a finished run whose configuration changed is moved aside, not deleted.
+    for r in &runs {
+        let d = rdir.join(&r.id);
+        if d.join("done.json").exists() && state_on_disk(out, r).0 != State::Done {
+            let stale = out.join("stale");
+            std::fs::create_dir_all(&stale)?;
+            let dest = stale.join(format!("{}-{}", r.id, std::process::id()));
+            std::fs::rename(&d, &dest)
+                .with_context(|| format!("moving the outdated {} aside", d.display()))?;
+        }
+    }
+    let mut outcome = Outcome::default();
+    let entries: Vec<Entry> = runs
+        .iter()
+        .zip(&states)
+        .map(|(r, (s, w, e))| {
+            let s = if *s == State::Done {
+                outcome.skipped += 1;
+                State::Done
+            } else {
+                State::Pending
+            };
+            entry(r, s, *w, e.clone())
+        })
+        .collect();
+    write_manifest(out, &entries)?;
+    let total_cost: u64 = runs.iter().map(|r| r.cost.max(1)).sum();
+    let done_cost: u64 = runs
+        .iter()
+        .zip(&entries)
+        .filter(|(_, e)| e.state == State::Done)
+        .map(|(r, _)| r.cost.max(1))
+        .sum();
+    let pb = if opts.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let pb = indicatif::ProgressBar::new(total_cost);
+        pb.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{msg} [{bar:40}] {percent}% of the frames (ETA {eta})",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        pb
+    };
+    pb.set_position(done_cost);
+    // A line per finished run: above the bar on a terminal, on stdout otherwise.
+    let quiet = opts.quiet;
+    let say = |pb: &indicatif::ProgressBar, line: String| {
+        match (quiet, pb.is_hidden()) {
+            (true, _) => {}
+            (false, true) => println!("{line}"),
+            (false, false) => pb.println(line),
+        }
+    };
+    let n_runs = runs.len();
+    let shared = Mutex::new(Shared {
+        entries,
+        queue: (0..n_runs).collect(),
+        running: 0,
+    });
+    let cv = Condvar::new();
+    let index: BTreeMap<&str, usize> = runs
+        .iter()
+        .enumerate()
+        .map(|(i, r)| (r.id.as_str(), i))
+        .collect();
+    let msg = |s: &Shared| {
+        let done = s
+            .entries
+            .iter()
+            .filter(|e| e.state == State::Done)
+            .count();
+        let failed = s
+            .entries
+            .iter()
+            .filter(|e| matches!(e.state, State::Failed | State::Blocked))
+            .count();
+        format!("runs {done}/{n_runs} done, {failed} failed")
+    };
+    pb.set_message(msg(&shared.lock().expect("lock")));
+    let manifest_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
+    std::thread::scope(|scope| {
+        for _ in 0..opts.jobs.max(1) {
+            scope.spawn(|| loop {
+                // Take the first queued run whose dependencies are settled.
+                let picked = {
+                    let mut s = shared.lock().expect("lock");
+                    loop {
+                        let mut pick = None;
+                        let mut k = 0;
+                        while k < s.queue.len() {
+                            let i = s.queue[k];
+                            let deps: Vec<State> = runs[i]
+                                .deps
+                                .iter()
+                                .map(|d| index.get(d.as_str()).map_or(State::Done, |&j| s.entries[j].state))
+                                .collect();
+                            if s.entries[i].state == State::Done {
+                                s.queue.remove(k);
+                                continue;
+                            }
+                            if deps.iter().any(|d| matches!(d, State::Failed | State::Blocked)) {
+                                s.queue.remove(k);
+                                let bad: Vec<String> = runs[i]
+                                    .deps
+                                    .iter()
+                                    .filter(|d| index.get(d.as_str()).is_some_and(|&j| matches!(s.entries[j].state, State::Failed | State::Blocked)))
+                                    .cloned()
+                                    .collect();
+                                s.entries[i].state = State::Blocked;
+                                s.entries[i].error = Some(format!("dependency failed: {}", bad.join(", ")));
+                                continue;
+                            }
+                            if deps.iter().all(|d| *d == State::Done) {
+                                pick = Some(i);
+                                s.queue.remove(k);
+                                break;
+                            }
+                            k += 1;
+                        }
+                        if let Some(i) = pick {
+                            s.running += 1;
+                            break Some(i);
+                        }
+                        if s.queue.is_empty() || s.running == 0 {
+                            cv.notify_all();
+                            break None;
+                        }
+                        s = cv.wait(s).expect("lock");
+                    }
+                };
+                let Some(i) = picked else { break };
+                let run = &runs[i];
+                let t0 = Instant::now();
+                let result = execute_one(out, run, exec);
+                let wall = t0.elapsed().as_secs_f64();
+                let mut s = shared.lock().expect("lock");
+                s.running -= 1;
+                match result {
+                    Ok(()) => {
+                        s.entries[i].state = State::Done;
+                        s.entries[i].wall_s = Some(wall);
+                        s.entries[i].error = None;
+                        say(&pb, format!("done   {} ({wall:.1} s)", run.id));
+                    }
+                    Err(e) => {
+                        s.entries[i].state = State::Failed;
+                        s.entries[i].error = Some(format!("{e:#}"));
+                        say(&pb, format!("FAILED {}: {e:#}", run.id));
+                    }
+                }
+                pb.inc(run.cost.max(1));
+                pb.set_message(msg(&s));
+                if let Err(e) = write_manifest(out, &s.entries) {
+                    *manifest_error.lock().expect("lock") = Some(e);
+                }
+                cv.notify_all();
+            });
+        }
+    });
+    pb.finish_and_clear();
+    if let Some(e) = manifest_error.into_inner().expect("lock") {
+        return Err(e.context("writing the manifest"));
+    }
+    let s = shared.into_inner().expect("lock");
+    write_manifest(out, &s.entries)?;
+    for e in &s.entries {
+        match e.state {
+            State::Done => outcome.done += 1,
+            State::Failed => outcome.failed += 1,
+            State::Blocked => outcome.blocked += 1,
+            State::Pending => {}
+        }
+    }
+    outcome.ran = outcome.done - outcome.skipped;
+    Ok(outcome)
+}
+
+struct Shared {
+    entries: Vec<Entry>,
+    queue: VecDeque<usize>,
+    running: usize,
+}
+
+/// Run one job in a staging folder and move the folder into place, finished or failed.
+fn execute_one(out: &Path, run: &Run, exec: &Executor) -> Result<()> {
+    let rdir = runs_dir(out);
+    let stage = rdir.join(format!(".staging-{}-{}", run.id, std::process::id()));
+    let _ = std::fs::remove_dir_all(&stage);
+    std::fs::create_dir_all(&stage).with_context(|| format!("creating {}", stage.display()))?;
+    let commit = crate::eft::checkpoint::build_commit().to_string();
+    let fingerprint = run.fingerprint();
+    write_json(
+        &stage.join("run.json"),
+        &RunRecord {
+            run: run.clone(),
+            fingerprint: fingerprint.clone(),
+            commit: commit.clone(),
+            outputs: job::outputs(&run.job)
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+        },
+    )?;
+    let t0 = Instant::now();
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        exec(run, &stage, &rdir)
+    }))
+    .unwrap_or_else(|p| {
+        let what = p
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+            .unwrap_or_else(|| "unknown panic".into());
+        Err(anyhow::anyhow!("panicked: {what}"))
+    });
+    let result = result.and_then(|()| {
+        for f in job::outputs(&run.job) {
+            if !stage.join(f).is_file() {
+                bail!("the run finished without writing {f}");
+            }
+        }
+        Ok(())
+    });
+    match &result {
+        Ok(()) => write_json(
+            &stage.join("done.json"),
+            &Done {
+                id: run.id.clone(),
+                fingerprint,
+                commit,
+                wall_s: t0.elapsed().as_secs_f64(),
+            },
+        )?,
+        Err(e) => write_json(
+            &stage.join("error.json"),
+            &Failure {
+                id: run.id.clone(),
+                fingerprint,
+                commit,
+                error: format!("{e:#}"),
+            },
+        )?,
+    }
+    let dest = rdir.join(&run.id);
+    if dest.exists() {
+        std::fs::remove_dir_all(&dest)
+            .with_context(|| format!("removing the failed {}", dest.display()))?;
+    }
+    std::fs::rename(&stage, &dest).with_context(|| format!("moving {} into place", run.id))?;
+    result
+}
+
+fn print_dry_run(out: &Path, runs: &[Run]) {
+    println!("{:<52} {:>6} {:>8} {:>12}  deps", "run", "kind", "state", "frames");
+    let mut by_kind: BTreeMap<&str, (usize, u64)> = BTreeMap::new();
+    let mut todo = (0usize, 0u64);
+    for r in runs {
+        let (s, _, _) = state_on_disk(out, r);
+        println!(
+            "{:<52} {:>6} {:>8} {:>12}  {}",
+            r.id,
+            r.kind(),
+            s.name(),
+            r.cost,
+            r.deps.join(" ")
+        );
+        let k = by_kind.entry(r.kind()).or_default();
+        k.0 += 1;
+        k.1 += r.cost;
+        if s != State::Done {
+            todo.0 += 1;
+            todo.1 += r.cost;
+        }
+    }
+    for (k, (n, c)) in by_kind {
+        println!("{k}: {n} runs, {c} frames");
+    }
+    println!(
+        "{} runs, {} to run ({} frames; cost is environment steps: training episodes x steps, evaluation seeds x (episode + observation) steps, inference trajectory steps)",
+        runs.len(),
+        todo.0,
+        todo.1
+    );
+}

@@ -1,0 +1,358 @@
+//! Suites: parsing errors, expansion, the resumable parallel runner, shards and merge, and a
+//! `kill -9` of a real `eftb suite run` in the middle of a suite.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use eftb::suite::plan::{expand, shard, Job};
+use eftb::suite::{run_suite, run_suite_with, Options, State, Suite};
+
+/// A small suite on toy/line: every learner and method, two seeds, two societies.
+const TOY: &str = r#"
+name = "toy"
+
+[[experiment]]
+name = "line"
+env = "toy/line"
+seeds = [0, 1]
+learners = ["eft", "td3"]
+methods = ["proposed", "fce", "without", "oracle"]
+groups = [1, 2]
+
+[experiment.train]
+episodes = 4
+steps = 10
+
+[experiment.train.config.eft]
+learning_starts = 20
+random_transitions = 20
+batch_size = 16
+hidden = [8]
+
+[experiment.train.config.td3]
+learning_starts = 20
+random_transitions = 20
+batch_size = 16
+hidden = [8]
+
+[experiment.eval]
+seeds = 2
+steps = 10
+observe_steps = 10
+iterations = 5
+noise = [0.0, 0.1]
+
+[experiment.infer]
+characters = [[0.5, 0.2]]
+steps = [10]
+iterations = 5
+"#;
+
+/// The 1-based line of the first `needle` in `text`.
+fn line(text: &str, needle: &str) -> usize {
+    text[..text.find(needle).unwrap()].matches('\n').count() + 1
+}
+
+fn parse(text: &str) -> Result<Suite, String> {
+    Suite::parse(Path::new("s.toml"), text).map_err(|e| e.to_string())
+}
+
+fn opts(jobs: usize) -> Options {
+    Options {
+        jobs,
+        shard: None,
+        dry_run: false,
+        force: false,
+        quiet: true,
+    }
+}
+
+fn fresh(tag: &str) -> PathBuf {
+    let d = common::tmp("suite", tag);
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// Every file under `dir/runs` that holds results (not timings), by relative path.
+fn result_files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let runs = dir.join("runs");
+    for e in std::fs::read_dir(&runs).unwrap().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        assert!(!name.starts_with('.'), "leftover {name}");
+        for f in std::fs::read_dir(e.path()).unwrap().flatten() {
+            let fname = f.file_name().to_string_lossy().into_owned();
+            if fname.ends_with(".csv") || fname == "checkpoint.json" || fname == "run.json" {
+                out.insert(format!("{name}/{fname}"), std::fs::read(f.path()).unwrap());
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn errors_name_file_line_key_and_allowed() {
+    let bad_key = TOY.replace("episodes = 4", "episodes = 4\nepochs = 3");
+    let e = parse(&bad_key).unwrap_err();
+    let at = format!("line {}", line(&bad_key, "epochs"));
+    assert!(e.contains("s.toml") && e.contains(&at) && e.contains("epochs"), "{e}");
+    assert!(e.contains("episodes"), "lists the allowed keys: {e}");
+
+    let e = parse(&TOY.replace("toy/line", "toy/nowhere")).unwrap_err();
+    assert!(e.starts_with("s.toml:6: `env`"), "{e}");
+    assert!(e.contains("unknown environment") && e.contains("mpe/simple_spread"), "{e}");
+
+    let e = parse(&TOY.replace(r#""eft", "td3""#, r#""eft", "ppo9""#)).unwrap_err();
+    assert!(e.starts_with("s.toml:8: `learners`") && e.contains("allowed: eft, td3"), "{e}");
+
+    let e = parse(&TOY.replace(r#""oracle""#, r#""psychic""#)).unwrap_err();
+    assert!(e.contains("`methods`") && e.contains("proposed, fce, without, oracle"), "{e}");
+
+    let e = parse(&TOY.replace("groups = [1, 2]", "groups = [1, 3]")).unwrap_err();
+    assert!(e.starts_with("s.toml:10: `groups`") && e.contains("allowed 1..=2"), "{e}");
+
+    let e = parse(&TOY.replace("noise = [0.0, 0.1]", "noise = [-0.1]")).unwrap_err();
+    assert!(e.contains("`eval.noise`") && e.contains(">= 0"), "{e}");
+
+    let e = parse(&TOY.replace("batch_size = 16\nhidden = [8]\n\n[experiment.train.config.td3]", "batch_sz = 16\n\n[experiment.train.config.td3]")).unwrap_err();
+    assert!(e.contains("train.config.eft") && e.contains("batch_sz") && e.contains("batch_size"), "{e}");
+
+    let e = parse(&TOY.replace("name = \"line\"", "name = \"line\"\nfoo = 1")).unwrap_err();
+    assert!(e.contains("foo") && e.contains("line 6"), "{e}");
+
+    let e = parse(&TOY.replace("characters = [[0.5, 0.2]]", "characters = [[0.5]]")).unwrap_err();
+    assert!(e.contains("`infer.characters`") && e.contains("K = 2"), "{e}");
+
+    let e = parse(&TOY.replace("imagination", "x").replace("[experiment.eval]", "[experiment.eval]\nimagination = \"kinematic\"")).unwrap_err();
+    assert!(e.contains("`eval.imagination`") && e.contains("driving"), "{e}");
+
+    // The command line says the same, and runs nothing.
+    let f = common::tmp("suite", "bad.toml");
+    std::fs::write(&f, TOY.replace("toy/line", "toy/nowhere")).unwrap();
+    let out = fresh("bad-out");
+    let (ok, _, err) = common::eftb(&["suite", "run", f.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(!ok && err.contains("bad.toml:6: `env`"), "{err}");
+    assert!(!out.exists(), "nothing was written for a bad suite");
+}
+
+#[test]
+fn unwritable_output_is_an_error_before_any_run() {
+    let s = parse(TOY).unwrap();
+    let blocker = common::tmp("suite", "a-file");
+    std::fs::write(&blocker, b"x").unwrap();
+    let e = run_suite(&s, &blocker.join("out"), &opts(1)).unwrap_err();
+    assert!(format!("{e:#}").contains("cannot create"), "{e:#}");
+}
+
+#[test]
+fn expansion_follows_the_society_rules() {
+    let s = parse(TOY).unwrap();
+    let runs = expand(&s);
+    let trains: Vec<_> = runs.iter().filter(|r| r.kind() == "train").collect();
+    // EFT once per seed (not per n); td3 once per seed today (no society at training yet).
+    assert_eq!(trains.len(), 4);
+    assert!(trains.iter().any(|r| r.id == "line.train.eft.s0"));
+    let evals: Vec<_> = runs.iter().filter(|r| r.kind() == "eval").collect();
+    // Per seed and n: proposed at 2 noise levels, fce, without, oracle, td3.
+    assert_eq!(evals.len(), 2 * 2 * 6);
+    for r in &evals {
+        assert!(r.deps.contains(&format!("line.train.eft.s{}", r.seed)), "{}", r.id);
+        if let Job::Eval { method, noise, .. } = &r.job {
+            if method != "proposed" {
+                assert_eq!(*noise, 0.0, "noise only varies for proposed: {}", r.id);
+            }
+            if method == "td3" {
+                assert!(r.deps.contains(&format!("line.train.td3.s{}", r.seed)));
+            }
+        }
+    }
+    assert_eq!(runs.iter().filter(|r| r.kind() == "infer").count(), 2);
+    // Stable: the same file gives the same ids and fingerprints; unique ids.
+    let again = expand(&parse(TOY).unwrap());
+    assert_eq!(runs, again);
+    let ids: std::collections::BTreeSet<_> = runs.iter().map(|r| &r.id).collect();
+    assert_eq!(ids.len(), runs.len());
+    // Shards partition the runs by (experiment, seed) family.
+    let a = shard(&runs, 0, 2);
+    let b = shard(&runs, 1, 2);
+    assert_eq!(a.len() + b.len(), runs.len());
+    assert!(a.iter().all(|r| r.seed == 0) && b.iter().all(|r| r.seed == 1));
+    assert!(eftb::suite::plan::parse_shard("2/2").is_err());
+}
+
+#[test]
+fn same_results_for_any_jobs_resume_and_changed_suites() {
+    let s = parse(TOY).unwrap();
+    let one = fresh("j1");
+    let two = fresh("j2");
+    let o1 = run_suite(&s, &one, &opts(1)).unwrap();
+    assert_eq!((o1.done, o1.failed, o1.ran), (expand(&s).len(), 0, expand(&s).len()));
+    let o2 = run_suite(&s, &two, &opts(3)).unwrap();
+    assert_eq!(o2.done, o1.done);
+    let (f1, f2) = (result_files(&one), result_files(&two));
+    assert!(f1.len() > 40);
+    assert_eq!(f1, f2, "the same files whatever the number of workers");
+
+    // Run again: nothing runs, nothing changes.
+    let before = std::fs::read(one.join("runs/line.train.eft.s0/done.json")).unwrap();
+    let again = run_suite(&s, &one, &opts(2)).unwrap();
+    assert_eq!((again.ran, again.skipped), (0, o1.done));
+    assert_eq!(std::fs::read(one.join("runs/line.train.eft.s0/done.json")).unwrap(), before);
+
+    // A changed suite under the started folder is refused, naming the runs.
+    let changed = parse(&TOY.replace("iterations = 5\nnoise", "iterations = 6\nnoise")).unwrap();
+    let e = format!("{:#}", run_suite(&changed, &one, &opts(2)).unwrap_err());
+    assert!(e.contains("line.eval.proposed.n1.x0.s0 (changed)") && e.contains("--force"), "{e}");
+    assert!(!e.contains("line.eval.fce"), "only the runs that differ: {e}");
+    // With --force only the changed runs run again; the old ones are kept aside.
+    let forced = run_suite(&changed, &one, &Options { force: true, ..opts(2) }).unwrap();
+    assert_eq!(forced.ran, 8, "2 seeds x 2 n x 2 noise levels of proposed");
+    assert!(one.join("stale").read_dir().unwrap().count() == 8);
+
+    // The report: every cell of table.csv is the mean of its rows in scores.csv.
+    let rep = eftb::report::build_with(&two, &two.join("report"), true).unwrap();
+    let html = std::fs::read_to_string(rep.join("report.html")).unwrap();
+    assert!(html.matches("<svg").count() >= 5, "{html}");
+    let scores = read_rows(&rep.join("scores.csv"));
+    let table = read_rows(&rep.join("table.csv"));
+    assert_eq!(table.len(), 5 * 2, "5 methods x 2 n");
+    for row in &table {
+        let xs: Vec<f64> = scores
+            .iter()
+            .filter(|s| s["method"] == row["method"] && s["n"] == row["n"] && (s["method"] != "proposed" || s["noise"] == "0"))
+            .map(|s| s["focal_return"].parse().unwrap())
+            .collect();
+        let mean: f64 = row["mean"].parse().unwrap();
+        assert_eq!(xs.len(), 2);
+        assert!((mean - eftb::stats::mean(&xs)).abs() < 1e-9, "{row:?}");
+    }
+    let agg = read_rows(&rep.join("aggregate.csv"));
+    assert_eq!(agg.len(), 5);
+    assert!(agg.iter().filter(|a| a["method"] != "without").all(|a| !a["p_improvement"].is_empty()));
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(rep.join("marl_eval.json")).unwrap()).unwrap();
+    let run = &json["toy"]["line_n2"]["proposed"]["run_1"];
+    assert_eq!(run["step_0"]["return"].as_array().unwrap().len(), 2);
+    assert_eq!(run["absolute_metrics"]["return"], run["step_0"]["return"]);
+}
+
+fn read_rows(p: &Path) -> Vec<BTreeMap<String, String>> {
+    let mut r = csv::Reader::from_path(p).unwrap();
+    let h: Vec<String> = r.headers().unwrap().iter().map(str::to_string).collect();
+    r.records()
+        .map(|rec| h.iter().cloned().zip(rec.unwrap().iter().map(str::to_string)).collect())
+        .collect()
+}
+
+#[test]
+fn a_failed_run_is_recorded_and_retried() {
+    let s = parse(TOY).unwrap();
+    let dir = fresh("fail");
+    let failing = |run: &eftb::suite::Run, stage: &Path, runs: &Path| {
+        if run.id == "line.train.td3.s1" {
+            anyhow::bail!("NaN critic loss (injected)");
+        }
+        if run.id == "line.eval.fce.n1.s0" {
+            panic!("injected panic");
+        }
+        eftb::suite::job::execute(run, stage, runs)
+    };
+    let o = run_suite_with(&s, &dir, &opts(2), &failing).unwrap();
+    assert_eq!(o.failed, 2);
+    assert_eq!(o.blocked, 2, "the td3 evaluations of seed 1 wait on the failed training");
+    assert_eq!(o.done, expand(&s).len() - 4);
+    let err = std::fs::read_to_string(dir.join("runs/line.train.td3.s1/error.json")).unwrap();
+    assert!(err.contains("NaN critic loss"));
+    let manifest = std::fs::read_to_string(dir.join("manifest.csv")).unwrap();
+    assert!(manifest.contains("line.eval.fce.n1.s0,eval,line,0,failed") && manifest.contains("injected panic"), "{manifest}");
+    assert!(manifest.contains("blocked") && manifest.contains("dependency failed: line.train.td3.s1"));
+    // Run again with the real jobs: only the four run.
+    let again = run_suite(&s, &dir, &opts(2)).unwrap();
+    assert_eq!((again.ran, again.failed, again.blocked), (4, 0, 0));
+    assert!(!dir.join("runs/line.train.td3.s1/error.json").exists());
+}
+
+#[test]
+fn shards_merged_equal_the_whole_suite() {
+    let s = parse(TOY).unwrap();
+    let whole = fresh("whole");
+    run_suite(&s, &whole, &opts(2)).unwrap();
+    let (a, b) = (fresh("shard0"), fresh("shard1"));
+    run_suite(&s, &a, &Options { shard: Some((0, 2)), ..opts(2) }).unwrap();
+    run_suite(&s, &b, &Options { shard: Some((1, 2)), ..opts(2) }).unwrap();
+    assert!(result_files(&a).len() < result_files(&whole).len());
+    let merged = fresh("merged");
+    let entries = eftb::suite::merge::merge(&[a.as_path(), b.as_path()], &merged).unwrap();
+    assert!(entries.iter().all(|e| e.state == State::Done));
+    assert_eq!(result_files(&merged), result_files(&whole));
+    // Merging again is a no-op; a different suite's folder is refused.
+    eftb::suite::merge::merge(&[a.as_path(), b.as_path()], &merged).unwrap();
+    let other = fresh("other");
+    let s2 = parse(&TOY.replace("seeds = [0, 1]", "seeds = [0, 1, 2]")).unwrap();
+    run_suite(&s2, &other, &Options { dry_run: true, ..opts(1) }).unwrap();
+    run_suite(&s2, &other, &Options { shard: Some((2, 3)), ..opts(1) }).unwrap();
+    let e = eftb::suite::merge::merge(&[a.as_path(), other.as_path()], &fresh("m2")).unwrap_err();
+    assert!(format!("{e:#}").contains("different suite"), "{e:#}");
+}
+
+/// Kill a real `eftb suite run` with SIGKILL once some runs have finished, check that no
+/// partial run counts as finished, resume, and compare with an uninterrupted run.
+#[test]
+fn kill_9_mid_suite_then_resume() {
+    let file = common::tmp("suite", "kill.toml");
+    std::fs::write(&file, TOY.replace("episodes = 4", "episodes = 150")).unwrap();
+    let dir = fresh("killed");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_eftb"))
+        .args(["suite", "run", file.to_str().unwrap(), "--out", dir.to_str().unwrap(), "--jobs", "2", "--no-report"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let finished = |d: &Path| -> Vec<String> {
+        std::fs::read_dir(d.join("runs"))
+            .map(|rd| {
+                rd.flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| !n.starts_with('.'))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let total = expand(&Suite::load(&file).unwrap()).len();
+    for _ in 0..6000 {
+        if finished(&dir).len() >= 3 || child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let at_kill = finished(&dir);
+    assert!(at_kill.len() >= 3 && at_kill.len() < total, "killed mid-suite: {} of {total}", at_kill.len());
+    // Every run folder that exists is complete and marked done; partial work is only in
+    // staging folders, which never count.
+    let s = Suite::load(&file).unwrap();
+    let runs = expand(&s);
+    for id in &at_kill {
+        let run = runs.iter().find(|r| &r.id == id).unwrap();
+        let (state, _, _) = eftb::suite::runner::state_on_disk(&dir, run);
+        assert_eq!(state, State::Done, "{id}");
+    }
+    let kept: BTreeMap<String, Vec<u8>> = at_kill
+        .iter()
+        .map(|id| (id.clone(), std::fs::read(dir.join("runs").join(id).join("done.json")).unwrap()))
+        .collect();
+    // Resume with the command line.
+    let (ok, out, err) = common::eftb(&["suite", "run", file.to_str().unwrap(), "--out", dir.to_str().unwrap(), "--jobs", "2"]);
+    assert!(ok, "{out}{err}");
+    assert!(out.contains(&format!("{} already finished", at_kill.len())), "{out}");
+    assert!(out.contains("report.html"), "{out}");
+    for (id, d) in &kept {
+        assert_eq!(&std::fs::read(dir.join("runs").join(id).join("done.json")).unwrap(), d, "{id} was redone");
+    }
+    let clean = fresh("unkilled");
+    run_suite(&s, &clean, &opts(2)).unwrap();
+    assert_eq!(result_files(&dir), result_files(&clean));
+}
