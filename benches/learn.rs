@@ -30,6 +30,7 @@ fn driving_like_spec() -> EnvSpec {
         max_steps: 3000,
         gamma: 0.99,
         params: vec![],
+        global_state_dim: None,
     }
 }
 

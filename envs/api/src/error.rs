@@ -44,6 +44,13 @@ pub enum EnvError {
     #[error("agent {agent}: this backend has no discrete action part, got {value}")]
     UnexpectedDiscrete { agent: usize, value: i32 },
 
+    #[error("agent {agent}: discrete action {value} is masked (not available now); available: {allowed}")]
+    MaskedAction {
+        agent: usize,
+        value: i32,
+        allowed: String,
+    },
+
     #[error("the episode has finished (every agent terminated or truncated); call reset first")]
     EpisodeFinished,
 

@@ -148,6 +148,11 @@ pub struct EnvSpec {
     pub gamma: f32,
     /// The parameters this environment was built with, resolved (`name`, `value`).
     pub params: Vec<(String, String)>,
+    /// Length of [`Env::global_state`] when the backend gives its own global state; `None`
+    /// means the default, the concatenation of every agent's observation (see
+    /// [`EnvSpec::state_dim`]).
+    #[serde(default)]
+    pub global_state_dim: Option<usize>,
 }
 
 impl EnvSpec {
@@ -158,6 +163,36 @@ impl EnvSpec {
     /// `K`, the number of reward components.
     pub fn n_components(&self) -> usize {
         self.reward_components.len()
+    }
+
+    /// Length of the global state [`Env::global_state`] writes (centralised critics and
+    /// mixers read it): the backend's own size, or the sum of the observation sizes.
+    pub fn state_dim(&self) -> usize {
+        self.global_state_dim
+            .unwrap_or_else(|| self.agents.iter().map(|a| a.observation.dim()).sum())
+    }
+
+    /// The distinct teams (`AgentSpec::team`) in order of first appearance, each with its
+    /// agents' indices. Learners build one network per team.
+    pub fn teams(&self) -> Vec<(String, Vec<usize>)> {
+        let mut out: Vec<(String, Vec<usize>)> = Vec::new();
+        for (i, a) in self.agents.iter().enumerate() {
+            match out.iter_mut().find(|(t, _)| *t == a.team) {
+                Some((_, v)) => v.push(i),
+                None => out.push((a.team.clone(), vec![i])),
+            }
+        }
+        out
+    }
+}
+
+/// Write the one-hot id of `agent` among `n` agents into `out` (length `n`): the input a
+/// parameter-shared network uses to tell agents apart.
+pub fn one_hot(agent: usize, n: usize, out: &mut [f32]) {
+    debug_assert_eq!(out.len(), n);
+    out.fill(0.0);
+    if agent < n {
+        out[agent] = 1.0;
     }
 }
 
@@ -242,7 +277,66 @@ pub trait Env: Send {
         None
     }
 
+    /// The global state `s_t` for centralised training, written into `out` (length
+    /// [`EnvSpec::state_dim`]). The default is every agent's observation, concatenated in agent
+    /// order; a backend with a state of its own (a ParallelEnv's `state()`) gives that and sets
+    /// [`EnvSpec::global_state_dim`].
+    fn global_state(&self, out: &mut [f32]) {
+        let mut at = 0;
+        for (i, a) in self.spec().agents.iter().enumerate() {
+            let d = a.observation.dim();
+            self.observe(i, &mut out[at..at + d]);
+            at += d;
+        }
+    }
+
+    /// Which discrete choices agent `agent` may take now: `out[k]` for the value
+    /// `start + k` of its discrete space (length `n`). The default allows everything; a
+    /// backend that restricts choices (SMAC-like unit actions) refuses a masked one in `step`
+    /// with [`EnvError::MaskedAction`] (see [`Env::check_mask`]).
+    fn action_mask(&self, agent: usize, out: &mut [bool]) {
+        let _ = agent;
+        out.fill(true);
+    }
+
+    /// Named per-episode metrics a backend reports about the episode so far (for example
+    /// `collisions` or `won`), in a stable order. The default reports none.
+    fn episode_metrics(&self) -> Vec<(String, f64)> {
+        Vec::new()
+    }
+
     // ---- provided ----
+
+    /// Check the discrete parts of a joint action against [`Env::action_mask`], for backends
+    /// that restrict choices (call it from `step` before changing anything).
+    fn check_mask(&self, actions: &[Action]) -> Result<(), EnvError> {
+        let mut mask = Vec::new();
+        for (i, (a, s)) in actions.iter().zip(&self.spec().agents).enumerate() {
+            if let (Some(d), Some(v)) = (s.action.discrete, a.discrete) {
+                if self.status(i).done() {
+                    continue;
+                }
+                mask.clear();
+                mask.resize(d.n as usize, true);
+                self.action_mask(i, &mut mask);
+                let k = (v - d.start) as usize;
+                if k < mask.len() && !mask[k] {
+                    let allowed: Vec<String> = mask
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, m)| **m)
+                        .map(|(k, _)| d.value_at(k).to_string())
+                        .collect();
+                    return Err(EnvError::MaskedAction {
+                        agent: i,
+                        value: v,
+                        allowed: allowed.join(", "),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
 
     fn n_agents(&self) -> usize {
         self.spec().agents.len()

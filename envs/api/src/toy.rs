@@ -52,6 +52,7 @@ impl LineWorld {
                     ("n".into(), n.to_string()),
                     ("max_steps".into(), max_steps.to_string()),
                 ],
+                global_state_dim: None,
             },
             state: None,
             components: vec![0.0; 2 * n],

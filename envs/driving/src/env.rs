@@ -114,6 +114,7 @@ impl DrivingEnv {
             max_steps: cfg.horizon,
             gamma: cfg.gamma,
             params,
+            global_state_dim: None,
         };
         let n = cfg.agents;
         Ok(Self {

@@ -291,6 +291,7 @@ impl MpeEnv {
             max_steps: cfg.max_cycles,
             gamma: GAMMA,
             params,
+            global_state_dim: None,
         };
         let ne = layout.n_entities();
         Self {

@@ -198,6 +198,7 @@ fn read_spec(
         max_steps: get(&d, "max_steps")?.extract()?,
         gamma: gamma as f32,
         params,
+        global_state_dim: None,
     };
     Ok((spec, nulls))
 }
