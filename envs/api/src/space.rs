@@ -9,7 +9,12 @@ use crate::error::EnvError;
 /// Bounds may be infinite (observations often are); action boxes are always finite.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BoxSpace {
+    /// Lower bounds; in JSON an infinite bound is the string `"-inf"` (or `null`, as older
+    /// files wrote it), so every space round-trips.
+    #[serde(with = "bounds::low")]
     pub low: Vec<f32>,
+    /// Upper bounds; `"inf"` (or `null`) in JSON for an unbounded dimension.
+    #[serde(with = "bounds::high")]
     pub high: Vec<f32>,
 }
 
@@ -234,5 +239,97 @@ pub fn describe_box(b: &BoxSpace) -> String {
             fmt(lo),
             fmt(hi)
         )
+    }
+}
+
+/// JSON for box bounds: finite values as numbers, infinities as `"inf"` / `"-inf"`. JSON has no
+/// infinity and serde_json writes one as `null`; a `null` read back is the infinity of that side.
+mod bounds {
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    #[derive(Serialize, Deserialize)]
+    #[serde(untagged)]
+    enum Bound {
+        Number(f32),
+        Text(String),
+        Null(()),
+    }
+
+    fn write<S: Serializer>(v: &[f32], s: S) -> Result<S::Ok, S::Error> {
+        let b: Vec<Bound> = v
+            .iter()
+            .map(|&x| {
+                if x.is_finite() {
+                    Bound::Number(x)
+                } else if x.is_nan() {
+                    Bound::Text("nan".into())
+                } else if x > 0.0 {
+                    Bound::Text("inf".into())
+                } else {
+                    Bound::Text("-inf".into())
+                }
+            })
+            .collect();
+        b.serialize(s)
+    }
+
+    fn read<'de, D: Deserializer<'de>>(d: D, null: f32) -> Result<Vec<f32>, D::Error> {
+        let b: Vec<Option<Bound>> = Vec::deserialize(d)?;
+        b.into_iter()
+            .map(|x| match x {
+                Some(Bound::Number(v)) => Ok(v),
+                None | Some(Bound::Null(())) => Ok(null),
+                Some(Bound::Text(t)) => match t.as_str() {
+                    "inf" | "+inf" | "infinity" => Ok(f32::INFINITY),
+                    "-inf" | "-infinity" => Ok(f32::NEG_INFINITY),
+                    other => Err(D::Error::custom(format!(
+                        "box bound `{other}`: allowed a number, \"inf\" or \"-inf\""
+                    ))),
+                },
+            })
+            .collect()
+    }
+
+    pub mod low {
+        use serde::{Deserializer, Serializer};
+        pub fn serialize<S: Serializer>(v: &[f32], s: S) -> Result<S::Ok, S::Error> {
+            super::write(v, s)
+        }
+        pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f32>, D::Error> {
+            super::read(d, f32::NEG_INFINITY)
+        }
+    }
+
+    pub mod high {
+        use serde::{Deserializer, Serializer};
+        pub fn serialize<S: Serializer>(v: &[f32], s: S) -> Result<S::Ok, S::Error> {
+            super::write(v, s)
+        }
+        pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f32>, D::Error> {
+            super::read(d, f32::INFINITY)
+        }
+    }
+}
+
+#[cfg(test)]
+mod bound_json {
+    use super::BoxSpace;
+
+    #[test]
+    fn infinite_bounds_round_trip_and_old_nulls_load() {
+        let b = BoxSpace::new(vec![f32::NEG_INFINITY, -1.0], vec![f32::INFINITY, 2.5]);
+        let text = serde_json::to_string(&b).unwrap();
+        assert!(
+            text.contains("\"-inf\"") && text.contains("\"inf\""),
+            "{text}"
+        );
+        let back: BoxSpace = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, b);
+        let old: BoxSpace =
+            serde_json::from_str(r#"{"low":[null,-1.0],"high":[null,2.5]}"#).unwrap();
+        assert_eq!(old, b);
+        let e = serde_json::from_str::<BoxSpace>(r#"{"low":["x"],"high":[1.0]}"#).unwrap_err();
+        assert!(e.to_string().contains("box bound"), "{e}");
     }
 }
