@@ -10,7 +10,7 @@ use eftb::eft::think::{ExactImagination, Method, Society, Thinkers};
 use eftb_api::toy::LineWorld;
 use eftb_api::{Action, ActionSpace, AgentSpec, BoxSpace, DiscreteSpace, Env, EnvSpec};
 use eftb_baselines::td3::{Td3, Td3Config};
-use eftb_baselines::CharacterSpace;
+use eftb_baselines::{CharacterSpace, Policy, Scratch};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -48,9 +48,9 @@ fn bench_td3(c: &mut Criterion) {
         let a = [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)];
         let r = [rng.gen::<f32>(), rng.gen::<f32>(), rng.gen::<f32>()];
         let ch = space().sample_vec(&mut rng);
-        td3.buffer.push(&o, &a, &r, 0.0, &o2, false, &ch);
+        td3.buffer_mut(0).push(&o, &a, &r, 0.0, &o2, false, &ch);
     }
-    c.bench_function("td3_update_batch128", |b| b.iter(|| td3.update()));
+    c.bench_function("td3_update_batch128", |b| b.iter(|| td3.update(0)));
 }
 
 fn bench_infer(c: &mut Criterion) {
@@ -58,13 +58,13 @@ fn bench_infer(c: &mut Criterion) {
     let td3 = Td3::new(&spec, space(), Td3Config::default(), 0).unwrap();
     let policy = td3.policy.clone();
     let mut rng = ChaCha8Rng::seed_from_u64(2);
-    let mut traj = Trajectory::new(14);
+    let mut traj = Trajectory::for_agent(&spec.agents[1]);
     let truth = [0.3, 0.6, 0.9];
-    let mut cache = Default::default();
+    let mut scratch = Scratch::default();
     for _ in 0..1000 {
         let o: Vec<f32> = (0..14).map(|_| rng.gen_range(-1.0..1.0)).collect();
-        let a: Action = policy.act(&o, &truth, &mut cache);
-        traj.push(&policy, &o, &a);
+        let a: Action = policy.act(1, &o, &truth, None, &mut scratch);
+        traj.push(&o, &a);
     }
     // 100 iterations per sample; criterion reports the time of 100.
     let cfg = InferConfig {
@@ -72,7 +72,7 @@ fn bench_infer(c: &mut Criterion) {
         ..InferConfig::default()
     };
     c.bench_function("infer_100_iterations_T1000", |b| {
-        b.iter(|| infer_character(&policy, &traj, &space(), &cfg, || {}).unwrap())
+        b.iter(|| infer_character(&policy, 1, &traj, &space(), &cfg, || {}).unwrap())
     });
 }
 

@@ -8,7 +8,7 @@
 use anyhow::{Context, Result};
 use eftb::eft::Checkpoint;
 use eftb_api::Env;
-use eftb_baselines::nn::MlpCache;
+use eftb_baselines::Scratch;
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
@@ -19,12 +19,17 @@ fn main() -> Result<()> {
     let mut env = eftb_driving::build(&ck.env.id, &params)?;
     ck.check_env(env.spec(), &[])?;
     let road = env.road();
-    let (lo, hi) = ck.character_space.bounds();
+    let policy = ck.load_policy()?;
+    let (lo, hi) = ck
+        .character_space
+        .as_ref()
+        .context("the checkpoint records no character space (train with --algo eft)")?
+        .bounds();
     let mid: Vec<f32> = lo.iter().zip(&hi).map(|(l, h)| 0.5 * (l + h)).collect();
     let n = env.n_agents();
     let v_star = env.target_speed(0);
     println!("component,value,c_1,c_2,c_3,seed,mean_speed,mean_abs_speed_error,follower_gap_m,lane_changes_per_1000");
-    let mut cache = MlpCache::default();
+    let mut scratch = Scratch::default();
     let mut o = vec![0.0; 14];
     for k in 0..3 {
         for s in 0..5 {
@@ -38,7 +43,7 @@ fn main() -> Result<()> {
                     let acts: Vec<_> = (0..n)
                         .map(|i| {
                             env.observe(i, &mut o);
-                            ck.policy.act(&o, &c, &mut cache)
+                            policy.act(i, &o, &c, None, &mut scratch)
                         })
                         .collect();
                     env.step(&acts)?;

@@ -1,5 +1,6 @@
 //! EFT-Bench: the harness (registry of environments, rollouts, replay, statistics, CLI).
 
+pub mod checkpoint;
 pub mod cli;
 pub mod eft;
 pub mod io;

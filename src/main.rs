@@ -26,7 +26,10 @@ enum Command {
     Replay(cli::replay::Args),
     /// Draw the driving world (SVG frames and an animated SVG).
     Render(cli::render::Args),
-    /// Train the multi-character policy (--algo eft) or plain TD3 (--algo td3).
+    /// List the learners with their action spaces and hyperparameters.
+    Algos(cli::algos::Args),
+    /// Train a learner (see `eftb algos`): the multi-character policy (--algo eft), plain TD3
+    /// (--algo td3), ...
     Train(cli::train::Args),
     /// Infer an agent's character from its trajectory (Algorithm 2) and write the trace.
     Infer(cli::infer::Args),
@@ -41,6 +44,7 @@ fn main() -> ExitCode {
         Command::Rollout(a) => cli::rollout::run(a),
         Command::Replay(a) => cli::replay::run(a),
         Command::Render(a) => cli::render::run(a),
+        Command::Algos(a) => cli::algos::run(a),
         Command::Train(a) => cli::train::run(a),
         Command::Infer(a) => cli::infer::run(a),
         Command::Eval(a) => cli::eval::run(a),

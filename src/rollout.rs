@@ -3,6 +3,7 @@
 use std::str::FromStr;
 
 use eftb_api::{Action, ActionSpace, Env, EnvError, Params};
+use eftb_baselines::runner::{self, EpisodeAgent, StepView, TransitionView};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -76,48 +77,56 @@ pub fn run_episode(
 
 /// [`run_episode`], calling `on_step` with the environment after the reset and after every
 /// step (e.g. to write a trace from a concrete backend's own API). An error from `on_step`
-/// stops the episode.
-pub fn run_episode_observed<E: Env + ?Sized>(
-    env: &mut E,
+/// stops the episode. Steps through the shared runner ([`eftb_baselines::runner`]).
+pub fn run_episode_observed(
+    env: &mut dyn Env,
     policy: FixedPolicy,
     episode_seed: u64,
     character: Option<&[f32]>,
-    on_step: &mut dyn FnMut(&E) -> Result<(), EnvError>,
+    on_step: &mut dyn FnMut(&dyn Env) -> Result<(), EnvError>,
 ) -> Result<(usize, Vec<f64>), EnvError> {
-    env.reset(episode_seed)?;
-    on_step(env)?;
-    let n = env.n_agents();
-    let spec = env.spec().clone();
-    if let Some(c) = character {
-        if c.len() != spec.n_components() {
-            return Err(EnvError::InvalidParameter {
-                name: "character".into(),
-                value: format!("{c:?}"),
-                allowed: format!(
-                    "{} values, one per reward component ({})",
-                    spec.n_components(),
-                    spec.reward_components.join(", ")
-                ),
-            });
-        }
+    struct Fixed<'a> {
+        policy: FixedPolicy,
+        rng: ChaCha8Rng,
+        on_step: &'a mut dyn FnMut(&dyn Env) -> Result<(), EnvError>,
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(seed::derive(episode_seed, 0xAC71));
-    let mut returns = vec![0.0f64; n];
-    let mut actions: Vec<Action> = (0..n).map(|i| env.null_action(i)).collect();
-    while !env.is_finished() {
-        if policy == FixedPolicy::Random {
-            for (i, a) in actions.iter_mut().enumerate() {
-                *a = random_action(&spec.agents[i].action, &mut rng);
+    impl EpisodeAgent for Fixed<'_> {
+        fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
+            if view.step == 0 {
+                (self.on_step)(view.env)?;
             }
+            if self.policy == FixedPolicy::Random {
+                for (i, a) in actions.iter_mut().enumerate() {
+                    // Drawn for every agent, so the stream does not depend on who is done.
+                    let r = random_action(&view.env.spec().agents[i].action, &mut self.rng);
+                    if view.active[i] {
+                        *a = r;
+                    }
+                }
+            }
+            Ok(())
         }
-        env.step(&actions)?;
-        on_step(env)?;
-        for (i, r) in returns.iter_mut().enumerate() {
-            let c = character.unwrap_or(&spec.agents[i].default_character);
-            *r += env.reward_with(i, c) as f64;
+
+        fn transition(&mut self, view: &TransitionView) -> Result<(), EnvError> {
+            (self.on_step)(view.env)
         }
     }
-    Ok((env.step_count(), returns))
+    let spec = env.spec().clone();
+    let characters: Vec<Vec<f32>> = match character {
+        Some(c) => vec![c.to_vec(); spec.n_agents()],
+        None => spec
+            .agents
+            .iter()
+            .map(|a| a.default_character.clone())
+            .collect(),
+    };
+    let mut agent = Fixed {
+        policy,
+        rng: ChaCha8Rng::seed_from_u64(seed::derive(episode_seed, 0xAC71)),
+        on_step,
+    };
+    let out = runner::run_episode(env, episode_seed, usize::MAX, &characters, &mut agent)?;
+    Ok((out.steps, out.returns.iter().map(|&r| r as f64).collect()))
 }
 
 /// Roll out `cfg.episodes` episodes of environment `id` in parallel. Episode `e` uses seed

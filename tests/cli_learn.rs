@@ -46,9 +46,10 @@ fn train_infer_eval_end_to_end() {
     );
     let train = std::fs::read_to_string(dir.join("train.csv")).unwrap();
     let mut lines = train.lines();
+    // TD3's six columns first (scripts rely on them), then the additions.
     assert_eq!(
         lines.next().unwrap(),
-        "episode,env_steps,mean_return,critic_loss,actor_loss,updates"
+        "episode,env_steps,mean_return,critic_loss,actor_loss,updates,default_return,focal_return"
     );
     assert_eq!(lines.count(), 12);
     let ck = dir.join("checkpoint.json");
@@ -106,7 +107,7 @@ fn train_infer_eval_end_to_end() {
     let out = infer(&["--param", "n=3"], "0.5,1.0");
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("observation size"), "{err}");
+    assert!(err.contains("number of agents"), "{err}");
     // Another episode length is fine: it changes neither observation nor action.
     let out = infer(&["--param", "max_steps=7"], "0.5,1.0");
     assert!(
@@ -116,6 +117,7 @@ fn train_infer_eval_end_to_end() {
     );
     // A wrong character length names the flag.
     let out = infer(&[], "0.5");
+    assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--character"));
 
     let run_eval = |threads: &str, name: &str| {
@@ -154,7 +156,7 @@ fn train_infer_eval_end_to_end() {
     };
     let one = run_eval("1", "eval1.csv");
     let two = run_eval("2", "eval2.csv");
-    assert!(one.starts_with("seed,agent,group,method,return\n"));
+    assert!(one.starts_with("seed,agent,group,method,return,default_return\n"));
     assert_eq!(one.lines().count(), 1 + 4 * 2);
     assert!(one.contains(",proposed,") && one.contains(",policy,"));
     assert_eq!(one, two, "results differ between 1 and 2 threads");

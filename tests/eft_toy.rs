@@ -7,17 +7,16 @@ use eftb::eft::infer::{infer_character, l1, InferConfig, Observer};
 use eftb::eft::think::{ExactImagination, Method, Society, Thinkers};
 use eftb_api::toy::LineWorld;
 use eftb_api::Env;
-use eftb_baselines::nn::MlpCache;
-use eftb_baselines::td3::{Policy, Td3, Td3Config};
-use eftb_baselines::CharacterSpace;
+use eftb_baselines::td3::{Td3, Td3Config, Td3Policy};
+use eftb_baselines::{CharacterModel, CharacterSpace, Policy, Scratch};
 
 fn space() -> CharacterSpace {
     CharacterSpace::new_box(vec![0.2, 0.0], vec![1.0, 2.0]).unwrap()
 }
 
 /// One policy for the whole file, trained once (about 160 short episodes).
-fn policy() -> &'static Policy {
-    static P: OnceLock<Policy> = OnceLock::new();
+fn policy() -> &'static Td3Policy {
+    static P: OnceLock<Td3Policy> = OnceLock::new();
     P.get_or_init(|| {
         let mut env = LineWorld::new(2, 25);
         let cfg = Td3Config {
@@ -38,7 +37,7 @@ fn observe(c: &[f32], t: usize, noise: f32, seed: u64) -> eftb::eft::infer::Traj
     let mut env = LineWorld::new(2, t);
     let mut obs_o = Observer::new(0, noise, seed);
     let chars = [vec![0.6, 0.5], c.to_vec()];
-    let mut cache = MlpCache::default();
+    let mut scratch = Scratch::default();
     let mut o = vec![0.0; 3];
     let mut episode = 0;
     let mut total = 0;
@@ -50,10 +49,10 @@ fn observe(c: &[f32], t: usize, noise: f32, seed: u64) -> eftb::eft::infer::Traj
             let acts: Vec<_> = (0..2)
                 .map(|i| {
                     env.observe(i, &mut o);
-                    p.act(&o, &chars[i], &mut cache)
+                    p.act(i, &o, &chars[i], None, &mut scratch)
                 })
                 .collect();
-            obs_o.record(&env, p, &acts);
+            obs_o.record(&env, &acts);
             env.step(&acts).unwrap();
             total += 1;
             if total >= t {
@@ -78,10 +77,12 @@ fn inference_recovers_held_out_characters() {
     for (k, c) in [[0.35, 1.5], [0.9, 0.3], [0.5, 0.7]].iter().enumerate() {
         let traj = observe(c, 300, 0.0, k as u64 + 1);
         assert_eq!(traj.len(), 300);
-        let r = infer_character(p, &traj, &space(), &cfg, || {}).unwrap();
+        let r = infer_character(p, 1, &traj, &space(), &cfg, || {}).unwrap();
         assert_eq!(r.trace.len(), 500);
         let centre = [0.6, 1.0];
-        let mut lik = eftb::eft::infer::Likelihood::new(p, &traj, cfg.sigma, cfg.discrete_weight);
+        let mut lik = p
+            .likelihood(1, &traj, cfg.sigma, cfg.discrete_weight)
+            .unwrap();
         let at_truth = lik.eval(c, &mut [0.0; 2]);
         // The optimiser finds at least as good a fit as the truth.
         assert!(
@@ -107,7 +108,7 @@ fn inference_recovers_held_out_characters() {
 fn inference_gradient_matches_finite_differences() {
     let p = policy();
     let traj = observe(&[0.5, 0.8], 100, 0.0, 9);
-    let mut lik = eftb::eft::infer::Likelihood::new(p, &traj, 0.4, 0.0);
+    let mut lik = p.likelihood(1, &traj, 0.4, 0.0).unwrap();
     let c = [0.45, 1.1];
     let mut g = [0.0; 2];
     lik.eval(&c, &mut g);
@@ -132,19 +133,21 @@ fn noise_hurts_inference_gracefully() {
     let p = policy();
     let c = [0.8, 0.4];
     let cfg = InferConfig::default();
-    let clean = infer_character(p, &observe(&c, 300, 0.0, 3), &space(), &cfg, || {}).unwrap();
-    let noisy = infer_character(p, &observe(&c, 300, 0.3, 3), &space(), &cfg, || {}).unwrap();
+    let clean = infer_character(p, 1, &observe(&c, 300, 0.0, 3), &space(), &cfg, || {}).unwrap();
+    let noisy = infer_character(p, 1, &observe(&c, 300, 0.3, 3), &space(), &cfg, || {}).unwrap();
     assert!(clean.loglik > noisy.loglik, "noise should lower the fit");
 }
 
 #[test]
 fn inference_refuses_plain_td3_and_empty_trajectories() {
     let mut p = policy().clone();
-    let traj = eftb::eft::infer::Trajectory::new(p.obs_dim);
-    let e = infer_character(&p, &traj, &space(), &InferConfig::default(), || {}).unwrap_err();
+    let traj = eftb::eft::infer::Trajectory::new(3, 1, true);
+    let e = infer_character(&p, 1, &traj, &space(), &InferConfig::default(), || {}).unwrap_err();
     assert!(e.contains("empty trajectory"), "{e}");
-    p.char_dim = 0;
-    let e = infer_character(&p, &traj, &space(), &InferConfig::default(), || {}).unwrap_err();
+    // A policy without character input offers no character model at all.
+    p.teams[0].char_dim = 0;
+    assert!(p.character_model().is_none());
+    let e = infer_character(&p, 1, &traj, &space(), &InferConfig::default(), || {}).unwrap_err();
     assert!(e.contains("no character input"), "{e}");
     let bad = InferConfig {
         iterations: 0,
@@ -225,7 +228,7 @@ fn without_can_use_a_plain_td3_policy_for_the_focal_agent() {
     };
     let plain = Td3::new(env.spec(), sp.clone(), cfg, 5).unwrap().policy;
     let chars = vec![vec![0.9, 0.2], vec![0.3, 1.8]];
-    let run = |wp: Option<&Policy>, env: &mut LineWorld| {
+    let run = |wp: Option<&dyn Policy>, env: &mut LineWorld| {
         let soc = Society {
             policy: p,
             characters: chars.clone(),

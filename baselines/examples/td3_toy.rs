@@ -41,8 +41,8 @@ fn main() {
                 st.env_steps,
                 eval(&td3, &mut env),
                 st.mean_return,
-                st.critic_loss,
-                st.actor_loss
+                st.critic_loss.map_or(String::new(), |x| x.to_string()),
+                st.actor_loss.map_or(String::new(), |x| x.to_string())
             );
         }
     }

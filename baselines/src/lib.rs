@@ -9,17 +9,36 @@
 //!   the character at sampling time (and can be relabelled with a fresh one).
 //! * [`td3`]: multi-character TD3 with hybrid actions (the paper's Algorithm 1); with an empty
 //!   character it is plain TD3, the "without EFT" learner.
+//! * The seam every learner plugs into: [`policy`] (the [`Policy`] a learner gives back, and the
+//!   [`CharacterModel`] inference needs), [`learner`] (the [`Learner`] trait and the one training
+//!   loop), [`runner`] (the one episode loop, characters and societies), [`config`]
+//!   (`--config KEY=VALUE` over an algorithm's defaults) and [`registry`] (name -> learner).
 //!
 //! Everything is deterministic from its seed and uses no thread pool of its own.
 
 pub mod adam;
 pub mod character;
+pub mod config;
+pub mod learner;
 pub mod nn;
+pub mod policy;
+pub mod registry;
 pub mod replay;
+pub mod runner;
 pub mod td3;
 
 pub use adam::Adam;
 pub use character::{CharacterSpace, CharacterSpaceError};
+pub use learner::{Budget, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext};
 pub use nn::{Activation, Mlp, MlpCache};
+pub use policy::{CharacterModel, Likelihood, Policy, Scratch, Trajectory};
+pub use registry::{AlgoEntry, Supports};
 pub use replay::ReplayBuffer;
-pub use td3::{post_process, post_process_w, Td3, Td3Config, Td3Error};
+pub use runner::{run_episode, Characters, EpisodeAgent, EpisodeOutcome, Society};
+pub use td3::{post_process, post_process_w, Td3, Td3Config, Td3Policy, TeamActor};
+
+/// The seed of sub-stream `index` of a learner seeded `seed` (team networks after the first,
+/// environment copies): a well-mixed function of both.
+pub fn seed_for(seed: u64, index: usize) -> u64 {
+    eftb_api::seed::derive(seed, 0x7EA4_0000 + index as u64)
+}

@@ -112,7 +112,7 @@ fn multi_character_td3_beats_untrained_and_random_on_toy_line() {
     let random = random_return(&mut env, &chars);
     for ep in 0..160 {
         let st = td3.train_episode(&mut env, ep, 25).unwrap();
-        assert!(st.critic_loss.is_finite() || st.updates == 0);
+        assert!(st.critic_loss.is_some_and(f32::is_finite) || st.updates == 0);
     }
     let trained = eval(&td3, &mut env);
     assert!(
@@ -122,8 +122,12 @@ fn multi_character_td3_beats_untrained_and_random_on_toy_line() {
     // The learned policy uses its character: a large effort weight makes it move more gently.
     let mut cache = Default::default();
     let obs = [0.8, -0.4, 0.3];
-    let eager = td3.policy.act(&obs, &[1.0, 0.0], &mut cache).continuous[0];
-    let lazy = td3.policy.act(&obs, &[0.2, 2.0], &mut cache).continuous[0];
+    let eager = td3.policy.teams[0]
+        .act(&obs, &[1.0, 0.0], &mut cache)
+        .continuous[0];
+    let lazy = td3.policy.teams[0]
+        .act(&obs, &[0.2, 2.0], &mut cache)
+        .continuous[0];
     assert!(eager > lazy, "eager {eager} vs lazy {lazy}");
 }
 
@@ -142,7 +146,7 @@ fn training_is_deterministic_from_the_seed() {
         for ep in 0..6 {
             td3.train_episode(&mut env, ep, 10).unwrap();
         }
-        td3.policy.actor.params.clone()
+        td3.policy.teams[0].actor.params.clone()
     };
     assert_eq!(run(), run());
 }
@@ -159,7 +163,7 @@ fn plain_td3_without_character_input_learns_too() {
         ..Td3Config::default()
     };
     let mut td3 = Td3::new(env.spec(), space, cfg, 1).unwrap();
-    assert_eq!(td3.policy.input_dim(), 3);
+    assert_eq!(td3.policy.teams[0].input_dim(), 3);
     let chars = vec![vec![1.0, 0.1]; 2];
     let eval = |td3: &Td3, env: &mut LineWorld| {
         (0..10)

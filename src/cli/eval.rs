@@ -1,6 +1,7 @@
 //! `eftb eval`: a society of multi-character policy agents in `n` character groups, with one
-//! agent (or all) thinking ahead by the chosen method; one row per seed and agent
-//! (`seed,agent,group,method,return`) and a summary with 95% intervals.
+//! agent (or all) thinking ahead by the chosen method, or (`--method policy`) any learner's
+//! policy acting for every agent in its own society; one row per seed and agent
+//! (`seed,agent,group,method,return`, then `default_return`) and a summary with 95% intervals.
 
 use std::path::PathBuf;
 
@@ -10,12 +11,13 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+use eftb_baselines::runner::{run_episode, PolicyAgent, Society as Groups};
+use eftb_baselines::Policy;
+
 use crate::eft::checkpoint::FREE_PARAMS;
 use crate::eft::infer::InferConfig;
 use crate::eft::kinematic::KinematicImagination;
-use crate::eft::think::{
-    group_characters, ExactImagination, Imagination, Method, Society, Thinkers,
-};
+use crate::eft::think::{ExactImagination, Imagination, Method, Society, Thinkers};
 use crate::eft::Checkpoint;
 use crate::io::write_csv_atomic;
 use crate::{registry, seed, stats};
@@ -27,16 +29,18 @@ pub struct Args {
     #[arg(long)]
     pub env: String,
     /// Backend parameter KEY=VALUE (repeatable).
-    #[arg(long = "param", value_name = "KEY=VALUE")]
+    #[arg(long = "param", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     pub params: Vec<String>,
     /// proposed (inferred characters), fce (others share my character), without (no
-    /// thinking ahead), oracle (true characters).
-    #[arg(long, value_parser = Method::parse)]
-    pub method: Method,
+    /// thinking ahead), oracle (true characters), or policy (every agent acts with the
+    /// checkpoint's policy, any learner, in the society it was trained in).
+    #[arg(long, value_parser = EvalMethod::parse)]
+    pub method: EvalMethod,
     /// Number of character groups n (agents split evenly; each group's character is drawn
-    /// from the checkpoint's character space per seed).
+    /// from the checkpoint's character space per seed). Required by the thinking methods;
+    /// with `policy` it replaces the checkpoint's own society.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
-    pub groups: u64,
+    pub groups: Option<u64>,
     /// Number of seeds (independent societies).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub seeds: u64,
@@ -67,10 +71,36 @@ pub struct Args {
     /// one-step approximation; driving scenarios only).
     #[arg(long, default_value = "exact")]
     pub imagination: String,
-    /// With --method without: the thinking agent(s) act with this checkpoint's policy (e.g. a
-    /// plain TD3 one from `eftb train --algo td3`) instead of the shared multi-character policy.
+    /// With --method without: the thinking agent(s) act with this checkpoint's policy (any
+    /// learner, e.g. plain TD3 from `eftb train --algo td3`) instead of the shared
+    /// multi-character policy.
     #[arg(long)]
     pub without_checkpoint: Option<PathBuf>,
+}
+
+/// What `--method` names: a way of thinking ahead, or the checkpoint's policy alone.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EvalMethod {
+    Think(Method),
+    Policy,
+}
+
+impl EvalMethod {
+    pub fn parse(s: &str) -> Result<Self, String> {
+        if s == "policy" {
+            return Ok(Self::Policy);
+        }
+        Method::parse(s)
+            .map(Self::Think)
+            .map_err(|_| format!("method `{s}`: allowed proposed, fce, without, oracle, policy"))
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Think(m) => m.name(),
+            Self::Policy => "policy",
+        }
+    }
 }
 
 fn parse_thinkers(s: &str) -> Result<Thinkers, String> {
@@ -81,47 +111,77 @@ fn parse_thinkers(s: &str) -> Result<Thinkers, String> {
     }
 }
 
-/// One seed's rows: `(agent, group, thinking, return)`.
-pub type SeedRows = Vec<(usize, usize, bool, f32)>;
+/// One seed's rows: `(agent, group, thinking, return, default return)`.
+pub type SeedRows = Vec<(usize, usize, bool, f32, f32)>;
 
 pub fn run(args: Args) -> Result<()> {
     let ck = Checkpoint::load(&args.checkpoint)?;
+    let policy = ck.load_policy()?;
     let params = parse_params(&args.params)?;
     let env = registry::make(&args.env, &params)?;
     ck.check_env(env.spec(), FREE_PARAMS)?;
+    let default_chars: Vec<Vec<f32>> = env
+        .spec()
+        .agents
+        .iter()
+        .map(|a| a.default_character.clone())
+        .collect();
     let n_agents = env.n_agents();
     let horizon = env.spec().max_steps;
-    drop(env);
-    if args.groups as usize > n_agents {
+    let k = env.spec().n_components();
+    if let Some(g) = args.groups {
+        if g as usize > n_agents {
+            bail!(
+                "--groups {g}: allowed 1..={n_agents} (each group needs at least one agent; {} has {n_agents})",
+                args.env
+            );
+        }
+    }
+    let method = match args.method {
+        EvalMethod::Think(m) => Some(m),
+        EvalMethod::Policy => None,
+    };
+    if method.is_some() && args.groups.is_none() {
         bail!(
-            "--groups {}: allowed 1..={n_agents} (one agent per group at most)",
-            args.groups
+            "--method {} needs --groups n (the number of character groups)",
+            args.method.name()
         );
     }
-    if args.method == Method::Proposed && ck.policy.char_dim == 0 {
-        bail!("--method proposed needs a multi-character checkpoint (trained with --algo eft)");
-    }
-    if matches!(args.method, Method::Fce | Method::Oracle) && ck.policy.char_dim == 0 {
+    let needs_characters = matches!(
+        method,
+        Some(Method::Proposed | Method::Fce | Method::Oracle)
+    );
+    if needs_characters && policy.character_model().is_none() {
         bail!(
-            "--method {} needs a multi-character checkpoint (trained with --algo eft)",
-            args.method.name()
+            "--method {} needs a character-conditioned checkpoint (trained with --algo eft); {} holds a `{}` policy",
+            args.method.name(),
+            args.checkpoint.display(),
+            ck.algo
+        );
+    }
+    let space = ck.character_space.clone();
+    if args.groups.is_some() && space.is_none() {
+        bail!(
+            "--groups: {} records no character space to draw the groups from (train with --space or --groups)",
+            args.checkpoint.display()
         );
     }
     if !(args.noise.is_finite() && args.noise >= 0.0) {
         bail!("--noise {}: must be a finite value >= 0", args.noise);
     }
     let steps = args.steps.map_or(horizon, |s| s as usize);
-    let without_ck = match &args.without_checkpoint {
-        Some(p) if args.method == Method::Without => {
+    let without_policy: Option<Box<dyn Policy>> = match &args.without_checkpoint {
+        Some(p) if method == Some(Method::Without) => {
             let w = Checkpoint::load(p)?;
-            let env = registry::make(&args.env, &params)?;
             w.check_env(env.spec(), FREE_PARAMS)
                 .with_context(|| format!("--without-checkpoint {}", p.display()))?;
-            Some(w)
+            Some(w.load_policy()?)
         }
         Some(_) => bail!("--without-checkpoint is only used with --method without"),
         None => None,
     };
+    // One environment, forked for each worker (seeds run in parallel).
+    let template = std::sync::Mutex::new(env);
     let kinematic;
     let imagination: &dyn Imagination = match args.imagination.as_str() {
         "exact" => &ExactImagination,
@@ -129,7 +189,7 @@ pub fn run(args: Args) -> Result<()> {
             kinematic =
                 KinematicImagination::for_driving(&args.env, &params).with_context(|| {
                     format!(
-                        "--imagination kinematic needs a driving scenario, not {}",
+                        "--imagination kinematic: {} offers no kinematic imagination (driving scenarios do)",
                         args.env
                     )
                 })?;
@@ -143,67 +203,112 @@ pub fn run(args: Args) -> Result<()> {
         ..InferConfig::default()
     };
     infer.validate().map_err(anyhow::Error::msg)?;
+    // The society of the `policy` method when --groups is not given: the checkpoint's own
+    // (training) society, else each agent's default character.
+    let trained = ck.training_characters();
     let pb = super::progress(
         args.seeds,
-        &format!("eval {} n={}", args.method.name(), args.groups),
+        &format!(
+            "eval {} n={}",
+            args.method.name(),
+            args.groups.map_or("checkpoint".into(), |g| g.to_string())
+        ),
     );
     let results: Vec<Result<SeedRows>> = (0..args.seeds)
         .into_par_iter()
-        .map(|s| {
-            let mut env = registry::make(&args.env, &params)?;
-            let base = seed::derive(args.seed, s);
-            let mut rng = ChaCha8Rng::seed_from_u64(seed::derive(base, 0));
-            let (characters, group) = group_characters(
-                n_agents,
-                args.groups as usize,
-                &ck.character_space,
-                &mut rng,
-            );
-            let soc = Society {
-                policy: &ck.policy,
-                characters,
-                thinkers: args.thinkers,
-                method: args.method,
-                imagination,
-                space: &ck.character_space,
-                infer: InferConfig {
-                    seed: seed::derive(base, 2),
-                    ..infer.clone()
-                },
-                observe_steps: args.observe_steps as usize,
-                noise: args.noise,
-                without_policy: without_ck.as_ref().map(|w| &w.policy),
-            };
-            let inferred = if args.method == Method::Proposed {
-                Some(soc.infer_characters(env.as_mut(), seed::derive(base, 3), || {})?)
-            } else {
-                None
-            };
-            let r = soc
-                .run_episode(
-                    env.as_mut(),
-                    seed::derive(base, 4),
-                    steps,
-                    inferred.as_ref(),
-                )
-                .with_context(|| format!("seed {s}"))?;
-            pb.inc(1);
-            Ok((0..n_agents)
-                .map(|i| (i, group[i], r.thinking[i], r.returns[i]))
-                .collect())
-        })
+        .map_init(
+            || template.lock().unwrap_or_else(|e| e.into_inner()).fork(),
+            |env, s| -> Result<SeedRows> {
+                let base = seed::derive(args.seed, s);
+                let (characters, group) = match (args.groups, &space) {
+                    (Some(g), Some(space)) => {
+                        let mut rng = ChaCha8Rng::seed_from_u64(seed::derive(base, 0));
+                        let soc = Groups::draw(n_agents, g as usize, space, &mut rng);
+                        (soc.characters(), soc.group_of)
+                    }
+                    _ => match (&ck.society, &trained) {
+                        (Some(soc), _) => (soc.characters(), soc.group_of.clone()),
+                        (None, Some(c)) => (c.clone(), vec![0; n_agents]),
+                        (None, None) => (default_chars.clone(), vec![0; n_agents]),
+                    },
+                };
+                debug_assert!(characters.iter().all(|c| c.len() == k));
+                let (returns, default_returns, thinking) = match method {
+                    None => {
+                        let mut agent = PolicyAgent::new(policy.as_ref());
+                        let out = run_episode(
+                            env.as_mut(),
+                            seed::derive(base, 4),
+                            steps,
+                            &characters,
+                            &mut agent,
+                        )
+                        .with_context(|| format!("seed {s}"))?;
+                        (out.returns, out.default_returns, vec![false; n_agents])
+                    }
+                    Some(m) => {
+                        let soc = Society {
+                            policy: policy.as_ref(),
+                            characters,
+                            thinkers: args.thinkers,
+                            method: m,
+                            imagination,
+                            space: space.as_ref().expect("checked: --groups needs a space"),
+                            infer: InferConfig {
+                                seed: seed::derive(base, 2),
+                                ..infer.clone()
+                            },
+                            observe_steps: args.observe_steps as usize,
+                            noise: args.noise,
+                            without_policy: without_policy.as_deref(),
+                        };
+                        let inferred = if m == Method::Proposed {
+                            Some(soc.infer_characters(
+                                env.as_mut(),
+                                seed::derive(base, 3),
+                                || {},
+                            )?)
+                        } else {
+                            None
+                        };
+                        let r = soc
+                            .run_episode(
+                                env.as_mut(),
+                                seed::derive(base, 4),
+                                steps,
+                                inferred.as_ref(),
+                            )
+                            .with_context(|| format!("seed {s}"))?;
+                        (r.returns, r.default_returns, r.thinking)
+                    }
+                };
+                pb.inc(1);
+                Ok((0..n_agents)
+                    .map(|i| (i, group[i], thinking[i], returns[i], default_returns[i]))
+                    .collect())
+            },
+        )
         .collect();
     pb.finish_and_clear();
     let results: Vec<SeedRows> = results.into_iter().collect::<Result<_>>()?;
-    let header: Vec<String> = ["seed", "agent", "group", "method", "return"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    let method = args.method.name();
+    let header: Vec<String> = [
+        "seed",
+        "agent",
+        "group",
+        "method",
+        "return",
+        "default_return",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let name = args.method.name();
+    let focal_of = |i: usize| method.is_some() && is_thinker(args.thinkers, i);
     let rows = results.iter().enumerate().flat_map(|(s, rows)| {
-        rows.iter().map(move |&(i, g, thinking, ret)| {
-            let m = if thinking || (method == "without" && is_thinker(args.thinkers, i)) {
-                method
+        rows.iter().map(move |&(i, g, thinking, ret, dret)| {
+            let m = if thinking || (method == Some(Method::Without) && is_thinker(args.thinkers, i))
+            {
+                name
             } else {
                 "policy"
             };
@@ -213,34 +318,46 @@ pub fn run(args: Args) -> Result<()> {
                 g.to_string(),
                 m.to_string(),
                 ret.to_string(),
+                dret.to_string(),
             ]
         })
     });
     write_csv_atomic(&args.out, &header, rows)?;
+    let all: Vec<f64> = results
+        .iter()
+        .map(|rows| stats::mean(&rows.iter().map(|r| r.3 as f64).collect::<Vec<_>>()))
+        .collect();
     let focal: Vec<f64> = results
         .iter()
         .map(|rows| {
             let xs: Vec<f64> = rows
                 .iter()
-                .filter(|r| is_thinker(args.thinkers, r.0))
+                .filter(|r| {
+                    if method.is_some() {
+                        focal_of(r.0)
+                    } else {
+                        r.0 == 0
+                    }
+                })
                 .map(|r| r.3 as f64)
                 .collect();
             stats::mean(&xs)
         })
         .collect();
-    let all: Vec<f64> = results
-        .iter()
-        .map(|rows| stats::mean(&rows.iter().map(|r| r.3 as f64).collect::<Vec<_>>()))
-        .collect();
     println!(
-        "{} | method {method} | groups {} | {} seeds x {steps} steps | thinkers {:?} | D {}",
+        "{} | algo {} | method {name} | groups {} | {} seeds x {steps} steps | thinkers {:?} | D {}",
         ck.env.id,
-        args.groups,
+        ck.algo,
+        args.groups.map_or("from the checkpoint".into(), |g| g.to_string()),
         args.seeds,
         args.thinkers,
         imagination.name()
     );
-    println!("  return of the {method} agent(s): {}", stats::ci95(&focal));
+    if method.is_some() {
+        println!("  return of the {name} agent(s): {}", stats::ci95(&focal));
+    } else {
+        println!("  return of agent 0:            {}", stats::ci95(&focal));
+    }
     println!("  return of all agents:        {}", stats::ci95(&all));
     Ok(())
 }

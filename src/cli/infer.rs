@@ -5,9 +5,10 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use eftb_api::{parse_params, Env};
+use eftb_api::{parse_params, Action, Env, EnvError};
 use eftb_baselines::character::parse_character;
-use eftb_baselines::nn::MlpCache;
+use eftb_baselines::runner::{run_episode, EpisodeAgent, StepView};
+use eftb_baselines::{CharacterSpace, Policy, Scratch};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -25,10 +26,10 @@ pub struct Args {
     #[arg(long)]
     pub env: String,
     /// Backend parameter KEY=VALUE (repeatable).
-    #[arg(long = "param", value_name = "KEY=VALUE")]
+    #[arg(long = "param", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     pub params: Vec<String>,
     /// The observed agent's true character c1,c2,...
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub character: String,
     /// Trajectory length T (steps observed; episodes restart as needed).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
@@ -44,8 +45,9 @@ pub struct Args {
     #[arg(long)]
     pub out: PathBuf,
     /// Which agent is observed (the others draw characters from the checkpoint's space).
-    #[arg(long, default_value_t = 1)]
-    pub agent: usize,
+    /// Default: agent 1, or agent 0 on a one-agent environment.
+    #[arg(long)]
+    pub agent: Option<usize>,
     /// Adam learning rate.
     #[arg(long, default_value_t = 1e-2)]
     pub lr: f32,
@@ -59,8 +61,10 @@ pub struct Args {
 
 /// Roll the society out for `steps` steps (all agents on the policy: `target` with `character`,
 /// the others with characters from the space) and record the target's `(o, a)`, with noise.
+#[allow(clippy::too_many_arguments)]
 pub fn collect_trajectory(
-    ck: &Checkpoint,
+    policy: &dyn Policy,
+    space: &CharacterSpace,
     env: &mut dyn Env,
     target: usize,
     character: &[f32],
@@ -68,73 +72,111 @@ pub fn collect_trajectory(
     noise: f32,
     base_seed: u64,
 ) -> Result<Trajectory> {
-    let p = &ck.policy;
+    /// Everyone on the policy; the target's observation (with noise) and action recorded.
+    struct Record<'a> {
+        policy: &'a dyn Policy,
+        target: usize,
+        steps: usize,
+        normal: Option<Normal<f32>>,
+        rng: ChaCha8Rng,
+        traj: Trajectory,
+        noisy: Vec<f32>,
+        scratch: Scratch,
+    }
+    impl EpisodeAgent for Record<'_> {
+        fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
+            for (i, a) in actions.iter_mut().enumerate() {
+                if view.active[i] {
+                    *a = self.policy.act(
+                        i,
+                        &view.obs[i],
+                        &view.characters[i],
+                        None,
+                        &mut self.scratch,
+                    );
+                }
+            }
+            let t = self.target;
+            if view.active[t] {
+                self.noisy.clone_from(&view.obs[t]);
+                if let Some(nm) = &self.normal {
+                    for v in self.noisy.iter_mut() {
+                        *v += nm.sample(&mut self.rng);
+                    }
+                }
+                self.traj.push(&self.noisy, &actions[t]);
+            }
+            Ok(())
+        }
+
+        fn wants_stop(&self) -> bool {
+            self.traj.len() >= self.steps
+        }
+    }
+
     let n = env.n_agents();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed::derive(base_seed, 1));
-    let normal = (noise > 0.0)
-        .then(|| Normal::new(0.0f32, noise))
-        .transpose()?;
-    let mut traj = Trajectory::new(p.obs_dim);
-    let mut cache = MlpCache::default();
-    let mut o = vec![0.0; p.obs_dim];
-    let mut noisy = vec![0.0; p.obs_dim];
+    let mut rec = Record {
+        policy,
+        target,
+        steps,
+        normal: (noise > 0.0)
+            .then(|| Normal::new(0.0f32, noise))
+            .transpose()?,
+        rng: ChaCha8Rng::seed_from_u64(seed::derive(base_seed, 1)),
+        traj: Trajectory::for_agent(&env.spec().agents[target]),
+        noisy: Vec::new(),
+        scratch: Scratch::default(),
+    };
     let mut episode = 0u64;
-    while traj.len() < steps {
-        env.reset(seed::derive(base_seed, 100 + episode))?;
+    while rec.traj.len() < steps {
         let chars: Vec<Vec<f32>> = (0..n)
             .map(|i| {
                 if i == target {
                     character.to_vec()
                 } else {
-                    ck.character_space.sample_vec(&mut rng)
+                    space.sample_vec(&mut rec.rng)
                 }
             })
             .collect();
+        let before = rec.traj.len();
+        let s = seed::derive(base_seed, 100 + episode);
         episode += 1;
-        let before = traj.len();
-        while !env.is_finished() && traj.len() < steps {
-            let actions: Vec<_> = (0..n)
-                .map(|i| {
-                    if env.status(i).done() {
-                        env.null_action(i)
-                    } else {
-                        env.observe(i, &mut o);
-                        p.act(&o, &chars[i], &mut cache)
-                    }
-                })
-                .collect();
-            if !env.status(target).done() {
-                env.observe(target, &mut noisy);
-                if let Some(nm) = &normal {
-                    for v in noisy.iter_mut() {
-                        *v += nm.sample(&mut rng);
-                    }
-                }
-                traj.push(p, &noisy, &actions[target]);
-            }
-            env.step(&actions)?;
-        }
-        if traj.len() == before {
+        run_episode(env, s, usize::MAX, &chars, &mut rec)?;
+        if rec.traj.len() == before {
             bail!(
                 "agent {target} never acts in {}: nothing to observe",
                 env.spec().id
             );
         }
     }
-    Ok(traj)
+    Ok(rec.traj)
 }
 
 pub fn run(args: Args) -> Result<()> {
     let ck = Checkpoint::load(&args.checkpoint)?;
+    let policy = ck.load_policy()?;
+    let model = policy.character_model().with_context(|| {
+        format!(
+            "{}: a `{}` policy takes no character, so there is nothing to infer; train one with --algo eft",
+            args.checkpoint.display(),
+            ck.algo
+        )
+    })?;
+    let space = ck.character_space.clone().with_context(|| {
+        format!(
+            "{}: the checkpoint records no character space",
+            args.checkpoint.display()
+        )
+    })?;
     let params = parse_params(&args.params)?;
     let mut env = registry::make(&args.env, &params)?;
     ck.check_env(env.spec(), FREE_PARAMS)?;
     let k = ck.env.reward_components.len();
     let truth = parse_character(&args.character, k, "--character")?;
-    if args.agent >= env.n_agents() {
+    let agent = args.agent.unwrap_or(1.min(env.n_agents() - 1));
+    if agent >= env.n_agents() {
         bail!(
-            "--agent {}: allowed 0..{} (the environment has {} agents)",
-            args.agent,
+            "--agent {agent}: allowed 0..={} (the environment has {} agents)",
             env.n_agents() - 1,
             env.n_agents()
         );
@@ -152,9 +194,10 @@ pub fn run(args: Args) -> Result<()> {
     };
     cfg.validate().map_err(anyhow::Error::msg)?;
     let traj = collect_trajectory(
-        &ck,
+        policy.as_ref(),
+        &space,
         env.as_mut(),
-        args.agent,
+        agent,
         &truth,
         args.steps as usize,
         args.noise,
@@ -162,7 +205,7 @@ pub fn run(args: Args) -> Result<()> {
     )
     .context("collecting the trajectory")?;
     let pb = super::progress(args.iterations * args.restarts, "inference iterations");
-    let r = infer_character(&ck.policy, &traj, &ck.character_space, &cfg, || pb.inc(1))
+    let r = infer_character(model, agent, &traj, &space, &cfg, || pb.inc(1))
         .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
     let mut header = vec!["iteration".to_string()];

@@ -1,5 +1,6 @@
 //! The `eftb` subcommands, one file each.
 
+pub mod algos;
 pub mod envs;
 pub mod eval;
 pub mod infer;
@@ -21,6 +22,17 @@ pub fn progress(len: u64, what: &str) -> ProgressBar {
     );
     pb.set_message(what.to_string());
     pb
+}
+
+/// A character `c1,c2,...` on the command line (negative values need no `=`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CharacterArg(pub Vec<f32>);
+
+impl std::str::FromStr for CharacterArg {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        parse_character(s).map(CharacterArg)
+    }
 }
 
 /// Parse `c1,c2,...` into a character vector, naming the field on error.

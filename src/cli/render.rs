@@ -18,7 +18,7 @@ pub struct Args {
     #[arg(long, default_value = "driving/ring")]
     pub env: String,
     /// Backend parameter KEY=VALUE (repeatable).
-    #[arg(long = "param", value_name = "KEY=VALUE")]
+    #[arg(long = "param", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     pub params: Vec<String>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

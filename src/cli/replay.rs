@@ -14,7 +14,7 @@ pub struct Args {
     #[arg(long)]
     pub env: String,
     /// Backend parameter KEY=VALUE (repeatable).
-    #[arg(long = "param", value_name = "KEY=VALUE")]
+    #[arg(long = "param", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     pub params: Vec<String>,
     /// Initial state JSON (the backend's `state()` layout).
     #[arg(long)]

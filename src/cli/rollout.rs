@@ -15,7 +15,7 @@ pub struct Args {
     #[arg(long, default_value = "mpe/simple_spread")]
     pub env: String,
     /// Backend parameter KEY=VALUE (repeatable).
-    #[arg(long = "param", value_name = "KEY=VALUE")]
+    #[arg(long = "param", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     pub params: Vec<String>,
     /// random or zero (the backend's null action).
     #[arg(long, default_value = "random")]
@@ -27,8 +27,8 @@ pub struct Args {
     pub seed: u64,
     /// Character c1,c2,... for every agent (default: each agent's default character, which
     /// reproduces the original environment's reward).
-    #[arg(long, value_parser = super::parse_character)]
-    pub character: Option<Vec<f32>>,
+    #[arg(long, allow_hyphen_values = true)]
+    pub character: Option<super::CharacterArg>,
     /// Write one row per episode and agent: episode,agent,return (plus agent_name,seed,steps).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -47,7 +47,7 @@ pub fn run(args: Args) -> Result<()> {
         policy: args.policy,
         episodes: args.episodes as usize,
         seed: args.seed,
-        character: args.character,
+        character: args.character.map(|c| c.0),
     };
     let pb = super::progress(args.episodes, "episodes");
     let results = rollout(&args.env, &params, &cfg, &|| pb.inc(1))

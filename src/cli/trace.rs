@@ -33,14 +33,17 @@ pub fn write_driving_trace(
                 cfg.policy,
                 seed,
                 cfg.character.as_deref(),
-                &mut |e: &DrivingEnv| {
-                    let world = e.world().ok_or(EnvError::NotReset)?;
-                    tw.write_world(world, eftb_api::Env::step_count(e))
-                        .map_err(|err| {
-                            let msg = err.to_string();
-                            io_err = Some(err);
-                            EnvError::Backend(msg)
-                        })
+                &mut |e: &dyn eftb_api::Env| {
+                    let d = e
+                        .as_any()
+                        .and_then(|a| a.downcast_ref::<DrivingEnv>())
+                        .ok_or_else(|| EnvError::Backend("not a driving world".into()))?;
+                    let world = d.world().ok_or(EnvError::NotReset)?;
+                    tw.write_world(world, e.step_count()).map_err(|err| {
+                        let msg = err.to_string();
+                        io_err = Some(err);
+                        EnvError::Backend(msg)
+                    })
                 },
             )
             .with_context(|| format!("replaying episode with seed {seed}"))?;

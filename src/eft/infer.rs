@@ -12,73 +12,19 @@
 //! gradient with respect to `c` is the sum of the actor's input gradients over the batch. Adam
 //! ascends it and each step is projected onto the character space; optional restarts begin from
 //! characters drawn from the space and the best final objective wins.
+//!
+//! The objective comes from the policy's [`CharacterModel`] (any character-conditioned learner
+//! can offer one; the TD3 actor's is `eftb_baselines::td3::ActorLikelihood`, the formula above).
 
 use std::collections::BTreeMap;
 
 use eftb_api::{Action, Env};
-use eftb_baselines::nn::MlpCache;
-use eftb_baselines::td3::{post_process, proto_bin_centre, Policy};
-use eftb_baselines::{Adam, CharacterSpace};
+pub use eftb_baselines::policy::Trajectory;
+use eftb_baselines::{Adam, CharacterModel, CharacterSpace};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
-
-/// One agent's observed trajectory, in the policy's actor space.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Trajectory {
-    pub obs_dim: usize,
-    /// `T x obs_dim`, row-major.
-    pub obs: Vec<f32>,
-    /// `T x cont_dim`, the continuous actions mapped to `[-1, 1]`.
-    pub cont: Vec<f32>,
-    /// The discrete actions (empty when the space has none).
-    pub disc: Vec<i32>,
-}
-
-impl Trajectory {
-    pub fn new(obs_dim: usize) -> Self {
-        Self {
-            obs_dim,
-            ..Self::default()
-        }
-    }
-
-    pub fn len(&self) -> usize {
-        self.obs.len().checked_div(self.obs_dim).unwrap_or(0)
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// Append one step: the observation and the action taken on it.
-    pub fn push(&mut self, policy: &Policy, obs: &[f32], action: &Action) {
-        assert_eq!(obs.len(), self.obs_dim);
-        self.obs.extend_from_slice(obs);
-        let cd = policy.cont_dim();
-        let start = self.cont.len();
-        self.cont.resize(start + cd, 0.0);
-        policy.normalise_continuous(&action.continuous, &mut self.cont[start..]);
-        if policy.discrete.is_some() {
-            self.disc.push(action.discrete.unwrap_or(0));
-        }
-    }
-
-    /// Keep only the last `t` steps.
-    pub fn truncate_front(&mut self, t: usize) {
-        let n = self.len();
-        if n > t {
-            let drop = n - t;
-            let cd = self.cont.len() / n;
-            self.obs.drain(..drop * self.obs_dim);
-            self.cont.drain(..drop * cd);
-            if !self.disc.is_empty() {
-                self.disc.drain(..drop);
-            }
-        }
-    }
-}
 
 /// Collects `(o_j, a_j)` of the agents one agent sees, with optional Gaussian noise of std
 /// `noise` on each observed value (the paper's trajectory-noise study).
@@ -105,15 +51,15 @@ impl Observer {
 
     /// Record what `me` sees before a step: each visible agent's observation and the action it
     /// is about to take (`actions` is the joint action about to be stepped).
-    pub fn record(&mut self, env: &dyn Env, policy: &Policy, actions: &[Action]) {
+    pub fn record(&mut self, env: &dyn Env, actions: &[Action]) {
         env.visible_agents(self.me, &mut self.visible);
-        let od = policy.obs_dim;
-        self.buf.resize(od, 0.0);
         let normal = (self.noise > 0.0).then(|| Normal::new(0.0f32, self.noise).expect("std > 0"));
         for &j in &self.visible {
             if env.status(j).done() {
                 continue;
             }
+            let spec = &env.spec().agents[j];
+            self.buf.resize(spec.observation.dim(), 0.0);
             env.observe(j, &mut self.buf);
             if let Some(n) = &normal {
                 for v in self.buf.iter_mut() {
@@ -122,8 +68,8 @@ impl Observer {
             }
             self.trajectories
                 .entry(j)
-                .or_insert_with(|| Trajectory::new(od))
-                .push(policy, &self.buf, &actions[j]);
+                .or_insert_with(|| Trajectory::for_agent(spec))
+                .push(&self.buf, &actions[j]);
         }
     }
 }
@@ -202,118 +148,28 @@ pub struct InferResult {
     pub start: usize,
 }
 
-/// The objective and its gradient with respect to the character, over the whole trajectory in
-/// one batch. Reusable buffers live here.
-pub struct Likelihood<'a> {
-    policy: &'a Policy,
-    traj: &'a Trajectory,
-    sigma: f32,
-    discrete_weight: f32,
-    x: Vec<f32>,
-    dout: Vec<f32>,
-    dx: Vec<f32>,
-    cache: MlpCache,
-}
-
-impl<'a> Likelihood<'a> {
-    pub fn new(policy: &'a Policy, traj: &'a Trajectory, sigma: f32, discrete_weight: f32) -> Self {
-        assert!(
-            policy.char_dim > 0,
-            "inference needs a policy with character input"
-        );
-        assert_eq!(
-            traj.obs_dim, policy.obs_dim,
-            "trajectory observations differ in size"
-        );
-        let t = traj.len();
-        let row = policy.input_dim();
-        let mut x = vec![0.0; t * row];
-        for r in 0..t {
-            x[r * row..r * row + policy.obs_dim]
-                .copy_from_slice(&traj.obs[r * policy.obs_dim..(r + 1) * policy.obs_dim]);
-        }
-        Self {
-            policy,
-            traj,
-            sigma,
-            discrete_weight,
-            x,
-            dout: vec![0.0; t * policy.act_dim()],
-            dx: vec![0.0; t * row],
-            cache: MlpCache::default(),
-        }
-    }
-
-    /// `(objective, d objective / d c)` at character `c`.
-    pub fn eval(&mut self, c: &[f32], grad: &mut [f32]) -> f32 {
-        let p = self.policy;
-        let t = self.traj.len();
-        let (od, k, ad, cd) = (p.obs_dim, p.char_dim, p.act_dim(), p.cont_dim());
-        let row = od + k;
-        for r in 0..t {
-            self.x[r * row + od..(r + 1) * row].copy_from_slice(c);
-        }
-        let out = p.actor.forward(&self.x, t, &mut self.cache);
-        let s2 = self.sigma * self.sigma;
-        let log_norm = -0.5 * (2.0 * std::f32::consts::PI * s2).ln();
-        let mut obj = 0.0f64;
-        let tf = t as f32;
-        for r in 0..t {
-            for j in 0..cd {
-                let mu = out[r * ad + j];
-                let a = self.traj.cont[r * cd + j];
-                let d = a - mu;
-                obj += (log_norm - d * d / (2.0 * s2)) as f64;
-                // d obj / d mu = (a - mu) / s^2; we ascend, so keep the sign.
-                self.dout[r * ad + j] = d / s2 / tf;
-            }
-            if let Some(disc) = &p.discrete {
-                let xbar = out[r * ad + cd];
-                let target = self.traj.disc[r];
-                if post_process(xbar, disc) != target {
-                    let centre = proto_bin_centre(target, disc);
-                    obj -= (self.discrete_weight * (centre - xbar).abs()) as f64;
-                    self.dout[r * ad + cd] = self.discrete_weight * (centre - xbar).signum() / tf;
-                } else {
-                    self.dout[r * ad + cd] = 0.0;
-                }
-            }
-        }
-        p.actor
-            .backward(&mut self.cache, &self.dout, None, Some(&mut self.dx));
-        grad.fill(0.0);
-        for r in 0..t {
-            for (g, v) in grad.iter_mut().zip(&self.dx[r * row + od..(r + 1) * row]) {
-                *g += v;
-            }
-        }
-        (obj / t as f64) as f32
-    }
-}
-
-/// Infer the character behind `traj` (Algorithm 2). `on_iteration` is called after each
-/// iteration of each start (for progress bars).
+/// Infer the character behind `traj`, agent `agent`'s observed behaviour (Algorithm 2).
+/// `on_iteration` is called after each iteration of each start (for progress bars).
 pub fn infer_character(
-    policy: &Policy,
+    model: &dyn CharacterModel,
+    agent: usize,
     traj: &Trajectory,
     space: &CharacterSpace,
     config: &InferConfig,
     mut on_iteration: impl FnMut(),
 ) -> Result<InferResult, String> {
     config.validate()?;
-    if policy.char_dim == 0 {
-        return Err("the policy has no character input (a plain TD3 checkpoint); inference needs a multi-character policy".into());
+    let k = model.character_dim();
+    if k == 0 {
+        return Err("the policy has no character input; inference needs a character-conditioned policy (e.g. --algo eft)".into());
     }
     if traj.is_empty() {
         return Err("empty trajectory: nothing to infer from".into());
     }
-    space
-        .validate(Some(policy.char_dim))
-        .map_err(|e| e.to_string())?;
-    let mut lik = Likelihood::new(policy, traj, config.sigma, config.discrete_weight);
+    space.validate(Some(k)).map_err(|e| e.to_string())?;
+    let mut lik = model.likelihood(agent, traj, config.sigma, config.discrete_weight)?;
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let (lo, hi) = space.bounds();
-    let k = policy.char_dim;
     let mut best: Option<InferResult> = None;
     let mut grad = vec![0.0; k];
     for start in 0..config.restarts {

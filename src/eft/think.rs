@@ -17,12 +17,13 @@
 use std::collections::BTreeMap;
 
 use eftb_api::{Action, Env, EnvError};
-use eftb_baselines::nn::MlpCache;
-use eftb_baselines::td3::Policy;
-use eftb_baselines::CharacterSpace;
+use eftb_baselines::runner::{run_episode as run, EpisodeAgent, StepView};
+use eftb_baselines::{CharacterSpace, Policy, Scratch};
 use serde::{Deserialize, Serialize};
 
 use super::infer::{infer_character, InferConfig, Observer};
+
+pub use eftb_baselines::runner::group_characters;
 
 /// Which characters the thinking agent assigns to the others.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -112,7 +113,8 @@ pub enum Thinkers {
 
 /// One evaluation of a society: true characters, who thinks, and how.
 pub struct Society<'a> {
-    pub policy: &'a Policy,
+    /// The multi-character policy every agent acts with.
+    pub policy: &'a dyn Policy,
     /// True character of every agent.
     pub characters: Vec<Vec<f32>>,
     pub thinkers: Thinkers,
@@ -126,8 +128,9 @@ pub struct Society<'a> {
     /// Std of the Gaussian noise on observed observations.
     pub noise: f32,
     /// With `without`, the would-be thinkers act with this policy instead of the shared
-    /// multi-character one (e.g. plain TD3, the paper's "without EFT" learner).
-    pub without_policy: Option<&'a Policy>,
+    /// multi-character one (e.g. plain TD3, the paper's "without EFT" learner, or any other
+    /// learner's policy).
+    pub without_policy: Option<&'a dyn Policy>,
 }
 
 /// What an evaluated episode produced.
@@ -135,6 +138,8 @@ pub struct Society<'a> {
 pub struct SocietyResult {
     /// Return of every agent under its own character.
     pub returns: Vec<f32>,
+    /// Return of every agent under its default character (the original environment's reward).
+    pub default_returns: Vec<f32>,
     /// Whether each agent thought ahead.
     pub thinking: Vec<bool>,
     /// The characters the thinkers assigned to each agent (`proposed`: inferred).
@@ -160,35 +165,22 @@ impl<'a> Society<'a> {
         seed: u64,
         mut on_iteration: impl FnMut(),
     ) -> Result<BTreeMap<usize, Vec<f32>>, EnvError> {
-        env.reset(seed)?;
+        let model = self.policy.character_model().ok_or_else(|| {
+            EnvError::state("inference", "the policy is not character-conditioned")
+        })?;
         let n = env.n_agents();
-        let mut observers: Vec<Observer> = (0..n)
-            .filter(|&i| self.is_thinker(i))
-            .map(|i| Observer::new(i, self.noise, crate::seed::derive(seed, 1000 + i as u64)))
-            .collect();
-        let mut obs = vec![0.0; self.policy.obs_dim];
-        let mut cache = MlpCache::default();
-        let mut steps = 0;
-        while !env.is_finished() && steps < self.observe_steps {
-            let actions: Vec<Action> = (0..n)
-                .map(|i| {
-                    if env.status(i).done() {
-                        env.null_action(i)
-                    } else {
-                        env.observe(i, &mut obs);
-                        self.policy.act(&obs, &self.characters[i], &mut cache)
-                    }
-                })
-                .collect();
-            for o in observers.iter_mut() {
-                o.record(env, self.policy, &actions);
-            }
-            env.step(&actions)?;
-            steps += 1;
-        }
+        let mut watch = Watch {
+            soc: self,
+            observers: (0..n)
+                .filter(|&i| self.is_thinker(i))
+                .map(|i| Observer::new(i, self.noise, crate::seed::derive(seed, 1000 + i as u64)))
+                .collect(),
+            scratch: Scratch::default(),
+        };
+        run(env, seed, self.observe_steps, &self.characters, &mut watch)?;
         // Pool each observed agent's trajectory: the first thinker that saw it most.
         let mut pooled: BTreeMap<usize, super::infer::Trajectory> = BTreeMap::new();
-        for o in observers {
+        for o in watch.observers {
             for (j, t) in o.trajectories {
                 let better = pooled.get(&j).is_none_or(|p| t.len() > p.len());
                 if better {
@@ -202,7 +194,7 @@ impl<'a> Society<'a> {
                 seed: crate::seed::derive(self.infer.seed, j as u64),
                 ..self.infer.clone()
             };
-            let r = infer_character(self.policy, &traj, self.space, &cfg, &mut on_iteration)
+            let r = infer_character(model, j, &traj, self.space, &cfg, &mut on_iteration)
                 .map_err(|e| EnvError::state("inference", e))?;
             out.insert(j, r.character);
         }
@@ -218,100 +210,128 @@ impl<'a> Society<'a> {
         max_steps: usize,
         inferred: Option<&BTreeMap<usize, Vec<f32>>>,
     ) -> Result<SocietyResult, EnvError> {
-        env.reset(seed)?;
         let n = env.n_agents();
-        let od = self.policy.obs_dim;
-        let mut obs = vec![0.0; od];
-        let mut imagined = vec![0.0; od];
-        let mut cache = MlpCache::default();
-        let mut returns = vec![0.0; n];
-        let mut visible = Vec::new();
-        let mut unseen = std::collections::BTreeSet::new();
         let thinking: Vec<bool> = (0..n)
             .map(|i| self.method != Method::Without && self.is_thinker(i))
             .collect();
-        let mut steps = 0;
-        while !env.is_finished() && steps < max_steps {
-            // Everyone's plain action first: the non-thinkers act on it, and it is also the
-            // prediction when the assumed character equals the true one.
-            let mut actions = Vec::with_capacity(n);
-            for i in 0..n {
-                if env.status(i).done() {
-                    actions.push(env.null_action(i));
-                } else {
-                    env.observe(i, &mut obs);
-                    actions.push(self.policy.act(&obs, &self.characters[i], &mut cache));
-                }
-            }
-            let mut chosen = actions.clone();
-            if let (Method::Without, Some(wp)) = (self.method, self.without_policy) {
-                for (i, a) in chosen.iter_mut().enumerate() {
-                    if self.is_thinker(i) && !env.status(i).done() {
-                        env.observe(i, &mut obs);
-                        *a = wp.act(&obs, &self.characters[i], &mut cache);
-                    }
-                }
-            }
-            for i in 0..n {
-                if !thinking[i] || env.status(i).done() {
-                    continue;
-                }
-                env.visible_agents(i, &mut visible);
-                let mut predicted = Vec::with_capacity(visible.len());
-                for &j in &visible {
-                    if env.status(j).done() {
-                        continue;
-                    }
-                    let c_hat: &[f32] = match self.method {
-                        Method::Oracle => &self.characters[j],
-                        Method::Fce => &self.characters[i],
-                        Method::Proposed => match inferred.and_then(|m| m.get(&j)) {
-                            Some(c) => c,
-                            None => {
-                                unseen.insert(j);
-                                &self.characters[i]
-                            }
-                        },
-                        Method::Without => unreachable!("without does not think"),
-                    };
-                    let a = if c_hat == self.characters[j].as_slice() {
-                        actions[j].clone()
-                    } else {
-                        env.observe(j, &mut obs);
-                        self.policy.act(&obs, c_hat, &mut cache)
-                    };
-                    predicted.push((j, a));
-                }
-                self.imagination
-                    .imagine(env, i, &predicted, &mut imagined)?;
-                chosen[i] = self.policy.act(&imagined, &self.characters[i], &mut cache);
-            }
-            env.step(&chosen)?;
-            steps += 1;
-            for (i, r) in returns.iter_mut().enumerate() {
-                *r += env.reward_with(i, &self.characters[i]);
-            }
-        }
+        let mut agent = Think {
+            soc: self,
+            inferred,
+            thinking: &thinking,
+            unseen: Default::default(),
+            visible: Vec::new(),
+            imagined: Vec::new(),
+            scratch: Scratch::default(),
+        };
+        let out = run(env, seed, max_steps, &self.characters, &mut agent)?;
         Ok(SocietyResult {
-            returns,
+            unseen: agent.unseen.len(),
+            returns: out.returns,
+            default_returns: out.default_returns,
             thinking,
             assumed: inferred.cloned().unwrap_or_default(),
-            unseen: unseen.len(),
         })
     }
 }
 
-/// Characters for `n_agents` agents in `groups` groups of (nearly) equal size, each group's
-/// character drawn from `space` (the paper's diversity study). Returns the characters and each
-/// agent's group.
-pub fn group_characters(
-    n_agents: usize,
-    groups: usize,
-    space: &CharacterSpace,
-    rng: &mut impl rand::Rng,
-) -> (Vec<Vec<f32>>, Vec<usize>) {
-    let groups = groups.max(1);
-    let chars: Vec<Vec<f32>> = (0..groups).map(|_| space.sample_vec(rng)).collect();
-    let group: Vec<usize> = (0..n_agents).map(|i| i * groups / n_agents).collect();
-    (group.iter().map(|&g| chars[g].clone()).collect(), group)
+/// The observation episode: everyone on the policy with its true character, the thinkers'
+/// observers recording what they see.
+struct Watch<'s, 'a> {
+    soc: &'s Society<'a>,
+    observers: Vec<Observer>,
+    scratch: Scratch,
+}
+
+impl EpisodeAgent for Watch<'_, '_> {
+    fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
+        for (i, a) in actions.iter_mut().enumerate() {
+            if view.active[i] {
+                *a = self.soc.policy.act(
+                    i,
+                    &view.obs[i],
+                    &self.soc.characters[i],
+                    None,
+                    &mut self.scratch,
+                );
+            }
+        }
+        for o in self.observers.iter_mut() {
+            o.record(view.env, actions);
+        }
+        Ok(())
+    }
+}
+
+/// An evaluated episode: the thinkers think ahead (Algorithm 3), the others act on the policy.
+struct Think<'s, 'a> {
+    soc: &'s Society<'a>,
+    inferred: Option<&'s BTreeMap<usize, Vec<f32>>>,
+    thinking: &'s [bool],
+    unseen: std::collections::BTreeSet<usize>,
+    visible: Vec<usize>,
+    imagined: Vec<f32>,
+    scratch: Scratch,
+}
+
+impl EpisodeAgent for Think<'_, '_> {
+    fn act(&mut self, view: &StepView, chosen: &mut [Action]) -> Result<(), EnvError> {
+        let soc = self.soc;
+        let env = view.env;
+        let n = view.obs.len();
+        let s = &mut self.scratch;
+        // Everyone's plain action first: the non-thinkers act on it, and it is also the
+        // prediction when the assumed character equals the true one.
+        let mut actions = chosen.to_vec();
+        for (i, a) in actions.iter_mut().enumerate() {
+            if view.active[i] {
+                *a = soc.policy.act(i, &view.obs[i], &soc.characters[i], None, s);
+            }
+        }
+        chosen.clone_from_slice(&actions);
+        if let (Method::Without, Some(wp)) = (soc.method, soc.without_policy) {
+            for (i, a) in chosen.iter_mut().enumerate() {
+                if soc.is_thinker(i) && view.active[i] {
+                    *a = wp.act(i, &view.obs[i], &soc.characters[i], None, s);
+                }
+            }
+        }
+        #[allow(clippy::needless_range_loop)] // `chosen[i]` is written after reading others
+        for i in 0..n {
+            if !self.thinking[i] || !view.active[i] {
+                continue;
+            }
+            env.visible_agents(i, &mut self.visible);
+            let mut predicted = Vec::with_capacity(self.visible.len());
+            for &j in &self.visible {
+                if env.status(j).done() {
+                    continue;
+                }
+                let c_hat: &[f32] = match soc.method {
+                    Method::Oracle => &soc.characters[j],
+                    Method::Fce => &soc.characters[i],
+                    Method::Proposed => match self.inferred.and_then(|m| m.get(&j)) {
+                        Some(c) => c,
+                        None => {
+                            self.unseen.insert(j);
+                            &soc.characters[i]
+                        }
+                    },
+                    Method::Without => unreachable!("without does not think"),
+                };
+                let a = if c_hat == soc.characters[j].as_slice() {
+                    actions[j].clone()
+                } else {
+                    soc.policy.act(j, &view.obs[j], c_hat, None, s)
+                };
+                predicted.push((j, a));
+            }
+            self.imagined.resize(soc.policy.obs_dim(i), 0.0);
+            soc.imagination
+                .imagine(env, i, &predicted, &mut self.imagined)?;
+            chosen[i] = soc
+                .policy
+                .act(i, &self.imagined, &soc.characters[i], None, s);
+        }
+        Ok(())
+    }
 }

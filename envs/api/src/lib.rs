@@ -79,6 +79,7 @@
 pub mod conformance;
 pub mod error;
 pub mod params;
+pub mod seed;
 pub mod space;
 pub mod toy;
 

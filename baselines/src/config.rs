@@ -1,0 +1,189 @@
+//! Learner configurations from the command line: `--config KEY=VALUE` (repeatable), or a JSON
+//! object (`--config '{"batch_size": 64}'` or `--config @FILE`), over an algorithm's defaults.
+//!
+//! Every algorithm's configuration is a serde struct with defaults. Overrides are applied to its
+//! JSON form: an unknown key is refused with the list of keys, a value is parsed by the type of
+//! the default (number, integer, bool, list of numbers as `64,64`, optional number with `none`),
+//! and the result is deserialised and validated by the algorithm itself.
+
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use serde_json::{Map, Value};
+
+use crate::learner::LearnerError;
+
+/// One hyperparameter as `eftb algos` lists it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConfigField {
+    pub key: String,
+    /// The default, as `--config KEY=VALUE` would write it.
+    pub default: String,
+    pub help: String,
+}
+
+/// The fields of a default configuration, with help texts from `help` (key, text).
+pub fn fields(default: &Value, help: &[(&str, &str)]) -> Vec<ConfigField> {
+    let mut out = Vec::new();
+    if let Value::Object(m) = default {
+        for (k, v) in m {
+            out.push(ConfigField {
+                key: k.clone(),
+                default: show(v),
+                help: help
+                    .iter()
+                    .find(|(h, _)| h == k)
+                    .map_or(String::new(), |(_, t)| t.to_string()),
+            });
+        }
+    }
+    out
+}
+
+/// A JSON value as a `KEY=VALUE` value.
+pub fn show(v: &Value) -> String {
+    match v {
+        Value::Null => "none".into(),
+        Value::Array(a) => a.iter().map(show).collect::<Vec<_>>().join(","),
+        Value::String(s) => s.clone(),
+        // An f32 field widened to f64 prints as the f32 it is (5e-4, not 0.000500000023...).
+        Value::Number(n) if n.is_f64() => {
+            let v = n.as_f64().unwrap_or(f64::NAN);
+            let f = v as f32;
+            if f as f64 == v {
+                f.to_string()
+            } else {
+                v.to_string()
+            }
+        }
+        other => other.to_string(),
+    }
+}
+
+fn bad(algo: &str, field: &str, allowed: impl Into<String>, value: &str) -> LearnerError {
+    LearnerError::Config {
+        algo: algo.into(),
+        field: field.into(),
+        allowed: allowed.into(),
+        value: value.into(),
+    }
+}
+
+/// Parse `text` as the same kind of value as `like`.
+fn parse_like(algo: &str, key: &str, like: &Value, text: &str) -> Result<Value, LearnerError> {
+    let t = text.trim();
+    let number = |t: &str| -> Result<Value, LearnerError> {
+        if let Ok(i) = t.parse::<i64>() {
+            return Ok(Value::from(i));
+        }
+        match t.parse::<f64>() {
+            Ok(f) if f.is_finite() => Ok(Value::from(f)),
+            _ => Err(bad(algo, key, "a finite number", t)),
+        }
+    };
+    match like {
+        Value::Bool(_) => match t {
+            "true" | "1" | "yes" | "on" => Ok(Value::Bool(true)),
+            "false" | "0" | "no" | "off" => Ok(Value::Bool(false)),
+            _ => Err(bad(algo, key, "true or false", t)),
+        },
+        Value::Number(n) => {
+            if n.is_f64() {
+                number(t)
+            } else {
+                t.parse::<u64>()
+                    .map(Value::from)
+                    .or_else(|_| t.parse::<i64>().map(Value::from))
+                    .map_err(|_| bad(algo, key, "an integer", t))
+            }
+        }
+        Value::Array(items) => {
+            if t.is_empty() {
+                return Ok(Value::Array(Vec::new()));
+            }
+            let elem = items.first().cloned().unwrap_or(Value::from(0));
+            t.split(',')
+                .map(|p| parse_like(algo, key, &elem, p))
+                .collect::<Result<Vec<_>, _>>()
+                .map(Value::Array)
+        }
+        Value::Null => match t {
+            "none" | "null" | "" => Ok(Value::Null),
+            _ => number(t),
+        },
+        Value::String(_) => Ok(Value::String(t.to_string())),
+        Value::Object(_) => {
+            serde_json::from_str(t).map_err(|e| bad(algo, key, format!("a JSON object ({e})"), t))
+        }
+    }
+}
+
+/// Apply overrides (each `KEY=VALUE`, or a JSON object, or `@FILE` holding one) to `default`.
+/// `read_file` reads `@FILE` arguments (the binary passes `std::fs::read_to_string`).
+pub fn apply_overrides(
+    algo: &str,
+    default: &Value,
+    overrides: &[String],
+    read_file: &dyn Fn(&str) -> Result<String, String>,
+) -> Result<Value, LearnerError> {
+    let mut out = default.clone();
+    let keys = || match default {
+        Value::Object(m) => m.keys().cloned().collect::<Vec<_>>().join(", "),
+        _ => String::new(),
+    };
+    for o in overrides {
+        let o = o.trim();
+        let pairs: Vec<(String, Value)> = if let Some(path) = o.strip_prefix('@') {
+            let text = read_file(path).map_err(|e| bad(algo, "--config", e, o))?;
+            json_pairs(algo, &text)?
+        } else if o.starts_with('{') {
+            json_pairs(algo, o)?
+        } else {
+            let (k, v) = o
+                .split_once('=')
+                .ok_or_else(|| bad(algo, o, "KEY=VALUE, a JSON object or @FILE", o))?;
+            let k = k.trim();
+            let like = default
+                .get(k)
+                .ok_or_else(|| bad(algo, k, format!("one of the keys {}", keys()), v))?;
+            vec![(k.to_string(), parse_like(algo, k, like, v)?)]
+        };
+        for (k, v) in pairs {
+            if default.get(&k).is_none() {
+                return Err(bad(
+                    algo,
+                    &k,
+                    format!("one of the keys {}", keys()),
+                    &v.to_string(),
+                ));
+            }
+            if let Value::Object(m) = &mut out {
+                m.insert(k, v);
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn json_pairs(algo: &str, text: &str) -> Result<Vec<(String, Value)>, LearnerError> {
+    let v: Value = serde_json::from_str(text)
+        .map_err(|e| bad(algo, "--config", format!("a JSON object ({e})"), text))?;
+    match v {
+        Value::Object(m) => Ok(m.into_iter().collect()),
+        _ => Err(bad(algo, "--config", "a JSON object", text)),
+    }
+}
+
+/// Deserialise a configuration, naming the field serde could not read.
+pub fn parse<C: DeserializeOwned>(algo: &str, v: &Value) -> Result<C, LearnerError> {
+    serde_json::from_value(v.clone())
+        .map_err(|e| bad(algo, "config", e.to_string(), &v.to_string()))
+}
+
+/// The JSON form of a configuration (its keys in declaration order).
+pub fn to_value<C: Serialize>(c: &C) -> Value {
+    let v = serde_json::to_value(c).expect("configs serialise");
+    match v {
+        Value::Object(m) => Value::Object(m.into_iter().collect::<Map<_, _>>()),
+        other => other,
+    }
+}

@@ -1,0 +1,258 @@
+//! The [`Learner`] trait: what every algorithm provides to the harness, and [`train`], the one
+//! training loop over it (budget, progress, per-episode records, the NaN guard).
+//!
+//! A learner trains in *iterations*: an off-policy learner runs one episode (updating as it
+//! goes), an on-policy learner collects a batch of rollouts and then updates. Each iteration
+//! returns one [`EpisodeRecord`] per finished episode; episode `e` is always reset with
+//! `seed::derive(ctx.seed, e)`, so a run is a function of its seed.
+
+use eftb_api::{Env, EnvError, EnvSpec};
+use serde::{Deserialize, Serialize};
+
+use crate::character::{CharacterSpace, CharacterSpaceError};
+use crate::policy::Policy;
+use crate::runner::{Characters, EpisodeOutcome};
+
+/// Everything that can go wrong building or training a learner; each names what and why.
+#[derive(Debug, thiserror::Error)]
+pub enum LearnerError {
+    #[error("{algo} config `{field}` = {value}: allowed {allowed}")]
+    Config {
+        algo: String,
+        field: String,
+        allowed: String,
+        value: String,
+    },
+    #[error("environment `{env}` cannot be learned by {algo}: {reason}")]
+    Unsupported {
+        algo: String,
+        env: String,
+        reason: String,
+    },
+    #[error("{algo}: {what} is not finite ({value}) at episode {episode}, env step {env_step}")]
+    NonFinite {
+        algo: String,
+        what: String,
+        value: f32,
+        episode: usize,
+        env_step: usize,
+    },
+    #[error("character space: {0}")]
+    Character(#[from] CharacterSpaceError),
+    #[error("{0}")]
+    Checkpoint(String),
+    #[error(transparent)]
+    Env(#[from] EnvError),
+}
+
+/// How a learner is set up: its configuration (already checked against its schema), the
+/// run's seed and where the agents' characters come from during training.
+#[derive(Clone, Debug)]
+pub struct LearnerSetup {
+    pub config: serde_json::Value,
+    pub seed: u64,
+    pub characters: Characters,
+    /// The character space a character-conditioned learner trains over (for relabelling and
+    /// inference); `None` for learners that do not take a character.
+    pub space: Option<CharacterSpace>,
+}
+
+/// Per-iteration settings from the training loop.
+#[derive(Clone, Debug)]
+pub struct TrainContext {
+    /// Base seed: episode `e` is reset with `seed::derive(seed, e)`.
+    pub seed: u64,
+    /// Steps per episode at most (the environment's horizon also ends an episode).
+    pub max_steps: usize,
+    /// Characters of the agents, per episode.
+    pub characters: Characters,
+}
+
+/// One finished training episode (one row of `train.csv`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    pub episode: usize,
+    /// Environment steps (of all agents together: frames) taken so far, all episodes.
+    pub env_steps: usize,
+    /// Mean over agents of the return under each agent's training character.
+    pub mean_return: f32,
+    /// Mean over agents of the return under each agent's default character.
+    pub default_return: f32,
+    /// Agent 0's return under its training character.
+    pub focal_return: f32,
+    /// Mean critic loss over this episode's updates (`None`: no update).
+    pub critic_loss: Option<f32>,
+    /// Mean actor loss over this episode's policy updates (`None`: none).
+    pub actor_loss: Option<f32>,
+    /// Gradient updates in this episode.
+    pub updates: usize,
+    /// The learner's own losses and statistics (named, stable per learner).
+    pub extra: Vec<(String, Option<f32>)>,
+    /// The backend's episode metrics.
+    pub metrics: Vec<(String, f64)>,
+}
+
+impl EpisodeRecord {
+    /// A record from an episode's outcome; losses are filled by the learner.
+    pub fn from_outcome(episode: usize, env_steps: usize, out: &EpisodeOutcome) -> Self {
+        Self {
+            episode,
+            env_steps,
+            mean_return: out.mean_return(),
+            default_return: out.mean_default_return(),
+            focal_return: out.returns.first().copied().unwrap_or(0.0),
+            critic_loss: None,
+            actor_loss: None,
+            updates: 0,
+            extra: Vec::new(),
+            metrics: out.metrics.clone(),
+        }
+    }
+
+    /// The first loss that is not finite, named.
+    pub fn non_finite(&self) -> Option<(String, f32)> {
+        let named = [
+            ("critic_loss", self.critic_loss),
+            ("actor_loss", self.actor_loss),
+        ];
+        named
+            .iter()
+            .map(|(n, v)| (n.to_string(), *v))
+            .chain(self.extra.iter().cloned())
+            .find_map(|(n, v)| v.filter(|x| !x.is_finite()).map(|x| (n, x)))
+    }
+}
+
+/// A learner: trains on an environment through the runner, reports per-episode records,
+/// gives its policy, and saves itself into the checkpoint format.
+pub trait Learner: Send {
+    /// The registered name (`eft`, `td3`, `maddpg`, ...).
+    fn algo(&self) -> &str;
+
+    /// Names of [`EpisodeRecord::extra`], in order (extra `train.csv` columns).
+    fn extra_columns(&self) -> Vec<String> {
+        Vec::new()
+    }
+
+    /// One training iteration on `env`; returns the episodes it finished.
+    fn train_iteration(
+        &mut self,
+        env: &mut dyn Env,
+        ctx: &TrainContext,
+    ) -> Result<Vec<EpisodeRecord>, LearnerError>;
+
+    /// The current policy (a snapshot that acts on its own).
+    fn policy(&self) -> Box<dyn Policy>;
+
+    /// Everything of the learner beyond its policy that a checkpoint keeps (critics, mixers,
+    /// value functions), as JSON.
+    fn state_json(&self) -> serde_json::Value {
+        serde_json::Value::Null
+    }
+
+    /// Episodes finished so far.
+    fn episodes(&self) -> usize;
+
+    /// Environment steps taken so far.
+    fn env_steps(&self) -> usize;
+
+    /// Gradient updates so far.
+    fn updates(&self) -> usize;
+}
+
+/// A training budget: stop after this many episodes or frames (environment steps of all agents
+/// together), whichever comes first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Budget {
+    pub episodes: Option<usize>,
+    pub frames: Option<usize>,
+}
+
+impl Budget {
+    pub fn done(&self, episodes: usize, frames: usize) -> bool {
+        self.episodes.is_some_and(|e| episodes >= e) || self.frames.is_some_and(|f| frames >= f)
+    }
+}
+
+/// What the progress callback tells the loop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Progress {
+    Continue,
+    Stop,
+}
+
+/// Train `learner` on `env` until the budget is spent. `on_record` sees every episode record
+/// (write a CSV row, checkpoint, move a progress bar). A non-finite loss stops training with
+/// [`LearnerError::NonFinite`] before `on_record` sees that episode, so a checkpoint written
+/// by an earlier call stays the last good one.
+pub fn train(
+    learner: &mut dyn Learner,
+    env: &mut dyn Env,
+    ctx: &TrainContext,
+    budget: Budget,
+    on_record: &mut dyn FnMut(&dyn Learner, &EpisodeRecord) -> Result<Progress, LearnerError>,
+) -> Result<(), LearnerError> {
+    if budget.episodes.is_none() && budget.frames.is_none() {
+        return Err(LearnerError::Config {
+            algo: learner.algo().to_string(),
+            field: "budget".into(),
+            allowed: "a number of episodes or frames".into(),
+            value: "none".into(),
+        });
+    }
+    while !budget.done(learner.episodes(), learner.env_steps()) {
+        let records = learner.train_iteration(env, ctx)?;
+        if records.is_empty() {
+            return Err(LearnerError::Unsupported {
+                algo: learner.algo().to_string(),
+                env: env.spec().id.clone(),
+                reason: "a training iteration finished no episode".into(),
+            });
+        }
+        for r in &records {
+            if let Some((what, value)) = r.non_finite() {
+                return Err(LearnerError::NonFinite {
+                    algo: learner.algo().to_string(),
+                    what,
+                    value,
+                    episode: r.episode,
+                    env_step: r.env_steps,
+                });
+            }
+            if on_record(&*learner, r)? == Progress::Stop {
+                return Ok(());
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The agents of `spec` grouped by team, with each team's shared shapes; refuses a team whose
+/// agents differ in observation or action space (one network per team needs one shape).
+pub fn team_layout(spec: &EnvSpec, algo: &str) -> Result<Vec<(String, Vec<usize>)>, LearnerError> {
+    if spec.agents.is_empty() {
+        return Err(LearnerError::Unsupported {
+            algo: algo.into(),
+            env: spec.id.clone(),
+            reason: "no agents".into(),
+        });
+    }
+    let teams = spec.teams();
+    for (team, members) in &teams {
+        let first = &spec.agents[members[0]];
+        for &i in members {
+            let a = &spec.agents[i];
+            if a.observation.dim() != first.observation.dim() || a.action != first.action {
+                return Err(LearnerError::Unsupported {
+                    algo: algo.into(),
+                    env: spec.id.clone(),
+                    reason: format!(
+                        "agents `{}` and `{}` of team `{team}` differ in observation or action space; one network per team needs one shape",
+                        first.name, a.name
+                    ),
+                });
+            }
+        }
+    }
+    Ok(teams)
+}

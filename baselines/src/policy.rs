@@ -1,0 +1,174 @@
+//! What a trained learner gives back: a [`Policy`] that acts for any agent of the environment it
+//! was trained on, and, for character-conditioned policies, the [`CharacterModel`] that character
+//! inference (the paper's Algorithm 2) and future thinking (Algorithm 3) need.
+//!
+//! Consumers (`eftb eval`, `eftb infer`, the EFT agent) hold a `&dyn Policy` and never name an
+//! algorithm. A policy that is not character-conditioned returns `None` from
+//! [`Policy::character_model`]; commands that need one refuse it with a clear error.
+
+use eftb_api::Action;
+use rand::RngCore;
+use serde::{Deserialize, Serialize};
+
+use crate::nn::MlpCache;
+
+/// Reusable buffers for acting (one per thread; a policy itself is shared read-only).
+#[derive(Clone, Debug, Default)]
+pub struct Scratch {
+    pub cache: MlpCache,
+    pub input: Vec<f32>,
+    pub output: Vec<f32>,
+}
+
+/// A trained policy `pi(a | o; c)` for every agent of one environment (one network per team).
+pub trait Policy: Send + Sync {
+    /// The registered name of the learner that made it (`eft`, `td3`, `maddpg`, ...).
+    fn algo(&self) -> &str;
+
+    /// Number of agents it acts for (the environment's `n_agents`).
+    fn n_agents(&self) -> usize;
+
+    /// Observation length of agent `agent`.
+    fn obs_dim(&self, agent: usize) -> usize;
+
+    /// `K` when the policy takes a character input, else 0.
+    fn character_dim(&self) -> usize {
+        0
+    }
+
+    /// The action of agent `agent` on observation `obs`. `character` is used by
+    /// character-conditioned policies (length [`Policy::character_dim`]) and ignored by the
+    /// others. With `explore` the policy adds its exploration (noise, sampling, epsilon);
+    /// without it the action is deterministic (the mean, the arg-max).
+    fn act(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        character: &[f32],
+        explore: Option<&mut dyn RngCore>,
+        scratch: &mut Scratch,
+    ) -> Action;
+
+    /// Deterministic actions for several agents at once (`obs` holds their observations one
+    /// after another). The default calls [`Policy::act`] for each.
+    fn act_batch(
+        &self,
+        agents: &[usize],
+        obs: &[f32],
+        characters: &[&[f32]],
+        scratch: &mut Scratch,
+        out: &mut Vec<Action>,
+    ) {
+        out.clear();
+        let mut at = 0;
+        for (k, &i) in agents.iter().enumerate() {
+            let d = self.obs_dim(i);
+            out.push(self.act(i, &obs[at..at + d], characters[k], None, scratch));
+            at += d;
+        }
+    }
+
+    /// What character inference needs, for character-conditioned policies.
+    fn character_model(&self) -> Option<&dyn CharacterModel> {
+        None
+    }
+
+    /// The policy as JSON, as the learner's registry entry loads it back.
+    fn to_json(&self) -> serde_json::Value;
+}
+
+/// One agent's observed trajectory: observations and the actions taken on them, in the
+/// environment's own units (a policy maps them to its own action space when it scores them).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Trajectory {
+    pub obs_dim: usize,
+    /// Width of the continuous part of each action (0 when the space has none).
+    pub cont_dim: usize,
+    /// Whether actions have a discrete part.
+    pub has_discrete: bool,
+    /// `T x obs_dim`, row-major.
+    pub obs: Vec<f32>,
+    /// `T x cont_dim`, the continuous actions as the environment received them.
+    pub cont: Vec<f32>,
+    /// The discrete actions (empty when the space has none).
+    pub disc: Vec<i32>,
+}
+
+impl Trajectory {
+    pub fn new(obs_dim: usize, cont_dim: usize, has_discrete: bool) -> Self {
+        Self {
+            obs_dim,
+            cont_dim,
+            has_discrete,
+            ..Self::default()
+        }
+    }
+
+    /// An empty trajectory shaped for one agent of an environment.
+    pub fn for_agent(spec: &eftb_api::AgentSpec) -> Self {
+        Self::new(
+            spec.observation.dim(),
+            spec.action.continuous.as_ref().map_or(0, |b| b.dim()),
+            spec.action.discrete.is_some(),
+        )
+    }
+
+    pub fn len(&self) -> usize {
+        self.obs.len().checked_div(self.obs_dim).unwrap_or(0)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Append one step: the observation and the action taken on it.
+    pub fn push(&mut self, obs: &[f32], action: &Action) {
+        assert_eq!(obs.len(), self.obs_dim, "trajectory observation size");
+        self.obs.extend_from_slice(obs);
+        let start = self.cont.len();
+        self.cont.resize(start + self.cont_dim, 0.0);
+        let n = action.continuous.len().min(self.cont_dim);
+        self.cont[start..start + n].copy_from_slice(&action.continuous[..n]);
+        if self.has_discrete {
+            self.disc.push(action.discrete.unwrap_or(0));
+        }
+    }
+
+    /// Keep only the last `t` steps.
+    pub fn truncate_front(&mut self, t: usize) {
+        let n = self.len();
+        if n > t {
+            let drop = n - t;
+            self.obs.drain(..drop * self.obs_dim);
+            self.cont.drain(..drop * self.cont_dim);
+            if self.has_discrete {
+                self.disc.drain(..drop);
+            }
+        }
+    }
+}
+
+/// The objective of character inference over one trajectory, and its gradient with respect to
+/// the character, evaluated at many characters (the buffers live inside).
+pub trait Likelihood {
+    /// `(objective, d objective / d c)` at character `c`: the mean per step of the actions'
+    /// log-likelihood under the policy with character `c`.
+    fn eval(&mut self, c: &[f32], grad: &mut [f32]) -> f32;
+}
+
+/// How a character-conditioned policy scores observed behaviour.
+pub trait CharacterModel: Sync {
+    /// `K`.
+    fn character_dim(&self) -> usize;
+
+    /// The likelihood of `traj` as agent `agent`'s behaviour. `sigma` is the std of the
+    /// Gaussian likelihood of the continuous part (in the policy's own action scale) and
+    /// `discrete_weight` the weight of the discrete part's penalty.
+    fn likelihood<'a>(
+        &'a self,
+        agent: usize,
+        traj: &'a Trajectory,
+        sigma: f32,
+        discrete_weight: f32,
+    ) -> Result<Box<dyn Likelihood + 'a>, String>;
+}

@@ -1,0 +1,349 @@
+//! The one episode loop. Every command and learner steps environments through
+//! [`run_episode`]: it resets with a seed, observes every agent, asks an [`EpisodeAgent`] for the
+//! active agents' actions (finished agents get their null action), steps, hands each transition
+//! back, and sums each agent's return under its own character and under its default character.
+//!
+//! Characters come from a [`Characters`] source: each agent's default character (the original
+//! environment's reward), a draw per agent and episode from a character space (Algorithm 1), or
+//! the fixed characters of an n-group society (the paper's diversity study, [`group_characters`]).
+
+use eftb_api::{reward, Action, Env, EnvError, EnvSpec};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::character::CharacterSpace;
+
+/// Where each agent's character comes from, per episode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Characters {
+    /// Each agent's default character (the original environment's reward).
+    Default,
+    /// Every agent draws its own character from the space at the start of each episode.
+    Space { space: CharacterSpace },
+    /// Fixed characters, one per agent (a society).
+    Fixed { characters: Vec<Vec<f32>> },
+}
+
+impl Characters {
+    /// The characters of one episode. Only [`Characters::Space`] draws from `rng` (one draw per
+    /// agent, in agent order).
+    pub fn draw(&self, spec: &EnvSpec, rng: &mut impl Rng) -> Vec<Vec<f32>> {
+        match self {
+            Characters::Default => spec
+                .agents
+                .iter()
+                .map(|a| a.default_character.clone())
+                .collect(),
+            Characters::Space { space } => (0..spec.n_agents())
+                .map(|_| space.sample_vec(rng))
+                .collect(),
+            Characters::Fixed { characters } => characters.clone(),
+        }
+    }
+}
+
+/// An n-group society (the paper's diversity study; `../shared/BASELINES.md`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Society {
+    /// Number of groups `n`.
+    pub groups: usize,
+    /// Each group's character.
+    pub group_characters: Vec<Vec<f32>>,
+    /// Each agent's group.
+    pub group_of: Vec<usize>,
+}
+
+impl Society {
+    /// Draw `groups` group characters from `space` and split `n_agents` agents into groups of
+    /// (nearly) equal size: agent `i` is in group `i * groups / n_agents`.
+    pub fn draw(
+        n_agents: usize,
+        groups: usize,
+        space: &CharacterSpace,
+        rng: &mut impl Rng,
+    ) -> Self {
+        let groups = groups.max(1);
+        let group_characters: Vec<Vec<f32>> = (0..groups).map(|_| space.sample_vec(rng)).collect();
+        let group_of = (0..n_agents).map(|i| i * groups / n_agents).collect();
+        Self {
+            groups,
+            group_characters,
+            group_of,
+        }
+    }
+
+    /// Each agent's character.
+    pub fn characters(&self) -> Vec<Vec<f32>> {
+        self.group_of
+            .iter()
+            .map(|&g| self.group_characters[g].clone())
+            .collect()
+    }
+}
+
+/// Characters for `n_agents` agents in `groups` groups (see [`Society::draw`]); returns the
+/// characters and each agent's group.
+pub fn group_characters(
+    n_agents: usize,
+    groups: usize,
+    space: &CharacterSpace,
+    rng: &mut impl Rng,
+) -> (Vec<Vec<f32>>, Vec<usize>) {
+    let s = Society::draw(n_agents, groups, space, rng);
+    (s.characters(), s.group_of)
+}
+
+/// What the agent sees before a step.
+pub struct StepView<'a> {
+    pub env: &'a dyn Env,
+    /// Steps taken in this episode so far.
+    pub step: usize,
+    /// Every agent's observation now (rows of each agent's own length).
+    pub obs: &'a [Vec<f32>],
+    /// The global state now (empty unless [`EpisodeAgent::wants_global_state`]).
+    pub state: &'a [f32],
+    /// Which agents still act (not terminated or truncated).
+    pub active: &'a [bool],
+    pub characters: &'a [Vec<f32>],
+}
+
+/// One step's transitions, after the step.
+pub struct TransitionView<'a> {
+    /// The environment after the step (rewards, status, visibility).
+    pub env: &'a dyn Env,
+    /// Steps taken in this episode, this one included.
+    pub step: usize,
+    pub obs: &'a [Vec<f32>],
+    pub actions: &'a [Action],
+    pub next_obs: &'a [Vec<f32>],
+    /// Global state before and after (empty unless requested).
+    pub state: &'a [f32],
+    pub next_state: &'a [f32],
+    /// Which agents acted on this step.
+    pub active: &'a [bool],
+    pub characters: &'a [Vec<f32>],
+    /// Each agent's reward under its own character on this step (0 for agents that did not act).
+    pub rewards: &'a [f32],
+    /// Whether the episode ended with this step (every agent done, or the step cap reached).
+    pub last: bool,
+}
+
+impl TransitionView<'_> {
+    /// Whether agent `i` was terminated by the task on this step (no bootstrap).
+    pub fn terminated(&self, i: usize) -> bool {
+        self.env.status(i).terminated
+    }
+
+    /// Whether agent `i`'s trajectory stops here for any reason (terminated, truncated, or
+    /// the step cap): the end of its part of the episode.
+    pub fn done(&self, i: usize) -> bool {
+        self.last || self.env.status(i).done()
+    }
+}
+
+/// The learner's (or evaluator's) side of the loop.
+pub trait EpisodeAgent {
+    /// Whether the views should carry the global state.
+    fn wants_global_state(&self) -> bool {
+        false
+    }
+
+    /// Fill `actions[i]` for every active agent `i` (the others hold their null action; leave
+    /// them).
+    fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError>;
+
+    /// Called after every step with its transitions.
+    fn transition(&mut self, view: &TransitionView) -> Result<(), EnvError> {
+        let _ = view;
+        Ok(())
+    }
+
+    /// Whether to end the episode before the next step (e.g. enough has been observed).
+    fn wants_stop(&self) -> bool {
+        false
+    }
+}
+
+/// What one episode produced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeOutcome {
+    pub seed: u64,
+    pub steps: usize,
+    /// Each agent's return under its own character (the sum over the steps it acted).
+    pub returns: Vec<f32>,
+    /// Each agent's return under its default character (the original environment's reward).
+    pub default_returns: Vec<f32>,
+    /// The backend's episode metrics at the end.
+    pub metrics: Vec<(String, f64)>,
+}
+
+impl EpisodeOutcome {
+    /// Mean over agents of [`EpisodeOutcome::returns`].
+    pub fn mean_return(&self) -> f32 {
+        self.returns.iter().sum::<f32>() / self.returns.len().max(1) as f32
+    }
+
+    /// Mean over agents of [`EpisodeOutcome::default_returns`].
+    pub fn mean_default_return(&self) -> f32 {
+        self.default_returns.iter().sum::<f32>() / self.default_returns.len().max(1) as f32
+    }
+}
+
+/// Run one episode of at most `max_steps` steps on `env`, reset with `seed`, with the given
+/// per-agent characters.
+pub fn run_episode(
+    env: &mut dyn Env,
+    seed: u64,
+    max_steps: usize,
+    characters: &[Vec<f32>],
+    agent: &mut dyn EpisodeAgent,
+) -> Result<EpisodeOutcome, EnvError> {
+    env.reset(seed)?;
+    let spec = env.spec().clone();
+    let n = spec.n_agents();
+    if characters.len() != n {
+        return Err(EnvError::InvalidParameter {
+            name: "characters".into(),
+            value: format!("{} characters", characters.len()),
+            allowed: format!("one per agent ({n})"),
+        });
+    }
+    let k = spec.n_components();
+    if let Some((i, c)) = characters.iter().enumerate().find(|(_, c)| c.len() != k) {
+        return Err(EnvError::InvalidParameter {
+            name: format!("character of agent {i}"),
+            value: format!("{c:?}"),
+            allowed: format!(
+                "{k} values, one per reward component ({})",
+                spec.reward_components.join(", ")
+            ),
+        });
+    }
+    let want_state = agent.wants_global_state();
+    let sd = if want_state { spec.state_dim() } else { 0 };
+    let mut obs: Vec<Vec<f32>> = spec
+        .agents
+        .iter()
+        .map(|a| vec![0.0; a.observation.dim()])
+        .collect();
+    let mut next = obs.clone();
+    let mut state = vec![0.0; sd];
+    let mut next_state = vec![0.0; sd];
+    for (i, o) in obs.iter_mut().enumerate() {
+        env.observe(i, o);
+    }
+    if want_state {
+        env.global_state(&mut state);
+    }
+    let mut returns = vec![0.0f32; n];
+    let mut default_returns = vec![0.0f32; n];
+    let mut rewards = vec![0.0f32; n];
+    let mut active = vec![false; n];
+    let mut actions: Vec<Action> = (0..n).map(|i| env.null_action(i)).collect();
+    let mut steps = 0;
+    while !env.is_finished() && steps < max_steps && !agent.wants_stop() {
+        for (i, a) in active.iter_mut().enumerate() {
+            *a = !env.status(i).done();
+        }
+        for (i, a) in actions.iter_mut().enumerate() {
+            if !active[i] {
+                *a = env.null_action(i);
+            }
+        }
+        agent.act(
+            &StepView {
+                env: &*env,
+                step: steps,
+                obs: &obs,
+                state: &state,
+                active: &active,
+                characters,
+            },
+            &mut actions,
+        )?;
+        env.step(&actions)?;
+        steps += 1;
+        for i in 0..n {
+            env.observe(i, &mut next[i]);
+            rewards[i] = 0.0;
+            if active[i] {
+                let comps = env.reward_components(i);
+                let fixed = env.fixed_reward(i);
+                rewards[i] = reward(&characters[i], comps, fixed);
+                returns[i] += rewards[i];
+                default_returns[i] += reward(&spec.agents[i].default_character, comps, fixed);
+            }
+        }
+        if want_state {
+            env.global_state(&mut next_state);
+        }
+        let last = env.is_finished() || steps >= max_steps;
+        agent.transition(&TransitionView {
+            env: &*env,
+            step: steps,
+            obs: &obs,
+            actions: &actions,
+            next_obs: &next,
+            state: &state,
+            next_state: &next_state,
+            active: &active,
+            characters,
+            rewards: &rewards,
+            last,
+        })?;
+        std::mem::swap(&mut obs, &mut next);
+        std::mem::swap(&mut state, &mut next_state);
+    }
+    Ok(EpisodeOutcome {
+        seed,
+        steps,
+        returns,
+        default_returns,
+        metrics: env.episode_metrics(),
+    })
+}
+
+/// An [`EpisodeAgent`] from a closure that picks the active agents' actions.
+pub struct ActWith<F>(pub F);
+
+impl<F> EpisodeAgent for ActWith<F>
+where
+    F: FnMut(&StepView, &mut [Action]) -> Result<(), EnvError>,
+{
+    fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
+        (self.0)(view, actions)
+    }
+}
+
+/// Deterministic actions of `policy` for every active agent, each with its own character.
+pub struct PolicyAgent<'a> {
+    pub policy: &'a dyn crate::policy::Policy,
+    pub scratch: crate::policy::Scratch,
+}
+
+impl<'a> PolicyAgent<'a> {
+    pub fn new(policy: &'a dyn crate::policy::Policy) -> Self {
+        Self {
+            policy,
+            scratch: Default::default(),
+        }
+    }
+}
+
+impl EpisodeAgent for PolicyAgent<'_> {
+    fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
+        for (i, a) in actions.iter_mut().enumerate() {
+            if view.active[i] {
+                *a = self.policy.act(
+                    i,
+                    &view.obs[i],
+                    &view.characters[i],
+                    None,
+                    &mut self.scratch,
+                );
+            }
+        }
+        Ok(())
+    }
+}

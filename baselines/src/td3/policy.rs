@@ -1,0 +1,370 @@
+//! The TD3 policy `pi(a | o; c)`: one deterministic actor per team, the post-processor `g` for
+//! the discrete part, and the character likelihood that inference ascends (Algorithm 2).
+
+use eftb_api::{Action, BoxSpace, DiscreteSpace};
+use rand::RngCore;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::nn::{Mlp, MlpCache};
+use crate::policy::{CharacterModel, Likelihood, Policy, Scratch, Trajectory};
+
+/// The paper's post-processor `g(x, W) = clamp(floor((2W+1)/(2W) (x + W/(2W+1))), -W, W)` for a
+/// proto-action `x in [-W, W]` (Appendix D, with the implied lower clamp). `W = 0` maps to 0.
+pub fn post_process_w(x: f32, w: u32) -> i32 {
+    if w == 0 {
+        return 0;
+    }
+    let wf = w as f32;
+    let v = ((2.0 * wf + 1.0) / (2.0 * wf) * (x + wf / (2.0 * wf + 1.0))).floor() as i32;
+    v.clamp(-(w as i32), w as i32)
+}
+
+/// The post-processor for any discrete space `{start..start+n-1}`, from a proto-action in
+/// `[-1, 1]`: `start + clamp(floor(n (x + 1) / 2), 0, n - 1)`. For a symmetric space (`n = 2W+1`)
+/// this equals [`post_process_w`]`(W x, W)`: the `n` bins split `[-1, 1]` evenly.
+pub fn post_process(x: f32, d: &DiscreteSpace) -> i32 {
+    let n = d.n as i64;
+    let idx = ((n as f32) * (x + 1.0) / 2.0).floor() as i64;
+    d.start + idx.clamp(0, n - 1) as i32
+}
+
+/// Centre of the proto-action bin of discrete value `v` (in `[-1, 1]`), the point
+/// [`post_process`] maps to `v` most robustly.
+pub fn proto_bin_centre(v: i32, d: &DiscreteSpace) -> f32 {
+    let k = (v - d.start) as f32;
+    (2.0 * k + 1.0) / d.n as f32 - 1.0
+}
+
+/// One team's actor and how its outputs map onto the team's action space. Inputs are
+/// `[o, id, c]`: the observation, the one-hot agent id (`id_dim` values, 0 without
+/// parameter-sharing ids) and the character (`char_dim` values, 0 for plain TD3).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TeamActor {
+    pub actor: Mlp,
+    pub obs_dim: usize,
+    /// Character inputs (`K`, or 0 for plain TD3).
+    pub char_dim: usize,
+    /// One-hot agent-id inputs (the number of agents, or 0).
+    #[serde(default)]
+    pub id_dim: usize,
+    pub continuous: Option<BoxSpace>,
+    pub discrete: Option<DiscreteSpace>,
+}
+
+impl TeamActor {
+    /// Actor outputs: continuous dims plus one proto-action when there is a discrete part.
+    pub fn act_dim(&self) -> usize {
+        self.cont_dim() + usize::from(self.discrete.is_some())
+    }
+
+    pub fn cont_dim(&self) -> usize {
+        self.continuous.as_ref().map_or(0, BoxSpace::dim)
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.obs_dim + self.char_dim + self.id_dim
+    }
+
+    /// Append `[o, id, c]` to `out` (the id is dropped when the actor has no id input, the
+    /// character when it has no character input).
+    pub fn input(&self, obs: &[f32], character: &[f32], agent: usize, out: &mut Vec<f32>) {
+        out.extend_from_slice(obs);
+        if self.id_dim > 0 {
+            let at = out.len();
+            out.resize(at + self.id_dim, 0.0);
+            eftb_api::one_hot(agent, self.id_dim, &mut out[at..]);
+        }
+        if self.char_dim > 0 {
+            out.extend_from_slice(&character[..self.char_dim]);
+        }
+    }
+
+    /// Offset of the character in the input (after the observation and the id).
+    pub fn char_offset(&self) -> usize {
+        self.obs_dim + self.id_dim
+    }
+
+    /// Actor-space output (`[-1, 1]^act_dim`) for one observation and character.
+    pub fn raw(&self, obs: &[f32], character: &[f32], agent: usize, s: &mut Scratch) {
+        s.input.clear();
+        self.input(obs, character, agent, &mut s.input);
+        let out = self.actor.forward(&s.input, 1, &mut s.cache);
+        s.output.clear();
+        s.output.extend_from_slice(out);
+    }
+
+    /// Map an actor-space vector onto the environment's action.
+    pub fn to_action(&self, raw: &[f32]) -> Action {
+        let cont = match &self.continuous {
+            Some(b) => (0..b.dim())
+                .map(|i| {
+                    let u = raw[i].clamp(-1.0, 1.0);
+                    let v = b.low[i] + (u + 1.0) * 0.5 * (b.high[i] - b.low[i]);
+                    v.clamp(b.low[i], b.high[i])
+                })
+                .collect(),
+            None => Vec::new(),
+        };
+        let disc = self
+            .discrete
+            .as_ref()
+            .map(|d| post_process(raw[self.cont_dim()], d));
+        Action::new(cont, disc)
+    }
+
+    /// Map an environment's continuous action back to actor space (`[-1, 1]`).
+    pub fn normalise_continuous(&self, a: &[f32], out: &mut [f32]) {
+        if let Some(b) = &self.continuous {
+            for i in 0..b.dim() {
+                let w = b.high[i] - b.low[i];
+                out[i] = if w > 0.0 {
+                    2.0 * (a[i] - b.low[i]) / w - 1.0
+                } else {
+                    0.0
+                };
+            }
+        }
+    }
+
+    /// The deterministic action `pi(o; c)` (with `g` on the discrete part).
+    pub fn act(&self, obs: &[f32], character: &[f32], cache: &mut MlpCache) -> Action {
+        let mut x = Vec::with_capacity(self.input_dim());
+        self.input(obs, character, 0, &mut x);
+        let raw = self.actor.forward(&x, 1, cache).to_vec();
+        self.to_action(&raw)
+    }
+}
+
+/// Exploration noise of a TD3 policy (actor space).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Exploration {
+    /// Std on the continuous part.
+    pub continuous: f32,
+    /// Std on the proto-action.
+    pub proto: f32,
+}
+
+/// The TD3 policy for every agent: one [`TeamActor`] per team.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Td3Policy {
+    /// `eft` (character input) or `td3`.
+    pub algo: String,
+    pub teams: Vec<TeamActor>,
+    /// Each agent's team (index into `teams`).
+    pub team_of: Vec<usize>,
+    pub exploration: Exploration,
+}
+
+impl Td3Policy {
+    /// The actor of agent `agent`'s team.
+    pub fn actor_of(&self, agent: usize) -> &TeamActor {
+        &self.teams[self.team_of[agent]]
+    }
+}
+
+impl Policy for Td3Policy {
+    fn algo(&self) -> &str {
+        &self.algo
+    }
+
+    fn n_agents(&self) -> usize {
+        self.team_of.len()
+    }
+
+    fn obs_dim(&self, agent: usize) -> usize {
+        self.actor_of(agent).obs_dim
+    }
+
+    fn character_dim(&self) -> usize {
+        self.teams.first().map_or(0, |t| t.char_dim)
+    }
+
+    fn act(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        character: &[f32],
+        explore: Option<&mut dyn RngCore>,
+        scratch: &mut Scratch,
+    ) -> Action {
+        let t = self.actor_of(agent);
+        t.raw(obs, character, agent, scratch);
+        if let Some(rng) = explore {
+            let cd = t.cont_dim();
+            for (j, v) in scratch.output.iter_mut().enumerate() {
+                let s = if j < cd {
+                    self.exploration.continuous
+                } else {
+                    self.exploration.proto
+                };
+                let e: f32 = StandardNormal.sample(rng);
+                *v = (*v + s * e).clamp(-1.0, 1.0);
+            }
+        }
+        t.to_action(&scratch.output)
+    }
+
+    fn character_model(&self) -> Option<&dyn CharacterModel> {
+        (Policy::character_dim(self) > 0).then_some(self as &dyn CharacterModel)
+    }
+
+    fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).expect("policy serialises")
+    }
+}
+
+impl CharacterModel for Td3Policy {
+    fn character_dim(&self) -> usize {
+        Policy::character_dim(self)
+    }
+
+    fn likelihood<'a>(
+        &'a self,
+        agent: usize,
+        traj: &'a Trajectory,
+        sigma: f32,
+        discrete_weight: f32,
+    ) -> Result<Box<dyn Likelihood + 'a>, String> {
+        if agent >= self.team_of.len() {
+            return Err(format!(
+                "agent {agent}: the policy acts for agents 0..{}",
+                self.team_of.len()
+            ));
+        }
+        Ok(Box::new(ActorLikelihood::new(
+            self.actor_of(agent),
+            agent,
+            traj,
+            sigma,
+            discrete_weight,
+        )?))
+    }
+}
+
+/// The inference objective of one agent's trajectory under a TD3 actor:
+/// `(1/T) sum_t [ sum_j ln N(a^c_{t,j}; mu_j(o_t; c), s^2) - pen_t(c) ]`, where `mu` is the
+/// actor's continuous output (actor space `[-1, 1]`), `s` a fixed std, and the discrete penalty
+/// `pen_t = w |x*_t - abar_t(o_t; c)|` counts only when `g(abar_t) != a^d_t` (`abar` the
+/// proto-action, `x*` the centre of the observed value's bin). The whole trajectory is one batch
+/// through the actor; the gradient with respect to `c` is the sum of the actor's input gradients.
+pub struct ActorLikelihood<'a> {
+    actor: &'a TeamActor,
+    traj: &'a Trajectory,
+    /// The observed continuous actions in actor space.
+    cont: Vec<f32>,
+    sigma: f32,
+    discrete_weight: f32,
+    x: Vec<f32>,
+    dout: Vec<f32>,
+    dx: Vec<f32>,
+    cache: MlpCache,
+}
+
+impl<'a> ActorLikelihood<'a> {
+    pub fn new(
+        actor: &'a TeamActor,
+        agent: usize,
+        traj: &'a Trajectory,
+        sigma: f32,
+        discrete_weight: f32,
+    ) -> Result<Self, String> {
+        if actor.char_dim == 0 {
+            return Err("the policy has no character input (a plain TD3 checkpoint); inference needs a multi-character policy".into());
+        }
+        if traj.obs_dim != actor.obs_dim {
+            return Err(format!(
+                "trajectory observations have {} values, the policy reads {}",
+                traj.obs_dim, actor.obs_dim
+            ));
+        }
+        let t = traj.len();
+        let row = actor.input_dim();
+        let (od, k) = (actor.obs_dim, actor.char_dim);
+        let mut x = vec![0.0; t * row];
+        for r in 0..t {
+            x[r * row..r * row + od].copy_from_slice(&traj.obs[r * od..(r + 1) * od]);
+            if actor.id_dim > 0 {
+                let at = r * row + od;
+                eftb_api::one_hot(agent, actor.id_dim, &mut x[at..at + actor.id_dim]);
+            }
+        }
+        debug_assert_eq!(row, od + actor.id_dim + k);
+        let cd = actor.cont_dim();
+        let mut cont = vec![0.0; t * cd];
+        if traj.cont_dim == cd {
+            for r in 0..t {
+                actor.normalise_continuous(
+                    &traj.cont[r * cd..(r + 1) * cd],
+                    &mut cont[r * cd..(r + 1) * cd],
+                );
+            }
+        } else {
+            return Err(format!(
+                "trajectory actions have {} continuous values, the policy {}",
+                traj.cont_dim, cd
+            ));
+        }
+        Ok(Self {
+            actor,
+            traj,
+            cont,
+            sigma,
+            discrete_weight,
+            x,
+            dout: vec![0.0; t * actor.act_dim()],
+            dx: vec![0.0; t * row],
+            cache: MlpCache::default(),
+        })
+    }
+}
+
+impl Likelihood for ActorLikelihood<'_> {
+    fn eval(&mut self, c: &[f32], grad: &mut [f32]) -> f32 {
+        let p = self.actor;
+        let t = self.traj.len();
+        let (co, k, ad, cd) = (p.char_offset(), p.char_dim, p.act_dim(), p.cont_dim());
+        let row = p.input_dim();
+        for r in 0..t {
+            self.x[r * row + co..r * row + co + k].copy_from_slice(c);
+        }
+        let out = p.actor.forward(&self.x, t, &mut self.cache);
+        let s2 = self.sigma * self.sigma;
+        let log_norm = -0.5 * (2.0 * std::f32::consts::PI * s2).ln();
+        let mut obj = 0.0f64;
+        let tf = t as f32;
+        for r in 0..t {
+            for j in 0..cd {
+                let mu = out[r * ad + j];
+                let a = self.cont[r * cd + j];
+                let d = a - mu;
+                obj += (log_norm - d * d / (2.0 * s2)) as f64;
+                // d obj / d mu = (a - mu) / s^2; we ascend, so keep the sign.
+                self.dout[r * ad + j] = d / s2 / tf;
+            }
+            if let Some(disc) = &p.discrete {
+                let xbar = out[r * ad + cd];
+                let target = self.traj.disc[r];
+                if post_process(xbar, disc) != target {
+                    let centre = proto_bin_centre(target, disc);
+                    obj -= (self.discrete_weight * (centre - xbar).abs()) as f64;
+                    self.dout[r * ad + cd] = self.discrete_weight * (centre - xbar).signum() / tf;
+                } else {
+                    self.dout[r * ad + cd] = 0.0;
+                }
+            }
+        }
+        p.actor
+            .backward(&mut self.cache, &self.dout, None, Some(&mut self.dx));
+        grad.fill(0.0);
+        for r in 0..t {
+            for (g, v) in grad
+                .iter_mut()
+                .zip(&self.dx[r * row + co..r * row + co + k])
+            {
+                *g += v;
+            }
+        }
+        (obj / t as f64) as f32
+    }
+}

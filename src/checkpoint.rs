@@ -1,0 +1,537 @@
+//! One versioned checkpoint file (JSON) for every learner: the algorithm's name and
+//! configuration, its policy (one network per team, in the learner's own layout), the rest of its
+//! state (critics, mixers), and everything they belong to (backend and scenario, every agent's
+//! spaces, reward components, characters and society, the commit that built them). Loading one
+//! against a different environment is a clear error naming what differs.
+//!
+//! Version 1 files (TD3 / EFT checkpoints from before the learner registry) still load: they are
+//! converted in memory to version 2.
+
+use std::path::Path;
+
+use eftb_api::{ActionSpace, BoxSpace, EnvSpec};
+use eftb_baselines::nn::Mlp;
+use eftb_baselines::registry::{self, AlgoEntry};
+use eftb_baselines::runner::{Characters, Society};
+use eftb_baselines::td3::{Exploration, Td3Config, Td3Policy, TeamActor};
+use eftb_baselines::{CharacterSpace, Learner, Policy};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+/// The file's format tag and current version.
+pub const FORMAT: &str = "eftb-checkpoint";
+pub const VERSION: u32 = 2;
+
+/// Scenario parameters that may differ between training and use: episode lengths change
+/// neither the observation nor the action.
+pub const FREE_PARAMS: &[&str] = &["horizon", "max_steps"];
+
+/// The commit this binary was built from (`-dirty` when the tree had changes).
+pub fn build_commit() -> &'static str {
+    option_env!("EFTB_GIT_COMMIT").unwrap_or("unknown")
+}
+
+/// One agent's shapes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AgentShape {
+    pub name: String,
+    pub team: String,
+    pub observation: BoxSpace,
+    pub action: ActionSpace,
+}
+
+/// What a policy was trained on: enough to refuse a mismatched environment.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EnvFingerprint {
+    /// `backend/scenario`.
+    pub id: String,
+    pub backend: String,
+    pub params: Vec<(String, String)>,
+    pub n_agents: usize,
+    pub agents: Vec<AgentShape>,
+    pub reward_components: Vec<String>,
+    pub fixed_reward: Option<String>,
+}
+
+impl EnvFingerprint {
+    pub fn of(spec: &EnvSpec) -> Self {
+        Self {
+            id: spec.id.clone(),
+            backend: spec.id.split('/').next().unwrap_or("").to_string(),
+            params: spec.params.clone(),
+            n_agents: spec.n_agents(),
+            agents: spec
+                .agents
+                .iter()
+                .map(|a| AgentShape {
+                    name: a.name.clone(),
+                    team: a.team.clone(),
+                    observation: a.observation.clone(),
+                    action: a.action.clone(),
+                })
+                .collect(),
+            reward_components: spec.reward_components.clone(),
+            fixed_reward: spec.fixed_reward.clone(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    pub format: String,
+    pub version: u32,
+    /// The learner's registered name (`eftb algos`).
+    pub algo: String,
+    pub commit: String,
+    pub env: EnvFingerprint,
+    /// The learner's resolved configuration.
+    pub config: Value,
+    pub seed: u64,
+    pub episodes: usize,
+    pub env_steps: usize,
+    /// Where the agents' characters came from during training.
+    pub characters: Characters,
+    /// The character space a character-conditioned policy was trained over (inference
+    /// projects onto it, evaluation draws societies from it).
+    pub character_space: Option<CharacterSpace>,
+    /// The n-group society the learner was trained in (`eftb train --groups n`).
+    pub society: Option<Society>,
+    /// The policy, in the learner's layout (its registry entry loads it).
+    pub policy: Value,
+    /// The rest of the learner (critics, mixers, value functions).
+    pub learner: Value,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("reading checkpoint {path}: {detail}")]
+    Io { path: String, detail: String },
+    #[error("checkpoint {path} is not an EFT-Bench checkpoint: {detail}")]
+    Format { path: String, detail: String },
+    #[error("checkpoint {path} has version {found}; this build reads versions 1 and {VERSION}")]
+    Version { path: String, found: u32 },
+    #[error(
+        "checkpoint does not fit environment `{env}`: {field} differs (checkpoint: {checkpoint}; environment: {actual})"
+    )]
+    Mismatch {
+        env: String,
+        field: String,
+        checkpoint: String,
+        actual: String,
+    },
+    #[error("checkpoint is inconsistent: {0}")]
+    Invalid(String),
+}
+
+/// The version-1 layout (TD3 / EFT only), converted on load.
+#[derive(Deserialize)]
+struct V1 {
+    algo: String,
+    commit: String,
+    env: V1Env,
+    character_space: CharacterSpace,
+    config: Td3Config,
+    seed: u64,
+    episodes: usize,
+    env_steps: usize,
+    policy: V1Policy,
+    critics: Vec<Mlp>,
+}
+
+#[derive(Deserialize)]
+struct V1Env {
+    id: String,
+    backend: String,
+    params: Vec<(String, String)>,
+    n_agents: usize,
+    observation: BoxSpace,
+    action: ActionSpace,
+    reward_components: Vec<String>,
+    fixed_reward: Option<String>,
+}
+
+#[derive(Deserialize)]
+struct V1Policy {
+    actor: Mlp,
+    obs_dim: usize,
+    char_dim: usize,
+    continuous: Option<BoxSpace>,
+    discrete: Option<eftb_api::DiscreteSpace>,
+}
+
+impl V1 {
+    fn upgrade(self) -> Checkpoint {
+        let e = self.env;
+        let agents = (0..e.n_agents)
+            .map(|_| AgentShape {
+                name: String::new(),
+                team: String::new(),
+                observation: e.observation.clone(),
+                action: e.action.clone(),
+            })
+            .collect();
+        let policy = Td3Policy {
+            algo: self.algo.clone(),
+            teams: vec![TeamActor {
+                actor: self.policy.actor,
+                obs_dim: self.policy.obs_dim,
+                char_dim: self.policy.char_dim,
+                id_dim: 0,
+                continuous: self.policy.continuous,
+                discrete: self.policy.discrete,
+            }],
+            team_of: vec![0; e.n_agents],
+            exploration: Exploration {
+                continuous: self.config.explore_noise,
+                proto: self.config.proto_noise,
+            },
+        };
+        Checkpoint {
+            format: FORMAT.into(),
+            version: VERSION,
+            algo: self.algo,
+            commit: self.commit,
+            env: EnvFingerprint {
+                id: e.id,
+                backend: e.backend,
+                params: e.params,
+                n_agents: e.n_agents,
+                agents,
+                reward_components: e.reward_components,
+                fixed_reward: e.fixed_reward,
+            },
+            config: eftb_baselines::config::to_value(&self.config),
+            seed: self.seed,
+            episodes: self.episodes,
+            env_steps: self.env_steps,
+            characters: Characters::Space {
+                space: self.character_space.clone(),
+            },
+            character_space: Some(self.character_space),
+            society: None,
+            policy: policy.to_json(),
+            learner: serde_json::json!({ "critics": self.critics }),
+        }
+    }
+}
+
+impl Checkpoint {
+    /// A checkpoint of `learner` trained on `spec`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn of_learner(
+        learner: &dyn Learner,
+        spec: &EnvSpec,
+        config: Value,
+        seed: u64,
+        characters: Characters,
+        character_space: Option<CharacterSpace>,
+        society: Option<Society>,
+    ) -> Self {
+        Self {
+            format: FORMAT.into(),
+            version: VERSION,
+            algo: learner.algo().to_string(),
+            commit: build_commit().into(),
+            env: EnvFingerprint::of(spec),
+            config,
+            seed,
+            episodes: learner.episodes(),
+            env_steps: learner.env_steps(),
+            characters,
+            character_space,
+            society,
+            policy: learner.policy().to_json(),
+            learner: learner.state_json(),
+        }
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("checkpoint serialises")
+    }
+
+    /// Parse and validate (format, version, the learner, its policy); `path` names the source
+    /// in errors.
+    pub fn from_json(text: &str, path: &str) -> Result<Self, CheckpointError> {
+        let format = |detail: String| CheckpointError::Format {
+            path: path.into(),
+            detail,
+        };
+        let v: Value = serde_json::from_str(text).map_err(|e| format(e.to_string()))?;
+        if v.get("format").and_then(|f| f.as_str()) != Some(FORMAT) {
+            return Err(format(format!("missing \"format\": \"{FORMAT}\"")));
+        }
+        let found = v.get("version").and_then(|x| x.as_u64()).unwrap_or(0) as u32;
+        let ck = match found {
+            1 => serde_json::from_value::<V1>(v)
+                .map_err(|e| format(format!("version 1: {e}")))?
+                .upgrade(),
+            VERSION => serde_json::from_value(v).map_err(|e| format(e.to_string()))?,
+            _ => {
+                return Err(CheckpointError::Version {
+                    path: path.into(),
+                    found,
+                })
+            }
+        };
+        ck.validate()?;
+        Ok(ck)
+    }
+
+    pub fn load(path: &Path) -> Result<Self, CheckpointError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| CheckpointError::Io {
+            path: p.clone(),
+            detail: e.to_string(),
+        })?;
+        Self::from_json(&text, &p)
+    }
+
+    /// The learner's registry entry.
+    pub fn entry(&self) -> Result<AlgoEntry, CheckpointError> {
+        registry::find(&self.algo).map_err(|e| {
+            CheckpointError::Invalid(format!("algorithm `{}` is not registered: {e}", self.algo))
+        })
+    }
+
+    /// The policy, loaded by its learner's registry entry.
+    pub fn load_policy(&self) -> Result<Box<dyn Policy>, CheckpointError> {
+        let p = (self.entry()?.load_policy)(&self.policy)
+            .map_err(|e| CheckpointError::Invalid(e.to_string()))?;
+        if p.n_agents() != self.env.n_agents {
+            return Err(CheckpointError::Invalid(format!(
+                "the policy acts for {} agents, the environment record has {}",
+                p.n_agents(),
+                self.env.n_agents
+            )));
+        }
+        for (i, a) in self.env.agents.iter().enumerate() {
+            if p.obs_dim(i) != a.observation.dim() {
+                return Err(CheckpointError::Invalid(format!(
+                    "agent {i}: the policy reads {} observation values, the environment record has {}",
+                    p.obs_dim(i),
+                    a.observation.dim()
+                )));
+            }
+        }
+        let k = self.env.reward_components.len();
+        if p.character_dim() != 0 && p.character_dim() != k {
+            return Err(CheckpointError::Invalid(format!(
+                "the policy takes {} character values, K = {k}",
+                p.character_dim()
+            )));
+        }
+        Ok(p)
+    }
+
+    fn validate(&self) -> Result<(), CheckpointError> {
+        if self.env.agents.len() != self.env.n_agents {
+            return Err(CheckpointError::Invalid(format!(
+                "{} agent records for {} agents",
+                self.env.agents.len(),
+                self.env.n_agents
+            )));
+        }
+        let k = self.env.reward_components.len();
+        if let Some(s) = &self.character_space {
+            s.validate(Some(k))
+                .map_err(|e| CheckpointError::Invalid(format!("character space: {e}")))?;
+        }
+        if let Some(s) = &self.society {
+            if s.group_of.len() != self.env.n_agents
+                || s.group_of.iter().any(|&g| g >= s.group_characters.len())
+                || s.group_characters.iter().any(|c| c.len() != k)
+            {
+                return Err(CheckpointError::Invalid(
+                    "society: groups do not fit the agents or K".into(),
+                ));
+            }
+        }
+        if let Some(critics) = self.learner.get("critics").and_then(|c| c.as_array()) {
+            for (i, q) in critics.iter().enumerate() {
+                let m: Mlp = serde_json::from_value(q.clone())
+                    .map_err(|e| CheckpointError::Invalid(format!("critic {i}: {e}")))?;
+                m.validate()
+                    .map_err(|e| CheckpointError::Invalid(format!("critic {i}: {e}")))?;
+            }
+        }
+        self.load_policy()?;
+        Ok(())
+    }
+
+    /// The characters of the society the policy was trained in: the recorded society, or the
+    /// recorded fixed characters, or `None` (each agent's default or a space).
+    pub fn training_characters(&self) -> Option<Vec<Vec<f32>>> {
+        match (&self.society, &self.characters) {
+            (Some(s), _) => Some(s.characters()),
+            (None, Characters::Fixed { characters }) => Some(characters.clone()),
+            _ => None,
+        }
+    }
+
+    /// Refuse an environment this checkpoint was not trained for. Parameters named in
+    /// `free_params` (e.g. a horizon) may differ.
+    pub fn check_env(&self, spec: &EnvSpec, free_params: &[&str]) -> Result<(), CheckpointError> {
+        let now = EnvFingerprint::of(spec);
+        let mism = |field: String, c: String, a: String| {
+            Err(CheckpointError::Mismatch {
+                env: spec.id.clone(),
+                field,
+                checkpoint: c,
+                actual: a,
+            })
+        };
+        let ck = &self.env;
+        if ck.id != now.id {
+            return mism("scenario id".into(), ck.id.clone(), now.id);
+        }
+        if ck.n_agents != now.n_agents {
+            return mism(
+                "number of agents".into(),
+                ck.n_agents.to_string(),
+                now.n_agents.to_string(),
+            );
+        }
+        for (i, (a, b)) in ck.agents.iter().zip(&now.agents).enumerate() {
+            let who = if b.name.is_empty() {
+                format!("agent {i}")
+            } else {
+                format!("agent {i} ({})", b.name)
+            };
+            if a.observation.dim() != b.observation.dim() {
+                return mism(
+                    format!("{who} observation size"),
+                    a.observation.dim().to_string(),
+                    b.observation.dim().to_string(),
+                );
+            }
+            if a.observation != b.observation {
+                return mism(
+                    format!("{who} observation bounds"),
+                    eftb_api::describe_box(&a.observation),
+                    eftb_api::describe_box(&b.observation),
+                );
+            }
+            if a.action != b.action {
+                return mism(
+                    format!("{who} action space"),
+                    a.action.describe(),
+                    b.action.describe(),
+                );
+            }
+            if !a.team.is_empty() && a.team != b.team {
+                return mism(format!("{who} team"), a.team.clone(), b.team.clone());
+            }
+        }
+        if ck.reward_components != now.reward_components {
+            return mism(
+                "reward components".into(),
+                ck.reward_components.join(","),
+                now.reward_components.join(","),
+            );
+        }
+        let keep = |ps: &[(String, String)]| -> Vec<(String, String)> {
+            ps.iter()
+                .filter(|(k, _)| !free_params.contains(&k.as_str()))
+                .cloned()
+                .collect()
+        };
+        let (a, b) = (keep(&ck.params), keep(&now.params));
+        if a != b {
+            // Name the parameters that differ, with both values.
+            let get = |v: &[(String, String)], k: &str| {
+                v.iter()
+                    .find(|(x, _)| x == k)
+                    .map_or("(unset)".to_string(), |(_, x)| x.clone())
+            };
+            let mut keys: Vec<&str> = a.iter().chain(&b).map(|(k, _)| k.as_str()).collect();
+            keys.sort();
+            keys.dedup();
+            let diff: Vec<&str> = keys
+                .into_iter()
+                .filter(|k| get(&a, k) != get(&b, k))
+                .collect();
+            let show = |v: &[(String, String)]| {
+                diff.iter()
+                    .map(|k| format!("{k}={}", get(v, k)))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            };
+            return mism(
+                format!("scenario parameter(s) {}", diff.join(", ")),
+                show(&a),
+                show(&b),
+            );
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use eftb_api::toy::LineWorld;
+    use eftb_api::Env;
+    use eftb_baselines::Td3;
+
+    fn ckpt(env: &LineWorld) -> Checkpoint {
+        let space = CharacterSpace::new_box(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap();
+        let td3 = Td3::new(env.spec(), space.clone(), Td3Config::default(), 3).unwrap();
+        Checkpoint::of_learner(
+            &td3,
+            env.spec(),
+            eftb_baselines::config::to_value(&td3.config),
+            3,
+            td3.characters.clone(),
+            Some(space),
+            None,
+        )
+    }
+
+    #[test]
+    fn round_trips_and_refuses_a_mismatched_env() {
+        let env = LineWorld::new(2, 25);
+        let ck = ckpt(&env);
+        let back = Checkpoint::from_json(&ck.to_json(), "mem").unwrap();
+        assert_eq!(back, ck);
+        back.check_env(env.spec(), &[]).unwrap();
+        // Three agents.
+        let e = back
+            .check_env(LineWorld::new(3, 25).spec(), &[])
+            .unwrap_err();
+        assert!(e.to_string().contains("number of agents"), "{e}");
+        // Another horizon: refused unless max_steps is free, naming the parameter.
+        let other = LineWorld::new(2, 50);
+        let e = back.check_env(other.spec(), &[]).unwrap_err().to_string();
+        assert!(e.contains("parameter(s) max_steps"), "{e}");
+        assert!(
+            e.contains("max_steps=25") && e.contains("max_steps=50"),
+            "{e}"
+        );
+        back.check_env(other.spec(), &["max_steps"]).unwrap();
+    }
+
+    #[test]
+    fn refuses_other_files_versions_and_broken_weights() {
+        let env = LineWorld::new(2, 25);
+        let ck = ckpt(&env);
+        let e = Checkpoint::from_json("{\"a\":1}", "x.json").unwrap_err();
+        assert!(e.to_string().contains("not an EFT-Bench checkpoint"), "{e}");
+        let mut v: Value = serde_json::from_str(&ck.to_json()).unwrap();
+        v["version"] = 99.into();
+        let e = Checkpoint::from_json(&v.to_string(), "x.json").unwrap_err();
+        assert!(e.to_string().contains("version 99"), "{e}");
+        let mut v: Value = serde_json::from_str(&ck.to_json()).unwrap();
+        let params = v["policy"]["teams"][0]["actor"]["params"]
+            .as_array_mut()
+            .unwrap();
+        params.truncate(10);
+        let e = Checkpoint::from_json(&v.to_string(), "x.json").unwrap_err();
+        assert!(e.to_string().contains("actor"), "{e}");
+        let mut v: Value = serde_json::from_str(&ck.to_json()).unwrap();
+        v["algo"] = "nosuch".into();
+        let e = Checkpoint::from_json(&v.to_string(), "x.json").unwrap_err();
+        assert!(e.to_string().contains("nosuch"), "{e}");
+        let e = Checkpoint::load(Path::new("/nonexistent/ck.json")).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/ck.json"), "{e}");
+    }
+}
