@@ -9,10 +9,28 @@ import json
 import sys
 
 import numpy as np
+import pandas.util._decorators as _pd_decorators
 import scipy.stats
-from rliable import library as rly
-from rliable import metrics
-from statsmodels.stats.multitest import multipletests
+
+# arch 7.2 (the newest arch rliable 1.2 accepts: arch 8 dropped the `random_state` keyword
+# rliable passes) decorates a plotting method with pandas' private `deprecate_kwarg`, whose
+# signature pandas 3 changed. Only that deprecation warning is lost: the decorator becomes the
+# identity when pandas refuses arch's call. Nothing numerical is touched.
+_deprecate_kwarg = _pd_decorators.deprecate_kwarg
+
+
+def _tolerant_deprecate_kwarg(*args, **kwargs):
+    try:
+        return _deprecate_kwarg(*args, **kwargs)
+    except TypeError:
+        return lambda f: f
+
+
+_pd_decorators.deprecate_kwarg = _tolerant_deprecate_kwarg
+
+from rliable import library as rly  # noqa: E402
+from rliable import metrics  # noqa: E402
+from statsmodels.stats.multitest import multipletests  # noqa: E402
 
 req = json.load(sys.stdin)
 out = {}
@@ -32,6 +50,8 @@ taus = np.array(req["taus"])
 profiles, _ = rly.create_performance_profile({"x": x}, taus, reps=10)
 out["profile"] = profiles["x"].tolist()
 reps = req["reps"]
+# rliable's stratified resampling draws from numpy's global generator.
+np.random.seed(0)
 rs = np.random.RandomState(0)
 pts, cis = rly.get_interval_estimates(
     {"x": x}, lambda s: np.array([metrics.aggregate_iqm(s), metrics.aggregate_mean(s)]), reps=reps,

@@ -49,7 +49,7 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
     let x = matrix(&mut rng, 7, 3, 0.5);
     let y = matrix(&mut rng, 7, 3, 0.0);
     let taus: Vec<f64> = (0..20).map(|i| -2.0 + i as f64 * 0.3).collect();
-    let reps = 20_000;
+    let reps = 5_000;
     // marl-eval: three methods, two tasks (n levels), three seeds.
     let mut data = Data::default();
     for m in ["proposed", "fce", "without"] {

@@ -108,6 +108,9 @@ fn errors_name_file_line_key_and_allowed() {
     let e = parse(&TOY.replace(r#""eft", "td3""#, r#""eft", "ppo9""#)).unwrap_err();
     assert!(e.starts_with("s.toml:8: `learners`") && e.contains("allowed: eft, td3"), "{e}");
 
+    let e = parse(&TOY.replace("learning_starts = 20\nrandom_transitions = 20\nbatch_size = 16\nhidden = [8]\n\n[experiment.train.config.td3]", "tau = 7.0\n\n[experiment.train.config.td3]")).unwrap_err();
+    assert!(e.contains("train.config.eft") && e.contains("tau"), "a value out of range: {e}");
+
     let e = parse(&TOY.replace(r#""oracle""#, r#""psychic""#)).unwrap_err();
     assert!(e.contains("`methods`") && e.contains("proposed, fce, without, oracle"), "{e}");
 
@@ -152,21 +155,24 @@ fn expansion_follows_the_society_rules() {
     let s = parse(TOY).unwrap();
     let runs = expand(&s);
     let trains: Vec<_> = runs.iter().filter(|r| r.kind() == "train").collect();
-    // EFT once per seed (not per n); td3 once per seed today (no society at training yet).
-    assert_eq!(trains.len(), 4);
+    // EFT once per seed (not per n); the baseline once per n and seed, in that society.
+    assert_eq!(trains.len(), 2 + 2 * 2);
     assert!(trains.iter().any(|r| r.id == "line.train.eft.s0"));
+    assert!(trains.iter().any(|r| r.id == "line.train.td3.n2.s1"));
     let evals: Vec<_> = runs.iter().filter(|r| r.kind() == "eval").collect();
     // Per seed and n: proposed at 2 noise levels, fce, without, oracle, td3.
     assert_eq!(evals.len(), 2 * 2 * 6);
     for r in &evals {
-        assert!(r.deps.contains(&format!("line.train.eft.s{}", r.seed)), "{}", r.id);
-        if let Job::Eval { method, noise, .. } = &r.job {
+        if let Job::Eval { method, noise, groups, .. } = &r.job {
             if method != "proposed" {
                 assert_eq!(*noise, 0.0, "noise only varies for proposed: {}", r.id);
             }
-            if method == "td3" {
-                assert!(r.deps.contains(&format!("line.train.td3.s{}", r.seed)));
-            }
+            let dep = if method == "td3" {
+                format!("line.train.td3.n{groups}.s{}", r.seed)
+            } else {
+                format!("line.train.eft.s{}", r.seed)
+            };
+            assert_eq!(r.deps, vec![dep], "{}", r.id);
         }
     }
     assert_eq!(runs.iter().filter(|r| r.kind() == "infer").count(), 2);
@@ -251,7 +257,7 @@ fn a_failed_run_is_recorded_and_retried() {
     let s = parse(TOY).unwrap();
     let dir = fresh("fail");
     let failing = |run: &eftb::suite::Run, stage: &Path, runs: &Path| {
-        if run.id == "line.train.td3.s1" {
+        if run.id == "line.train.td3.n1.s1" {
             anyhow::bail!("NaN critic loss (injected)");
         }
         if run.id == "line.eval.fce.n1.s0" {
@@ -261,17 +267,17 @@ fn a_failed_run_is_recorded_and_retried() {
     };
     let o = run_suite_with(&s, &dir, &opts(2), &failing).unwrap();
     assert_eq!(o.failed, 2);
-    assert_eq!(o.blocked, 2, "the td3 evaluations of seed 1 wait on the failed training");
-    assert_eq!(o.done, expand(&s).len() - 4);
-    let err = std::fs::read_to_string(dir.join("runs/line.train.td3.s1/error.json")).unwrap();
+    assert_eq!(o.blocked, 1, "the td3 evaluation at n = 1, seed 1 waits on the failed training");
+    assert_eq!(o.done, expand(&s).len() - 3);
+    let err = std::fs::read_to_string(dir.join("runs/line.train.td3.n1.s1/error.json")).unwrap();
     assert!(err.contains("NaN critic loss"));
     let manifest = std::fs::read_to_string(dir.join("manifest.csv")).unwrap();
     assert!(manifest.contains("line.eval.fce.n1.s0,eval,line,0,failed") && manifest.contains("injected panic"), "{manifest}");
-    assert!(manifest.contains("blocked") && manifest.contains("dependency failed: line.train.td3.s1"));
-    // Run again with the real jobs: only the four run.
+    assert!(manifest.contains("blocked") && manifest.contains("dependency failed: line.train.td3.n1.s1"));
+    // Run again with the real jobs: only the three run.
     let again = run_suite(&s, &dir, &opts(2)).unwrap();
-    assert_eq!((again.ran, again.failed, again.blocked), (4, 0, 0));
-    assert!(!dir.join("runs/line.train.td3.s1/error.json").exists());
+    assert_eq!((again.ran, again.failed, again.blocked), (3, 0, 0));
+    assert!(!dir.join("runs/line.train.td3.n1.s1/error.json").exists());
 }
 
 #[test]

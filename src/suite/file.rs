@@ -70,7 +70,13 @@ pub struct Experiment {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Train {
-    pub episodes: Spanned<u64>,
+    /// Training episodes (default 100 unless `frames` is given).
+    #[serde(default)]
+    pub episodes: Option<Spanned<u64>>,
+    /// Training frames (environment steps of all agents together); training stops at the end
+    /// of the episode that reaches it.
+    #[serde(default)]
+    pub frames: Option<Spanned<u64>>,
     /// Steps per episode (default: the environment's horizon).
     #[serde(default)]
     pub steps: Option<Spanned<u64>>,
@@ -114,8 +120,9 @@ pub struct Infer {
     pub iterations: Spanned<u64>,
     #[serde(default = "default_noise")]
     pub noise: Spanned<Vec<f64>>,
-    #[serde(default = "default_one")]
-    pub agent: Spanned<u64>,
+    /// The observed agent (default: agent 1, or 0 on a one-agent environment).
+    #[serde(default)]
+    pub agent: Option<Spanned<u64>>,
 }
 
 fn default_groups() -> Spanned<Vec<u64>> {
@@ -404,7 +411,12 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
             ));
         }
     }
-    positive(cx, &e.train.episodes, "train.episodes")?;
+    if let Some(v) = &e.train.episodes {
+        positive(cx, v, "train.episodes")?;
+    }
+    if let Some(v) = &e.train.frames {
+        positive(cx, v, "train.frames")?;
+    }
     if let Some(s) = &e.train.steps {
         positive(cx, s, "train.steps")?;
     }
@@ -509,12 +521,14 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
         }
         positive(cx, &inf.iterations, "infer.iterations")?;
         noise_levels(cx, &inf.noise, "infer.noise")?;
-        if *inf.agent.get_ref() as usize >= n_agents {
-            return Err(cx.err(
-                inf.agent.span(),
-                "infer.agent",
-                format!("allowed 0..{}", n_agents - 1),
-            ));
+        if let Some(a) = &inf.agent {
+            if *a.get_ref() as usize >= n_agents {
+                return Err(cx.err(
+                    a.span(),
+                    "infer.agent",
+                    format!("allowed 0..{}", n_agents - 1),
+                ));
+            }
         }
     }
     Ok(())

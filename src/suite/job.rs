@@ -4,10 +4,9 @@
 
 use std::path::Path;
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 use eftb_api::{EnvSpec, Params};
-use eftb_baselines::td3::{Td3, Td3Config};
-use eftb_baselines::CharacterSpace;
+use eftb_baselines::registry;
 
 use super::plan::{Job, Run};
 use crate::cli;
@@ -15,56 +14,41 @@ use crate::cli;
 /// The multi-character policy's learner name.
 pub const EFT_LEARNER: &str = "eft";
 
+/// `eftb train`'s default number of episodes when neither episodes nor frames are given.
+pub const DEFAULT_EPISODES: u64 = 100;
+
 /// The EFT methods `eftb eval --method` takes.
 pub const EFT_METHODS: &[&str] = &["proposed", "fce", "without", "oracle"];
 
-/// The learners `eftb train --algo` takes today.
+/// The learners `eftb train --algo` takes (the registry, `eftb algos`).
 pub fn learners() -> Vec<&'static str> {
-    vec![EFT_LEARNER, "td3"]
+    registry::algos().iter().map(|e| e.name).collect()
 }
 
 /// Whether `algo` can train on `spec` (a short reason when not).
 pub fn check_learner(algo: &str, spec: &EnvSpec) -> Result<(), String> {
-    if !learners().contains(&algo) {
-        return Err(format!(
+    let entry = registry::find(algo).map_err(|_| {
+        format!(
             "unknown learner `{algo}`; allowed: {}",
             learners().join(", ")
-        ));
-    }
-    let k = spec.n_components();
-    let space = CharacterSpace::new_box(vec![0.0; k], vec![1.0; k]).map_err(|e| e.to_string())?;
-    let config = Td3Config {
-        character_input: algo == EFT_LEARNER,
-        ..Td3Config::default()
-    };
-    Td3::new(spec, space, config, 0)
-        .map(|_| ())
-        .map_err(|e| format!("`{algo}` cannot act on {}: {e}", spec.id))
+        )
+    })?;
+    entry.check_env(spec).map_err(|e| e.to_string())
 }
 
-/// Whether a learner's configuration table is valid for it: known keys, values of the right type.
+/// Whether a learner's configuration table is valid for it: known keys, values in range.
 pub fn check_config(algo: &str, table: &toml::Table) -> Result<(), String> {
-    let defaults = serde_json::to_value(Td3Config::default()).map_err(|e| e.to_string())?;
-    let allowed: Vec<String> = defaults
-        .as_object()
-        .map(|o| o.keys().cloned().collect())
-        .unwrap_or_default();
-    for k in table.keys() {
-        if !allowed.contains(k) || k == "character_input" {
-            return Err(format!(
-                "unknown key `{k}` for `{algo}`; allowed: {}",
-                allowed
-                    .iter()
-                    .filter(|a| *a != "character_input")
-                    .cloned()
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ));
-        }
-    }
-    let json = super::file::table_json(table);
-    let cfg: Td3Config = serde_json::from_value(json).map_err(|e| e.to_string())?;
-    cfg.validate().map_err(|e| e.to_string())
+    let entry = registry::find(algo).map_err(|e| e.to_string())?;
+    let json = super::file::table_json(table).to_string();
+    let no_files = |p: &str| Err(format!("{p}: files are not read from suite files"));
+    let cfg = eftb_baselines::config::apply_overrides(
+        entry.name,
+        &(entry.default_config)(),
+        &[json],
+        &no_files,
+    )
+    .map_err(|e| e.to_string())?;
+    (entry.check_config)(&cfg).map(|_| ()).map_err(|e| e.to_string())
 }
 
 /// Whether `imagination` is available on the environment.
@@ -78,16 +62,16 @@ pub fn check_imagination(imagination: &str, env: &str, params: &Params) -> Resul
     }
 }
 
-/// Whether a baseline trains in the evaluation's society (once per n and seed). Today's
-/// `eftb train` has no society at training, so baselines train once per seed.
-pub fn trains_in_society(_algo: &str) -> bool {
-    false
+/// Whether a learner trains in the evaluation's society (once per n and seed, `--groups n`):
+/// every learner that does not take the character as an input (BASELINES.md).
+pub fn trains_in_society(algo: &str) -> bool {
+    registry::find(algo).is_ok_and(|e| !e.character_conditioned)
 }
 
-/// Whether evaluating a baseline needs the EFT policy (today the society's other agents act
-/// with it: `eftb eval --method without --without-checkpoint BASELINE`).
+/// Whether evaluating a baseline needs the EFT policy: no, `eftb eval --method policy` runs the
+/// baseline's policy for every agent in the society it was trained in.
 pub fn baseline_eval_needs_policy() -> bool {
-    true
+    false
 }
 
 /// The files a finished run of this kind leaves in its folder.
@@ -110,33 +94,26 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
         Job::Train {
             algo,
             episodes,
+            frames,
             steps,
             space,
             config,
             groups,
-        } => {
-            if groups.is_some() {
-                bail!("training in a society is not supported by this eftb train");
-            }
-            let algo = match algo.as_str() {
-                "eft" => cli::train::Algo::Eft,
-                "td3" => cli::train::Algo::Td3,
-                other => bail!("unknown learner `{other}`"),
-            };
-            cli::train::run(cli::train::Args {
-                env: run.env.clone(),
-                params: params(run),
-                algo,
-                episodes: *episodes,
-                steps: *steps,
-                seed: run.seed,
-                out: dir.to_path_buf(),
-                space: space.clone(),
-                config: config.clone(),
-                relabel: None,
-                checkpoint_every: 0,
-            })
-        }
+        } => cli::train::run(cli::train::Args {
+            env: run.env.clone(),
+            params: params(run),
+            algo: algo.clone(),
+            episodes: *episodes,
+            frames: *frames,
+            steps: *steps,
+            seed: run.seed,
+            out: dir.to_path_buf(),
+            space: space.clone(),
+            groups: *groups,
+            config: config.iter().cloned().collect(),
+            relabel: None,
+            checkpoint_every: 0,
+        }),
         Job::Eval {
             method,
             groups,
@@ -151,23 +128,25 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             policy,
             baseline,
         } => {
-            let policy = policy
-                .as_deref()
-                .ok_or_else(|| anyhow::anyhow!("evaluation needs the EFT policy's run"))?;
-            let (m, without) = if EFT_METHODS.contains(&method.as_str()) {
-                (method.as_str(), None)
-            } else {
-                let b = baseline
+            let eft = EFT_METHODS.contains(&method.as_str());
+            let (checkpoint, m, groups) = if eft {
+                let p = policy
                     .as_deref()
-                    .ok_or_else(|| anyhow::anyhow!("baseline `{method}` without a training run"))?;
-                ("without", Some(ck(b)))
+                    .ok_or_else(|| anyhow::anyhow!("evaluation needs the EFT policy's run"))?;
+                (ck(p), method.as_str(), Some(*groups))
+            } else {
+                let b = baseline.as_deref().ok_or_else(|| {
+                    anyhow::anyhow!("baseline `{method}` without a training run")
+                })?;
+                // The baseline's own training society (it was trained with --groups n).
+                (ck(b), "policy", None)
             };
             cli::eval::run(cli::eval::Args {
-                checkpoint: ck(policy),
+                checkpoint,
                 env: run.env.clone(),
                 params: params(run),
-                method: crate::eft::think::Method::parse(m).map_err(anyhow::Error::msg)?,
-                groups: *groups,
+                method: cli::eval::EvalMethod::parse(m).map_err(anyhow::Error::msg)?,
+                groups,
                 seeds: *seeds,
                 out: dir.join("eval.csv"),
                 seed: run.seed,
@@ -182,7 +161,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
                 restarts: (*restarts).max(1),
                 noise: *noise as f32,
                 imagination: imagination.clone(),
-                without_checkpoint: without,
+                without_checkpoint: None,
             })
         }
         Job::Infer {
@@ -207,7 +186,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             noise: *noise as f32,
             seed: run.seed,
             out: dir.join("infer.csv"),
-            agent: *agent as usize,
+            agent: agent.map(|a| a as usize),
             lr: 1e-2,
             sigma: 0.4,
             restarts: 1,

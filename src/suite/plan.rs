@@ -18,7 +18,8 @@ use super::job;
 pub enum Job {
     Train {
         algo: String,
-        episodes: u64,
+        episodes: Option<u64>,
+        frames: Option<u64>,
         steps: Option<u64>,
         /// Character space as JSON text.
         space: Option<String>,
@@ -51,7 +52,7 @@ pub enum Job {
         steps: u64,
         iterations: u64,
         noise: f64,
-        agent: u64,
+        agent: Option<u64>,
         policy: String,
     },
 }
@@ -153,7 +154,12 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
             .as_ref()
             .map(|s| table_json(s.get_ref()).to_string());
         let train_steps = e.train.steps.as_ref().map(|s| *s.get_ref());
-        let train_cost = *e.train.episodes.get_ref() * train_steps.unwrap_or(hz).min(hz);
+        let episodes = e.train.episodes.as_ref().map(|v| *v.get_ref());
+        let frames = e.train.frames.as_ref().map(|v| *v.get_ref());
+        let train_cost = match (episodes, frames) {
+            (_, Some(f)) => f,
+            (ep, None) => ep.unwrap_or(job::DEFAULT_EPISODES) * train_steps.unwrap_or(hz).min(hz),
+        };
         let learners: Vec<String> = e.learners.iter().map(|l| l.get_ref().clone()).collect();
         let train_id = |algo: &str, n: Option<u64>, seed: u64| match n {
             Some(n) => format!("{exp}.train.{algo}.n{n}.s{seed}"),
@@ -177,7 +183,8 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                 for n in societies {
                     let job = Job::Train {
                         algo: algo.clone(),
-                        episodes: *e.train.episodes.get_ref(),
+                        episodes,
+                        frames,
                         steps: train_steps,
                         space: space.clone(),
                         config: config.clone(),
@@ -264,7 +271,7 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                                 steps: t,
                                 iterations: *inf.iterations.get_ref(),
                                 noise,
-                                agent: *inf.agent.get_ref(),
+                                agent: inf.agent.as_ref().map(|a| *a.get_ref()),
                                 policy: eft_id(seed),
                             };
                             runs.push(base(seed, id, job, vec![eft_id(seed)], t));

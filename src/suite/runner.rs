@@ -499,7 +499,7 @@ fn execute_one(out: &Path, run: &Run, exec: &Executor) -> Result<()> {
     let stage = rdir.join(format!(".staging-{}-{}", run.id, std::process::id()));
     let _ = std::fs::remove_dir_all(&stage);
     std::fs::create_dir_all(&stage).with_context(|| format!("creating {}", stage.display()))?;
-    let commit = crate::eft::checkpoint::build_commit().to_string();
+    let commit = crate::checkpoint::build_commit().to_string();
     let fingerprint = run.fingerprint();
     write_json(
         &stage.join("run.json"),
