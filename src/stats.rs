@@ -4,8 +4,8 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use statrs::distribution::{ContinuousCDF, StudentsT};
 use serde::Serialize;
+use statrs::distribution::{ContinuousCDF, StudentsT};
 
 /// Mean and a two-sided confidence interval.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -371,9 +371,16 @@ mod tests {
         // task 0: X always above Y (1.0); task 1: identical columns (0.5)
         assert_eq!(probability_of_improvement(&x, &y), 0.75);
         assert_eq!(probability_of_improvement(&y, &x), 0.25);
-        assert_eq!(performance_profile(&x, &[0.0, 2.0, 5.0]), vec![1.0, 0.5, 0.0]);
+        assert_eq!(
+            performance_profile(&x, &[0.0, 2.0, 5.0]),
+            vec![1.0, 0.5, 0.0]
+        );
         let e = stratified_bootstrap(&x, aggregate_iqm, 0.95, 500, 3);
         assert!(e.low <= e.point && e.point <= e.high);
-        assert_eq!(e, stratified_bootstrap(&x, aggregate_iqm, 0.95, 500, 3), "seeded");
+        assert_eq!(
+            e,
+            stratified_bootstrap(&x, aggregate_iqm, 0.95, 500, 3),
+            "seeded"
+        );
     }
 }

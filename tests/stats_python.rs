@@ -79,7 +79,10 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
         "marl_eval": marl, "marl_eval_env": "driving",
     });
     let mut child = Command::new(&py)
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/check_stats.py"))
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/scripts/check_stats.py"
+        ))
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -112,7 +115,12 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
     }
     close(stats::aggregate_iqm(&x), g(&r["iqm"]), 1e-12, "IQM");
     close(stats::aggregate_mean(&x), g(&r["mean"]), 1e-12, "mean");
-    close(stats::probability_of_improvement(&x, &y), g(&r["poi"]), 1e-12, "P(X > Y)");
+    close(
+        stats::probability_of_improvement(&x, &y),
+        g(&r["poi"]),
+        1e-12,
+        "P(X > Y)",
+    );
     for (o, h) in stats::performance_profile(&x, &taus)
         .iter()
         .zip(r["profile"].as_array().unwrap())
@@ -128,15 +136,24 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
         close(e.low, lo, 0.05 * width, &format!("{key} low"));
         close(e.high, hi, 0.05 * width, &format!("{key} high"));
     };
-    check_ci(stats::stratified_bootstrap(&x, stats::aggregate_iqm, 0.95, reps, 1), "iqm_ci");
-    check_ci(stats::stratified_bootstrap(&x, stats::aggregate_mean, 0.95, reps, 2), "mean_ci");
+    check_ci(
+        stats::stratified_bootstrap(&x, stats::aggregate_iqm, 0.95, reps, 1),
+        "iqm_ci",
+    );
+    check_ci(
+        stats::stratified_bootstrap(&x, stats::aggregate_mean, 0.95, reps, 2),
+        "mean_ci",
+    );
     check_ci(
         stats::probability_of_improvement_interval(&x, &y, 0.95, reps, 3),
         "poi_ci",
     );
     // marl-eval read the JSON and gives back our scores as (runs x tasks) matrices.
     let me = &r["marl_eval"];
-    assert!(me["valid"].as_bool().unwrap(), "marl-eval's diagnosis: {me}");
+    assert!(
+        me["valid"].as_bool().unwrap(),
+        "marl-eval's diagnosis: {me}"
+    );
     assert_eq!(me["steps"].as_u64(), Some(1));
     for m in ["proposed", "fce", "without"] {
         let mat = me["return"][m].as_array().unwrap();
@@ -149,7 +166,12 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
                     .find(|s| s.method == m && s.n == *n && s.seed == seed as u64)
                     .unwrap()
                     .focal;
-                close(ours, g(&row[t]), 1e-9, &format!("marl-eval matrix {m} seed {seed} n {n}"));
+                close(
+                    ours,
+                    g(&row[t]),
+                    1e-9,
+                    &format!("marl-eval matrix {m} seed {seed} n {n}"),
+                );
             }
         }
     }

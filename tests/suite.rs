@@ -98,45 +98,86 @@ fn errors_name_file_line_key_and_allowed() {
     let bad_key = TOY.replace("episodes = 4", "episodes = 4\nepochs = 3");
     let e = parse(&bad_key).unwrap_err();
     let at = format!("line {}", line(&bad_key, "epochs"));
-    assert!(e.contains("s.toml") && e.contains(&at) && e.contains("epochs"), "{e}");
+    assert!(
+        e.contains("s.toml") && e.contains(&at) && e.contains("epochs"),
+        "{e}"
+    );
     assert!(e.contains("episodes"), "lists the allowed keys: {e}");
 
     let e = parse(&TOY.replace("toy/line", "toy/nowhere")).unwrap_err();
     assert!(e.starts_with("s.toml:6: `env`"), "{e}");
-    assert!(e.contains("unknown environment") && e.contains("mpe/simple_spread"), "{e}");
+    assert!(
+        e.contains("unknown environment") && e.contains("mpe/simple_spread"),
+        "{e}"
+    );
 
     let e = parse(&TOY.replace(r#""eft", "td3""#, r#""eft", "ppo9""#)).unwrap_err();
-    assert!(e.starts_with("s.toml:8: `learners`") && e.contains("allowed: eft, td3"), "{e}");
+    assert!(
+        e.starts_with("s.toml:8: `learners`") && e.contains("allowed: eft, td3"),
+        "{e}"
+    );
 
     let e = parse(&TOY.replace("learning_starts = 20\nrandom_transitions = 20\nbatch_size = 16\nhidden = [8]\n\n[experiment.train.config.td3]", "tau = 7.0\n\n[experiment.train.config.td3]")).unwrap_err();
-    assert!(e.contains("train.config.eft") && e.contains("tau"), "a value out of range: {e}");
+    assert!(
+        e.contains("train.config.eft") && e.contains("tau"),
+        "a value out of range: {e}"
+    );
 
     let e = parse(&TOY.replace(r#""oracle""#, r#""psychic""#)).unwrap_err();
-    assert!(e.contains("`methods`") && e.contains("proposed, fce, without, oracle"), "{e}");
+    assert!(
+        e.contains("`methods`") && e.contains("proposed, fce, without, oracle"),
+        "{e}"
+    );
 
     let e = parse(&TOY.replace("groups = [1, 2]", "groups = [1, 3]")).unwrap_err();
-    assert!(e.starts_with("s.toml:10: `groups`") && e.contains("allowed 1..=2"), "{e}");
+    assert!(
+        e.starts_with("s.toml:10: `groups`") && e.contains("allowed 1..=2"),
+        "{e}"
+    );
 
     let e = parse(&TOY.replace("noise = [0.0, 0.1]", "noise = [-0.1]")).unwrap_err();
     assert!(e.contains("`eval.noise`") && e.contains(">= 0"), "{e}");
 
-    let e = parse(&TOY.replace("batch_size = 16\nhidden = [8]\n\n[experiment.train.config.td3]", "batch_sz = 16\n\n[experiment.train.config.td3]")).unwrap_err();
-    assert!(e.contains("train.config.eft") && e.contains("batch_sz") && e.contains("batch_size"), "{e}");
+    let e = parse(&TOY.replace(
+        "batch_size = 16\nhidden = [8]\n\n[experiment.train.config.td3]",
+        "batch_sz = 16\n\n[experiment.train.config.td3]",
+    ))
+    .unwrap_err();
+    assert!(
+        e.contains("train.config.eft") && e.contains("batch_sz") && e.contains("batch_size"),
+        "{e}"
+    );
 
     let e = parse(&TOY.replace("name = \"line\"", "name = \"line\"\nfoo = 1")).unwrap_err();
     assert!(e.contains("foo") && e.contains("line 6"), "{e}");
 
     let e = parse(&TOY.replace("characters = [[0.5, 0.2]]", "characters = [[0.5]]")).unwrap_err();
-    assert!(e.contains("`infer.characters`") && e.contains("K = 2"), "{e}");
+    assert!(
+        e.contains("`infer.characters`") && e.contains("K = 2"),
+        "{e}"
+    );
 
-    let e = parse(&TOY.replace("imagination", "x").replace("[experiment.eval]", "[experiment.eval]\nimagination = \"kinematic\"")).unwrap_err();
-    assert!(e.contains("`eval.imagination`") && e.contains("driving"), "{e}");
+    let e = parse(&TOY.replace("imagination", "x").replace(
+        "[experiment.eval]",
+        "[experiment.eval]\nimagination = \"kinematic\"",
+    ))
+    .unwrap_err();
+    assert!(
+        e.contains("`eval.imagination`") && e.contains("driving"),
+        "{e}"
+    );
 
     // The command line says the same, and runs nothing.
     let f = common::tmp("suite", "bad.toml");
     std::fs::write(&f, TOY.replace("toy/line", "toy/nowhere")).unwrap();
     let out = fresh("bad-out");
-    let (ok, _, err) = common::eftb(&["suite", "run", f.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let (ok, _, err) = common::eftb(&[
+        "suite",
+        "run",
+        f.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(!ok && err.contains("bad.toml:6: `env`"), "{err}");
     assert!(!out.exists(), "nothing was written for a bad suite");
 }
@@ -163,7 +204,13 @@ fn expansion_follows_the_society_rules() {
     // Per seed and n: proposed at 2 noise levels, fce, without, oracle, td3.
     assert_eq!(evals.len(), 2 * 2 * 6);
     for r in &evals {
-        if let Job::Eval { method, noise, groups, .. } = &r.job {
+        if let Job::Eval {
+            method,
+            noise,
+            groups,
+            ..
+        } = &r.job
+        {
             if method != "proposed" {
                 assert_eq!(*noise, 0.0, "noise only varies for proposed: {}", r.id);
             }
@@ -195,7 +242,10 @@ fn same_results_for_any_jobs_resume_and_changed_suites() {
     let one = fresh("j1");
     let two = fresh("j2");
     let o1 = run_suite(&s, &one, &opts(1)).unwrap();
-    assert_eq!((o1.done, o1.failed, o1.ran), (expand(&s).len(), 0, expand(&s).len()));
+    assert_eq!(
+        (o1.done, o1.failed, o1.ran),
+        (expand(&s).len(), 0, expand(&s).len())
+    );
     let o2 = run_suite(&s, &two, &opts(3)).unwrap();
     assert_eq!(o2.done, o1.done);
     let (f1, f2) = (result_files(&one), result_files(&two));
@@ -206,15 +256,32 @@ fn same_results_for_any_jobs_resume_and_changed_suites() {
     let before = std::fs::read(one.join("runs/line.train.eft.s0/done.json")).unwrap();
     let again = run_suite(&s, &one, &opts(2)).unwrap();
     assert_eq!((again.ran, again.skipped), (0, o1.done));
-    assert_eq!(std::fs::read(one.join("runs/line.train.eft.s0/done.json")).unwrap(), before);
+    assert_eq!(
+        std::fs::read(one.join("runs/line.train.eft.s0/done.json")).unwrap(),
+        before
+    );
 
     // A changed suite under the started folder is refused, naming the runs.
     let changed = parse(&TOY.replace("iterations = 5\nnoise", "iterations = 6\nnoise")).unwrap();
     let e = format!("{:#}", run_suite(&changed, &one, &opts(2)).unwrap_err());
-    assert!(e.contains("line.eval.proposed.n1.x0.s0 (changed)") && e.contains("--force"), "{e}");
-    assert!(!e.contains("line.eval.fce"), "only the runs that differ: {e}");
+    assert!(
+        e.contains("line.eval.proposed.n1.x0.s0 (changed)") && e.contains("--force"),
+        "{e}"
+    );
+    assert!(
+        !e.contains("line.eval.fce"),
+        "only the runs that differ: {e}"
+    );
     // With --force only the changed runs run again; the old ones are kept aside.
-    let forced = run_suite(&changed, &one, &Options { force: true, ..opts(2) }).unwrap();
+    let forced = run_suite(
+        &changed,
+        &one,
+        &Options {
+            force: true,
+            ..opts(2)
+        },
+    )
+    .unwrap();
     assert_eq!(forced.ran, 8, "2 seeds x 2 n x 2 noise levels of proposed");
     assert!(one.join("stale").read_dir().unwrap().count() == 8);
 
@@ -228,7 +295,11 @@ fn same_results_for_any_jobs_resume_and_changed_suites() {
     for row in &table {
         let xs: Vec<f64> = scores
             .iter()
-            .filter(|s| s["method"] == row["method"] && s["n"] == row["n"] && (s["method"] != "proposed" || s["noise"] == "0"))
+            .filter(|s| {
+                s["method"] == row["method"]
+                    && s["n"] == row["n"]
+                    && (s["method"] != "proposed" || s["noise"] == "0")
+            })
             .map(|s| s["focal_return"].parse().unwrap())
             .collect();
         let mean: f64 = row["mean"].parse().unwrap();
@@ -237,8 +308,13 @@ fn same_results_for_any_jobs_resume_and_changed_suites() {
     }
     let agg = read_rows(&rep.join("aggregate.csv"));
     assert_eq!(agg.len(), 5);
-    assert!(agg.iter().filter(|a| a["method"] != "without").all(|a| !a["p_improvement"].is_empty()));
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(rep.join("marl_eval.json")).unwrap()).unwrap();
+    assert!(agg
+        .iter()
+        .filter(|a| a["method"] != "without")
+        .all(|a| !a["p_improvement"].is_empty()));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rep.join("marl_eval.json")).unwrap())
+            .unwrap();
     let run = &json["toy"]["line_n2"]["proposed"]["run_1"];
     assert_eq!(run["step_0"]["return"].as_array().unwrap().len(), 2);
     assert_eq!(run["absolute_metrics"]["return"], run["step_0"]["return"]);
@@ -248,7 +324,12 @@ fn read_rows(p: &Path) -> Vec<BTreeMap<String, String>> {
     let mut r = csv::Reader::from_path(p).unwrap();
     let h: Vec<String> = r.headers().unwrap().iter().map(str::to_string).collect();
     r.records()
-        .map(|rec| h.iter().cloned().zip(rec.unwrap().iter().map(str::to_string)).collect())
+        .map(|rec| {
+            h.iter()
+                .cloned()
+                .zip(rec.unwrap().iter().map(str::to_string))
+                .collect()
+        })
         .collect()
 }
 
@@ -267,13 +348,23 @@ fn a_failed_run_is_recorded_and_retried() {
     };
     let o = run_suite_with(&s, &dir, &opts(2), &failing).unwrap();
     assert_eq!(o.failed, 2);
-    assert_eq!(o.blocked, 1, "the td3 evaluation at n = 1, seed 1 waits on the failed training");
+    assert_eq!(
+        o.blocked, 1,
+        "the td3 evaluation at n = 1, seed 1 waits on the failed training"
+    );
     assert_eq!(o.done, expand(&s).len() - 3);
     let err = std::fs::read_to_string(dir.join("runs/line.train.td3.n1.s1/error.json")).unwrap();
     assert!(err.contains("NaN critic loss"));
     let manifest = std::fs::read_to_string(dir.join("manifest.csv")).unwrap();
-    assert!(manifest.contains("line.eval.fce.n1.s0,eval,line,0,failed") && manifest.contains("injected panic"), "{manifest}");
-    assert!(manifest.contains("blocked") && manifest.contains("dependency failed: line.train.td3.n1.s1"));
+    assert!(
+        manifest.contains("line.eval.fce.n1.s0,eval,line,0,failed")
+            && manifest.contains("injected panic"),
+        "{manifest}"
+    );
+    assert!(
+        manifest.contains("blocked")
+            && manifest.contains("dependency failed: line.train.td3.n1.s1")
+    );
     // Run again with the real jobs: only the three run.
     let again = run_suite(&s, &dir, &opts(2)).unwrap();
     assert_eq!((again.ran, again.failed, again.blocked), (3, 0, 0));
@@ -286,8 +377,24 @@ fn shards_merged_equal_the_whole_suite() {
     let whole = fresh("whole");
     run_suite(&s, &whole, &opts(2)).unwrap();
     let (a, b) = (fresh("shard0"), fresh("shard1"));
-    run_suite(&s, &a, &Options { shard: Some((0, 2)), ..opts(2) }).unwrap();
-    run_suite(&s, &b, &Options { shard: Some((1, 2)), ..opts(2) }).unwrap();
+    run_suite(
+        &s,
+        &a,
+        &Options {
+            shard: Some((0, 2)),
+            ..opts(2)
+        },
+    )
+    .unwrap();
+    run_suite(
+        &s,
+        &b,
+        &Options {
+            shard: Some((1, 2)),
+            ..opts(2)
+        },
+    )
+    .unwrap();
     assert!(result_files(&a).len() < result_files(&whole).len());
     let merged = fresh("merged");
     let entries = eftb::suite::merge::merge(&[a.as_path(), b.as_path()], &merged).unwrap();
@@ -297,8 +404,24 @@ fn shards_merged_equal_the_whole_suite() {
     eftb::suite::merge::merge(&[a.as_path(), b.as_path()], &merged).unwrap();
     let other = fresh("other");
     let s2 = parse(&TOY.replace("seeds = [0, 1]", "seeds = [0, 1, 2]")).unwrap();
-    run_suite(&s2, &other, &Options { dry_run: true, ..opts(1) }).unwrap();
-    run_suite(&s2, &other, &Options { shard: Some((2, 3)), ..opts(1) }).unwrap();
+    run_suite(
+        &s2,
+        &other,
+        &Options {
+            dry_run: true,
+            ..opts(1)
+        },
+    )
+    .unwrap();
+    run_suite(
+        &s2,
+        &other,
+        &Options {
+            shard: Some((2, 3)),
+            ..opts(1)
+        },
+    )
+    .unwrap();
     let e = eftb::suite::merge::merge(&[a.as_path(), other.as_path()], &fresh("m2")).unwrap_err();
     assert!(format!("{e:#}").contains("different suite"), "{e:#}");
 }
@@ -311,7 +434,16 @@ fn kill_9_mid_suite_then_resume() {
     std::fs::write(&file, TOY.replace("episodes = 4", "episodes = 150")).unwrap();
     let dir = fresh("killed");
     let mut child = Command::new(env!("CARGO_BIN_EXE_eftb"))
-        .args(["suite", "run", file.to_str().unwrap(), "--out", dir.to_str().unwrap(), "--jobs", "2", "--no-report"])
+        .args([
+            "suite",
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+            "--jobs",
+            "2",
+            "--no-report",
+        ])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -336,7 +468,11 @@ fn kill_9_mid_suite_then_resume() {
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     let at_kill = finished(&dir);
-    assert!(at_kill.len() >= 3 && at_kill.len() < total, "killed mid-suite: {} of {total}", at_kill.len());
+    assert!(
+        at_kill.len() >= 3 && at_kill.len() < total,
+        "killed mid-suite: {} of {total}",
+        at_kill.len()
+    );
     // Every run folder that exists is complete and marked done; partial work is only in
     // staging folders, which never count.
     let s = Suite::load(&file).unwrap();
@@ -348,15 +484,35 @@ fn kill_9_mid_suite_then_resume() {
     }
     let kept: BTreeMap<String, Vec<u8>> = at_kill
         .iter()
-        .map(|id| (id.clone(), std::fs::read(dir.join("runs").join(id).join("done.json")).unwrap()))
+        .map(|id| {
+            (
+                id.clone(),
+                std::fs::read(dir.join("runs").join(id).join("done.json")).unwrap(),
+            )
+        })
         .collect();
     // Resume with the command line.
-    let (ok, out, err) = common::eftb(&["suite", "run", file.to_str().unwrap(), "--out", dir.to_str().unwrap(), "--jobs", "2"]);
+    let (ok, out, err) = common::eftb(&[
+        "suite",
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--jobs",
+        "2",
+    ]);
     assert!(ok, "{out}{err}");
-    assert!(out.contains(&format!("{} already finished", at_kill.len())), "{out}");
+    assert!(
+        out.contains(&format!("{} already finished", at_kill.len())),
+        "{out}"
+    );
     assert!(out.contains("report.html"), "{out}");
     for (id, d) in &kept {
-        assert_eq!(&std::fs::read(dir.join("runs").join(id).join("done.json")).unwrap(), d, "{id} was redone");
+        assert_eq!(
+            &std::fs::read(dir.join("runs").join(id).join("done.json")).unwrap(),
+            d,
+            "{id} was redone"
+        );
     }
     let clean = fresh("unkilled");
     run_suite(&s, &clean, &opts(2)).unwrap();

@@ -107,7 +107,8 @@ pub struct Data {
 }
 
 fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
-    let mut r = csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut r =
+        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
     let header: Vec<String> = r.headers()?.iter().map(str::to_string).collect();
     let mut rows = Vec::new();
     for rec in r.records() {
@@ -354,7 +355,9 @@ pub fn table(data: &Data, experiment: &str) -> Vec<Cell> {
             });
         }
     }
-    let tested: Vec<usize> = (0..cells.len()).filter(|&i| cells[i].welch.is_some()).collect();
+    let tested: Vec<usize> = (0..cells.len())
+        .filter(|&i| cells[i].welch.is_some())
+        .collect();
     let adj = stats::holm(
         &tested
             .iter()
@@ -477,9 +480,16 @@ fn stats_seed(experiment: &str, i: u64) -> u64 {
     crate::seed::derive(SEED ^ u64::from_str_radix(&h, 16).unwrap_or(0), i)
 }
 
+/// One point of a curve: `(episode or iteration, the point, how many runs it averages)`.
+pub type CurvePoint = (u64, Pt, usize);
+/// Learning curves of one experiment: `(learner, points)`.
+pub type Curves = Vec<(String, Vec<CurvePoint>)>;
+/// Inference curves of one experiment: `(T, noise, points)`.
+pub type L1Curves = Vec<(u64, f64, Vec<CurvePoint>)>;
+
 /// Per learner, per episode: the mean over seeds (and its 95% interval) of the training return,
 /// smoothed over a window of episodes, against frames.
-pub fn curves(data: &Data, experiment: &str) -> Vec<(String, Vec<(u64, Pt, usize)>)> {
+pub fn curves(data: &Data, experiment: &str) -> Curves {
     let learners = ordered(
         data.curves
             .iter()
@@ -502,9 +512,17 @@ pub fn curves(data: &Data, experiment: &str) -> Vec<(String, Vec<(u64, Pt, usize
             while e < len {
                 let per_seed: Vec<f64> = cs
                     .iter()
-                    .map(|c| stats::mean(&c.rows[e + 1 - window..=e].iter().map(|r| r.2).collect::<Vec<_>>()))
+                    .map(|c| {
+                        stats::mean(
+                            &c.rows[e + 1 - window..=e]
+                                .iter()
+                                .map(|r| r.2)
+                                .collect::<Vec<_>>(),
+                        )
+                    })
                     .collect();
-                let frames = stats::mean(&cs.iter().map(|c| c.rows[e].1 as f64).collect::<Vec<_>>());
+                let frames =
+                    stats::mean(&cs.iter().map(|c| c.rows[e].1 as f64).collect::<Vec<_>>());
                 let s = stats::ci95(&per_seed);
                 pts.push((
                     cs[0].rows[e].0,
@@ -527,13 +545,20 @@ pub fn curves(data: &Data, experiment: &str) -> Vec<(String, Vec<(u64, Pt, usize
 }
 
 /// Inference: mean L1 against iterations, per trajectory length T (at the lowest noise level).
-pub fn l1_curves(data: &Data, experiment: &str) -> Vec<(u64, f64, Vec<(u64, Pt, usize)>)> {
-    let ts: Vec<&Trace> = data.traces.iter().filter(|t| t.experiment == experiment).collect();
+pub fn l1_curves(data: &Data, experiment: &str) -> L1Curves {
+    let ts: Vec<&Trace> = data
+        .traces
+        .iter()
+        .filter(|t| t.experiment == experiment)
+        .collect();
     let keys: BTreeSet<(u64, u64)> = ts.iter().map(|t| (t.steps, t.noise.to_bits())).collect();
     let mut out = Vec::new();
     for (steps, nb) in keys {
         let noise = f64::from_bits(nb);
-        let group: Vec<&&Trace> = ts.iter().filter(|t| t.steps == steps && t.noise == noise).collect();
+        let group: Vec<&&Trace> = ts
+            .iter()
+            .filter(|t| t.steps == steps && t.noise == noise)
+            .collect();
         let len = group.iter().map(|t| t.l1.len()).min().unwrap_or(0);
         let stride = (len / 100).max(1);
         let mut pts = Vec::new();
@@ -570,7 +595,11 @@ pub struct NoiseRow {
 }
 
 pub fn noise_study(data: &Data, experiment: &str) -> Vec<NoiseRow> {
-    let ts: Vec<&Trace> = data.traces.iter().filter(|t| t.experiment == experiment).collect();
+    let ts: Vec<&Trace> = data
+        .traces
+        .iter()
+        .filter(|t| t.experiment == experiment)
+        .collect();
     let tmax = ts.iter().map(|t| t.steps).max();
     let props: Vec<&Score> = data
         .scores
@@ -594,7 +623,11 @@ pub fn noise_study(data: &Data, experiment: &str) -> Vec<NoiseRow> {
                 .map(|t| t.accuracy())
                 .collect();
             // A seed's reward: its proposed score averaged over the n levels.
-            let seeds: BTreeSet<u64> = props.iter().filter(|s| s.noise == noise).map(|s| s.seed).collect();
+            let seeds: BTreeSet<u64> = props
+                .iter()
+                .filter(|s| s.noise == noise)
+                .map(|s| s.seed)
+                .collect();
             let rew: Vec<f64> = seeds
                 .iter()
                 .map(|&seed| {
@@ -651,7 +684,18 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
     // scores.csv
     write_csv_atomic(
         &out.join("scores.csv"),
-        &strings(&["experiment", "env", "method", "n", "noise", "seed", "focal_return", "mean_return", "eval_seeds", "run"]),
+        &strings(&[
+            "experiment",
+            "env",
+            "method",
+            "n",
+            "noise",
+            "seed",
+            "focal_return",
+            "mean_return",
+            "eval_seeds",
+            "run",
+        ]),
         data.scores.iter().map(|s| {
             vec![
                 s.experiment.clone(),
@@ -667,10 +711,27 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
             ]
         }),
     )?;
-    let tables: Vec<(String, Vec<Cell>)> = exps.iter().map(|e| (e.clone(), table(&data, e))).collect();
+    let tables: Vec<(String, Vec<Cell>)> =
+        exps.iter().map(|e| (e.clone(), table(&data, e))).collect();
     write_csv_atomic(
         &out.join("table.csv"),
-        &strings(&["experiment", "method", "n", "runs", "mean", "std", "ci95_low", "ci95_high", "reference", "welch_t", "welch_df", "p", "p_holm", "significant", "best"]),
+        &strings(&[
+            "experiment",
+            "method",
+            "n",
+            "runs",
+            "mean",
+            "std",
+            "ci95_low",
+            "ci95_high",
+            "reference",
+            "welch_t",
+            "welch_df",
+            "p",
+            "p_holm",
+            "significant",
+            "best",
+        ]),
         tables.iter().flat_map(|(e, cells)| {
             let reference = data.reference.get(e).cloned().unwrap_or_default();
             cells.iter().map(move |c| {
@@ -694,10 +755,28 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
             })
         }),
     )?;
-    let aggs: Vec<(String, Vec<Aggregate>)> = exps.iter().map(|e| (e.clone(), aggregates(&data, e))).collect();
+    let aggs: Vec<(String, Vec<Aggregate>)> = exps
+        .iter()
+        .map(|e| (e.clone(), aggregates(&data, e)))
+        .collect();
     write_csv_atomic(
         &out.join("aggregate.csv"),
-        &strings(&["experiment", "method", "runs", "tasks", "iqm", "iqm_low", "iqm_high", "mean", "mean_low", "mean_high", "reference", "p_improvement", "p_improvement_low", "p_improvement_high"]),
+        &strings(&[
+            "experiment",
+            "method",
+            "runs",
+            "tasks",
+            "iqm",
+            "iqm_low",
+            "iqm_high",
+            "mean",
+            "mean_low",
+            "mean_high",
+            "reference",
+            "p_improvement",
+            "p_improvement_low",
+            "p_improvement_high",
+        ]),
         aggs.iter().flat_map(|(e, rows)| {
             let reference = data.reference.get(e).cloned().unwrap_or_default();
             rows.iter().map(move |a| {
@@ -725,7 +804,11 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
     let mut profiles: BTreeMap<String, Vec<Series>> = BTreeMap::new();
     for e in &exps {
         let scores = main_scores(&data, e);
-        let all: Vec<f64> = scores.iter().map(|s| s.focal).filter(|v| v.is_finite()).collect();
+        let all: Vec<f64> = scores
+            .iter()
+            .map(|s| s.focal)
+            .filter(|v| v.is_finite())
+            .collect();
         if all.is_empty() {
             continue;
         }
@@ -738,36 +821,106 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
             let mut pts = Vec::new();
             for (t, p) in taus.iter().zip(&prof) {
                 profile_rows.push(vec![e.clone(), m.clone(), f(*t), f(*p)]);
-                pts.push(Pt { x: *t, y: *p, lo: f64::NAN, hi: f64::NAN });
+                pts.push(Pt {
+                    x: *t,
+                    y: *p,
+                    lo: f64::NAN,
+                    hi: f64::NAN,
+                });
             }
-            profiles.entry(e.clone()).or_default().push(Series { name: m, points: pts });
+            profiles.entry(e.clone()).or_default().push(Series {
+                name: m,
+                points: pts,
+            });
         }
     }
-    write_csv_atomic(&out.join("profiles.csv"), &strings(&["experiment", "method", "tau", "fraction_above"]), profile_rows)?;
-    let curve_data: Vec<(String, Vec<(String, Vec<(u64, Pt, usize)>)>)> = exps.iter().map(|e| (e.clone(), curves(&data, e))).collect();
+    write_csv_atomic(
+        &out.join("profiles.csv"),
+        &strings(&["experiment", "method", "tau", "fraction_above"]),
+        profile_rows,
+    )?;
+    let curve_data: Vec<(String, Curves)> =
+        exps.iter().map(|e| (e.clone(), curves(&data, e))).collect();
     write_csv_atomic(
         &out.join("curves.csv"),
-        &strings(&["experiment", "learner", "episode", "frames", "mean_return", "ci95_low", "ci95_high", "runs"]),
+        &strings(&[
+            "experiment",
+            "learner",
+            "episode",
+            "frames",
+            "mean_return",
+            "ci95_low",
+            "ci95_high",
+            "runs",
+        ]),
         curve_data.iter().flat_map(|(e, ls)| {
             ls.iter().flat_map(move |(l, pts)| {
-                pts.iter().map(move |(ep, p, n)| vec![e.clone(), l.clone(), ep.to_string(), f(p.x), f(p.y), f(p.lo), f(p.hi), n.to_string()])
+                pts.iter().map(move |(ep, p, n)| {
+                    vec![
+                        e.clone(),
+                        l.clone(),
+                        ep.to_string(),
+                        f(p.x),
+                        f(p.y),
+                        f(p.lo),
+                        f(p.hi),
+                        n.to_string(),
+                    ]
+                })
             })
         }),
     )?;
-    let l1_data: Vec<(String, Vec<(u64, f64, Vec<(u64, Pt, usize)>)>)> = exps.iter().map(|e| (e.clone(), l1_curves(&data, e))).collect();
+    let l1_data: Vec<(String, L1Curves)> = exps
+        .iter()
+        .map(|e| (e.clone(), l1_curves(&data, e)))
+        .collect();
     write_csv_atomic(
         &out.join("infer_l1.csv"),
-        &strings(&["experiment", "steps", "noise", "iteration", "mean_l1", "ci95_low", "ci95_high", "runs"]),
+        &strings(&[
+            "experiment",
+            "steps",
+            "noise",
+            "iteration",
+            "mean_l1",
+            "ci95_low",
+            "ci95_high",
+            "runs",
+        ]),
         l1_data.iter().flat_map(|(e, groups)| {
             groups.iter().flat_map(move |(t, x, pts)| {
-                pts.iter().map(move |(it, p, n)| vec![e.clone(), t.to_string(), f(*x), it.to_string(), f(p.y), f(p.lo), f(p.hi), n.to_string()])
+                pts.iter().map(move |(it, p, n)| {
+                    vec![
+                        e.clone(),
+                        t.to_string(),
+                        f(*x),
+                        it.to_string(),
+                        f(p.y),
+                        f(p.lo),
+                        f(p.hi),
+                        n.to_string(),
+                    ]
+                })
             })
         }),
     )?;
-    let noise_data: Vec<(String, Vec<NoiseRow>)> = exps.iter().map(|e| (e.clone(), noise_study(&data, e))).collect();
+    let noise_data: Vec<(String, Vec<NoiseRow>)> = exps
+        .iter()
+        .map(|e| (e.clone(), noise_study(&data, e)))
+        .collect();
     write_csv_atomic(
         &out.join("noise.csv"),
-        &strings(&["experiment", "noise", "accuracy_mean", "accuracy_ci95_low", "accuracy_ci95_high", "accuracy_runs", "proposed_return_mean", "proposed_return_ci95_low", "proposed_return_ci95_high", "return_runs"]),
+        &strings(&[
+            "experiment",
+            "noise",
+            "accuracy_mean",
+            "accuracy_ci95_low",
+            "accuracy_ci95_high",
+            "accuracy_runs",
+            "proposed_return_mean",
+            "proposed_return_ci95_low",
+            "proposed_return_ci95_high",
+            "return_runs",
+        ]),
         noise_data.iter().flat_map(|(e, rows)| {
             rows.iter().map(move |r| {
                 let a = r.accuracy;
@@ -823,14 +976,27 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
         data.runs.len()
     );
     for e in &exps {
-        let env = data.runs.iter().find(|r| &r.experiment == e).map_or(String::new(), |r| r.env.clone());
+        let env = data
+            .runs
+            .iter()
+            .find(|r| &r.experiment == e)
+            .map_or(String::new(), |r| r.env.clone());
         let reference = data.reference.get(e).cloned().unwrap_or_default();
         let _ = writeln!(md, "## {e} (`{env}`)\n");
         let _ = write!(html, "<h2>{} (<code>{}</code>)</h2>", esc(e), esc(&env));
-        let cells = &tables.iter().find(|(x, _)| x == e).expect("table per experiment").1;
+        let cells = &tables
+            .iter()
+            .find(|(x, _)| x == e)
+            .expect("table per experiment")
+            .1;
         let mut plots = Vec::new();
         if !cells.is_empty() {
-            let ns: Vec<u64> = cells.iter().map(|c| c.n).collect::<BTreeSet<_>>().into_iter().collect();
+            let ns: Vec<u64> = cells
+                .iter()
+                .map(|c| c.n)
+                .collect::<BTreeSet<_>>()
+                .into_iter()
+                .collect();
             let methods = ordered(cells.iter().map(|c| c.method.clone()));
             let runs = cells.iter().map(|c| c.summary.n).max().unwrap_or(0);
             let _ = writeln!(md, "Return per method and diversity level n (reference `{reference}`, up to {runs} training seeds; `table.csv`):\n");
@@ -871,12 +1037,15 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
                         m.clone(),
                         ns.iter()
                             .map(|n| {
-                                cells.iter().find(|c| &c.method == m && c.n == *n).map(|c| Pt {
-                                    x: *n as f64,
-                                    y: c.summary.mean,
-                                    lo: c.summary.low(),
-                                    hi: c.summary.high(),
-                                })
+                                cells
+                                    .iter()
+                                    .find(|c| &c.method == m && c.n == *n)
+                                    .map(|c| Pt {
+                                        x: *n as f64,
+                                        y: c.summary.mean,
+                                        lo: c.summary.low(),
+                                        hi: c.summary.high(),
+                                    })
                             })
                             .collect(),
                     )
@@ -890,76 +1059,225 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
                 &series,
             ));
         }
-        let agg = &aggs.iter().find(|(x, _)| x == e).expect("aggregates per experiment").1;
+        let agg = &aggs
+            .iter()
+            .find(|(x, _)| x == e)
+            .expect("aggregates per experiment")
+            .1;
         if !agg.is_empty() {
             let _ = writeln!(md, "Aggregates over the n levels (stratified bootstrap, {REPS} resamples, 95%; `aggregate.csv`):\n\n| method | runs x tasks | IQM | mean | P(method > {reference}) |\n|---|---|---|---|---|");
             let _ = write!(html, "<p>Aggregates over the n levels (stratified bootstrap, {REPS} resamples, 95%; aggregate.csv)</p><table><tr><th>method</th><th>runs x tasks</th><th>IQM</th><th>mean</th><th>P(method &gt; {})</th></tr>", esc(&reference));
-            let est = |x: &stats::Estimate| format!("{} [{}, {}]", svg::fmt_num(x.point), svg::fmt_num(x.low), svg::fmt_num(x.high));
+            let est = |x: &stats::Estimate| {
+                format!(
+                    "{} [{}, {}]",
+                    svg::fmt_num(x.point),
+                    svg::fmt_num(x.low),
+                    svg::fmt_num(x.high)
+                )
+            };
             for a in agg {
                 let poi = a.improvement.as_ref().map_or("–".to_string(), est);
-                let _ = writeln!(md, "| {} | {} x {} | {} | {} | {} |", a.method, a.runs, a.tasks, est(&a.iqm), est(&a.mean), poi);
-                let _ = write!(html, "<tr><td>{}</td><td>{} x {}</td><td>{}</td><td>{}</td><td>{}</td></tr>", esc(&a.method), a.runs, a.tasks, est(&a.iqm), est(&a.mean), esc(&poi));
+                let _ = writeln!(
+                    md,
+                    "| {} | {} x {} | {} | {} | {} |",
+                    a.method,
+                    a.runs,
+                    a.tasks,
+                    est(&a.iqm),
+                    est(&a.mean),
+                    poi
+                );
+                let _ = write!(
+                    html,
+                    "<tr><td>{}</td><td>{} x {}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                    esc(&a.method),
+                    a.runs,
+                    a.tasks,
+                    est(&a.iqm),
+                    est(&a.mean),
+                    esc(&poi)
+                );
             }
             md.push('\n');
             html.push_str("</table>");
-            let rows: Vec<(String, Pt)> = agg.iter().map(|a| (a.method.clone(), Pt { x: a.iqm.point, y: 0.0, lo: a.iqm.low, hi: a.iqm.high })).collect();
-            plots.push(svg::interval_chart(&format!("{e}: IQM (95% stratified bootstrap CI)"), "IQM of return", &rows));
             let rows: Vec<(String, Pt)> = agg
                 .iter()
-                .filter_map(|a| a.improvement.map(|p| (a.method.clone(), Pt { x: p.point, y: 0.0, lo: p.low, hi: p.high })))
+                .map(|a| {
+                    (
+                        a.method.clone(),
+                        Pt {
+                            x: a.iqm.point,
+                            y: 0.0,
+                            lo: a.iqm.low,
+                            hi: a.iqm.high,
+                        },
+                    )
+                })
+                .collect();
+            plots.push(svg::interval_chart(
+                &format!("{e}: IQM (95% stratified bootstrap CI)"),
+                "IQM of return",
+                &rows,
+            ));
+            let rows: Vec<(String, Pt)> = agg
+                .iter()
+                .filter_map(|a| {
+                    a.improvement.map(|p| {
+                        (
+                            a.method.clone(),
+                            Pt {
+                                x: p.point,
+                                y: 0.0,
+                                lo: p.low,
+                                hi: p.high,
+                            },
+                        )
+                    })
+                })
                 .collect();
             if !rows.is_empty() {
-                plots.push(svg::interval_chart(&format!("{e}: P(method > {reference})"), "probability of improvement", &rows));
+                plots.push(svg::interval_chart(
+                    &format!("{e}: P(method > {reference})"),
+                    "probability of improvement",
+                    &rows,
+                ));
             }
         }
         if let Some(p) = profiles.get(e) {
-            plots.push(svg::line_chart(&format!("{e}: performance profile"), "return tau", "fraction of runs above tau", p));
+            plots.push(svg::line_chart(
+                &format!("{e}: performance profile"),
+                "return tau",
+                "fraction of runs above tau",
+                p,
+            ));
         }
-        let cv = &curve_data.iter().find(|(x, _)| x == e).expect("curves per experiment").1;
+        let cv = &curve_data
+            .iter()
+            .find(|(x, _)| x == e)
+            .expect("curves per experiment")
+            .1;
         if !cv.is_empty() {
-            let series: Vec<Series> = cv.iter().map(|(l, pts)| Series { name: l.clone(), points: pts.iter().map(|p| p.1).collect() }).collect();
-            plots.push(svg::line_chart(&format!("{e}: training return (95% CI over seeds)"), "frames", "mean return per agent (training)", &series));
+            let series: Vec<Series> = cv
+                .iter()
+                .map(|(l, pts)| Series {
+                    name: l.clone(),
+                    points: pts.iter().map(|p| p.1).collect(),
+                })
+                .collect();
+            plots.push(svg::line_chart(
+                &format!("{e}: training return (95% CI over seeds)"),
+                "frames",
+                "mean return per agent (training)",
+                &series,
+            ));
             let _ = writeln!(md, "Learning curves: `curves.csv` (training return, mean over agents, smoothed over episodes, against frames).\n");
             for (l, pts) in cv {
                 if let Some((ep, p, n)) = pts.last() {
-                    let _ = writeln!(md, "- `{l}`: final training return {} (episode {ep}, {} frames, {n} seeds)", svg::fmt_num(p.y), p.x);
+                    let _ = writeln!(md, "- `{l}`: final training return {} (episode {ep}, {} frames, {n} training runs)", svg::fmt_num(p.y), p.x);
                 }
             }
             md.push('\n');
         }
-        let l1 = &l1_data.iter().find(|(x, _)| x == e).expect("l1 per experiment").1;
+        let l1 = &l1_data
+            .iter()
+            .find(|(x, _)| x == e)
+            .expect("l1 per experiment")
+            .1;
         if !l1.is_empty() {
             let min_noise = l1.iter().map(|g| g.1).fold(f64::INFINITY, f64::min);
             let series: Vec<Series> = l1
                 .iter()
                 .filter(|g| g.1 == min_noise)
-                .map(|(t, _, pts)| Series { name: format!("T = {t}"), points: pts.iter().map(|p| p.1).collect() })
+                .map(|(t, _, pts)| Series {
+                    name: format!("T = {t}"),
+                    points: pts.iter().map(|p| p.1).collect(),
+                })
                 .collect();
-            plots.push(svg::line_chart(&format!("{e}: inference L1 (noise {min_noise})"), "iteration", "L1(c_hat, c)", &series));
+            plots.push(svg::line_chart(
+                &format!("{e}: inference L1 (noise {min_noise})"),
+                "iteration",
+                "L1(c_hat, c)",
+                &series,
+            ));
             let _ = writeln!(md, "Character inference, final L1 (`infer_l1.csv`):\n\n| T | noise | final L1 (mean ± 95%) | runs |\n|---|---|---|---|");
             for (t, x, pts) in l1 {
                 if let Some((_, p, n)) = pts.last() {
-                    let _ = writeln!(md, "| {t} | {x} | {} ± {} | {n} |", svg::fmt_num(p.y), svg::fmt_num((p.hi - p.y).abs()));
+                    let _ = writeln!(
+                        md,
+                        "| {t} | {x} | {} ± {} | {n} |",
+                        svg::fmt_num(p.y),
+                        svg::fmt_num((p.hi - p.y).abs())
+                    );
                 }
             }
             md.push('\n');
         }
-        let nz = &noise_data.iter().find(|(x, _)| x == e).expect("noise per experiment").1;
+        let nz = &noise_data
+            .iter()
+            .find(|(x, _)| x == e)
+            .expect("noise per experiment")
+            .1;
         let with_acc: Vec<&NoiseRow> = nz.iter().filter(|r| r.accuracy.is_some()).collect();
         if with_acc.len() > 1 {
-            let pts: Vec<Pt> = with_acc.iter().map(|r| { let a = r.accuracy.expect("filtered"); Pt { x: r.noise, y: a.mean, lo: a.low(), hi: a.high() } }).collect();
-            plots.push(svg::line_chart(&format!("{e}: inference accuracy vs noise"), "observation noise std", "accuracy % (1 - mean relative error)", &[Series { name: "accuracy".into(), points: pts }]));
+            let pts: Vec<Pt> = with_acc
+                .iter()
+                .map(|r| {
+                    let a = r.accuracy.expect("filtered");
+                    Pt {
+                        x: r.noise,
+                        y: a.mean,
+                        lo: a.low(),
+                        hi: a.high(),
+                    }
+                })
+                .collect();
+            plots.push(svg::line_chart(
+                &format!("{e}: inference accuracy vs noise"),
+                "observation noise std",
+                "accuracy % (1 - mean relative error)",
+                &[Series {
+                    name: "accuracy".into(),
+                    points: pts,
+                }],
+            ));
         }
-        let both: Vec<&NoiseRow> = nz.iter().filter(|r| r.accuracy.is_some() && r.reward.is_some()).collect();
+        let both: Vec<&NoiseRow> = nz
+            .iter()
+            .filter(|r| r.accuracy.is_some() && r.reward.is_some())
+            .collect();
         if both.len() > 1 {
-            let pts: Vec<Pt> = both.iter().map(|r| { let a = r.accuracy.expect("filtered"); let w = r.reward.expect("filtered"); Pt { x: a.mean, y: w.mean, lo: w.low(), hi: w.high() } }).collect();
-            plots.push(svg::line_chart(&format!("{e}: proposed return vs inference accuracy"), "inference accuracy %", "return of the proposed agent", &[Series { name: "proposed".into(), points: pts }]));
+            let pts: Vec<Pt> = both
+                .iter()
+                .map(|r| {
+                    let a = r.accuracy.expect("filtered");
+                    let w = r.reward.expect("filtered");
+                    Pt {
+                        x: a.mean,
+                        y: w.mean,
+                        lo: w.low(),
+                        hi: w.high(),
+                    }
+                })
+                .collect();
+            plots.push(svg::line_chart(
+                &format!("{e}: proposed return vs inference accuracy"),
+                "inference accuracy %",
+                "return of the proposed agent",
+                &[Series {
+                    name: "proposed".into(),
+                    points: pts,
+                }],
+            ));
         }
         if !nz.is_empty() && nz.len() > 1 {
             let _ = writeln!(md, "Noise study (`noise.csv`):\n\n| noise | inference accuracy % | proposed return |\n|---|---|---|");
             for r in nz {
-                let a = r.accuracy.map_or("–".into(), |s| format!("{} ± {}", svg::fmt_num(s.mean), svg::fmt_num(s.half_width)));
-                let w = r.reward.map_or("–".into(), |s| format!("{} ± {}", svg::fmt_num(s.mean), svg::fmt_num(s.half_width)));
+                let a = r.accuracy.map_or("–".into(), |s| {
+                    format!("{} ± {}", svg::fmt_num(s.mean), svg::fmt_num(s.half_width))
+                });
+                let w = r.reward.map_or("–".into(), |s| {
+                    format!("{} ± {}", svg::fmt_num(s.mean), svg::fmt_num(s.half_width))
+                });
                 let _ = writeln!(md, "| {} | {a} | {w} |", r.noise);
             }
             md.push('\n');
@@ -975,11 +1293,15 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
     }
     html.push_str("</body></html>\n");
     write_atomic(&out.join("report.md"), |w| Ok(w.write_all(md.as_bytes())?))?;
-    write_atomic(&out.join("report.html"), |w| Ok(w.write_all(html.as_bytes())?))?;
+    write_atomic(&out.join("report.html"), |w| {
+        Ok(w.write_all(html.as_bytes())?)
+    })?;
     if marl {
         let json = marl_eval::to_json(&data);
         let text = serde_json::to_string_pretty(&json)?;
-        write_atomic(&out.join("marl_eval.json"), |w| Ok(w.write_all(text.as_bytes())?))?;
+        write_atomic(&out.join("marl_eval.json"), |w| {
+            Ok(w.write_all(text.as_bytes())?)
+        })?;
     }
     Ok(out.to_path_buf())
 }

@@ -59,7 +59,11 @@ impl Scale {
             (min, max) = (0.0, 1.0);
         }
         if max - min < 1e-12 {
-            let d = if min.abs() > 0.0 { min.abs() * 0.1 } else { 1.0 };
+            let d = if min.abs() > 0.0 {
+                min.abs() * 0.1
+            } else {
+                1.0
+            };
             min -= d;
             max += d;
         }
@@ -110,7 +114,15 @@ pub fn fmt_num(v: f64) -> String {
     }
 }
 
-fn frame(s: &mut String, title: &str, xlabel: &str, ylabel: &str, xs: &Scale, ys: &Scale, xticks: bool) {
+fn frame(
+    s: &mut String,
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    xs: &Scale,
+    ys: &Scale,
+    xticks: bool,
+) {
     let _ = write!(
         s,
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="11"><rect width="{W}" height="{H}" fill="white"/><text x="{}" y="18" font-size="13" text-anchor="middle" font-weight="bold">{}</text>"#,
@@ -172,12 +184,7 @@ fn legend(s: &mut String, names: &[String]) {
 pub fn line_chart(title: &str, xlabel: &str, ylabel: &str, series: &[Series]) -> String {
     let pts = || series.iter().flat_map(|s| s.points.iter());
     let xs = Scale::new(pts().map(|p| p.x), ML, W - MR, false);
-    let ys = Scale::new(
-        pts().flat_map(|p| [p.y, p.lo, p.hi]),
-        H - MB,
-        MT,
-        false,
-    );
+    let ys = Scale::new(pts().flat_map(|p| [p.y, p.lo, p.hi]), H - MB, MT, false);
     let mut s = String::new();
     frame(&mut s, title, xlabel, ylabel, &xs, &ys, true);
     for (i, se) in series.iter().enumerate() {
@@ -201,7 +208,10 @@ pub fn line_chart(title: &str, xlabel: &str, ylabel: &str, series: &[Series]) ->
             for p in band.iter().rev() {
                 let _ = write!(d, "L{:.1},{:.1} ", xs.map(p.x), ys.map(p.lo));
             }
-            let _ = write!(s, r#"<path d="{d}Z" fill="{c}" fill-opacity="0.18" stroke="none"/>"#);
+            let _ = write!(
+                s,
+                r#"<path d="{d}Z" fill="{c}" fill-opacity="0.18" stroke="none"/>"#
+            );
         }
         let mut d = String::new();
         for (k, p) in se.points.iter().filter(|p| p.y.is_finite()).enumerate() {
@@ -213,7 +223,10 @@ pub fn line_chart(title: &str, xlabel: &str, ylabel: &str, series: &[Series]) ->
                 ys.map(p.y)
             );
         }
-        let _ = write!(s, r#"<path d="{d}" fill="none" stroke="{c}" stroke-width="1.8"/>"#);
+        let _ = write!(
+            s,
+            r#"<path d="{d}" fill="none" stroke="{c}" stroke-width="1.8"/>"#
+        );
         if se.points.len() <= 12 {
             for p in &se.points {
                 let _ = write!(
@@ -225,7 +238,10 @@ pub fn line_chart(title: &str, xlabel: &str, ylabel: &str, series: &[Series]) ->
             }
         }
     }
-    legend(&mut s, &series.iter().map(|x| x.name.clone()).collect::<Vec<_>>());
+    legend(
+        &mut s,
+        &series.iter().map(|x| x.name.clone()).collect::<Vec<_>>(),
+    );
     s.push_str("</svg>");
     s
 }
@@ -282,7 +298,10 @@ pub fn bar_chart(
             }
         }
     }
-    legend(&mut s, &series.iter().map(|x| x.0.clone()).collect::<Vec<_>>());
+    legend(
+        &mut s,
+        &series.iter().map(|x| x.0.clone()).collect::<Vec<_>>(),
+    );
     s.push_str("</svg>");
     s
 }

@@ -227,10 +227,7 @@ impl Suite {
             file: fname.clone(),
             detail: e.to_string().trim_end().to_string(),
         })?;
-        let cx = Ctx {
-            file: fname,
-            text,
-        };
+        let cx = Ctx { file: fname, text };
         validate(&cx, &file)?;
         Ok(Suite {
             path: path.to_path_buf(),
@@ -369,8 +366,7 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
     }
     let mut learners = std::collections::BTreeSet::new();
     for l in &e.learners {
-        job::check_learner(l.get_ref(), &spec)
-            .map_err(|d| cx.err(l.span(), "learners", d))?;
+        job::check_learner(l.get_ref(), &spec).map_err(|d| cx.err(l.span(), "learners", d))?;
         if !learners.insert(l.get_ref().clone()) {
             return Err(cx.err(l.span(), "learners", "listed twice"));
         }

@@ -48,7 +48,9 @@ pub fn check_config(algo: &str, table: &toml::Table) -> Result<(), String> {
         &no_files,
     )
     .map_err(|e| e.to_string())?;
-    (entry.check_config)(&cfg).map(|_| ()).map_err(|e| e.to_string())
+    (entry.check_config)(&cfg)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
 
 /// Whether `imagination` is available on the environment.
@@ -135,9 +137,9 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
                     .ok_or_else(|| anyhow::anyhow!("evaluation needs the EFT policy's run"))?;
                 (ck(p), method.as_str(), Some(*groups))
             } else {
-                let b = baseline.as_deref().ok_or_else(|| {
-                    anyhow::anyhow!("baseline `{method}` without a training run")
-                })?;
+                let b = baseline
+                    .as_deref()
+                    .ok_or_else(|| anyhow::anyhow!("baseline `{method}` without a training run"))?;
                 // The baseline's own training society (it was trained with --groups n).
                 (ck(b), "policy", None)
             };

@@ -74,7 +74,10 @@ pub fn merge(sources: &[&Path], out: &Path) -> Result<Vec<Entry>> {
         }
     }
     let text = serde_json::to_string_pretty(&plan)?;
-    crate::io::write_atomic(&out.join("plan.json"), |w| Ok(w.write_all(text.as_bytes())?))?;
+    crate::io::write_atomic(
+        &out.join("plan.json"),
+        |w| Ok(w.write_all(text.as_bytes())?),
+    )?;
     if let Some(suite_toml) = sources
         .iter()
         .map(|s| s.join("suite.toml"))

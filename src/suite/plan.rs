@@ -261,10 +261,7 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                 for (ci, c) in inf.characters.get_ref().iter().enumerate() {
                     for &t in inf.steps.get_ref() {
                         for &noise in inf.noise.get_ref() {
-                            let id = format!(
-                                "{exp}.infer.c{ci}.t{t}.x{}.s{seed}",
-                                num_id(noise)
-                            );
+                            let id = format!("{exp}.infer.c{ci}.t{t}.x{}.s{seed}", num_id(noise));
                             let job = Job::Infer {
                                 character: c.clone(),
                                 character_index: ci,
@@ -318,10 +315,7 @@ pub fn shard(runs: &[Run], i: usize, n: usize) -> Vec<Run> {
         .collect();
     runs.iter()
         .filter(|r| {
-            let k = families
-                .iter()
-                .position(|f| *f == r.family())
-                .unwrap_or(0);
+            let k = families.iter().position(|f| *f == r.family()).unwrap_or(0);
             k % n == i
         })
         .cloned()

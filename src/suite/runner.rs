@@ -231,9 +231,9 @@ pub fn load_plan(out: &Path) -> Result<Option<PlanFile>> {
         return Ok(None);
     }
     let t = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
-    Ok(Some(
-        serde_json::from_str(&t).with_context(|| format!("{}: not a suite plan", p.display()))?,
-    ))
+    Ok(Some(serde_json::from_str(&t).with_context(|| {
+        format!("{}: not a suite plan", p.display())
+    })?))
 }
 
 /// Whether any run folder exists under `out` (a started suite).
@@ -356,12 +356,10 @@ pub fn run_suite_with(
     pb.set_position(done_cost);
     // A line per finished run: above the bar on a terminal, on stdout otherwise.
     let quiet = opts.quiet;
-    let say = |pb: &indicatif::ProgressBar, line: String| {
-        match (quiet, pb.is_hidden()) {
-            (true, _) => {}
-            (false, true) => println!("{line}"),
-            (false, false) => pb.println(line),
-        }
+    let say = |pb: &indicatif::ProgressBar, line: String| match (quiet, pb.is_hidden()) {
+        (true, _) => {}
+        (false, true) => println!("{line}"),
+        (false, false) => pb.println(line),
     };
     let n_runs = runs.len();
     let shared = Mutex::new(Shared {
@@ -376,11 +374,7 @@ pub fn run_suite_with(
         .map(|(i, r)| (r.id.as_str(), i))
         .collect();
     let msg = |s: &Shared| {
-        let done = s
-            .entries
-            .iter()
-            .filter(|e| e.state == State::Done)
-            .count();
+        let done = s.entries.iter().filter(|e| e.state == State::Done).count();
         let failed = s
             .entries
             .iter()
@@ -404,22 +398,37 @@ pub fn run_suite_with(
                             let deps: Vec<State> = runs[i]
                                 .deps
                                 .iter()
-                                .map(|d| index.get(d.as_str()).map_or(State::Done, |&j| s.entries[j].state))
+                                .map(|d| {
+                                    index
+                                        .get(d.as_str())
+                                        .map_or(State::Done, |&j| s.entries[j].state)
+                                })
                                 .collect();
                             if s.entries[i].state == State::Done {
                                 s.queue.remove(k);
                                 continue;
                             }
-                            if deps.iter().any(|d| matches!(d, State::Failed | State::Blocked)) {
+                            if deps
+                                .iter()
+                                .any(|d| matches!(d, State::Failed | State::Blocked))
+                            {
                                 s.queue.remove(k);
                                 let bad: Vec<String> = runs[i]
                                     .deps
                                     .iter()
-                                    .filter(|d| index.get(d.as_str()).is_some_and(|&j| matches!(s.entries[j].state, State::Failed | State::Blocked)))
+                                    .filter(|d| {
+                                        index.get(d.as_str()).is_some_and(|&j| {
+                                            matches!(
+                                                s.entries[j].state,
+                                                State::Failed | State::Blocked
+                                            )
+                                        })
+                                    })
                                     .cloned()
                                     .collect();
                                 s.entries[i].state = State::Blocked;
-                                s.entries[i].error = Some(format!("dependency failed: {}", bad.join(", ")));
+                                s.entries[i].error =
+                                    Some(format!("dependency failed: {}", bad.join(", ")));
                                 continue;
                             }
                             if deps.iter().all(|d| *d == State::Done) {
@@ -514,17 +523,16 @@ fn execute_one(out: &Path, run: &Run, exec: &Executor) -> Result<()> {
         },
     )?;
     let t0 = Instant::now();
-    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        exec(run, &stage, &rdir)
-    }))
-    .unwrap_or_else(|p| {
-        let what = p
-            .downcast_ref::<String>()
-            .cloned()
-            .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-            .unwrap_or_else(|| "unknown panic".into());
-        Err(anyhow::anyhow!("panicked: {what}"))
-    });
+    let result =
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| exec(run, &stage, &rdir)))
+            .unwrap_or_else(|p| {
+                let what = p
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                    .unwrap_or_else(|| "unknown panic".into());
+                Err(anyhow::anyhow!("panicked: {what}"))
+            });
     let result = result.and_then(|()| {
         for f in job::outputs(&run.job) {
             if !stage.join(f).is_file() {
@@ -563,7 +571,10 @@ fn execute_one(out: &Path, run: &Run, exec: &Executor) -> Result<()> {
 }
 
 fn print_dry_run(out: &Path, runs: &[Run]) {
-    println!("{:<52} {:>6} {:>8} {:>12}  deps", "run", "kind", "state", "frames");
+    println!(
+        "{:<52} {:>6} {:>8} {:>12}  deps",
+        "run", "kind", "state", "frames"
+    );
     let mut by_kind: BTreeMap<&str, (usize, u64)> = BTreeMap::new();
     let mut todo = (0usize, 0u64);
     for r in runs {
