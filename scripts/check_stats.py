@@ -3,6 +3,7 @@
 rliable and marl-eval. Reads a JSON request on stdin, writes a JSON answer on stdout.
 
     .venv/bin/python scripts/check_stats.py < request.json
+    .venv/bin/python scripts/check_stats.py --imports      # only check that everything imports
 """
 import contextlib
 import json
@@ -31,6 +32,15 @@ _pd_decorators.deprecate_kwarg = _tolerant_deprecate_kwarg
 from rliable import library as rly  # noqa: E402
 from rliable import metrics  # noqa: E402
 from statsmodels.stats.multitest import multipletests  # noqa: E402
+from marl_eval.utils.data_processing_utils import (  # noqa: E402
+    create_matrices_for_rliable,
+    data_process_pipeline,
+)
+from marl_eval.utils.diagnose_data_errors import DiagnoseData  # noqa: E402
+
+if sys.argv[1:] == ["--imports"]:  # scripts/setup-python.sh checks that everything imports
+    print("check_stats: rliable, statsmodels, marl-eval import")
+    sys.exit(0)
 
 req = json.load(sys.stdin)
 out = {}
@@ -64,12 +74,6 @@ out["poi_ci"] = np.asarray(cis["x,y"]).ravel().tolist()
 
 # marl-eval: its own pipeline must read our JSON and give back our scores as its matrices.
 if "marl_eval" in req:
-    from marl_eval.utils.data_processing_utils import (
-        create_matrices_for_rliable,
-        data_process_pipeline,
-    )
-    from marl_eval.utils.diagnose_data_errors import DiagnoseData
-
     raw = req["marl_eval"]
     env = req["marl_eval_env"]
     with contextlib.redirect_stdout(sys.stderr):  # marl-eval prints its verdicts

@@ -37,6 +37,6 @@ import sys
 for name in ("pettingzoo", "mpe2", "highway-env", "gymnasium", "numpy", "rliable", "id-marl-eval"):
     print(f"setup-python: {name} {m.version(name)}")
 import mpe2.simple_spread_v3, highway_env  # noqa: F401  (import check)
-import rliable.library, statsmodels.stats.multitest, marl_eval.utils.data_processing_utils  # noqa: F401
 print(f"setup-python: ok ({sys.version.split()[0]} at {sys.prefix})")
 PY
+"$venv/bin/python" "$root/scripts/check_stats.py" --imports
