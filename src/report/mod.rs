@@ -586,6 +586,48 @@ pub fn l1_curves(data: &Data, experiment: &str) -> L1Curves {
     out
 }
 
+/// L1 below which an inference counts as converged in `infer_reach.csv`.
+pub const REACH_L1: f64 = 0.05;
+
+/// Per (T, noise): how many inference runs reached L1 < [`REACH_L1`], and the mean first
+/// iteration at which they did (the paper's iterations-against-T study).
+pub struct Reach {
+    pub steps: u64,
+    pub noise: f64,
+    pub runs: usize,
+    pub reached: usize,
+    pub first: Option<stats::Summary>,
+}
+
+pub fn reach(data: &Data, experiment: &str) -> Vec<Reach> {
+    let ts: Vec<&Trace> = data
+        .traces
+        .iter()
+        .filter(|t| t.experiment == experiment)
+        .collect();
+    let keys: BTreeSet<(u64, u64)> = ts.iter().map(|t| (t.steps, t.noise.to_bits())).collect();
+    keys.into_iter()
+        .map(|(steps, nb)| {
+            let noise = f64::from_bits(nb);
+            let group: Vec<&&Trace> = ts
+                .iter()
+                .filter(|t| t.steps == steps && t.noise == noise)
+                .collect();
+            let firsts: Vec<f64> = group
+                .iter()
+                .filter_map(|t| t.l1.iter().find(|l| l.1 < REACH_L1).map(|l| l.0 as f64))
+                .collect();
+            Reach {
+                steps,
+                noise,
+                runs: group.len(),
+                reached: firsts.len(),
+                first: (!firsts.is_empty()).then(|| stats::ci95(&firsts)),
+            }
+        })
+        .collect()
+}
+
 /// Inference accuracy ([`Trace::accuracy`], at the largest T) and the proposed method's return
 /// against the noise level.
 pub struct NoiseRow {
@@ -903,6 +945,37 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
             })
         }),
     )?;
+    let reach_data: Vec<(String, Vec<Reach>)> =
+        exps.iter().map(|e| (e.clone(), reach(&data, e))).collect();
+    write_csv_atomic(
+        &out.join("infer_reach.csv"),
+        &strings(&[
+            "experiment",
+            "steps",
+            "noise",
+            "threshold_l1",
+            "runs",
+            "reached",
+            "first_iteration_mean",
+            "first_iteration_ci95_low",
+            "first_iteration_ci95_high",
+        ]),
+        reach_data.iter().flat_map(|(e, rows)| {
+            rows.iter().map(move |r| {
+                vec![
+                    e.clone(),
+                    r.steps.to_string(),
+                    f(r.noise),
+                    f(REACH_L1),
+                    r.runs.to_string(),
+                    r.reached.to_string(),
+                    r.first.map_or(String::new(), |s| f(s.mean)),
+                    r.first.map_or(String::new(), |s| f(s.low())),
+                    r.first.map_or(String::new(), |s| f(s.high())),
+                ]
+            })
+        }),
+    )?;
     let noise_data: Vec<(String, Vec<NoiseRow>)> = exps
         .iter()
         .map(|e| (e.clone(), noise_study(&data, e)))
@@ -949,7 +1022,7 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
         md,
         "{} of {} runs finished (`{}`). Every number below is in a CSV of this folder: \
          `scores.csv` (one row per evaluation run), `table.csv`, `aggregate.csv`, `profiles.csv`, \
-         `curves.csv`, `infer_l1.csv`, `noise.csv`.\n\n\
+         `curves.csv`, `infer_l1.csv`, `infer_reach.csv`, `noise.csv`.\n\n\
          Scores: the thinking agent's return (agent 0 unless `thinkers = \"all\"`), averaged over \
          the evaluation societies of a run; statistics are over training seeds. Cells: mean ± 95% \
          Student-t half-width; **bold** the best mean per n; † a Welch t-test against the \
@@ -966,7 +1039,7 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
          th:first-child,td:first-child{{text-align:left}}.plots{{display:flex;flex-wrap:wrap;gap:10px}}\
          .note{{color:#555;font-size:90%}}</style></head><body><h1>Suite <code>{}</code></h1>\
          <p class=\"note\">{} of {} runs finished. Every number here is in a CSV beside this file \
-         (scores.csv, table.csv, aggregate.csv, profiles.csv, curves.csv, infer_l1.csv, noise.csv). \
+         (scores.csv, table.csv, aggregate.csv, profiles.csv, curves.csv, infer_l1.csv, infer_reach.csv, noise.csv). \
          Scores: the thinking agent's return averaged over a run's evaluation societies; statistics \
          over training seeds. Cells: mean ± 95% Student-t half-width; <b>bold</b> the best per n; \
          † Welch t-test against the reference, significant at 5% after Holm's correction.</p>",
@@ -1199,14 +1272,24 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
                 "L1(c_hat, c)",
                 &series,
             ));
-            let _ = writeln!(md, "Character inference, final L1 (`infer_l1.csv`):\n\n| T | noise | final L1 (mean ± 95%) | runs |\n|---|---|---|---|");
+            let _ = writeln!(md, "Character inference: final L1 (`infer_l1.csv`) and the first iteration with L1 < {REACH_L1} (`infer_reach.csv`):\n\n| T | noise | final L1 (mean ± 95%) | runs | reached L1 < {REACH_L1} | first iteration (mean ± 95%) |\n|---|---|---|---|---|---|");
+            let reach_rows = &reach_data
+                .iter()
+                .find(|(x, _)| x == e)
+                .expect("reach per experiment")
+                .1;
             for (t, x, pts) in l1 {
                 if let Some((_, p, n)) = pts.last() {
+                    let r = reach_rows.iter().find(|r| r.steps == *t && r.noise == *x);
+                    let first = r.and_then(|r| r.first).map_or("–".to_string(), |s| {
+                        format!("{} ± {}", svg::fmt_num(s.mean), svg::fmt_num(s.half_width))
+                    });
                     let _ = writeln!(
                         md,
-                        "| {t} | {x} | {} ± {} | {n} |",
+                        "| {t} | {x} | {} ± {} | {n} | {}/{n} | {first} |",
                         svg::fmt_num(p.y),
-                        svg::fmt_num((p.hi - p.y).abs())
+                        svg::fmt_num((p.hi - p.y).abs()),
+                        r.map_or(0, |r| r.reached)
                     );
                 }
             }

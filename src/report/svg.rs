@@ -101,7 +101,11 @@ impl Scale {
 
 pub fn fmt_num(v: f64) -> String {
     let a = v.abs();
-    if a == 0.0 {
+    if v.is_nan() {
+        "–".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "∞" } else { "-∞" }.into()
+    } else if a == 0.0 {
         "0".into()
     } else if a >= 1e5 {
         format!("{:.0}k", v / 1e3)
