@@ -410,3 +410,31 @@ pub fn mse_loss(y: &[f32], target: &[f32], grad: &mut [f32]) -> f32 {
     }
     loss / n
 }
+
+/// Scale `grad` so its L2 norm is at most `max_norm` (gradient-norm clipping, as PyTorch's
+/// `clip_grad_norm_`); returns the norm before clipping. A non-finite norm leaves `grad` as it
+/// is (the caller's NaN guard reports it).
+pub fn clip_grad_norm(grad: &mut [f32], max_norm: f32) -> f32 {
+    let norm = grad.iter().map(|g| (*g as f64) * (*g as f64)).sum::<f64>().sqrt() as f32;
+    if norm.is_finite() && norm > max_norm && norm > 0.0 {
+        let s = max_norm / (norm + 1e-6);
+        for g in grad.iter_mut() {
+            *g *= s;
+        }
+    }
+    norm
+}
+
+#[cfg(test)]
+mod clip_tests {
+    #[test]
+    fn clips_to_the_norm_and_reports_it() {
+        let mut g = vec![3.0, 4.0];
+        let n = super::clip_grad_norm(&mut g, 1.0);
+        assert!((n - 5.0).abs() < 1e-6);
+        assert!((g[0] - 0.6).abs() < 1e-5 && (g[1] - 0.8).abs() < 1e-5);
+        let mut small = vec![0.1, 0.1];
+        super::clip_grad_norm(&mut small, 1.0);
+        assert_eq!(small, vec![0.1, 0.1]);
+    }
+}
