@@ -137,14 +137,13 @@ pub fn rollout(
     cfg: &RolloutConfig,
     on_episode: &(dyn Fn() + Sync),
 ) -> Result<Vec<EpisodeResult>, EnvError> {
-    // Build once up front so a bad id or parameter fails before any work.
-    registry::make(id, params)?;
+    // Build once (a bad id or parameter fails before any work); each worker forks it.
+    let template = std::sync::Mutex::new(registry::make(id, params)?);
     (0..cfg.episodes)
         .into_par_iter()
         .map_init(
-            || registry::make(id, params),
+            || template.lock().unwrap_or_else(|e| e.into_inner()).fork(),
             |env, e| {
-                let env = env.as_mut().map_err(|err| err.clone())?;
                 let s = seed::derive(cfg.seed, e as u64);
                 let (steps, returns) =
                     run_episode(env.as_mut(), cfg.policy, s, cfg.character.as_deref())?;
