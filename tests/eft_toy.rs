@@ -94,6 +94,8 @@ fn inference_recovers_held_out_characters() {
         end_err += l1(&r.character, c);
         // The objective climbs.
         assert!(r.trace.last().unwrap().loglik >= r.trace[0].loglik);
+        // The last row carries the objective at the returned character (what infer prints).
+        assert_eq!(r.trace.last().unwrap().loglik, r.loglik);
         assert!(space().contains(&r.character));
     }
     assert!(

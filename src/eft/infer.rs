@@ -133,8 +133,8 @@ impl InferConfig {
 pub struct InferStep {
     pub iteration: usize,
     pub character: Vec<f32>,
-    /// Mean per step of `sum_j ln N(a_j; mu_j, s^2) - discrete penalty` at the character
-    /// before this iteration's step.
+    /// Mean per step of `sum_j ln N(a_j; mu_j, s^2) - discrete penalty` at this row's
+    /// character (after the iteration's step), so the last row equals the result's `loglik`.
     pub loglik: f32,
 }
 
@@ -197,6 +197,11 @@ pub fn infer_character(
             on_iteration();
         }
         let final_obj = lik.eval(&c, &mut grad);
+        // Each iteration evaluated the objective before its step: shift so every row carries
+        // the objective at its own character.
+        for i in 0..trace.len() {
+            trace[i].loglik = trace.get(i + 1).map_or(final_obj, |n| n.loglik);
+        }
         if best.as_ref().is_none_or(|b| final_obj > b.loglik) {
             best = Some(InferResult {
                 character: c,
