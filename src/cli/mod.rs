@@ -10,7 +10,55 @@ pub mod rollout;
 pub mod trace;
 pub mod train;
 
+use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+
+/// The whole command line (`eftb --help`); `tests/flags.rs` walks it to exercise every flag.
+#[derive(Parser)]
+#[command(
+    name = "eftb",
+    version,
+    about = "EFT-Bench: multi-agent RL among heterogeneous characters"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// List backends and scenarios with their spaces, reward components and parameters.
+    Envs(envs::Args),
+    /// Roll out a fixed policy and print each agent's mean episode return with a 95% interval.
+    Rollout(rollout::Args),
+    /// Replay an action sequence from an initial state and write every observation and reward.
+    Replay(replay::Args),
+    /// Draw the driving world (SVG frames and an animated SVG).
+    Render(render::Args),
+    /// List the learners with their action spaces and hyperparameters.
+    Algos(algos::Args),
+    /// Train a learner (see `eftb algos`): the multi-character policy (--algo eft), plain TD3
+    /// (--algo td3), ...
+    Train(train::Args),
+    /// Infer an agent's character from its trajectory (Algorithm 2) and write the trace.
+    Infer(infer::Args),
+    /// Evaluate episodic future thinking in a society of character groups.
+    Eval(eval::Args),
+}
+
+/// Run one parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Envs(a) => envs::run(a),
+        Command::Rollout(a) => rollout::run(a),
+        Command::Replay(a) => replay::run(a),
+        Command::Render(a) => render::run(a),
+        Command::Algos(a) => algos::run(a),
+        Command::Train(a) => train::run(a),
+        Command::Infer(a) => infer::run(a),
+        Command::Eval(a) => eval::run(a),
+    }
+}
 
 /// A progress bar on stderr (hidden when stderr is not a terminal).
 pub fn progress(len: u64, what: &str) -> ProgressBar {

@@ -1,0 +1,273 @@
+//! Every flag of every `eftb` command, exercised once. The list of flags comes from clap's own
+//! definition of the command line ([`eftb::cli::Cli`]), so a new flag without an example here
+//! fails this test. Each command runs once with its required flags, then once per optional flag
+//! added with an example value: it must exit 0 (or 2 with an error message for a value that is
+//! meant to be refused), never panic (clap's definition/access mismatches panic at run time,
+//! which is how `rollout --character` once broke unnoticed).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use clap::CommandFactory;
+
+fn eftb(args: &[String]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_eftb"))
+        .args(args)
+        .output()
+        .expect("eftb runs")
+}
+
+fn s(v: &[&str]) -> Vec<String> {
+    v.iter().map(|x| x.to_string()).collect()
+}
+
+struct Fixtures {
+    dir: PathBuf,
+}
+
+impl Fixtures {
+    fn new() -> Self {
+        let dir = std::env::temp_dir().join(format!("eftb-flags-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = Self { dir };
+        // A multi-character checkpoint on toy/line, and a plain TD3 one.
+        for (algo, name) in [("eft", "eft"), ("td3", "td3")] {
+            let out = eftb(&s(&[
+                "train",
+                "--env",
+                "toy/line",
+                "--algo",
+                algo,
+                "--episodes",
+                "2",
+                "--seed",
+                "0",
+                "--out",
+                &f.p(name),
+                "--config",
+                "learning_starts=8",
+                "--config",
+                "batch_size=4",
+            ]));
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        // A state and an actions file for replay.
+        std::fs::write(
+            f.dir.join("state.json"),
+            r#"{"x":[0.0,0.5],"goal":[0.5,-0.5],"step":0}"#,
+        )
+        .unwrap();
+        std::fs::write(
+            f.dir.join("actions.csv"),
+            "step,agent,discrete,a0\n0,0,0,0.5\n0,1,1,-0.5\n",
+        )
+        .unwrap();
+        f
+    }
+
+    fn p(&self, name: &str) -> String {
+        self.dir.join(name).to_str().unwrap().to_string()
+    }
+
+    fn ck(&self, name: &str) -> String {
+        Path::new(&self.p(name))
+            .join("checkpoint.json")
+            .to_str()
+            .unwrap()
+            .to_string()
+    }
+
+    /// A run with the command's required flags.
+    fn base(&self, cmd: &str) -> Vec<String> {
+        let v: Vec<String> = match cmd {
+            "envs" => s(&["envs"]),
+            "algos" => s(&["algos"]),
+            "rollout" => s(&["rollout", "--env", "toy/line", "--episodes", "2"]),
+            "replay" => s(&[
+                "replay",
+                "--env",
+                "toy/line",
+                "--init",
+                &self.p("state.json"),
+                "--actions",
+                &self.p("actions.csv"),
+                "--out",
+                &self.p("traj.csv"),
+            ]),
+            "render" => s(&["render", "--steps", "3", "--out", &self.p("render")]),
+            "train" => s(&[
+                "train",
+                "--env",
+                "toy/line",
+                "--algo",
+                "td3",
+                "--episodes",
+                "1",
+                "--seed",
+                "1",
+                "--out",
+                &self.p("train"),
+            ]),
+            "infer" => s(&[
+                "infer",
+                "--checkpoint",
+                &self.ck("eft"),
+                "--env",
+                "toy/line",
+                "--character",
+                "0.5,0.5",
+                "--steps",
+                "5",
+                "--iterations",
+                "2",
+                "--seed",
+                "0",
+                "--out",
+                &self.p("infer.csv"),
+            ]),
+            "eval" => s(&[
+                "eval",
+                "--checkpoint",
+                &self.ck("eft"),
+                "--env",
+                "toy/line",
+                "--method",
+                "fce",
+                "--groups",
+                "2",
+                "--seeds",
+                "2",
+                "--out",
+                &self.p("eval.csv"),
+            ]),
+            other => panic!("no base invocation for `eftb {other}`: add one to tests/flags.rs"),
+        };
+        v
+    }
+
+    /// An example for an optional flag: `(extra args, whether it must succeed)`. Flags in the
+    /// extra args replace the base run's occurrence.
+    fn example(&self, cmd: &str, flag: &str) -> Option<(Vec<String>, bool)> {
+        let ok = |v: &[&str]| Some((s(v), true));
+        match (cmd, flag) {
+            ("envs", "filter") => ok(&["mpe"]),
+            ("algos", "filter") => ok(&["td3"]),
+            ("render", "params") => ok(&["--param", "agents=3"]),
+            (_, "params") => ok(&["--param", "max_steps=5"]),
+            ("rollout", "env") => ok(&["--env", "mpe/simple_spread"]),
+            ("rollout", "policy") => ok(&["--policy", "zero"]),
+            ("rollout", "episodes") | ("train", "episodes") => ok(&["--episodes", "3"]),
+            ("rollout", "seed") | ("render", "seed") | ("eval", "seed") => ok(&["--seed", "7"]),
+            ("rollout", "character") => ok(&["--character", "1,-0.2"]),
+            ("rollout", "out") => ok(&["--out", &self.p("rollout.csv")]),
+            // --trace is for driving worlds: on toy/line it is a clear refusal.
+            ("rollout", "trace") => Some((s(&["--trace", &self.p("trace.csv")]), false)),
+            ("render", "env") => ok(&["--env", "driving/ring-single"]),
+            ("render", "policy") => ok(&["--policy", "zero"]),
+            ("render", "every") => ok(&["--every", "2"]),
+            ("render", "frame_seconds") => ok(&["--frame-seconds", "0.2"]),
+            // --frames replaces the base run's --episodes (both at once are refused).
+            ("train", "frames") => ok(&["--frames", "30", "--episodes"]),
+            ("train", "steps") => ok(&["--steps", "5"]),
+            ("train", "space") => ok(&["--space", r#"{"kind":"box","low":[0,0],"high":[1,1]}"#]),
+            ("train", "groups") => ok(&["--groups", "2"]),
+            ("train", "config") => ok(&["--config", "tau=0.01"]),
+            ("train", "relabel") => Some((s(&["--relabel", "0.5"]), false)), // td3: refused
+            ("train", "checkpoint_every") => ok(&["--checkpoint-every", "1"]),
+            ("infer", "noise") | ("eval", "noise") => ok(&["--noise", "0.05"]),
+            ("infer", "agent") => ok(&["--agent", "0"]),
+            ("infer", "lr") => ok(&["--lr", "0.05"]),
+            ("infer", "sigma") => ok(&["--sigma", "0.3"]),
+            ("infer", "restarts") | ("eval", "restarts") => ok(&["--restarts", "2"]),
+            ("eval", "steps") | ("render", "steps") => ok(&["--steps", "4"]),
+            ("eval", "groups") => ok(&["--groups", "1"]),
+            ("eval", "thinkers") => ok(&["--thinkers", "all"]),
+            ("eval", "observe_steps") => ok(&["--observe-steps", "5"]),
+            ("eval", "iterations") => ok(&["--iterations", "3"]),
+            // kinematic imagination is the driving world's: toy/line refuses it clearly.
+            ("eval", "imagination") => Some((s(&["--imagination", "kinematic"]), false)),
+            ("eval", "without_checkpoint") => Some((
+                s(&[
+                    "--without-checkpoint",
+                    &self.ck("td3"),
+                    "--method",
+                    "without",
+                ]),
+                true,
+            )),
+            _ => None,
+        }
+    }
+}
+
+#[test]
+fn every_flag_of_every_command_runs_without_panicking() {
+    let f = Fixtures::new();
+    let cli = eftb::cli::Cli::command();
+    cli.clone().debug_assert();
+    let mut missing = Vec::new();
+    let mut runs = 0;
+    for sub in cli.get_subcommands() {
+        let name = sub.get_name().to_string();
+        let base = f.base(&name);
+        let out = eftb(&base);
+        assert!(
+            out.status.success(),
+            "eftb {name} (required flags only): {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        runs += 1;
+        for arg in sub.get_arguments() {
+            let id = arg.get_id().as_str().to_string();
+            if id == "help" || id == "version" || arg.is_required_set() {
+                continue;
+            }
+            // A required flag of the base given again with another value is covered too.
+            let Some((extra, must_pass)) = f.example(&name, &id) else {
+                missing.push(format!("{name} {id}"));
+                continue;
+            };
+            let mut args = base.clone();
+            // A flag of the example replaces the base run's occurrence; a trailing bare flag
+            // (`--episodes` after `--frames 30`) only removes it.
+            let mut extra = extra;
+            let drop_only = extra.last().filter(|l| l.starts_with("--")).cloned();
+            if drop_only.is_some() {
+                extra.pop();
+            }
+            for flag in extra
+                .iter()
+                .filter(|a| a.starts_with("--"))
+                .chain(drop_only.iter())
+            {
+                if let Some(i) = args.iter().position(|a| a == flag) {
+                    args.drain(i..i + 2);
+                }
+            }
+            args.extend(extra);
+            let out = eftb(&args);
+            runs += 1;
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(!err.contains("panicked"), "eftb {args:?} panicked: {err}");
+            match (out.status.code(), must_pass) {
+                (Some(0), true) => {}
+                (Some(2), false) => assert!(err.contains("error"), "{args:?}: {err}"),
+                (c, _) => {
+                    panic!("eftb {args:?} exited with {c:?} (expected success: {must_pass}): {err}")
+                }
+            }
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "flags with no example in tests/flags.rs: {}",
+        missing.join(", ")
+    );
+    eprintln!("flags: {runs} runs");
+    let _ = std::fs::remove_dir_all(&f.dir);
+}
