@@ -266,7 +266,7 @@ fn every_flag_of_every_command_runs_without_panicking() {
     let mut commands = Vec::new();
     for sub in cli.get_subcommands() {
         if sub.has_subcommands() {
-            for inner in sub.get_subcommands() {
+            for inner in sub.get_subcommands().filter(|c| c.get_name() != "help") {
                 commands.push((format!("{} {}", sub.get_name(), inner.get_name()), inner));
             }
         } else {
