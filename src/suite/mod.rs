@@ -1,4 +1,4 @@
-//! Benchmark suites: TOML files of experiments ([`file`]), their expansion into runs
+//! Benchmark suites: TOML files of experiments ([`file`](mod@file)), their expansion into runs
 //! ([`plan`]), the adapter to the `eftb` commands ([`job`]), the resumable parallel runner
 //! ([`runner`]) and the joining of shard folders ([`merge`]).
 
