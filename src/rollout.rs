@@ -193,12 +193,41 @@ mod tests {
             policy: FixedPolicy::Zero,
             episodes: 2,
             seed: 0,
-            character: Some(vec![1.0, 1.0]),
+            character: None,
         };
         let r = rollout("toy/line", &params, &cfg, &|| {}).unwrap();
-        // Standing still: no progress, no effort.
+        // Standing still: no progress, no effort, no boost.
         assert!(r.iter().all(|e| e.returns.iter().all(|&x| x == 0.0)));
         assert_eq!(r[0].steps, 25);
+    }
+
+    #[test]
+    fn the_character_weights_the_components() {
+        // Same seeds, same random actions: returns are linear in the character, so
+        // R([1,1]) = R([1,0]) + R([0,1]) - R([0,0]) (R([0,0]) is the fixed term alone), and
+        // R([1,0]) differs from R([0,1]).
+        let run = |c: [f32; 2]| {
+            let cfg = RolloutConfig {
+                policy: FixedPolicy::Random,
+                episodes: 3,
+                seed: 5,
+                character: Some(c.to_vec()),
+            };
+            rollout("toy/line", &Params::new(), &cfg, &|| {}).unwrap()
+        };
+        let (a, b, ab, z) = (
+            run([1.0, 0.0]),
+            run([0.0, 1.0]),
+            run([1.0, 1.0]),
+            run([0.0, 0.0]),
+        );
+        for e in 0..3 {
+            for i in 0..2 {
+                let lin = a[e].returns[i] + b[e].returns[i] - z[e].returns[i];
+                assert!((ab[e].returns[i] - lin).abs() < 1e-4, "{e} {i}");
+                assert!((a[e].returns[i] - b[e].returns[i]).abs() > 1e-3);
+            }
+        }
     }
 
     #[test]

@@ -270,7 +270,14 @@ fn eftb_replay_command_reproduces_mpe2() {
         let expected = read_trajectory(&f.path("expected.csv"), &spec);
         assert_eq!(got.len(), expected.len());
         for (t, (g, e)) in got.iter().zip(&expected).enumerate() {
+            // Every agent's row, none missing (a zip alone would pass a short row list).
+            assert_eq!(g.len(), e.len(), "{name}: step {t}: agent rows");
             for (i, ((gr, go), (er, eo))) in g.iter().zip(e).enumerate() {
+                assert_eq!(
+                    go.len(),
+                    eo.len(),
+                    "{name}: step {t}, agent {i}: obs length"
+                );
                 assert!(
                     (gr - er).abs() <= TOL,
                     "{name}: step {t}, agent {i}: reward"
