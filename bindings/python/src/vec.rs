@@ -1,0 +1,601 @@
+//! `num_envs` copies of one environment, stepped together (`eftb.VecEnv`).
+//!
+//! Layout (all row-major, `E` copies, `N` agents, `D` the largest observation, `A` the largest
+//! continuous action, `K` reward components): observations `[E, N, D]` float32 (an agent with a
+//! smaller observation is zero-padded), continuous actions `[E, N, A]` float32 (an agent with a
+//! smaller box reads the first entries), discrete actions `[E, N]` int64, rewards `[E, N]`,
+//! terminations and truncations `[E, N]` bool, `done` `[E]` bool.
+//!
+//! A step checks every copy's actions first and steps nothing if any is wrong (the error names
+//! the copy, the agent and the field); then it steps every copy on rayon threads with the GIL
+//! released. A copy whose every agent is done is reset at once (auto-reset): `done[e]` is set,
+//! the returned observation is the new episode's first, and the last one of the finished episode
+//! is kept for `final_observations`. Copy `e`'s `k`-th episode starts from a seed derived only
+//! from `(seed, e, k)`, so results are the same on any number of threads.
+
+use std::sync::{Mutex, TryLockError};
+
+use eftb_api::{Action, Env, EnvError, EnvSpec, Params};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+use rayon::prelude::*;
+
+use crate::errors;
+
+/// splitmix64's finaliser.
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The seed of copy `copy`'s `episode`-th episode under the base `seed`.
+pub fn episode_seed(seed: u64, copy: u64, episode: u64) -> u64 {
+    mix(mix(mix(seed) ^ copy) ^ episode)
+}
+
+struct Slot {
+    env: Box<dyn Env>,
+    actions: Vec<Action>,
+    episode: u64,
+}
+
+/// Shapes, fixed at construction.
+#[derive(Clone, Copy)]
+struct Dims {
+    e: usize,
+    n: usize,
+    d: usize,
+    a: usize,
+    k: usize,
+    s: usize,
+}
+
+struct Inner {
+    slots: Vec<Slot>,
+    pool: Option<rayon::ThreadPool>,
+    seed: u64,
+    /// `[E, N, K]`.
+    characters: Vec<f32>,
+    /// `[E, N, K]`, `[E, N]`, `[E, N, D]`: the last step's components, fixed terms, and the
+    /// final observations of copies that finished on it.
+    components: Vec<f32>,
+    fixed: Vec<f32>,
+    final_obs: Vec<f32>,
+    ready: bool,
+}
+
+/// What one step returns.
+struct Outputs {
+    obs: Vec<f32>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    done: Vec<bool>,
+}
+
+/// An error in copy `.0`.
+type CopyError = (usize, EnvError);
+
+/// Write every agent's observation of `env` into `out` (`[N, D]`, zero-padded).
+fn observe_all(env: &dyn Env, spec: &EnvSpec, d: usize, out: &mut [f32]) {
+    for (i, a) in spec.agents.iter().enumerate() {
+        let dim = a.observation.dim();
+        env.observe(i, &mut out[i * d..i * d + dim]);
+    }
+}
+
+/// Run `f` on the pool when there is one, else on rayon's global pool.
+fn run<R: Send>(pool: &Option<rayon::ThreadPool>, f: impl FnOnce() -> R + Send) -> R {
+    match pool {
+        Some(p) => p.install(f),
+        None => f(),
+    }
+}
+
+impl Inner {
+    fn min_len(&self, e: usize) -> usize {
+        let threads = self
+            .pool
+            .as_ref()
+            .map_or_else(rayon::current_num_threads, |p| p.current_num_threads());
+        (e / (threads * 8)).max(1)
+    }
+
+    fn reset(&mut self, spec: &EnvSpec, dims: Dims, seed: u64) -> Result<Vec<f32>, CopyError> {
+        let Dims { n, d, .. } = dims;
+        self.seed = seed;
+        let mut obs = vec![0.0f32; dims.e * n * d];
+        let min_len = self.min_len(dims.e);
+        let slots = &mut self.slots;
+        let res = run(&self.pool, || {
+            slots
+                .par_iter_mut()
+                .zip(obs.par_chunks_mut(n * d))
+                .enumerate()
+                .with_min_len(min_len)
+                .filter_map(|(e, (slot, out))| {
+                    slot.episode = 0;
+                    if let Err(err) = slot.env.reset(episode_seed(seed, e as u64, 0)) {
+                        return Some((e, err));
+                    }
+                    observe_all(slot.env.as_ref(), spec, d, out);
+                    None
+                })
+                .min_by_key(|(e, _)| *e)
+        });
+        self.components.fill(0.0);
+        self.fixed.fill(0.0);
+        match res {
+            Some(err) => {
+                self.ready = false;
+                Err(err)
+            }
+            None => {
+                self.ready = true;
+                Ok(obs)
+            }
+        }
+    }
+
+    /// Phase 1: every copy's joint action from the arrays, checked; nothing steps on an error.
+    fn load_actions(
+        &mut self,
+        dims: Dims,
+        nulls: &[Action],
+        cont: Option<&[f32]>,
+        disc: Option<&[i64]>,
+    ) -> Option<CopyError> {
+        let Dims { n, a, .. } = dims;
+        let min_len = self.min_len(dims.e);
+        let slots = &mut self.slots;
+        run(&self.pool, || {
+            slots
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(min_len)
+                .filter_map(|(e, slot)| {
+                    for (i, act) in slot.actions.iter_mut().enumerate() {
+                        if slot.env.status(i).done() {
+                            act.clone_from(&nulls[i]);
+                            continue;
+                        }
+                        let dim = act.continuous.len();
+                        if let Some(c) = cont {
+                            let at = (e * n + i) * a;
+                            act.continuous.copy_from_slice(&c[at..at + dim]);
+                        }
+                        if let (Some(dsc), Some(v)) = (disc, act.discrete.as_mut()) {
+                            let raw = dsc[e * n + i];
+                            match i32::try_from(raw) {
+                                Ok(x) => *v = x,
+                                Err(_) => {
+                                    // Out of i32: certainly outside the space; report the
+                                    // nearest representable value through the contract.
+                                    *v = if raw < 0 { i32::MIN } else { i32::MAX };
+                                }
+                            }
+                        }
+                    }
+                    slot.env.check_actions(&slot.actions).err().map(|err| (e, err))
+                })
+                .min_by_key(|(e, _)| *e)
+        })
+    }
+
+    /// Phase 2: step every copy, collect outputs, auto-reset finished copies.
+    fn step(&mut self, spec: &EnvSpec, dims: Dims) -> Result<Outputs, CopyError> {
+        let Dims { e: ne, n, d, k, .. } = dims;
+        let mut out = Outputs {
+            obs: vec![0.0; ne * n * d],
+            rewards: vec![0.0; ne * n],
+            terminated: vec![false; ne * n],
+            truncated: vec![false; ne * n],
+            done: vec![false; ne],
+        };
+        let seed = self.seed;
+        let min_len = self.min_len(ne);
+        let Inner {
+            slots,
+            pool,
+            characters,
+            components,
+            fixed,
+            final_obs,
+            ..
+        } = self;
+        let work = || {
+            (
+                slots.par_iter_mut(),
+                out.obs.par_chunks_mut(n * d),
+                out.rewards.par_chunks_mut(n),
+                out.terminated.par_chunks_mut(n),
+                out.truncated.par_chunks_mut(n),
+                out.done.par_iter_mut(),
+                components.par_chunks_mut(n * k),
+                fixed.par_chunks_mut(n),
+                final_obs.par_chunks_mut(n * d),
+                characters.par_chunks(n * k),
+            )
+                .into_par_iter()
+                .enumerate()
+                .with_min_len(min_len)
+                .filter_map(|(e, (slot, obs, rew, term, trunc, done, comp, fix, fin, chr))| {
+                    let env = slot.env.as_mut();
+                    if let Err(err) = env.step(&slot.actions) {
+                        return Some((e, err));
+                    }
+                    for i in 0..n {
+                        let c = env.reward_components(i);
+                        let f = env.fixed_reward(i);
+                        comp[i * k..(i + 1) * k].copy_from_slice(c);
+                        fix[i] = f;
+                        rew[i] = eftb_api::reward(&chr[i * k..(i + 1) * k], c, f);
+                        let st = env.status(i);
+                        term[i] = st.terminated;
+                        trunc[i] = st.truncated;
+                    }
+                    if env.is_finished() {
+                        observe_all(env, spec, d, fin);
+                        slot.episode += 1;
+                        *done = true;
+                        if let Err(err) = env.reset(episode_seed(seed, e as u64, slot.episode)) {
+                            return Some((e, err));
+                        }
+                    }
+                    observe_all(env, spec, d, obs);
+                    None
+                })
+                .min_by_key(|(e, _)| *e)
+        };
+        let res = run(pool, work);
+        match res {
+            Some(err) => Err(err),
+            None => Ok(out),
+        }
+    }
+}
+
+/// Many copies of one environment. Internal: use `eftb.VecEnv`.
+#[pyclass(module = "eftb._eftb")]
+pub struct VecEnvCore {
+    inner: Mutex<Inner>,
+    spec: EnvSpec,
+    nulls: Vec<Action>,
+    dims: Dims,
+}
+
+impl VecEnvCore {
+    fn lock<'a>(&'a self, py: Python<'_>) -> PyResult<std::sync::MutexGuard<'a, Inner>> {
+        match self.inner.try_lock() {
+            Ok(g) => Ok(g),
+            Err(TryLockError::Poisoned(p)) => Ok(p.into_inner()),
+            Err(TryLockError::WouldBlock) => Err(errors::backend(
+                py,
+                "this VecEnv is being stepped by another thread",
+            )),
+        }
+    }
+
+    fn copy_err(&self, py: Python<'_>, (e, err): CopyError) -> PyErr {
+        errors::to_py_prefixed(py, &err, Some(&self.spec), &format!("env {e}: "))
+    }
+
+    fn array3<'py>(&self, py: Python<'py>, v: Vec<f32>, last: usize) -> PyResult<Bound<'py, PyAny>> {
+        let (e, n) = (self.dims.e, self.dims.n);
+        Ok(PyArray1::from_vec(py, v)
+            .reshape([e, n, last])?
+            .into_any())
+    }
+
+    fn array2<'py, T: numpy::Element>(&self, py: Python<'py>, v: Vec<T>) -> PyResult<Bound<'py, PyAny>> {
+        let (e, n) = (self.dims.e, self.dims.n);
+        Ok(PyArray1::from_vec(py, v).reshape([e, n])?.into_any())
+    }
+}
+
+#[pymethods]
+impl VecEnvCore {
+    /// `VecEnvCore(env_id, num_envs, params, seed, num_threads)`.
+    #[new]
+    #[pyo3(signature = (env_id, num_envs, params, seed=0, num_threads=None))]
+    fn new(
+        py: Python<'_>,
+        env_id: &str,
+        num_envs: usize,
+        params: Params,
+        seed: u64,
+        num_threads: Option<usize>,
+    ) -> PyResult<Self> {
+        let bad = |msg: String| errors::raise(py, "InvalidParameterError", msg);
+        if num_envs == 0 {
+            return Err(bad("num_envs must be at least 1".into()));
+        }
+        let scenario = crate::find(env_id).map_err(|e| errors::to_py(py, &e, None))?;
+        let first = scenario
+            .build(&params)
+            .map_err(|e| errors::to_py(py, &e, None))?;
+        let spec = first.spec().clone();
+        let n = spec.n_agents();
+        let d = spec
+            .agents
+            .iter()
+            .map(|a| a.observation.dim())
+            .max()
+            .unwrap_or(0);
+        let a = spec
+            .agents
+            .iter()
+            .map(|a| a.action.continuous_dim())
+            .max()
+            .unwrap_or(0);
+        let k = spec.n_components();
+        if n == 0 || d == 0 || k == 0 {
+            return Err(errors::backend(
+                py,
+                &format!("{env_id}: VecEnv needs agents, observations and reward components"),
+            ));
+        }
+        let pool = match num_threads {
+            None => None,
+            Some(0) => return Err(bad("num_threads must be at least 1 (or None)".into())),
+            Some(t) => Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .map_err(|e| errors::backend(py, &format!("thread pool: {e}")))?,
+            ),
+        };
+        let nulls: Vec<Action> = (0..n).map(|i| first.null_action(i)).collect();
+        // Copies are forks of the first one (built once; a fork is a plain clone).
+        let mut slots = Vec::with_capacity(num_envs);
+        for _ in 1..num_envs {
+            slots.push(Slot {
+                env: first.fork(),
+                actions: nulls.clone(),
+                episode: 0,
+            });
+        }
+        slots.insert(
+            0,
+            Slot {
+                env: first,
+                actions: nulls.clone(),
+                episode: 0,
+            },
+        );
+        let characters = (0..num_envs)
+            .flat_map(|_| spec.agents.iter().flat_map(|a| a.default_character.clone()))
+            .collect();
+        let dims = Dims {
+            e: num_envs,
+            n,
+            d,
+            a,
+            k,
+            s: spec.state_dim(),
+        };
+        Ok(Self {
+            inner: Mutex::new(Inner {
+                slots,
+                pool,
+                seed,
+                characters,
+                components: vec![0.0; num_envs * n * k],
+                fixed: vec![0.0; num_envs * n],
+                final_obs: vec![0.0; num_envs * n * d],
+                ready: false,
+            }),
+            spec,
+            nulls,
+            dims,
+        })
+    }
+
+    /// The spec as JSON.
+    fn spec_json(&self, py: Python<'_>) -> PyResult<String> {
+        serde_json::to_string(&self.spec).map_err(|e| errors::backend(py, &e.to_string()))
+    }
+
+    /// `(num_envs, n_agents, obs_dim, action_dim, n_components, state_dim)`.
+    fn dims(&self) -> (usize, usize, usize, usize, usize, usize) {
+        let d = self.dims;
+        (d.e, d.n, d.d, d.a, d.k, d.s)
+    }
+
+    /// Threads the steps run on.
+    fn num_threads(&self, py: Python<'_>) -> PyResult<usize> {
+        let inner = self.lock(py)?;
+        Ok(inner
+            .pool
+            .as_ref()
+            .map_or_else(rayon::current_num_threads, |p| p.current_num_threads()))
+    }
+
+    /// Reset every copy (copy `e` from the seed derived from `(seed, e, 0)`); returns the
+    /// observations `[E, N, D]`.
+    #[pyo3(signature = (seed=None))]
+    fn reset<'py>(&self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyAny>> {
+        let mut inner = self.lock(py)?;
+        let seed = seed.unwrap_or(inner.seed);
+        let (spec, dims) = (&self.spec, self.dims);
+        let inner_ref = &mut *inner;
+        let obs = py
+            .detach(|| inner_ref.reset(spec, dims, seed))
+            .map_err(|e| self.copy_err(py, e))?;
+        self.array3(py, obs, dims.d)
+    }
+
+    /// One step of every copy. `continuous` `[E, N, A]` float32 and `discrete` `[E, N]` int64
+    /// (C-contiguous; each given exactly when the action space has that part). Returns
+    /// `(obs, rewards, terminated, truncated, done)`.
+    #[pyo3(signature = (continuous=None, discrete=None))]
+    fn step<'py>(
+        &self,
+        py: Python<'py>,
+        continuous: Option<PyReadonlyArray3<'py, f32>>,
+        discrete: Option<PyReadonlyArray2<'py, i64>>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let dims = self.dims;
+        let has_c = dims.a > 0;
+        let has_d = self.spec.agents.iter().any(|a| a.action.discrete.is_some());
+        let field_err = |field: &str, msg: String| {
+            errors::action(py, format!("field '{field}': {msg}"))
+        };
+        let cont = match (&continuous, has_c) {
+            (Some(c), true) => {
+                if c.shape() != [dims.e, dims.n, dims.a] {
+                    return Err(field_err(
+                        "continuous",
+                        format!(
+                            "expected shape ({}, {}, {}) (num_envs, agents, action dim), got {:?}",
+                            dims.e,
+                            dims.n,
+                            dims.a,
+                            c.shape()
+                        ),
+                    ));
+                }
+                Some(c.as_slice().map_err(|_| {
+                    field_err("continuous", "the array must be C-contiguous".into())
+                })?)
+            }
+            (None, true) => {
+                return Err(field_err(
+                    "continuous",
+                    "missing: this environment's actions have a continuous part".into(),
+                ))
+            }
+            (Some(_), false) => {
+                return Err(field_err(
+                    "continuous",
+                    "this environment's actions have no continuous part".into(),
+                ))
+            }
+            (None, false) => None,
+        };
+        let disc = match (&discrete, has_d) {
+            (Some(x), true) => {
+                if x.shape() != [dims.e, dims.n] {
+                    return Err(field_err(
+                        "discrete",
+                        format!(
+                            "expected shape ({}, {}) (num_envs, agents), got {:?}",
+                            dims.e,
+                            dims.n,
+                            x.shape()
+                        ),
+                    ));
+                }
+                Some(x.as_slice().map_err(|_| {
+                    field_err("discrete", "the array must be C-contiguous".into())
+                })?)
+            }
+            (None, true) => {
+                return Err(field_err(
+                    "discrete",
+                    "missing: this environment's actions have a discrete part".into(),
+                ))
+            }
+            (Some(_), false) => {
+                return Err(field_err(
+                    "discrete",
+                    "this environment's actions have no discrete part".into(),
+                ))
+            }
+            (None, false) => None,
+        };
+        let mut guard = self.lock(py)?;
+        if !guard.ready {
+            return Err(errors::to_py(py, &EnvError::NotReset, None));
+        }
+        let (spec, nulls) = (&self.spec, &self.nulls);
+        let inner = &mut *guard;
+        let res = py.detach(|| match inner.load_actions(dims, nulls, cont, disc) {
+            Some(err) => Err(err),
+            None => inner.step(spec, dims),
+        });
+        let out = res.map_err(|e| self.copy_err(py, e))?;
+        drop(guard);
+        PyTuple::new(
+            py,
+            [
+                self.array3(py, out.obs, dims.d)?,
+                self.array2(py, out.rewards)?,
+                self.array2(py, out.terminated)?,
+                self.array2(py, out.truncated)?,
+                PyArray1::from_vec(py, out.done).into_any(),
+            ],
+        )
+    }
+
+    /// The last observation of each copy's finished episode `[E, N, D]` (valid where the last
+    /// step's `done` was set).
+    fn final_observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let v = self.lock(py)?.final_obs.clone();
+        self.array3(py, v, self.dims.d)
+    }
+
+    /// The last step's reward components `[E, N, K]`.
+    fn reward_components<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let v = self.lock(py)?.components.clone();
+        self.array3(py, v, self.dims.k)
+    }
+
+    /// The last step's fixed reward terms `[E, N]`.
+    fn fixed_rewards<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let v = self.lock(py)?.fixed.clone();
+        self.array2(py, v)
+    }
+
+    /// Every copy's global state `[E, state_dim]`.
+    fn global_states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let inner = self.lock(py)?;
+        if !inner.ready {
+            return Err(errors::to_py(py, &EnvError::NotReset, None));
+        }
+        let s = self.dims.s;
+        let mut v = vec![0.0f32; self.dims.e * s];
+        for (slot, out) in inner.slots.iter().zip(v.chunks_mut(s.max(1))) {
+            slot.env.global_state(out);
+        }
+        Ok(PyArray1::from_vec(py, v).reshape([self.dims.e, s])?.into_any())
+    }
+
+    /// Set the characters from a float32 array `[E, N, K]`.
+    fn set_characters(&self, py: Python<'_>, characters: PyReadonlyArray3<'_, f32>) -> PyResult<()> {
+        let dims = self.dims;
+        let a = characters.as_array();
+        if a.shape() != [dims.e, dims.n, dims.k] {
+            return Err(errors::raise(
+                py,
+                "InvalidParameterError",
+                format!(
+                    "character: expected shape ({}, {}, {}) (num_envs, agents, components {:?}) or a broadcastable one, got {:?}",
+                    dims.e, dims.n, dims.k, self.spec.reward_components, a.shape()
+                ),
+            ));
+        }
+        if let Some(v) = a.iter().find(|v| !v.is_finite()) {
+            return Err(errors::raise(
+                py,
+                "InvalidParameterError",
+                format!("character: every weight must be finite, got {v}"),
+            ));
+        }
+        self.lock(py)?.characters = a.iter().copied().collect();
+        Ok(())
+    }
+
+    /// Steps taken in each copy's current episode.
+    fn step_counts(&self, py: Python<'_>) -> PyResult<Vec<usize>> {
+        Ok(self
+            .lock(py)?
+            .slots
+            .iter()
+            .map(|s| s.env.step_count())
+            .collect())
+    }
+}
