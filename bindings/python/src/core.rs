@@ -3,10 +3,7 @@
 use std::sync::{Mutex, MutexGuard};
 
 use eftb_api::{Action, ActionSpace, Env, EnvSpec, Params};
-use numpy::{
-    PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArray,
-    PyUntypedArrayMethods,
-};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString, PyTuple};
 
@@ -121,15 +118,13 @@ fn read_action(
                 let c = dict.get_item("continuous")?.ok_or_else(|| {
                     fail(
                         "continuous",
-                        "missing: a hybrid action is {'continuous': array, 'discrete': int}"
-                            .into(),
+                        "missing: a hybrid action is {'continuous': array, 'discrete': int}".into(),
                     )
                 })?;
                 let d = dict.get_item("discrete")?.ok_or_else(|| {
                     fail(
                         "discrete",
-                        "missing: a hybrid action is {'continuous': array, 'discrete': int}"
-                            .into(),
+                        "missing: a hybrid action is {'continuous': array, 'discrete': int}".into(),
                     )
                 })?;
                 (c, d)
@@ -150,8 +145,7 @@ fn read_action(
                     ),
                 ));
             };
-            read_continuous(&c, b.dim(), &mut out.continuous)
-                .map_err(|m| fail("continuous", m))?;
+            read_continuous(&c, b.dim(), &mut out.continuous).map_err(|m| fail("continuous", m))?;
             out.discrete = Some(read_discrete(&d).map_err(|m| fail("discrete", m))?);
         }
         (None, None) => {
@@ -291,7 +285,11 @@ impl Core {
     }
 
     /// Set every agent's character from a float32 array `[n_agents, K]`.
-    fn set_characters(&self, py: Python<'_>, characters: PyReadonlyArray2<'_, f32>) -> PyResult<()> {
+    fn set_characters(
+        &self,
+        py: Python<'_>,
+        characters: PyReadonlyArray2<'_, f32>,
+    ) -> PyResult<()> {
         let (n, k) = (self.spec.n_agents(), self.spec.n_components());
         let a = characters.as_array();
         if a.shape() != [n, k] {
@@ -524,11 +522,6 @@ impl Core {
     /// An independent copy (same state, same random stream, same characters).
     fn fork(&self, py: Python<'_>) -> Self {
         let inner = lock(&self.inner);
-        Self::wrap(
-            py,
-            inner.env.fork(),
-            inner.characters.clone(),
-            inner.reset,
-        )
+        Self::wrap(py, inner.env.fork(), inner.characters.clone(), inner.reset)
     }
 }

@@ -68,10 +68,18 @@ fn spec_json(py: Python<'_>, env_id: &str, params: Params) -> PyResult<String> {
     serde_json::to_string(env.spec()).map_err(|e| errors::backend(py, &e.to_string()))
 }
 
+/// `episode_seed(seed, copy, episode) -> int`: the seed `VecEnv` resets copy `copy`'s
+/// `episode`-th episode (0-based) from, so a copy's run can be replayed in `parallel_env`.
+#[pyfunction]
+fn episode_seed(seed: u64, copy: u64, episode: u64) -> u64 {
+    vec::episode_seed(seed, copy, episode)
+}
+
 #[pymodule]
 fn _eftb(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(list_envs, m)?)?;
     m.add_function(wrap_pyfunction!(spec_json, m)?)?;
+    m.add_function(wrap_pyfunction!(episode_seed, m)?)?;
     m.add_class::<core::Core>()?;
     m.add_class::<vec::VecEnvCore>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

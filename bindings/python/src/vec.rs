@@ -179,7 +179,10 @@ impl Inner {
                             }
                         }
                     }
-                    slot.env.check_actions(&slot.actions).err().map(|err| (e, err))
+                    slot.env
+                        .check_actions(&slot.actions)
+                        .err()
+                        .map(|err| (e, err))
                 })
                 .min_by_key(|(e, _)| *e)
         })
@@ -222,32 +225,35 @@ impl Inner {
                 .into_par_iter()
                 .enumerate()
                 .with_min_len(min_len)
-                .filter_map(|(e, (slot, obs, rew, term, trunc, done, comp, fix, fin, chr))| {
-                    let env = slot.env.as_mut();
-                    if let Err(err) = env.step(&slot.actions) {
-                        return Some((e, err));
-                    }
-                    for i in 0..n {
-                        let c = env.reward_components(i);
-                        let f = env.fixed_reward(i);
-                        comp[i * k..(i + 1) * k].copy_from_slice(c);
-                        fix[i] = f;
-                        rew[i] = eftb_api::reward(&chr[i * k..(i + 1) * k], c, f);
-                        let st = env.status(i);
-                        term[i] = st.terminated;
-                        trunc[i] = st.truncated;
-                    }
-                    if env.is_finished() {
-                        observe_all(env, spec, d, fin);
-                        slot.episode += 1;
-                        *done = true;
-                        if let Err(err) = env.reset(episode_seed(seed, e as u64, slot.episode)) {
+                .filter_map(
+                    |(e, (slot, obs, rew, term, trunc, done, comp, fix, fin, chr))| {
+                        let env = slot.env.as_mut();
+                        if let Err(err) = env.step(&slot.actions) {
                             return Some((e, err));
                         }
-                    }
-                    observe_all(env, spec, d, obs);
-                    None
-                })
+                        for i in 0..n {
+                            let c = env.reward_components(i);
+                            let f = env.fixed_reward(i);
+                            comp[i * k..(i + 1) * k].copy_from_slice(c);
+                            fix[i] = f;
+                            rew[i] = eftb_api::reward(&chr[i * k..(i + 1) * k], c, f);
+                            let st = env.status(i);
+                            term[i] = st.terminated;
+                            trunc[i] = st.truncated;
+                        }
+                        if env.is_finished() {
+                            observe_all(env, spec, d, fin);
+                            slot.episode += 1;
+                            *done = true;
+                            if let Err(err) = env.reset(episode_seed(seed, e as u64, slot.episode))
+                            {
+                                return Some((e, err));
+                            }
+                        }
+                        observe_all(env, spec, d, obs);
+                        None
+                    },
+                )
                 .min_by_key(|(e, _)| *e)
         };
         let res = run(pool, work);
@@ -283,14 +289,21 @@ impl VecEnvCore {
         errors::to_py_prefixed(py, &err, Some(&self.spec), &format!("env {e}: "))
     }
 
-    fn array3<'py>(&self, py: Python<'py>, v: Vec<f32>, last: usize) -> PyResult<Bound<'py, PyAny>> {
+    fn array3<'py>(
+        &self,
+        py: Python<'py>,
+        v: Vec<f32>,
+        last: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let (e, n) = (self.dims.e, self.dims.n);
-        Ok(PyArray1::from_vec(py, v)
-            .reshape([e, n, last])?
-            .into_any())
+        Ok(PyArray1::from_vec(py, v).reshape([e, n, last])?.into_any())
     }
 
-    fn array2<'py, T: numpy::Element>(&self, py: Python<'py>, v: Vec<T>) -> PyResult<Bound<'py, PyAny>> {
+    fn array2<'py, T: numpy::Element>(
+        &self,
+        py: Python<'py>,
+        v: Vec<T>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let (e, n) = (self.dims.e, self.dims.n);
         Ok(PyArray1::from_vec(py, v).reshape([e, n])?.into_any())
     }
@@ -441,9 +454,8 @@ impl VecEnvCore {
         let dims = self.dims;
         let has_c = dims.a > 0;
         let has_d = self.spec.agents.iter().any(|a| a.action.discrete.is_some());
-        let field_err = |field: &str, msg: String| {
-            errors::action(py, format!("field '{field}': {msg}"))
-        };
+        let field_err =
+            |field: &str, msg: String| errors::action(py, format!("field '{field}': {msg}"));
         let cont = match (&continuous, has_c) {
             (Some(c), true) => {
                 if c.shape() != [dims.e, dims.n, dims.a] {
@@ -476,37 +488,38 @@ impl VecEnvCore {
             }
             (None, false) => None,
         };
-        let disc = match (&discrete, has_d) {
-            (Some(x), true) => {
-                if x.shape() != [dims.e, dims.n] {
+        let disc =
+            match (&discrete, has_d) {
+                (Some(x), true) => {
+                    if x.shape() != [dims.e, dims.n] {
+                        return Err(field_err(
+                            "discrete",
+                            format!(
+                                "expected shape ({}, {}) (num_envs, agents), got {:?}",
+                                dims.e,
+                                dims.n,
+                                x.shape()
+                            ),
+                        ));
+                    }
+                    Some(x.as_slice().map_err(|_| {
+                        field_err("discrete", "the array must be C-contiguous".into())
+                    })?)
+                }
+                (None, true) => {
                     return Err(field_err(
                         "discrete",
-                        format!(
-                            "expected shape ({}, {}) (num_envs, agents), got {:?}",
-                            dims.e,
-                            dims.n,
-                            x.shape()
-                        ),
-                    ));
+                        "missing: this environment's actions have a discrete part".into(),
+                    ))
                 }
-                Some(x.as_slice().map_err(|_| {
-                    field_err("discrete", "the array must be C-contiguous".into())
-                })?)
-            }
-            (None, true) => {
-                return Err(field_err(
-                    "discrete",
-                    "missing: this environment's actions have a discrete part".into(),
-                ))
-            }
-            (Some(_), false) => {
-                return Err(field_err(
-                    "discrete",
-                    "this environment's actions have no discrete part".into(),
-                ))
-            }
-            (None, false) => None,
-        };
+                (Some(_), false) => {
+                    return Err(field_err(
+                        "discrete",
+                        "this environment's actions have no discrete part".into(),
+                    ))
+                }
+                (None, false) => None,
+            };
         let mut guard = self.lock(py)?;
         if !guard.ready {
             return Err(errors::to_py(py, &EnvError::NotReset, None));
@@ -561,11 +574,17 @@ impl VecEnvCore {
         for (slot, out) in inner.slots.iter().zip(v.chunks_mut(s.max(1))) {
             slot.env.global_state(out);
         }
-        Ok(PyArray1::from_vec(py, v).reshape([self.dims.e, s])?.into_any())
+        Ok(PyArray1::from_vec(py, v)
+            .reshape([self.dims.e, s])?
+            .into_any())
     }
 
     /// Set the characters from a float32 array `[E, N, K]`.
-    fn set_characters(&self, py: Python<'_>, characters: PyReadonlyArray3<'_, f32>) -> PyResult<()> {
+    fn set_characters(
+        &self,
+        py: Python<'_>,
+        characters: PyReadonlyArray3<'_, f32>,
+    ) -> PyResult<()> {
         let dims = self.dims;
         let a = characters.as_array();
         if a.shape() != [dims.e, dims.n, dims.k] {

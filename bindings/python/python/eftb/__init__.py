@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from . import errors
 from ._common import describe_envs, list_envs
-from ._eftb import __version__
+from ._eftb import __version__, episode_seed
 from ._parallel import EftbParallelEnv, env, parallel_env
 from ._vec import VecEnv
 from .errors import (
@@ -41,6 +41,7 @@ __all__ = [
     "EftbParallelEnv",
     "VecEnv",
     "list_envs",
+    "episode_seed",
     "describe_envs",
     "errors",
     "EnvError",
