@@ -76,6 +76,21 @@ struct Outputs {
     done: Vec<bool>,
 }
 
+/// One copy's slot and its parts of the step's outputs: observations, rewards, terminations,
+/// truncations, done, components, fixed terms, final observations, and its characters.
+type CopyOut<'a> = (
+    &'a mut Slot,
+    &'a mut [f32],
+    &'a mut [f32],
+    &'a mut [bool],
+    &'a mut [bool],
+    &'a mut bool,
+    &'a mut [f32],
+    &'a mut [f32],
+    &'a mut [f32],
+    &'a [f32],
+);
+
 /// An error in copy `.0`.
 type CopyError = (usize, EnvError);
 
@@ -96,6 +111,16 @@ fn run<R: Send>(pool: &Option<rayon::ThreadPool>, f: impl FnOnce() -> R + Send) 
 }
 
 impl Inner {
+    /// Whether to run on the calling thread (one thread, or one copy): handing the work to a
+    /// pool costs more than it saves then.
+    fn sequential(&self, e: usize) -> bool {
+        e == 1
+            || self
+                .pool
+                .as_ref()
+                .is_some_and(|p| p.current_num_threads() == 1)
+    }
+
     fn min_len(&self, e: usize) -> usize {
         let threads = self
             .pool
@@ -150,40 +175,40 @@ impl Inner {
     ) -> Option<CopyError> {
         let Dims { n, a, .. } = dims;
         let min_len = self.min_len(dims.e);
+        let sequential = self.sequential(dims.e);
+        let one = |(e, slot): (usize, &mut Slot)| {
+            for (i, act) in slot.actions.iter_mut().enumerate() {
+                if slot.env.status(i).done() {
+                    act.clone_from(&nulls[i]);
+                    continue;
+                }
+                let dim = act.continuous.len();
+                if let Some(c) = cont {
+                    let at = (e * n + i) * a;
+                    act.continuous.copy_from_slice(&c[at..at + dim]);
+                }
+                if let (Some(dsc), Some(v)) = (disc, act.discrete.as_mut()) {
+                    // Out of i32: certainly outside the space; the nearest representable
+                    // value makes the contract report it.
+                    let raw = dsc[e * n + i];
+                    *v = i32::try_from(raw).unwrap_or(if raw < 0 { i32::MIN } else { i32::MAX });
+                }
+            }
+            slot.env
+                .check_actions(&slot.actions)
+                .err()
+                .map(|err| (e, err))
+        };
         let slots = &mut self.slots;
+        if sequential {
+            return slots.iter_mut().enumerate().find_map(one);
+        }
         run(&self.pool, || {
             slots
                 .par_iter_mut()
                 .enumerate()
                 .with_min_len(min_len)
-                .filter_map(|(e, slot)| {
-                    for (i, act) in slot.actions.iter_mut().enumerate() {
-                        if slot.env.status(i).done() {
-                            act.clone_from(&nulls[i]);
-                            continue;
-                        }
-                        let dim = act.continuous.len();
-                        if let Some(c) = cont {
-                            let at = (e * n + i) * a;
-                            act.continuous.copy_from_slice(&c[at..at + dim]);
-                        }
-                        if let (Some(dsc), Some(v)) = (disc, act.discrete.as_mut()) {
-                            let raw = dsc[e * n + i];
-                            match i32::try_from(raw) {
-                                Ok(x) => *v = x,
-                                Err(_) => {
-                                    // Out of i32: certainly outside the space; report the
-                                    // nearest representable value through the contract.
-                                    *v = if raw < 0 { i32::MIN } else { i32::MAX };
-                                }
-                            }
-                        }
-                    }
-                    slot.env
-                        .check_actions(&slot.actions)
-                        .err()
-                        .map(|err| (e, err))
-                })
+                .filter_map(one)
                 .min_by_key(|(e, _)| *e)
         })
     }
@@ -200,6 +225,7 @@ impl Inner {
         };
         let seed = self.seed;
         let min_len = self.min_len(ne);
+        let sequential = self.sequential(ne);
         let Inner {
             slots,
             pool,
@@ -209,6 +235,57 @@ impl Inner {
             final_obs,
             ..
         } = self;
+        let one = |(e, (slot, obs, rew, term, trunc, done, comp, fix, fin, chr)): (
+            usize,
+            CopyOut<'_>,
+        )| {
+            let env = slot.env.as_mut();
+            if let Err(err) = env.step(&slot.actions) {
+                return Some((e, err));
+            }
+            for i in 0..n {
+                let c = env.reward_components(i);
+                let f = env.fixed_reward(i);
+                comp[i * k..(i + 1) * k].copy_from_slice(c);
+                fix[i] = f;
+                rew[i] = eftb_api::reward(&chr[i * k..(i + 1) * k], c, f);
+                let st = env.status(i);
+                term[i] = st.terminated;
+                trunc[i] = st.truncated;
+            }
+            if env.is_finished() {
+                observe_all(env, spec, d, fin);
+                slot.episode += 1;
+                *done = true;
+                if let Err(err) = env.reset(episode_seed(seed, e as u64, slot.episode)) {
+                    return Some((e, err));
+                }
+            }
+            observe_all(env, spec, d, obs);
+            None
+        };
+        if sequential {
+            let res = slots
+                .iter_mut()
+                .zip(out.obs.chunks_mut(n * d))
+                .zip(out.rewards.chunks_mut(n))
+                .zip(out.terminated.chunks_mut(n))
+                .zip(out.truncated.chunks_mut(n))
+                .zip(out.done.iter_mut())
+                .zip(components.chunks_mut(n * k))
+                .zip(fixed.chunks_mut(n))
+                .zip(final_obs.chunks_mut(n * d))
+                .zip(characters.chunks(n * k))
+                .map(|(((((((((a, b), c), d), e), f), g), h), i), j)| {
+                    (a, b, c, d, e, f, g, h, i, j)
+                })
+                .enumerate()
+                .find_map(one);
+            return match res {
+                Some(err) => Err(err),
+                None => Ok(out),
+            };
+        }
         let work = || {
             (
                 slots.par_iter_mut(),
@@ -225,35 +302,7 @@ impl Inner {
                 .into_par_iter()
                 .enumerate()
                 .with_min_len(min_len)
-                .filter_map(
-                    |(e, (slot, obs, rew, term, trunc, done, comp, fix, fin, chr))| {
-                        let env = slot.env.as_mut();
-                        if let Err(err) = env.step(&slot.actions) {
-                            return Some((e, err));
-                        }
-                        for i in 0..n {
-                            let c = env.reward_components(i);
-                            let f = env.fixed_reward(i);
-                            comp[i * k..(i + 1) * k].copy_from_slice(c);
-                            fix[i] = f;
-                            rew[i] = eftb_api::reward(&chr[i * k..(i + 1) * k], c, f);
-                            let st = env.status(i);
-                            term[i] = st.terminated;
-                            trunc[i] = st.truncated;
-                        }
-                        if env.is_finished() {
-                            observe_all(env, spec, d, fin);
-                            slot.episode += 1;
-                            *done = true;
-                            if let Err(err) = env.reset(episode_seed(seed, e as u64, slot.episode))
-                            {
-                                return Some((e, err));
-                            }
-                        }
-                        observe_all(env, spec, d, obs);
-                        None
-                    },
-                )
+                .filter_map(one)
                 .min_by_key(|(e, _)| *e)
         };
         let res = run(pool, work);
