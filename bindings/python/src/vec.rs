@@ -23,17 +23,10 @@ use rayon::prelude::*;
 
 use crate::errors;
 
-/// splitmix64's finaliser.
-fn mix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-/// The seed of copy `copy`'s `episode`-th episode under the base `seed`.
+/// The seed of copy `copy`'s `episode`-th episode under the base `seed`: the harness's seed
+/// derivation (`eftb_api::seed::derive`), first over the copy, then over the episode.
 pub fn episode_seed(seed: u64, copy: u64, episode: u64) -> u64 {
-    mix(mix(mix(seed) ^ copy) ^ episode)
+    eftb_api::seed::derive(eftb_api::seed::derive(seed, copy), episode)
 }
 
 struct Slot {

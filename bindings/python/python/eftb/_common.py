@@ -40,8 +40,11 @@ def params_of(params: Mapping[str, Any]) -> dict[str, str]:
 
 
 def _bounds(values: list[Any], fill: float) -> np.ndarray:
-    # serde_json writes infinite bounds as null.
-    return np.array([fill if v is None else v for v in values], dtype=np.float32)
+    # The spec's JSON writes an infinite bound as "inf" / "-inf" (older versions: null).
+    return np.array(
+        [fill if v is None else (float(v) if isinstance(v, str) else v) for v in values],
+        dtype=np.float32,
+    )
 
 
 def box_space(b: Mapping[str, Any]) -> spaces.Box:
@@ -77,7 +80,7 @@ def spec_of(core: Any) -> dict[str, Any]:
 
 
 def mix64(z: int) -> int:
-    """splitmix64's finaliser (the same as the Rust side's)."""
+    """splitmix64's finaliser (derives the next seed of `reset()` without a seed)."""
     z = (z + 0x9E3779B97F4A7C15) & _MASK64
     z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
     z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK64
