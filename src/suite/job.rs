@@ -91,6 +91,8 @@ fn params(run: &Run) -> Vec<String> {
 
 /// Run `run` with its outputs in `dir`; the checkpoints it needs are in `runs/<dep>/`.
 pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
+    // The suite draws one bar over all runs; the commands' own bars would overwrite it.
+    cli::set_quiet(true);
     let ck = |id: &str| runs.join(id).join("checkpoint.json");
     match &run.job {
         Job::Train {

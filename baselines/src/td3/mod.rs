@@ -11,7 +11,7 @@
 //! With `K = 0` inputs (`Td3Config::character_input = false`) this is plain TD3, the paper's
 //! "without EFT" learner (rewards still follow each agent's character).
 //!
-//! Registered twice: `eft` (character input) and `td3` (none). [`update`] holds the update math.
+//! Registered twice: `eft` (character input) and `td3` (none). `update.rs` holds the update math.
 
 mod config;
 mod policy;
