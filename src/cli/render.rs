@@ -1,11 +1,11 @@
-//! `eftb render`: pictures of the driving world (SVG frames and an animated SVG).
+//! `eftb render`: pictures of an environment that draws itself (the `render` capability, e.g.
+//! the driving world): SVG frames and an animated SVG.
 
 use std::fs;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use eftb_api::{parse_params, Action, Env};
-use eftb_driving::svg::{frame, Animation};
+use eftb_api::{parse_params, Action, SvgAnimation};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -14,7 +14,8 @@ use crate::seed;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Driving environment id (driving/ring, driving/ring-humans, driving/ring-single).
+    /// Environment id; it must offer pictures (the driving scenarios do: driving/ring,
+    /// driving/ring-humans, driving/ring-single).
     #[arg(long, default_value = "driving/ring")]
     pub env: String,
     /// Backend parameter KEY=VALUE (repeatable).
@@ -40,12 +41,6 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    if !args.env.starts_with("driving/") {
-        bail!(
-            "render draws driving environments (driving/...), not '{}'",
-            args.env
-        );
-    }
     if !(args.frame_seconds.is_finite() && args.frame_seconds > 0.0) {
         bail!(
             "--frame-seconds must be a positive number, got {}",
@@ -53,13 +48,20 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     let params = parse_params(&args.params)?;
-    let mut env = eftb_driving::build(&args.env, &params)?;
+    let mut env = crate::registry::make(&args.env, &params)?;
+    if env.render().is_none() {
+        bail!(
+            "render: '{}' offers no pictures (the render capability; the driving scenarios \
+             have it)",
+            args.env
+        );
+    }
     fs::create_dir_all(&args.out)
         .with_context(|| format!("creating folder {}", args.out.display()))?;
     env.reset(args.seed)?;
     let spec = env.spec().clone();
     let mut rng = ChaCha8Rng::seed_from_u64(seed::derive(args.seed, 0xAC71));
-    let mut anim = Animation::new();
+    let mut anim = SvgAnimation::new();
     let mut actions: Vec<Action> = (0..env.n_agents()).map(|i| env.null_action(i)).collect();
     let mut drawn = 0usize;
     for step in 0..=args.steps {
@@ -75,13 +77,11 @@ pub fn run(args: Args) -> Result<()> {
             env.step(&actions)?;
         }
         if (step as u64).is_multiple_of(args.every) {
-            let world = env
-                .world()
-                .context("the environment has no world after reset")?;
+            let render = env.render().context("the render capability went away")?;
             let path = args.out.join(format!("frame_{step:05}.svg"));
-            fs::write(&path, frame(world, step))
+            fs::write(&path, render.svg_frame(step)?)
                 .with_context(|| format!("writing {}", path.display()))?;
-            anim.push(world, step);
+            render.svg_push(&mut anim, step)?;
             drawn += 1;
         }
     }

@@ -1,46 +1,52 @@
-//! `eftb rollout ... --trace FILE.csv`: per-step, per-vehicle traces of the driving world.
+//! `eftb rollout ... --trace FILE.csv`: per-step trace rows of an environment that writes them
+//! (the `trace` capability; the driving world writes one row per vehicle).
 
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use eftb_api::{EnvError, Params};
-use eftb_driving::{DrivingEnv, TraceWriter};
 
 use crate::io::write_atomic;
 use crate::rollout::{run_episode_observed, RolloutConfig};
 
-/// Replay the episodes with `seeds` (in order) of driving environment `id` under `cfg`'s policy
-/// and write one row per step (0 = right after reset) and vehicle to `path`
-/// (header [`eftb_driving::TRACE_HEADER`]). Episodes are deterministic in their seed, so these
-/// are the rollout's own episodes.
-pub fn write_driving_trace(
+/// Replay the episodes with `seeds` (in order) of environment `id` under `cfg`'s policy and write
+/// the environment's trace rows for every step (0 = right after reset) to `path`, under its
+/// trace header (the driving world's: `eftb_driving::TRACE_HEADER`). Episodes are deterministic
+/// in their seed, so these are the rollout's own episodes. An environment without the trace
+/// capability is refused before anything is written.
+pub fn write_trace(
     id: &str,
     params: &Params,
     cfg: &RolloutConfig,
     seeds: &[u64],
     path: &Path,
 ) -> Result<()> {
-    if !id.starts_with("driving/") {
-        bail!("--trace is for driving environments (driving/...), not '{id}'");
-    }
-    let mut env: DrivingEnv = eftb_driving::build(id, params)?;
+    let mut env = crate::registry::make(id, params)?;
+    let header = match env.trace() {
+        Some(t) => t.trace_header(),
+        None => bail!(
+            "--trace: '{id}' writes no traces (the trace capability; the driving scenarios \
+             have it)"
+        ),
+    };
     write_atomic(path, |w| {
-        let mut tw = TraceWriter::new(w)?;
+        writeln!(w, "{header}")?;
         for &seed in seeds {
             let mut io_err = None;
             run_episode_observed(
-                &mut env,
+                env.as_mut(),
                 cfg.policy,
                 seed,
                 cfg.character.as_deref(),
-                &mut |e: &DrivingEnv| {
-                    let world = e.world().ok_or(EnvError::NotReset)?;
-                    tw.write_world(world, eftb_api::Env::step_count(e))
-                        .map_err(|err| {
-                            let msg = err.to_string();
-                            io_err = Some(err);
-                            EnvError::Backend(msg)
-                        })
+                &mut |e| {
+                    let trace = e.trace().ok_or_else(|| {
+                        EnvError::Backend(format!("{id}: the trace capability went away"))
+                    })?;
+                    trace.write_trace(e.step_count(), &mut *w).map_err(|err| {
+                        let msg = err.to_string();
+                        io_err = Some(err);
+                        EnvError::Backend(msg)
+                    })
                 },
             )
             .with_context(|| format!("replaying episode with seed {seed}"))?;
@@ -48,8 +54,19 @@ pub fn write_driving_trace(
                 return Err(e.into());
             }
         }
-        tw.finish()?;
+        w.flush()?;
         Ok(())
     })
     .with_context(|| format!("writing trace {}", path.display()))
+}
+
+/// [`write_trace`] under its earlier name (the driving world was the only backend with traces).
+pub fn write_driving_trace(
+    id: &str,
+    params: &Params,
+    cfg: &RolloutConfig,
+    seeds: &[u64],
+    path: &Path,
+) -> Result<()> {
+    write_trace(id, params, cfg, seeds, path)
 }

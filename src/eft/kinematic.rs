@@ -1,29 +1,53 @@
-//! `D kinematic` for the driving world: the authors' one-step approximation. Every other
-//! vehicle moves one step kinematically (`v' = clip(v + dt a, 0, v_max)`, `x' = x + dt v'`,
-//! `lane' = clip(lane + lc)`), the agents I see with their predicted actions and every other
-//! vehicle (humans, agents I do not see) at constant speed in its lane; I stay where I am; my
-//! observation is rebuilt from the moved vehicles with the driving crate's own observation
-//! code. It reads the vehicle states from the driving world it is handed (`Env::as_any`).
+//! `D kinematic`: a backend's fast approximate mental simulator (the `kinematic` capability,
+//! [`eftb_api::Kinematic`]). The driving world's is the authors' one-step approximation: every
+//! other vehicle moves one step kinematically (`v' = clip(v + dt a, 0, v_max)`,
+//! `x' = x + dt v'`, `lane' = clip(lane + lc)`), the agents I see with their predicted actions
+//! and every other vehicle (humans, agents I do not see) at constant speed in its lane; I stay
+//! where I am; my observation is rebuilt from the moved vehicles with the backend's own
+//! observation code. It is read from the environment each call is handed.
 
 use eftb_api::{Action, Env, EnvError, Params};
-use eftb_driving::observation::{observation_from_neighbours, RoadView, VehicleState};
-use eftb_driving::{DrivingEnv, Vehicle};
 
 use super::think::Imagination;
 
+/// The kinematic `D` of whatever environment it is handed (which must offer it).
 pub struct KinematicImagination {
-    road: RoadView,
-    dt: f64,
+    _private: (),
+}
+
+/// The kinematic imagination for environments like `env`, or why there is none (the message
+/// names the environment and says it offers no kinematic imagination).
+pub fn for_env(env: &dyn Env) -> Result<KinematicImagination, String> {
+    if env.kinematic().is_some() {
+        Ok(KinematicImagination { _private: () })
+    } else {
+        Err(no_kinematic(&env.spec().id))
+    }
+}
+
+fn no_kinematic(id: &str) -> String {
+    format!(
+        "environment '{id}' offers no kinematic imagination (the fast approximate D; the \
+         driving scenarios have it): use --imagination exact"
+    )
 }
 
 impl KinematicImagination {
-    /// For driving scenario `id` (`driving/ring`, ...) built with `params`.
+    /// For scenario `id` built with `params` (the name is historical: any backend offering the
+    /// kinematic capability works). An unknown id or bad parameters are the registry's errors; a
+    /// backend without the capability is an error saying so.
     pub fn for_driving(id: &str, params: &Params) -> Result<Self, EnvError> {
-        let env = eftb_driving::build(id, params)?;
-        Ok(Self {
-            road: env.road(),
-            dt: env.config().dt,
+        let env = crate::registry::make(id, params)?;
+        for_env(env.as_ref()).map_err(|msg| EnvError::InvalidParameter {
+            name: "imagination".into(),
+            value: "kinematic".into(),
+            allowed: msg,
         })
+    }
+
+    /// [`for_env`] as a method.
+    pub fn for_env(env: &dyn Env) -> Result<Self, String> {
+        for_env(env)
     }
 }
 
@@ -35,46 +59,9 @@ impl Imagination for KinematicImagination {
         predicted: &[(usize, Action)],
         out: &mut [f32],
     ) -> Result<(), EnvError> {
-        let driving = env
-            .as_any()
-            .and_then(|a| a.downcast_ref::<DrivingEnv>())
-            .ok_or_else(|| {
-                EnvError::state(
-                    "env",
-                    "D kinematic needs a driving environment (driving/...)",
-                )
-            })?;
-        let vehicles = driving.vehicles();
-        if me >= vehicles.len() {
-            return Err(EnvError::state(
-                "world.vehicles",
-                "fewer vehicles than agents",
-            ));
-        }
-        let st = |v: &Vehicle| VehicleState {
-            lane: v.lane,
-            position: v.position,
-            speed: v.speed,
-        };
-        let ego = st(&vehicles[me]);
-        let mut others = Vec::with_capacity(vehicles.len() - 1);
-        for (j, v) in vehicles.iter().enumerate() {
-            if j == me {
-                continue;
-            }
-            let (accel, lc) = predicted
-                .iter()
-                .find(|(k, _)| *k == j)
-                .map_or((0.0, 0), |(_, a)| {
-                    (
-                        a.continuous.first().copied().unwrap_or(0.0) as f64,
-                        a.discrete.unwrap_or(0),
-                    )
-                });
-            others.push(self.road.advance(&st(v), accel, lc, self.dt));
-        }
-        observation_from_neighbours(&self.road, &ego, &others, out);
-        Ok(())
+        env.kinematic()
+            .ok_or_else(|| EnvError::state("env", no_kinematic(&env.spec().id)))?
+            .imagine_kinematic(me, predicted, out)
     }
 
     fn name(&self) -> &'static str {
@@ -115,19 +102,49 @@ mod tests {
             .imagine(env.as_ref(), 0, &predicted, &mut b)
             .unwrap();
         env.observe(0, &mut now);
-        // Same lane index, same own speed (ego keeps its speed in both), and the gaps within
-        // one step's travel of each other.
+        // My lane and own speed are the present ones (I keep still in D kinematic); the exact
+        // D keeps the lane too (null action: no lane change).
+        assert_eq!(a[13], now[13]);
         assert_eq!(a[13], b[13]);
-        let max_step = 5.0 * 0.1 / 300.0 * 2.0 + 1e-4;
+        assert_eq!(a[0], now[0], "kinematic D keeps my own speed");
+        // Gaps: the exact D moves me and everyone by one step (at most v_max dt each), the
+        // kinematic D moves the others only, so they agree within two steps' travel.
+        let max_step = 2.0 * 5.0 * 0.1 / 300.0 + 1e-5;
         for i in 7..13 {
             assert!(
-                (a[i] - b[i]).abs() <= max_step + 0.02,
-                "slot {i}: {} vs {}",
+                (a[i] - b[i]).abs() <= max_step,
+                "slot {i}: {} vs {} (more than {max_step})",
                 a[i],
                 b[i]
             );
         }
-        // And it is an imagined future, not the present.
-        assert_ne!(a, now);
+        // And it is an imagined future: the moving visible agents change some gap.
+        assert!(
+            (7..13).any(|i| a[i] != now[i]),
+            "no gap changed: {a:?} vs {now:?}"
+        );
+    }
+
+    #[test]
+    fn a_backend_without_it_says_so() {
+        let err = KinematicImagination::for_driving("toy/line", &Params::new())
+            .err()
+            .expect("toy/line has no kinematic D");
+        let msg = err.to_string();
+        assert!(
+            msg.contains("'toy/line' offers no kinematic imagination"),
+            "{msg}"
+        );
+        let env = crate::registry::make("toy/line", &Params::new()).unwrap();
+        assert!(for_env(env.as_ref()).is_err());
+        let env = crate::registry::make("driving/ring", &Params::new()).unwrap();
+        assert!(for_env(env.as_ref()).is_ok());
+        assert_eq!(env.capabilities(), ["render", "trace", "kinematic"]);
+        // Handed an environment without it, imagine is an error, not a panic.
+        let mut toy = crate::registry::make("toy/line", &Params::new()).unwrap();
+        toy.reset(1).unwrap();
+        let kin = for_env(env.as_ref()).unwrap();
+        let mut out = vec![0.0; 3];
+        assert!(kin.imagine(toy.as_ref(), 0, &[], &mut out).is_err());
     }
 }

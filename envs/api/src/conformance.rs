@@ -2,7 +2,14 @@
 //!
 //! They drive the environment with random valid actions (from a fixed seed) and verify the
 //! contract's rules: determinism, `set_state(state())` round trips, fork independence, typed errors
-//! that leave the state untouched, and the end-of-episode error.
+//! that leave the state untouched, the end-of-episode error, different seeds giving different
+//! initial states, and the centralised-training views: the global state (length, finiteness,
+//! determinism), action masks (an allowed choice for every active agent, a masked choice refused
+//! with nothing changed) and episode metrics (stable names, finite values, restored by
+//! `set_state` and copied by `fork`).
+//!
+//! A backend that cannot restore a state from JSON (the Python bridge) runs
+//! [`check_all_with`] with [`Checks::restorable`] off.
 
 use crate::{Action, Env, EnvError};
 
@@ -31,12 +38,15 @@ impl CheckRng {
     }
 }
 
-/// A uniformly random valid action for every agent.
+/// A uniformly random valid action for every agent; the discrete part is drawn among the
+/// choices [`Env::action_mask`] allows (all of them by default).
 pub fn random_actions(env: &dyn Env, rng: &mut CheckRng) -> Vec<Action> {
+    let mut mask = Vec::new();
     env.spec()
         .agents
         .iter()
-        .map(|a| {
+        .enumerate()
+        .map(|(i, a)| {
             let continuous = a.action.continuous.as_ref().map_or(Vec::new(), |b| {
                 b.low
                     .iter()
@@ -44,13 +54,36 @@ pub fn random_actions(env: &dyn Env, rng: &mut CheckRng) -> Vec<Action> {
                     .map(|(l, h)| l + (h - l) * rng.unit())
                     .collect()
             });
-            let discrete = a
-                .action
-                .discrete
-                .map(|d| d.value_at((rng.next_u64() % d.n as u64) as usize));
+            let discrete = a.action.discrete.map(|d| {
+                allowed_choices(env, i, &mut mask);
+                if mask.is_empty() || env.status(i).done() {
+                    d.value_at((rng.next_u64() % d.n as u64) as usize)
+                } else {
+                    d.value_at(mask[(rng.next_u64() % mask.len() as u64) as usize])
+                }
+            });
             Action::new(continuous, discrete)
         })
         .collect()
+}
+
+/// The indices `k` (value `start + k`) of agent `agent`'s discrete choices its mask allows now
+/// (empty when it has no discrete part).
+pub fn allowed_choices(env: &dyn Env, agent: usize, out: &mut Vec<usize>) {
+    out.clear();
+    if let Some(d) = env.spec().agents[agent].action.discrete {
+        let mut mask = vec![true; d.n as usize];
+        env.action_mask(agent, &mut mask);
+        out.extend(mask.iter().enumerate().filter(|(_, m)| **m).map(|(k, _)| k));
+    }
+}
+
+/// The global state [`Env::global_state`] writes now (length [`crate::EnvSpec::state_dim`];
+/// values it leaves unwritten stay NaN, which the checks catch).
+pub fn global_state(env: &dyn Env) -> Vec<f32> {
+    let mut s = vec![f32::NAN; env.spec().state_dim()];
+    env.global_state(&mut s);
+    s
 }
 
 /// Everything an agent sees after a step: observation, components, fixed term, status.
@@ -150,6 +183,8 @@ pub fn check_errors(env: &mut dyn Env, seed: u64) {
     env.reset(seed).unwrap();
     let before = snapshot(env);
     let state = env.state();
+    let global = global_state(env);
+    let metrics = env.episode_metrics();
     let mut rng = CheckRng::new(seed + 5);
     let good = random_actions(env, &mut rng);
 
@@ -197,7 +232,180 @@ pub fn check_errors(env: &mut dyn Env, seed: u64) {
         "a refused step changed the observations"
     );
     assert_eq!(env.state(), state, "a refused step changed the state");
+    assert_eq!(
+        bits(&global_state(env)),
+        bits(&global),
+        "a refused step changed the global state"
+    );
+    assert_eq!(
+        env.episode_metrics(),
+        metrics,
+        "a refused step changed the episode metrics"
+    );
     assert_eq!(env.step_count(), 0);
+}
+
+/// Bit patterns, so that NaN compares equal to itself where it must.
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// Different seeds give different episodes: among `reset(seed + 1..=seed + 3)` at least one
+/// differs from `reset(seed)` in some observation or the global state, right after the reset or
+/// within the next five steps of null actions (a backend whose initial observations are fixed,
+/// such as uniform placement, still differs in its stochastic dynamics). A `reset` that ignores
+/// its seed fails here.
+pub fn check_seeds(env: &mut dyn Env, seed: u64) {
+    let episode = |env: &mut dyn Env, s: u64| {
+        env.reset(s).unwrap();
+        let mut out = vec![(snapshot(env), bits(&global_state(env)))];
+        for _ in 0..5 {
+            if env.is_finished() {
+                break;
+            }
+            let null: Vec<Action> = (0..env.n_agents()).map(|i| env.null_action(i)).collect();
+            env.step(&null).expect("null actions are accepted");
+            out.push((snapshot(env), bits(&global_state(env))));
+        }
+        out
+    };
+    let base = episode(env, seed);
+    let differs = (1..=3).any(|k| episode(env, seed.wrapping_add(k)) != base);
+    assert!(
+        differs,
+        "reset({seed}) and reset({}..={}) gave the same observations and global states: \
+         does reset use its seed?",
+        seed.wrapping_add(1),
+        seed.wrapping_add(3)
+    );
+}
+
+/// The global state has [`crate::EnvSpec::state_dim`] finite values on every step, and the same
+/// seed and actions give the same global states.
+pub fn check_global_state(env: &mut dyn Env, seed: u64, steps: usize) {
+    let run = |env: &mut dyn Env| {
+        env.reset(seed).unwrap();
+        let mut rng = CheckRng::new(seed + 7);
+        let mut out = vec![global_state(env)];
+        for _ in 0..steps {
+            if env.is_finished() {
+                break;
+            }
+            let a = random_actions(env, &mut rng);
+            env.step(&a).expect("a valid random action is accepted");
+            out.push(global_state(env));
+        }
+        out
+    };
+    let a = run(env);
+    for (t, s) in a.iter().enumerate() {
+        assert_eq!(s.len(), env.spec().state_dim());
+        if let Some(k) = s.iter().position(|x| !x.is_finite()) {
+            panic!(
+                "global state at step {t}: value {k} of {} is {} (not finite, or not written)",
+                s.len(),
+                s[k]
+            );
+        }
+    }
+    let b = run(env);
+    assert_eq!(a, b, "same seed and actions gave different global states");
+}
+
+/// Every active agent with a discrete part has at least one allowed choice on every step; where a
+/// choice is masked, stepping with it is [`EnvError::MaskedAction`] naming the agent and changes
+/// nothing. Returns how many masked choices were tried (0 for a backend that masks nothing).
+pub fn check_masks(env: &mut dyn Env, seed: u64, steps: usize) -> usize {
+    env.reset(seed).unwrap();
+    let mut rng = CheckRng::new(seed + 8);
+    let mut tried = 0;
+    let mut allowed = Vec::new();
+    for _ in 0..=steps {
+        if env.is_finished() {
+            break;
+        }
+        let good = random_actions(env, &mut rng);
+        for i in 0..env.n_agents() {
+            let Some(d) = env.spec().agents[i].action.discrete else {
+                continue;
+            };
+            if env.status(i).done() {
+                continue;
+            }
+            allowed_choices(env, i, &mut allowed);
+            assert!(
+                !allowed.is_empty(),
+                "agent {i} at step {}: every discrete choice is masked",
+                env.step_count()
+            );
+            if let Some(k) = (0..d.n as usize).find(|k| !allowed.contains(k)) {
+                let before = (snapshot(env), env.state(), bits(&global_state(env)));
+                let metrics = env.episode_metrics();
+                let count = env.step_count();
+                let mut bad = good.clone();
+                bad[i].discrete = Some(d.value_at(k));
+                match env.step(&bad) {
+                    Err(EnvError::MaskedAction { agent, value, .. }) => {
+                        assert_eq!((agent, value), (i, d.value_at(k)));
+                    }
+                    other => panic!(
+                        "agent {i}: masked choice {} gave {other:?}, expected MaskedAction",
+                        d.value_at(k)
+                    ),
+                }
+                assert_eq!(
+                    (snapshot(env), env.state(), bits(&global_state(env))),
+                    before,
+                    "a refused masked action changed the state"
+                );
+                assert_eq!(env.episode_metrics(), metrics);
+                assert_eq!(env.step_count(), count);
+                tried += 1;
+            }
+        }
+        env.step(&good).expect("a valid random action is accepted");
+    }
+    tried
+}
+
+/// Episode metrics keep their names (in order) on every step and have finite values; a fork
+/// reports the same metrics as its original; with `restorable`, `set_state(state())` restores
+/// them mid-episode.
+pub fn check_metrics(env: &mut dyn Env, seed: u64, steps: usize, restorable: bool) {
+    env.reset(seed).unwrap();
+    let names = |m: &[(String, f64)]| m.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    let first = env.episode_metrics();
+    let want = names(&first);
+    let mut rng = CheckRng::new(seed + 9);
+    let mut saved = None;
+    for t in 0..=steps {
+        let m = env.episode_metrics();
+        assert_eq!(names(&m), want, "episode metric names changed at step {t}");
+        for (n, v) in &m {
+            assert!(v.is_finite(), "episode metric {n} is {v} at step {t}");
+        }
+        assert_eq!(
+            env.fork().episode_metrics(),
+            m,
+            "a fork reports other metrics"
+        );
+        if t == steps / 2 && restorable {
+            saved = Some((env.state(), m.clone()));
+        }
+        if env.is_finished() {
+            break;
+        }
+        let a = random_actions(env, &mut rng);
+        env.step(&a).expect("a valid random action is accepted");
+    }
+    if let Some((state, m)) = saved {
+        env.set_state(&state).unwrap();
+        assert_eq!(
+            env.episode_metrics(),
+            m,
+            "set_state(state()) did not restore the episode metrics"
+        );
+    }
 }
 
 /// Stepping past the end is [`EnvError::EpisodeFinished`].
@@ -234,14 +442,39 @@ pub fn check_visibility_and_null(env: &mut dyn Env, seed: u64) {
     }
 }
 
+/// Which checks apply to a backend.
+#[derive(Clone, Copy, Debug)]
+pub struct Checks {
+    /// Whether `set_state(state())` restores a state (off for the Python bridge, which keeps its
+    /// state in Python objects): the round-trip check and the metric restore are skipped.
+    pub restorable: bool,
+}
+
+impl Default for Checks {
+    fn default() -> Self {
+        Self { restorable: true }
+    }
+}
+
 /// All of the above.
 pub fn check_all(env: &mut dyn Env, seed: u64) {
+    check_all_with(env, seed, Checks::default());
+}
+
+/// All of the above that `checks` says apply.
+pub fn check_all_with(env: &mut dyn Env, seed: u64, checks: Checks) {
     let steps = env.spec().max_steps.min(60);
     check_visibility_and_null(env, seed);
+    check_seeds(env, seed);
     check_determinism(env, seed, steps);
-    check_state_roundtrip(env, seed, steps);
+    if checks.restorable {
+        check_state_roundtrip(env, seed, steps);
+    }
     check_fork(env, seed, steps);
     check_errors(env, seed);
+    check_global_state(env, seed, steps);
+    check_masks(env, seed, steps);
+    check_metrics(env, seed, steps, checks.restorable);
     check_episode_end(env, seed);
 }
 
@@ -254,5 +487,65 @@ mod tests {
     fn line_world_conforms() {
         let mut env = LineWorld::new(3, 30);
         check_all(&mut env, 11);
+    }
+
+    #[test]
+    fn masked_line_world_conforms_and_masked_choices_are_tried() {
+        let mut env = LineWorld::with_boost_mask(3, 30);
+        check_all(&mut env, 11);
+        // Over a few seeds some agent is near its goal, so masked boosts get tried.
+        let tried: usize = (0..8).map(|s| check_masks(&mut env, s, 30)).sum();
+        assert!(tried > 0);
+    }
+
+    /// A backend whose reset ignores its seed (issue 17): the seed check refuses it.
+    struct SeedBlind(LineWorld);
+
+    impl Env for SeedBlind {
+        fn spec(&self) -> &crate::EnvSpec {
+            self.0.spec()
+        }
+        fn reset(&mut self, _seed: u64) -> Result<(), EnvError> {
+            self.0.reset(42)
+        }
+        fn set_state(&mut self, s: &serde_json::Value) -> Result<(), EnvError> {
+            self.0.set_state(s)
+        }
+        fn state(&self) -> serde_json::Value {
+            self.0.state()
+        }
+        fn step(&mut self, a: &[Action]) -> Result<(), EnvError> {
+            self.0.step(a)
+        }
+        fn observe(&self, i: usize, out: &mut [f32]) {
+            self.0.observe(i, out)
+        }
+        fn reward_components(&self, i: usize) -> &[f32] {
+            self.0.reward_components(i)
+        }
+        fn fixed_reward(&self, i: usize) -> f32 {
+            self.0.fixed_reward(i)
+        }
+        fn status(&self, i: usize) -> crate::AgentStatus {
+            self.0.status(i)
+        }
+        fn visible_agents(&self, i: usize, out: &mut Vec<usize>) {
+            self.0.visible_agents(i, out)
+        }
+        fn null_action(&self, i: usize) -> Action {
+            self.0.null_action(i)
+        }
+        fn fork(&self) -> Box<dyn Env> {
+            Box::new(SeedBlind(self.0.clone()))
+        }
+        fn step_count(&self) -> usize {
+            self.0.step_count()
+        }
+    }
+
+    #[test]
+    #[should_panic(expected = "does reset use its seed")]
+    fn a_reset_that_ignores_its_seed_fails() {
+        check_seeds(&mut SeedBlind(LineWorld::new(2, 10)), 3);
     }
 }

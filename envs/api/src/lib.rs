@@ -76,12 +76,14 @@
 //! assert_eq!(twin.step_count(), 1);
 //! ```
 
+pub mod capability;
 pub mod conformance;
 pub mod error;
 pub mod params;
 pub mod space;
 pub mod toy;
 
+pub use capability::{Kinematic, Render, SvgAnimation, Trace};
 pub use error::EnvError;
 pub use params::{parse_params, ParamReader, ParamSpec, Params};
 pub use space::{describe_box, ActionSpace, BoxSpace, DiscreteSpace};
@@ -270,9 +272,9 @@ pub trait Env: Send {
     /// Steps taken since the episode started.
     fn step_count(&self) -> usize;
 
-    /// The concrete backend, for code that knows it (e.g. the driving world's kinematic `D`
-    /// reads vehicle states directly). Backends that offer nothing beyond the contract keep the
-    /// default `None`.
+    /// The concrete backend, for code inside a backend's own crate that knows it. The harness
+    /// does not use it: backend extras are capabilities ([`Env::render`], [`Env::trace`],
+    /// [`Env::kinematic`]). Backends keep the default `None` unless they need it.
     fn as_any(&self) -> Option<&dyn std::any::Any> {
         None
     }
@@ -305,7 +307,39 @@ pub trait Env: Send {
         Vec::new()
     }
 
+    /// Pictures of the state ([`Render`]), where the backend draws them. Default: `None`.
+    fn render(&self) -> Option<&dyn Render> {
+        None
+    }
+
+    /// Per-step trace rows ([`Trace`]), where the backend writes them. Default: `None`.
+    fn trace(&self) -> Option<&dyn Trace> {
+        None
+    }
+
+    /// A fast approximate mental simulator ([`Kinematic`], the driving world's one-step
+    /// kinematic `D`), where the backend has one. Default: `None`.
+    fn kinematic(&self) -> Option<&dyn Kinematic> {
+        None
+    }
+
     // ---- provided ----
+
+    /// The names of the optional capabilities this environment offers (`render`, `trace`,
+    /// `kinematic`), for listings and error messages.
+    fn capabilities(&self) -> Vec<&'static str> {
+        let mut v = Vec::new();
+        if self.render().is_some() {
+            v.push("render");
+        }
+        if self.trace().is_some() {
+            v.push("trace");
+        }
+        if self.kinematic().is_some() {
+            v.push("kinematic");
+        }
+        v
+    }
 
     /// Check the discrete parts of a joint action against [`Env::action_mask`], for backends
     /// that restrict choices (call it from `step` before changing anything).

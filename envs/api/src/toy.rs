@@ -5,6 +5,10 @@
 //! velocity in `[-1, 1]` (moved `0.1 * v` per step) plus an optional "boost" in `{0, 1}` that
 //! doubles the move and costs the fixed term `-0.05`. Components: `progress` (the reduction of
 //! the distance to the goal, times 10) and `effort` (`-v^2`). The default character is `[1, 0.1]`.
+//!
+//! [`LineWorld::with_boost_mask`] is the same world with an action mask: the boost is masked
+//! (refused with [`EnvError::MaskedAction`]) for an agent within [`BOOST_MASK_RADIUS`] of its
+//! goal. It shows the mask part of the contract; `toy/line` itself masks nothing.
 
 use serde::{Deserialize, Serialize};
 
@@ -19,6 +23,9 @@ struct LineState {
     step: usize,
 }
 
+/// Within this distance of its goal an agent of [`LineWorld::with_boost_mask`] may not boost.
+pub const BOOST_MASK_RADIUS: f32 = 0.25;
+
 /// See the [module docs](self).
 #[derive(Clone)]
 pub struct LineWorld {
@@ -26,6 +33,7 @@ pub struct LineWorld {
     state: Option<LineState>,
     components: Vec<f32>,
     fixed: Vec<f32>,
+    boost_mask: bool,
 }
 
 impl LineWorld {
@@ -57,6 +65,15 @@ impl LineWorld {
             state: None,
             components: vec![0.0; 2 * n],
             fixed: vec![0.0; n],
+            boost_mask: false,
+        }
+    }
+
+    /// The same world, with the boost masked near the goal (see the [module docs](self)).
+    pub fn with_boost_mask(n: usize, max_steps: usize) -> Self {
+        Self {
+            boost_mask: true,
+            ..Self::new(n, max_steps)
         }
     }
 
@@ -112,6 +129,7 @@ impl Env for LineWorld {
             return Err(EnvError::EpisodeFinished);
         }
         self.check_actions(actions)?;
+        self.check_mask(actions)?;
         let st = self.state.as_mut().expect("checked");
         for (i, a) in actions.iter().enumerate() {
             let v = a.continuous[0];
@@ -171,6 +189,13 @@ impl Env for LineWorld {
         Box::new(self.clone())
     }
 
+    fn action_mask(&self, agent: usize, out: &mut [bool]) {
+        out.fill(true);
+        if let (true, Some(st)) = (self.boost_mask, &self.state) {
+            out[1] = (st.goal[agent] - st.x[agent]).abs() >= BOOST_MASK_RADIUS;
+        }
+    }
+
     fn step_count(&self) -> usize {
         self.state.as_ref().map_or(0, |s| s.step)
     }
@@ -194,4 +219,57 @@ pub fn scenarios() -> Vec<crate::Scenario> {
             Ok(Box::new(LineWorld::new(n, max_steps)))
         },
     }]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn masked_boost_is_refused_and_changes_nothing() {
+        let mut env = LineWorld::with_boost_mask(2, 30);
+        // Find a seed where agent 0 starts near its goal (boost masked).
+        let seed = (0..1000u64)
+            .find(|&s| {
+                env.reset(s).unwrap();
+                let mut o = vec![0.0; 3];
+                env.observe(0, &mut o);
+                o[0].abs() < BOOST_MASK_RADIUS
+            })
+            .expect("some seed starts agent 0 near its goal");
+        env.reset(seed).unwrap();
+        let mut mask = [true; 2];
+        env.action_mask(0, &mut mask);
+        assert_eq!(mask, [true, false]);
+        let state = env.state();
+        let acts = [
+            Action::new(vec![0.5], Some(1)),
+            Action::new(vec![0.5], Some(0)),
+        ];
+        let err = env.step(&acts).unwrap_err();
+        assert_eq!(
+            err,
+            EnvError::MaskedAction {
+                agent: 0,
+                value: 1,
+                allowed: "0".into()
+            }
+        );
+        assert!(err.to_string().contains("masked"), "{err}");
+        assert_eq!(env.state(), state);
+        assert_eq!(env.step_count(), 0);
+        // Without the boost it steps.
+        env.step(&[
+            Action::new(vec![0.5], Some(0)),
+            Action::new(vec![0.5], Some(0)),
+        ])
+        .unwrap();
+        // The plain world masks nothing.
+        let mut plain = LineWorld::new(2, 30);
+        plain.reset(seed).unwrap();
+        let mut mask = [false; 2];
+        plain.action_mask(0, &mut mask);
+        assert_eq!(mask, [true, true]);
+        plain.step(&acts).unwrap();
+    }
 }

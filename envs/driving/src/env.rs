@@ -8,7 +8,8 @@ use eftb_api::{
 use serde::{Deserialize, Serialize};
 
 use crate::config::ScenarioConfig;
-use crate::observation::{write_observation, Neighbours, RoadView, VehicleState, OBS_DIM, SAME};
+use crate::observation::{write_observation, Neighbours, OBS_DIM, SAME};
+use crate::road::{RoadView, VehicleState};
 use crate::world::{Command, Vehicle, World, WorldSnapshot};
 
 /// Names of the reward components, in order.
@@ -60,6 +61,33 @@ pub fn normalised_leader_gap(cfg: &ScenarioConfig, nb: &Neighbours) -> f64 {
     nb.leader[SAME].map_or(1.0, |l| l.gap / cfg.length)
 }
 
+/// Values per vehicle in [`DrivingEnv`]'s global state.
+pub const GLOBAL_PER_VEHICLE: usize = 4;
+
+/// The names of [`eftb_api::Env::episode_metrics`], in order.
+pub const METRICS: [&str; 5] = [
+    "collisions",
+    "safety_interventions",
+    "lane_changes",
+    "failed_lane_changes",
+    "mean_speed",
+];
+
+/// What the episode metrics count, since the episode started (warm-up excluded).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+struct Counters {
+    /// Touching vehicle pairs, summed over the steps taken.
+    collisions: u64,
+    /// The agents' safety-layer interventions.
+    interventions: u64,
+    /// The agents' executed lane changes.
+    lane_changes: u64,
+    /// The agents' refused lane-change requests.
+    failed_lane_changes: u64,
+    /// The agents' mean speed after each step, summed over the steps.
+    speed_sum: f64,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct EnvState {
     world: WorldSnapshot,
@@ -67,6 +95,9 @@ struct EnvState {
     terminated: bool,
     components: Vec<f32>,
     fixed: Vec<f32>,
+    /// Episode metric counters (absent in states written before they existed: zeros).
+    #[serde(default)]
+    counters: Counters,
 }
 
 /// The driving world behind the contract. Agent `i` is vehicle `i`; humans follow.
@@ -81,6 +112,7 @@ pub struct DrivingEnv {
     fixed: Vec<f32>,
     commands: Vec<Command>,
     gaps_before: Vec<f64>,
+    counters: Counters,
 }
 
 impl DrivingEnv {
@@ -114,7 +146,7 @@ impl DrivingEnv {
             max_steps: cfg.horizon,
             gamma: cfg.gamma,
             params,
-            global_state_dim: None,
+            global_state_dim: Some(GLOBAL_PER_VEHICLE * cfg.n_vehicles()),
         };
         let n = cfg.agents;
         Ok(Self {
@@ -126,6 +158,7 @@ impl DrivingEnv {
             fixed: vec![0.0; n],
             commands: vec![Command::default(); n],
             gaps_before: vec![1.0; n],
+            counters: Counters::default(),
             cfg: Arc::new(cfg),
         })
     }
@@ -191,6 +224,22 @@ impl DrivingEnv {
         }
     }
 
+    /// Count this step's collisions, interventions, lane changes and the agents' mean speed.
+    fn count_step(&mut self) {
+        let world = self.world.as_ref().expect("reset");
+        let c = &mut self.counters;
+        c.collisions += world.touching().len() as u64;
+        let agents = &world.vehicles()[..self.cfg.agents];
+        let mut speed = 0.0;
+        for v in agents {
+            c.interventions += u64::from(v.intervened);
+            c.lane_changes += u64::from(v.lane_change != 0);
+            c.failed_lane_changes += u64::from(v.lane_change_failed);
+            speed += v.speed;
+        }
+        c.speed_sum += speed / agents.len() as f64;
+    }
+
     fn finish_step_rewards(&mut self) {
         let world = self.world.as_ref().expect("reset");
         for i in 0..self.cfg.agents {
@@ -248,6 +297,7 @@ impl Env for DrivingEnv {
         self.terminated = false;
         self.components.fill(0.0);
         self.fixed.fill(0.0);
+        self.counters = Counters::default();
         self.refresh_gaps();
         Ok(())
     }
@@ -275,6 +325,7 @@ impl Env for DrivingEnv {
         self.terminated = s.terminated;
         self.components = s.components;
         self.fixed = s.fixed;
+        self.counters = s.counters;
         self.refresh_gaps();
         Ok(())
     }
@@ -286,6 +337,7 @@ impl Env for DrivingEnv {
             terminated: self.terminated,
             components: self.components.clone(),
             fixed: self.fixed.clone(),
+            counters: self.counters,
         };
         serde_json::to_value(s).expect("state serialises")
     }
@@ -312,6 +364,7 @@ impl Env for DrivingEnv {
             self.terminated = true;
         }
         self.step += 1;
+        self.count_step();
         self.finish_step_rewards();
         Ok(())
     }
@@ -356,6 +409,72 @@ impl Env for DrivingEnv {
     }
 
     fn as_any(&self) -> Option<&dyn std::any::Any> {
+        Some(self)
+    }
+
+    /// Every vehicle (agents, then IDM, then lane-changing humans), four values each: the lane
+    /// `k / (L - 1)` (0 on a one-lane road), the position on the ring as `cos` and `sin` of
+    /// `2 pi x / length` (continuous around the ring), and the speed `v / v_max`. Unlike the
+    /// agents' concatenated observations it includes the humans and has no duplicates.
+    fn global_state(&self, out: &mut [f32]) {
+        let world = self.w();
+        let lanes = self.cfg.lanes;
+        let tau = 2.0 * std::f64::consts::PI / self.cfg.length;
+        for (v, o) in world
+            .vehicles()
+            .iter()
+            .zip(out.chunks_exact_mut(GLOBAL_PER_VEHICLE))
+        {
+            o[0] = if lanes > 1 {
+                v.lane as f32 / (lanes - 1) as f32
+            } else {
+                0.0
+            };
+            let (sin, cos) = (tau * v.position).sin_cos();
+            o[1] = cos as f32;
+            o[2] = sin as f32;
+            o[3] = (v.speed / self.cfg.speed_limit) as f32;
+        }
+    }
+
+    /// Since the episode started (warm-up excluded): `collisions` (touching vehicle pairs summed
+    /// over the steps; a collision ends the episode, and cannot happen with the safety layer
+    /// on), `safety_interventions`, `lane_changes` and `failed_lane_changes` (the agents'), and
+    /// `mean_speed` (m/s, the agents' mean speed averaged over the steps; before the first step
+    /// their current mean speed).
+    fn episode_metrics(&self) -> Vec<(String, f64)> {
+        let c = &self.counters;
+        let mean_speed = if self.step > 0 {
+            c.speed_sum / self.step as f64
+        } else {
+            self.world.as_ref().map_or(0.0, |w| {
+                let a = &w.vehicles()[..self.cfg.agents];
+                a.iter().map(|v| v.speed).sum::<f64>() / a.len() as f64
+            })
+        };
+        let values = [
+            c.collisions as f64,
+            c.interventions as f64,
+            c.lane_changes as f64,
+            c.failed_lane_changes as f64,
+            mean_speed,
+        ];
+        METRICS
+            .iter()
+            .zip(values)
+            .map(|(n, v)| (n.to_string(), v))
+            .collect()
+    }
+
+    fn render(&self) -> Option<&dyn eftb_api::Render> {
+        Some(self)
+    }
+
+    fn trace(&self) -> Option<&dyn eftb_api::Trace> {
+        Some(self)
+    }
+
+    fn kinematic(&self) -> Option<&dyn eftb_api::Kinematic> {
         Some(self)
     }
 }

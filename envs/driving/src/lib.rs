@@ -56,8 +56,9 @@
 //!
 //! * Exact `D`: [`eftb_api::Env::fork`] clones the world (a few microseconds for 21 vehicles),
 //!   steps without touching the original.
-//! * The authors' one-step kinematic `D`: build the concrete env with [`build`], read every
-//!   vehicle's `(lane, position, speed)` with [`DrivingEnv::vehicle_states`] (vehicle `j` is
+//! * The authors' one-step kinematic `D`: the `kinematic` capability ([`eftb_api::Kinematic`],
+//!   `Env::kinematic`) does this for any agent. By hand: build the concrete env with [`build`],
+//!   read every vehicle's `(lane, position, speed)` with [`DrivingEnv::vehicle_states`] (vehicle `j` is
 //!   agent `j`), move the visible ones with [`RoadView::advance`] (`DrivingEnv::road`), keep
 //!   the ego still, and call [`observation_from_neighbours`] with the ego's state and the others':
 //!   the environment's own `observe` is that same function over every other vehicle.
@@ -83,6 +84,23 @@
 //! assert_eq!(now, obs);
 //! ```
 //!
+//! ## Centralised-training views and capabilities
+//!
+//! * **Global state** ([`eftb_api::Env::global_state`], `EnvSpec::global_state_dim =
+//!   4 * vehicles`): for every vehicle (agents, then IDM, then lane-changing humans) its lane
+//!   `k / (L - 1)`, its position as `cos` and `sin` of `2 pi x / length`, and its speed `v / v_max`
+//!   (84 values on `ring`, against 294 for the agents' concatenated observations, and it includes
+//!   the humans).
+//! * **Episode metrics** ([`eftb_api::Env::episode_metrics`], [`env::METRICS`]): `collisions`,
+//!   `safety_interventions`, `lane_changes`, `failed_lane_changes` (the agents', since the episode
+//!   started; warm-up excluded) and `mean_speed` (the agents' mean speed averaged over the steps).
+//!   They are part of the state, so `set_state(state())` restores them.
+//! * **Action masks**: none (every lane change may be requested; an infeasible one is refused by
+//!   the world with `r_fail`, as in the paper).
+//! * **Capabilities**: `render` (SVG frames, [`svg`]), `trace` (per-vehicle CSV rows, [`trace`]) and
+//!   `kinematic` (the authors' one-step `D` above), which the harness reaches through
+//!   `Env::render`, `Env::trace` and `Env::kinematic` without naming this crate.
+//!
 //! ## Throughput
 //!
 //! `cargo bench -p eftb-driving --bench throughput` measures env-steps/s of the 21-vehicle
@@ -106,11 +124,13 @@
 //! * The safety layer assumes every vehicle can brake by `-a_min` per second and never brakes a
 //!   vehicle harder than that.
 
+mod capabilities;
 pub mod config;
 pub mod env;
 pub mod models;
 pub mod observation;
 pub mod physics;
+pub mod road;
 pub mod svg;
 pub mod trace;
 pub mod world;

@@ -30,64 +30,10 @@
 //! * A lane that does not exist (left of the innermost, right of the outermost): `dv = 0`,
 //!   `dp = 0` (no room at all: moving there is refused with `r_fail`).
 
-use serde::{Deserialize, Serialize};
+pub use crate::road::{RoadView, VehicleState};
 
 /// Length of the observation vector.
 pub const OBS_DIM: usize = 14;
-
-/// What the observation and the kinematic `D` need to know about one vehicle.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct VehicleState {
-    /// Lane index (0 = outermost). During a lane change this is already the target lane.
-    pub lane: usize,
-    /// Arc length along the ring, in `[0, length)` (m).
-    pub position: f64,
-    /// Speed (m/s).
-    pub speed: f64,
-}
-
-/// The road as the observation sees it.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RoadView {
-    pub lanes: usize,
-    pub length: f64,
-    pub vehicle_length: f64,
-    /// `v_max`, the speed normaliser.
-    pub speed_limit: f64,
-    /// Neighbours farther than this (bumper to bumper) are not seen; `None` sees the whole ring.
-    pub sensing_range: Option<f64>,
-}
-
-impl RoadView {
-    /// The road of a scenario.
-    pub fn of(cfg: &crate::ScenarioConfig) -> Self {
-        Self {
-            lanes: cfg.lanes,
-            length: cfg.length,
-            vehicle_length: cfg.vehicle_length,
-            speed_limit: cfg.speed_limit,
-            sensing_range: cfg.sensing_range,
-        }
-    }
-
-    /// `x` wrapped into `[0, length)`.
-    #[inline]
-    pub fn wrap(&self, x: f64) -> f64 {
-        crate::world::wrap(x, self.length)
-    }
-
-    /// Move one vehicle one step kinematically, as the authors' `D` does:
-    /// `v' = clip(v + dt a, 0, v_max)`, `x' = x + dt v'`, `lane' = clip(lane + lc)`.
-    pub fn advance(&self, s: &VehicleState, accel: f64, lane_change: i32, dt: f64) -> VehicleState {
-        let speed = (s.speed + dt * accel).clamp(0.0, self.speed_limit);
-        let lane = (s.lane as i64 + lane_change as i64).clamp(0, self.lanes as i64 - 1) as usize;
-        VehicleState {
-            lane,
-            position: self.wrap(s.position + dt * speed),
-            speed,
-        }
-    }
-}
 
 /// One sensed neighbour: which vehicle (an index into the set searched), its bumper-to-bumper
 /// gap to the ego (m) and its speed.

@@ -8,6 +8,8 @@
 use std::f64::consts::PI;
 use std::fmt::Write;
 
+use eftb_api::SvgAnimation;
+
 use crate::world::{VehicleKind, World};
 
 /// Canvas size (px) and margin.
@@ -164,74 +166,50 @@ pub fn frame(world: &World, step: usize) -> String {
     out
 }
 
-/// Collects frames into one animated SVG (SMIL): each frame is shown for `frame_seconds`.
-pub struct Animation {
-    frames: Vec<String>,
-    background: Option<String>,
+/// Add the state of `world` at `step` as the next frame of `anim` (the first frame sets the
+/// header and the background: the road and the legend).
+pub fn push_frame(anim: &mut SvgAnimation, world: &World, step: usize) {
+    let g = Geometry::of(world);
+    if !anim.is_started() {
+        let mut head = String::new();
+        header(&mut head);
+        let mut bg = String::new();
+        road(&g, &mut bg);
+        legend(&mut bg);
+        anim.start(head, bg);
+    }
+    let mut f = String::new();
+    vehicles(world, &g, &mut f);
+    caption(world, step, &mut f);
+    anim.push_frame(f);
 }
 
-impl Default for Animation {
-    fn default() -> Self {
-        Self::new()
-    }
+/// Collects frames into one animated SVG (SMIL): each frame is shown for `frame_seconds`.
+#[derive(Default)]
+pub struct Animation {
+    anim: SvgAnimation,
 }
 
 impl Animation {
     pub fn new() -> Self {
-        Self {
-            frames: Vec::new(),
-            background: None,
-        }
+        Self::default()
     }
 
     /// Add the state of `world` at `step` as the next frame.
     pub fn push(&mut self, world: &World, step: usize) {
-        let g = Geometry::of(world);
-        if self.background.is_none() {
-            let mut bg = String::new();
-            road(&g, &mut bg);
-            legend(&mut bg);
-            self.background = Some(bg);
-        }
-        let mut f = String::new();
-        vehicles(world, &g, &mut f);
-        caption(world, step, &mut f);
-        self.frames.push(f);
+        push_frame(&mut self.anim, world, step);
     }
 
     pub fn len(&self) -> usize {
-        self.frames.len()
+        self.anim.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.frames.is_empty()
+        self.anim.is_empty()
     }
 
     /// The animated SVG, looping forever.
     pub fn finish(&self, frame_seconds: f64) -> String {
-        let n = self.frames.len().max(1);
-        let dur = frame_seconds * n as f64;
-        let mut out = String::new();
-        header(&mut out);
-        if let Some(bg) = &self.background {
-            out.push_str(bg);
-        }
-        for (k, f) in self.frames.iter().enumerate() {
-            // Visible only during its own slot of the cycle.
-            let t0 = k as f64 / n as f64;
-            let t1 = (k + 1) as f64 / n as f64;
-            let (values, times) = if k == 0 {
-                ("inline;none".to_string(), format!("0;{t1:.6}"))
-            } else {
-                ("none;inline;none".to_string(), format!("0;{t0:.6};{t1:.6}"))
-            };
-            let _ = write!(
-                out,
-                r#"<g display="{}"><animate attributeName="display" values="{values}" keyTimes="{times}" dur="{dur:.3}s" calcMode="discrete" repeatCount="indefinite"/>{f}</g>"#,
-                if k == 0 { "inline" } else { "none" }
-            );
-        }
-        out.push_str("</svg>\n");
-        out
+        self.anim.finish(frame_seconds)
     }
 }

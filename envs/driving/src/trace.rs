@@ -47,6 +47,32 @@ pub fn trace_rows(world: &World, step: usize) -> impl Iterator<Item = TraceRow> 
         })
 }
 
+/// Write one row as a CSV line (the columns of [`TRACE_HEADER`]).
+pub fn write_row<W: Write + ?Sized>(out: &mut W, r: &TraceRow) -> io::Result<()> {
+    writeln!(
+        out,
+        "{},{},{},{},{:.4},{:.4},{:.4},{},{},{}",
+        r.step,
+        r.vehicle,
+        r.kind.as_str(),
+        r.lane,
+        r.position,
+        r.speed,
+        r.accel,
+        r.lane_change,
+        u8::from(r.safety_intervention),
+        u8::from(r.collision)
+    )
+}
+
+/// Every vehicle of `world` at `step`, one CSV line each.
+pub fn write_world<W: Write + ?Sized>(out: &mut W, world: &World, step: usize) -> io::Result<()> {
+    for r in trace_rows(world, step) {
+        write_row(out, &r)?;
+    }
+    Ok(())
+}
+
 /// Writes trace rows as CSV under [`TRACE_HEADER`].
 pub struct TraceWriter<W: Write> {
     out: W,
@@ -60,28 +86,12 @@ impl<W: Write> TraceWriter<W> {
     }
 
     pub fn write_row(&mut self, r: &TraceRow) -> io::Result<()> {
-        writeln!(
-            self.out,
-            "{},{},{},{},{:.4},{:.4},{:.4},{},{},{}",
-            r.step,
-            r.vehicle,
-            r.kind.as_str(),
-            r.lane,
-            r.position,
-            r.speed,
-            r.accel,
-            r.lane_change,
-            u8::from(r.safety_intervention),
-            u8::from(r.collision)
-        )
+        write_row(&mut self.out, r)
     }
 
     /// One row per vehicle of `world` at `step`.
     pub fn write_world(&mut self, world: &World, step: usize) -> io::Result<()> {
-        for r in trace_rows(world, step) {
-            self.write_row(&r)?;
-        }
-        Ok(())
+        write_world(&mut self.out, world, step)
     }
 
     pub fn finish(mut self) -> io::Result<W> {

@@ -29,8 +29,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{Placement, ScenarioConfig};
 use crate::models::{brake_distance, required_gap, safe_speed, Idm};
-use crate::observation::{find_neighbours, Neighbours, RoadView, VehicleState};
+use crate::observation::{find_neighbours, Neighbours};
 use crate::physics::{boxes_intersect, Physics};
+pub use crate::road::{signed_wrap, wrap};
+use crate::road::{RoadView, VehicleState};
 
 /// Who drives a vehicle.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -650,34 +652,6 @@ fn insert_sorted(list: &mut Vec<u32>, i: u32, vs: &[Vehicle]) {
     let key = |j: u32| (vs[j as usize].position, j);
     let at = list.partition_point(|&j| key(j) < key(i));
     list.insert(at, i);
-}
-
-/// `x` wrapped into `[0, length)`.
-#[inline]
-pub fn wrap(x: f64, length: f64) -> f64 {
-    // Fast path: differences of two positions in [0, L) and one-step moves.
-    if (0.0..length).contains(&x) {
-        return x;
-    }
-    if x < 0.0 && x >= -length {
-        let r = x + length;
-        return if r >= length { 0.0 } else { r };
-    }
-    if x >= length && x < 2.0 * length {
-        return x - length;
-    }
-    let r = x.rem_euclid(length);
-    if r >= length {
-        0.0
-    } else {
-        r
-    }
-}
-
-/// `x` wrapped into `[-length/2, length/2)`.
-#[inline]
-pub fn signed_wrap(x: f64, length: f64) -> f64 {
-    wrap(x + 0.5 * length, length) - 0.5 * length
 }
 
 fn chart_pose(cfg: &ScenarioConfig, v: &Vehicle) -> (f64, f64) {

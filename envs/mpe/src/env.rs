@@ -104,6 +104,8 @@ impl MpeConfig {
 /// * `goal`: simple_adversary only, the index of the goal landmark.
 /// * `step`: steps taken since the episode started (the episode is truncated at `max_cycles`).
 /// * `scenario` and each agent's `name` may be left out; when given they must match.
+/// * `contacts`: the count behind the episode metric (simple_spread: colliding agent pairs,
+///   simple_tag: tags, summed over the steps taken); left out when 0.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorldState {
@@ -114,7 +116,17 @@ pub struct WorldState {
     pub landmarks: Vec<LandmarkState>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal: Option<usize>,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub contacts: u64,
 }
+
+fn is_zero(x: &u64) -> bool {
+    *x == 0
+}
+
+/// simple_spread: a landmark is occupied when an agent is within this distance of it (mpe2's
+/// `benchmark_data`).
+pub const OCCUPIED_DISTANCE: f64 = 0.1;
 
 /// One agent's part of [`WorldState`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -150,6 +162,8 @@ pub struct MpeEnv {
     ready: bool,
     /// `K = 2` components per agent, agent-major.
     components: Vec<f32>,
+    /// simple_spread: colliding agent pairs, simple_tag: tags, summed over the episode's steps.
+    contacts: u64,
 }
 
 fn bound(x: f64) -> f64 {
@@ -304,6 +318,7 @@ impl MpeEnv {
             steps: 0,
             ready: false,
             components: vec![0.0; 2 * na],
+            contacts: 0,
             layout,
             cfg,
         }
@@ -331,6 +346,7 @@ impl MpeEnv {
                 .map(|&pos| LandmarkState { pos })
                 .collect(),
             goal: (self.cfg.kind == Kind::Adversary).then_some(self.goal),
+            contacts: self.contacts,
         }
     }
 
@@ -422,6 +438,7 @@ impl MpeEnv {
         }
         self.goal = goal;
         self.steps = s.step;
+        self.contacts = s.contacts;
         self.components.fill(0.0);
         self.ready = true;
         Ok(())
@@ -469,16 +486,20 @@ impl MpeEnv {
                     }
                     global -= m;
                 }
+                let mut touching = 0u64;
                 for i in 0..na {
                     let mut collisions = 0.0f64;
                     for j in 0..na {
                         if j != i && self.is_collision(j, i) {
                             collisions -= 1.0;
+                            touching += 1;
                         }
                     }
                     self.components[2 * i] = global as f32;
                     self.components[2 * i + 1] = collisions as f32;
                 }
+                // Each touching pair was counted from both sides.
+                self.contacts += touching / 2;
             }
             Kind::Adversary => {
                 let goal = self.pos[na + self.goal];
@@ -508,6 +529,7 @@ impl MpeEnv {
                         }
                     }
                 }
+                self.contacts += pairs as u64;
                 for i in 0..na {
                     let tag = if i < nadv {
                         10.0 * pairs as f64
@@ -564,6 +586,7 @@ impl Env for MpeEnv {
         let mut rng = NumpyRng::new(seed);
         self.draw_initial(&mut rng);
         self.steps = 0;
+        self.contacts = 0;
         self.components.fill(0.0);
         self.ready = true;
         Ok(())
@@ -678,5 +701,31 @@ impl Env for MpeEnv {
 
     fn step_count(&self) -> usize {
         self.steps
+    }
+
+    /// simple_spread: `collisions` (colliding agent pairs, summed over the steps taken) and
+    /// `occupied_landmarks` (landmarks with an agent within [`OCCUPIED_DISTANCE`] now);
+    /// simple_tag: `tags` (touching (adversary, good agent) pairs, summed over the steps taken:
+    /// the count behind the +10 / -10 rewards); simple_adversary: none.
+    fn episode_metrics(&self) -> Vec<(String, f64)> {
+        match self.cfg.kind {
+            Kind::Spread => {
+                let na = self.layout.n_agents();
+                let occupied = if self.ready {
+                    self.pos[na..]
+                        .iter()
+                        .filter(|&&l| (0..na).any(|a| dist(self.pos[a], l) < OCCUPIED_DISTANCE))
+                        .count()
+                } else {
+                    0
+                };
+                vec![
+                    ("collisions".into(), self.contacts as f64),
+                    ("occupied_landmarks".into(), occupied as f64),
+                ]
+            }
+            Kind::Tag => vec![("tags".into(), self.contacts as f64)],
+            Kind::Adversary => Vec::new(),
+        }
     }
 }

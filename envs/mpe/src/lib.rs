@@ -22,6 +22,15 @@
 //! episode is truncated after `max_cycles` steps; nothing terminates early. The state layout of
 //! [`eftb_api::Env::state`] is [`WorldState`].
 //!
+//! Centralised-training views: the global state is the contract's default, every agent's
+//! observation concatenated in agent order, which is exactly mpe2's `state()` (`SimpleEnv.state`
+//! concatenates `scenario.observation` of every possible agent, as float32, and its
+//! `state_space` has the sum of the observation sizes). Episode metrics
+//! ([`eftb_api::Env::episode_metrics`]): simple_spread `collisions` (colliding agent pairs summed
+//! over the steps) and `occupied_landmarks` (landmarks with an agent within 0.1 now, mpe2's
+//! `benchmark_data` rule); simple_tag `tags` (touching adversary/good pairs summed over the steps);
+//! simple_adversary none. No action masks.
+//!
 //! `step`, `observe` and the reward accessors allocate nothing (tested). Throughput:
 //! `cargo bench -p eftb-mpe --bench mpe_step` (one thread, and 64 copies with rayon); mpe2's own
 //! figure on the same machine: `.venv/bin/python scripts/bench_mpe2.py`.

@@ -199,11 +199,11 @@ mod tests {
     }
 
     #[test]
-    fn contact_pushes_apart_and_speed_is_capped() {
+    fn contact_pushes_apart_equal_and_opposite() {
         let props = AgentProps {
             size: 0.1,
             sensitivity: 3.0,
-            max_speed: Some(1.0),
+            max_speed: None,
             collide: true,
             adversary: false,
         };
@@ -212,9 +212,33 @@ mod tests {
         let mut vel = [[0.0, 0.0], [0.0, 0.0]];
         let mut force = [[0.0, 0.0], [0.0, 0.0]];
         step(&layout, &mut pos, &mut vel, &mut force);
-        // Overlap 0.1: penetration ~ 0.1, force ~ 10 along x: v = 1.0 before the cap.
+        // Overlap 0.1: penetration ~ 0.1, force ~ 10 along x: |v| about 1 after one step.
         assert!(vel[0][0] < 0.0 && vel[1][0] > 0.0);
         assert!((vel[0][0] + vel[1][0]).abs() < 1e-12, "equal and opposite");
-        assert!(vel[1][0] <= 1.0 + 1e-12);
+        assert!((vel[1][0] - 1.0).abs() < 0.01, "{}", vel[1][0]);
+        assert_eq!((vel[0][1], vel[1][1]), (0.0, 0.0));
+    }
+
+    #[test]
+    fn speed_above_the_cap_is_scaled_to_it_keeping_the_direction() {
+        let props = |max_speed| AgentProps {
+            size: 0.05,
+            sensitivity: 3.0,
+            max_speed,
+            collide: false,
+            adversary: false,
+        };
+        let layout = Layout::new(vec![props(Some(1.0)), props(None)], 0, 0.05, false);
+        // Far apart, moving at |v| = 2 sqrt(2) along the diagonal: after damping
+        // |v| = 1.5 sqrt(2) ~ 2.12, well above agent 0's cap of 1.
+        let mut pos = [[-0.5, -0.5], [0.5, 0.5]];
+        let mut vel = [[2.0, 2.0], [2.0, 2.0]];
+        let mut force = [[0.0, 0.0], [0.0, 0.0]];
+        step(&layout, &mut pos, &mut vel, &mut force);
+        let speed0 = (vel[0][0] * vel[0][0] + vel[0][1] * vel[0][1]).sqrt();
+        assert!((speed0 - 1.0).abs() < 1e-12, "capped to 1: {speed0}");
+        assert_eq!(vel[0][0], vel[0][1], "direction kept");
+        // The uncapped agent keeps the damped speed.
+        assert_eq!(vel[1], [1.5, 1.5]);
     }
 }

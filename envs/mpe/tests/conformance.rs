@@ -164,3 +164,70 @@ fn null_action_is_no_op_force_and_step_requires_reset() {
     .unwrap();
     assert_eq!(env.world_state().agents[0].vel, [0.5, 0.0]);
 }
+
+/// Episode metrics: simple_spread's collisions and occupied landmarks, simple_tag's tags, each
+/// counted by hand on placed states; the counts survive state() / set_state().
+#[test]
+fn episode_metrics_count_what_the_rewards_count() {
+    let mut env = MpeEnv::new(MpeConfig::default_for(Kind::Spread));
+    // Agents 0 and 1 overlap (sizes 0.15 each, 0.2 apart); agent 2 sits on landmark 0.
+    let state = serde_json::json!({
+        "step": 0,
+        "agents": [
+            {"pos": [-0.5, 0.0], "vel": [0.0, 0.0]},
+            {"pos": [-0.3, 0.0], "vel": [0.0, 0.0]},
+            {"pos": [0.6, 0.6], "vel": [0.0, 0.0]}
+        ],
+        "landmarks": [{"pos": [0.6, 0.6]}, {"pos": [0.9, -0.9]}, {"pos": [-0.9, 0.9]}]
+    });
+    env.set_state(&state).unwrap();
+    let m = env.episode_metrics();
+    assert_eq!(
+        m,
+        [
+            ("collisions".to_string(), 0.0),
+            ("occupied_landmarks".to_string(), 1.0)
+        ]
+    );
+    let nulls: Vec<_> = (0..3).map(|i| env.null_action(i)).collect();
+    env.step(&nulls).unwrap();
+    // One touching pair: agents 0 and 1 each got collision component -1.
+    assert_eq!(env.reward_components(0)[1], -1.0);
+    assert_eq!(env.reward_components(2)[1], 0.0);
+    assert_eq!(env.episode_metrics()[0].1, 1.0);
+    let saved = env.state();
+    assert_eq!(saved["contacts"], 1);
+    env.reset(0).unwrap();
+    assert_eq!(env.episode_metrics()[0].1, 0.0, "reset starts the count");
+    env.set_state(&saved).unwrap();
+    assert_eq!(env.episode_metrics()[0].1, 1.0, "set_state restores it");
+
+    // simple_tag: adversaries 0 and 1 touch the good agent, adversary 2 is far away.
+    let mut env = MpeEnv::new(MpeConfig::default_for(Kind::Tag));
+    let state = serde_json::json!({
+        "step": 0,
+        "agents": [
+            {"pos": [0.05, 0.0], "vel": [0.0, 0.0]},
+            {"pos": [-0.05, 0.0], "vel": [0.0, 0.0]},
+            {"pos": [0.9, 0.9], "vel": [0.0, 0.0]},
+            {"pos": [0.0, 0.0], "vel": [0.0, 0.0]}
+        ],
+        "landmarks": [{"pos": [-0.8, -0.8]}, {"pos": [0.8, -0.8]}]
+    });
+    env.set_state(&state).unwrap();
+    assert_eq!(env.episode_metrics(), [("tags".to_string(), 0.0)]);
+    let nulls: Vec<_> = (0..4).map(|i| env.null_action(i)).collect();
+    env.step(&nulls).unwrap();
+    assert_eq!(
+        env.reward_components(0)[0],
+        20.0,
+        "adversaries: +10 per tag"
+    );
+    assert_eq!(env.reward_components(3)[0], -20.0);
+    assert_eq!(env.episode_metrics(), [("tags".to_string(), 2.0)]);
+
+    // simple_adversary reports none.
+    let mut env = MpeEnv::new(MpeConfig::default_for(Kind::Adversary));
+    env.reset(0).unwrap();
+    assert!(env.episode_metrics().is_empty());
+}
