@@ -217,6 +217,18 @@ def _signature_params(fn):
     return names, defaults
 
 
+def _state_dim(env):
+    """The size of a ParallelEnv's `state()`, or None when it has none (no `state_space`, or not
+    a Box): then the bridge's global state is the concatenated observations."""
+    space = getattr(env, "state_space", None)
+    if space is None or not callable(getattr(env, "state", None)):
+        return None
+    shape = getattr(space, "shape", None)
+    if not shape:
+        return None
+    return int(np.prod(shape))
+
+
 class UnknownKwarg(Exception):
     """A `--param` key the constructor does not take (Rust maps it to UnknownParameter)."""
 
@@ -281,6 +293,7 @@ class PzAdapter(_Adapter):
         self._alloc(len(self._agents), 1)
         self.index = {name: i for i, name in enumerate(self.names)}
         self.convert = [_converter(space) for space in self.act_spaces]
+        self.state_dim = _state_dim(self.env)
 
     def describe(self):
         return {
@@ -289,7 +302,12 @@ class PzAdapter(_Adapter):
             "fixed": None,
             "max_steps": self.max_steps,
             "params": self.params,
+            "state_dim": self.state_dim,
         }
+
+    def state(self):
+        """The ParallelEnv's global state (only called when it has one)."""
+        return flat32(self.env.state())
 
     def reset(self, seed):
         obs, _infos = self.env.reset(seed=int(seed))
@@ -506,6 +524,7 @@ class HighwayAdapter(_Adapter):
             "fixed": None,
             "max_steps": self.max_steps,
             "params": self.cfg_params,
+            "state_dim": None,
         }
 
     def _null_native(self, i):

@@ -3,6 +3,8 @@
 
 use eftb_api::{ParamSpec, Scenario};
 
+use crate::documented::Rule;
+
 fn bridge_params(pz: bool) -> Vec<ParamSpec> {
     let mut v = vec![ParamSpec::new(
         "bridge.gamma",
@@ -25,13 +27,13 @@ fn mpe_common(v: &mut Vec<ParamSpec>) {
     v.push(ParamSpec::new(
         "max_cycles",
         25,
-        "positive integer",
+        Rule::PositiveInt.text(),
         "episode length",
     ));
     v.push(ParamSpec::new(
         "continuous_actions",
         false,
-        "true or false",
+        Rule::Bool.text(),
         "Box(0,1,5) forces instead of Discrete(5) moves",
     ));
 }
@@ -46,16 +48,16 @@ fn highway_params(
         ParamSpec::new(
             "controlled_vehicles",
             controlled,
-            "positive integer",
+            Rule::PositiveInt.text(),
             "agents (vehicles the policies drive)",
         ),
         ParamSpec::new(
             "vehicles_count",
             vehicles,
-            "non-negative integer",
+            Rule::NonNegativeInt.text(),
             "other (IDM) vehicles",
         ),
-        ParamSpec::new("lanes_count", lanes, "positive integer", "lanes"),
+        ParamSpec::new("lanes_count", lanes, Rule::PositiveInt.text(), "lanes"),
         ParamSpec::new(
             "duration",
             duration,
@@ -76,11 +78,11 @@ fn highway_params(
 /// The listed bridge scenarios.
 pub fn scenarios() -> Vec<Scenario> {
     let mut spread = vec![
-        ParamSpec::new("N", 3, "positive integer", "agents and landmarks"),
+        ParamSpec::new("N", 3, Rule::PositiveInt.text(), "agents and landmarks"),
         ParamSpec::new(
             "local_ratio",
             0.5,
-            "real in [0, 1]",
+            Rule::UnitInterval.text(),
             "weight of the local (collision) reward",
         ),
     ];
@@ -89,15 +91,15 @@ pub fn scenarios() -> Vec<Scenario> {
     let mut adversary = vec![ParamSpec::new(
         "N",
         2,
-        "positive integer",
+        Rule::PositiveInt.text(),
         "good agents (and landmarks)",
     )];
     mpe_common(&mut adversary);
     adversary.extend(bridge_params(true));
     let mut tag = vec![
-        ParamSpec::new("num_good", 1, "positive integer", "prey"),
-        ParamSpec::new("num_adversaries", 3, "positive integer", "predators"),
-        ParamSpec::new("num_obstacles", 2, "non-negative integer", "obstacles"),
+        ParamSpec::new("num_good", 1, Rule::PositiveInt.text(), "prey"),
+        ParamSpec::new("num_adversaries", 3, Rule::PositiveInt.text(), "predators"),
+        ParamSpec::new("num_obstacles", 2, Rule::NonNegativeInt.text(), "obstacles"),
     ];
     mpe_common(&mut tag);
     tag.extend(bridge_params(true));

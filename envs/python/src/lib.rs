@@ -8,6 +8,7 @@
 //! Without the feature only the pure-Rust parts are built (id parsing, `--param` values,
 //! venv discovery), so the workspace builds and tests with no Python at all.
 
+pub mod documented;
 pub mod id;
 pub mod value;
 pub mod venv;
@@ -17,14 +18,20 @@ mod backend;
 #[cfg(feature = "python")]
 mod known;
 #[cfg(feature = "python")]
+mod make;
+#[cfg(feature = "python")]
 mod runtime;
+#[cfg(feature = "python")]
+mod transfer;
 
 pub use id::{is_python_id, parse_id, PyEnvId};
 
 #[cfg(feature = "python")]
-pub use backend::{PyEnv, BRIDGE_PARAMS};
+pub use backend::PyEnv;
 #[cfg(feature = "python")]
 pub use known::scenarios;
+#[cfg(feature = "python")]
+pub use make::BRIDGE_PARAMS;
 /// The pyo3 this crate uses (for [`PyEnv::with_python_env`] callers).
 #[cfg(feature = "python")]
 pub use pyo3;
@@ -42,11 +49,11 @@ pub fn make(
     id: &str,
     params: &eftb_api::Params,
 ) -> Result<Box<dyn eftb_api::Env>, eftb_api::EnvError> {
-    Ok(Box::new(backend::build(id, params)?))
+    Ok(Box::new(make::build(id, params)?))
 }
 
 /// [`make`], returning the concrete type (for [`PyEnv::native_rewards`] and friends).
 #[cfg(feature = "python")]
 pub fn make_py(id: &str, params: &eftb_api::Params) -> Result<PyEnv, eftb_api::EnvError> {
-    backend::build(id, params)
+    make::build(id, params)
 }

@@ -207,11 +207,27 @@ fn conformance_checks_that_apply() {
     let p = params(&[("controlled_vehicles", "2"), ("duration", "4")]);
     let mut env = eftb_python::make(FAST, &p).unwrap();
     let env = env.as_mut();
-    conformance::check_visibility_and_null(env, 1);
-    conformance::check_errors(env, 1);
-    conformance::check_episode_end(env, 1);
+    assert_eq!(
+        env.spec().global_state_dim,
+        None,
+        "highway-env has no state()"
+    );
+    conformance::check_all_with(env, 1, conformance::Checks { restorable: false });
     let err = env.set_state(&env.state()).unwrap_err();
     assert!(err.to_string().contains("cannot restore a state"), "{err}");
+}
+
+#[test]
+fn zero_controlled_vehicles_is_refused_before_python() {
+    let err = match eftb_python::make(FAST, &params(&[("controlled_vehicles", "0")])) {
+        Ok(_) => panic!("controlled_vehicles=0 accepted"),
+        Err(e) => e.to_string(),
+    };
+    assert_eq!(
+        err,
+        "parameter 'controlled_vehicles' = '0' is invalid: a positive integer"
+    );
+    assert!(!err.contains("Traceback"));
 }
 
 #[test]

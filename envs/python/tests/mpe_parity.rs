@@ -225,3 +225,40 @@ fn rust_mpe_port_matches_live_mpe2() {
         "too few contacts ({contacts}) to test the contact physics"
     );
 }
+
+/// The bridge's global state is mpe2's own `state()` (its `state_space` gives the size), and it
+/// equals the Rust port's global state, the contract's default concatenation of observations:
+/// so the port's default is mpe2's state, checked against mpe2 itself.
+#[test]
+fn global_state_is_mpe2_state_and_matches_the_port() {
+    helpers();
+    for (kind, py_id) in CASES {
+        let p = params(false);
+        let mut rust = eftb_mpe::make(kind, &p).unwrap();
+        let mut py_env = eftb_python::make_py(py_id, &p).unwrap();
+        let dim = rust.spec().state_dim();
+        assert_eq!(rust.spec().global_state_dim, None);
+        assert_eq!(py_env.spec().global_state_dim, Some(dim), "{py_id}");
+        let mut rng = CheckRng::new(17);
+        rust.reset(4).unwrap();
+        py_env.reset(4).unwrap();
+        for t in 0..5 {
+            let (mut a, mut b) = (vec![0.0; dim], vec![0.0; dim]);
+            rust.global_state(&mut a);
+            py_env.global_state(&mut b);
+            let direct: Vec<f32> = py_env
+                .with_python_env(|_, env| env.call_method0("state")?.extract())
+                .unwrap();
+            assert_eq!(b, direct, "{py_id} step {t}: the bridge reads state()");
+            for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+                assert!(
+                    (x - y).abs() <= TOL,
+                    "{py_id} step {t} value {k}: {x} vs {y}"
+                );
+            }
+            let acts = conformance::random_actions(&rust, &mut rng);
+            rust.step(&acts).unwrap();
+            py_env.step(&acts).unwrap();
+        }
+    }
+}

@@ -66,11 +66,7 @@ fn mpe2_conforms_except_json_state() {
         for cont in ["false", "true"] {
             let mut env = eftb_python::make(id, &params(&[("continuous_actions", cont)])).unwrap();
             let env = env.as_mut();
-            conformance::check_visibility_and_null(env, 5);
-            conformance::check_determinism(env, 5, 25);
-            conformance::check_fork(env, 5, 25);
-            conformance::check_errors(env, 5);
-            conformance::check_episode_end(env, 5);
+            conformance::check_all_with(env, 5, conformance::Checks { restorable: false });
             let state = env.state();
             let err = env.set_state(&state).unwrap_err();
             assert!(err.to_string().contains("cannot restore a state"), "{err}");
@@ -137,14 +133,15 @@ fn unknown_and_bad_parameters_are_named() {
     assert!(matches!(err, EnvError::InvalidParameter { ref name, .. } if name == "bridge.gamma"));
     let err = make_err(MPE[0], &params(&[("bridge.turbo", "1")]));
     assert!(matches!(err, EnvError::UnknownParameter { .. }), "{err}");
-    // A value the env itself rejects: its AssertionError, with the traceback.
-    let err = make_err(MPE[0], &params(&[("local_ratio", "2.0")]));
-    let text = err.to_string();
-    assert!(matches!(err, EnvError::Backend(_)), "{text}");
-    assert!(
-        text.contains("AssertionError") && text.contains("Traceback"),
-        "{text}"
-    );
+    // A documented range is checked in Rust (mpe2 itself would fail an assert with a
+    // traceback), also when the constructor is named explicitly.
+    for id in [MPE[0], "pz/mpe2.simple_spread_v3:parallel_env"] {
+        let err = make_err(id, &params(&[("local_ratio", "2.0")]));
+        assert_eq!(
+            err.to_string(),
+            "parameter 'local_ratio' = '2.0' is invalid: a real in [0, 1]"
+        );
+    }
     // A module that does not exist.
     let err = make_err("pz/no_such_module_here", &Params::new());
     assert!(err.to_string().contains("ModuleNotFoundError"), "{err}");
@@ -178,11 +175,31 @@ fn generic_spaces_reshape_and_convert() {
     let mut o = vec![0.0; 3];
     env.observe(0, &mut o);
     assert_eq!(&o[..2], &[1.0, 0.375]);
-    conformance::check_visibility_and_null(&mut env, 9);
-    conformance::check_determinism(&mut env, 9, 8);
-    conformance::check_fork(&mut env, 9, 8);
-    conformance::check_errors(&mut env, 9);
-    conformance::check_episode_end(&mut env, 9);
+    // No state_space: the global state is the observations concatenated.
+    assert_eq!(spec.global_state_dim, None);
+    conformance::check_all_with(&mut env, 9, conformance::Checks { restorable: false });
+}
+
+/// Parameters `eftb envs` documents as positive integers are checked in Rust: a clear error
+/// naming the parameter, no Python traceback.
+#[test]
+fn documented_ranges_are_checked_before_python() {
+    for (id, key) in [
+        ("pz/mpe2.simple_spread_v3", "N"),
+        ("pz/mpe2.simple_adversary_v3", "N"),
+        ("pz/mpe2.simple_tag_v3", "num_good"),
+        ("pz/mpe2.simple_tag_v3", "max_cycles"),
+    ] {
+        let err = match eftb_python::make(id, &params(&[(key, "0")])) {
+            Ok(_) => panic!("{id}: {key}=0 accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert_eq!(
+            err,
+            format!("parameter '{key}' = '0' is invalid: a positive integer"),
+            "{id}"
+        );
+    }
 }
 
 #[test]

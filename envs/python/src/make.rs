@@ -1,0 +1,192 @@
+//! Building a bridge environment: splitting the bridge's own parameters from the environment's,
+//! checking the documented ones ([`crate::documented`]), constructing the Python adapter and
+//! reading its agents and spaces into an [`EnvSpec`].
+
+use eftb_api::{
+    Action, ActionSpace, AgentSpec, BoxSpace, DiscreteSpace, EnvError, EnvSpec, Params,
+};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use crate::backend::{Handles, PyEnv};
+use crate::id::{parse_id, PyEnvId};
+use crate::runtime::{backend_err, bridge};
+use crate::transfer::to_py;
+use crate::value::parse_value;
+
+/// Parameters the bridge itself reads (every other key goes to the environment). A dot cannot
+/// occur in a Python keyword argument, so these never collide with a constructor's.
+pub const BRIDGE_PARAMS: [&str; 2] = ["bridge.max_steps", "bridge.gamma"];
+
+const DEFAULT_GAMMA_PZ: f64 = 0.95;
+const DEFAULT_GAMMA_HIGHWAY: f64 = 0.99;
+
+fn get<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
+    d.get_item(key)?
+        .ok_or_else(|| pyo3::exceptions::PyKeyError::new_err(key.to_string()))
+}
+
+fn read_spec(
+    py: Python<'_>,
+    id: &str,
+    adapter: &Bound<'_, PyAny>,
+    gamma: f64,
+    extra_params: Vec<(String, String)>,
+) -> PyResult<(EnvSpec, Vec<Action>)> {
+    let _ = py;
+    let d = adapter.call_method0("describe")?.cast_into::<PyDict>()?;
+    let mut agents = Vec::new();
+    let mut nulls = Vec::new();
+    for a in get(&d, "agents")?.cast_into::<PyList>()?.iter() {
+        let a = a.cast_into::<PyDict>()?;
+        let name: String = get(&a, "name")?.extract()?;
+        let obs_low: Vec<f32> = get(&a, "obs_low")?.extract()?;
+        let obs_high: Vec<f32> = get(&a, "obs_high")?.extract()?;
+        let low: Option<Vec<f32>> = get(&a, "low")?.extract()?;
+        let high: Option<Vec<f32>> = get(&a, "high")?.extract()?;
+        let disc_n: Option<u32> = get(&a, "disc_n")?.extract()?;
+        let disc_start: Option<i32> = get(&a, "disc_start")?.extract()?;
+        let null_cont: Vec<f32> = get(&a, "null_cont")?.extract()?;
+        let null_disc: Option<i32> = get(&a, "null_disc")?.extract()?;
+        let action = ActionSpace {
+            continuous: match (low, high) {
+                (Some(l), Some(h)) => Some(BoxSpace::new(l, h)),
+                _ => None,
+            },
+            discrete: disc_n.map(|n| DiscreteSpace {
+                n,
+                start: disc_start.unwrap_or(0),
+            }),
+        };
+        agents.push(AgentSpec {
+            team: get(&a, "team")?.extract()?,
+            observation: BoxSpace::new(obs_low, obs_high),
+            action,
+            default_character: get(&a, "default_character")?.extract()?,
+            name,
+        });
+        nulls.push(Action::new(null_cont, null_disc));
+    }
+    let mut params: Vec<(String, String)> = get(&d, "params")?.extract()?;
+    params.extend(extra_params);
+    let spec = EnvSpec {
+        id: id.to_string(),
+        agents,
+        reward_components: get(&d, "components")?.extract()?,
+        fixed_reward: get(&d, "fixed")?.extract()?,
+        max_steps: get(&d, "max_steps")?.extract()?,
+        gamma: gamma as f32,
+        params,
+        global_state_dim: get(&d, "state_dim")?.extract()?,
+    };
+    Ok((spec, nulls))
+}
+
+fn invalid(name: &str, value: &str, allowed: &str) -> EnvError {
+    EnvError::InvalidParameter {
+        name: name.into(),
+        value: value.into(),
+        allowed: allowed.into(),
+    }
+}
+
+/// Build a bridge environment. `Err(UnknownEnv)` when `id` has no bridge prefix.
+pub(crate) fn build(id: &str, params: &Params) -> Result<PyEnv, EnvError> {
+    let parsed = parse_id(id).ok_or_else(|| EnvError::UnknownEnv {
+        name: id.into(),
+        known: "ids starting with pz/ or highway/".into(),
+    })??;
+    crate::documented::check(id, params)?;
+    // Split the bridge's own parameters from the environment's.
+    let mut max_steps = None;
+    let mut gamma = None;
+    let mut env_params = Vec::new();
+    for (k, v) in params {
+        match k.as_str() {
+            "bridge.max_steps" => {
+                let allowed = "an integer in 1..=10000000 (the episode length)";
+                let n: usize = v.parse().map_err(|_| invalid(k, v, allowed))?;
+                if !(1..=10_000_000).contains(&n) {
+                    return Err(invalid(k, v, allowed));
+                }
+                if matches!(parsed, PyEnvId::Highway { .. }) {
+                    return Err(invalid(
+                        k,
+                        v,
+                        "not used by highway-env: set the episode length with duration=SECONDS",
+                    ));
+                }
+                max_steps = Some(n);
+            }
+            "bridge.gamma" => {
+                let allowed = "a real number in [0, 1] (the learners' discount)";
+                let g: f64 = v.parse().map_err(|_| invalid(k, v, allowed))?;
+                if !(0.0..=1.0).contains(&g) {
+                    return Err(invalid(k, v, allowed));
+                }
+                gamma = Some(g);
+            }
+            other if other.starts_with("bridge.") => {
+                return Err(EnvError::UnknownParameter {
+                    name: other.into(),
+                    allowed: BRIDGE_PARAMS.join(", "),
+                })
+            }
+            _ => env_params.push((k.clone(), parse_value(v))),
+        }
+    }
+    let gamma = gamma.unwrap_or(match parsed {
+        PyEnvId::Pz { .. } => DEFAULT_GAMMA_PZ,
+        PyEnvId::Highway { .. } => DEFAULT_GAMMA_HIGHWAY,
+    });
+    let mut extra = vec![("bridge.gamma".to_string(), gamma.to_string())];
+    if let Some(m) = max_steps {
+        extra.push(("bridge.max_steps".into(), m.to_string()));
+    }
+    let module = bridge(id)?;
+    Python::attach(|py| {
+        let m = module.bind(py);
+        let made = (|| -> PyResult<Bound<'_, PyAny>> {
+            let kwargs = PyDict::new(py);
+            for (k, v) in &env_params {
+                kwargs.set_item(k, to_py(py, v)?)?;
+            }
+            match &parsed {
+                PyEnvId::Pz { module, ctor } => m
+                    .getattr("PzAdapter")?
+                    .call1((id, module, ctor, kwargs, max_steps)),
+                PyEnvId::Highway { gym_id } => {
+                    m.getattr("HighwayAdapter")?.call1((id, gym_id, kwargs))
+                }
+            }
+        })();
+        let adapter = match made {
+            Ok(a) => a,
+            Err(e) => {
+                let unknown = m.getattr("UnknownKwarg").ok();
+                if let Some(cls) = unknown.filter(|c| e.is_instance(py, c)) {
+                    let _ = cls;
+                    let v = e.value(py);
+                    let name: String = v
+                        .getattr("name")
+                        .and_then(|n| n.extract())
+                        .unwrap_or_default();
+                    let mut allowed: Vec<String> = v
+                        .getattr("allowed")
+                        .and_then(|n| n.extract())
+                        .unwrap_or_default();
+                    allowed.extend(BRIDGE_PARAMS.iter().map(|s| s.to_string()));
+                    return Err(EnvError::UnknownParameter {
+                        name,
+                        allowed: allowed.join(", "),
+                    });
+                }
+                return Err(backend_err(py, &format!("building {id}"), &e));
+            }
+        };
+        let (spec, nulls) = read_spec(py, id, &adapter, gamma, extra)
+            .map_err(|e| backend_err(py, &format!("reading the spaces of {id}"), &e))?;
+        let handles = Handles::new(adapter).map_err(|e| backend_err(py, "bridge buffers", &e))?;
+        Ok(PyEnv::from_parts(spec, handles, nulls))
+    })
+}
