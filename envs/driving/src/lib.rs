@@ -182,6 +182,9 @@ fn list<T: std::fmt::Display>(v: &[T]) -> String {
         .join(",")
 }
 
+/// The allowed values of `--param v_star`, as `eftb envs` prints them and its errors say.
+const V_STAR_RANGE: &str = "m/s in [0.01, speed_limit], or one comma-separated value per agent";
+
 /// The `--param` keys of a driving scenario, with `base`'s values as defaults.
 pub fn param_specs(base: &ScenarioConfig) -> Vec<ParamSpec> {
     vec![
@@ -195,7 +198,7 @@ pub fn param_specs(base: &ScenarioConfig) -> Vec<ParamSpec> {
         ParamSpec::new("agents", base.agents, "integer in 1..=1000", "policy-driven vehicles"),
         ParamSpec::new("idm_humans", base.idm_humans, "integer in 0..=1000", "IDM human drivers"),
         ParamSpec::new("lc_humans", base.lc_humans, "integer in 0..=1000", "lane-changing (IDM + MOBIL) human drivers"),
-        ParamSpec::new("v_star", base.target_speed, "m/s in (0, speed_limit], or one comma-separated value per agent", "agents' target speed v*"),
+        ParamSpec::new("v_star", base.target_speed, V_STAR_RANGE, "agents' target speed v*"),
         ParamSpec::new("placement", match base.placement { Placement::Random => "random", Placement::Uniform => "uniform" }, "random or uniform", "initial placement"),
         ParamSpec::new("initial_speed", base.initial_speed, "m/s in [0, speed_limit]", "initial speed of every vehicle"),
         ParamSpec::new("lane_change_time", base.lane_change_time, "seconds in [0, 60]", "duration of a lane change"),
@@ -322,6 +325,30 @@ pub fn build(name: &str, params: &Params) -> Result<DrivingEnv, EnvError> {
             .collect();
     }
     cfg.name = base.name.clone();
+    if given("v_star") {
+        // The scenario file calls it target_speed(s); the user wrote v_star: name that, with
+        // the range against the final speed limit.
+        let raw = r.string("v_star")?;
+        let given_speeds = if cfg.target_speeds.is_empty() {
+            std::slice::from_ref(&cfg.target_speed)
+        } else {
+            &cfg.target_speeds[..]
+        };
+        let n = given_speeds.len();
+        let in_range = given_speeds
+            .iter()
+            .all(|v| v.is_finite() && (0.01..=cfg.speed_limit).contains(v));
+        if !in_range || (n != 1 && n != cfg.agents) {
+            return Err(EnvError::InvalidParameter {
+                name: "v_star".into(),
+                value: raw,
+                allowed: format!(
+                    "{V_STAR_RANGE} (speed_limit = {}, agents = {})",
+                    cfg.speed_limit, cfg.agents
+                ),
+            });
+        }
+    }
     cfg.validate()?;
     let mut resolved: Vec<(String, String)> = specs
         .iter()

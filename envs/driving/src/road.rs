@@ -1,7 +1,8 @@
 //! The ring road's geometry: arc-length wrapping, the road as the observation sees it
 //! ([`RoadView`]) and the part of a vehicle's state the observation and the kinematic `D` read
-//! ([`VehicleState`]). Both the world ([`crate::world`]) and the observation
-//! ([`crate::observation`]) build on this module; neither depends on the other's internals.
+//! ([`VehicleState`]). The world ([`crate::world`]) and the observation ([`crate::observation`])
+//! both build on it, and the arrows point one way: the world uses the observation's neighbour
+//! search, the observation knows nothing of the world.
 
 use serde::{Deserialize, Serialize};
 

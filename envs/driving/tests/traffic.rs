@@ -498,14 +498,28 @@ fn scenario_files_and_params() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("lanes") && err.contains("1..=16"), "{err}");
-    let err = build("ring", &params(&[("v_star", "9")]))
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("target_speed"), "{err}");
-    let err = build("ring", &params(&[("agents", "4"), ("v_star", "3,4")]))
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("target_speeds"), "{err}");
+    // v_star: the error names the parameter the user gave and the range `eftb envs` documents
+    // (issue 17: it said target_speed in [0.01, 5] while envs said v_star in (0, speed_limit]).
+    let documented = eftb_driving::param_specs(&ring)
+        .into_iter()
+        .find(|p| p.name == "v_star")
+        .unwrap()
+        .allowed;
+    for bad in [
+        vec![("v_star", "9")],
+        vec![("v_star", "0")],
+        vec![("agents", "4"), ("v_star", "3,4")],
+        vec![("agents", "2"), ("v_star", "3,6")],
+        vec![("speed_limit", "3"), ("v_star", "3.5")],
+    ] {
+        let err = build("ring", &params(&bad)).unwrap_err().to_string();
+        assert!(
+            err.starts_with("parameter 'v_star'") && err.contains(&documented),
+            "{bad:?}: {err}"
+        );
+        assert!(!err.contains("target_speed"), "{err}");
+    }
+    assert!(build("ring", &params(&[("v_star", "5")])).is_ok());
     let err = build("ring", &params(&[("lanez", "2")]))
         .unwrap_err()
         .to_string();

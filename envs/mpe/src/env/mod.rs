@@ -1,12 +1,14 @@
-//! [`MpeEnv`]: the three scenarios behind one [`Env`] implementation.
+//! [`MpeEnv`]: the three scenarios behind one [`Env`] implementation: the scenario set-up and
+//! the step and observations here, the JSON world state in [`state`], rewards and episode
+//! metrics in [`rewards`].
 
 use eftb_api::{
     Action, ActionSpace, AgentSpec, AgentStatus, BoxSpace, DiscreteSpace, Env, EnvError, EnvSpec,
 };
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 use crate::rng::NumpyRng;
-use crate::world::{self, dist, AgentProps, Layout};
+use crate::world::{self, AgentProps, Layout};
 
 /// Number of action choices / continuous action dimension: `[no_action, left, right, down, up]`.
 pub const ACTION_DIM: usize = 5;
@@ -86,64 +88,11 @@ impl MpeConfig {
     }
 }
 
-/// The world state as JSON ([`Env::state`] / [`Env::set_state`]).
-///
-/// ```json
-/// {
-///   "scenario": "mpe/simple_adversary",
-///   "step": 0,
-///   "agents": [ { "name": "adversary_0", "pos": [0.1, -0.3], "vel": [0.0, 0.0] }, ... ],
-///   "landmarks": [ { "pos": [0.5, 0.2] }, ... ],
-///   "goal": 1
-/// }
-/// ```
-///
-/// * `agents`: every agent in mpe2's order (see [`Env::spec`]), position and velocity (f64).
-/// * `landmarks`: every landmark (spread's landmarks, adversary's landmarks, tag's obstacles);
-///   landmarks never move.
-/// * `goal`: simple_adversary only, the index of the goal landmark.
-/// * `step`: steps taken since the episode started (the episode is truncated at `max_cycles`).
-/// * `scenario` and each agent's `name` may be left out; when given they must match.
-/// * `contacts`: the count behind the episode metric (simple_spread: colliding agent pairs,
-///   simple_tag: tags, summed over the steps taken); left out when 0.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct WorldState {
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub scenario: Option<String>,
-    pub step: usize,
-    pub agents: Vec<AgentState>,
-    pub landmarks: Vec<LandmarkState>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub goal: Option<usize>,
-    #[serde(default, skip_serializing_if = "is_zero")]
-    pub contacts: u64,
-}
+pub mod rewards;
+pub mod state;
 
-fn is_zero(x: &u64) -> bool {
-    *x == 0
-}
-
-/// simple_spread: a landmark is occupied when an agent is within this distance of it (mpe2's
-/// `benchmark_data`).
-pub const OCCUPIED_DISTANCE: f64 = 0.1;
-
-/// One agent's part of [`WorldState`].
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AgentState {
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub name: Option<String>,
-    pub pos: [f64; 2],
-    pub vel: [f64; 2],
-}
-
-/// One landmark's part of [`WorldState`].
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LandmarkState {
-    pub pos: [f64; 2],
-}
+pub use rewards::OCCUPIED_DISTANCE;
+pub use state::{AgentState, LandmarkState, WorldState};
 
 /// One of mpe2's simple_spread / simple_adversary / simple_tag, with mpe2 1.1.1's physics,
 /// observations and rewards. See the [crate docs](crate).
@@ -164,16 +113,6 @@ pub struct MpeEnv {
     components: Vec<f32>,
     /// simple_spread: colliding agent pairs, simple_tag: tags, summed over the episode's steps.
     contacts: u64,
-}
-
-fn bound(x: f64) -> f64 {
-    if x < 0.9 {
-        0.0
-    } else if x < 1.0 {
-        (x - 0.9) * 10.0
-    } else {
-        (2.0 * x - 2.0).exp().min(10.0)
-    }
 }
 
 impl MpeEnv {
@@ -328,122 +267,6 @@ impl MpeEnv {
         &self.cfg
     }
 
-    /// The current world state (as [`Env::state`] writes it, typed).
-    pub fn world_state(&self) -> WorldState {
-        let na = self.layout.n_agents();
-        WorldState {
-            scenario: Some(self.spec.id.clone()),
-            step: self.steps,
-            agents: (0..na)
-                .map(|i| AgentState {
-                    name: Some(self.spec.agents[i].name.clone()),
-                    pos: self.pos[i],
-                    vel: self.vel[i],
-                })
-                .collect(),
-            landmarks: self.pos[na..]
-                .iter()
-                .map(|&pos| LandmarkState { pos })
-                .collect(),
-            goal: (self.cfg.kind == Kind::Adversary).then_some(self.goal),
-            contacts: self.contacts,
-        }
-    }
-
-    /// Start from a typed world state (checked: counts, names, goal, finiteness, step).
-    pub fn set_world_state(&mut self, s: &WorldState) -> Result<(), EnvError> {
-        let na = self.layout.n_agents();
-        let nl = self.layout.n_landmarks;
-        if let Some(id) = &s.scenario {
-            if id != &self.spec.id {
-                return Err(EnvError::state(
-                    "scenario",
-                    format!(
-                        "state is for '{id}', this environment is '{}'",
-                        self.spec.id
-                    ),
-                ));
-            }
-        }
-        if s.agents.len() != na {
-            return Err(EnvError::state(
-                "agents",
-                format!("need {na} agents, got {}", s.agents.len()),
-            ));
-        }
-        if s.landmarks.len() != nl {
-            return Err(EnvError::state(
-                "landmarks",
-                format!("need {nl} landmarks, got {}", s.landmarks.len()),
-            ));
-        }
-        for (i, a) in s.agents.iter().enumerate() {
-            if let Some(name) = &a.name {
-                if name != &self.spec.agents[i].name {
-                    return Err(EnvError::state(
-                        format!("agents[{i}].name"),
-                        format!("expected '{}', got '{name}'", self.spec.agents[i].name),
-                    ));
-                }
-            }
-            if !a.pos.iter().chain(&a.vel).all(|v| v.is_finite()) {
-                return Err(EnvError::state(
-                    format!("agents[{i}]"),
-                    "pos and vel must be finite",
-                ));
-            }
-        }
-        for (j, l) in s.landmarks.iter().enumerate() {
-            if !l.pos.iter().all(|v| v.is_finite()) {
-                return Err(EnvError::state(
-                    format!("landmarks[{j}].pos"),
-                    "must be finite",
-                ));
-            }
-        }
-        let goal = match (self.cfg.kind, s.goal) {
-            (Kind::Adversary, Some(g)) if g < nl => g,
-            (Kind::Adversary, Some(g)) => {
-                return Err(EnvError::state(
-                    "goal",
-                    format!("{g} is not a landmark index in 0..{nl}"),
-                ))
-            }
-            (Kind::Adversary, None) => {
-                return Err(EnvError::state(
-                    "goal",
-                    "simple_adversary needs the goal landmark index",
-                ))
-            }
-            (_, Some(_)) => {
-                return Err(EnvError::state(
-                    "goal",
-                    "only simple_adversary has a goal landmark",
-                ))
-            }
-            (_, None) => 0,
-        };
-        if s.step > self.cfg.max_cycles {
-            return Err(EnvError::state(
-                "step",
-                format!("{} is past max_cycles = {}", s.step, self.cfg.max_cycles),
-            ));
-        }
-        for (i, a) in s.agents.iter().enumerate() {
-            self.pos[i] = a.pos;
-            self.vel[i] = a.vel;
-        }
-        for (j, l) in s.landmarks.iter().enumerate() {
-            self.pos[na + j] = l.pos;
-        }
-        self.goal = goal;
-        self.steps = s.step;
-        self.contacts = s.contacts;
-        self.components.fill(0.0);
-        self.ready = true;
-        Ok(())
-    }
-
     /// The action force of one agent (`SimpleEnv._set_action`).
     #[inline]
     fn action_force(&self, agent: usize, a: &Action) -> [f64; 2] {
@@ -464,91 +287,6 @@ impl MpeEnv {
         }
         let s = self.layout.agents[agent].sensitivity;
         [u[0] * s, u[1] * s]
-    }
-
-    fn is_collision(&self, a: usize, b: usize) -> bool {
-        dist(self.pos[a], self.pos[b]) < self.layout.agents[a].size + self.layout.agents[b].size
-    }
-
-    /// Each agent's reward components on the current state.
-    fn compute_rewards(&mut self) {
-        let na = self.layout.n_agents();
-        match self.cfg.kind {
-            Kind::Spread => {
-                let mut global = 0.0f64;
-                for l in na..self.pos.len() {
-                    let mut m = f64::INFINITY;
-                    for a in 0..na {
-                        let d = dist(self.pos[a], self.pos[l]);
-                        if d < m {
-                            m = d;
-                        }
-                    }
-                    global -= m;
-                }
-                let mut touching = 0u64;
-                for i in 0..na {
-                    let mut collisions = 0.0f64;
-                    for j in 0..na {
-                        if j != i && self.is_collision(j, i) {
-                            collisions -= 1.0;
-                            touching += 1;
-                        }
-                    }
-                    self.components[2 * i] = global as f32;
-                    self.components[2 * i + 1] = collisions as f32;
-                }
-                // Each touching pair was counted from both sides.
-                self.contacts += touching / 2;
-            }
-            Kind::Adversary => {
-                let goal = self.pos[na + self.goal];
-                let mut adv = 0.0f64;
-                for a in 0..self.n_adversaries {
-                    adv += dist(self.pos[a], goal);
-                }
-                let mut good = f64::INFINITY;
-                for a in self.n_adversaries..na {
-                    let d = dist(self.pos[a], goal);
-                    if d < good {
-                        good = d;
-                    }
-                }
-                for i in 0..na {
-                    self.components[2 * i] = (-good) as f32;
-                    self.components[2 * i + 1] = adv as f32;
-                }
-            }
-            Kind::Tag => {
-                let nadv = self.n_adversaries;
-                let mut pairs = 0usize;
-                for g in nadv..na {
-                    for a in 0..nadv {
-                        if self.is_collision(g, a) {
-                            pairs += 1;
-                        }
-                    }
-                }
-                self.contacts += pairs as u64;
-                for i in 0..na {
-                    let tag = if i < nadv {
-                        10.0 * pairs as f64
-                    } else {
-                        let mut rew = 0.0f64;
-                        for a in 0..nadv {
-                            if self.is_collision(a, i) {
-                                rew -= 10.0;
-                            }
-                        }
-                        rew
-                    };
-                    let p = self.pos[i];
-                    let boundary = -bound(p[0].abs()) - bound(p[1].abs());
-                    self.components[2 * i] = tag as f32;
-                    self.components[2 * i + 1] = boundary as f32;
-                }
-            }
-        }
     }
 
     /// Draw mpe2's initial state from `rng` (`Scenario.reset_world`).
@@ -703,29 +441,9 @@ impl Env for MpeEnv {
         self.steps
     }
 
-    /// simple_spread: `collisions` (colliding agent pairs, summed over the steps taken) and
-    /// `occupied_landmarks` (landmarks with an agent within [`OCCUPIED_DISTANCE`] now);
-    /// simple_tag: `tags` (touching (adversary, good agent) pairs, summed over the steps taken:
-    /// the count behind the +10 / -10 rewards); simple_adversary: none.
+    /// simple_spread: `collisions` and `occupied_landmarks`; simple_tag: `tags`;
+    /// simple_adversary: none (see [`MpeEnv::metrics`]).
     fn episode_metrics(&self) -> Vec<(String, f64)> {
-        match self.cfg.kind {
-            Kind::Spread => {
-                let na = self.layout.n_agents();
-                let occupied = if self.ready {
-                    self.pos[na..]
-                        .iter()
-                        .filter(|&&l| (0..na).any(|a| dist(self.pos[a], l) < OCCUPIED_DISTANCE))
-                        .count()
-                } else {
-                    0
-                };
-                vec![
-                    ("collisions".into(), self.contacts as f64),
-                    ("occupied_landmarks".into(), occupied as f64),
-                ]
-            }
-            Kind::Tag => vec![("tags".into(), self.contacts as f64)],
-            Kind::Adversary => Vec::new(),
-        }
+        self.metrics()
     }
 }
