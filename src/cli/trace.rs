@@ -11,7 +11,7 @@ use crate::rollout::{run_episode_observed, RolloutConfig};
 
 /// Replay the episodes with `seeds` (in order) of environment `id` under `cfg`'s policy and write
 /// the environment's trace rows for every step (0 = right after reset) to `path`, under its
-/// trace header (the driving world's: `eftb_driving::TRACE_HEADER`). Episodes are deterministic
+/// trace header (the driving world writes one row per vehicle). Episodes are deterministic
 /// in their seed, so these are the rollout's own episodes. An environment without the trace
 /// capability is refused before anything is written.
 pub fn write_trace(

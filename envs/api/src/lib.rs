@@ -80,6 +80,7 @@ pub mod capability;
 pub mod conformance;
 pub mod error;
 pub mod params;
+pub mod seed;
 pub mod space;
 pub mod toy;
 

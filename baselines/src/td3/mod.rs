@@ -1,0 +1,572 @@
+//! Multi-character TD3 with hybrid actions (the paper's Algorithm 1).
+//!
+//! The actor maps `[o, c]` to `tanh` outputs in `[-1, 1]`: first the continuous action
+//! (normalised; scaled onto the action box for the environment), then one proto-action that the
+//! post-processor [`post_process`] maps onto the discrete choices. Twin critics score
+//! `[o, c, a]` where `a` is the actor-space vector (continuous part and proto-action), so the
+//! actor gradient flows through the proto-action. Target policy smoothing, delayed policy updates
+//! and soft target updates follow TD3 (Fujimoto et al. 2018). Each episode every agent gets its
+//! character from the run's [`Characters`] source (Algorithm 1: a draw from the character space
+//! per agent and episode); agents of one team share one actor and one pair of critics.
+//! With `K = 0` inputs (`Td3Config::character_input = false`) this is plain TD3, the paper's
+//! "without EFT" learner (rewards still follow each agent's character).
+//!
+//! Registered twice: `eft` (character input) and `td3` (none). [`update`] holds the update math.
+
+mod config;
+mod policy;
+mod update;
+
+pub use config::Td3Config;
+pub use policy::{
+    post_process, post_process_w, proto_bin_centre, ActorLikelihood, Exploration, Td3Policy,
+    TeamActor,
+};
+
+use eftb_api::{Action, BoxSpace, Env, EnvError, EnvSpec};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde_json::Value;
+
+use crate::adam::Adam;
+use crate::character::CharacterSpace;
+use crate::learner::{
+    team_layout, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext,
+};
+use crate::nn::{Activation, Mlp, MlpCache};
+use crate::policy::Policy;
+use crate::registry::{AlgoEntry, Supports};
+use crate::replay::{Batch, ReplayBuffer};
+use crate::runner::{run_episode, Characters, EpisodeAgent, StepView, TransitionView};
+
+/// One team's critics, targets, optimisers, replay buffer and scratch.
+struct Team {
+    agents: Vec<usize>,
+    actor_target: Mlp,
+    critics: [Mlp; 2],
+    critic_targets: [Mlp; 2],
+    actor_opt: Adam,
+    critic_opts: [Adam; 2],
+    buffer: ReplayBuffer,
+    batch: Batch,
+    cache_a: MlpCache,
+    cache_q: [MlpCache; 2],
+    grad_a: Vec<f32>,
+    grad_q: Vec<f32>,
+    xbuf: Vec<f32>,
+    dbuf: Vec<f32>,
+}
+
+/// The learner: the policy, and per team twin critics, targets, optimisers and a replay buffer.
+pub struct Td3 {
+    pub config: Td3Config,
+    pub policy: Td3Policy,
+    teams: Vec<Team>,
+    /// Where the agents' characters come from during training.
+    pub characters: Characters,
+    /// The space relabelling draws from (the training space).
+    pub space: Option<CharacterSpace>,
+    gamma: f32,
+    rng: ChaCha8Rng,
+    updates: usize,
+    env_steps: usize,
+    episodes: usize,
+    // per-episode scratch for the rollout
+    raws: Vec<f32>,
+    x: Vec<f32>,
+    losses: LossSums,
+}
+
+#[derive(Default)]
+struct LossSums {
+    critic: f64,
+    critic_n: usize,
+    actor: f64,
+    actor_n: usize,
+    updates: usize,
+}
+
+impl Td3 {
+    /// A learner for `spec` whose agents draw their characters from `space` each episode (the
+    /// paper's Algorithm 1).
+    pub fn new(
+        spec: &EnvSpec,
+        space: CharacterSpace,
+        config: Td3Config,
+        seed: u64,
+    ) -> Result<Self, LearnerError> {
+        Self::build(
+            spec,
+            Characters::Space {
+                space: space.clone(),
+            },
+            Some(space),
+            config,
+            seed,
+        )
+    }
+
+    /// A learner with characters from any source (`space` is what relabelling draws from).
+    pub fn build(
+        spec: &EnvSpec,
+        characters: Characters,
+        space: Option<CharacterSpace>,
+        config: Td3Config,
+        seed: u64,
+    ) -> Result<Self, LearnerError> {
+        let algo = if config.character_input { "eft" } else { "td3" };
+        config.validate()?;
+        let k = spec.n_components();
+        if let Some(s) = &space {
+            s.validate(Some(k))?;
+        }
+        if let Characters::Space { space } = &characters {
+            space.validate(Some(k))?;
+        }
+        if config.relabel > 0.0 && (space.is_none() || !config.character_input) {
+            return Err(LearnerError::Config {
+                algo: algo.into(),
+                field: "relabel".into(),
+                allowed: "0 unless the policy takes a character and a character space is given"
+                    .into(),
+                value: config.relabel.to_string(),
+            });
+        }
+        let layout = team_layout(spec, algo)?;
+        let char_dim = if config.character_input { k } else { 0 };
+        let id_dim = if config.agent_id { spec.n_agents() } else { 0 };
+        let mut team_of = vec![0; spec.n_agents()];
+        let mut actors = Vec::new();
+        let mut teams = Vec::new();
+        for (t, (_, members)) in layout.iter().enumerate() {
+            let a = &spec.agents[members[0]];
+            let continuous = a.action.continuous.clone();
+            if let Some(b) = &continuous {
+                if !b.is_bounded() {
+                    return Err(LearnerError::Unsupported {
+                        algo: algo.into(),
+                        env: spec.id.clone(),
+                        reason: format!("agent `{}`: continuous action box is unbounded", a.name),
+                    });
+                }
+            }
+            let discrete = a.action.discrete;
+            let obs_dim = a.observation.dim();
+            let act_dim =
+                continuous.as_ref().map_or(0, BoxSpace::dim) + usize::from(discrete.is_some());
+            if act_dim == 0 {
+                return Err(LearnerError::Unsupported {
+                    algo: algo.into(),
+                    env: spec.id.clone(),
+                    reason: format!("agent `{}` has an empty action space", a.name),
+                });
+            }
+            // Team 0 keeps the seeds of the single-team learner; later teams get their own.
+            let ts = if t == 0 {
+                seed
+            } else {
+                crate::seed_for(seed, t)
+            };
+            let in_dim = obs_dim + id_dim + char_dim;
+            let mut sizes = vec![in_dim];
+            sizes.extend_from_slice(&config.hidden);
+            sizes.push(act_dim);
+            let actor = Mlp::new(&sizes, Activation::Relu, Activation::Tanh, ts ^ 0xA11CE);
+            let mut qsizes = vec![in_dim + act_dim];
+            qsizes.extend_from_slice(&config.hidden);
+            qsizes.push(1);
+            let q1 = Mlp::new(&qsizes, Activation::Relu, Activation::Identity, ts ^ 0xC1);
+            let q2 = Mlp::new(&qsizes, Activation::Relu, Activation::Identity, ts ^ 0xC2);
+            let (na, nq) = (actor.n_params(), q1.n_params());
+            teams.push(Team {
+                agents: members.clone(),
+                actor_target: actor.clone(),
+                critic_targets: [q1.clone(), q2.clone()],
+                critics: [q1, q2],
+                actor_opt: Adam::new(na, config.actor_lr),
+                critic_opts: [
+                    Adam::new(nq, config.critic_lr),
+                    Adam::new(nq, config.critic_lr),
+                ],
+                buffer: ReplayBuffer::new(config.buffer_size, obs_dim + id_dim, act_dim, k),
+                batch: Batch::default(),
+                cache_a: MlpCache::default(),
+                cache_q: [MlpCache::default(), MlpCache::default()],
+                grad_a: vec![0.0; na],
+                grad_q: vec![0.0; nq],
+                xbuf: Vec::new(),
+                dbuf: Vec::new(),
+            });
+            for &i in members {
+                team_of[i] = t;
+            }
+            actors.push(TeamActor {
+                actor,
+                obs_dim,
+                char_dim,
+                id_dim,
+                continuous,
+                discrete,
+            });
+        }
+        let gamma = config.gamma.unwrap_or(spec.gamma);
+        Ok(Self {
+            policy: Td3Policy {
+                algo: algo.into(),
+                teams: actors,
+                team_of,
+                exploration: Exploration {
+                    continuous: config.explore_noise,
+                    proto: config.proto_noise,
+                },
+            },
+            teams,
+            characters,
+            space,
+            gamma,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            updates: 0,
+            env_steps: 0,
+            episodes: 0,
+            raws: Vec::new(),
+            x: Vec::new(),
+            losses: LossSums::default(),
+            config,
+        })
+    }
+
+    pub fn updates(&self) -> usize {
+        self.updates
+    }
+
+    pub fn env_steps(&self) -> usize {
+        self.env_steps
+    }
+
+    pub fn episodes(&self) -> usize {
+        self.episodes
+    }
+
+    /// The twin critics of team `t` (for inspection and checkpoints).
+    pub fn critics(&self, t: usize) -> &[Mlp; 2] {
+        &self.teams[t].critics
+    }
+
+    /// Transitions stored in team `t`'s replay buffer.
+    pub fn buffer_len(&self, t: usize) -> usize {
+        self.teams[t].buffer.len()
+    }
+
+    /// Team `t`'s replay buffer (to fill it by hand, e.g. in a benchmark).
+    pub fn buffer_mut(&mut self, t: usize) -> &mut ReplayBuffer {
+        &mut self.teams[t].buffer
+    }
+
+    /// One TD3 update of team `t` from a sampled minibatch; returns `(critic loss, actor loss
+    /// if the policy was updated)`.
+    pub fn update(&mut self, t: usize) -> (f32, Option<f32>) {
+        let team = &mut self.teams[t];
+        let (c, a) = update::update(
+            team,
+            &mut self.policy.teams[t].actor,
+            &self.config,
+            self.space.as_ref(),
+            self.gamma,
+            self.updates + 1,
+            &mut self.rng,
+        );
+        self.updates += 1;
+        (c, a)
+    }
+
+    /// Run one training episode of at most `max_steps` steps on `env` (reset with `seed`):
+    /// every agent gets its character from the learner's source, acts with its team's actor plus
+    /// exploration noise, stores its transitions, and the learner updates after every step.
+    pub fn train_episode(
+        &mut self,
+        env: &mut dyn Env,
+        seed: u64,
+        max_steps: usize,
+    ) -> Result<EpisodeRecord, LearnerError> {
+        let chars = self.characters.draw(env.spec(), &mut self.rng);
+        self.losses = LossSums::default();
+        let out = run_episode(env, seed, max_steps, &chars, self)?;
+        let ep = self.episodes;
+        self.episodes += 1;
+        let l = &self.losses;
+        let mean = |s: f64, n: usize| (n > 0).then(|| (s / n as f64) as f32);
+        let mut rec = EpisodeRecord::from_outcome(ep, self.env_steps, &out);
+        rec.critic_loss = mean(l.critic, l.critic_n);
+        rec.actor_loss = mean(l.actor, l.actor_n);
+        rec.updates = l.updates;
+        Ok(rec)
+    }
+}
+
+impl EpisodeAgent for Td3 {
+    fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
+        let n = view.obs.len();
+        let ad_of = |p: &Td3Policy, i: usize| p.actor_of(i).act_dim();
+        let total: usize = (0..n).map(|i| ad_of(&self.policy, i)).sum();
+        self.raws.resize(total, 0.0);
+        let offsets: Vec<usize> = (0..n)
+            .scan(0, |at, i| {
+                let o = *at;
+                *at += ad_of(&self.policy, i);
+                Some(o)
+            })
+            .collect();
+        // Each team's actor on all its agents in one batch.
+        let mut policy_rows = vec![false; n];
+        for (t, team) in self.teams.iter_mut().enumerate() {
+            if team.buffer.len() < self.config.random_transitions {
+                continue;
+            }
+            let actor = &self.policy.teams[t];
+            self.x.clear();
+            for &i in &team.agents {
+                actor.input(&view.obs[i], &view.characters[i], i, &mut self.x);
+            }
+            let out = actor
+                .actor
+                .forward(&self.x, team.agents.len(), &mut team.cache_a);
+            let ad = actor.act_dim();
+            for (r, &i) in team.agents.iter().enumerate() {
+                self.raws[offsets[i]..offsets[i] + ad].copy_from_slice(&out[r * ad..(r + 1) * ad]);
+                policy_rows[i] = true;
+            }
+        }
+        // Exploration, in agent order: uniform actions while a team fills its buffer, then
+        // Gaussian noise on the actor's output.
+        for i in 0..n {
+            let actor = self.policy.actor_of(i);
+            let (ad, cd) = (actor.act_dim(), actor.cont_dim());
+            let raw = &mut self.raws[offsets[i]..offsets[i] + ad];
+            if !policy_rows[i] {
+                for v in raw.iter_mut() {
+                    *v = self.rng.gen_range(-1.0..=1.0);
+                }
+                continue;
+            }
+            for (j, v) in raw.iter_mut().enumerate() {
+                let s = if j < cd {
+                    self.config.explore_noise
+                } else {
+                    self.config.proto_noise
+                };
+                let e: f32 = StandardNormal.sample(&mut self.rng);
+                *v = (*v + s * e).clamp(-1.0, 1.0);
+            }
+        }
+        for (i, a) in actions.iter_mut().enumerate() {
+            if view.active[i] {
+                let actor = self.policy.actor_of(i);
+                *a = actor.to_action(&self.raws[offsets[i]..offsets[i] + actor.act_dim()]);
+            }
+        }
+        Ok(())
+    }
+
+    fn transition(&mut self, view: &TransitionView) -> Result<(), EnvError> {
+        self.env_steps += 1;
+        let mut at = 0;
+        let mut row = Vec::new();
+        let mut next_row = Vec::new();
+        for i in 0..view.obs.len() {
+            let actor = self.policy.actor_of(i);
+            let ad = actor.act_dim();
+            if view.active[i] {
+                let team = &mut self.teams[self.policy.team_of[i]];
+                let (obs, next): (&[f32], &[f32]) = if actor.id_dim > 0 {
+                    row.clear();
+                    next_row.clear();
+                    actor.input(&view.obs[i], &[], i, &mut row);
+                    actor.input(&view.next_obs[i], &[], i, &mut next_row);
+                    (&row, &next_row)
+                } else {
+                    (&view.obs[i], &view.next_obs[i])
+                };
+                team.buffer.push(
+                    obs,
+                    &self.raws[at..at + ad],
+                    view.env.reward_components(i),
+                    view.env.fixed_reward(i),
+                    next,
+                    view.terminated(i),
+                    &view.characters[i],
+                );
+            }
+            at += ad;
+        }
+        for t in 0..self.teams.len() {
+            if self.teams[t].buffer.len() >= self.config.learning_starts.max(1) {
+                for _ in 0..self.config.updates_per_step {
+                    let (c, a) = self.update(t);
+                    let l = &mut self.losses;
+                    l.critic += c as f64;
+                    l.critic_n += 1;
+                    l.updates += 1;
+                    if let Some(a) = a {
+                        l.actor += a as f64;
+                        l.actor_n += 1;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Learner for Td3 {
+    fn algo(&self) -> &str {
+        &self.policy.algo
+    }
+
+    fn train_iteration(
+        &mut self,
+        env: &mut dyn Env,
+        ctx: &TrainContext,
+    ) -> Result<Vec<EpisodeRecord>, LearnerError> {
+        let seed = eftb_api::seed::derive(ctx.seed, self.episodes as u64);
+        Ok(vec![self.train_episode(env, seed, ctx.max_steps)?])
+    }
+
+    fn policy(&self) -> Box<dyn Policy> {
+        Box::new(self.policy.clone())
+    }
+
+    fn state_json(&self) -> Value {
+        let critics: Vec<&Mlp> = self.teams.iter().flat_map(|t| t.critics.iter()).collect();
+        serde_json::json!({ "critics": critics })
+    }
+
+    fn episodes(&self) -> usize {
+        self.episodes
+    }
+
+    fn env_steps(&self) -> usize {
+        self.env_steps
+    }
+
+    fn updates(&self) -> usize {
+        self.updates
+    }
+}
+
+/// Roll out `policy` deterministically (no noise) for one episode with the given per-agent
+/// characters; returns each agent's return under its own character.
+pub fn evaluate_policy(
+    policy: &dyn Policy,
+    env: &mut dyn Env,
+    characters: &[Vec<f32>],
+    seed: u64,
+    max_steps: usize,
+) -> Result<Vec<f32>, EnvError> {
+    let mut agent = crate::runner::PolicyAgent::new(policy);
+    Ok(run_episode(env, seed, max_steps, characters, &mut agent)?.returns)
+}
+
+fn check_config(v: &Value, character_input: bool) -> Result<Value, LearnerError> {
+    let algo = if character_input { "eft" } else { "td3" };
+    let mut c: Td3Config = crate::config::parse(algo, v)?;
+    c.character_input = character_input;
+    c.validate().map_err(|e| match e {
+        LearnerError::Config {
+            field,
+            allowed,
+            value,
+            ..
+        } => LearnerError::Config {
+            algo: algo.into(),
+            field,
+            allowed,
+            value,
+        },
+        other => other,
+    })?;
+    Ok(crate::config::to_value(&c))
+}
+
+fn new_learner(
+    spec: &EnvSpec,
+    setup: &LearnerSetup,
+    character_input: bool,
+) -> Result<Box<dyn Learner>, LearnerError> {
+    let algo = if character_input { "eft" } else { "td3" };
+    let mut config: Td3Config = crate::config::parse(algo, &setup.config)?;
+    config.character_input = character_input;
+    Ok(Box::new(Td3::build(
+        spec,
+        setup.characters.clone(),
+        setup.space.clone(),
+        config,
+        setup.seed,
+    )?))
+}
+
+fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
+    let p: Td3Policy = serde_json::from_value(v.clone())
+        .map_err(|e| LearnerError::Checkpoint(format!("TD3 policy: {e}")))?;
+    for (t, a) in p.teams.iter().enumerate() {
+        a.actor
+            .validate()
+            .map_err(|e| LearnerError::Checkpoint(format!("actor of team {t}: {e}")))?;
+        if a.actor.input_dim() != a.input_dim() || a.actor.output_dim() != a.act_dim() {
+            return Err(LearnerError::Checkpoint(format!(
+                "actor of team {t} is {} -> {} but the policy needs {} -> {}",
+                a.actor.input_dim(),
+                a.actor.output_dim(),
+                a.input_dim(),
+                a.act_dim()
+            )));
+        }
+    }
+    if p.team_of.iter().any(|&t| t >= p.teams.len()) {
+        return Err(LearnerError::Checkpoint(
+            "TD3 policy: an agent's team is out of range".into(),
+        ));
+    }
+    Ok(Box::new(p))
+}
+
+fn default_config(character_input: bool) -> Value {
+    crate::config::to_value(&Td3Config {
+        character_input,
+        ..Td3Config::default()
+    })
+}
+
+/// `eft`: the multi-character TD3 policy (the character is an input).
+pub fn entry_eft() -> AlgoEntry {
+    AlgoEntry {
+        name: "eft",
+        summary: "multi-character TD3 (Algorithm 1): the character is a policy input; infer/eval think ahead with it",
+        supports: Supports::ALL,
+        character_conditioned: true,
+        family: "off-policy",
+        centralised: false,
+        default_config: || default_config(true),
+        config_help: config::help,
+        check_config: |v| check_config(v, true),
+        new: |s, setup| new_learner(s, setup, true),
+        load_policy,
+    }
+}
+
+/// `td3`: plain TD3, the paper's "without EFT" learner.
+pub fn entry_td3() -> AlgoEntry {
+    AlgoEntry {
+        name: "td3",
+        summary: "plain TD3 (the paper's \"without EFT\" learner): no character input",
+        supports: Supports::ALL,
+        character_conditioned: false,
+        family: "off-policy",
+        centralised: false,
+        default_config: || default_config(false),
+        config_help: config::help,
+        check_config: |v| check_config(v, false),
+        new: |s, setup| new_learner(s, setup, false),
+        load_policy,
+    }
+}
