@@ -56,8 +56,9 @@
 //!
 //! * Exact `D`: [`eftb_api::Env::fork`] clones the world (a few microseconds for 21 vehicles),
 //!   steps without touching the original.
-//! * The authors' one-step kinematic `D`: build the concrete env with [`build`], read every
-//!   vehicle's `(lane, position, speed)` with [`DrivingEnv::vehicle_states`] (vehicle `j` is
+//! * The authors' one-step kinematic `D`: the `kinematic` capability ([`eftb_api::Kinematic`],
+//!   `Env::kinematic`) does this for any agent. By hand: build the concrete env with [`build`],
+//!   read every vehicle's `(lane, position, speed)` with [`DrivingEnv::vehicle_states`] (vehicle `j` is
 //!   agent `j`), move the visible ones with [`RoadView::advance`] (`DrivingEnv::road`), keep
 //!   the ego still, and call [`observation_from_neighbours`] with the ego's state and the others':
 //!   the environment's own `observe` is that same function over every other vehicle.
@@ -83,6 +84,23 @@
 //! assert_eq!(now, obs);
 //! ```
 //!
+//! ## Centralised-training views and capabilities
+//!
+//! * **Global state** ([`eftb_api::Env::global_state`], `EnvSpec::global_state_dim =
+//!   4 * vehicles`): for every vehicle (agents, then IDM, then lane-changing humans) its lane
+//!   `k / (L - 1)`, its position as `cos` and `sin` of `2 pi x / length`, and its speed `v / v_max`
+//!   (84 values on `ring`, against 294 for the agents' concatenated observations, and it includes
+//!   the humans).
+//! * **Episode metrics** ([`eftb_api::Env::episode_metrics`], [`env::METRICS`]): `collisions`,
+//!   `safety_interventions`, `lane_changes`, `failed_lane_changes` (the agents', since the episode
+//!   started; warm-up excluded) and `mean_speed` (the agents' mean speed averaged over the steps).
+//!   They are part of the state, so `set_state(state())` restores them.
+//! * **Action masks**: none (every lane change may be requested; an infeasible one is refused by
+//!   the world with `r_fail`, as in the paper).
+//! * **Capabilities**: `render` (SVG frames, [`svg`]), `trace` (per-vehicle CSV rows, [`trace`]) and
+//!   `kinematic` (the authors' one-step `D` above), which the harness reaches through
+//!   `Env::render`, `Env::trace` and `Env::kinematic` without naming this crate.
+//!
 //! ## Throughput
 //!
 //! `cargo bench -p eftb-driving --bench throughput` measures env-steps/s of the 21-vehicle
@@ -106,11 +124,13 @@
 //! * The safety layer assumes every vehicle can brake by `-a_min` per second and never brakes a
 //!   vehicle harder than that.
 
+mod capabilities;
 pub mod config;
 pub mod env;
 pub mod models;
 pub mod observation;
 pub mod physics;
+pub mod road;
 pub mod svg;
 pub mod trace;
 pub mod world;
@@ -162,6 +182,9 @@ fn list<T: std::fmt::Display>(v: &[T]) -> String {
         .join(",")
 }
 
+/// The allowed values of `--param v_star`, as `eftb envs` prints them and its errors say.
+const V_STAR_RANGE: &str = "m/s in [0.01, speed_limit], or one comma-separated value per agent";
+
 /// The `--param` keys of a driving scenario, with `base`'s values as defaults.
 pub fn param_specs(base: &ScenarioConfig) -> Vec<ParamSpec> {
     vec![
@@ -175,7 +198,7 @@ pub fn param_specs(base: &ScenarioConfig) -> Vec<ParamSpec> {
         ParamSpec::new("agents", base.agents, "integer in 1..=1000", "policy-driven vehicles"),
         ParamSpec::new("idm_humans", base.idm_humans, "integer in 0..=1000", "IDM human drivers"),
         ParamSpec::new("lc_humans", base.lc_humans, "integer in 0..=1000", "lane-changing (IDM + MOBIL) human drivers"),
-        ParamSpec::new("v_star", base.target_speed, "m/s in (0, speed_limit], or one comma-separated value per agent", "agents' target speed v*"),
+        ParamSpec::new("v_star", base.target_speed, V_STAR_RANGE, "agents' target speed v*"),
         ParamSpec::new("placement", match base.placement { Placement::Random => "random", Placement::Uniform => "uniform" }, "random or uniform", "initial placement"),
         ParamSpec::new("initial_speed", base.initial_speed, "m/s in [0, speed_limit]", "initial speed of every vehicle"),
         ParamSpec::new("lane_change_time", base.lane_change_time, "seconds in [0, 60]", "duration of a lane change"),
@@ -302,6 +325,30 @@ pub fn build(name: &str, params: &Params) -> Result<DrivingEnv, EnvError> {
             .collect();
     }
     cfg.name = base.name.clone();
+    if given("v_star") {
+        // The scenario file calls it target_speed(s); the user wrote v_star: name that, with
+        // the range against the final speed limit.
+        let raw = r.string("v_star")?;
+        let given_speeds = if cfg.target_speeds.is_empty() {
+            std::slice::from_ref(&cfg.target_speed)
+        } else {
+            &cfg.target_speeds[..]
+        };
+        let n = given_speeds.len();
+        let in_range = given_speeds
+            .iter()
+            .all(|v| v.is_finite() && (0.01..=cfg.speed_limit).contains(v));
+        if !in_range || (n != 1 && n != cfg.agents) {
+            return Err(EnvError::InvalidParameter {
+                name: "v_star".into(),
+                value: raw,
+                allowed: format!(
+                    "{V_STAR_RANGE} (speed_limit = {}, agents = {})",
+                    cfg.speed_limit, cfg.agents
+                ),
+            });
+        }
+    }
     cfg.validate()?;
     let mut resolved: Vec<(String, String)> = specs
         .iter()

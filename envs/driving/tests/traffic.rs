@@ -404,6 +404,36 @@ fn observation_layout_and_missing_neighbours() {
     eftb_driving::observation_from_neighbours(&road, &states[0], &moved, &mut o2);
     let nb = find_neighbours(&road, &states[0], moved.iter().copied().enumerate());
     assert!((nb.follower[SAME].unwrap().gap - (5.0 - 0.1 * 4.1)).abs() < 1e-9);
+    // The imagined observation: my speed and lane as now; the follower 0.41 m closer (it sped
+    // up to 4.1 m/s), the left leader 0.31 m farther (3.1 m/s); nothing else moved.
+    assert_eq!((o2[0], o2[13]), (o[0], o[13]));
+    assert!(
+        (o2[11] - ((5.0 - 0.41) / 300.0) as f32).abs() < 1e-6,
+        "{}",
+        o2[11]
+    );
+    assert!(
+        (o2[7] - ((15.0 + 0.31) / 300.0) as f32).abs() < 1e-6,
+        "{}",
+        o2[7]
+    );
+    assert!((o2[5] - (4.1 - 2.0) / 5.0).abs() < 1e-6);
+    assert_eq!((o2[3], o2[9], o2[6], o2[12]), (0.0, 0.0, 0.0, 0.0));
+    // The kinematic capability is this same computation, with both others predicted.
+    let kin = env
+        .kinematic()
+        .expect("the driving world offers the kinematic D");
+    let predicted = [(1, act(1.0, 0)), (2, act(1.0, 0))];
+    let mut o3 = vec![0.0f32; 14];
+    kin.imagine_kinematic(0, &predicted, &mut o3).unwrap();
+    assert_eq!(o3, o2);
+    // Not predicted: the others keep their speed, so only their travel moves the gaps.
+    kin.imagine_kinematic(0, &[], &mut o3).unwrap();
+    assert!(
+        (o3[11] - ((5.0 - 0.4) / 300.0) as f32).abs() < 1e-6,
+        "{}",
+        o3[11]
+    );
     // Visible agents: the agents among the sensed neighbours.
     let mut vis = Vec::new();
     env.visible_agents(0, &mut vis);
@@ -468,14 +498,28 @@ fn scenario_files_and_params() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("lanes") && err.contains("1..=16"), "{err}");
-    let err = build("ring", &params(&[("v_star", "9")]))
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("target_speed"), "{err}");
-    let err = build("ring", &params(&[("agents", "4"), ("v_star", "3,4")]))
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("target_speeds"), "{err}");
+    // v_star: the error names the parameter the user gave and the range `eftb envs` documents
+    // (issue 17: it said target_speed in [0.01, 5] while envs said v_star in (0, speed_limit]).
+    let documented = eftb_driving::param_specs(&ring)
+        .into_iter()
+        .find(|p| p.name == "v_star")
+        .unwrap()
+        .allowed;
+    for bad in [
+        vec![("v_star", "9")],
+        vec![("v_star", "0")],
+        vec![("agents", "4"), ("v_star", "3,4")],
+        vec![("agents", "2"), ("v_star", "3,6")],
+        vec![("speed_limit", "3"), ("v_star", "3.5")],
+    ] {
+        let err = build("ring", &params(&bad)).unwrap_err().to_string();
+        assert!(
+            err.starts_with("parameter 'v_star'") && err.contains(&documented),
+            "{bad:?}: {err}"
+        );
+        assert!(!err.contains("target_speed"), "{err}");
+    }
+    assert!(build("ring", &params(&[("v_star", "5")])).is_ok());
     let err = build("ring", &params(&[("lanez", "2")]))
         .unwrap_err()
         .to_string();
