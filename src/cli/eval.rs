@@ -180,23 +180,18 @@ pub fn run(args: Args) -> Result<()> {
         Some(_) => bail!("--without-checkpoint is only used with --method without"),
         None => None,
     };
-    // One environment, forked for each worker (seeds run in parallel).
-    let template = std::sync::Mutex::new(env);
     let kinematic;
     let imagination: &dyn Imagination = match args.imagination.as_str() {
         "exact" => &ExactImagination,
         "kinematic" => {
-            kinematic =
-                KinematicImagination::for_driving(&args.env, &params).with_context(|| {
-                    format!(
-                        "--imagination kinematic: {} offers no kinematic imagination (driving scenarios do)",
-                        args.env
-                    )
-                })?;
+            kinematic = KinematicImagination::for_env(env.as_ref())
+                .map_err(|e| anyhow::anyhow!("--imagination kinematic: {e}"))?;
             &kinematic
         }
         other => bail!("--imagination {other}: allowed exact, kinematic"),
     };
+    // One environment, forked for each worker (seeds run in parallel).
+    let template = std::sync::Mutex::new(env);
     let infer = InferConfig {
         iterations: args.iterations as usize,
         restarts: args.restarts.max(1) as usize,
