@@ -9,17 +9,21 @@
 //!   the character at sampling time (and can be relabelled with a fresh one).
 //! * [`td3`]: multi-character TD3 with hybrid actions (the paper's Algorithm 1); with an empty
 //!   character it is plain TD3, the "without EFT" learner.
+//! * [`mappo`]: MAPPO and IPPO (on-policy; Gaussian, categorical and hybrid product actions),
+//!   rollouts from environment copies stepped in parallel with rayon.
 //! * The seam every learner plugs into: [`policy`] (the [`Policy`] a learner gives back, and the
 //!   [`CharacterModel`] inference needs), [`learner`] (the [`Learner`] trait and the one training
 //!   loop), [`runner`] (the one episode loop, characters and societies), [`config`]
 //!   (`--config KEY=VALUE` over an algorithm's defaults) and [`registry`] (name -> learner).
 //!
-//! Everything is deterministic from its seed and uses no thread pool of its own.
+//! Everything is deterministic from its seed (on any number of rayon threads) and uses no thread
+//! pool of its own.
 
 pub mod adam;
 pub mod character;
 pub mod config;
 pub mod learner;
+pub mod mappo;
 pub mod nn;
 pub mod policy;
 pub mod registry;

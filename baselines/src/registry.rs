@@ -121,7 +121,12 @@ impl AlgoEntry {
 
 /// The learners built into this crate, in the order `eftb algos` lists them.
 pub fn builtin() -> Vec<AlgoEntry> {
-    vec![crate::td3::entry_eft(), crate::td3::entry_td3()]
+    vec![
+        crate::td3::entry_eft(),
+        crate::td3::entry_td3(),
+        crate::mappo::entry_mappo(),
+        crate::mappo::entry_ippo(),
+    ]
 }
 
 static EXTRA: RwLock<Vec<AlgoEntry>> = RwLock::new(Vec::new());

@@ -1,0 +1,294 @@
+//! The stochastic PPO policy: one actor per team whose output is the mean of a Gaussian
+//! (state-independent log-std) for the continuous part and the logits of a categorical for the
+//! discrete part. A hybrid action (driving: accel + lane change) is drawn from the product of
+//! the two, so its log-probability and entropy are the sums of the parts'.
+//!
+//! The Gaussian lives in the actor's normalised space: `u = 0` is the box's centre and `+-1` its
+//! edges; the environment receives `clamp(u, -1, 1)` mapped onto the box. The log-probability is
+//! that of the unclamped `u` (as Yu et al.'s MPE runner, which clips in the environment).
+
+use eftb_api::{Action, BoxSpace, DiscreteSpace};
+use rand::{Rng, RngCore};
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::nn::Mlp;
+use crate::policy::{Policy, Scratch};
+
+const LN_2PI: f32 = 1.837_877_1;
+
+/// One team's actor and its action spaces. Inputs are `[o, id]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PpoActor {
+    pub actor: Mlp,
+    /// Log-std of each continuous dimension (empty without a continuous part).
+    pub log_std: Vec<f32>,
+    pub obs_dim: usize,
+    /// One-hot agent-id inputs (the number of agents, or 0).
+    pub id_dim: usize,
+    pub continuous: Option<BoxSpace>,
+    pub discrete: Option<DiscreteSpace>,
+}
+
+impl PpoActor {
+    pub fn cont_dim(&self) -> usize {
+        self.continuous.as_ref().map_or(0, BoxSpace::dim)
+    }
+
+    /// Discrete choices (0 without a discrete part).
+    pub fn n_choices(&self) -> usize {
+        self.discrete.map_or(0, |d| d.n as usize)
+    }
+
+    /// Actor outputs: the Gaussian means, then the logits.
+    pub fn out_dim(&self) -> usize {
+        self.cont_dim() + self.n_choices()
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.obs_dim + self.id_dim
+    }
+
+    /// Append `[o, id]` to `out`.
+    pub fn input(&self, obs: &[f32], agent: usize, out: &mut Vec<f32>) {
+        out.extend_from_slice(obs);
+        if self.id_dim > 0 {
+            let at = out.len();
+            out.resize(at + self.id_dim, 0.0);
+            eftb_api::one_hot(agent, self.id_dim, &mut out[at..]);
+        }
+    }
+
+    /// The environment's action for a Gaussian draw `u` (normalised space) and choice index `k`.
+    pub fn to_action(&self, u: &[f32], k: Option<usize>) -> Action {
+        let cont = match &self.continuous {
+            Some(b) => (0..b.dim())
+                .map(|i| {
+                    if b.low[i].is_finite() && b.high[i].is_finite() {
+                        let c = u[i].clamp(-1.0, 1.0);
+                        (b.low[i] + (c + 1.0) * 0.5 * (b.high[i] - b.low[i]))
+                            .clamp(b.low[i], b.high[i])
+                    } else {
+                        u[i]
+                    }
+                })
+                .collect(),
+            None => Vec::new(),
+        };
+        let disc = match (&self.discrete, k) {
+            (Some(d), Some(k)) => Some(d.value_at(k)),
+            _ => None,
+        };
+        Action::new(cont, disc)
+    }
+
+    /// Draw `(u, k)` from the distribution of one output row (`explore`), or take its mean and
+    /// arg-max. `mask` lists the allowed choices (all when empty).
+    pub fn choose(
+        &self,
+        out: &[f32],
+        mask: &[bool],
+        rng: Option<&mut dyn RngCore>,
+        u: &mut Vec<f32>,
+    ) -> Option<usize> {
+        let cd = self.cont_dim();
+        u.clear();
+        u.extend_from_slice(&out[..cd]);
+        let logits = &out[cd..];
+        let mut probs = vec![0.0; logits.len()];
+        softmax(logits, mask, &mut probs);
+        match rng {
+            Some(rng) => {
+                for (j, v) in u.iter_mut().enumerate() {
+                    let e: f32 = StandardNormal.sample(rng);
+                    *v += self.log_std[j].exp() * e;
+                }
+                if logits.is_empty() {
+                    return None;
+                }
+                let x: f32 = rng.gen();
+                let mut acc = 0.0;
+                let mut last = None;
+                for (k, &p) in probs.iter().enumerate() {
+                    if p > 0.0 {
+                        acc += p;
+                        last = Some(k);
+                        if x < acc {
+                            return Some(k);
+                        }
+                    }
+                }
+                last
+            }
+            None => argmax(&probs),
+        }
+    }
+}
+
+fn argmax(p: &[f32]) -> Option<usize> {
+    let mut best: Option<usize> = None;
+    for (k, &v) in p.iter().enumerate() {
+        if v > 0.0 && best.map_or(true, |b| v > p[b]) {
+            best = Some(k);
+        }
+    }
+    best.or(if p.is_empty() { None } else { Some(0) })
+}
+
+/// Softmax of `logits` over the allowed choices (`mask`; all when empty); masked ones get 0.
+pub fn softmax(logits: &[f32], mask: &[bool], out: &mut [f32]) {
+    let ok = |k: usize| mask.is_empty() || mask[k];
+    let m = (0..logits.len())
+        .filter(|&k| ok(k))
+        .map(|k| logits[k])
+        .fold(f32::NEG_INFINITY, f32::max);
+    let mut s = 0.0;
+    for k in 0..logits.len() {
+        out[k] = if ok(k) { (logits[k] - m).exp() } else { 0.0 };
+        s += out[k];
+    }
+    for v in out.iter_mut() {
+        *v /= s;
+    }
+}
+
+/// `log pi(u, k)` of the product distribution: the Gaussian's `sum_j log N(u_j; mu_j,
+/// exp(log_std_j))` plus the categorical's `log p_k`. `out` is one actor output row (means, then
+/// logits); `k` is `None` without a discrete part.
+pub fn log_prob(out: &[f32], log_std: &[f32], mask: &[bool], u: &[f32], k: Option<usize>) -> f32 {
+    let cd = log_std.len();
+    let mut lp = 0.0;
+    for j in 0..cd {
+        let z = (u[j] - out[j]) / log_std[j].exp();
+        lp += -0.5 * z * z - log_std[j] - 0.5 * LN_2PI;
+    }
+    if let Some(k) = k {
+        let logits = &out[cd..];
+        let mut p = vec![0.0; logits.len()];
+        softmax(logits, mask, &mut p);
+        lp += p[k].ln();
+    }
+    lp
+}
+
+/// Entropy of the product distribution: `sum_j (0.5 ln(2 pi e) + log_std_j) - sum_k p_k ln p_k`.
+pub fn entropy(out: &[f32], log_std: &[f32], mask: &[bool]) -> f32 {
+    let cd = log_std.len();
+    let mut h: f32 = log_std.iter().map(|s| 0.5 + 0.5 * LN_2PI + s).sum();
+    let logits = &out[cd..];
+    if !logits.is_empty() {
+        let mut p = vec![0.0; logits.len()];
+        softmax(logits, mask, &mut p);
+        h -= p
+            .iter()
+            .filter(|&&v| v > 0.0)
+            .map(|v| v * v.ln())
+            .sum::<f32>();
+    }
+    h
+}
+
+/// Add `a * d log_prob + b * d entropy` with respect to the output row into `d_out` and with
+/// respect to the log-std into `d_log_std`; returns `(log_prob, entropy)`.
+#[allow(clippy::too_many_arguments)]
+pub fn backprop(
+    out: &[f32],
+    log_std: &[f32],
+    mask: &[bool],
+    u: &[f32],
+    k: Option<usize>,
+    a: f32,
+    b: f32,
+    d_out: &mut [f32],
+    d_log_std: &mut [f32],
+    probs: &mut Vec<f32>,
+) -> (f32, f32) {
+    let cd = log_std.len();
+    let (mut lp, mut h) = (0.0, 0.0);
+    for j in 0..cd {
+        let inv = (-log_std[j]).exp();
+        let z = (u[j] - out[j]) * inv;
+        lp += -0.5 * z * z - log_std[j] - 0.5 * LN_2PI;
+        h += 0.5 + 0.5 * LN_2PI + log_std[j];
+        // d logp / d mu = z / sigma; d logp / d log_std = z^2 - 1; d H / d log_std = 1.
+        d_out[j] += a * z * inv;
+        d_log_std[j] += a * (z * z - 1.0) + b;
+    }
+    let logits = &out[cd..];
+    if !logits.is_empty() {
+        probs.clear();
+        probs.resize(logits.len(), 0.0);
+        softmax(logits, mask, probs);
+        let hc: f32 = -probs
+            .iter()
+            .filter(|&&v| v > 0.0)
+            .map(|v| v * v.ln())
+            .sum::<f32>();
+        h += hc;
+        if let Some(k) = k {
+            lp += probs[k].ln();
+        }
+        for (i, &p) in probs.iter().enumerate() {
+            // d log p_k / d z_i = [i = k] - p_i; d H / d z_i = -p_i (ln p_i + H).
+            let dlp = f32::from(k == Some(i)) - p;
+            let dh = if p > 0.0 { -p * (p.ln() + hc) } else { 0.0 };
+            d_out[cd + i] += a * dlp + b * dh;
+        }
+    }
+    (lp, h)
+}
+
+/// The MAPPO / IPPO policy for every agent: one [`PpoActor`] per team.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MappoPolicy {
+    /// `mappo` or `ippo`.
+    pub algo: String,
+    pub teams: Vec<PpoActor>,
+    /// Each agent's team (index into `teams`).
+    pub team_of: Vec<usize>,
+}
+
+impl MappoPolicy {
+    pub fn actor_of(&self, agent: usize) -> &PpoActor {
+        &self.teams[self.team_of[agent]]
+    }
+}
+
+impl Policy for MappoPolicy {
+    fn algo(&self) -> &str {
+        &self.algo
+    }
+
+    fn n_agents(&self) -> usize {
+        self.team_of.len()
+    }
+
+    fn obs_dim(&self, agent: usize) -> usize {
+        self.actor_of(agent).obs_dim
+    }
+
+    /// Without `explore`: the Gaussian's mean and the arg-max choice; with it, a draw.
+    /// (The policy has no environment to ask for an action mask; learners pass theirs.)
+    fn act(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        _character: &[f32],
+        explore: Option<&mut dyn RngCore>,
+        scratch: &mut Scratch,
+    ) -> Action {
+        let a = self.actor_of(agent);
+        scratch.input.clear();
+        a.input(obs, agent, &mut scratch.input);
+        let out = a
+            .actor
+            .forward(&scratch.input, 1, &mut scratch.cache)
+            .to_vec();
+        let k = a.choose(&out, &[], explore, &mut scratch.output);
+        a.to_action(&scratch.output, k)
+    }
+
+    fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).expect("a MAPPO policy serialises")
+    }
+}

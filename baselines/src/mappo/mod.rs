@@ -1,0 +1,474 @@
+//! MAPPO (Yu et al. 2022, "The Surprising Effectiveness of PPO in Cooperative Multi-Agent
+//! Games") and IPPO (de Witt et al. 2020), on the learner seam.
+//!
+//! * **Actor**: one stochastic actor per team, shared by its agents, reading `[o, id]` (the
+//!   one-hot agent id is on by default, `agent_id`). Continuous actions are Gaussian with a
+//!   state-independent log-std, discrete ones categorical (respecting the environment's action
+//!   mask), hybrid ones (driving: accel + lane change) the product of the two ([`dist`]).
+//!   Deterministic evaluation takes the mean and the arg-max.
+//! * **Critic**: one per team. MAPPO (`mappo`) reads the global state `[s, id]`
+//!   (`Env::global_state`); IPPO (`ippo`) reads the agent's own `[o, id]`. Each agent has its own
+//!   value target (its own reward under its character), hence the id in the critic input too.
+//! * **Rollouts**: `n_envs` copies of the environment (`Env::fork`) each run one episode in
+//!   parallel (rayon); copy `k` of iteration `j` runs episode `e = j * n_envs + k`, reset with
+//!   `seed::derive(seed, e)` and sampling from its own stream derived from that seed, so a run is
+//!   the same on any number of threads. Advantages by GAE per agent trajectory ([`rollout::gae`]):
+//!   truncation bootstraps from the value of the last observation, termination does not.
+//! * **Update** ([`update`]): value-target normalisation, advantage normalisation, `epochs`
+//!   passes over shuffled minibatches: clipped surrogate with an entropy bonus, clipped Huber
+//!   value loss, gradient-norm clipping of each network, Adam.
+//!
+//! `train_iteration` collects one batch (`n_envs` episodes) and updates each team; it returns one
+//! record per episode, each carrying the batch's mean losses (`actor_loss` = surrogate,
+//! `critic_loss` = value loss, and the extra columns `entropy`, `approx_kl`, `clip_fraction`,
+//! `log_std`, `actor_grad_norm`, `critic_grad_norm`); `updates` is on the batch's last record.
+//! A non-finite loss, gradient norm or log-std stops training with an error naming the update.
+//!
+//! Defaults ([`MappoConfig`]) follow Yu et al.'s MPE configuration except `n_envs` (32 instead of
+//! 128 rollout threads: the 300k-frame bar of `../shared/BASELINES.md` then gets 375 updates of
+//! the policy rather than 94).
+
+mod config;
+mod dist;
+mod rollout;
+mod update;
+
+pub use config::MappoConfig;
+pub use dist::{backprop, entropy, log_prob, softmax, MappoPolicy, PpoActor};
+pub use rollout::{gae, AgentTraj, Collector};
+pub use update::{TeamBatch, ValueNorm};
+
+use eftb_api::{BoxSpace, Env, EnvError, EnvSpec};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde_json::Value;
+
+use crate::adam::Adam;
+use crate::learner::{
+    team_layout, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext,
+};
+use crate::nn::{Activation, Mlp, MlpCache};
+use crate::policy::Policy;
+use crate::registry::{AlgoEntry, Supports};
+use crate::runner::{run_episode, Characters, EpisodeOutcome};
+use update::{update_team, Stats, TeamOpt};
+
+/// The learner: the policy, and per team a critic, optimisers and a value normaliser.
+pub struct Mappo {
+    pub config: MappoConfig,
+    pub policy: MappoPolicy,
+    teams: Vec<TeamOpt>,
+    members: Vec<Vec<usize>>,
+    /// MAPPO (global-state critic) or IPPO (local critic).
+    pub centralised: bool,
+    pub characters: Characters,
+    envs: Vec<Box<dyn Env>>,
+    rng: ChaCha8Rng,
+    episodes: usize,
+    env_steps: usize,
+    updates: usize,
+}
+
+const EXTRA: [&str; 6] = [
+    "entropy",
+    "approx_kl",
+    "clip_fraction",
+    "log_std",
+    "actor_grad_norm",
+    "critic_grad_norm",
+];
+
+impl Mappo {
+    /// A learner for `spec`; `centralised` picks MAPPO (true) or IPPO.
+    pub fn build(
+        spec: &EnvSpec,
+        characters: Characters,
+        config: MappoConfig,
+        centralised: bool,
+        seed: u64,
+    ) -> Result<Self, LearnerError> {
+        let algo = if centralised { "mappo" } else { "ippo" };
+        config.validate(algo)?;
+        let layout = team_layout(spec, algo)?;
+        let id_dim = if config.agent_id { spec.n_agents() } else { 0 };
+        let mut team_of = vec![0; spec.n_agents()];
+        let (mut actors, mut teams, mut members) = (Vec::new(), Vec::new(), Vec::new());
+        for (t, (_, agents)) in layout.iter().enumerate() {
+            let a = &spec.agents[agents[0]];
+            let continuous = a.action.continuous.clone();
+            let discrete = a.action.discrete;
+            let cd = continuous.as_ref().map_or(0, BoxSpace::dim);
+            let od = cd + discrete.map_or(0, |d| d.n as usize);
+            if od == 0 {
+                return Err(LearnerError::Unsupported {
+                    algo: algo.into(),
+                    env: spec.id.clone(),
+                    reason: format!("agent `{}` has an empty action space", a.name),
+                });
+            }
+            let ts = crate::seed_for(seed, t);
+            let obs_dim = a.observation.dim();
+            let mut sizes = vec![obs_dim + id_dim];
+            sizes.extend_from_slice(&config.hidden);
+            sizes.push(od);
+            let mut actor = Mlp::new(&sizes, Activation::Relu, Activation::Identity, ts ^ 0xAC7);
+            // Small initial outputs: near-uniform choices and means near the box centre.
+            let last = (sizes[sizes.len() - 2] + 1) * od;
+            let np = actor.params.len();
+            for p in &mut actor.params[np - last..] {
+                *p *= config.actor_out_gain;
+            }
+            let critic_in = if centralised {
+                spec.state_dim()
+            } else {
+                obs_dim
+            } + id_dim;
+            let mut csizes = vec![critic_in];
+            csizes.extend_from_slice(&config.hidden);
+            csizes.push(1);
+            let critic = Mlp::new(&csizes, Activation::Relu, Activation::Identity, ts ^ 0xC217);
+            let opt = |n: usize, lr: f32| {
+                let mut o = Adam::new(n, lr);
+                o.eps = config.adam_eps;
+                o
+            };
+            teams.push(TeamOpt {
+                actor_opt: opt(actor.n_params(), config.actor_lr),
+                log_std_opt: opt(cd, config.actor_lr),
+                critic_opt: opt(critic.n_params(), config.critic_lr),
+                critic,
+                vnorm: ValueNorm::new(config.value_norm),
+                cache_a: MlpCache::default(),
+                cache_c: MlpCache::default(),
+            });
+            for &i in agents {
+                team_of[i] = t;
+            }
+            members.push(agents.clone());
+            actors.push(PpoActor {
+                actor,
+                log_std: vec![config.log_std_init; cd],
+                obs_dim,
+                id_dim,
+                continuous,
+                discrete,
+            });
+        }
+        Ok(Self {
+            policy: MappoPolicy {
+                algo: algo.into(),
+                teams: actors,
+                team_of,
+            },
+            teams,
+            members,
+            centralised,
+            characters,
+            envs: Vec::new(),
+            rng: ChaCha8Rng::seed_from_u64(crate::seed_for(seed, 0x99)),
+            episodes: 0,
+            env_steps: 0,
+            updates: 0,
+            config,
+        })
+    }
+
+    /// Team `t`'s critic.
+    pub fn critic(&self, t: usize) -> &Mlp {
+        &self.teams[t].critic
+    }
+
+    /// Collect `n_envs` episodes in parallel, starting at episode `self.episodes`.
+    fn collect(
+        &mut self,
+        env: &dyn Env,
+        ctx: &TrainContext,
+    ) -> Result<Vec<(EpisodeOutcome, Vec<AgentTraj>)>, EnvError> {
+        if self.envs.len() != self.config.n_envs {
+            self.envs = (0..self.config.n_envs).map(|_| env.fork()).collect();
+        }
+        let (policy, members, centralised) = (&self.policy, &self.members, self.centralised);
+        let first = self.episodes as u64;
+        self.envs
+            .par_iter_mut()
+            .enumerate()
+            .map(|(k, e)| {
+                let seed = eftb_api::seed::derive(ctx.seed, first + k as u64);
+                let mut rng = ChaCha8Rng::seed_from_u64(crate::seed_for(seed, 0));
+                let chars = ctx.characters.draw(e.spec(), &mut rng);
+                let mut c = Collector::new(policy, members, centralised, rng);
+                let out = run_episode(e.as_mut(), seed, ctx.max_steps, &chars, &mut c)?;
+                Ok((out, c.traj))
+            })
+            .collect()
+    }
+
+    /// Team `t`'s batch: inputs, draws and log-probabilities of every agent step, with values
+    /// at collection time, GAE advantages and value targets.
+    fn team_batch(&mut self, t: usize, rollouts: &[(EpisodeOutcome, Vec<AgentTraj>)]) -> TeamBatch {
+        let team = &mut self.teams[t];
+        let cin = team.critic.input_dim();
+        let mut b = TeamBatch::default();
+        let mut last_in = Vec::new();
+        let mut spans = Vec::new();
+        for (_, trajs) in rollouts {
+            for &i in &self.members[t] {
+                let tr = &trajs[i];
+                if tr.is_empty() {
+                    continue;
+                }
+                spans.push((b.n, tr.len(), tr.terminated, &tr.rewards));
+                b.n += tr.len();
+                b.actor_in.extend_from_slice(&tr.actor_in);
+                b.critic_in.extend_from_slice(&tr.critic_in);
+                b.u.extend_from_slice(&tr.u);
+                b.k.extend_from_slice(&tr.k);
+                b.mask.extend_from_slice(&tr.mask);
+                b.logp.extend_from_slice(&tr.logp);
+                // An episode cut by the runner's step cap without `done` has no last input:
+                // bootstrap from the value of its last observed input then (a truncation).
+                if tr.last_critic_in.len() == cin {
+                    last_in.extend_from_slice(&tr.last_critic_in);
+                } else {
+                    last_in.extend_from_slice(&tr.critic_in[(tr.len() - 1) * cin..]);
+                }
+            }
+        }
+        if b.n == 0 {
+            return b;
+        }
+        b.v_old = team
+            .critic
+            .forward(&b.critic_in, b.n, &mut team.cache_c)
+            .to_vec();
+        let last_v = team
+            .critic
+            .forward(&last_in, spans.len(), &mut team.cache_c)
+            .to_vec();
+        let (g, l) = (self.config.gamma, self.config.gae_lambda);
+        for (s, &(start, len, terminated, rewards)) in spans.iter().enumerate() {
+            let values: Vec<f32> = b.v_old[start..start + len]
+                .iter()
+                .map(|&v| team.vnorm.denormalise(v))
+                .collect();
+            let last = team.vnorm.denormalise(last_v[s]);
+            let (adv, ret) = gae(rewards, &values, last, terminated, g, l);
+            b.adv.extend(adv);
+            b.ret.extend(ret);
+        }
+        b
+    }
+}
+
+impl Learner for Mappo {
+    fn algo(&self) -> &str {
+        &self.policy.algo
+    }
+
+    fn extra_columns(&self) -> Vec<String> {
+        EXTRA.iter().map(|s| s.to_string()).collect()
+    }
+
+    fn train_iteration(
+        &mut self,
+        env: &mut dyn Env,
+        ctx: &TrainContext,
+    ) -> Result<Vec<EpisodeRecord>, LearnerError> {
+        let algo = self.policy.algo.clone();
+        let rollouts = self.collect(&*env, ctx)?;
+        let mut records = Vec::with_capacity(rollouts.len());
+        for (out, _) in &rollouts {
+            self.env_steps += out.steps;
+            records.push(EpisodeRecord::from_outcome(
+                self.episodes,
+                self.env_steps,
+                out,
+            ));
+            self.episodes += 1;
+        }
+        let mut total = Stats::default();
+        for t in 0..self.teams.len() {
+            let mut batch = self.team_batch(t, &rollouts);
+            if batch.n == 0 {
+                continue;
+            }
+            let split = self.config.split(&algo, batch.n)?;
+            let stats = update_team(
+                &mut self.teams[t],
+                &mut self.policy.teams[t],
+                &mut batch,
+                &self.config,
+                &mut self.rng,
+                split,
+                self.updates,
+                self.config.fault_nan_at_update,
+            )
+            .map_err(|f| LearnerError::NonFinite {
+                algo: algo.clone(),
+                what: format!("{} of team {t}", f.what),
+                value: f.value,
+                episode: self.episodes.saturating_sub(1),
+                env_step: self.env_steps,
+            })?;
+            self.updates += stats.n;
+            for (a, b) in [
+                (&mut total.actor_loss, stats.actor_loss),
+                (&mut total.critic_loss, stats.critic_loss),
+                (&mut total.entropy, stats.entropy),
+                (&mut total.approx_kl, stats.approx_kl),
+                (&mut total.clip_fraction, stats.clip_fraction),
+                (&mut total.actor_grad_norm, stats.actor_grad_norm),
+                (&mut total.critic_grad_norm, stats.critic_grad_norm),
+            ] {
+                *a += b;
+            }
+            total.n += stats.n;
+        }
+        let mean = |s: f64| (total.n > 0).then(|| (s / total.n as f64) as f32);
+        let log_std: Vec<f32> = self
+            .policy
+            .teams
+            .iter()
+            .flat_map(|a| a.log_std.iter().copied())
+            .collect();
+        let ls = (!log_std.is_empty()).then(|| log_std.iter().sum::<f32>() / log_std.len() as f32);
+        let n_rec = records.len();
+        for (j, r) in records.iter_mut().enumerate() {
+            r.actor_loss = mean(total.actor_loss);
+            r.critic_loss = mean(total.critic_loss);
+            r.updates = if j + 1 == n_rec { total.n } else { 0 };
+            r.extra = EXTRA
+                .iter()
+                .zip([
+                    mean(total.entropy),
+                    mean(total.approx_kl),
+                    mean(total.clip_fraction),
+                    ls,
+                    mean(total.actor_grad_norm),
+                    mean(total.critic_grad_norm),
+                ])
+                .map(|(n, v)| (n.to_string(), v))
+                .collect();
+        }
+        Ok(records)
+    }
+
+    fn policy(&self) -> Box<dyn Policy> {
+        Box::new(self.policy.clone())
+    }
+
+    fn state_json(&self) -> Value {
+        let critics: Vec<&Mlp> = self.teams.iter().map(|t| &t.critic).collect();
+        let norms: Vec<&ValueNorm> = self.teams.iter().map(|t| &t.vnorm).collect();
+        serde_json::json!({ "critics": critics, "value_norm": norms })
+    }
+
+    fn episodes(&self) -> usize {
+        self.episodes
+    }
+
+    fn env_steps(&self) -> usize {
+        self.env_steps
+    }
+
+    fn updates(&self) -> usize {
+        self.updates
+    }
+}
+
+fn algo_name(centralised: bool) -> &'static str {
+    if centralised {
+        "mappo"
+    } else {
+        "ippo"
+    }
+}
+
+fn check_config(v: &Value, centralised: bool) -> Result<Value, LearnerError> {
+    let algo = algo_name(centralised);
+    let c: MappoConfig = crate::config::parse(algo, v)?;
+    c.validate(algo)?;
+    Ok(crate::config::to_value(&c))
+}
+
+fn new_learner(
+    spec: &EnvSpec,
+    setup: &LearnerSetup,
+    centralised: bool,
+) -> Result<Box<dyn Learner>, LearnerError> {
+    let config: MappoConfig = crate::config::parse(algo_name(centralised), &setup.config)?;
+    Ok(Box::new(Mappo::build(
+        spec,
+        setup.characters.clone(),
+        config,
+        centralised,
+        setup.seed,
+    )?))
+}
+
+fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
+    let p: MappoPolicy = serde_json::from_value(v.clone())
+        .map_err(|e| LearnerError::Checkpoint(format!("MAPPO policy: {e}")))?;
+    for (t, a) in p.teams.iter().enumerate() {
+        a.actor
+            .validate()
+            .map_err(|e| LearnerError::Checkpoint(format!("actor of team {t}: {e}")))?;
+        if a.actor.input_dim() != a.input_dim() || a.actor.output_dim() != a.out_dim() {
+            return Err(LearnerError::Checkpoint(format!(
+                "actor of team {t} is {} -> {} but the policy needs {} -> {}",
+                a.actor.input_dim(),
+                a.actor.output_dim(),
+                a.input_dim(),
+                a.out_dim()
+            )));
+        }
+        if a.log_std.len() != a.cont_dim() || a.log_std.iter().any(|v| !v.is_finite()) {
+            return Err(LearnerError::Checkpoint(format!(
+                "actor of team {t}: log_std needs {} finite values, found {:?}",
+                a.cont_dim(),
+                a.log_std
+            )));
+        }
+    }
+    if p.team_of.iter().any(|&t| t >= p.teams.len()) {
+        return Err(LearnerError::Checkpoint(
+            "MAPPO policy: an agent's team is out of range".into(),
+        ));
+    }
+    Ok(Box::new(p))
+}
+
+/// `mappo`: centralised state critic.
+pub fn entry_mappo() -> AlgoEntry {
+    AlgoEntry {
+        name: "mappo",
+        summary: "MAPPO (Yu et al. 2022): shared stochastic actor per team, global-state critic, GAE, clipped surrogate; defaults: Yu et al.'s MPE config with 32 parallel episodes",
+        supports: Supports::ALL,
+        character_conditioned: false,
+        family: "on-policy",
+        centralised: true,
+        default_config: || crate::config::to_value(&MappoConfig::default()),
+        config_help: config::help,
+        check_config: |v| check_config(v, true),
+        new: |s, setup| new_learner(s, setup, true),
+        load_policy,
+    }
+}
+
+/// `ippo`: per-agent critic over the local observation.
+pub fn entry_ippo() -> AlgoEntry {
+    AlgoEntry {
+        name: "ippo",
+        summary: "IPPO (de Witt et al. 2020): MAPPO with a critic over the agent's own observation; same defaults",
+        supports: Supports::ALL,
+        character_conditioned: false,
+        family: "on-policy",
+        centralised: false,
+        default_config: || crate::config::to_value(&MappoConfig::default()),
+        config_help: config::help,
+        check_config: |v| check_config(v, false),
+        new: |s, setup| new_learner(s, setup, false),
+        load_policy,
+    }
+}

@@ -1,0 +1,313 @@
+//! The PPO update of one team, top to bottom: value normalisation, advantage normalisation,
+//! then `epochs` passes over shuffled minibatches, each one clipped-surrogate actor step (with the
+//! entropy bonus) and one clipped Huber value step, gradients norm-clipped per network.
+
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::config::MappoConfig;
+use super::dist::{backprop, log_prob, PpoActor};
+use crate::adam::Adam;
+use crate::nn::{clip_grad_norm, Mlp, MlpCache};
+
+/// Running mean and variance of the value targets (Yu et al.'s `ValueNorm`: exponential moving
+/// averages with `beta = 0.99999` and a debiasing term); the critic predicts normalised values.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ValueNorm {
+    pub enabled: bool,
+    mean: f64,
+    mean_sq: f64,
+    debias: f64,
+}
+
+impl ValueNorm {
+    const BETA: f64 = 0.99999;
+
+    pub fn new(enabled: bool) -> Self {
+        Self {
+            enabled,
+            mean: 0.0,
+            mean_sq: 0.0,
+            debias: 0.0,
+        }
+    }
+
+    pub fn update(&mut self, xs: &[f32]) {
+        if !self.enabled || xs.is_empty() {
+            return;
+        }
+        let n = xs.len() as f64;
+        let m = xs.iter().map(|&x| x as f64).sum::<f64>() / n;
+        let m2 = xs.iter().map(|&x| (x as f64) * (x as f64)).sum::<f64>() / n;
+        let b = Self::BETA;
+        self.mean = self.mean * b + m * (1.0 - b);
+        self.mean_sq = self.mean_sq * b + m2 * (1.0 - b);
+        self.debias = self.debias * b + (1.0 - b);
+    }
+
+    /// `(mean, std)` of the targets seen so far (`(0, 1)` before any, or when disabled).
+    pub fn stats(&self) -> (f32, f32) {
+        if !self.enabled || self.debias <= 0.0 {
+            return (0.0, 1.0);
+        }
+        let d = self.debias.max(1e-5);
+        let mean = self.mean / d;
+        let var = (self.mean_sq / d - mean * mean).max(1e-2);
+        (mean as f32, var.sqrt() as f32)
+    }
+
+    pub fn normalise(&self, x: f32) -> f32 {
+        let (m, s) = self.stats();
+        (x - m) / s
+    }
+
+    pub fn denormalise(&self, x: f32) -> f32 {
+        let (m, s) = self.stats();
+        x * s + m
+    }
+}
+
+/// One team's batch of agent steps, flattened (rows in rollout, agent, step order).
+#[derive(Clone, Debug, Default)]
+pub struct TeamBatch {
+    pub n: usize,
+    pub actor_in: Vec<f32>,
+    pub critic_in: Vec<f32>,
+    pub u: Vec<f32>,
+    pub k: Vec<usize>,
+    pub mask: Vec<bool>,
+    pub logp: Vec<f32>,
+    /// Critic outputs at collection time (normalised space).
+    pub v_old: Vec<f32>,
+    pub adv: Vec<f32>,
+    /// Value targets (not normalised).
+    pub ret: Vec<f32>,
+}
+
+/// The optimisation state of one team besides its actor.
+#[derive(Clone, Debug)]
+pub struct TeamOpt {
+    pub critic: Mlp,
+    pub actor_opt: Adam,
+    pub log_std_opt: Adam,
+    pub critic_opt: Adam,
+    pub vnorm: ValueNorm,
+    pub cache_a: MlpCache,
+    pub cache_c: MlpCache,
+}
+
+/// Means over one team's minibatch updates.
+#[derive(Clone, Debug, Default)]
+pub struct Stats {
+    pub actor_loss: f64,
+    pub critic_loss: f64,
+    pub entropy: f64,
+    pub approx_kl: f64,
+    pub clip_fraction: f64,
+    pub actor_grad_norm: f64,
+    pub critic_grad_norm: f64,
+    pub n: usize,
+}
+
+/// Which quantity of which minibatch update went non-finite.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Fault {
+    pub what: String,
+    pub value: f32,
+}
+
+fn huber(e: f32, delta: Option<f32>) -> (f32, f32) {
+    match delta {
+        Some(d) if e.abs() > d => (d * (e.abs() - 0.5 * d), d * e.signum()),
+        Some(_) => (0.5 * e * e, e),
+        None => (e * e, 2.0 * e),
+    }
+}
+
+/// All minibatch updates of one team on `batch`, `count` minibatches of `mb` rows per epoch
+/// ([`MappoConfig::split`]). `first_update` numbers the updates (for error
+/// messages); `fault_at` makes that update's actor loss NaN (the tests' fault injection).
+#[allow(clippy::too_many_arguments)]
+pub fn update_team(
+    team: &mut TeamOpt,
+    actor: &mut PpoActor,
+    batch: &mut TeamBatch,
+    cfg: &MappoConfig,
+    rng: &mut ChaCha8Rng,
+    (mb, count): (usize, usize),
+    first_update: usize,
+    fault_at: Option<usize>,
+) -> Result<Stats, Fault> {
+    let n = batch.n;
+    // Targets in the critic's normalised space; advantages normalised over the batch.
+    team.vnorm.update(&batch.ret);
+    let targets: Vec<f32> = batch.ret.iter().map(|&r| team.vnorm.normalise(r)).collect();
+    if cfg.adv_norm && n > 1 {
+        let m = batch.adv.iter().sum::<f32>() / n as f32;
+        let var = batch.adv.iter().map(|a| (a - m) * (a - m)).sum::<f32>() / (n - 1) as f32;
+        let s = var.sqrt() + 1e-5;
+        for a in batch.adv.iter_mut() {
+            *a = (*a - m) / s;
+        }
+    }
+    let (ain, cin, cd, nc, od) = (
+        actor.input_dim(),
+        team.critic.input_dim(),
+        actor.cont_dim(),
+        actor.n_choices(),
+        actor.out_dim(),
+    );
+    let na = actor.actor.n_params();
+    let mut order: Vec<usize> = (0..n).collect();
+    let mut stats = Stats::default();
+    let (mut xa, mut xc) = (Vec::new(), Vec::new());
+    let mut grad_a = vec![0.0f32; na + cd];
+    let mut grad_c = vec![0.0f32; team.critic.n_params()];
+    let mut probs = Vec::new();
+    let mut update = first_update;
+    for epoch in 0..cfg.epochs {
+        order.shuffle(rng);
+        for m in 0..count {
+            update += 1;
+            let rows = &order[m * mb..(m + 1) * mb];
+            let bf = mb as f32;
+            xa.clear();
+            xc.clear();
+            for &r in rows {
+                xa.extend_from_slice(&batch.actor_in[r * ain..(r + 1) * ain]);
+                xc.extend_from_slice(&batch.critic_in[r * cin..(r + 1) * cin]);
+            }
+            let name =
+                |what: &str| format!("{what} in update {update} (epoch {epoch}, minibatch {m})");
+
+            // ---- actor: clipped surrogate minus the entropy bonus ----
+            let out = actor.actor.forward(&xa, mb, &mut team.cache_a).to_vec();
+            let mut d_out = vec![0.0f32; mb * od];
+            grad_a.fill(0.0);
+            let (mut surr, mut ent, mut kl, mut clipped) = (0.0f64, 0.0f64, 0.0f64, 0usize);
+            for (b, &r) in rows.iter().enumerate() {
+                let row = &out[b * od..(b + 1) * od];
+                let mask = &batch.mask[r * nc..(r + 1) * nc];
+                let u = &batch.u[r * cd..(r + 1) * cd];
+                let k = (nc > 0).then(|| batch.k[r]);
+                let lp = log_prob(row, &actor.log_std, mask, u, k);
+                let ratio = (lp - batch.logp[r]).exp();
+                let a = batch.adv[r];
+                let s1 = ratio * a;
+                let s2 = ratio.clamp(1.0 - cfg.clip, 1.0 + cfg.clip) * a;
+                surr -= s1.min(s2) as f64;
+                // d(-min(s1, s2))/d logp: -ratio A on the unclipped branch, 0 on the clipped one.
+                let dlp = if s1 <= s2 { -s1 } else { 0.0 };
+                let dls = &mut grad_a[na..];
+                let (_, h) = backprop(
+                    row,
+                    &actor.log_std,
+                    mask,
+                    u,
+                    k,
+                    dlp / bf,
+                    -cfg.entropy_coef / bf,
+                    &mut d_out[b * od..(b + 1) * od],
+                    dls,
+                    &mut probs,
+                );
+                ent += h as f64;
+                kl += ((ratio - 1.0) - (lp - batch.logp[r])) as f64;
+                clipped += usize::from((ratio - 1.0).abs() > cfg.clip);
+            }
+            let mut surr = (surr / mb as f64) as f32;
+            if fault_at == Some(update) {
+                surr = f32::NAN;
+            }
+            if !surr.is_finite() {
+                return Err(Fault {
+                    what: name("actor_loss"),
+                    value: surr,
+                });
+            }
+            actor
+                .actor
+                .backward(&mut team.cache_a, &d_out, Some(&mut grad_a[..na]), None);
+            let gn_a = clip_grad_norm(&mut grad_a, cfg.max_grad_norm);
+            if !gn_a.is_finite() {
+                return Err(Fault {
+                    what: name("actor gradient norm"),
+                    value: gn_a,
+                });
+            }
+            team.actor_opt.step(&mut actor.actor.params, &grad_a[..na]);
+            team.log_std_opt.step(&mut actor.log_std, &grad_a[na..]);
+            if let Some(v) = actor.log_std.iter().find(|v| !v.is_finite()) {
+                return Err(Fault {
+                    what: name("log_std"),
+                    value: *v,
+                });
+            }
+            if let Some(v) = actor.actor.params.iter().find(|v| !v.is_finite()) {
+                return Err(Fault {
+                    what: name("actor parameters"),
+                    value: *v,
+                });
+            }
+
+            // ---- critic: (clipped) Huber loss toward the normalised targets ----
+            let v = team.critic.forward(&xc, mb, &mut team.cache_c).to_vec();
+            let mut dv = vec![0.0f32; mb];
+            let mut vloss = 0.0f64;
+            for (b, &r) in rows.iter().enumerate() {
+                let (l, g) = huber(targets[r] - v[b], cfg.huber_delta);
+                let (l, g) = match cfg.value_clip {
+                    Some(c) => {
+                        let moved = v[b] - batch.v_old[r];
+                        let vc = batch.v_old[r] + moved.clamp(-c, c);
+                        let (lc, gc) = huber(targets[r] - vc, cfg.huber_delta);
+                        // max(original, clipped); the clipped branch has no gradient once clipped.
+                        if lc > l {
+                            (lc, if moved.abs() < c { gc } else { 0.0 })
+                        } else {
+                            (l, g)
+                        }
+                    }
+                    None => (l, g),
+                };
+                vloss += l as f64;
+                dv[b] = -cfg.value_coef * g / bf;
+            }
+            let vloss = (cfg.value_coef as f64 * vloss / mb as f64) as f32;
+            if !vloss.is_finite() {
+                return Err(Fault {
+                    what: name("critic_loss"),
+                    value: vloss,
+                });
+            }
+            grad_c.fill(0.0);
+            team.critic
+                .backward(&mut team.cache_c, &dv, Some(&mut grad_c), None);
+            let gn_c = clip_grad_norm(&mut grad_c, cfg.max_grad_norm);
+            if !gn_c.is_finite() {
+                return Err(Fault {
+                    what: name("critic gradient norm"),
+                    value: gn_c,
+                });
+            }
+            team.critic_opt.step(&mut team.critic.params, &grad_c);
+            if let Some(v) = team.critic.params.iter().find(|v| !v.is_finite()) {
+                return Err(Fault {
+                    what: name("critic parameters"),
+                    value: *v,
+                });
+            }
+
+            stats.actor_loss += surr as f64;
+            stats.critic_loss += vloss as f64;
+            stats.entropy += ent / mb as f64;
+            stats.approx_kl += kl / mb as f64;
+            stats.clip_fraction += clipped as f64 / mb as f64;
+            stats.actor_grad_norm += gn_a as f64;
+            stats.critic_grad_norm += gn_c as f64;
+            stats.n += 1;
+        }
+    }
+    Ok(stats)
+}
