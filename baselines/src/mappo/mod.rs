@@ -36,7 +36,7 @@ mod update;
 pub use config::MappoConfig;
 pub use dist::{backprop, entropy, log_prob, softmax, MappoPolicy, PpoActor};
 pub use rollout::{gae, AgentTraj, Collector};
-pub use update::{TeamBatch, ValueNorm};
+pub use update::{Stats, TeamBatch, ValueNorm};
 
 use eftb_api::{BoxSpace, Env, EnvError, EnvSpec};
 use rand::SeedableRng;
@@ -52,7 +52,10 @@ use crate::nn::{Activation, Mlp, MlpCache};
 use crate::policy::Policy;
 use crate::registry::{AlgoEntry, Supports};
 use crate::runner::{run_episode, Characters, EpisodeOutcome};
-use update::{update_team, Stats, TeamOpt};
+use update::{update_team, TeamOpt};
+
+/// One batch of episodes: each episode's outcome and every agent's trajectory.
+pub type Rollouts = Vec<(EpisodeOutcome, Vec<AgentTraj>)>;
 
 /// The learner: the policy, and per team a critic, optimisers and a value normaliser.
 pub struct Mappo {
@@ -179,12 +182,9 @@ impl Mappo {
         &self.teams[t].critic
     }
 
-    /// Collect `n_envs` episodes in parallel, starting at episode `self.episodes`.
-    fn collect(
-        &mut self,
-        env: &dyn Env,
-        ctx: &TrainContext,
-    ) -> Result<Vec<(EpisodeOutcome, Vec<AgentTraj>)>, EnvError> {
+    /// Collect `n_envs` episodes in parallel, starting at episode `self.episodes` (which it
+    /// does not advance: [`Learner::train_iteration`] does).
+    pub fn collect(&mut self, env: &dyn Env, ctx: &TrainContext) -> Result<Rollouts, EnvError> {
         if self.envs.len() != self.config.n_envs {
             self.envs = (0..self.config.n_envs).map(|_| env.fork()).collect();
         }
@@ -206,7 +206,7 @@ impl Mappo {
 
     /// Team `t`'s batch: inputs, draws and log-probabilities of every agent step, with values
     /// at collection time, GAE advantages and value targets.
-    fn team_batch(&mut self, t: usize, rollouts: &[(EpisodeOutcome, Vec<AgentTraj>)]) -> TeamBatch {
+    fn team_batch(&mut self, t: usize, rollouts: &Rollouts) -> TeamBatch {
         let team = &mut self.teams[t];
         let cin = team.critic.input_dim();
         let mut b = TeamBatch::default();
@@ -259,41 +259,17 @@ impl Mappo {
         }
         b
     }
-}
 
-impl Learner for Mappo {
-    fn algo(&self) -> &str {
-        &self.policy.algo
-    }
-
-    fn extra_columns(&self) -> Vec<String> {
-        EXTRA.iter().map(|s| s.to_string()).collect()
-    }
-
-    fn train_iteration(
-        &mut self,
-        env: &mut dyn Env,
-        ctx: &TrainContext,
-    ) -> Result<Vec<EpisodeRecord>, LearnerError> {
-        let algo = self.policy.algo.clone();
-        let rollouts = self.collect(&*env, ctx)?;
-        let mut records = Vec::with_capacity(rollouts.len());
-        for (out, _) in &rollouts {
-            self.env_steps += out.steps;
-            records.push(EpisodeRecord::from_outcome(
-                self.episodes,
-                self.env_steps,
-                out,
-            ));
-            self.episodes += 1;
-        }
+    /// The PPO update of every team on one batch (advancing `updates`); returns the sums of the
+    /// minibatch statistics.
+    pub fn update(&mut self, rollouts: &Rollouts) -> Result<Stats, LearnerError> {
         let mut total = Stats::default();
         for t in 0..self.teams.len() {
-            let mut batch = self.team_batch(t, &rollouts);
+            let mut batch = self.team_batch(t, rollouts);
             if batch.n == 0 {
                 continue;
             }
-            let split = self.config.split(&algo, batch.n)?;
+            let split = self.config.split(&self.policy.algo, batch.n)?;
             let stats = update_team(
                 &mut self.teams[t],
                 &mut self.policy.teams[t],
@@ -305,7 +281,7 @@ impl Learner for Mappo {
                 self.config.fault_nan_at_update,
             )
             .map_err(|f| LearnerError::NonFinite {
-                algo: algo.clone(),
+                algo: self.policy.algo.clone(),
                 what: format!("{} of team {t}", f.what),
                 value: f.value,
                 episode: self.episodes.saturating_sub(1),
@@ -325,6 +301,36 @@ impl Learner for Mappo {
             }
             total.n += stats.n;
         }
+        Ok(total)
+    }
+}
+
+impl Learner for Mappo {
+    fn algo(&self) -> &str {
+        &self.policy.algo
+    }
+
+    fn extra_columns(&self) -> Vec<String> {
+        EXTRA.iter().map(|s| s.to_string()).collect()
+    }
+
+    fn train_iteration(
+        &mut self,
+        env: &mut dyn Env,
+        ctx: &TrainContext,
+    ) -> Result<Vec<EpisodeRecord>, LearnerError> {
+        let rollouts = self.collect(&*env, ctx)?;
+        let mut records = Vec::with_capacity(rollouts.len());
+        for (out, _) in &rollouts {
+            self.env_steps += out.steps;
+            records.push(EpisodeRecord::from_outcome(
+                self.episodes,
+                self.env_steps,
+                out,
+            ));
+            self.episodes += 1;
+        }
+        let total = self.update(&rollouts)?;
         let mean = |s: f64| (total.n > 0).then(|| (s / total.n as f64) as f32);
         let log_std: Vec<f32> = self
             .policy
