@@ -6,6 +6,8 @@ pub mod eft;
 pub mod io;
 pub mod registry;
 pub mod replay;
+pub mod report;
 pub mod rollout;
 pub mod seed;
 pub mod stats;
+pub mod suite;
