@@ -49,6 +49,22 @@ pub trait Policy: Send + Sync {
         scratch: &mut Scratch,
     ) -> Action;
 
+    /// The deterministic action of agent `agent` when only the discrete choices with
+    /// `mask[k]` true (value `start + k`) are available now (`Env::action_mask`). Policies with
+    /// a discrete head override it to choose among the allowed values; the default ignores the
+    /// mask (right for policies without a discrete part and for backends that mask nothing).
+    fn act_masked(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        character: &[f32],
+        mask: &[bool],
+        scratch: &mut Scratch,
+    ) -> Action {
+        let _ = mask;
+        self.act(agent, obs, character, None, scratch)
+    }
+
     /// Deterministic actions for several agents at once (`obs` holds their observations one
     /// after another). The default calls [`Policy::act`] for each.
     fn act_batch(

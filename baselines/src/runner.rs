@@ -316,10 +316,12 @@ where
     }
 }
 
-/// Deterministic actions of `policy` for every active agent, each with its own character.
+/// Deterministic actions of `policy` for every active agent, each with its own character,
+/// among the choices the environment's action mask allows ([`crate::Policy::act_masked`]).
 pub struct PolicyAgent<'a> {
     pub policy: &'a dyn crate::policy::Policy,
     pub scratch: crate::policy::Scratch,
+    mask: Vec<bool>,
 }
 
 impl<'a> PolicyAgent<'a> {
@@ -327,22 +329,39 @@ impl<'a> PolicyAgent<'a> {
         Self {
             policy,
             scratch: Default::default(),
+            mask: Vec::new(),
         }
     }
 }
 
 impl EpisodeAgent for PolicyAgent<'_> {
     fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
+        let spec = view.env.spec();
         for (i, a) in actions.iter_mut().enumerate() {
-            if view.active[i] {
-                *a = self.policy.act(
+            if !view.active[i] {
+                continue;
+            }
+            *a = match spec.agents[i].action.discrete {
+                Some(d) => {
+                    self.mask.clear();
+                    self.mask.resize(d.n as usize, true);
+                    view.env.action_mask(i, &mut self.mask);
+                    self.policy.act_masked(
+                        i,
+                        &view.obs[i],
+                        &view.characters[i],
+                        &self.mask,
+                        &mut self.scratch,
+                    )
+                }
+                None => self.policy.act(
                     i,
                     &view.obs[i],
                     &view.characters[i],
                     None,
                     &mut self.scratch,
-                );
-            }
+                ),
+            };
         }
         Ok(())
     }

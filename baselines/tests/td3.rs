@@ -183,3 +183,46 @@ fn plain_td3_without_character_input_learns_too() {
     let after = eval(&td3, &mut env);
     assert!(after > before + 1.0, "before {before}, after {after}");
 }
+
+#[test]
+fn deterministic_evaluation_respects_action_masks() {
+    use eftb_baselines::runner::{run_episode, ActWith, PolicyAgent};
+    use eftb_baselines::{Policy, Scratch};
+    // A policy that always boosts: its proto-action output is saturated at +1.
+    let env = LineWorld::with_boost_mask(2, 25);
+    let space = CharacterSpace::new_box(vec![0.2, 0.0], vec![1.0, 2.0]).unwrap();
+    let mut td3 = Td3::new(env.spec(), space, Td3Config::default(), 0).unwrap();
+    let actor = &mut td3.policy.teams[0].actor;
+    let n = actor.params.len();
+    actor.params[n - 1] = 50.0; // output bias of the proto-action
+    let policy = td3.policy.clone();
+    let chars = vec![vec![1.0, 0.1]; 2];
+    let mut masked_seen = false;
+    for seed in 0..20 {
+        let mut env = LineWorld::with_boost_mask(2, 25);
+        // Through PolicyAgent (mask-aware) every episode runs to its end...
+        let out = run_episode(&mut env, seed, 25, &chars, &mut PolicyAgent::new(&policy)).unwrap();
+        assert_eq!(out.steps, 25);
+        // ...while the same policy ignoring the mask is refused near the goal.
+        let mut s = Scratch::default();
+        let blind = run_episode(
+            &mut env,
+            seed,
+            25,
+            &chars,
+            &mut ActWith(
+                |v: &eftb_baselines::runner::StepView, a: &mut [eftb_api::Action]| {
+                    for (i, x) in a.iter_mut().enumerate() {
+                        *x = policy.act(i, &v.obs[i], &chars[i], None, &mut s);
+                    }
+                    Ok(())
+                },
+            ),
+        );
+        masked_seen |= blind.is_err_and(|e| e.to_string().contains("masked"));
+    }
+    assert!(
+        masked_seen,
+        "the always-boost policy never met the mask: the test shows nothing"
+    );
+}

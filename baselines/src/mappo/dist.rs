@@ -288,6 +288,26 @@ impl Policy for MappoPolicy {
         a.to_action(&scratch.output, k)
     }
 
+    /// The mean and the arg-max among the allowed choices.
+    fn act_masked(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        _character: &[f32],
+        mask: &[bool],
+        scratch: &mut Scratch,
+    ) -> Action {
+        let a = self.actor_of(agent);
+        scratch.input.clear();
+        a.input(obs, agent, &mut scratch.input);
+        let out = a
+            .actor
+            .forward(&scratch.input, 1, &mut scratch.cache)
+            .to_vec();
+        let k = a.choose(&out, mask, None, &mut scratch.output);
+        a.to_action(&scratch.output, k)
+    }
+
     fn to_json(&self) -> serde_json::Value {
         serde_json::to_value(self).expect("a MAPPO policy serialises")
     }

@@ -205,6 +205,37 @@ impl Policy for Td3Policy {
         t.to_action(&scratch.output)
     }
 
+    /// `g` on the proto-action, then, when that value is masked, the allowed value whose bin
+    /// centre is nearest to the proto-action.
+    fn act_masked(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        character: &[f32],
+        mask: &[bool],
+        scratch: &mut Scratch,
+    ) -> Action {
+        let t = self.actor_of(agent);
+        t.raw(obs, character, agent, scratch);
+        let mut a = t.to_action(&scratch.output);
+        if let (Some(d), Some(v)) = (&t.discrete, a.discrete) {
+            let k = (v - d.start) as usize;
+            if mask.get(k) == Some(&false) {
+                let x = scratch.output[t.cont_dim()];
+                a.discrete = (0..d.n as usize)
+                    .filter(|&j| mask.get(j) != Some(&false))
+                    .map(|j| d.value_at(j))
+                    .min_by(|p, q| {
+                        let dp = (proto_bin_centre(*p, d) - x).abs();
+                        let dq = (proto_bin_centre(*q, d) - x).abs();
+                        dp.total_cmp(&dq)
+                    })
+                    .or(a.discrete);
+            }
+        }
+        a
+    }
+
     fn character_model(&self) -> Option<&dyn CharacterModel> {
         (Policy::character_dim(self) > 0).then_some(self as &dyn CharacterModel)
     }
