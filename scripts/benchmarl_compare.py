@@ -127,6 +127,8 @@ def parse_args(argv=None):
     p.add_argument("--max-cycles", type=int, default=25, help="task max_cycles (episode length)")
     p.add_argument("--n-agents", type=int, default=3, help="task N")
     p.add_argument("--threads", type=int, default=1, help="torch.set_num_threads")
+    p.add_argument("--dry-run", action="store_true",
+                   help="build the experiment, print the hyperparameters it would use, do not train")
     g = p.add_argument_group("experiment")
     g.add_argument("--lr", type=float)
     g.add_argument("--adam-eps", type=float)
@@ -327,6 +329,12 @@ def main(argv=None):
     setup_s = time.perf_counter() - t_setup
 
     torch.set_num_threads(args.threads)
+    if args.dry_run:
+        experiment.close()
+        return {"algo": args.algo, "dry_run": True, "continuous_actions": experiment.continuous_actions,
+                "hyperparameters": {"experiment": _cfg_dict(exp), "algorithm": _cfg_dict(alg),
+                                    "model": _cfg_dict(model), "critic_model": _cfg_dict(critic),
+                                    "task": _plain(dict(task.config))}}
     # Experiment.run() closes the envs at its end; keep them open for the final evaluation.
     real_close = experiment.close
     experiment.close = lambda: None
@@ -411,6 +419,9 @@ def main(argv=None):
 if __name__ == "__main__":
     load0 = os.getloadavg()
     res = main()
+    if res.get("dry_run"):
+        print(json.dumps(res, indent=1))
+        sys.exit(0)
     res["machine"]["loadavg_start_end"] = [list(load0), list(os.getloadavg())]
     text = json.dumps(res, indent=1)
     args = parse_args()
