@@ -67,6 +67,31 @@ impl Fixtures {
             "step,agent,discrete,a0\n0,0,0,0.5\n0,1,1,-0.5\n",
         )
         .unwrap();
+        // A one-seed suite for `suite run`, `suite merge` and `report`.
+        std::fs::write(
+            f.dir.join("suite.toml"),
+            r#"name = "flags"
+[[experiment]]
+name = "line"
+env = "toy/line"
+seeds = [0]
+learners = ["eft", "td3"]
+methods = ["fce"]
+groups = [1]
+[experiment.train]
+episodes = 2
+[experiment.train.config.eft]
+learning_starts = 8
+batch_size = 4
+[experiment.train.config.td3]
+learning_starts = 8
+batch_size = 4
+[experiment.eval]
+seeds = 1
+steps = 5
+"#,
+        )
+        .unwrap();
         f
     }
 
@@ -145,6 +170,23 @@ impl Fixtures {
                 "--out",
                 &self.p("eval.csv"),
             ]),
+            "suite run" => s(&[
+                "suite",
+                "run",
+                &self.p("suite.toml"),
+                "--out",
+                &self.p("suite"),
+                "--jobs",
+                "1",
+            ]),
+            "suite merge" => s(&[
+                "suite",
+                "merge",
+                &self.p("suite"),
+                "--out",
+                &self.p("merged"),
+            ]),
+            "report" => s(&["report", &self.p("suite")]),
             other => panic!("no base invocation for `eftb {other}`: add one to tests/flags.rs"),
         };
         v
@@ -200,6 +242,14 @@ impl Fixtures {
                 ]),
                 true,
             )),
+            // Boolean flags come with `--jobs 1` so that the last word is a value.
+            ("suite run", "jobs") => ok(&["--jobs", "2"]),
+            ("suite run", "shard") => ok(&["--shard", "0/2"]),
+            ("suite run", "dry_run") => ok(&["--dry-run", "--jobs", "1"]),
+            ("suite run", "force") => ok(&["--force", "--jobs", "1"]),
+            ("suite run", "no_report") => ok(&["--no-report", "--jobs", "1"]),
+            ("report", "out") => ok(&["--out", &self.p("report")]),
+            ("report", "format") => ok(&["--format", "marl-eval"]),
             _ => None,
         }
     }
@@ -212,8 +262,18 @@ fn every_flag_of_every_command_runs_without_panicking() {
     cli.clone().debug_assert();
     let mut missing = Vec::new();
     let mut runs = 0;
+    // Commands with subcommands (`suite run`, `suite merge`) count as commands of their own.
+    let mut commands = Vec::new();
     for sub in cli.get_subcommands() {
-        let name = sub.get_name().to_string();
+        if sub.has_subcommands() {
+            for inner in sub.get_subcommands().filter(|c| c.get_name() != "help") {
+                commands.push((format!("{} {}", sub.get_name(), inner.get_name()), inner));
+            }
+        } else {
+            commands.push((sub.get_name().to_string(), sub));
+        }
+    }
+    for (name, sub) in commands {
         let base = f.base(&name);
         let out = eftb(&base);
         assert!(

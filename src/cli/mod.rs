@@ -6,7 +6,9 @@ pub mod eval;
 pub mod infer;
 pub mod render;
 pub mod replay;
+pub mod report;
 pub mod rollout;
+pub mod suite;
 pub mod trace;
 pub mod train;
 
@@ -44,6 +46,10 @@ pub enum Command {
     Infer(infer::Args),
     /// Evaluate episodic future thinking in a society of character groups.
     Eval(eval::Args),
+    /// Run a benchmark suite (resumable, parallel, shardable) or merge shard folders.
+    Suite(suite::Args),
+    /// Tables, statistics and plots (Markdown, HTML) of a suite folder.
+    Report(report::Args),
 }
 
 /// Run one parsed command line.
@@ -57,11 +63,23 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(a) => train::run(a),
         Command::Infer(a) => infer::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Suite(a) => suite::run(a),
+        Command::Report(a) => report::run(a),
     }
+}
+
+static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Hide the commands' own progress bars (the suite runner draws one over all its runs).
+pub fn set_quiet(quiet: bool) {
+    QUIET.store(quiet, std::sync::atomic::Ordering::Relaxed);
 }
 
 /// A progress bar on stderr (hidden when stderr is not a terminal).
 pub fn progress(len: u64, what: &str) -> ProgressBar {
+    if QUIET.load(std::sync::atomic::Ordering::Relaxed) {
+        return ProgressBar::hidden();
+    }
     let pb = ProgressBar::new(len);
     pb.set_style(
         ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({eta})")
