@@ -9,6 +9,8 @@
 //!   the character at sampling time (and can be relabelled with a fresh one).
 //! * [`td3`]: multi-character TD3 with hybrid actions (the paper's Algorithm 1); with an empty
 //!   character it is plain TD3, the "without EFT" learner.
+//! * [`maddpg`]: MADDPG and independent DDPG (`iddpg`) with tanh-scaled continuous and
+//!   straight-through Gumbel-softmax discrete action heads, on any action space.
 //! * The seam every learner plugs into: [`policy`] (the [`Policy`] a learner gives back, and the
 //!   [`CharacterModel`] inference needs), [`learner`] (the [`Learner`] trait and the one training
 //!   loop), [`runner`] (the one episode loop, characters and societies), [`config`]
@@ -20,6 +22,7 @@ pub mod adam;
 pub mod character;
 pub mod config;
 pub mod learner;
+pub mod maddpg;
 pub mod nn;
 pub mod policy;
 pub mod registry;

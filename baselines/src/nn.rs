@@ -415,7 +415,11 @@ pub fn mse_loss(y: &[f32], target: &[f32], grad: &mut [f32]) -> f32 {
 /// `clip_grad_norm_`); returns the norm before clipping. A non-finite norm leaves `grad` as it
 /// is (the caller's NaN guard reports it).
 pub fn clip_grad_norm(grad: &mut [f32], max_norm: f32) -> f32 {
-    let norm = grad.iter().map(|g| (*g as f64) * (*g as f64)).sum::<f64>().sqrt() as f32;
+    let norm = grad
+        .iter()
+        .map(|g| (*g as f64) * (*g as f64))
+        .sum::<f64>()
+        .sqrt() as f32;
     if norm.is_finite() && norm > max_norm && norm > 0.0 {
         let s = max_norm / (norm + 1e-6);
         for g in grad.iter_mut() {

@@ -102,13 +102,16 @@ impl AlgoEntry {
     pub fn check_env(&self, spec: &EnvSpec) -> Result<(), LearnerError> {
         for a in &spec.agents {
             if !self.supports.accepts(&a.action) {
+                let has = match a.action.describe() {
+                    d if d.is_empty() => "no continuous and no discrete action part".to_string(),
+                    d => format!("a {d} action space"),
+                };
                 return Err(LearnerError::Unsupported {
                     algo: self.name.into(),
                     env: spec.id.clone(),
                     reason: format!(
-                        "agent `{}` has a {} action space; {} supports {}",
+                        "agent `{}` has {has}; {} supports {}",
                         a.name,
-                        a.action.describe(),
                         self.name,
                         self.supports.describe()
                     ),
@@ -121,7 +124,12 @@ impl AlgoEntry {
 
 /// The learners built into this crate, in the order `eftb algos` lists them.
 pub fn builtin() -> Vec<AlgoEntry> {
-    vec![crate::td3::entry_eft(), crate::td3::entry_td3()]
+    vec![
+        crate::td3::entry_eft(),
+        crate::td3::entry_td3(),
+        crate::maddpg::entry_maddpg(),
+        crate::maddpg::entry_iddpg(),
+    ]
 }
 
 static EXTRA: RwLock<Vec<AlgoEntry>> = RwLock::new(Vec::new());

@@ -1,0 +1,601 @@
+//! MADDPG (Lowe et al. 2017) and independent DDPG, on any action space of the contract.
+//!
+//! * **Actors** are decentralised and deterministic: one per *unit* — a team whose agents share
+//!   it (parameter sharing with a one-hot agent id, EPyMARL's and BenchMARL's default) or, with
+//!   `share_params = false`, one agent. An actor maps `[o, id]` to raw outputs: the continuous
+//!   part goes through `tanh` and is scaled onto the action box; the discrete part (MPE's five
+//!   moves, the lane change of a hybrid driving action) is a straight-through Gumbel-softmax head
+//!   (EPyMARL's choice; [`policy`]). Exploration: Gaussian noise on the continuous part, Gumbel
+//!   sampling of the discrete part; evaluation is deterministic (`tanh`, arg-max).
+//! * **Critics**, one per unit: `maddpg` reads `[s, a_1..a_N, id]` — the global state
+//!   (`Env::global_state`) and every agent's action vector, all teams included; `iddpg` reads
+//!   `[o_i, id, a_i]`, its own observation and action only.
+//! * **Replay** of joint transitions ([`buffer`]); **target networks** with Polyak averaging; the
+//!   update ([`update`]) is Lowe et al.'s: critic by TD(0) against the target actors' greedy joint
+//!   action, then each agent's actor by `-Q_i(s, a_1..pi_i(o_i)..a_N)` (the other agents'
+//!   actions from the replay) plus EPyMARL's regulariser on the squared pre-activations.
+//!
+//! Agents never see characters: rewards are each agent's own under its training character (the
+//! n-group society of `eftb train --groups n`). Defaults and their sources: [`MaddpgConfig`].
+
+mod buffer;
+mod config;
+mod policy;
+mod update;
+
+pub use buffer::{JointBuffer, JointStep, Widths};
+pub use config::MaddpgConfig;
+pub use policy::{
+    argmax_masked, gumbel, gumbel_softmax_backward, gumbel_softmax_forward, MaddpgPolicy, UnitActor,
+};
+
+use eftb_api::{Action, Env, EnvError, EnvSpec};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::Value;
+
+use crate::adam::Adam;
+use crate::learner::{
+    team_layout, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext,
+};
+use crate::nn::{Activation, Mlp, MlpCache};
+use crate::policy::Policy;
+use crate::registry::{AlgoEntry, Supports};
+use crate::runner::{run_episode, Characters, EpisodeAgent, StepView, TransitionView};
+
+/// One unit's critic, target networks, optimisers and caches (its actor lives in the policy).
+struct Unit {
+    agents: Vec<usize>,
+    actor_target: Mlp,
+    critic: Mlp,
+    critic_target: Mlp,
+    actor_opt: Adam,
+    critic_opt: Adam,
+    cache_a: MlpCache,
+    cache_q: MlpCache,
+    cache_t: MlpCache,
+    grad_a: Vec<f32>,
+    grad_q: Vec<f32>,
+}
+
+/// Where each agent's parts sit in a joint row.
+struct Layout {
+    obs_off: Vec<usize>,
+    obs_dim: Vec<usize>,
+    act_off: Vec<usize>,
+    act_dim: Vec<usize>,
+    mask_off: Vec<usize>,
+    n_choices: Vec<usize>,
+    total_obs: usize,
+    total_act: usize,
+    total_mask: usize,
+    /// The critic's state width (`spec.state_dim()`).
+    state_dim: usize,
+    /// Whether the backend has a global state of its own (else it is the observations).
+    own_state: bool,
+}
+
+impl Layout {
+    fn obs<'a>(&self, joint: &'a [f32], i: usize) -> &'a [f32] {
+        &joint[self.obs_off[i]..self.obs_off[i] + self.obs_dim[i]]
+    }
+
+    fn mask<'a>(&self, joint: &'a [bool], i: usize) -> Option<&'a [bool]> {
+        (self.n_choices[i] > 0)
+            .then(|| &joint[self.mask_off[i]..self.mask_off[i] + self.n_choices[i]])
+    }
+}
+
+/// Per-episode sums of the update statistics.
+#[derive(Default)]
+struct Sums {
+    n: usize,
+    critic: f64,
+    actor: f64,
+    reg: f64,
+    q: f64,
+    critic_norm: f64,
+    actor_norm: f64,
+    /// Whether an update of this episode gave a non-finite value.
+    non_finite: bool,
+}
+
+/// Reusable buffers of acting and updating.
+#[derive(Default)]
+struct Work {
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    acts: Vec<f32>,
+    mask: Vec<bool>,
+    next_mask: Vec<bool>,
+    terminal: Vec<bool>,
+    next_active: Vec<bool>,
+    cache: MlpCache,
+    idx: Vec<usize>,
+    next_act: Vec<f32>,
+    x: Vec<f32>,
+    y: Vec<f32>,
+    w: Vec<f32>,
+    dq: Vec<f32>,
+    dx: Vec<f32>,
+    z: Vec<f32>,
+    a: Vec<f32>,
+    soft: Vec<f32>,
+    noise: Vec<f32>,
+    dz: Vec<f32>,
+    slots: Vec<usize>,
+}
+
+/// The learner (`maddpg` with centralised critics, `iddpg` with independent ones).
+pub struct Maddpg {
+    pub config: MaddpgConfig,
+    pub policy: MaddpgPolicy,
+    centralised: bool,
+    units: Vec<Unit>,
+    layout: Layout,
+    buffer: JointBuffer,
+    /// Where the agents' characters (their rewards) come from.
+    pub characters: Characters,
+    gamma: f32,
+    rng: ChaCha8Rng,
+    updates: usize,
+    env_steps: usize,
+    episodes: usize,
+    sums: Sums,
+    work: Work,
+}
+
+fn algo_name(centralised: bool) -> &'static str {
+    if centralised {
+        "maddpg"
+    } else {
+        "iddpg"
+    }
+}
+
+impl Maddpg {
+    /// A learner for `spec`: `centralised` gives MADDPG, else IDDPG.
+    pub fn new(
+        spec: &EnvSpec,
+        characters: Characters,
+        config: MaddpgConfig,
+        seed: u64,
+        centralised: bool,
+    ) -> Result<Self, LearnerError> {
+        let algo = algo_name(centralised);
+        config.validate(algo)?;
+        let unsupported = |reason: String| LearnerError::Unsupported {
+            algo: algo.into(),
+            env: spec.id.clone(),
+            reason,
+        };
+        let k = spec.n_components();
+        if let Characters::Space { space } = &characters {
+            space.validate(Some(k))?;
+        }
+        let n = spec.n_agents();
+        for a in &spec.agents {
+            if let Some(b) = &a.action.continuous {
+                if !b.is_bounded() {
+                    return Err(unsupported(format!(
+                        "agent `{}`: continuous action box is unbounded ({algo} scales tanh onto it)",
+                        a.name
+                    )));
+                }
+            }
+            if a.action.continuous_dim() == 0 && a.action.discrete.is_none() {
+                return Err(unsupported(format!(
+                    "agent `{}` has no continuous and no discrete action part",
+                    a.name
+                )));
+            }
+        }
+        let groups: Vec<Vec<usize>> = if config.share_params {
+            team_layout(spec, algo)?
+                .into_iter()
+                .map(|(_, m)| m)
+                .collect()
+        } else if spec.agents.is_empty() {
+            return Err(unsupported("no agents".into()));
+        } else {
+            (0..spec.n_agents()).map(|i| vec![i]).collect()
+        };
+        let id_dim = if config.agent_id { n } else { 0 };
+        let mut lay = Layout {
+            obs_off: Vec::new(),
+            obs_dim: Vec::new(),
+            act_off: Vec::new(),
+            act_dim: Vec::new(),
+            mask_off: Vec::new(),
+            n_choices: Vec::new(),
+            total_obs: 0,
+            total_act: 0,
+            total_mask: 0,
+            state_dim: spec.state_dim(),
+            own_state: spec.global_state_dim.is_some(),
+        };
+        for a in &spec.agents {
+            let (od, cd) = (a.observation.dim(), a.action.continuous_dim());
+            let nc = a.action.discrete.map_or(0, |d| d.n as usize);
+            lay.obs_off.push(lay.total_obs);
+            lay.obs_dim.push(od);
+            lay.act_off.push(lay.total_act);
+            lay.act_dim.push(cd + nc);
+            lay.mask_off.push(lay.total_mask);
+            lay.n_choices.push(nc);
+            lay.total_obs += od;
+            lay.total_act += cd + nc;
+            lay.total_mask += nc;
+        }
+        let mut unit_of = vec![0; n];
+        let mut actors = Vec::new();
+        let mut units = Vec::new();
+        for (u, members) in groups.into_iter().enumerate() {
+            let a = &spec.agents[members[0]];
+            let (od, ad) = (a.observation.dim(), lay.act_dim[members[0]]);
+            // Unit 0 keeps the run's seed; later units get their own streams.
+            let us = if u == 0 {
+                seed
+            } else {
+                crate::seed_for(seed, u)
+            };
+            let mut sizes = vec![od + id_dim];
+            sizes.extend_from_slice(&config.hidden);
+            sizes.push(ad);
+            let actor = Mlp::new(&sizes, Activation::Relu, Activation::Identity, us ^ 0xA11CE);
+            let q_in = if centralised {
+                lay.state_dim + lay.total_act + id_dim
+            } else {
+                od + id_dim + ad
+            };
+            let mut qsizes = vec![q_in];
+            qsizes.extend_from_slice(&config.hidden);
+            qsizes.push(1);
+            let critic = Mlp::new(&qsizes, Activation::Relu, Activation::Identity, us ^ 0xC1);
+            let (na, nq) = (actor.n_params(), critic.n_params());
+            for &i in &members {
+                unit_of[i] = u;
+            }
+            units.push(Unit {
+                agents: members,
+                actor_target: actor.clone(),
+                critic_target: critic.clone(),
+                critic,
+                actor_opt: Adam::new(na, config.actor_lr),
+                critic_opt: Adam::new(nq, config.critic_lr),
+                cache_a: MlpCache::default(),
+                cache_q: MlpCache::default(),
+                cache_t: MlpCache::default(),
+                grad_a: vec![0.0; na],
+                grad_q: vec![0.0; nq],
+            });
+            actors.push(UnitActor {
+                actor,
+                obs_dim: od,
+                id_dim,
+                continuous: a.action.continuous.clone(),
+                discrete: a.action.discrete,
+            });
+        }
+        let widths = Widths {
+            agents: n,
+            state: if centralised && lay.own_state {
+                lay.state_dim
+            } else {
+                0
+            },
+            obs: lay.total_obs,
+            act: lay.total_act,
+            mask: lay.total_mask,
+        };
+        Ok(Self {
+            policy: MaddpgPolicy {
+                algo: algo.into(),
+                units: actors,
+                unit_of,
+                explore_noise: config.explore_noise,
+            },
+            centralised,
+            units,
+            layout: lay,
+            buffer: JointBuffer::new(config.buffer_size, widths),
+            characters,
+            gamma: config.gamma.unwrap_or(spec.gamma),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            updates: 0,
+            env_steps: 0,
+            episodes: 0,
+            sums: Sums::default(),
+            work: Work::default(),
+            config,
+        })
+    }
+
+    /// Joint transitions stored.
+    pub fn buffer_len(&self) -> usize {
+        self.buffer.len()
+    }
+
+    /// The critic of unit `u`.
+    pub fn critic(&self, u: usize) -> &Mlp {
+        &self.units[u].critic
+    }
+
+    /// Number of units (actor-critic pairs).
+    pub fn n_units(&self) -> usize {
+        self.units.len()
+    }
+
+    /// One training episode of at most `max_steps` steps, reset with `seed`: every agent acts
+    /// with its unit's actor plus exploration, every joint transition is stored, and the
+    /// learner updates every `update_every` frames once `learning_starts` are stored.
+    pub fn train_episode(
+        &mut self,
+        env: &mut dyn Env,
+        seed: u64,
+        max_steps: usize,
+    ) -> Result<EpisodeRecord, LearnerError> {
+        let chars = self.characters.draw(env.spec(), &mut self.rng);
+        self.sums = Sums::default();
+        let out = run_episode(env, seed, max_steps, &chars, self)?;
+        let ep = self.episodes;
+        self.episodes += 1;
+        let s = &self.sums;
+        let mean = |v: f64| (s.n > 0).then(|| (v / s.n as f64) as f32);
+        let mut rec = EpisodeRecord::from_outcome(ep, self.env_steps, &out);
+        rec.critic_loss = mean(s.critic);
+        rec.actor_loss = mean(s.actor);
+        rec.updates = s.n;
+        rec.extra = vec![
+            ("reg_loss".into(), mean(s.reg)),
+            ("q_mean".into(), mean(s.q)),
+            ("critic_grad_norm".into(), mean(s.critic_norm)),
+            ("actor_grad_norm".into(), mean(s.actor_norm)),
+        ];
+        Ok(rec)
+    }
+}
+
+impl EpisodeAgent for Maddpg {
+    fn wants_global_state(&self) -> bool {
+        // The default global state is the observations, which the buffer already holds.
+        self.centralised && self.layout.own_state
+    }
+
+    fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
+        let lay = &self.layout;
+        let wk = &mut self.work;
+        wk.acts.clear();
+        wk.acts.resize(lay.total_act, 0.0);
+        wk.mask.clear();
+        wk.mask.resize(lay.total_mask, true);
+        for i in 0..actions.len() {
+            if lay.n_choices[i] > 0 {
+                let m = lay.mask_off[i];
+                view.env
+                    .action_mask(i, &mut wk.mask[m..m + lay.n_choices[i]]);
+            }
+        }
+        for (u, unit) in self.units.iter().enumerate() {
+            let actor = &self.policy.units[u];
+            let ad = actor.act_dim();
+            wk.x.clear();
+            let mut rows = 0;
+            for &i in unit.agents.iter().filter(|&&i| view.active[i]) {
+                actor.input(&view.obs[i], i, &mut wk.x);
+                rows += 1;
+            }
+            if rows == 0 {
+                continue;
+            }
+            let z = actor.actor.forward(&wk.x, rows, &mut wk.cache);
+            for (r, &i) in unit.agents.iter().filter(|&&i| view.active[i]).enumerate() {
+                let o = lay.act_off[i];
+                let slot = &mut wk.acts[o..o + ad];
+                let mask = lay.mask(&wk.mask, i);
+                actor.explore(
+                    &z[r * ad..(r + 1) * ad],
+                    mask,
+                    self.config.explore_noise,
+                    &mut self.rng,
+                    slot,
+                );
+                actions[i] = actor.to_action(slot);
+            }
+        }
+        Ok(())
+    }
+
+    fn transition(&mut self, view: &TransitionView) -> Result<(), EnvError> {
+        self.env_steps += 1;
+        let own = self.centralised && self.layout.own_state;
+        let lay = &self.layout;
+        let wk = &mut self.work;
+        let n = view.obs.len();
+        wk.obs.clear();
+        wk.next_obs.clear();
+        for i in 0..n {
+            wk.obs.extend_from_slice(&view.obs[i]);
+            wk.next_obs.extend_from_slice(&view.next_obs[i]);
+        }
+        wk.next_mask.clear();
+        wk.next_mask.resize(lay.total_mask, true);
+        wk.terminal.clear();
+        wk.next_active.clear();
+        for i in 0..n {
+            if lay.n_choices[i] > 0 {
+                let m = lay.mask_off[i];
+                view.env
+                    .action_mask(i, &mut wk.next_mask[m..m + lay.n_choices[i]]);
+            }
+            let t = view.terminated(i);
+            wk.terminal.push(t);
+            wk.next_active.push(view.active[i] && !t);
+        }
+        self.buffer.push(&JointStep {
+            state: if own { view.state } else { &[] },
+            next_state: if own { view.next_state } else { &[] },
+            obs: &wk.obs,
+            next_obs: &wk.next_obs,
+            act: &wk.acts,
+            reward: view.rewards,
+            terminal: &wk.terminal,
+            active: view.active,
+            next_active: &wk.next_active,
+            mask: &wk.mask,
+            next_mask: &wk.next_mask,
+        });
+        if self.buffer.len() >= self.config.learning_starts
+            && self.env_steps % self.config.update_every == 0
+        {
+            let s = self.update();
+            self.updates += 1;
+            let t = &mut self.sums;
+            t.n += 1;
+            t.critic += s.critic as f64;
+            t.actor += s.actor as f64;
+            t.reg += s.reg as f64;
+            t.q += s.q as f64;
+            t.critic_norm += s.critic_norm as f64;
+            t.actor_norm += s.actor_norm as f64;
+            t.non_finite |= ![s.critic, s.actor, s.reg, s.q, s.critic_norm, s.actor_norm]
+                .iter()
+                .all(|v| v.is_finite());
+        }
+        Ok(())
+    }
+
+    /// A non-finite update ends the episode at once, so its record carries the bad loss to the
+    /// training loop's guard (which stops the run) before a poisoned actor acts again.
+    fn wants_stop(&self) -> bool {
+        self.sums.non_finite
+    }
+}
+
+impl Learner for Maddpg {
+    fn algo(&self) -> &str {
+        &self.policy.algo
+    }
+
+    fn extra_columns(&self) -> Vec<String> {
+        ["reg_loss", "q_mean", "critic_grad_norm", "actor_grad_norm"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    }
+
+    fn train_iteration(
+        &mut self,
+        env: &mut dyn Env,
+        ctx: &TrainContext,
+    ) -> Result<Vec<EpisodeRecord>, LearnerError> {
+        let seed = eftb_api::seed::derive(ctx.seed, self.episodes as u64);
+        Ok(vec![self.train_episode(env, seed, ctx.max_steps)?])
+    }
+
+    fn policy(&self) -> Box<dyn Policy> {
+        Box::new(self.policy.clone())
+    }
+
+    fn state_json(&self) -> Value {
+        let critics: Vec<&Mlp> = self.units.iter().map(|u| &u.critic).collect();
+        serde_json::json!({ "critics": critics })
+    }
+
+    fn episodes(&self) -> usize {
+        self.episodes
+    }
+
+    fn env_steps(&self) -> usize {
+        self.env_steps
+    }
+
+    fn updates(&self) -> usize {
+        self.updates
+    }
+}
+
+fn check_config(v: &Value, centralised: bool) -> Result<Value, LearnerError> {
+    let algo = algo_name(centralised);
+    let c: MaddpgConfig = crate::config::parse(algo, v)?;
+    c.validate(algo)?;
+    Ok(crate::config::to_value(&c))
+}
+
+fn new_learner(
+    spec: &EnvSpec,
+    setup: &LearnerSetup,
+    centralised: bool,
+) -> Result<Box<dyn Learner>, LearnerError> {
+    let c: MaddpgConfig = crate::config::parse(algo_name(centralised), &setup.config)?;
+    Ok(Box::new(Maddpg::new(
+        spec,
+        setup.characters.clone(),
+        c,
+        setup.seed,
+        centralised,
+    )?))
+}
+
+fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
+    let p: MaddpgPolicy = serde_json::from_value(v.clone())
+        .map_err(|e| LearnerError::Checkpoint(format!("MADDPG policy: {e}")))?;
+    for (u, a) in p.units.iter().enumerate() {
+        a.actor
+            .validate()
+            .map_err(|e| LearnerError::Checkpoint(format!("actor of unit {u}: {e}")))?;
+        if a.actor.input_dim() != a.input_dim() || a.actor.output_dim() != a.act_dim() {
+            return Err(LearnerError::Checkpoint(format!(
+                "actor of unit {u} is {} -> {} but the policy needs {} -> {}",
+                a.actor.input_dim(),
+                a.actor.output_dim(),
+                a.input_dim(),
+                a.act_dim()
+            )));
+        }
+    }
+    if p.unit_of.iter().any(|&u| u >= p.units.len()) {
+        return Err(LearnerError::Checkpoint(
+            "MADDPG policy: an agent's unit is out of range".into(),
+        ));
+    }
+    Ok(Box::new(p))
+}
+
+fn entry(centralised: bool) -> AlgoEntry {
+    AlgoEntry {
+        name: algo_name(centralised),
+        summary: if centralised {
+            "MADDPG (Lowe et al. 2017): deterministic actors, a critic per team over the global state and every agent's action; Gumbel-softmax for discrete parts"
+        } else {
+            "independent DDPG: MADDPG with critics over each agent's own observation and action"
+        },
+        supports: Supports::ALL,
+        character_conditioned: false,
+        family: "off-policy",
+        centralised,
+        default_config: || crate::config::to_value(&MaddpgConfig::default()),
+        config_help: config::help,
+        check_config: if centralised {
+            |v| check_config(v, true)
+        } else {
+            |v| check_config(v, false)
+        },
+        new: if centralised {
+            |s, setup| new_learner(s, setup, true)
+        } else {
+            |s, setup| new_learner(s, setup, false)
+        },
+        load_policy,
+    }
+}
+
+/// `maddpg`: centralised critics.
+pub fn entry_maddpg() -> AlgoEntry {
+    entry(true)
+}
+
+/// `iddpg`: independent critics.
+pub fn entry_iddpg() -> AlgoEntry {
+    entry(false)
+}

@@ -1,0 +1,243 @@
+//! The MADDPG actor head and policy: one deterministic actor per unit (a team, or one agent
+//! without parameter sharing) whose raw outputs `z` split into the continuous part, squashed by
+//! `tanh` onto `[-1, 1]` and scaled onto the action box, and the logits of the discrete part,
+//! read through a straight-through Gumbel-softmax (Jang et al. 2017; EPyMARL's `gumbel_softmax(hard
+//! = True)`): forward the one-hot of `argmax (z + g) / T`, backward the gradient of the soft sample
+//! `softmax((z + g) / T)`.
+//!
+//! The *action vector* the critics read is `[u, onehot]`: `u` the continuous part in `[-1, 1]`,
+//! `onehot` the discrete choice (`n` values).
+
+use eftb_api::{Action, BoxSpace, DiscreteSpace};
+use rand::{Rng, RngCore};
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::nn::Mlp;
+use crate::policy::{Policy, Scratch};
+
+/// A standard Gumbel draw `-ln(-ln(U + eps) + eps)` (EPyMARL's `sample_gumbel`, eps = 1e-20).
+pub fn gumbel(rng: &mut (impl RngCore + ?Sized)) -> f32 {
+    let u: f32 = rng.gen();
+    -(-(u + 1e-20).ln() + 1e-20).ln()
+}
+
+/// The index of the largest of `x` among the allowed entries (`mask[k]`; all when `None`); ties
+/// go to the first. An all-false mask allows everything.
+pub fn argmax_masked(x: &[f32], mask: Option<&[bool]>) -> usize {
+    let mut best: Option<(usize, f32)> = None;
+    for (k, &v) in x.iter().enumerate() {
+        if allows(mask, k) && best.map_or(true, |(_, b)| v > b) {
+            best = Some((k, v));
+        }
+    }
+    best.map_or(0, |(k, _)| k)
+}
+
+/// Whether choice `k` is allowed by `mask` (an absent or all-false mask allows everything).
+fn allows(mask: Option<&[bool]>, k: usize) -> bool {
+    match mask {
+        Some(m) if m.iter().any(|&b| b) => m[k],
+        _ => true,
+    }
+}
+
+/// Straight-through Gumbel-softmax forward. `logits` and `noise` (Gumbel draws; zeros give the
+/// plain softmax) have `n` values; writes the soft sample `softmax((logits + noise) / t)` over
+/// the allowed choices (masked ones get 0) into `soft` and its one-hot arg-max into `hard`.
+pub fn gumbel_softmax_forward(
+    logits: &[f32],
+    noise: &[f32],
+    t: f32,
+    mask: Option<&[bool]>,
+    soft: &mut [f32],
+    hard: &mut [f32],
+) {
+    let mut max = f32::NEG_INFINITY;
+    for k in 0..logits.len() {
+        soft[k] = (logits[k] + noise[k]) / t;
+        if allows(mask, k) {
+            max = max.max(soft[k]);
+        }
+    }
+    let mut sum = 0.0;
+    for (k, s) in soft.iter_mut().enumerate() {
+        *s = if allows(mask, k) {
+            (*s - max).exp()
+        } else {
+            0.0
+        };
+        sum += *s;
+    }
+    for s in soft.iter_mut() {
+        *s /= sum;
+    }
+    hard.fill(0.0);
+    hard[argmax_masked(soft, mask)] = 1.0;
+}
+
+/// Straight-through backward: `d logits = J^T d hard` where `J` is the Jacobian of the soft
+/// sample, `(1/t) soft_k (dy_k - sum_j soft_j dy_j)`.
+pub fn gumbel_softmax_backward(soft: &[f32], t: f32, dhard: &[f32], dlogits: &mut [f32]) {
+    let dot: f32 = soft.iter().zip(dhard).map(|(s, d)| s * d).sum();
+    for ((g, &s), &d) in dlogits.iter_mut().zip(soft).zip(dhard) {
+        *g = s * (d - dot) / t;
+    }
+}
+
+/// One unit's actor (a team's, or one agent's) and its action space. Inputs are `[o, id]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct UnitActor {
+    pub actor: Mlp,
+    pub obs_dim: usize,
+    /// One-hot agent-id inputs (the number of agents, or 0).
+    pub id_dim: usize,
+    pub continuous: Option<BoxSpace>,
+    pub discrete: Option<DiscreteSpace>,
+}
+
+impl UnitActor {
+    pub fn cont_dim(&self) -> usize {
+        self.continuous.as_ref().map_or(0, BoxSpace::dim)
+    }
+
+    /// Number of discrete choices (0 without a discrete part).
+    pub fn n_choices(&self) -> usize {
+        self.discrete.map_or(0, |d| d.n as usize)
+    }
+
+    /// Width of the action vector `[u, onehot]` (also the actor's output width).
+    pub fn act_dim(&self) -> usize {
+        self.cont_dim() + self.n_choices()
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.obs_dim + self.id_dim
+    }
+
+    /// Append `[o, id]` to `out`.
+    pub fn input(&self, obs: &[f32], agent: usize, out: &mut Vec<f32>) {
+        out.extend_from_slice(obs);
+        if self.id_dim > 0 {
+            let at = out.len();
+            out.resize(at + self.id_dim, 0.0);
+            eftb_api::one_hot(agent, self.id_dim, &mut out[at..]);
+        }
+    }
+
+    /// The deterministic action vector of raw outputs `z`: `tanh` on the continuous part, the
+    /// one-hot arg-max of the allowed logits on the discrete part (EPyMARL's
+    /// `onehot_from_logits`, used for target actions and evaluation).
+    pub fn greedy(&self, z: &[f32], mask: Option<&[bool]>, out: &mut [f32]) {
+        let cd = self.cont_dim();
+        for j in 0..cd {
+            out[j] = z[j].tanh();
+        }
+        if self.discrete.is_some() {
+            let hard = &mut out[cd..];
+            hard.fill(0.0);
+            hard[argmax_masked(&z[cd..], mask)] = 1.0;
+        }
+    }
+
+    /// The exploring action vector: `tanh` plus Gaussian noise (clamped to `[-1, 1]`) on the
+    /// continuous part, a Gumbel-max sample of the allowed choices on the discrete part.
+    pub fn explore(
+        &self,
+        z: &[f32],
+        mask: Option<&[bool]>,
+        noise: f32,
+        rng: &mut (impl RngCore + ?Sized),
+        out: &mut [f32],
+    ) {
+        let cd = self.cont_dim();
+        for j in 0..cd {
+            let e: f32 = StandardNormal.sample(&mut *rng);
+            out[j] = (z[j].tanh() + noise * e).clamp(-1.0, 1.0);
+        }
+        if self.discrete.is_some() {
+            // Gumbel-max: the arg-max of the perturbed logits is a sample of softmax(z).
+            let hard = &mut out[cd..];
+            for (h, &l) in hard.iter_mut().zip(&z[cd..]) {
+                *h = l + gumbel(&mut *rng);
+            }
+            let k = argmax_masked(hard, mask);
+            hard.fill(0.0);
+            hard[k] = 1.0;
+        }
+    }
+
+    /// The environment's action for an action vector `[u, onehot]`.
+    pub fn to_action(&self, v: &[f32]) -> Action {
+        let cont = match &self.continuous {
+            Some(b) => (0..b.dim())
+                .map(|i| {
+                    let u = v[i].clamp(-1.0, 1.0);
+                    (b.low[i] + (u + 1.0) * 0.5 * (b.high[i] - b.low[i])).clamp(b.low[i], b.high[i])
+                })
+                .collect(),
+            None => Vec::new(),
+        };
+        let disc = self
+            .discrete
+            .map(|d| d.value_at(argmax_masked(&v[self.cont_dim()..], None)));
+        Action::new(cont, disc)
+    }
+}
+
+/// The MADDPG (or IDDPG) policy for every agent: one [`UnitActor`] per unit.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MaddpgPolicy {
+    /// `maddpg` or `iddpg`.
+    pub algo: String,
+    pub units: Vec<UnitActor>,
+    /// Each agent's unit (index into `units`).
+    pub unit_of: Vec<usize>,
+    /// Exploration noise std on the continuous part.
+    pub explore_noise: f32,
+}
+
+impl MaddpgPolicy {
+    pub fn actor_of(&self, agent: usize) -> &UnitActor {
+        &self.units[self.unit_of[agent]]
+    }
+}
+
+impl Policy for MaddpgPolicy {
+    fn algo(&self) -> &str {
+        &self.algo
+    }
+
+    fn n_agents(&self) -> usize {
+        self.unit_of.len()
+    }
+
+    fn obs_dim(&self, agent: usize) -> usize {
+        self.actor_of(agent).obs_dim
+    }
+
+    fn act(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        _character: &[f32],
+        explore: Option<&mut dyn RngCore>,
+        s: &mut Scratch,
+    ) -> Action {
+        let a = self.actor_of(agent);
+        s.input.clear();
+        a.input(obs, agent, &mut s.input);
+        let z = a.actor.forward(&s.input, 1, &mut s.cache);
+        s.output.clear();
+        s.output.resize(a.act_dim(), 0.0);
+        match explore {
+            Some(rng) => a.explore(z, None, self.explore_noise, rng, &mut s.output),
+            None => a.greedy(z, None, &mut s.output),
+        }
+        a.to_action(&s.output)
+    }
+
+    fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).expect("policy serialises")
+    }
+}

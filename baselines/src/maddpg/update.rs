@@ -1,0 +1,289 @@
+//! One MADDPG / IDDPG update, top to bottom, from one minibatch of joint transitions shared by
+//! every unit (as Lowe et al. sample one index set for all agents):
+//! 1. the target joint action at `s'`: every agent's target actor, greedy (`tanh`, one-hot
+//!    arg-max), zero for agents that no longer act;
+//! 2. each unit's critic: `y_i = r_i + gamma (1 - term_i) Q'_i(s', a'_1..a'_N)` and the mean
+//!    squared TD error over the rows of agents that acted;
+//! 3. each unit's actor: `-Q_i(s, a_1..pi_i(o_i)..a_N)` (the others' actions from the replay),
+//!    through the straight-through Gumbel-softmax for discrete parts, plus `reg` times the mean
+//!    squared pre-activation; gradients clipped by norm, Adam;
+//! 4. Polyak updates of every target network.
+
+use rand::Rng;
+
+use super::{Layout, Maddpg};
+use crate::maddpg::buffer::JointBuffer;
+use crate::maddpg::policy::{gumbel, gumbel_softmax_backward, gumbel_softmax_forward};
+use crate::nn::clip_grad_norm;
+
+/// What one update measured (means over units).
+#[derive(Default)]
+pub(super) struct Stats {
+    pub critic: f32,
+    pub actor: f32,
+    pub reg: f32,
+    pub q: f32,
+    pub critic_norm: f32,
+    pub actor_norm: f32,
+}
+
+/// Append the critic input of agent `i` at buffer row `b` to `out`: `[s, joint action, id]`
+/// (centralised) or `[o_i, id, a_i]`; `next` reads `s'` / `o'_i`. Returns the offset of agent
+/// `i`'s action inside the row.
+#[allow(clippy::too_many_arguments)]
+fn critic_input(
+    lay: &Layout,
+    centralised: bool,
+    id_dim: usize,
+    buf: &JointBuffer,
+    b: usize,
+    i: usize,
+    next: bool,
+    joint_act: &[f32],
+    out: &mut Vec<f32>,
+) -> usize {
+    let start = out.len();
+    let id = |out: &mut Vec<f32>| {
+        if id_dim > 0 {
+            let at = out.len();
+            out.resize(at + id_dim, 0.0);
+            eftb_api::one_hot(i, id_dim, &mut out[at..]);
+        }
+    };
+    let own = &joint_act[lay.act_off[i]..lay.act_off[i] + lay.act_dim[i]];
+    if centralised {
+        out.extend_from_slice(if next {
+            buf.next_state(b)
+        } else {
+            buf.state(b)
+        });
+        let slot = out.len() - start + lay.act_off[i];
+        out.extend_from_slice(joint_act);
+        id(out);
+        slot
+    } else {
+        let o = if next { buf.next_obs(b) } else { buf.obs(b) };
+        out.extend_from_slice(lay.obs(o, i));
+        id(out);
+        let slot = out.len() - start;
+        out.extend_from_slice(own);
+        slot
+    }
+}
+
+impl Maddpg {
+    pub(super) fn update(&mut self) -> Stats {
+        let Self {
+            config: cfg,
+            policy,
+            centralised,
+            units,
+            layout: lay,
+            buffer: buf,
+            gamma,
+            rng,
+            work: wk,
+            ..
+        } = self;
+        let (bs, ta, cent) = (cfg.batch_size, lay.total_act, *centralised);
+        wk.idx.clear();
+        for _ in 0..bs {
+            wk.idx.push(rng.gen_range(0..buf.len()));
+        }
+
+        // ---- 1. target joint action at s'
+        wk.next_act.clear();
+        wk.next_act.resize(bs * ta, 0.0);
+        for (u, unit) in units.iter_mut().enumerate() {
+            let actor = &policy.units[u];
+            let (ad, na) = (actor.act_dim(), unit.agents.len());
+            wk.x.clear();
+            for &b in &wk.idx {
+                for &i in &unit.agents {
+                    actor.input(lay.obs(buf.next_obs(b), i), i, &mut wk.x);
+                }
+            }
+            let z = unit.actor_target.forward(&wk.x, bs * na, &mut unit.cache_a);
+            for (k, &b) in wk.idx.iter().enumerate() {
+                for (r, &i) in unit.agents.iter().enumerate() {
+                    if buf.next_active(b, i) {
+                        let row = k * na + r;
+                        let o = k * ta + lay.act_off[i];
+                        let mask = lay.mask(buf.next_mask(b), i);
+                        actor.greedy(
+                            &z[row * ad..(row + 1) * ad],
+                            mask,
+                            &mut wk.next_act[o..o + ad],
+                        );
+                    }
+                }
+            }
+        }
+
+        let nu = units.len() as f32;
+        let mut st = Stats::default();
+        for (u, unit) in units.iter_mut().enumerate() {
+            let id_dim = policy.units[u].id_dim;
+            let na = unit.agents.len();
+            let rows = bs * na;
+            wk.w.clear();
+            for &b in &wk.idx {
+                for &i in &unit.agents {
+                    wk.w.push(if buf.active(b, i) { 1.0 } else { 0.0 });
+                }
+            }
+            let wsum: f32 = wk.w.iter().sum();
+            if wsum == 0.0 {
+                continue;
+            }
+
+            // ---- 2. critic: y = r + gamma (1 - term) Q'(s', a'), weighted MSE
+            wk.x.clear();
+            for (k, &b) in wk.idx.iter().enumerate() {
+                for &i in &unit.agents {
+                    let ja = &wk.next_act[k * ta..(k + 1) * ta];
+                    critic_input(lay, cent, id_dim, buf, b, i, true, ja, &mut wk.x);
+                }
+            }
+            let qn = unit.critic_target.forward(&wk.x, rows, &mut unit.cache_t);
+            wk.y.clear();
+            for (k, &b) in wk.idx.iter().enumerate() {
+                for (r, &i) in unit.agents.iter().enumerate() {
+                    let not_done = if buf.terminal(b, i) { 0.0 } else { 1.0 };
+                    wk.y.push(buf.reward(b, i) + *gamma * not_done * qn[k * na + r]);
+                }
+            }
+            wk.x.clear();
+            for &b in &wk.idx {
+                for &i in &unit.agents {
+                    critic_input(lay, cent, id_dim, buf, b, i, false, buf.act(b), &mut wk.x);
+                }
+            }
+            let q = unit.critic.forward(&wk.x, rows, &mut unit.cache_q);
+            let (mut closs, mut qmean) = (0.0f32, 0.0f32);
+            wk.dq.clear();
+            for r in 0..rows {
+                let d = q[r] - wk.y[r];
+                closs += wk.w[r] * d * d;
+                qmean += wk.w[r] * q[r];
+                wk.dq.push(2.0 * wk.w[r] * d / wsum);
+            }
+            unit.grad_q.fill(0.0);
+            unit.critic
+                .backward(&mut unit.cache_q, &wk.dq, Some(&mut unit.grad_q), None);
+            let cnorm = clip_grad_norm(&mut unit.grad_q, cfg.grad_clip);
+            unit.critic_opt.step(&mut unit.critic.params, &unit.grad_q);
+
+            // ---- 3. actor: -Q(s, a_1..pi_i(o_i)..a_N) + reg * mean(z^2)
+            let actor = &mut policy.units[u];
+            let (ad, cd, nc) = (actor.act_dim(), actor.cont_dim(), actor.n_choices());
+            wk.x.clear();
+            for &b in &wk.idx {
+                for &i in &unit.agents {
+                    actor.input(lay.obs(buf.obs(b), i), i, &mut wk.x);
+                }
+            }
+            let z = actor.actor.forward(&wk.x, rows, &mut unit.cache_a);
+            wk.z.clear();
+            wk.z.extend_from_slice(z);
+            wk.a.clear();
+            wk.a.resize(rows * ad, 0.0);
+            wk.soft.clear();
+            wk.soft.resize(rows * nc, 0.0);
+            wk.noise.resize(nc, 0.0);
+            for (k, &b) in wk.idx.iter().enumerate() {
+                for (r, &i) in unit.agents.iter().enumerate() {
+                    let row = k * na + r;
+                    let (zr, ar) = (
+                        &wk.z[row * ad..(row + 1) * ad],
+                        &mut wk.a[row * ad..(row + 1) * ad],
+                    );
+                    for j in 0..cd {
+                        ar[j] = zr[j].tanh();
+                    }
+                    if nc > 0 {
+                        for g in wk.noise.iter_mut() {
+                            *g = gumbel(&mut *rng);
+                        }
+                        gumbel_softmax_forward(
+                            &zr[cd..],
+                            &wk.noise,
+                            cfg.gumbel_temperature,
+                            lay.mask(buf.mask(b), i),
+                            &mut wk.soft[row * nc..(row + 1) * nc],
+                            &mut ar[cd..],
+                        );
+                    }
+                }
+            }
+            wk.x.clear();
+            wk.slots.clear();
+            for (k, &b) in wk.idx.iter().enumerate() {
+                for (r, &i) in unit.agents.iter().enumerate() {
+                    let at = wk.x.len();
+                    let slot =
+                        critic_input(lay, cent, id_dim, buf, b, i, false, buf.act(b), &mut wk.x);
+                    wk.slots.push(slot);
+                    let row = k * na + r;
+                    wk.x[at + slot..at + slot + ad]
+                        .copy_from_slice(&wk.a[row * ad..(row + 1) * ad]);
+                }
+            }
+            let q_in = unit.critic.input_dim();
+            let q = unit.critic.forward(&wk.x, rows, &mut unit.cache_q);
+            let aloss = -(0..rows).map(|r| wk.w[r] * q[r]).sum::<f32>() / wsum;
+            wk.dq.clear();
+            wk.dq.extend(wk.w.iter().map(|w| -w / wsum));
+            wk.dx.resize(rows * q_in, 0.0);
+            unit.critic
+                .backward(&mut unit.cache_q, &wk.dq, None, Some(&mut wk.dx));
+            wk.dz.clear();
+            wk.dz.resize(rows * ad, 0.0);
+            let mut reg = 0.0f32;
+            let reg_scale = cfg.reg / (wsum * ad as f32);
+            for row in 0..rows {
+                let slot = wk.slots[row];
+                let da = &wk.dx[row * q_in + slot..row * q_in + slot + ad];
+                let (zr, ar) = (
+                    &wk.z[row * ad..(row + 1) * ad],
+                    &wk.a[row * ad..(row + 1) * ad],
+                );
+                let dzr = &mut wk.dz[row * ad..(row + 1) * ad];
+                for j in 0..cd {
+                    dzr[j] = da[j] * (1.0 - ar[j] * ar[j]);
+                }
+                if nc > 0 {
+                    gumbel_softmax_backward(
+                        &wk.soft[row * nc..(row + 1) * nc],
+                        cfg.gumbel_temperature,
+                        &da[cd..],
+                        &mut dzr[cd..],
+                    );
+                }
+                let w = wk.w[row];
+                for j in 0..ad {
+                    reg += reg_scale * w * zr[j] * zr[j];
+                    dzr[j] += 2.0 * reg_scale * w * zr[j];
+                }
+            }
+            unit.grad_a.fill(0.0);
+            actor
+                .actor
+                .backward(&mut unit.cache_a, &wk.dz, Some(&mut unit.grad_a), None);
+            let anorm = clip_grad_norm(&mut unit.grad_a, cfg.grad_clip);
+            unit.actor_opt.step(&mut actor.actor.params, &unit.grad_a);
+
+            // ---- 4. targets
+            unit.actor_target.soft_update(&actor.actor, cfg.tau);
+            unit.critic_target.soft_update(&unit.critic, cfg.tau);
+
+            st.critic += closs / wsum / nu;
+            st.q += qmean / wsum / nu;
+            st.actor += aloss / nu;
+            st.reg += reg / nu;
+            st.critic_norm += cnorm / nu;
+            st.actor_norm += anorm / nu;
+        }
+        st
+    }
+}
