@@ -28,6 +28,7 @@ pub use config::MaddpgConfig;
 pub use policy::{
     argmax_masked, gumbel, gumbel_softmax_backward, gumbel_softmax_forward, MaddpgPolicy, UnitActor,
 };
+pub use update::UpdateStats;
 
 use eftb_api::{Action, Env, EnvError, EnvSpec};
 use rand::SeedableRng;

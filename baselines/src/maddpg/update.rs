@@ -17,8 +17,8 @@ use crate::maddpg::policy::{gumbel, gumbel_softmax_backward, gumbel_softmax_forw
 use crate::nn::clip_grad_norm;
 
 /// What one update measured (means over units).
-#[derive(Default)]
-pub(super) struct Stats {
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct UpdateStats {
     pub critic: f32,
     pub actor: f32,
     pub reg: f32,
@@ -72,7 +72,9 @@ fn critic_input(
 }
 
 impl Maddpg {
-    pub(super) fn update(&mut self) -> Stats {
+    /// One update of every unit from a minibatch (training calls it every `update_every`
+    /// frames; public for benchmarks). The buffer must not be empty.
+    pub fn update(&mut self) -> UpdateStats {
         let Self {
             config: cfg,
             policy,
@@ -121,7 +123,7 @@ impl Maddpg {
         }
 
         let nu = units.len() as f32;
-        let mut st = Stats::default();
+        let mut st = UpdateStats::default();
         for (u, unit) in units.iter_mut().enumerate() {
             let id_dim = policy.units[u].id_dim;
             let na = unit.agents.len();
