@@ -164,11 +164,11 @@ impl Maddpg {
             let q = unit.critic.forward(&wk.x, rows, &mut unit.cache_q);
             let (mut closs, mut qmean) = (0.0f32, 0.0f32);
             wk.dq.clear();
-            for r in 0..rows {
-                let d = q[r] - wk.y[r];
-                closs += wk.w[r] * d * d;
-                qmean += wk.w[r] * q[r];
-                wk.dq.push(2.0 * wk.w[r] * d / wsum);
+            for ((&qr, &yr), &wr) in q.iter().zip(&wk.y).zip(&wk.w) {
+                let d = qr - yr;
+                closs += wr * d * d;
+                qmean += wr * qr;
+                wk.dq.push(2.0 * wr * d / wsum);
             }
             unit.grad_q.fill(0.0);
             unit.critic
