@@ -5,13 +5,13 @@
 //!   `share_params = false`, one agent. An actor maps `[o, id]` to raw outputs: the continuous
 //!   part goes through `tanh` and is scaled onto the action box; the discrete part (MPE's five
 //!   moves, the lane change of a hybrid driving action) is a straight-through Gumbel-softmax head
-//!   (EPyMARL's choice; [`policy`]). Exploration: Gaussian noise on the continuous part, Gumbel
+//!   (EPyMARL's choice; `policy.rs`). Exploration: Gaussian noise on the continuous part, Gumbel
 //!   sampling of the discrete part; evaluation is deterministic (`tanh`, arg-max).
 //! * **Critics**, one per unit: `maddpg` reads `[s, a_1..a_N, id]` — the global state
 //!   (`Env::global_state`) and every agent's action vector, all teams included; `iddpg` reads
 //!   `[o_i, id, a_i]`, its own observation and action only.
-//! * **Replay** of joint transitions ([`buffer`]); **target networks** with Polyak averaging; the
-//!   update ([`update`]) is Lowe et al.'s: critic by TD(0) against the target actors' greedy joint
+//! * **Replay** of joint transitions (`buffer.rs`); **target networks** with Polyak averaging; the
+//!   update (`update.rs`) is Lowe et al.'s: critic by TD(0) against the target actors' greedy joint
 //!   action, then each agent's actor by `-Q_i(s, a_1..pi_i(o_i)..a_N)` (the other agents'
 //!   actions from the replay) plus EPyMARL's regulariser on the squared pre-activations.
 //!

@@ -4,7 +4,7 @@
 //! * **Actor**: one stochastic actor per team, shared by its agents, reading `[o, id]` (the
 //!   one-hot agent id is on by default, `agent_id`). Continuous actions are Gaussian with a
 //!   state-independent log-std, discrete ones categorical (respecting the environment's action
-//!   mask), hybrid ones (driving: accel + lane change) the product of the two ([`dist`]).
+//!   mask), hybrid ones (driving: accel + lane change) the product of the two (`dist.rs`).
 //!   Deterministic evaluation takes the mean and the arg-max.
 //! * **Critic**: one per team. MAPPO (`mappo`) reads the global state `[s, id]`
 //!   (`Env::global_state`); IPPO (`ippo`) reads the agent's own `[o, id]`. Each agent has its own
@@ -14,7 +14,7 @@
 //!   `seed::derive(seed, e)` and sampling from its own stream derived from that seed, so a run is
 //!   the same on any number of threads. Advantages by GAE per agent trajectory ([`rollout::gae`]):
 //!   truncation bootstraps from the value of the last observation, termination does not.
-//! * **Update** ([`update`]): value-target normalisation, advantage normalisation, `epochs`
+//! * **Update** (`update.rs`): value-target normalisation, advantage normalisation, `epochs`
 //!   passes over shuffled minibatches: clipped surrogate with an entropy bonus, clipped Huber
 //!   value loss, gradient-norm clipping of each network, Adam.
 //!

@@ -1,7 +1,7 @@
 //! The bridge parameters `eftb envs` documents with a range, checked in Rust before Python sees
 //! them: `--param N=0` on a PettingZoo MPE scenario or `controlled_vehicles=0` on highway-env
 //! would otherwise end in a Python traceback from deep inside the environment's constructor.
-//! [`crate::known`] prints these same rules. Keys without a rule go to Python unchecked.
+//! `known.rs` (with the `python` feature) prints these same rules. Keys without a rule go to Python unchecked.
 
 use eftb_api::{EnvError, Params};
 
