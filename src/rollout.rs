@@ -85,6 +85,18 @@ pub fn run_episode_observed(
     character: Option<&[f32]>,
     on_step: &mut dyn FnMut(&dyn Env) -> Result<(), EnvError>,
 ) -> Result<(usize, Vec<f64>), EnvError> {
+    run_episode_capped(env, policy, episode_seed, character, usize::MAX, on_step)
+}
+
+/// [`run_episode_observed`] for at most `max_steps` steps.
+pub fn run_episode_capped(
+    env: &mut dyn Env,
+    policy: FixedPolicy,
+    episode_seed: u64,
+    character: Option<&[f32]>,
+    max_steps: usize,
+    on_step: &mut dyn FnMut(&dyn Env) -> Result<(), EnvError>,
+) -> Result<(usize, Vec<f64>), EnvError> {
     struct Fixed<'a> {
         policy: FixedPolicy,
         rng: ChaCha8Rng,
@@ -125,7 +137,7 @@ pub fn run_episode_observed(
         rng: ChaCha8Rng::seed_from_u64(seed::derive(episode_seed, 0xAC71)),
         on_step,
     };
-    let out = runner::run_episode(env, episode_seed, usize::MAX, &characters, &mut agent)?;
+    let out = runner::run_episode(env, episode_seed, max_steps, &characters, &mut agent)?;
     Ok((out.steps, out.returns.iter().map(|&r| r as f64).collect()))
 }
 

@@ -5,12 +5,9 @@ use std::fs;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use eftb_api::{parse_params, Action, SvgAnimation};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use eftb_api::{parse_params, EnvError, SvgAnimation};
 
-use crate::rollout::{random_action, FixedPolicy};
-use crate::seed;
+use crate::rollout::FixedPolicy;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -58,33 +55,38 @@ pub fn run(args: Args) -> Result<()> {
     }
     fs::create_dir_all(&args.out)
         .with_context(|| format!("creating folder {}", args.out.display()))?;
-    env.reset(args.seed)?;
     let spec = env.spec().clone();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed::derive(args.seed, 0xAC71));
     let mut anim = SvgAnimation::new();
-    let mut actions: Vec<Action> = (0..env.n_agents()).map(|i| env.null_action(i)).collect();
     let mut drawn = 0usize;
-    for step in 0..=args.steps {
-        if step > 0 {
-            if env.is_finished() {
-                break;
-            }
-            if args.policy == FixedPolicy::Random {
-                for (i, a) in actions.iter_mut().enumerate() {
-                    *a = random_action(&spec.agents[i].action, &mut rng);
+    let mut step = 0usize;
+    let mut io_err = None;
+    // The rollout's own episode (same seed, same policy stream), through the shared runner;
+    // every K-th state is drawn, step 0 being the state right after the reset.
+    crate::rollout::run_episode_capped(
+        env.as_mut(),
+        args.policy,
+        args.seed,
+        None,
+        args.steps,
+        &mut |e: &dyn eftb_api::Env| {
+            if (step as u64).is_multiple_of(args.every) {
+                let render = e
+                    .render()
+                    .ok_or_else(|| EnvError::Backend("the render capability went away".into()))?;
+                let path = args.out.join(format!("frame_{step:05}.svg"));
+                if let Err(err) = fs::write(&path, render.svg_frame(step)?) {
+                    let msg = format!("writing {}: {err}", path.display());
+                    io_err = Some(msg.clone());
+                    return Err(EnvError::Backend(msg));
                 }
+                render.svg_push(&mut anim, step)?;
+                drawn += 1;
             }
-            env.step(&actions)?;
-        }
-        if (step as u64).is_multiple_of(args.every) {
-            let render = env.render().context("the render capability went away")?;
-            let path = args.out.join(format!("frame_{step:05}.svg"));
-            fs::write(&path, render.svg_frame(step)?)
-                .with_context(|| format!("writing {}", path.display()))?;
-            render.svg_push(&mut anim, step)?;
-            drawn += 1;
-        }
-    }
+            step += 1;
+            Ok(())
+        },
+    )
+    .map_err(|e| anyhow::anyhow!(io_err.clone().unwrap_or_else(|| e.to_string())))?;
     let path = args.out.join("ring.svg");
     fs::write(&path, anim.finish(args.frame_seconds))
         .with_context(|| format!("writing {}", path.display()))?;
