@@ -9,6 +9,7 @@
 //!   the character at sampling time (and can be relabelled with a fresh one).
 //! * [`td3`]: multi-character TD3 with hybrid actions (the paper's Algorithm 1); with an empty
 //!   character it is plain TD3, the "without EFT" learner.
+//! * [`qmix`]: QMIX, VDN and IQL (value decomposition; continuous parts on a grid).
 //! * The seam every learner plugs into: [`policy`] (the [`Policy`] a learner gives back, and the
 //!   [`CharacterModel`] inference needs), [`learner`] (the [`Learner`] trait and the one training
 //!   loop), [`runner`] (the one episode loop, characters and societies), [`config`]
@@ -22,6 +23,7 @@ pub mod config;
 pub mod learner;
 pub mod nn;
 pub mod policy;
+pub mod qmix;
 pub mod registry;
 pub mod replay;
 pub mod runner;

@@ -121,7 +121,13 @@ impl AlgoEntry {
 
 /// The learners built into this crate, in the order `eftb algos` lists them.
 pub fn builtin() -> Vec<AlgoEntry> {
-    vec![crate::td3::entry_eft(), crate::td3::entry_td3()]
+    vec![
+        crate::td3::entry_eft(),
+        crate::td3::entry_td3(),
+        crate::qmix::entry_qmix(),
+        crate::qmix::entry_vdn(),
+        crate::qmix::entry_iql(),
+    ]
 }
 
 static EXTRA: RwLock<Vec<AlgoEntry>> = RwLock::new(Vec::new());

@@ -1,0 +1,259 @@
+//! QMIX / VDN / IQL hyperparameters and their checks. Defaults follow EPyMARL's
+//! `src/config/algs/qmix.yaml` (Papoudakis et al. 2021, no RNN), see the module header.
+
+use serde::{Deserialize, Serialize};
+
+use crate::learner::LearnerError;
+
+/// How the team's per-agent utilities are combined (set by the registered algorithm).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MixerKind {
+    /// QMIX: the monotonic mixing network with state-conditioned hypernetworks.
+    Qmix,
+    /// VDN: `Q_tot = sum_i Q_i`.
+    Vdn,
+    /// IQL: no mixer, one TD error per agent on its own reward.
+    None,
+}
+
+impl MixerKind {
+    pub fn algo(self) -> &'static str {
+        match self {
+            MixerKind::Qmix => "qmix",
+            MixerKind::Vdn => "vdn",
+            MixerKind::None => "iql",
+        }
+    }
+}
+
+/// What the replay samples for one update.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BatchUnit {
+    /// `batch_size` whole episodes, every step of them (EPyMARL).
+    Episodes,
+    /// `batch_size` joint transitions drawn uniformly over the buffer.
+    Transitions,
+}
+
+/// Hyperparameters (defaults: EPyMARL's QMIX; `iql` changes lr, hidden and the epsilon schedule
+/// to EPyMARL's IQL, see [`QmixConfig::for_mixer`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct QmixConfig {
+    /// Set by the algorithm (`qmix`, `vdn`, `iql`).
+    pub mixer: MixerKind,
+    /// Hidden layers of the per-agent Q network (EPyMARL: fc 64 -> fc 64 without RNN).
+    pub hidden: Vec<usize>,
+    pub lr: f32,
+    /// Discount; `None` takes the environment's `spec().gamma`.
+    pub gamma: Option<f32>,
+    pub epsilon_start: f32,
+    pub epsilon_finish: f32,
+    /// Frames (environment steps of all agents together) over which epsilon falls linearly.
+    pub epsilon_anneal_frames: usize,
+    pub batch_size: usize,
+    pub batch_unit: BatchUnit,
+    /// Replay capacity in episodes, and in joint transitions (whichever binds first).
+    pub buffer_episodes: usize,
+    pub buffer_transitions: usize,
+    /// Frames between updates; 0: one update at the end of every episode (EPyMARL's episode
+    /// runner).
+    pub update_interval: usize,
+    /// Hard target update every this many gradient updates.
+    pub target_update_interval: usize,
+    pub double_q: bool,
+    /// Standardise rewards by a running mean and variance of the sampled rewards.
+    pub standardise_rewards: bool,
+    pub grad_norm_clip: f32,
+    /// One-hot agent id appended to the observation (parameter sharing within a team).
+    pub agent_id: bool,
+    /// QMIX mixing embedding size.
+    pub mixing_embed_dim: usize,
+    /// Hidden width of the two-layer hypernetworks producing the mixing weights.
+    pub hypernet_embed: usize,
+    /// Quantisation levels per continuous action dimension (`None`: 7 where the space has a
+    /// continuous part; giving it for a space without one is an error).
+    pub levels: Option<usize>,
+    /// Most joint actions per agent the grid may have.
+    pub max_actions: usize,
+}
+
+impl Default for QmixConfig {
+    fn default() -> Self {
+        Self {
+            mixer: MixerKind::Qmix,
+            hidden: vec![64, 64],
+            lr: 5e-4,
+            gamma: None,
+            epsilon_start: 1.0,
+            epsilon_finish: 0.05,
+            epsilon_anneal_frames: 50_000,
+            batch_size: 32,
+            batch_unit: BatchUnit::Episodes,
+            buffer_episodes: 5000,
+            buffer_transitions: 125_000,
+            update_interval: 0,
+            target_update_interval: 200,
+            double_q: true,
+            standardise_rewards: true,
+            grad_norm_clip: 10.0,
+            agent_id: true,
+            mixing_embed_dim: 32,
+            hypernet_embed: 64,
+            levels: None,
+            max_actions: 1024,
+        }
+    }
+}
+
+/// Levels a continuous dimension gets when `levels` is not given.
+pub const DEFAULT_LEVELS: usize = 7;
+
+impl QmixConfig {
+    /// The defaults of one algorithm: EPyMARL's QMIX for `qmix` and `vdn`; EPyMARL's IQL
+    /// (`iql.yaml`: lr 3e-4, hidden 128, epsilon over 200,000 steps) for `iql`.
+    pub fn for_mixer(mixer: MixerKind) -> Self {
+        let base = Self {
+            mixer,
+            ..Self::default()
+        };
+        match mixer {
+            MixerKind::None => Self {
+                lr: 3e-4,
+                hidden: vec![128, 128],
+                epsilon_anneal_frames: 200_000,
+                ..base
+            },
+            _ => base,
+        }
+    }
+
+    /// Epsilon after `frames` frames: linear from start to finish over the anneal time.
+    pub fn epsilon(&self, frames: usize) -> f32 {
+        if self.epsilon_anneal_frames == 0 {
+            return self.epsilon_finish;
+        }
+        let f = (frames as f64 / self.epsilon_anneal_frames as f64).min(1.0) as f32;
+        self.epsilon_start + f * (self.epsilon_finish - self.epsilon_start)
+    }
+
+    /// Check ranges, naming the field and the allowed range.
+    pub fn validate(&self) -> Result<(), LearnerError> {
+        let algo = self.mixer.algo();
+        let bad = |field: &str, allowed: &str, value: String| {
+            Err(LearnerError::Config {
+                algo: algo.into(),
+                field: field.into(),
+                allowed: allowed.into(),
+                value,
+            })
+        };
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return bad(
+                "hidden",
+                "non-empty, every size > 0",
+                format!("{:?}", self.hidden),
+            );
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return bad("lr", "> 0", self.lr.to_string());
+        }
+        if let Some(g) = self.gamma {
+            if !(0.0..=1.0).contains(&g) {
+                return bad("gamma", "[0, 1]", g.to_string());
+            }
+        }
+        for (f, v) in [
+            ("epsilon_start", self.epsilon_start),
+            ("epsilon_finish", self.epsilon_finish),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(f, "[0, 1]", v.to_string());
+            }
+        }
+        for (f, v) in [
+            ("batch_size", self.batch_size),
+            ("buffer_episodes", self.buffer_episodes),
+            ("buffer_transitions", self.buffer_transitions),
+            ("target_update_interval", self.target_update_interval),
+            ("mixing_embed_dim", self.mixing_embed_dim),
+            ("hypernet_embed", self.hypernet_embed),
+            ("max_actions", self.max_actions),
+        ] {
+            if v == 0 {
+                return bad(f, "an integer >= 1", "0".into());
+            }
+        }
+        if self.batch_unit == BatchUnit::Episodes && self.batch_size > self.buffer_episodes {
+            return bad(
+                "batch_size",
+                &format!("at most buffer_episodes ({})", self.buffer_episodes),
+                self.batch_size.to_string(),
+            );
+        }
+        if !(self.grad_norm_clip.is_finite() && self.grad_norm_clip > 0.0) {
+            return bad("grad_norm_clip", "> 0", self.grad_norm_clip.to_string());
+        }
+        if self.levels == Some(0) {
+            return bad(
+                "levels",
+                "an integer >= 1 (grid points per continuous action dimension)",
+                "0".into(),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Help texts for `eftb algos`.
+pub fn help() -> Vec<(&'static str, &'static str)> {
+    vec![
+        (
+            "mixer",
+            "set by the algorithm: qmix (hypernetwork mixer), vdn (sum), none (iql)",
+        ),
+        ("hidden", "hidden layers of the per-agent Q network (EPyMARL)"),
+        ("lr", "Adam learning rate (EPyMARL: qmix/vdn 5e-4, iql 3e-4)"),
+        ("gamma", "discount (none: the environment's)"),
+        ("epsilon_start", "epsilon-greedy start, [0, 1] (EPyMARL 1.0)"),
+        ("epsilon_finish", "epsilon-greedy end, [0, 1] (EPyMARL 0.05)"),
+        (
+            "epsilon_anneal_frames",
+            "frames of the linear epsilon schedule (EPyMARL: 50000, iql 200000)",
+        ),
+        (
+            "batch_size",
+            "episodes or transitions per update (EPyMARL: 32 episodes)",
+        ),
+        ("batch_unit", "episodes (EPyMARL) or transitions"),
+        ("buffer_episodes", "replay capacity in episodes (EPyMARL 5000)"),
+        ("buffer_transitions", "replay capacity in joint transitions (125000 = EPyMARL's 5000 MPE episodes)"),
+        (
+            "update_interval",
+            "frames between updates; 0: one update per episode (EPyMARL)",
+        ),
+        (
+            "target_update_interval",
+            "hard target update every N updates (EPyMARL: 200 episodes = 200 updates)",
+        ),
+        ("double_q", "double Q-learning targets (EPyMARL true)"),
+        (
+            "standardise_rewards",
+            "standardise rewards by running mean/std (EPyMARL true)",
+        ),
+        ("grad_norm_clip", "gradient-norm clip (EPyMARL 10)"),
+        ("agent_id", "one-hot agent id in the Q-network input (EPyMARL true)"),
+        ("mixing_embed_dim", "QMIX mixing embedding (EPyMARL 32)"),
+        (
+            "hypernet_embed",
+            "hidden width of the 2-layer hypernetworks (EPyMARL 64)",
+        ),
+        (
+            "levels",
+            "quantisation grid: levels per continuous action dim (none: 7 where there is one; e.g. driving/ring 7 accel x 3 lanes = 21 actions)",
+        ),
+        ("max_actions", "most joint actions per agent the grid may have"),
+    ]
+}

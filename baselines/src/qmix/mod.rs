@@ -1,0 +1,560 @@
+//! QMIX (Rashid et al. 2018), VDN (Sunehag et al. 2018) and IQL on one code path: the paper's
+//! value-decomposition baseline.
+//!
+//! Each team has one per-agent Q network `Q(o, id) -> R^A` shared by its agents (one-hot agent
+//! id on by default) over a finite action set: the discrete choices times a quantisation grid
+//! on the continuous part ([`ActionGrid`], `levels` per dimension; for `driving/ring` 7
+//! acceleration levels x 3 lane choices = 21 actions). Acting is epsilon-greedy with a linear
+//! schedule over frames, respecting [`eftb_api::Env::action_mask`]. Finished episodes go to an
+//! episode replay; each update ([`update`]) samples episodes (or transitions), takes double-Q
+//! targets from a hard-updated target network (masked next actions excluded from the max) and
+//! mixes the team's utilities with the monotonic hypernetwork mixer ([`Mixer`], `qmix`), their
+//! sum (`vdn`) or not at all (`iql`: one TD error per agent on its own reward). QMIX and VDN
+//! learn the team reward, the sum of the team's per-agent rewards (EPyMARL's common reward).
+//!
+//! Defaults follow EPyMARL's `qmix.yaml` (Papoudakis et al. 2021, `../shared/BASELINES.md`):
+//! epsilon 1.0 -> 0.05 over 50,000 steps, 32 episodes per batch, buffer 5000 episodes, one update
+//! per episode, hard target update every 200 episodes (= updates), double Q, standardised
+//! rewards, agent id, hidden 64 (two layers without RNN), mixer embed 32, hypernetworks of 2
+//! layers with 64 units, lr 5e-4 (Adam), grad-norm clip 10, gamma the environment's (0.99 on
+//! MPE). `iql` takes EPyMARL's `iql.yaml`: lr 3e-4, hidden 128, epsilon over 200,000 steps.
+//! The grid's default (7 levels) follows the example for the driving ring.
+//!
+//! Without an RNN the agent network is a feed-forward MLP, so transitions are independent and
+//! the replay can also sample single transitions (`batch_unit = transitions`, e.g. 128, with
+//! `update_interval` frames between updates for long episodes such as the driving ring).
+
+mod config;
+mod mixer;
+mod policy;
+mod replay;
+mod update;
+
+pub use config::{BatchUnit, MixerKind, QmixConfig, DEFAULT_LEVELS};
+pub use mixer::{HyperNets, Mixer, MixerCache};
+pub use policy::{greedy, random_action, ActionGrid, QmixPolicy, TeamQ};
+pub use replay::{Episode, EpisodeBuffer, RunningMeanStd};
+pub use update::UpdateStats;
+
+use eftb_api::{Action, Env, EnvError, EnvSpec};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::Value;
+
+use crate::adam::Adam;
+use crate::learner::{
+    team_layout, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext,
+};
+use crate::nn::{Activation, Mlp, MlpCache};
+use crate::policy::Policy;
+use crate::registry::{AlgoEntry, Supports};
+use crate::runner::{run_episode, Characters, EpisodeAgent, StepView, TransitionView};
+
+/// Buffers of one update (reused).
+#[derive(Default)]
+struct UpdateScratch {
+    idx: Vec<(usize, usize)>,
+    x: Vec<f32>,
+    xn: Vec<f32>,
+    st: Vec<f32>,
+    stn: Vec<f32>,
+    act: Vec<usize>,
+    rew: Vec<f32>,
+    active: Vec<bool>,
+    boot: Vec<bool>,
+    mask: Vec<bool>,
+    next_u: Vec<f32>,
+    chosen: Vec<f32>,
+    target: Vec<f32>,
+    qtot: Vec<f32>,
+    qtot_next: Vec<f32>,
+    dtot: Vec<f32>,
+    dq: Vec<f32>,
+    dout: Vec<f32>,
+    grad: Vec<f32>,
+    cache: MlpCache,
+    cache_n: MlpCache,
+    cache_t: MlpCache,
+    mcache: MixerCache,
+    mcache_t: MixerCache,
+}
+
+/// One team's target network, mixers, optimisers, replay and the episode being collected.
+struct Team {
+    agents: Vec<usize>,
+    target_net: Mlp,
+    mixer: Mixer,
+    target_mixer: Mixer,
+    opt_q: Adam,
+    opt_mix: Vec<Adam>,
+    buffer: EpisodeBuffer,
+    current: Episode,
+    rms: RunningMeanStd,
+    scratch: UpdateScratch,
+    act_cache: MlpCache,
+}
+
+#[derive(Default)]
+struct Sums {
+    loss: f64,
+    q: f64,
+    grad: f64,
+    n: usize,
+}
+
+/// The learner (`qmix`, `vdn` or `iql` by [`QmixConfig::mixer`]).
+pub struct Qmix {
+    pub config: QmixConfig,
+    pub policy: QmixPolicy,
+    teams: Vec<Team>,
+    pub characters: Characters,
+    gamma: f32,
+    rng: ChaCha8Rng,
+    updates: usize,
+    env_steps: usize,
+    episodes: usize,
+    /// Each agent's action index of the current step.
+    chosen: Vec<usize>,
+    mask: Vec<bool>,
+    x: Vec<f32>,
+    sums: Sums,
+}
+
+impl Qmix {
+    /// A learner for `spec` with characters from `characters`.
+    pub fn build(
+        spec: &EnvSpec,
+        characters: Characters,
+        config: QmixConfig,
+        seed: u64,
+    ) -> Result<Self, LearnerError> {
+        config.validate()?;
+        let algo = config.mixer.algo();
+        if let Characters::Space { space } = &characters {
+            space.validate(Some(spec.n_components()))?;
+        }
+        let layout = team_layout(spec, algo)?;
+        let any_continuous = spec.agents.iter().any(|a| a.action.continuous.is_some());
+        if let (Some(l), false) = (config.levels, any_continuous) {
+            return Err(LearnerError::Config {
+                algo: algo.into(),
+                field: "levels".into(),
+                allowed: format!(
+                    "none: `{}` has no continuous action part to quantise",
+                    spec.id
+                ),
+                value: l.to_string(),
+            });
+        }
+        let id_dim = if config.agent_id { spec.n_agents() } else { 0 };
+        let sd = if config.mixer == MixerKind::Qmix {
+            spec.state_dim()
+        } else {
+            0
+        };
+        let mut team_of = vec![0; spec.n_agents()];
+        let mut qs = Vec::new();
+        let mut teams = Vec::new();
+        for (t, (_, members)) in layout.iter().enumerate() {
+            let a = &spec.agents[members[0]];
+            let continuous = a.action.continuous.clone();
+            if let Some(b) = &continuous {
+                if !b.is_bounded() {
+                    return Err(LearnerError::Unsupported {
+                        algo: algo.into(),
+                        env: spec.id.clone(),
+                        reason: format!(
+                            "agent `{}`: an unbounded continuous action box cannot be quantised",
+                            a.name
+                        ),
+                    });
+                }
+            }
+            let levels = if continuous.is_some() {
+                config.levels.unwrap_or(DEFAULT_LEVELS)
+            } else {
+                0
+            };
+            let grid = ActionGrid {
+                continuous,
+                levels,
+                discrete: a.action.discrete,
+            };
+            let n_actions = grid.n_actions();
+            if n_actions > config.max_actions {
+                return Err(LearnerError::Config {
+                    algo: algo.into(),
+                    field: "levels".into(),
+                    allowed: format!(
+                        "a grid of at most max_actions = {} joint actions (agent `{}`: {} levels ^ {} dims x {} choices)",
+                        config.max_actions,
+                        a.name,
+                        levels,
+                        grid.continuous.as_ref().map_or(0, |b| b.dim()),
+                        grid.n_disc()
+                    ),
+                    value: levels.to_string(),
+                });
+            }
+            if n_actions == 0 || (grid.continuous.is_none() && grid.discrete.is_none()) {
+                return Err(LearnerError::Unsupported {
+                    algo: algo.into(),
+                    env: spec.id.clone(),
+                    reason: format!("agent `{}` has an empty action space", a.name),
+                });
+            }
+            let ts = if t == 0 {
+                seed
+            } else {
+                crate::seed_for(seed, t)
+            };
+            let obs_dim = a.observation.dim();
+            let mut sizes = vec![obs_dim + id_dim];
+            sizes.extend_from_slice(&config.hidden);
+            sizes.push(n_actions);
+            let net = Mlp::new(&sizes, Activation::Relu, Activation::Identity, ts ^ 0x0A6E);
+            let mixer = Mixer::new(
+                config.mixer,
+                members.len(),
+                sd,
+                config.mixing_embed_dim,
+                config.hypernet_embed,
+                ts ^ 0x313C,
+            );
+            teams.push(Team {
+                agents: members.clone(),
+                target_net: net.clone(),
+                target_mixer: mixer.clone(),
+                opt_q: Adam::new(net.n_params(), config.lr),
+                opt_mix: mixer
+                    .mlps()
+                    .iter()
+                    .map(|m| Adam::new(m.n_params(), config.lr))
+                    .collect(),
+                mixer,
+                buffer: EpisodeBuffer::new(config.buffer_episodes, config.buffer_transitions),
+                current: Episode::default(),
+                rms: RunningMeanStd::default(),
+                scratch: UpdateScratch::default(),
+                act_cache: MlpCache::default(),
+            });
+            for &i in members {
+                team_of[i] = t;
+            }
+            qs.push(TeamQ {
+                net,
+                obs_dim,
+                id_dim,
+                grid,
+            });
+        }
+        Ok(Self {
+            policy: QmixPolicy {
+                algo: algo.into(),
+                teams: qs,
+                team_of,
+                epsilon: config.epsilon_finish,
+            },
+            teams,
+            characters,
+            gamma: config.gamma.unwrap_or(spec.gamma),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            updates: 0,
+            env_steps: 0,
+            episodes: 0,
+            chosen: vec![0; spec.n_agents()],
+            mask: Vec::new(),
+            x: Vec::new(),
+            sums: Sums::default(),
+            config,
+        })
+    }
+
+    /// Epsilon now (after the frames taken so far).
+    pub fn epsilon(&self) -> f32 {
+        self.config.epsilon(self.env_steps)
+    }
+
+    /// Team `t`'s mixer.
+    pub fn mixer(&self, t: usize) -> &Mixer {
+        &self.teams[t].mixer
+    }
+
+    /// Finished episodes in team `t`'s replay.
+    pub fn buffer_episodes(&self, t: usize) -> usize {
+        self.teams[t].buffer.n_episodes()
+    }
+
+    /// Add a finished episode to team `t`'s replay by hand (benchmarks, tests).
+    pub fn push_episode(&mut self, t: usize, ep: Episode) {
+        self.teams[t].buffer.push(ep);
+    }
+
+    /// One update of every team that can sample; the statistics of each.
+    pub fn update_all(&mut self) -> Vec<UpdateStats> {
+        let mut out = Vec::new();
+        for t in 0..self.teams.len() {
+            let stats = update::update(
+                &mut self.teams[t],
+                &mut self.policy.teams[t],
+                &self.config,
+                self.gamma,
+                self.updates + 1,
+                &mut self.rng,
+            );
+            if let Some(s) = stats {
+                self.updates += 1;
+                out.push(s);
+            }
+        }
+        for s in &out {
+            self.sums.loss += s.loss as f64;
+            self.sums.q += s.q_taken as f64;
+            self.sums.grad += s.grad_norm as f64;
+            self.sums.n += 1;
+        }
+        out
+    }
+
+    /// Run one training episode of at most `max_steps` steps on `env`, reset with `seed`.
+    pub fn train_episode(
+        &mut self,
+        env: &mut dyn Env,
+        seed: u64,
+        max_steps: usize,
+    ) -> Result<EpisodeRecord, LearnerError> {
+        let chars = self.characters.draw(env.spec(), &mut self.rng);
+        self.sums = Sums::default();
+        for team in &mut self.teams {
+            team.current.clear();
+        }
+        let out = run_episode(env, seed, max_steps, &chars, self)?;
+        // An episode cut short by the agent's own stop would still be in `current`.
+        self.finish_episode();
+        let ep = self.episodes;
+        self.episodes += 1;
+        let s = &self.sums;
+        let mean = |v: f64| (s.n > 0).then(|| (v / s.n as f64) as f32);
+        let mut rec = EpisodeRecord::from_outcome(ep, self.env_steps, &out);
+        rec.critic_loss = mean(s.loss);
+        rec.updates = s.n;
+        rec.extra = vec![
+            ("epsilon".into(), Some(self.epsilon())),
+            ("q_taken".into(), mean(s.q)),
+            ("grad_norm".into(), mean(s.grad)),
+        ];
+        Ok(rec)
+    }
+
+    /// Move every team's collected episode into its replay.
+    fn finish_episode(&mut self) {
+        for team in &mut self.teams {
+            if team.current.len > 0 {
+                let ep = std::mem::take(&mut team.current);
+                team.buffer.push(ep);
+            }
+        }
+    }
+}
+
+impl EpisodeAgent for Qmix {
+    fn wants_global_state(&self) -> bool {
+        self.config.mixer == MixerKind::Qmix
+    }
+
+    /// Epsilon-greedy over the allowed actions: each team's network on all its active agents
+    /// in one batch, then per agent (in agent order) one uniform draw against epsilon.
+    fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
+        let eps = self.config.epsilon(self.env_steps);
+        for (t, team) in self.teams.iter_mut().enumerate() {
+            let q = &self.policy.teams[t];
+            let na = q.grid.n_actions();
+            self.x.clear();
+            for &i in &team.agents {
+                q.input(&view.obs[i], i, &mut self.x);
+            }
+            let out = q
+                .net
+                .forward(&self.x, team.agents.len(), &mut team.act_cache);
+            for (r, &i) in team.agents.iter().enumerate() {
+                if !view.active[i] {
+                    continue;
+                }
+                self.mask.clear();
+                if let Some(d) = q.grid.discrete {
+                    self.mask.resize(d.n as usize, true);
+                    view.env.action_mask(i, &mut self.mask);
+                }
+                let a = if self.rng.gen::<f32>() < eps {
+                    random_action(&q.grid, &self.mask, &mut self.rng)
+                } else {
+                    greedy(&out[r * na..(r + 1) * na], &q.grid, &self.mask)
+                };
+                self.chosen[i] = a;
+                actions[i] = q.grid.action(a);
+            }
+        }
+        Ok(())
+    }
+
+    fn transition(&mut self, view: &TransitionView) -> Result<(), EnvError> {
+        self.env_steps += 1;
+        for (t, team) in self.teams.iter_mut().enumerate() {
+            let q = &self.policy.teams[t];
+            let ep = &mut team.current;
+            if !ep.started() {
+                for &i in &team.agents {
+                    ep.obs.extend_from_slice(&view.obs[i]);
+                }
+                ep.state.extend_from_slice(view.state);
+            }
+            for &i in &team.agents {
+                ep.obs.extend_from_slice(&view.next_obs[i]);
+                ep.actions.push(self.chosen[i] as u32);
+                ep.rewards.push(view.rewards[i]);
+                ep.active.push(view.active[i]);
+                ep.boot.push(view.active[i] && !view.terminated(i));
+                if let Some(d) = q.grid.discrete {
+                    let at = ep.next_mask.len();
+                    ep.next_mask.resize(at + d.n as usize, true);
+                    view.env.action_mask(i, &mut ep.next_mask[at..]);
+                }
+            }
+            ep.state.extend_from_slice(view.next_state);
+            ep.len += 1;
+        }
+        if view.last {
+            self.finish_episode();
+        }
+        let every = self.config.update_interval;
+        if (every > 0 && self.env_steps % every == 0) || (every == 0 && view.last) {
+            self.update_all();
+        }
+        Ok(())
+    }
+}
+
+impl Learner for Qmix {
+    fn algo(&self) -> &str {
+        &self.policy.algo
+    }
+
+    fn extra_columns(&self) -> Vec<String> {
+        vec!["epsilon".into(), "q_taken".into(), "grad_norm".into()]
+    }
+
+    fn train_iteration(
+        &mut self,
+        env: &mut dyn Env,
+        ctx: &TrainContext,
+    ) -> Result<Vec<EpisodeRecord>, LearnerError> {
+        let seed = eftb_api::seed::derive(ctx.seed, self.episodes as u64);
+        Ok(vec![self.train_episode(env, seed, ctx.max_steps)?])
+    }
+
+    fn policy(&self) -> Box<dyn Policy> {
+        Box::new(self.policy.clone())
+    }
+
+    fn state_json(&self) -> Value {
+        let mixers: Vec<&Mixer> = self.teams.iter().map(|t| &t.mixer).collect();
+        serde_json::json!({ "mixers": mixers })
+    }
+
+    fn episodes(&self) -> usize {
+        self.episodes
+    }
+
+    fn env_steps(&self) -> usize {
+        self.env_steps
+    }
+
+    fn updates(&self) -> usize {
+        self.updates
+    }
+}
+
+fn check_config(v: &Value, mixer: MixerKind) -> Result<Value, LearnerError> {
+    let mut c: QmixConfig = crate::config::parse(mixer.algo(), v)?;
+    c.mixer = mixer;
+    c.validate()?;
+    Ok(crate::config::to_value(&c))
+}
+
+fn new_learner(
+    spec: &EnvSpec,
+    setup: &LearnerSetup,
+    mixer: MixerKind,
+) -> Result<Box<dyn Learner>, LearnerError> {
+    let mut config: QmixConfig = crate::config::parse(mixer.algo(), &setup.config)?;
+    config.mixer = mixer;
+    Ok(Box::new(Qmix::build(
+        spec,
+        setup.characters.clone(),
+        config,
+        setup.seed,
+    )?))
+}
+
+fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
+    let p: QmixPolicy = serde_json::from_value(v.clone())
+        .map_err(|e| LearnerError::Checkpoint(format!("QMIX policy: {e}")))?;
+    p.validate()
+        .map_err(|e| LearnerError::Checkpoint(format!("QMIX policy: {e}")))?;
+    Ok(Box::new(p))
+}
+
+fn entry(
+    mixer: MixerKind,
+    summary: &'static str,
+    default_config: fn() -> Value,
+    check: fn(&Value) -> Result<Value, LearnerError>,
+    new: crate::registry::NewLearner,
+) -> AlgoEntry {
+    AlgoEntry {
+        name: mixer.algo(),
+        summary,
+        supports: Supports::ALL,
+        character_conditioned: false,
+        family: "off-policy",
+        centralised: mixer == MixerKind::Qmix,
+        default_config,
+        config_help: config::help,
+        check_config: check,
+        new,
+        load_policy,
+    }
+}
+
+/// `qmix`: monotonic value decomposition with a state-conditioned hypernetwork mixer.
+pub fn entry_qmix() -> AlgoEntry {
+    entry(
+        MixerKind::Qmix,
+        "QMIX (Rashid et al. 2018): per-agent Q nets, monotonic hypernetwork mixer on the global state; continuous parts on a grid (levels); defaults EPyMARL qmix.yaml",
+        || crate::config::to_value(&QmixConfig::for_mixer(MixerKind::Qmix)),
+        |v| check_config(v, MixerKind::Qmix),
+        |s, setup| new_learner(s, setup, MixerKind::Qmix),
+    )
+}
+
+/// `vdn`: additive value decomposition.
+pub fn entry_vdn() -> AlgoEntry {
+    entry(
+        MixerKind::Vdn,
+        "VDN (Sunehag et al. 2018): QMIX's code with Q_tot = sum of the agents' Q; defaults EPyMARL vdn.yaml",
+        || crate::config::to_value(&QmixConfig::for_mixer(MixerKind::Vdn)),
+        |v| check_config(v, MixerKind::Vdn),
+        |s, setup| new_learner(s, setup, MixerKind::Vdn),
+    )
+}
+
+/// `iql`: independent Q-learning, one TD error per agent.
+pub fn entry_iql() -> AlgoEntry {
+    entry(
+        MixerKind::None,
+        "IQL: independent Q-learning per agent (shared team net, no mixer); defaults EPyMARL iql.yaml",
+        || crate::config::to_value(&QmixConfig::for_mixer(MixerKind::None)),
+        |v| check_config(v, MixerKind::None),
+        |s, setup| new_learner(s, setup, MixerKind::None),
+    )
+}

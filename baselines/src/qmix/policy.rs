@@ -1,0 +1,212 @@
+//! The greedy policy of QMIX / VDN / IQL: one per-agent Q network per team over a finite set
+//! of joint actions ([`ActionGrid`]: the discrete choices times a quantisation grid on the
+//! continuous part), epsilon-greedy when exploring.
+
+use eftb_api::{Action, BoxSpace, DiscreteSpace};
+use rand::{Rng, RngCore};
+use serde::{Deserialize, Serialize};
+
+use crate::nn::Mlp;
+use crate::policy::{Policy, Scratch};
+
+/// The finite action set of one agent: `levels` evenly spaced values per continuous dimension
+/// (both bounds included; one level is the box's centre) times the discrete choices. Action
+/// index `a = g * n_disc + k`: grid point `g` (dimension 0 the fastest digit), discrete value
+/// `start + k`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ActionGrid {
+    pub continuous: Option<BoxSpace>,
+    /// Levels per continuous dimension (0 when there is no continuous part).
+    pub levels: usize,
+    pub discrete: Option<DiscreteSpace>,
+}
+
+impl ActionGrid {
+    pub fn n_disc(&self) -> usize {
+        self.discrete.map_or(1, |d| d.n as usize)
+    }
+
+    pub fn n_grid(&self) -> usize {
+        match &self.continuous {
+            Some(b) => self.levels.saturating_pow(b.dim() as u32),
+            None => 1,
+        }
+    }
+
+    /// Number of joint actions.
+    pub fn n_actions(&self) -> usize {
+        self.n_grid().saturating_mul(self.n_disc())
+    }
+
+    /// The discrete part's index `k` of action `a`.
+    pub fn disc_index(&self, a: usize) -> usize {
+        a % self.n_disc()
+    }
+
+    /// The environment's action of index `a`.
+    pub fn action(&self, a: usize) -> Action {
+        let nd = self.n_disc();
+        let (mut g, k) = (a / nd, a % nd);
+        let cont = match &self.continuous {
+            Some(b) => (0..b.dim())
+                .map(|j| {
+                    let l = g % self.levels;
+                    g /= self.levels;
+                    if self.levels == 1 {
+                        0.5 * (b.low[j] + b.high[j])
+                    } else {
+                        b.low[j] + (b.high[j] - b.low[j]) * l as f32 / (self.levels - 1) as f32
+                    }
+                })
+                .collect(),
+            None => Vec::new(),
+        };
+        Action::new(cont, self.discrete.map(|d| d.start + k as i32))
+    }
+}
+
+/// Greedy (arg-max) action over `q`, among the allowed ones (`mask[k]` for the discrete part
+/// `k` of each action; empty mask: all allowed). Ties go to the lowest index.
+pub fn greedy(q: &[f32], grid: &ActionGrid, mask: &[bool]) -> usize {
+    let mut best = usize::MAX;
+    let mut bv = f32::NEG_INFINITY;
+    for (a, &v) in q.iter().enumerate() {
+        if !mask.is_empty() && !mask[grid.disc_index(a)] {
+            continue;
+        }
+        if best == usize::MAX || v > bv {
+            best = a;
+            bv = v;
+        }
+    }
+    best.min(q.len().saturating_sub(1))
+}
+
+/// A uniformly random allowed action.
+pub fn random_action(grid: &ActionGrid, mask: &[bool], rng: &mut dyn RngCore) -> usize {
+    let n = grid.n_actions();
+    if mask.is_empty() || mask.iter().all(|&m| m) {
+        return rng.gen_range(0..n);
+    }
+    let allowed = (0..n).filter(|&a| mask[grid.disc_index(a)]).count();
+    if allowed == 0 {
+        return rng.gen_range(0..n);
+    }
+    let pick = rng.gen_range(0..allowed);
+    (0..n)
+        .filter(|&a| mask[grid.disc_index(a)])
+        .nth(pick)
+        .unwrap_or(0)
+}
+
+/// One team's Q network `Q(o, id) -> R^{n_actions}` and its action grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TeamQ {
+    pub net: Mlp,
+    pub obs_dim: usize,
+    /// One-hot agent-id inputs (the number of agents, or 0).
+    pub id_dim: usize,
+    pub grid: ActionGrid,
+}
+
+impl TeamQ {
+    pub fn input_dim(&self) -> usize {
+        self.obs_dim + self.id_dim
+    }
+
+    /// Append the network input `[o, one_hot(agent)]` to `out`.
+    pub fn input(&self, obs: &[f32], agent: usize, out: &mut Vec<f32>) {
+        out.extend_from_slice(obs);
+        if self.id_dim > 0 {
+            let at = out.len();
+            out.resize(at + self.id_dim, 0.0);
+            eftb_api::one_hot(agent, self.id_dim, &mut out[at..]);
+        }
+    }
+}
+
+/// The QMIX / VDN / IQL policy for every agent: one [`TeamQ`] per team.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct QmixPolicy {
+    /// `qmix`, `vdn` or `iql`.
+    pub algo: String,
+    pub teams: Vec<TeamQ>,
+    /// Each agent's team (index into `teams`).
+    pub team_of: Vec<usize>,
+    /// Epsilon of [`Policy::act`] with exploration.
+    pub epsilon: f32,
+}
+
+impl QmixPolicy {
+    pub fn team_q(&self, agent: usize) -> &TeamQ {
+        &self.teams[self.team_of[agent]]
+    }
+
+    /// Check shapes after loading.
+    pub fn validate(&self) -> Result<(), String> {
+        for (t, q) in self.teams.iter().enumerate() {
+            q.net
+                .validate()
+                .map_err(|e| format!("Q network of team {t}: {e}"))?;
+            let n = q.grid.n_actions();
+            if q.net.input_dim() != q.input_dim() || q.net.output_dim() != n {
+                return Err(format!(
+                    "Q network of team {t} is {} -> {} but the policy needs {} -> {n}",
+                    q.net.input_dim(),
+                    q.net.output_dim(),
+                    q.input_dim()
+                ));
+            }
+            if q.grid.continuous.is_some() && q.grid.levels == 0 {
+                return Err(format!("team {t}: a grid with zero levels"));
+            }
+        }
+        if self.team_of.iter().any(|&t| t >= self.teams.len()) {
+            return Err("an agent's team is out of range".into());
+        }
+        if !(0.0..=1.0).contains(&self.epsilon) {
+            return Err(format!("epsilon {} outside [0, 1]", self.epsilon));
+        }
+        Ok(())
+    }
+}
+
+impl Policy for QmixPolicy {
+    fn algo(&self) -> &str {
+        &self.algo
+    }
+
+    fn n_agents(&self) -> usize {
+        self.team_of.len()
+    }
+
+    fn obs_dim(&self, agent: usize) -> usize {
+        self.team_q(agent).obs_dim
+    }
+
+    /// The arg-max action (all actions allowed: a policy has no access to the environment's
+    /// mask; the learner's own acting respects it), or with `explore` epsilon-greedy.
+    fn act(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        _character: &[f32],
+        explore: Option<&mut dyn RngCore>,
+        scratch: &mut Scratch,
+    ) -> Action {
+        let t = self.team_q(agent);
+        if let Some(rng) = explore {
+            if rng.gen::<f32>() < self.epsilon {
+                return t.grid.action(random_action(&t.grid, &[], rng));
+            }
+        }
+        scratch.input.clear();
+        t.input(obs, agent, &mut scratch.input);
+        let q = t.net.forward(&scratch.input, 1, &mut scratch.cache);
+        t.grid.action(greedy(q, &t.grid, &[]))
+    }
+
+    fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).expect("policy serialises")
+    }
+}

@@ -1,0 +1,207 @@
+//! One QMIX / VDN / IQL update of one team, top to bottom (EPyMARL's `QLearner.train`):
+//! sample, per-agent utilities of the taken actions, double-Q next utilities from the target
+//! network (masked choices excluded), rewards (optionally standardised), mixed TD targets, mean
+//! squared TD error, backward through the mixer and the agent network, joint gradient-norm
+//! clipping, Adam, and hard target updates.
+
+use rand_chacha::ChaCha8Rng;
+
+use super::config::{MixerKind, QmixConfig};
+use super::policy::{greedy, TeamQ};
+use super::Team;
+use crate::nn::clip_grad_norm;
+
+/// What one update measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UpdateStats {
+    /// Mean squared TD error (the `critic_loss` column).
+    pub loss: f32,
+    /// Mean `Q_tot` (IQL: mean `Q_i`) of the taken actions.
+    pub q_taken: f32,
+    /// Gradient norm before clipping.
+    pub grad_norm: f32,
+}
+
+/// Update `team` (whose agent network is `qnet`) from one sampled batch; `index` is this
+/// update's number (1-based) for the target schedule. `None` when the buffer cannot sample yet.
+pub(super) fn update(
+    team: &mut Team,
+    qnet: &mut TeamQ,
+    config: &QmixConfig,
+    gamma: f32,
+    index: usize,
+    rng: &mut ChaCha8Rng,
+) -> Option<UpdateStats> {
+    if !team.buffer.can_sample(config.batch_unit, config.batch_size) {
+        return None;
+    }
+    let s = &mut team.scratch;
+    team.buffer
+        .sample(config.batch_unit, config.batch_size, rng, &mut s.idx);
+    let m = team.agents.len();
+    let (od, na) = (qnet.obs_dim, qnet.grid.n_actions());
+    let nd = qnet.grid.n_disc();
+    let sd = team.mixer.state_dim();
+    let bs = s.idx.len();
+    let rows = bs * m;
+
+    // ---- gather the batch: inputs [o, id] at t and t + 1, states, actions, rewards, flags
+    s.x.clear();
+    s.xn.clear();
+    s.st.clear();
+    s.stn.clear();
+    s.act.clear();
+    s.rew.clear();
+    s.active.clear();
+    s.boot.clear();
+    s.mask.clear();
+    for &(e, t) in &s.idx {
+        let ep = &team.buffer.episodes[e];
+        for (i, &agent) in team.agents.iter().enumerate() {
+            qnet.input(
+                &ep.obs[(t * m + i) * od..(t * m + i + 1) * od],
+                agent,
+                &mut s.x,
+            );
+            let n = (t + 1) * m + i;
+            qnet.input(&ep.obs[n * od..(n + 1) * od], agent, &mut s.xn);
+            let k = t * m + i;
+            s.act.push(ep.actions[k] as usize);
+            s.rew.push(ep.rewards[k]);
+            s.active.push(ep.active[k]);
+            s.boot.push(ep.boot[k]);
+            if ep.next_mask.is_empty() {
+                s.mask.extend(std::iter::repeat(true).take(nd));
+            } else {
+                s.mask
+                    .extend_from_slice(&ep.next_mask[k * nd..(k + 1) * nd]);
+            }
+        }
+        if sd > 0 {
+            s.st.extend_from_slice(&ep.state[t * sd..(t + 1) * sd]);
+            s.stn
+                .extend_from_slice(&ep.state[(t + 1) * sd..(t + 2) * sd]);
+        }
+    }
+
+    // ---- next utilities: the target network's value of the online arg-max (double Q) or its
+    // own max, over the allowed actions; 0 for agents that do not bootstrap
+    let qn_target = team.target_net.forward(&s.xn, rows, &mut s.cache_t);
+    let qn_online = if config.double_q {
+        qnet.net.forward(&s.xn, rows, &mut s.cache_n)
+    } else {
+        qn_target
+    };
+    s.next_u.clear();
+    for r in 0..rows {
+        let mask = &s.mask[r * nd..(r + 1) * nd];
+        let a = greedy(&qn_online[r * na..(r + 1) * na], &qnet.grid, mask);
+        let v = qn_target[r * na + a];
+        s.next_u.push(if s.boot[r] { v } else { 0.0 });
+    }
+
+    // ---- utilities of the taken actions (0 for agents that did not act)
+    let qa = qnet.net.forward(&s.x, rows, &mut s.cache);
+    s.chosen.clear();
+    for r in 0..rows {
+        let v = qa[r * na + s.act[r]];
+        s.chosen.push(if s.active[r] { v } else { 0.0 });
+    }
+
+    // ---- TD targets and the loss gradient with respect to each chosen utility
+    s.dq.clear();
+    s.dq.resize(rows, 0.0);
+    let nq = qnet.net.n_params();
+    s.grad.clear();
+    s.grad.resize(nq + team.mixer.n_params(), 0.0);
+    let (loss, q_taken) = if config.mixer == MixerKind::None {
+        // IQL: one TD error per acting agent on its own reward.
+        s.target.clear();
+        s.target
+            .extend((0..rows).filter(|&r| s.active[r]).map(|r| s.rew[r]));
+        if config.standardise_rewards {
+            team.rms.update(&s.target);
+        }
+        let n = s.target.len().max(1) as f32;
+        let (mut loss, mut qsum) = (0.0f64, 0.0f64);
+        for r in (0..rows).filter(|&r| s.active[r]) {
+            let rew = if config.standardise_rewards {
+                team.rms.standardise(s.rew[r])
+            } else {
+                s.rew[r]
+            };
+            let td = s.chosen[r] - (rew + gamma * s.next_u[r]);
+            loss += (td * td) as f64;
+            qsum += s.chosen[r] as f64;
+            s.dq[r] = 2.0 * td / n;
+        }
+        ((loss / n as f64) as f32, (qsum / n as f64) as f32)
+    } else {
+        // QMIX / VDN: the team reward is the sum of its agents' rewards (EPyMARL's common
+        // reward, "sum" scalarisation); Q_tot of the taken actions against
+        // R + gamma * Q_tot'(next utilities, s').
+        s.target.clear();
+        s.target
+            .extend((0..bs).map(|b| s.rew[b * m..(b + 1) * m].iter().sum::<f32>()));
+        if config.standardise_rewards {
+            team.rms.update(&s.target);
+            for v in s.target.iter_mut() {
+                *v = team.rms.standardise(*v);
+            }
+        }
+        team.mixer
+            .forward(&s.chosen, &s.st, bs, &mut s.mcache, &mut s.qtot);
+        team.target_mixer
+            .forward(&s.next_u, &s.stn, bs, &mut s.mcache_t, &mut s.qtot_next);
+        s.dtot.clear();
+        let (mut loss, mut qsum) = (0.0f64, 0.0f64);
+        for b in 0..bs {
+            let boot = s.boot[b * m..(b + 1) * m].iter().any(|&x| x);
+            let y = s.target[b] + if boot { gamma * s.qtot_next[b] } else { 0.0 };
+            let td = s.qtot[b] - y;
+            loss += (td * td) as f64;
+            qsum += s.qtot[b] as f64;
+            s.dtot.push(2.0 * td / bs as f32);
+        }
+        team.mixer
+            .backward(&mut s.mcache, &s.dtot, &mut s.grad[nq..], &mut s.dq);
+        for r in 0..rows {
+            if !s.active[r] {
+                s.dq[r] = 0.0;
+            }
+        }
+        ((loss / bs as f64) as f32, (qsum / bs as f64) as f32)
+    };
+
+    // ---- backward through the agent network (only the taken action's output has a gradient)
+    s.dout.clear();
+    s.dout.resize(rows * na, 0.0);
+    for r in 0..rows {
+        s.dout[r * na + s.act[r]] = s.dq[r];
+    }
+    qnet.net
+        .backward(&mut s.cache, &s.dout, Some(&mut s.grad[..nq]), None);
+
+    // ---- one gradient-norm clip over agent network and mixer together, then Adam
+    let grad_norm = clip_grad_norm(&mut s.grad, config.grad_norm_clip);
+    if loss.is_finite() && grad_norm.is_finite() {
+        team.opt_q.step(&mut qnet.net.params, &s.grad[..nq]);
+        let mut at = nq;
+        for (net, opt) in team.mixer.mlps_mut().into_iter().zip(&mut team.opt_mix) {
+            let np = net.n_params();
+            opt.step(&mut net.params, &s.grad[at..at + np]);
+            at += np;
+        }
+    }
+
+    // ---- hard target updates
+    if index % config.target_update_interval == 0 {
+        team.target_net = qnet.net.clone();
+        team.target_mixer = team.mixer.clone();
+    }
+    Some(UpdateStats {
+        loss,
+        q_taken,
+        grad_norm,
+    })
+}
