@@ -144,8 +144,6 @@ fn bad_input_through_the_cli() {
         "qmix",
         "--env",
         "mpe/simple_spread",
-        "--episodes",
-        "3",
         "--seed",
         "0",
         "--out",
@@ -161,7 +159,7 @@ fn bad_input_through_the_cli() {
         ("levels=0", "`levels`"),
         ("epsilon_finish=1.5", "`epsilon_finish`"),
     ] {
-        let out = run(&["--config", cfg]);
+        let out = run(&["--episodes", "3", "--config", cfg]);
         assert!(!out.status.success());
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(want), "{cfg}: {err}");
