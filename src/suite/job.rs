@@ -1,0 +1,197 @@
+//! The one adapter between suite runs and the `eftb train|eval|infer` commands: it builds their
+//! `Args` and calls them in-process. When those commands change their flags, only this file
+//! changes.
+
+use std::path::Path;
+
+use anyhow::Result;
+use eftb_api::{EnvSpec, Params};
+use eftb_baselines::registry;
+
+use super::plan::{Job, Run};
+use crate::cli;
+
+/// The multi-character policy's learner name.
+pub const EFT_LEARNER: &str = "eft";
+
+/// `eftb train`'s default number of episodes when neither episodes nor frames are given.
+pub const DEFAULT_EPISODES: u64 = 100;
+
+/// The EFT methods `eftb eval --method` takes.
+pub const EFT_METHODS: &[&str] = &["proposed", "fce", "without", "oracle"];
+
+/// The learners `eftb train --algo` takes (the registry, `eftb algos`).
+pub fn learners() -> Vec<&'static str> {
+    registry::algos().iter().map(|e| e.name).collect()
+}
+
+/// Whether `algo` can train on `spec` (a short reason when not).
+pub fn check_learner(algo: &str, spec: &EnvSpec) -> Result<(), String> {
+    let entry = registry::find(algo).map_err(|_| {
+        format!(
+            "unknown learner `{algo}`; allowed: {}",
+            learners().join(", ")
+        )
+    })?;
+    entry.check_env(spec).map_err(|e| e.to_string())
+}
+
+/// Whether a learner's configuration table is valid for it: known keys, values in range.
+pub fn check_config(algo: &str, table: &toml::Table) -> Result<(), String> {
+    let entry = registry::find(algo).map_err(|e| e.to_string())?;
+    let json = super::file::table_json(table).to_string();
+    let no_files = |p: &str| Err(format!("{p}: files are not read from suite files"));
+    let cfg = eftb_baselines::config::apply_overrides(
+        entry.name,
+        &(entry.default_config)(),
+        &[json],
+        &no_files,
+    )
+    .map_err(|e| e.to_string())?;
+    (entry.check_config)(&cfg)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}
+
+/// Whether `imagination` is available on the environment.
+pub fn check_imagination(imagination: &str, env: &str, params: &Params) -> Result<(), String> {
+    match imagination {
+        "exact" => Ok(()),
+        "kinematic" => crate::eft::kinematic::KinematicImagination::for_driving(env, params)
+            .map(|_| ())
+            .map_err(|e| format!("kinematic needs a driving scenario: {e}")),
+        other => Err(format!("`{other}`: allowed exact, kinematic")),
+    }
+}
+
+/// Whether a learner trains in the evaluation's society (once per n and seed, `--groups n`):
+/// every learner that does not take the character as an input (BASELINES.md).
+pub fn trains_in_society(algo: &str) -> bool {
+    registry::find(algo).is_ok_and(|e| !e.character_conditioned)
+}
+
+/// Whether evaluating a baseline needs the EFT policy: no, `eftb eval --method policy` runs the
+/// baseline's policy for every agent in the society it was trained in.
+pub fn baseline_eval_needs_policy() -> bool {
+    false
+}
+
+/// The files a finished run of this kind leaves in its folder.
+pub fn outputs(job: &Job) -> &'static [&'static str] {
+    match job {
+        Job::Train { .. } => &["checkpoint.json", "train.csv"],
+        Job::Eval { .. } => &["eval.csv"],
+        Job::Infer { .. } => &["infer.csv"],
+    }
+}
+
+fn params(run: &Run) -> Vec<String> {
+    run.params.iter().map(|(k, v)| format!("{k}={v}")).collect()
+}
+
+/// Run `run` with its outputs in `dir`; the checkpoints it needs are in `runs/<dep>/`.
+pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
+    let ck = |id: &str| runs.join(id).join("checkpoint.json");
+    match &run.job {
+        Job::Train {
+            algo,
+            episodes,
+            frames,
+            steps,
+            space,
+            config,
+            groups,
+        } => cli::train::run(cli::train::Args {
+            env: run.env.clone(),
+            params: params(run),
+            algo: algo.clone(),
+            episodes: *episodes,
+            frames: *frames,
+            steps: *steps,
+            seed: run.seed,
+            out: dir.to_path_buf(),
+            space: space.clone(),
+            groups: *groups,
+            config: config.iter().cloned().collect(),
+            relabel: None,
+            checkpoint_every: 0,
+        }),
+        Job::Eval {
+            method,
+            groups,
+            seeds,
+            steps,
+            observe_steps,
+            iterations,
+            restarts,
+            noise,
+            imagination,
+            thinkers,
+            policy,
+            baseline,
+        } => {
+            let eft = EFT_METHODS.contains(&method.as_str());
+            let (checkpoint, m, groups) = if eft {
+                let p = policy
+                    .as_deref()
+                    .ok_or_else(|| anyhow::anyhow!("evaluation needs the EFT policy's run"))?;
+                (ck(p), method.as_str(), Some(*groups))
+            } else {
+                let b = baseline
+                    .as_deref()
+                    .ok_or_else(|| anyhow::anyhow!("baseline `{method}` without a training run"))?;
+                // The baseline's own training society (it was trained with --groups n).
+                (ck(b), "policy", None)
+            };
+            cli::eval::run(cli::eval::Args {
+                checkpoint,
+                env: run.env.clone(),
+                params: params(run),
+                method: cli::eval::EvalMethod::parse(m).map_err(anyhow::Error::msg)?,
+                groups,
+                seeds: *seeds,
+                out: dir.join("eval.csv"),
+                seed: run.seed,
+                steps: *steps,
+                thinkers: match thinkers.as_str() {
+                    "all" => crate::eft::think::Thinkers::All,
+                    _ => crate::eft::think::Thinkers::One,
+                },
+                // 0: not used by this method (see plan.rs); eftb eval wants >= 1.
+                observe_steps: (*observe_steps).max(1),
+                iterations: (*iterations).max(1),
+                restarts: (*restarts).max(1),
+                noise: *noise as f32,
+                imagination: imagination.clone(),
+                without_checkpoint: None,
+            })
+        }
+        Job::Infer {
+            character,
+            steps,
+            iterations,
+            noise,
+            agent,
+            policy,
+            ..
+        } => cli::infer::run(cli::infer::Args {
+            checkpoint: ck(policy),
+            env: run.env.clone(),
+            params: params(run),
+            character: character
+                .iter()
+                .map(|c| c.to_string())
+                .collect::<Vec<_>>()
+                .join(","),
+            steps: *steps,
+            iterations: *iterations,
+            noise: *noise as f32,
+            seed: run.seed,
+            out: dir.join("infer.csv"),
+            agent: agent.map(|a| a as usize),
+            lr: 1e-2,
+            sigma: 0.4,
+            restarts: 1,
+        }),
+    }
+}
