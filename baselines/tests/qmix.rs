@@ -540,3 +540,21 @@ fn a_non_finite_td_loss_stops_training_naming_it() {
     assert!(good < 200, "{e}");
     assert!(learner.updates() > 0);
 }
+
+#[test]
+fn greedy_and_random_choices_skip_masked_actions() {
+    let grid = eftb_baselines::qmix::ActionGrid {
+        continuous: None,
+        levels: 0,
+        discrete: Some(DiscreteSpace::new(3)),
+    };
+    let mask = [true, false, true];
+    assert_eq!(greedy(&[1.0, 9.0, 3.0], &grid, &mask), 2);
+    assert_eq!(greedy(&[1.0, 9.0, 3.0], &grid, &[]), 1);
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let picks: Vec<usize> = (0..200)
+        .map(|_| eftb_baselines::qmix::random_action(&grid, &mask, &mut rng))
+        .collect();
+    assert!(picks.iter().all(|&a| a != 1));
+    assert!(picks.contains(&0) && picks.contains(&2));
+}
