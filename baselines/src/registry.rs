@@ -124,6 +124,8 @@ pub fn builtin() -> Vec<AlgoEntry> {
     vec![
         crate::td3::entry_eft(),
         crate::td3::entry_td3(),
+        crate::mappo::entry_mappo(),
+        crate::mappo::entry_ippo(),
         crate::qmix::entry_qmix(),
         crate::qmix::entry_vdn(),
         crate::qmix::entry_iql(),
