@@ -222,6 +222,10 @@ fn masked_actions_are_never_taken_and_leave_the_max() {
     let qmix = train_two_step(MixerKind::Qmix, true, 700, 3);
     let mut env = TwoStep::new(true);
     assert_eq!(greedy_team_return(&qmix.policy, &mut env), 7.0);
+    // The harness's evaluator asks the policy for masked choices (`act_masked`): the same.
+    let mut agent = PolicyAgent::new(&qmix.policy);
+    let out = run_episode(&mut env, 0, 2, &[vec![1.0], vec![1.0]], &mut agent).unwrap();
+    assert_eq!(out.returns.iter().sum::<f32>(), 7.0);
 }
 
 // ---------------------------------------------------------------- the mixer

@@ -184,8 +184,8 @@ impl Policy for QmixPolicy {
         self.team_q(agent).obs_dim
     }
 
-    /// The arg-max action (all actions allowed: a policy has no access to the environment's
-    /// mask; the learner's own acting respects it), or with `explore` epsilon-greedy.
+    /// The arg-max action over all actions (see [`Policy::act_masked`] for masked choices), or
+    /// with `explore` epsilon-greedy.
     fn act(
         &self,
         agent: usize,
@@ -204,6 +204,27 @@ impl Policy for QmixPolicy {
         t.input(obs, agent, &mut scratch.input);
         let q = t.net.forward(&scratch.input, 1, &mut scratch.cache);
         t.grid.action(greedy(q, &t.grid, &[]))
+    }
+
+    /// The arg-max over the actions whose discrete part `mask` allows.
+    fn act_masked(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        _character: &[f32],
+        mask: &[bool],
+        scratch: &mut Scratch,
+    ) -> Action {
+        let t = self.team_q(agent);
+        scratch.input.clear();
+        t.input(obs, agent, &mut scratch.input);
+        let q = t.net.forward(&scratch.input, 1, &mut scratch.cache);
+        let mask = if mask.len() == t.grid.n_disc() {
+            mask
+        } else {
+            &[]
+        };
+        t.grid.action(greedy(q, &t.grid, mask))
     }
 
     fn to_json(&self) -> serde_json::Value {
