@@ -9,6 +9,8 @@
 //!   the character at sampling time (and can be relabelled with a fresh one).
 //! * [`td3`]: multi-character TD3 with hybrid actions (the paper's Algorithm 1); with an empty
 //!   character it is plain TD3, the "without EFT" learner.
+//! * [`maddpg`]: MADDPG and independent DDPG (`iddpg`) with tanh-scaled continuous and
+//!   straight-through Gumbel-softmax discrete action heads, on any action space.
 //! * [`mappo`]: MAPPO and IPPO (on-policy; Gaussian, categorical and hybrid product actions),
 //!   rollouts from environment copies stepped in parallel with rayon.
 //! * [`qmix`]: QMIX, VDN and IQL (value decomposition; continuous parts on a grid).
@@ -24,6 +26,7 @@ pub mod adam;
 pub mod character;
 pub mod config;
 pub mod learner;
+pub mod maddpg;
 pub mod mappo;
 pub mod nn;
 pub mod policy;
