@@ -6,7 +6,7 @@
 //! on the continuous part ([`ActionGrid`], `levels` per dimension; for `driving/ring` 7
 //! acceleration levels x 3 lane choices = 21 actions). Acting is epsilon-greedy with a linear
 //! schedule over frames, respecting [`eftb_api::Env::action_mask`]. Finished episodes go to an
-//! episode replay; each update ([`update`]) samples episodes (or transitions), takes double-Q
+//! episode replay; each update (`update.rs`) samples episodes (or transitions), takes double-Q
 //! targets from a hard-updated target network (masked next actions excluded from the max) and
 //! mixes the team's utilities with the monotonic hypernetwork mixer ([`Mixer`], `qmix`), their
 //! sum (`vdn`) or not at all (`iql`: one TD error per agent on its own reward). QMIX and VDN
