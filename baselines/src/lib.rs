@@ -13,6 +13,7 @@
 //!   straight-through Gumbel-softmax discrete action heads, on any action space.
 //! * [`mappo`]: MAPPO and IPPO (on-policy; Gaussian, categorical and hybrid product actions),
 //!   rollouts from environment copies stepped in parallel with rayon.
+//! * [`qmix`]: QMIX, VDN and IQL (value decomposition; continuous parts on a grid).
 //! * The seam every learner plugs into: [`policy`] (the [`Policy`] a learner gives back, and the
 //!   [`CharacterModel`] inference needs), [`learner`] (the [`Learner`] trait and the one training
 //!   loop), [`runner`] (the one episode loop, characters and societies), [`config`]
@@ -29,6 +30,7 @@ pub mod maddpg;
 pub mod mappo;
 pub mod nn;
 pub mod policy;
+pub mod qmix;
 pub mod registry;
 pub mod replay;
 pub mod runner;

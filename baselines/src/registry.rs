@@ -131,6 +131,9 @@ pub fn builtin() -> Vec<AlgoEntry> {
         crate::maddpg::entry_iddpg(),
         crate::mappo::entry_mappo(),
         crate::mappo::entry_ippo(),
+        crate::qmix::entry_qmix(),
+        crate::qmix::entry_vdn(),
+        crate::qmix::entry_iql(),
     ]
 }
 
