@@ -256,3 +256,23 @@ pub fn team_layout(spec: &EnvSpec, algo: &str) -> Result<Vec<(String, Vec<usize>
     }
     Ok(teams)
 }
+
+/// Check a network loaded from a checkpoint: its weights (count, finiteness) and the input and
+/// output sizes the policy needs. `what` names it in the error (`actor of team 0`).
+pub fn check_network(
+    what: &str,
+    net: &crate::nn::Mlp,
+    input: usize,
+    output: usize,
+) -> Result<(), LearnerError> {
+    net.validate()
+        .map_err(|e| LearnerError::Checkpoint(format!("{what}: {e}")))?;
+    if net.input_dim() != input || net.output_dim() != output {
+        return Err(LearnerError::Checkpoint(format!(
+            "{what} is {} -> {} but the policy needs {input} -> {output}",
+            net.input_dim(),
+            net.output_dim()
+        )));
+    }
+    Ok(())
+}

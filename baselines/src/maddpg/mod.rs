@@ -542,18 +542,12 @@ fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
     let p: MaddpgPolicy = serde_json::from_value(v.clone())
         .map_err(|e| LearnerError::Checkpoint(format!("MADDPG policy: {e}")))?;
     for (u, a) in p.units.iter().enumerate() {
-        a.actor
-            .validate()
-            .map_err(|e| LearnerError::Checkpoint(format!("actor of unit {u}: {e}")))?;
-        if a.actor.input_dim() != a.input_dim() || a.actor.output_dim() != a.act_dim() {
-            return Err(LearnerError::Checkpoint(format!(
-                "actor of unit {u} is {} -> {} but the policy needs {} -> {}",
-                a.actor.input_dim(),
-                a.actor.output_dim(),
-                a.input_dim(),
-                a.act_dim()
-            )));
-        }
+        crate::learner::check_network(
+            &format!("actor of unit {u}"),
+            &a.actor,
+            a.input_dim(),
+            a.act_dim(),
+        )?;
     }
     if p.unit_of.iter().any(|&u| u >= p.units.len()) {
         return Err(LearnerError::Checkpoint(

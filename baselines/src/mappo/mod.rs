@@ -417,18 +417,12 @@ fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
     let p: MappoPolicy = serde_json::from_value(v.clone())
         .map_err(|e| LearnerError::Checkpoint(format!("MAPPO policy: {e}")))?;
     for (t, a) in p.teams.iter().enumerate() {
-        a.actor
-            .validate()
-            .map_err(|e| LearnerError::Checkpoint(format!("actor of team {t}: {e}")))?;
-        if a.actor.input_dim() != a.input_dim() || a.actor.output_dim() != a.out_dim() {
-            return Err(LearnerError::Checkpoint(format!(
-                "actor of team {t} is {} -> {} but the policy needs {} -> {}",
-                a.actor.input_dim(),
-                a.actor.output_dim(),
-                a.input_dim(),
-                a.out_dim()
-            )));
-        }
+        crate::learner::check_network(
+            &format!("actor of team {t}"),
+            &a.actor,
+            a.input_dim(),
+            a.out_dim(),
+        )?;
         if a.log_std.len() != a.cont_dim() || a.log_std.iter().any(|v| !v.is_finite()) {
             return Err(LearnerError::Checkpoint(format!(
                 "actor of team {t}: log_std needs {} finite values, found {:?}",

@@ -509,18 +509,12 @@ fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
     let p: Td3Policy = serde_json::from_value(v.clone())
         .map_err(|e| LearnerError::Checkpoint(format!("TD3 policy: {e}")))?;
     for (t, a) in p.teams.iter().enumerate() {
-        a.actor
-            .validate()
-            .map_err(|e| LearnerError::Checkpoint(format!("actor of team {t}: {e}")))?;
-        if a.actor.input_dim() != a.input_dim() || a.actor.output_dim() != a.act_dim() {
-            return Err(LearnerError::Checkpoint(format!(
-                "actor of team {t} is {} -> {} but the policy needs {} -> {}",
-                a.actor.input_dim(),
-                a.actor.output_dim(),
-                a.input_dim(),
-                a.act_dim()
-            )));
-        }
+        crate::learner::check_network(
+            &format!("actor of team {t}"),
+            &a.actor,
+            a.input_dim(),
+            a.act_dim(),
+        )?;
     }
     if p.team_of.iter().any(|&t| t >= p.teams.len()) {
         return Err(LearnerError::Checkpoint(
