@@ -518,3 +518,54 @@ fn kill_9_mid_suite_then_resume() {
     run_suite(&s, &clean, &opts(2)).unwrap();
     assert_eq!(result_files(&dir), result_files(&clean));
 }
+
+/// `without:<learner>`: the paper's "without EFT" comparison, another learner's policy as the
+/// focal agent among the EFT-policy society. It depends on both training runs, runs, and its
+/// focal agent is not the EFT policy's (the returns differ from `without`'s, same societies).
+#[test]
+fn without_another_learner_as_the_focal_agent() {
+    let text = TOY
+        .replace(
+            r#"methods = ["proposed", "fce", "without", "oracle"]"#,
+            r#"methods = ["without", "without:td3"]"#,
+        )
+        .replace("seeds = [0, 1]", "seeds = [0]")
+        .replace("groups = [1, 2]", "groups = [2]");
+    let s = parse(&text).unwrap();
+    let runs = expand(&s);
+    let w = runs
+        .iter()
+        .find(|r| r.id == "line.eval.without-td3.n2.s0")
+        .expect("a without-td3 run");
+    assert_eq!(
+        w.deps,
+        vec![
+            "line.train.eft.s0".to_string(),
+            "line.train.td3.n2.s0".to_string()
+        ]
+    );
+    // Refused: an unlisted learner, the EFT learner itself, an unknown method.
+    for (m, want) in [
+        ("without:maddpg", "another of `learners` (td3)"),
+        ("without:eft", "another of `learners`"),
+        ("sideways", "or without:<learner>"),
+    ] {
+        let bad = text.replace("\"without:td3\"", &format!("\"{m}\""));
+        let e = parse(&bad).unwrap_err();
+        assert!(e.contains("methods") && e.contains(want), "{m}: {e}");
+    }
+    let out = fresh("without-td3");
+    let summary = run_suite(&s, &out, &opts(2)).unwrap();
+    assert_eq!(summary.failed, 0, "{summary:?}");
+    let read =
+        |id: &str| std::fs::read_to_string(out.join("runs").join(id).join("eval.csv")).unwrap();
+    let (a, b) = (
+        read("line.eval.without.n2.s0"),
+        read("line.eval.without-td3.n2.s0"),
+    );
+    assert_eq!(a.lines().count(), b.lines().count());
+    assert_ne!(a, b, "the focal agent's policy must change the episode");
+    let report = eftb::report::build(&out, &out.join("report")).unwrap();
+    let scores = std::fs::read_to_string(report.join("scores.csv")).unwrap();
+    assert!(scores.contains("without:td3"), "{scores}");
+}

@@ -51,7 +51,8 @@ pub struct Experiment {
     pub seeds: Spanned<Vec<u64>>,
     /// Learners to train (`eft` is the multi-character policy; the others are baselines).
     pub learners: Vec<Spanned<String>>,
-    /// EFT methods evaluated with the `eft` policy (proposed, fce, without, oracle).
+    /// EFT methods evaluated with the `eft` policy (proposed, fce, without, oracle), and
+    /// `without:<learner>`: the focal agent acts with another listed learner's policy.
     #[serde(default)]
     pub methods: Vec<Spanned<String>>,
     /// Diversity levels n (character groups) the policies are evaluated in.
@@ -372,14 +373,33 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
         }
     }
     for m in &e.methods {
-        if !job::EFT_METHODS.contains(&m.get_ref().as_str()) {
+        if let Some(l) = job::without_learner(m.get_ref()) {
+            if l == job::EFT_LEARNER || !learners.contains(l) {
+                return Err(cx.err(
+                    m.span(),
+                    "methods",
+                    format!(
+                        "`{}`: the focal agent's learner must be another of `learners` ({})",
+                        m.get_ref(),
+                        learners
+                            .iter()
+                            .filter(|x| *x != job::EFT_LEARNER)
+                            .cloned()
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                ));
+            }
+        } else if !job::EFT_METHODS.contains(&m.get_ref().as_str()) {
             return Err(cx.err(
                 m.span(),
                 "methods",
                 format!(
-                    "unknown method `{}`; allowed: {}",
+                    "unknown method `{}`; allowed: {}, or {}<learner> (the focal agent acts \
+                     with another learner's policy, not thinking ahead)",
                     m.get_ref(),
-                    job::EFT_METHODS.join(", ")
+                    job::EFT_METHODS.join(", "),
+                    job::WITHOUT_PREFIX
                 ),
             ));
         }

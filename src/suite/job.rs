@@ -20,6 +20,26 @@ pub const DEFAULT_EPISODES: u64 = 100;
 /// The EFT methods `eftb eval --method` takes.
 pub const EFT_METHODS: &[&str] = &["proposed", "fce", "without", "oracle"];
 
+/// The prefix of the paper's "without EFT" comparison with another learner as the focal agent:
+/// `without:td3` evaluates `eftb eval --method without --without-checkpoint <td3's run>`, the
+/// focal agent acting with plain TD3's policy among the EFT-policy society.
+pub const WITHOUT_PREFIX: &str = "without:";
+
+/// The learner of a `without:<learner>` method, if `method` is one.
+pub fn without_learner(method: &str) -> Option<&str> {
+    method.strip_prefix(WITHOUT_PREFIX)
+}
+
+/// Whether `method` runs with the EFT policy's society (an EFT method or `without:<learner>`).
+pub fn runs_eft_society(method: &str) -> bool {
+    EFT_METHODS.contains(&method) || without_learner(method).is_some()
+}
+
+/// The part of a run id that names the method (`without:td3` -> `without-td3`).
+pub fn method_id(method: &str) -> String {
+    method.replace(':', "-")
+}
+
 /// The learners `eftb train --algo` takes (the registry, `eftb algos`).
 pub fn learners() -> Vec<&'static str> {
     registry::algos().iter().map(|e| e.name).collect()
@@ -132,12 +152,24 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             policy,
             baseline,
         } => {
-            let eft = EFT_METHODS.contains(&method.as_str());
+            let eft = runs_eft_society(method);
+            // `without:<learner>`: the focal agent acts with that learner's policy.
+            let without_checkpoint = match without_learner(method) {
+                Some(_) => Some(ck(baseline.as_deref().ok_or_else(|| {
+                    anyhow::anyhow!("`{method}` without the learner's training run")
+                })?)),
+                None => None,
+            };
+            let m = if without_checkpoint.is_some() {
+                "without"
+            } else {
+                method.as_str()
+            };
             let (checkpoint, m, groups) = if eft {
                 let p = policy
                     .as_deref()
                     .ok_or_else(|| anyhow::anyhow!("evaluation needs the EFT policy's run"))?;
-                (ck(p), method.as_str(), Some(*groups))
+                (ck(p), m, Some(*groups))
             } else {
                 let b = baseline
                     .as_deref()
@@ -165,7 +197,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
                 restarts: (*restarts).max(1),
                 noise: *noise as f32,
                 imagination: imagination.clone(),
-                without_checkpoint: None,
+                without_checkpoint,
             })
         }
         Job::Infer {

@@ -200,7 +200,12 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
             for &seed in e.seeds.get_ref() {
                 for &n in &groups {
                     for method in method_names(e) {
-                        let is_eft = job::EFT_METHODS.contains(&method.as_str());
+                        let is_eft = job::runs_eft_society(&method);
+                        // The learner whose training run the method needs: a baseline's own,
+                        // or the focal agent's of `without:<learner>`.
+                        let learner = job::without_learner(&method)
+                            .map(str::to_string)
+                            .or_else(|| (!is_eft).then(|| method.clone()));
                         // Observation noise only changes what `proposed` infers from.
                         let noises: Vec<f64> = if method == "proposed" {
                             ev.noise.get_ref().clone()
@@ -214,18 +219,14 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                                 .then(|| eft_id(seed))
                                 .filter(|_| has_eft);
                             deps.extend(policy.clone());
-                            let baseline = (!is_eft).then(|| {
-                                train_id(
-                                    &method,
-                                    job::trains_in_society(&method).then_some(n),
-                                    seed,
-                                )
-                            });
+                            let baseline = learner
+                                .as_deref()
+                                .map(|l| train_id(l, job::trains_in_society(l).then_some(n), seed));
                             deps.extend(baseline.clone());
                             let id = if infers {
                                 format!("{exp}.eval.{method}.n{n}.x{}.s{seed}", num_id(noise))
                             } else {
-                                format!("{exp}.eval.{method}.n{n}.s{seed}")
+                                format!("{exp}.eval.{}.n{n}.s{seed}", job::method_id(&method))
                             };
                             let seeds = *ev.seeds.get_ref();
                             let observe = if infers {
