@@ -6,6 +6,7 @@ use clap::Parser;
 use eftb::cli;
 
 fn main() -> ExitCode {
+    restore_sigpipe();
     let result = cli::run(cli::Cli::parse());
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -13,5 +14,15 @@ fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::from(2)
         }
+    }
+}
+
+/// Rust ignores SIGPIPE, so `println!` into a closed pipe (`eftb envs | head -1`) panics.
+/// A command-line tool should instead end quietly, as `cat` does: restore the default action.
+fn restore_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called first thing in `main`, before any thread exists; SIG_DFL is a valid action.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
