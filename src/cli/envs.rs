@@ -12,12 +12,19 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    for sc in registry::scenarios() {
-        if let Some(f) = &args.filter {
-            if !sc.id.contains(f.as_str()) {
-                continue;
-            }
-        }
+    let all = registry::scenarios();
+    let shown: Vec<_> = all
+        .iter()
+        .filter(|sc| args.filter.as_ref().map_or(true, |f| sc.id.contains(f.as_str())))
+        .collect();
+    if shown.is_empty() {
+        anyhow::bail!(
+            "no scenario id contains '{}' (run `eftb envs` without a filter to list all {})",
+            args.filter.as_deref().unwrap_or_default(),
+            all.len()
+        );
+    }
+    for sc in shown {
         println!("{}  {}", sc.id, sc.description);
         match sc.build(&Params::new()) {
             Ok(env) => {
