@@ -32,18 +32,32 @@ impl Summary {
     pub fn contains(&self, x: f64) -> bool {
         x >= self.low() && x <= self.high()
     }
+
+    /// `mean ± half-width` with `num` formatting each number; with fewer than two samples
+    /// there is no interval, and the text says so (`mean (n = 1, no interval)`), never `± inf`.
+    pub fn mean_pm(&self, num: impl Fn(f64) -> String) -> String {
+        mean_pm(self.mean, self.half_width, self.n, num)
+    }
+}
+
+/// `mean ± half_width` of `n` samples, or `mean (n = 1, no interval)` where the half-width is
+/// infinite (fewer than two samples); see [`Summary::mean_pm`].
+pub fn mean_pm(mean: f64, half_width: f64, n: usize, num: impl Fn(f64) -> String) -> String {
+    if half_width.is_finite() {
+        format!("{} ± {}", num(mean), num(half_width))
+    } else {
+        format!("{} (n = {n}, no interval)", num(mean))
+    }
 }
 
 impl std::fmt::Display for Summary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{:.4} ± {:.4} ({:.0}% CI, n = {})",
-            self.mean,
-            self.half_width,
-            self.level * 100.0,
-            self.n
-        )
+        let text = self.mean_pm(|v| format!("{v:.4}"));
+        if self.half_width.is_finite() {
+            write!(f, "{text} ({:.0}% CI, n = {})", self.level * 100.0, self.n)
+        } else {
+            write!(f, "{text}")
+        }
     }
 }
 
@@ -330,6 +344,15 @@ mod tests {
         assert!((s.half_width - expect).abs() < 1e-5, "{}", s.half_width);
         assert!(s.contains(5.0) && !s.contains(8.0));
         assert!(ci95(&[1.0]).half_width.is_infinite());
+    }
+
+    #[test]
+    fn one_sample_prints_no_interval_not_infinity() {
+        let one = ci95(&[2.5]).to_string();
+        assert_eq!(one, "2.5000 (n = 1, no interval)");
+        assert!(!one.contains("inf") && !one.contains('±'), "{one}");
+        let two = ci95(&[1.0, 3.0]).to_string();
+        assert!(two.starts_with("2.0000 ± ") && two.ends_with("(95% CI, n = 2)"), "{two}");
     }
 
     #[test]

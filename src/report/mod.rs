@@ -697,13 +697,8 @@ fn experiments(data: &Data) -> Vec<String> {
 
 fn cell_text(c: &Cell, md: bool) -> String {
     let s = &c.summary;
-    let hw = if s.half_width.is_finite() {
-        format!(" ± {}", svg::fmt_num(s.half_width))
-    } else {
-        String::new()
-    };
     let mark = if c.significant() { " †" } else { "" };
-    let body = format!("{}{hw}{mark}", svg::fmt_num(s.mean));
+    let body = format!("{}{mark}", s.mean_pm(svg::fmt_num));
     match (c.best, md) {
         (true, true) => format!("**{body}**"),
         (true, false) => format!("<b>{}</b>", esc(&body)),
@@ -1281,14 +1276,13 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
             for (t, x, pts) in l1 {
                 if let Some((_, p, n)) = pts.last() {
                     let r = reach_rows.iter().find(|r| r.steps == *t && r.noise == *x);
-                    let first = r.and_then(|r| r.first).map_or("–".to_string(), |s| {
-                        format!("{} ± {}", svg::fmt_num(s.mean), svg::fmt_num(s.half_width))
-                    });
+                    let first = r
+                        .and_then(|r| r.first)
+                        .map_or("–".to_string(), |s| s.mean_pm(svg::fmt_num));
                     let _ = writeln!(
                         md,
-                        "| {t} | {x} | {} ± {} | {n} | {}/{n} | {first} |",
-                        svg::fmt_num(p.y),
-                        svg::fmt_num((p.hi - p.y).abs()),
+                        "| {t} | {x} | {} | {n} | {}/{n} | {first} |",
+                        stats::mean_pm(p.y, p.hi - p.y, *n, svg::fmt_num),
                         r.map_or(0, |r| r.reached)
                     );
                 }
@@ -1355,12 +1349,8 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
         if !nz.is_empty() && nz.len() > 1 {
             let _ = writeln!(md, "Noise study (`noise.csv`):\n\n| noise | inference accuracy % | proposed return |\n|---|---|---|");
             for r in nz {
-                let a = r.accuracy.map_or("–".into(), |s| {
-                    format!("{} ± {}", svg::fmt_num(s.mean), svg::fmt_num(s.half_width))
-                });
-                let w = r.reward.map_or("–".into(), |s| {
-                    format!("{} ± {}", svg::fmt_num(s.mean), svg::fmt_num(s.half_width))
-                });
+                let a = r.accuracy.map_or("–".into(), |s| s.mean_pm(svg::fmt_num));
+                let w = r.reward.map_or("–".into(), |s| s.mean_pm(svg::fmt_num));
                 let _ = writeln!(md, "| {} | {a} | {w} |", r.noise);
             }
             md.push('\n');
