@@ -84,7 +84,29 @@ pub fn read_actions(path: &Path, spec: &EnvSpec) -> Result<Vec<Vec<Action>>> {
             })?),
             None => None,
         };
+        if let (Some(v), None) = (discrete, &aspec.discrete) {
+            bail!(
+                "actions CSV row {row}: column 'discrete' is {v}, but agent {agent}'s action space ({}) has no discrete part; leave the cell empty",
+                aspec.describe()
+            );
+        }
         let dim = aspec.continuous_dim();
+        // Cells past the agent's continuous dimension must be empty (other agents of a mixed
+        // fleet may use those columns): a value there would otherwise be ignored silently.
+        for (k, &c) in cont_cols.iter().enumerate().skip(dim) {
+            if !field(c).is_empty() {
+                let what = if dim == 0 {
+                    "is discrete-only, it takes no continuous values".to_string()
+                } else {
+                    format!("takes {dim} continuous values (columns a0..a{})", dim - 1)
+                };
+                bail!(
+                    "actions CSV row {row}: column 'a{k}' is '{}', but agent {agent}'s action space ({}) {what}; leave the cell empty",
+                    field(c),
+                    aspec.describe()
+                );
+            }
+        }
         if dim > cont_cols.len() {
             bail!(
                 "actions CSV row {row}: agent {agent} needs {dim} continuous values (columns a0..a{}), the file has {}",

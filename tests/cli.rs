@@ -119,3 +119,152 @@ fn replay_from_state_and_actions() {
         rows[3]
     );
 }
+
+/// `eftb envs | head -1`: a reader that closes the pipe early ends the command quietly
+/// (killed by SIGPIPE, as `cat` is), never with a panic from `println!`.
+#[cfg(unix)]
+#[test]
+fn closed_pipe_ends_quietly() {
+    use std::io::{BufRead, BufReader};
+    use std::os::fd::{FromRawFd, OwnedFd};
+    use std::os::unix::process::ExitStatusExt;
+    use std::process::{Command, Stdio};
+    let check = |status: std::process::ExitStatus, stderr: &[u8]| {
+        let stderr = String::from_utf8_lossy(stderr);
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert!(
+            status.success() || status.signal() == Some(libc::SIGPIPE),
+            "{status:?}: {stderr}"
+        );
+    };
+    // A pipe whose reader is closed before the first write: deterministic, whatever the
+    // pipe's buffer size.
+    let mut fds = [0; 2];
+    // SAFETY: `fds` has room for the two descriptors `pipe` writes.
+    assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
+    // SAFETY: both descriptors were just opened by `pipe` and are owned here only.
+    let (reader, writer) = unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
+    drop(reader);
+    let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
+        .arg("envs")
+        .stdout(Stdio::from(writer))
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{:?}", out.status);
+    check(out.status, &out.stderr);
+    // As `head -1` does: read one line, then close.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_eftb"))
+        .arg("envs")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert!(line.contains('/'), "{line}");
+    let out = child.wait_with_output().unwrap();
+    check(out.status, &out.stderr);
+}
+
+#[test]
+fn envs_filter_matching_nothing_says_so_and_exits_2() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_eftb"))
+        .args(["envs", "nomatch"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(out.stdout.is_empty());
+    assert!(err.contains("no scenario id contains 'nomatch'") && err.contains("`eftb envs`"), "{err}");
+    // A filter that matches lists only the matching scenarios.
+    let (ok, out, err) = eftb(&["envs", "toy/"]);
+    assert!(ok && out.contains("toy/line") && !out.contains("driving/ring"), "{err}");
+}
+
+#[test]
+fn one_episode_prints_no_interval_not_infinity() {
+    let (ok, out, err) = eftb(&["rollout", "--env", "toy/line", "--episodes", "1"]);
+    assert!(ok, "{err}");
+    assert!(out.contains("(n = 1, no interval)"), "{out}");
+    assert!(!out.contains("inf") && !out.contains('±'), "{out}");
+}
+
+/// Values the action space has no room for are refused, naming the row and column, before
+/// anything is written: extra `aN` columns, continuous values on a discrete-only space, and a
+/// discrete value on a space without one.
+#[test]
+fn replay_refuses_values_the_action_space_cannot_take() {
+    let init = tmp("refuse_init.json");
+    std::fs::write(&init, r#"{"x":[0.0,0.5],"goal":[1.0,-1.0],"step":0}"#).unwrap();
+    let run_with = |env: &str, extra: &[&str], actions: &str| {
+        let acts = tmp("refuse_acts.csv");
+        std::fs::write(&acts, actions).unwrap();
+        let out = tmp("refuse_traj.csv");
+        let _ = std::fs::remove_file(&out);
+        let mut args = vec![
+            "replay",
+            "--env",
+            env,
+            "--init",
+            init.to_str().unwrap(),
+            "--actions",
+            acts.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let (ok, _, err) = eftb(&args);
+        assert!(!ok, "accepted {actions:?} on {env}");
+        assert!(!out.exists(), "wrote a trajectory for refused actions");
+        assert!(!err.contains("panicked"), "{err}");
+        err
+    };
+    let run = |env: &str, actions: &str| run_with(env, &[], actions);
+    // toy/line: box[1] + discrete; a1 is beyond its one continuous value.
+    let err = run(
+        "toy/line",
+        "step,agent,discrete,a0,a1\n0,0,0,1.0,0.5\n0,1,0,-1.0,\n",
+    );
+    assert!(
+        err.contains("row 2") && err.contains("column 'a1'") && err.contains("a0..a0"),
+        "{err}"
+    );
+    // An empty extra column is fine (a mixed fleet may leave it empty for some agents).
+    let acts = tmp("ok_acts.csv");
+    std::fs::write(&acts, "step,agent,discrete,a0,a1\n0,0,0,1.0,\n0,1,0,-1.0,\n").unwrap();
+    let out = tmp("ok_traj.csv");
+    let (ok, _, err) = eftb(&[
+        "replay",
+        "--env",
+        "toy/line",
+        "--init",
+        init.to_str().unwrap(),
+        "--actions",
+        acts.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    // mpe/simple_spread: discrete {0..4} only; a continuous value in a0 is refused.
+    let err = run(
+        "mpe/simple_spread",
+        "step,agent,discrete,a0\n0,0,1,0.5\n0,1,1,\n0,2,1,\n",
+    );
+    assert!(
+        err.contains("row 2") && err.contains("column 'a0'") && err.contains("discrete-only"),
+        "{err}"
+    );
+    // With continuous actions (box[5], no discrete part) a discrete value is refused.
+    let err = run_with(
+        "mpe/simple_spread",
+        &["--param", "continuous_actions=true"],
+        "step,agent,discrete,a0,a1,a2,a3,a4\n0,0,,0,0,0,0,0\n0,1,2,0,0,0,0,0\n0,2,,0,0,0,0,0\n",
+    );
+    assert!(
+        err.contains("row 3") && err.contains("column 'discrete'") && err.contains("no discrete part"),
+        "{err}"
+    );
+}
