@@ -215,6 +215,21 @@ impl V1 {
     }
 }
 
+/// The path (`policy.teams[0].actor.params[3]`) of the first `null` inside `v`.
+fn first_null(v: &Value, at: &str) -> Option<String> {
+    match v {
+        Value::Null => Some(at.to_string()),
+        Value::Array(xs) => xs
+            .iter()
+            .enumerate()
+            .find_map(|(i, x)| first_null(x, &format!("{at}[{i}]"))),
+        Value::Object(m) => m
+            .iter()
+            .find_map(|(k, x)| first_null(x, &format!("{at}.{k}"))),
+        _ => None,
+    }
+}
+
 impl Checkpoint {
     /// A checkpoint of `learner` trained on `spec`.
     #[allow(clippy::too_many_arguments)]
@@ -295,8 +310,15 @@ impl Checkpoint {
 
     /// The policy, loaded by its learner's registry entry.
     pub fn load_policy(&self) -> Result<Box<dyn Policy>, CheckpointError> {
-        let p = (self.entry()?.load_policy)(&self.policy)
-            .map_err(|e| CheckpointError::Invalid(e.to_string()))?;
+        let p = (self.entry()?.load_policy)(&self.policy).map_err(|e| {
+            // JSON has no NaN or infinity: serde writes a non-finite weight as `null`.
+            match first_null(&self.policy, "policy") {
+                Some(at) => CheckpointError::Invalid(format!(
+                    "{at} is null: a non-finite weight (NaN or infinity) was saved there; {e}"
+                )),
+                None => CheckpointError::Invalid(e.to_string()),
+            }
+        })?;
         if p.n_agents() != self.env.n_agents {
             return Err(CheckpointError::Invalid(format!(
                 "the policy acts for {} agents, the environment record has {}",

@@ -190,8 +190,72 @@ impl EpisodeOutcome {
     }
 }
 
+/// A non-finite observation value stops the episode, naming the step, the agent and the index
+/// (a policy fed NaN would act NaN, and a learner would learn from it silently).
+fn check_observation(step: usize, agent: usize, obs: &[f32]) -> Result<(), EnvError> {
+    match obs.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(k) => Err(EnvError::NonFiniteOutput {
+            step,
+            agent,
+            quantity: format!("observation[{k}] from the environment"),
+            value: obs[k],
+        }),
+    }
+}
+
+/// A non-finite action of an active agent (a policy that output NaN) stops the episode before
+/// the environment sees it, naming the step and the agent.
+fn check_actions(step: usize, active: &[bool], actions: &[Action]) -> Result<(), EnvError> {
+    for (agent, a) in actions.iter().enumerate() {
+        if !active.get(agent).copied().unwrap_or(false) {
+            continue;
+        }
+        if let Some(k) = a.continuous.iter().position(|v| !v.is_finite()) {
+            return Err(EnvError::NonFiniteOutput {
+                step,
+                agent,
+                quantity: format!("action[{k}] from the policy"),
+                value: a.continuous[k],
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A non-finite reward component or fixed reward stops the episode, named as above.
+fn check_rewards(
+    spec: &EnvSpec,
+    step: usize,
+    agent: usize,
+    comps: &[f32],
+    fixed: f32,
+) -> Result<(), EnvError> {
+    if let Some(k) = comps.iter().position(|v| !v.is_finite()) {
+        return Err(EnvError::NonFiniteOutput {
+            step,
+            agent,
+            quantity: format!(
+                "reward component '{}'",
+                spec.reward_components.get(k).map_or("?", String::as_str)
+            ),
+            value: comps[k],
+        });
+    }
+    if !fixed.is_finite() {
+        return Err(EnvError::NonFiniteOutput {
+            step,
+            agent,
+            quantity: "fixed reward".into(),
+            value: fixed,
+        });
+    }
+    Ok(())
+}
+
 /// Run one episode of at most `max_steps` steps on `env`, reset with `seed`, with the given
-/// per-agent characters.
+/// per-agent characters. A non-finite observation or reward from the environment ends it with
+/// [`EnvError::NonFiniteOutput`].
 pub fn run_episode(
     env: &mut dyn Env,
     seed: u64,
@@ -232,6 +296,7 @@ pub fn run_episode(
     let mut next_state = vec![0.0; sd];
     for (i, o) in obs.iter_mut().enumerate() {
         env.observe(i, o);
+        check_observation(0, i, o)?;
     }
     if want_state {
         env.global_state(&mut state);
@@ -262,14 +327,17 @@ pub fn run_episode(
             },
             &mut actions,
         )?;
+        check_actions(steps, &active, &actions)?;
         env.step(&actions)?;
         steps += 1;
         for i in 0..n {
             env.observe(i, &mut next[i]);
+            check_observation(steps, i, &next[i])?;
             rewards[i] = 0.0;
             if active[i] {
                 let comps = env.reward_components(i);
                 let fixed = env.fixed_reward(i);
+                check_rewards(&spec, steps, i, comps, fixed)?;
                 rewards[i] = reward(&characters[i], comps, fixed);
                 returns[i] += rewards[i];
                 default_returns[i] += reward(&spec.agents[i].default_character, comps, fixed);

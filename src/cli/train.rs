@@ -233,6 +233,14 @@ pub fn run(args: Args) -> Result<()> {
             plan.space.clone(),
             plan.society.clone(),
         );
+        // Non-finite weights (with finite losses) must not overwrite the last good checkpoint:
+        // a checkpoint is written only if its policy loads back (finite, right shapes).
+        ck.load_policy().map_err(|e| {
+            anyhow::anyhow!(
+                "after episode {} the policy cannot be saved: {e}; nothing written",
+                l.episodes()
+            )
+        })?;
         let text = ck.to_json();
         write_atomic(&ck_path, |w| Ok(w.write_all(text.as_bytes())?))
     };

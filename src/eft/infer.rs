@@ -167,6 +167,7 @@ pub fn infer_character(
         return Err("empty trajectory: nothing to infer from".into());
     }
     space.validate(Some(k)).map_err(|e| e.to_string())?;
+    check_trajectory(agent, traj)?;
     let mut lik = model.likelihood(agent, traj, config.sigma, config.discrete_weight)?;
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let (lo, hi) = space.bounds();
@@ -183,6 +184,7 @@ pub fn infer_character(
         let mut trace = Vec::with_capacity(config.iterations);
         for it in 0..config.iterations {
             let obj = lik.eval(&c, &mut grad);
+            check_objective(agent, start, it + 1, obj, &grad)?;
             // Adam descends: give it the negated gradient of the objective.
             for g in grad.iter_mut() {
                 *g = -*g;
@@ -197,6 +199,7 @@ pub fn infer_character(
             on_iteration();
         }
         let final_obj = lik.eval(&c, &mut grad);
+        check_objective(agent, start, config.iterations + 1, final_obj, &grad)?;
         // Each iteration evaluated the objective before its step: shift so every row carries
         // the objective at its own character.
         for i in 0..trace.len() {
@@ -212,6 +215,48 @@ pub fn infer_character(
         }
     }
     Ok(best.expect("at least one start"))
+}
+
+/// A non-finite observed value (an environment fault, or noise on one) would make every
+/// likelihood NaN: refuse it, naming the agent, the step and the value.
+fn check_trajectory(agent: usize, traj: &Trajectory) -> Result<(), String> {
+    let rows = [("observation", traj.obs_dim, &traj.obs), ("action", traj.cont_dim, &traj.cont)];
+    for (what, width, values) in rows {
+        if let Some(p) = values.iter().position(|v| !v.is_finite()) {
+            return Err(format!(
+                "inference of agent {agent}: the observed {what}[{}] at step {} is {}, which is not finite; nothing can be inferred from it",
+                p % width.max(1),
+                p / width.max(1),
+                values[p]
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A non-finite log-likelihood or gradient (a policy that outputs NaN, an overflow) stops the
+/// inference, naming the agent, the start and the iteration, instead of returning a NaN
+/// character.
+fn check_objective(
+    agent: usize,
+    start: usize,
+    iteration: usize,
+    obj: f32,
+    grad: &[f32],
+) -> Result<(), String> {
+    let bad = if !obj.is_finite() {
+        Some(format!("the log-likelihood is {obj}"))
+    } else {
+        grad.iter()
+            .position(|g| !g.is_finite())
+            .map(|j| format!("the gradient's component c_{} is {}", j + 1, grad[j]))
+    };
+    match bad {
+        None => Ok(()),
+        Some(what) => Err(format!(
+            "inference of agent {agent}, start {start}, iteration {iteration}: {what}, which is not finite; stopped"
+        )),
+    }
 }
 
 /// L1 distance between two characters.

@@ -328,6 +328,17 @@ impl EpisodeAgent for Think<'_, '_> {
             self.imagined.resize(soc.policy.obs_dim(i), 0.0);
             soc.imagination
                 .imagine(env, i, &predicted, &mut self.imagined)?;
+            if let Some(k) = self.imagined.iter().position(|v| !v.is_finite()) {
+                return Err(EnvError::NonFiniteOutput {
+                    step: view.step,
+                    agent: i,
+                    quantity: format!(
+                        "imagined next observation[{k}] ({} imagination)",
+                        soc.imagination.name()
+                    ),
+                    value: self.imagined[k],
+                });
+            }
             chosen[i] = soc
                 .policy
                 .act(i, &self.imagined, &soc.characters[i], None, s);

@@ -21,6 +21,16 @@ pub enum EnvError {
         value: f32,
     },
 
+    #[error("step {step}: agent {agent}'s {quantity} is {value}, which is not finite (a numeric fault; the run stops here)")]
+    NonFiniteOutput {
+        step: usize,
+        agent: usize,
+        /// What was not finite and where it came from, e.g. `observation[3] from the
+        /// environment`, `reward component 'progress'`, `action[0] from the policy`.
+        quantity: String,
+        value: f32,
+    },
+
     #[error("agent {agent}: continuous action[{index}] = {value} is outside [{low}, {high}]")]
     OutOfRange {
         agent: usize,
