@@ -268,3 +268,99 @@ fn replay_refuses_values_the_action_space_cannot_take() {
         "{err}"
     );
 }
+
+/// Absurd counts are refused before anything runs or is allocated, naming the flag (or
+/// parameter, or config key) and the allowed range.
+#[test]
+fn absurd_counts_are_refused_naming_the_flag_and_range() {
+    let huge = "1000000000000";
+    let ck = tmp("absurd_ck.json");
+    let ck = ck.to_str().unwrap();
+    let out = tmp("absurd_out");
+    let out = out.to_str().unwrap();
+    let cases: Vec<(Vec<&str>, &str, &str)> = vec![
+        (vec!["rollout", "--env", "toy/line", "--episodes", huge], "--episodes", "1..=10000000"),
+        (
+            vec!["rollout", "--env", "driving/ring", "--episodes", "10000000"],
+            "--episodes 10000000",
+            "1..=4761904 for the 21 agents",
+        ),
+        (
+            vec!["train", "--env", "toy/line", "--algo", "eft", "--seed", "0", "--out", out, "--episodes", huge],
+            "--episodes",
+            "1..=10000000",
+        ),
+        (
+            vec!["train", "--env", "toy/line", "--algo", "eft", "--seed", "0", "--out", out, "--frames", "1000000000000000"],
+            "--frames",
+            "1..=100000000000",
+        ),
+        (
+            vec!["train", "--env", "toy/line", "--algo", "eft", "--seed", "0", "--out", out, "--steps", huge],
+            "--steps",
+            "1..=10000000",
+        ),
+        (
+            vec!["train", "--env", "toy/line", "--algo", "eft", "--seed", "0", "--out", out, "--groups", huge],
+            "--groups",
+            "1..=1000",
+        ),
+        (
+            vec!["eval", "--checkpoint", ck, "--env", "toy/line", "--method", "proposed", "--out", out, "--seeds", huge],
+            "--seeds",
+            "1..=1000000",
+        ),
+        (
+            vec!["eval", "--checkpoint", ck, "--env", "toy/line", "--method", "proposed", "--out", out, "--seeds", "1", "--iterations", huge],
+            "--iterations",
+            "1..=10000000",
+        ),
+        (
+            vec!["eval", "--checkpoint", ck, "--env", "toy/line", "--method", "proposed", "--out", out, "--seeds", "1", "--observe-steps", huge],
+            "--observe-steps",
+            "1..=10000000",
+        ),
+        (
+            vec!["infer", "--checkpoint", ck, "--env", "toy/line", "--character", "0.5,0.5", "--seed", "0", "--out", out, "--iterations", "5", "--steps", huge],
+            "--steps",
+            "1..=10000000",
+        ),
+        (
+            vec!["infer", "--checkpoint", ck, "--env", "toy/line", "--character", "0.5,0.5", "--seed", "0", "--out", out, "--steps", "5", "--iterations", huge],
+            "--iterations",
+            "1..=10000000",
+        ),
+        (
+            vec!["infer", "--checkpoint", ck, "--env", "toy/line", "--character", "0.5,0.5", "--seed", "0", "--out", out, "--steps", "5", "--iterations", "5", "--restarts", huge],
+            "--restarts",
+            "1..=10000",
+        ),
+        (vec!["rollout", "--env", "mpe/simple_spread", "--param", "N=1000000"], "'N'", "1..=32"),
+        (vec!["rollout", "--env", "driving/ring", "--param", "agents=100000000"], "'agents'", "1..=1000"),
+        (vec!["rollout", "--env", "toy/line", "--param", "n=100000000"], "'n'", "1..=16"),
+        // Replay capacity: refused when full buffers would exceed physical memory (TD3 keeps
+        // one buffer per team, MADDPG one joint buffer, QMIX counts joint transitions).
+        (
+            vec!["train", "--env", "driving/ring", "--algo", "eft", "--seed", "0", "--out", out, "--episodes", "1", "--config", "buffer_size=1000000000000"],
+            "buffer_size",
+            "bytes here, so 1000000000000 need",
+        ),
+        (
+            vec!["train", "--env", "mpe/simple_spread", "--algo", "maddpg", "--seed", "0", "--out", out, "--episodes", "1", "--config", "buffer_size=1000000000000"],
+            "buffer_size",
+            "of physical memory",
+        ),
+        (
+            vec!["train", "--env", "mpe/simple_spread", "--algo", "qmix", "--seed", "0", "--out", out, "--episodes", "1", "--config", "buffer_transitions=1000000000000"],
+            "buffer_transitions",
+            "of physical memory",
+        ),
+    ];
+    for (args, flag, range) in cases {
+        let (ok, _, err) = eftb(&args);
+        assert!(!ok, "accepted: {args:?}");
+        assert!(!err.contains("panicked") && !err.contains("memory allocation"), "{args:?}: {err}");
+        assert!(err.contains(flag) && err.contains(range), "{args:?}: {err}");
+    }
+    assert!(!std::path::Path::new(out).join("checkpoint.json").exists());
+}

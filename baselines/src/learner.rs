@@ -227,6 +227,55 @@ pub fn train(
     Ok(())
 }
 
+/// Assumed physical memory where `/proc/meminfo` cannot be read (not Linux).
+pub const DEFAULT_MEMORY_BYTES: u64 = 64 << 30;
+
+/// This machine's physical memory (`MemTotal` of `/proc/meminfo`), or
+/// [`DEFAULT_MEMORY_BYTES`] where that cannot be read.
+pub fn physical_memory_bytes() -> u64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| {
+            let line = s.lines().find(|l| l.starts_with("MemTotal:"))?;
+            line.split_whitespace().nth(1)?.parse::<u64>().ok()
+        })
+        .map_or(DEFAULT_MEMORY_BYTES, |kib| kib * 1024)
+}
+
+/// Bytes in GiB, for messages.
+pub fn gib(bytes: u128) -> String {
+    format!("{:.2} GiB", bytes as f64 / f64::from(1u32 << 30))
+}
+
+/// Refuse a replay capacity whose full buffers would not fit in this machine's physical
+/// memory, before anything is allocated: `capacity` items (transitions) of `item_bytes` each,
+/// summed over all of the learner's buffers. Buffers grow as they fill, so a capacity that
+/// fits costs only what is stored; the error names `field`, the largest capacity that fits and
+/// the memory the requested one would need.
+pub fn check_buffer_memory(
+    algo: &str,
+    field: &str,
+    capacity: usize,
+    item_bytes: usize,
+) -> Result<(), LearnerError> {
+    let have = physical_memory_bytes();
+    let need = capacity as u128 * item_bytes.max(1) as u128;
+    if need > u128::from(have) {
+        return Err(LearnerError::Config {
+            algo: algo.into(),
+            field: field.into(),
+            allowed: format!(
+                "1..={} on this machine: each item takes {item_bytes} bytes here, so {capacity} need {} when full, more than the {} of physical memory",
+                have / item_bytes.max(1) as u64,
+                gib(need),
+                gib(u128::from(have))
+            ),
+            value: capacity.to_string(),
+        });
+    }
+    Ok(())
+}
+
 /// The agents of `spec` grouped by team, with each team's shared shapes; refuses a team whose
 /// agents differ in observation or action space (one network per team needs one shape).
 pub fn team_layout(spec: &EnvSpec, algo: &str) -> Result<Vec<(String, Vec<usize>)>, LearnerError> {

@@ -59,6 +59,29 @@ impl ReplayBuffer {
         }
     }
 
+    /// Bytes one stored transition takes (observations, action, components, character, fixed
+    /// term, terminal flag): a full buffer takes `capacity` times this.
+    pub fn bytes_per_transition(obs_dim: usize, act_dim: usize, k: usize) -> usize {
+        4 * (2 * obs_dim + act_dim + 2 * k + 1) + 1
+    }
+
+    /// Grow every column for at least one more transition, by doubling but never past the
+    /// capacity, so a full buffer holds exactly `capacity` x [`Self::bytes_per_transition`]
+    /// (plain doubling could leave up to twice that allocated).
+    fn reserve_one(&mut self) {
+        if self.fixed.len() < self.fixed.capacity() {
+            return;
+        }
+        let more = self.len.max(1024).min(self.capacity - self.len);
+        self.obs.reserve_exact(more * self.obs_dim);
+        self.next_obs.reserve_exact(more * self.obs_dim);
+        self.action.reserve_exact(more * self.act_dim);
+        self.components.reserve_exact(more * self.k);
+        self.character.reserve_exact(more * self.k);
+        self.fixed.reserve_exact(more);
+        self.terminal.reserve_exact(more);
+    }
+
     pub fn len(&self) -> usize {
         self.len
     }
@@ -89,6 +112,7 @@ impl ReplayBuffer {
         assert_eq!(components.len(), self.k);
         assert_eq!(character.len(), self.k);
         if self.len < self.capacity {
+            self.reserve_one();
             self.obs.extend_from_slice(obs);
             self.next_obs.extend_from_slice(next_obs);
             self.action.extend_from_slice(action);

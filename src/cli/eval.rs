@@ -39,10 +39,10 @@ pub struct Args {
     /// Number of character groups n (agents split evenly; each group's character is drawn
     /// from the checkpoint's character space per seed). Required by the thinking methods;
     /// with `policy` it replaces the checkpoint's own society.
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::GROUPS))]
     pub groups: Option<u64>,
     /// Number of seeds (independent societies).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::SEEDS))]
     pub seeds: u64,
     #[arg(long)]
     pub out: PathBuf,
@@ -50,19 +50,19 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Steps per evaluated episode (default: the environment's horizon).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::STEPS))]
     pub steps: Option<u64>,
     /// one: agent 0 thinks ahead among policy agents (the paper's setting); all: every agent.
     #[arg(long, default_value = "one", value_parser = parse_thinkers)]
     pub thinkers: Thinkers,
     /// Steps of the observation episode that feeds inference (proposed).
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..=super::limits::STEPS))]
     pub observe_steps: u64,
     /// Inference iterations (proposed).
-    #[arg(long, default_value_t = 500)]
+    #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..=super::limits::ITERATIONS))]
     pub iterations: u64,
     /// Inference starts (proposed).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=super::limits::RESTARTS))]
     pub restarts: u64,
     /// Observation noise std during the observation episode (proposed).
     #[arg(long, default_value_t = 0.0)]

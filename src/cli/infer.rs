@@ -32,10 +32,10 @@ pub struct Args {
     #[arg(long, allow_hyphen_values = true)]
     pub character: String,
     /// Trajectory length T (steps observed; episodes restart as needed).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::STEPS))]
     pub steps: u64,
     /// Gradient iterations L.
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::ITERATIONS))]
     pub iterations: u64,
     /// Std of Gaussian noise added to every observed observation value.
     #[arg(long, default_value_t = 0.0)]
@@ -55,7 +55,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0.4)]
     pub sigma: f32,
     /// Starts of the optimisation (the best final fit wins).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=super::limits::RESTARTS))]
     pub restarts: u64,
 }
 

@@ -68,6 +68,29 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// Upper bounds of the counts on the command line, checked by clap before anything runs (the
+/// error names the flag and the range). Each keeps what a run holds in memory small: a
+/// rollout keeps one return per episode and agent, an inference trace one row per iteration,
+/// a trajectory one observation per step, an evaluation one row per seed and agent.
+pub mod limits {
+    /// `rollout --episodes`, `train --episodes`.
+    pub const EPISODES: u64 = 10_000_000;
+    /// `train --frames`.
+    pub const FRAMES: u64 = 100_000_000_000;
+    /// `--steps` of train, eval, infer and render; `eval --observe-steps`.
+    pub const STEPS: u64 = 10_000_000;
+    /// Inference iterations (`infer`, `eval`).
+    pub const ITERATIONS: u64 = 10_000_000;
+    /// Inference starts (`infer`, `eval`).
+    pub const RESTARTS: u64 = 10_000;
+    /// `eval --seeds`.
+    pub const SEEDS: u64 = 1_000_000;
+    /// `--groups` (never more than the agents; the largest scenario has 1000).
+    pub const GROUPS: u64 = 1_000;
+    /// `rollout`: returns kept in memory, episodes x agents (8 bytes each, 0.8 GB).
+    pub const ROLLOUT_RETURNS: u64 = 100_000_000;
+}
+
 static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// Hide the commands' own progress bars (the suite runner draws one over all its runs).

@@ -21,7 +21,7 @@ pub struct Args {
     #[arg(long, default_value = "random")]
     pub policy: FixedPolicy,
     /// Number of episodes (at least 1).
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=super::limits::EPISODES))]
     pub episodes: u64,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -43,6 +43,17 @@ pub fn run(args: Args) -> Result<()> {
     let env = registry::make(&args.env, &params)?;
     let spec = env.spec().clone();
     drop(env);
+    let returns = args.episodes.saturating_mul(spec.n_agents() as u64);
+    if returns > super::limits::ROLLOUT_RETURNS {
+        anyhow::bail!(
+            "--episodes {}: allowed 1..={} for the {} agents of {} (a rollout keeps episodes x agents returns in memory, at most {})",
+            args.episodes,
+            super::limits::ROLLOUT_RETURNS / spec.n_agents() as u64,
+            spec.n_agents(),
+            spec.id,
+            super::limits::ROLLOUT_RETURNS
+        );
+    }
     let cfg = RolloutConfig {
         policy: args.policy,
         episodes: args.episodes as usize,

@@ -29,14 +29,14 @@ pub struct Args {
     #[arg(long)]
     pub algo: String,
     /// Training episodes (default 100 unless --frames is given).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::EPISODES))]
     pub episodes: Option<u64>,
     /// Training frames: environment steps of all agents together. Training stops at the end of
     /// the episode (or batch of episodes) that reaches it.
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::FRAMES))]
     pub frames: Option<u64>,
     /// Steps per episode (at most; the environment's horizon also ends an episode).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::STEPS))]
     pub steps: Option<u64>,
     #[arg(long)]
     pub seed: u64,
@@ -52,7 +52,7 @@ pub struct Args {
     /// Train in the n-group society of the diversity study: n group characters drawn from the
     /// space (default `[0,1]^K`) with the run's seed, fixed for the whole run and recorded in
     /// the checkpoint (`eval --method policy` evaluates in it).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::GROUPS))]
     pub groups: Option<u64>,
     /// Hyperparameters: KEY=VALUE (repeatable), a JSON object, or @FILE with one. See
     /// `eftb algos` for each learner's keys, defaults and ranges.

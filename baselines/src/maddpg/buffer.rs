@@ -66,6 +66,12 @@ fn put<T: Copy>(col: &mut Vec<T>, i: usize, src: &[T]) {
 }
 
 impl JointBuffer {
+    /// Bytes one joint transition takes (states, observations, actions, rewards, flags,
+    /// masks): a full buffer takes `capacity` times this.
+    pub fn bytes_per_row(w: Widths) -> usize {
+        4 * (2 * w.state + 2 * w.obs + w.act + w.agents) + 3 * w.agents + 2 * w.mask
+    }
+
     pub fn new(capacity: usize, w: Widths) -> Self {
         assert!(capacity > 0, "replay capacity must be positive");
         Self {

@@ -289,6 +289,12 @@ impl Maddpg {
             act: lay.total_act,
             mask: lay.total_mask,
         };
+        crate::learner::check_buffer_memory(
+            algo,
+            "buffer_size",
+            config.buffer_size,
+            JointBuffer::bytes_per_row(widths),
+        )?;
         Ok(Self {
             policy: MaddpgPolicy {
                 algo: algo.into(),

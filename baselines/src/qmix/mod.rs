@@ -155,6 +155,7 @@ impl Qmix {
         let mut team_of = vec![0; spec.n_agents()];
         let mut qs = Vec::new();
         let mut teams = Vec::new();
+        let mut buffer_bytes = 0usize;
         for (t, (_, members)) in layout.iter().enumerate() {
             let a = &spec.agents[members[0]];
             let continuous = a.action.continuous.clone();
@@ -212,6 +213,11 @@ impl Qmix {
             let mut sizes = vec![obs_dim + id_dim];
             sizes.extend_from_slice(&config.hidden);
             sizes.push(n_actions);
+            // Per joint transition: each member's observation, action, reward, flags and
+            // next mask, and the state when the mixer reads it.
+            let m = members.len();
+            buffer_bytes += m * (4 * obs_dim + 4 + 4 + 2 + a.action.discrete.map_or(0, |d| d.n as usize))
+                + 4 * sd;
             let net = Mlp::new(&sizes, Activation::Relu, Activation::Identity, ts ^ 0x0A6E);
             let mixer = Mixer::new(
                 config.mixer,
@@ -248,6 +254,12 @@ impl Qmix {
                 grid,
             });
         }
+        crate::learner::check_buffer_memory(
+            algo,
+            "buffer_transitions",
+            config.buffer_transitions,
+            buffer_bytes,
+        )?;
         Ok(Self {
             policy: QmixPolicy {
                 algo: algo.into(),

@@ -136,6 +136,17 @@ impl Td3 {
         let layout = team_layout(spec, algo)?;
         let char_dim = if config.character_input { k } else { 0 };
         let id_dim = if config.agent_id { spec.n_agents() } else { 0 };
+        // One buffer per team, each of `buffer_size` transitions: refuse what cannot fit.
+        let per_transition: usize = layout
+            .iter()
+            .map(|(_, members)| {
+                let a = &spec.agents[members[0]];
+                let act_dim =
+                    a.action.continuous_dim() + usize::from(a.action.discrete.is_some());
+                ReplayBuffer::bytes_per_transition(a.observation.dim() + id_dim, act_dim, k)
+            })
+            .sum();
+        crate::learner::check_buffer_memory(algo, "buffer_size", config.buffer_size, per_transition)?;
         let mut team_of = vec![0; spec.n_agents()];
         let mut actors = Vec::new();
         let mut teams = Vec::new();
