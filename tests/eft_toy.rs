@@ -130,14 +130,38 @@ fn inference_gradient_matches_finite_differences() {
     }
 }
 
+/// "Gracefully": more noise on the observed observations gives a steadily worse fit and a
+/// steadily farther estimate (both monotone in the noise), always a finite character inside the
+/// space, never an error; without noise the character is recovered. (Noise biases the estimate
+/// fast on this world: std 0.1 already moves it about 0.8 in L1, toward a lower progress weight,
+/// as noisy observations make the actions look less goal-directed.)
 #[test]
 fn noise_hurts_inference_gracefully() {
     let p = policy();
     let c = [0.8, 0.4];
     let cfg = InferConfig::default();
-    let clean = infer_character(p, 1, &observe(&c, 300, 0.0, 3), &space(), &cfg, || {}).unwrap();
-    let noisy = infer_character(p, 1, &observe(&c, 300, 0.3, 3), &space(), &cfg, || {}).unwrap();
-    assert!(clean.loglik > noisy.loglik, "noise should lower the fit");
+    let sp = space();
+    let fits: Vec<_> = [0.0, 0.1, 0.3, 1.0]
+        .iter()
+        .map(|&noise| infer_character(p, 1, &observe(&c, 300, noise, 3), &sp, &cfg, || {}).unwrap())
+        .collect();
+    assert!(l1(&fits[0].character, &c) < 0.05, "{:?}", fits[0].character);
+    for w in fits.windows(2) {
+        assert!(w[0].loglik > w[1].loglik, "noise should lower the fit");
+        assert!(
+            l1(&w[0].character, &c) < l1(&w[1].character, &c),
+            "more noise, a farther estimate: {:?} then {:?}",
+            w[0].character,
+            w[1].character
+        );
+    }
+    let (lo, hi) = sp.bounds();
+    for f in &fits {
+        assert!(f.loglik.is_finite());
+        for ((v, l), h) in f.character.iter().zip(&lo).zip(&hi) {
+            assert!(v.is_finite() && l <= v && v <= h, "{:?}", f.character);
+        }
+    }
 }
 
 #[test]
@@ -162,8 +186,6 @@ fn inference_refuses_plain_td3_and_empty_trajectories() {
 fn future_thinking_runs_every_method_deterministically() {
     let p = policy();
     let sp = space();
-    let mut env = LineWorld::new(3, 25);
-    // A policy for 2-agent observations does not fit 3 agents: use 2.
     let mut env2 = LineWorld::new(2, 25);
     let chars = vec![vec![0.9, 0.2], vec![0.3, 1.8]];
     let mut results = Vec::new();
@@ -214,9 +236,174 @@ fn future_thinking_runs_every_method_deterministically() {
         }
     }
     // Thinking ahead changes what the thinker does on this world (its observation depends on
-    // where the others will be): `without` differs from `oracle`.
+    // where the others will be): `without` differs from `oracle`. That it helps where it must
+    // is `thinking_ahead_catches_a_runner_that_without_never_reaches` below.
     assert_ne!(results[0], results[4]);
-    let _ = env.reset(0);
+}
+
+/// `Chase`: a chaser (agent 0, speed 1) and a runner (agent 1, speed 0.5) on a line. Each sees
+/// `x_other - x_self`; the chaser's one reward component is `-|gap|` after the step. The policy
+/// moves the chaser to where it sees the runner and the runner always forward. Acting on what
+/// it sees, the chaser arrives where the runner was and trails it by 0.5 every step; thinking
+/// ahead one step (exact imagination: the runner's predicted move) it arrives where the runner
+/// will be. So `oracle` must earn 0 and `without` -0.5 per step.
+#[derive(Clone)]
+struct Chase {
+    spec: eftb_api::EnvSpec,
+    x: [f32; 2],
+    step: usize,
+    comps: [f32; 2],
+}
+
+const SPEED: [f32; 2] = [1.0, 0.5];
+
+impl Chase {
+    fn new(horizon: usize) -> Self {
+        use eftb_api::{ActionSpace, AgentSpec, BoxSpace};
+        let agent = |name: &str| AgentSpec {
+            name: name.into(),
+            team: name.into(),
+            observation: BoxSpace::uniform(1, -100.0, 100.0),
+            action: ActionSpace::continuous(BoxSpace::uniform(1, -1.0, 1.0)),
+            default_character: vec![1.0],
+        };
+        Self {
+            spec: eftb_api::EnvSpec {
+                id: "test/chase".into(),
+                agents: vec![agent("chaser"), agent("runner")],
+                reward_components: vec!["gap".into()],
+                fixed_reward: None,
+                max_steps: horizon,
+                gamma: 0.99,
+                params: Vec::new(),
+                global_state_dim: None,
+            },
+            x: [0.0, 0.4],
+            step: 0,
+            comps: [0.0; 2],
+        }
+    }
+}
+
+impl Env for Chase {
+    fn spec(&self) -> &eftb_api::EnvSpec {
+        &self.spec
+    }
+    fn reset(&mut self, _seed: u64) -> Result<(), eftb_api::EnvError> {
+        *self = Self::new(self.spec.max_steps);
+        Ok(())
+    }
+    fn set_state(&mut self, _s: &serde_json::Value) -> Result<(), eftb_api::EnvError> {
+        Err(eftb_api::EnvError::state("state", "not supported by this test world"))
+    }
+    fn state(&self) -> serde_json::Value {
+        serde_json::json!({ "x": self.x, "step": self.step })
+    }
+    fn step(&mut self, a: &[eftb_api::Action]) -> Result<(), eftb_api::EnvError> {
+        for (i, act) in a.iter().enumerate() {
+            self.spec.agents[i].action.check(i, act)?;
+        }
+        for i in 0..2 {
+            self.x[i] += SPEED[i] * a[i].continuous[0];
+        }
+        self.comps = [-(self.x[1] - self.x[0]).abs(), 0.0];
+        self.step += 1;
+        Ok(())
+    }
+    fn observe(&self, i: usize, out: &mut [f32]) {
+        out[0] = self.x[1 - i] - self.x[i];
+    }
+    fn reward_components(&self, i: usize) -> &[f32] {
+        &self.comps[i..i + 1]
+    }
+    fn fixed_reward(&self, _i: usize) -> f32 {
+        0.0
+    }
+    fn status(&self, _i: usize) -> eftb_api::AgentStatus {
+        eftb_api::AgentStatus {
+            terminated: false,
+            truncated: self.step >= self.spec.max_steps,
+        }
+    }
+    fn visible_agents(&self, i: usize, out: &mut Vec<usize>) {
+        out.clear();
+        out.push(1 - i);
+    }
+    fn null_action(&self, _i: usize) -> eftb_api::Action {
+        eftb_api::Action::new(vec![0.0], None)
+    }
+    fn fork(&self) -> Box<dyn Env> {
+        Box::new(self.clone())
+    }
+    fn step_count(&self) -> usize {
+        self.step
+    }
+}
+
+/// The chaser goes to where it sees the runner (as far as its speed allows); the runner runs.
+struct ChasePolicy;
+
+impl Policy for ChasePolicy {
+    fn algo(&self) -> &str {
+        "chase"
+    }
+    fn n_agents(&self) -> usize {
+        2
+    }
+    fn obs_dim(&self, _agent: usize) -> usize {
+        1
+    }
+    fn act(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        _character: &[f32],
+        _explore: Option<&mut dyn rand::RngCore>,
+        _scratch: &mut Scratch,
+    ) -> eftb_api::Action {
+        let v = if agent == 0 {
+            (obs[0] / SPEED[0]).clamp(-1.0, 1.0)
+        } else {
+            1.0
+        };
+        eftb_api::Action::new(vec![v], None)
+    }
+    fn to_json(&self) -> serde_json::Value {
+        serde_json::Value::Null
+    }
+}
+
+#[test]
+fn thinking_ahead_catches_a_runner_that_without_never_reaches() {
+    let sp = CharacterSpace::new_box(vec![0.0], vec![2.0]).unwrap();
+    let horizon = 20;
+    let run = |method| {
+        let soc = Society {
+            policy: &ChasePolicy,
+            characters: vec![vec![1.0], vec![1.0]],
+            thinkers: Thinkers::One,
+            method,
+            imagination: &ExactImagination,
+            space: &sp,
+            infer: InferConfig::default(),
+            observe_steps: 0,
+            noise: 0.0,
+            without_policy: None,
+        };
+        soc.run_episode(&mut Chase::new(horizon), 0, horizon, None)
+            .unwrap()
+            .returns
+    };
+    let without = run(Method::Without);
+    let oracle = run(Method::Oracle);
+    // Without: 0.5 behind after every step.
+    assert!((without[0] + 0.5 * horizon as f32).abs() < 1e-4, "{without:?}");
+    // Thinking ahead: caught on the first step and never behind again.
+    assert!(oracle[0].abs() < 1e-4, "{oracle:?}");
+    // The margin is the whole gap: 0.5 per step (asserted at half of it).
+    assert!(oracle[0] > without[0] + 0.25 * horizon as f32);
+    // The runner's behaviour (and return) is the same either way.
+    assert_eq!(without[1], oracle[1]);
 }
 
 #[test]
@@ -247,6 +434,26 @@ fn without_can_use_a_plain_td3_policy_for_the_focal_agent() {
     };
     let shared = run(None, &mut env);
     let own = run(Some(&plain), &mut env);
-    // Agent 0 acts with the other policy, so its return changes.
+    // Agent 0 acts with the plain policy and agent 1 with the shared one: the returns are those
+    // of running exactly that pair directly.
+    let mut scratch = Scratch::default();
+    let mut direct = eftb_baselines::runner::ActWith(
+        |view: &eftb_baselines::runner::StepView, actions: &mut [eftb_api::Action]| {
+            actions[0] = plain.act(0, &view.obs[0], &chars[0], None, &mut scratch);
+            actions[1] = p.act(1, &view.obs[1], &chars[1], None, &mut scratch);
+            Ok(())
+        },
+    );
+    let expect = eftb_baselines::runner::run_episode(&mut env, 4, 25, &chars, &mut direct)
+        .unwrap()
+        .returns;
+    assert_eq!(own, expect);
+    // Without `without_policy` agent 0 acts with the shared policy, and the plain policy acts
+    // differently, so agent 0's return is another one.
+    let mut both_shared = eftb_baselines::runner::PolicyAgent::new(p);
+    let expect = eftb_baselines::runner::run_episode(&mut env, 4, 25, &chars, &mut both_shared)
+        .unwrap()
+        .returns;
+    assert_eq!(shared, expect);
     assert_ne!(shared[0], own[0]);
 }
