@@ -33,7 +33,16 @@ fn central(a: (f64, Vec<bool>), b: (f64, Vec<bool>), eps: f32) -> Option<f64> {
     (a.1 == b.1).then(|| (a.0 - b.0) / (2.0 * eps as f64))
 }
 
-fn check_net(hidden: Activation, output: Activation, batch: usize, seed: u64) {
+/// Central differences with step `eps` against the analytic gradients; the worst relative error
+/// must stay below `tol`.
+fn check_net_with(
+    hidden: Activation,
+    output: Activation,
+    batch: usize,
+    seed: u64,
+    eps: f32,
+    tol: f64,
+) {
     let net = Mlp::new(&[5, 7, 6, 3], hidden, output, seed);
     let mut rng = ChaCha8Rng::seed_from_u64(seed + 100);
     let x: Vec<f32> = (0..batch * 5).map(|_| rng.gen_range(-1.5..1.5)).collect();
@@ -43,7 +52,6 @@ fn check_net(hidden: Activation, output: Activation, batch: usize, seed: u64) {
     let mut grad = vec![0.0; net.n_params()];
     let mut dx = vec![0.0; x.len()];
     net.backward(&mut cache, &w, Some(&mut grad), Some(&mut dx));
-    let eps = 2e-3f32;
     let mut worst = 0.0f64;
     let mut errs = Vec::new();
     let mut skipped = 0usize;
@@ -90,9 +98,15 @@ fn check_net(hidden: Activation, output: Activation, batch: usize, seed: u64) {
         errs.len() + skipped
     );
     assert!(
-        worst < 5e-3,
-        "{hidden:?}/{output:?} batch {batch}: worst relative error {worst}"
+        worst < tol,
+        "{hidden:?}/{output:?} batch {batch}: worst relative error {worst} (tolerance {tol})"
     );
+}
+
+/// Smooth (or piecewise-linear) networks: step 2e-3, whose truncation error (tanh's third
+/// derivative times eps^2) and f32 rounding stay below 5e-3 relative.
+fn check_net(hidden: Activation, output: Activation, batch: usize, seed: u64) {
+    check_net_with(hidden, output, batch, seed, 2e-3, 5e-3);
 }
 
 #[test]
@@ -111,9 +125,16 @@ fn relu_network_gradients_match_finite_differences() {
     }
 }
 
+/// An identity network is linear in each single parameter and in each input (the others held
+/// fixed), so a central difference of any step has no truncation error: with step 0.5 the only
+/// error is f32 rounding of the loss (about 1e-7 relative per evaluation, over a difference of
+/// 2 x 0.5; the worst seen is 4e-8), so "exact" is checked to 1e-6, 5000 times tighter than the
+/// smooth networks' 5e-3.
 #[test]
 fn identity_network_gradient_is_exact_linear_map() {
-    check_net(Activation::Identity, Activation::Identity, 5, 5);
+    for (batch, seed) in [(1, 5), (5, 6), (9, 7)] {
+        check_net_with(Activation::Identity, Activation::Identity, batch, seed, 0.5, 1e-6);
+    }
 }
 
 #[test]
