@@ -176,3 +176,72 @@ fn render_writes_svg_frames_and_an_animation() {
     assert!(!ok);
     assert!(err.contains("driving"), "{err}");
 }
+
+/// `--trace` replays exactly the episodes `--out` reports, in order: one block of
+/// `steps + 1` states per episode (its `steps` column), episode 0 the same as a one-episode run
+/// with the same seed (so the same seed and the same policy stream), and later episodes others.
+#[test]
+fn trace_holds_the_episodes_of_out() {
+    let run = |episodes: &str, name: &str| {
+        let out = tmp(&format!("{name}.csv"));
+        let trace = tmp(&format!("{name}_trace.csv"));
+        let (ok, _, err) = eftb(&[
+            "rollout",
+            "--env",
+            "driving/ring",
+            "--param",
+            "horizon=40",
+            "--policy",
+            "random",
+            "--seed",
+            "5",
+            "--episodes",
+            episodes,
+            "--out",
+            out.to_str().unwrap(),
+            "--trace",
+            trace.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+        (
+            std::fs::read_to_string(out).unwrap(),
+            std::fs::read_to_string(trace).unwrap(),
+        )
+    };
+    let (out, trace) = run("3", "match3");
+    // Episodes of the trace: a step number going down starts the next one.
+    let mut episodes: Vec<Vec<&str>> = Vec::new();
+    let mut last = usize::MAX;
+    for line in trace.lines().skip(1) {
+        let step: usize = line.split(',').next().unwrap().parse().unwrap();
+        if step < last {
+            episodes.push(Vec::new());
+        }
+        last = step;
+        episodes.last_mut().unwrap().push(line);
+    }
+    let steps: Vec<usize> = out
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').nth(1) == Some("0"))
+        .map(|l| l.split(',').nth(5).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(steps.len(), 3);
+    assert_eq!(episodes.len(), 3);
+    for (e, s) in episodes.iter().zip(&steps) {
+        assert_eq!(e.len(), (s + 1) * 21);
+    }
+    let (out1, trace1) = run("1", "match1");
+    let first: Vec<&str> = trace1.lines().skip(1).collect();
+    assert_eq!(first, episodes[0]);
+    let rows = |text: &str, ep: &str| -> Vec<String> {
+        text.lines()
+            .skip(1)
+            .filter(|l| l.split(',').next() == Some(ep))
+            .map(String::from)
+            .collect()
+    };
+    assert_eq!(rows(&out1, "0"), rows(&out, "0"));
+    assert_ne!(episodes[1], episodes[0]);
+    assert_ne!(episodes[2], episodes[1]);
+}

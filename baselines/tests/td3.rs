@@ -226,3 +226,41 @@ fn deterministic_evaluation_respects_action_masks() {
         "the always-boost policy never met the mask: the test shows nothing"
     );
 }
+
+/// Agents of one team share a network, so a team whose agents differ in observation or action
+/// shape is refused by every built-in learner, naming the two agents and the team.
+#[test]
+fn a_team_with_two_shapes_is_refused_by_every_learner() {
+    use eftb_api::BoxSpace;
+    use eftb_baselines::registry;
+    use eftb_baselines::runner::Characters;
+    use eftb_baselines::LearnerSetup;
+    let base = LineWorld::new(2, 10).spec().clone();
+    let mut wider = base.clone();
+    wider.agents[1].observation = BoxSpace::uniform(5, -2.0, 2.0);
+    let mut other_action = base.clone();
+    other_action.agents[1].action.continuous = Some(BoxSpace::uniform(2, -1.0, 1.0));
+    for entry in registry::builtin() {
+        let setup = LearnerSetup {
+            config: (entry.check_config)(&(entry.default_config)()).unwrap(),
+            seed: 0,
+            characters: Characters::Default,
+            space: entry
+                .character_conditioned
+                .then(|| CharacterSpace::new_box(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap()),
+        };
+        // The shapes of toy/line itself are fine.
+        assert!((entry.new)(&base, &setup).is_ok(), "{}", entry.name);
+        for spec in [&wider, &other_action] {
+            let e = (entry.new)(spec, &setup)
+                .err()
+                .unwrap_or_else(|| panic!("{} accepted two shapes in one team", entry.name))
+                .to_string();
+            assert!(
+                e.contains("agents `agent_0` and `agent_1` of team `agent` differ in observation or action space"),
+                "{}: {e}",
+                entry.name
+            );
+        }
+    }
+}
