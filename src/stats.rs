@@ -352,7 +352,10 @@ mod tests {
         assert_eq!(one, "2.5000 (n = 1, no interval)");
         assert!(!one.contains("inf") && !one.contains('±'), "{one}");
         let two = ci95(&[1.0, 3.0]).to_string();
-        assert!(two.starts_with("2.0000 ± ") && two.ends_with("(95% CI, n = 2)"), "{two}");
+        assert!(
+            two.starts_with("2.0000 ± ") && two.ends_with("(95% CI, n = 2)"),
+            "{two}"
+        );
     }
 
     #[test]

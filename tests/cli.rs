@@ -178,10 +178,16 @@ fn envs_filter_matching_nothing_says_so_and_exits_2() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(out.stdout.is_empty());
-    assert!(err.contains("no scenario id contains 'nomatch'") && err.contains("`eftb envs`"), "{err}");
+    assert!(
+        err.contains("no scenario id contains 'nomatch'") && err.contains("`eftb envs`"),
+        "{err}"
+    );
     // A filter that matches lists only the matching scenarios.
     let (ok, out, err) = eftb(&["envs", "toy/"]);
-    assert!(ok && out.contains("toy/line") && !out.contains("driving/ring"), "{err}");
+    assert!(
+        ok && out.contains("toy/line") && !out.contains("driving/ring"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -234,7 +240,11 @@ fn replay_refuses_values_the_action_space_cannot_take() {
     );
     // An empty extra column is fine (a mixed fleet may leave it empty for some agents).
     let acts = tmp("ok_acts.csv");
-    std::fs::write(&acts, "step,agent,discrete,a0,a1\n0,0,0,1.0,\n0,1,0,-1.0,\n").unwrap();
+    std::fs::write(
+        &acts,
+        "step,agent,discrete,a0,a1\n0,0,0,1.0,\n0,1,0,-1.0,\n",
+    )
+    .unwrap();
     let out = tmp("ok_traj.csv");
     let (ok, _, err) = eftb(&[
         "replay",
@@ -264,7 +274,9 @@ fn replay_refuses_values_the_action_space_cannot_take() {
         "step,agent,discrete,a0,a1,a2,a3,a4\n0,0,,0,0,0,0,0\n0,1,2,0,0,0,0,0\n0,2,,0,0,0,0,0\n",
     );
     assert!(
-        err.contains("row 3") && err.contains("column 'discrete'") && err.contains("no discrete part"),
+        err.contains("row 3")
+            && err.contains("column 'discrete'")
+            && err.contains("no discrete part"),
         "{err}"
     );
 }
@@ -279,79 +291,269 @@ fn absurd_counts_are_refused_naming_the_flag_and_range() {
     let out = tmp("absurd_out");
     let out = out.to_str().unwrap();
     let cases: Vec<(Vec<&str>, &str, &str)> = vec![
-        (vec!["rollout", "--env", "toy/line", "--episodes", huge], "--episodes", "1..=10000000"),
+        (
+            vec!["rollout", "--env", "toy/line", "--episodes", huge],
+            "--episodes",
+            "1..=10000000",
+        ),
         (
             vec!["rollout", "--env", "driving/ring", "--episodes", "10000000"],
             "--episodes 10000000",
             "1..=4761904 for the 21 agents",
         ),
         (
-            vec!["train", "--env", "toy/line", "--algo", "eft", "--seed", "0", "--out", out, "--episodes", huge],
+            vec![
+                "train",
+                "--env",
+                "toy/line",
+                "--algo",
+                "eft",
+                "--seed",
+                "0",
+                "--out",
+                out,
+                "--episodes",
+                huge,
+            ],
             "--episodes",
             "1..=10000000",
         ),
         (
-            vec!["train", "--env", "toy/line", "--algo", "eft", "--seed", "0", "--out", out, "--frames", "1000000000000000"],
+            vec![
+                "train",
+                "--env",
+                "toy/line",
+                "--algo",
+                "eft",
+                "--seed",
+                "0",
+                "--out",
+                out,
+                "--frames",
+                "1000000000000000",
+            ],
             "--frames",
             "1..=100000000000",
         ),
         (
-            vec!["train", "--env", "toy/line", "--algo", "eft", "--seed", "0", "--out", out, "--steps", huge],
+            vec![
+                "train", "--env", "toy/line", "--algo", "eft", "--seed", "0", "--out", out,
+                "--steps", huge,
+            ],
             "--steps",
             "1..=10000000",
         ),
         (
-            vec!["train", "--env", "toy/line", "--algo", "eft", "--seed", "0", "--out", out, "--groups", huge],
+            vec![
+                "train", "--env", "toy/line", "--algo", "eft", "--seed", "0", "--out", out,
+                "--groups", huge,
+            ],
             "--groups",
             "1..=1000",
         ),
         (
-            vec!["eval", "--checkpoint", ck, "--env", "toy/line", "--method", "proposed", "--out", out, "--seeds", huge],
+            vec![
+                "eval",
+                "--checkpoint",
+                ck,
+                "--env",
+                "toy/line",
+                "--method",
+                "proposed",
+                "--out",
+                out,
+                "--seeds",
+                huge,
+            ],
             "--seeds",
             "1..=1000000",
         ),
         (
-            vec!["eval", "--checkpoint", ck, "--env", "toy/line", "--method", "proposed", "--out", out, "--seeds", "1", "--iterations", huge],
+            vec![
+                "eval",
+                "--checkpoint",
+                ck,
+                "--env",
+                "toy/line",
+                "--method",
+                "proposed",
+                "--out",
+                out,
+                "--seeds",
+                "1",
+                "--iterations",
+                huge,
+            ],
             "--iterations",
             "1..=10000000",
         ),
         (
-            vec!["eval", "--checkpoint", ck, "--env", "toy/line", "--method", "proposed", "--out", out, "--seeds", "1", "--observe-steps", huge],
+            vec![
+                "eval",
+                "--checkpoint",
+                ck,
+                "--env",
+                "toy/line",
+                "--method",
+                "proposed",
+                "--out",
+                out,
+                "--seeds",
+                "1",
+                "--observe-steps",
+                huge,
+            ],
             "--observe-steps",
             "1..=10000000",
         ),
         (
-            vec!["infer", "--checkpoint", ck, "--env", "toy/line", "--character", "0.5,0.5", "--seed", "0", "--out", out, "--iterations", "5", "--steps", huge],
+            vec![
+                "infer",
+                "--checkpoint",
+                ck,
+                "--env",
+                "toy/line",
+                "--character",
+                "0.5,0.5",
+                "--seed",
+                "0",
+                "--out",
+                out,
+                "--iterations",
+                "5",
+                "--steps",
+                huge,
+            ],
             "--steps",
             "1..=10000000",
         ),
         (
-            vec!["infer", "--checkpoint", ck, "--env", "toy/line", "--character", "0.5,0.5", "--seed", "0", "--out", out, "--steps", "5", "--iterations", huge],
+            vec![
+                "infer",
+                "--checkpoint",
+                ck,
+                "--env",
+                "toy/line",
+                "--character",
+                "0.5,0.5",
+                "--seed",
+                "0",
+                "--out",
+                out,
+                "--steps",
+                "5",
+                "--iterations",
+                huge,
+            ],
             "--iterations",
             "1..=10000000",
         ),
         (
-            vec!["infer", "--checkpoint", ck, "--env", "toy/line", "--character", "0.5,0.5", "--seed", "0", "--out", out, "--steps", "5", "--iterations", "5", "--restarts", huge],
+            vec![
+                "infer",
+                "--checkpoint",
+                ck,
+                "--env",
+                "toy/line",
+                "--character",
+                "0.5,0.5",
+                "--seed",
+                "0",
+                "--out",
+                out,
+                "--steps",
+                "5",
+                "--iterations",
+                "5",
+                "--restarts",
+                huge,
+            ],
             "--restarts",
             "1..=10000",
         ),
-        (vec!["rollout", "--env", "mpe/simple_spread", "--param", "N=1000000"], "'N'", "1..=32"),
-        (vec!["rollout", "--env", "driving/ring", "--param", "agents=100000000"], "'agents'", "1..=1000"),
-        (vec!["rollout", "--env", "toy/line", "--param", "n=100000000"], "'n'", "1..=16"),
+        (
+            vec![
+                "rollout",
+                "--env",
+                "mpe/simple_spread",
+                "--param",
+                "N=1000000",
+            ],
+            "'N'",
+            "1..=32",
+        ),
+        (
+            vec![
+                "rollout",
+                "--env",
+                "driving/ring",
+                "--param",
+                "agents=100000000",
+            ],
+            "'agents'",
+            "1..=1000",
+        ),
+        (
+            vec!["rollout", "--env", "toy/line", "--param", "n=100000000"],
+            "'n'",
+            "1..=16",
+        ),
         // Replay capacity: refused when full buffers would exceed physical memory (TD3 keeps
         // one buffer per team, MADDPG one joint buffer, QMIX counts joint transitions).
         (
-            vec!["train", "--env", "driving/ring", "--algo", "eft", "--seed", "0", "--out", out, "--episodes", "1", "--config", "buffer_size=1000000000000"],
+            vec![
+                "train",
+                "--env",
+                "driving/ring",
+                "--algo",
+                "eft",
+                "--seed",
+                "0",
+                "--out",
+                out,
+                "--episodes",
+                "1",
+                "--config",
+                "buffer_size=1000000000000",
+            ],
             "buffer_size",
             "bytes here, so 1000000000000 need",
         ),
         (
-            vec!["train", "--env", "mpe/simple_spread", "--algo", "maddpg", "--seed", "0", "--out", out, "--episodes", "1", "--config", "buffer_size=1000000000000"],
+            vec![
+                "train",
+                "--env",
+                "mpe/simple_spread",
+                "--algo",
+                "maddpg",
+                "--seed",
+                "0",
+                "--out",
+                out,
+                "--episodes",
+                "1",
+                "--config",
+                "buffer_size=1000000000000",
+            ],
             "buffer_size",
             "of physical memory",
         ),
         (
-            vec!["train", "--env", "mpe/simple_spread", "--algo", "qmix", "--seed", "0", "--out", out, "--episodes", "1", "--config", "buffer_transitions=1000000000000"],
+            vec![
+                "train",
+                "--env",
+                "mpe/simple_spread",
+                "--algo",
+                "qmix",
+                "--seed",
+                "0",
+                "--out",
+                out,
+                "--episodes",
+                "1",
+                "--config",
+                "buffer_transitions=1000000000000",
+            ],
             "buffer_transitions",
             "of physical memory",
         ),
@@ -359,7 +561,10 @@ fn absurd_counts_are_refused_naming_the_flag_and_range() {
     for (args, flag, range) in cases {
         let (ok, _, err) = eftb(&args);
         assert!(!ok, "accepted: {args:?}");
-        assert!(!err.contains("panicked") && !err.contains("memory allocation"), "{args:?}: {err}");
+        assert!(
+            !err.contains("panicked") && !err.contains("memory allocation"),
+            "{args:?}: {err}"
+        );
         assert!(err.contains(flag) && err.contains(range), "{args:?}: {err}");
     }
     assert!(!std::path::Path::new(out).join("checkpoint.json").exists());

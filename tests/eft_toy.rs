@@ -294,7 +294,10 @@ impl Env for Chase {
         Ok(())
     }
     fn set_state(&mut self, _s: &serde_json::Value) -> Result<(), eftb_api::EnvError> {
-        Err(eftb_api::EnvError::state("state", "not supported by this test world"))
+        Err(eftb_api::EnvError::state(
+            "state",
+            "not supported by this test world",
+        ))
     }
     fn state(&self) -> serde_json::Value {
         serde_json::json!({ "x": self.x, "step": self.step })
@@ -397,7 +400,10 @@ fn thinking_ahead_catches_a_runner_that_without_never_reaches() {
     let without = run(Method::Without);
     let oracle = run(Method::Oracle);
     // Without: 0.5 behind after every step.
-    assert!((without[0] + 0.5 * horizon as f32).abs() < 1e-4, "{without:?}");
+    assert!(
+        (without[0] + 0.5 * horizon as f32).abs() < 1e-4,
+        "{without:?}"
+    );
     // Thinking ahead: caught on the first step and never behind again.
     assert!(oracle[0].abs() < 1e-4, "{oracle:?}");
     // The margin is the whole gap: 0.5 per step (asserted at half of it).

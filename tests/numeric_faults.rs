@@ -173,7 +173,11 @@ fn rollouts_stop_at_a_nan_observation_reward_or_action_naming_step_and_agent() {
         e.starts_with("step 2: agent 0's action[0] from the policy is NaN"),
         "{e}"
     );
-    assert_eq!(env.step_count(), 2, "the NaN action reached the environment");
+    assert_eq!(
+        env.step_count(),
+        2,
+        "the NaN action reached the environment"
+    );
 }
 
 #[test]
@@ -201,9 +205,15 @@ fn training_stops_at_a_nan_observation_after_the_good_episodes() {
         },
     )
     .unwrap_err();
-    assert!(matches!(err, LearnerError::Env(EnvError::NonFiniteOutput { .. })), "{err}");
+    assert!(
+        matches!(err, LearnerError::Env(EnvError::NonFiniteOutput { .. })),
+        "{err}"
+    );
     let e = err.to_string();
-    assert!(e.contains("step 3: agent 1's observation[2]") && e.contains("NaN"), "{e}");
+    assert!(
+        e.contains("step 3: agent 1's observation[2]") && e.contains("NaN"),
+        "{e}"
+    );
     // The good episodes reached the callback (which writes the checkpoints); the bad one did not.
     assert_eq!(seen, vec![0, 1, 2]);
     // Weights that went NaN (losses finite or not) make a checkpoint that does not load, so
@@ -239,7 +249,11 @@ fn inference_stops_at_nan_data_or_a_nan_likelihood_naming_the_iteration() {
     // A trajectory of agent 1 whose step 4 observation holds an infinity.
     let mut traj = Trajectory::new(3, 1, true);
     for t in 0..10 {
-        let v = if t == 4 { f32::INFINITY } else { 0.1 * t as f32 };
+        let v = if t == 4 {
+            f32::INFINITY
+        } else {
+            0.1 * t as f32
+        };
         traj.push(&[0.0, v, 0.5], &Action::new(vec![0.2], Some(0)));
     }
     let e = infer_character(&p, 1, &traj, &space(), &cfg, || {}).unwrap_err();
@@ -312,7 +326,10 @@ fn the_eft_agent_stops_at_a_nan_observation_or_imagination() {
     let mut s = soc(Method::Oracle);
     s.imagination = &NanImagination;
     let mut env = LineWorld::new(2, 25);
-    let e = s.run_episode(&mut env, 3, 25, None).unwrap_err().to_string();
+    let e = s
+        .run_episode(&mut env, 3, 25, None)
+        .unwrap_err()
+        .to_string();
     assert!(
         e.starts_with("step 6: agent 0's imagined next observation[1] (test imagination) is -inf"),
         "{e}"

@@ -148,4 +148,35 @@ mod with_python {
             "{err}"
         );
     }
+    /// `eftb replay` on a backend that cannot restore a state: refused before anything is
+    /// written, saying what a CLI user can do instead (not only the API calls).
+    #[test]
+    fn replay_on_a_python_backend_says_what_to_do_instead() {
+        let dir = std::env::temp_dir().join(format!("eftb-pyreplay-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let init = dir.join("init.json");
+        std::fs::write(&init, "{}").unwrap();
+        let acts = dir.join("a.csv");
+        std::fs::write(&acts, "step,agent,discrete\n0,0,1\n0,1,1\n0,2,1\n").unwrap();
+        let traj = dir.join("t.csv");
+        let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
+            .args(["replay", "--env", "pz/mpe2.simple_spread_v3", "--init"])
+            .arg(&init)
+            .arg("--actions")
+            .arg(&acts)
+            .arg("--out")
+            .arg(&traj)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains("cannot restore a state"), "{err}");
+        assert!(
+            err.contains("`eftb replay --init` cannot start it")
+                && err.contains("`eftb rollout --env pz/mpe2.simple_spread_v3 --seed N`"),
+            "{err}"
+        );
+        assert!(!traj.exists());
+        let _ = std::fs::remove_dir_all(dir);
+    }
 }

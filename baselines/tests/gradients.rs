@@ -133,7 +133,14 @@ fn relu_network_gradients_match_finite_differences() {
 #[test]
 fn identity_network_gradient_is_exact_linear_map() {
     for (batch, seed) in [(1, 5), (5, 6), (9, 7)] {
-        check_net_with(Activation::Identity, Activation::Identity, batch, seed, 0.5, 1e-6);
+        check_net_with(
+            Activation::Identity,
+            Activation::Identity,
+            batch,
+            seed,
+            0.5,
+            1e-6,
+        );
     }
 }
 

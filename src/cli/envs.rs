@@ -15,7 +15,11 @@ pub fn run(args: Args) -> Result<()> {
     let all = registry::scenarios();
     let shown: Vec<_> = all
         .iter()
-        .filter(|sc| args.filter.as_ref().map_or(true, |f| sc.id.contains(f.as_str())))
+        .filter(|sc| {
+            args.filter
+                .as_ref()
+                .map_or(true, |f| sc.id.contains(f.as_str()))
+        })
         .collect();
     if shown.is_empty() {
         anyhow::bail!(

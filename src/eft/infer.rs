@@ -220,7 +220,10 @@ pub fn infer_character(
 /// A non-finite observed value (an environment fault, or noise on one) would make every
 /// likelihood NaN: refuse it, naming the agent, the step and the value.
 fn check_trajectory(agent: usize, traj: &Trajectory) -> Result<(), String> {
-    let rows = [("observation", traj.obs_dim, &traj.obs), ("action", traj.cont_dim, &traj.cont)];
+    let rows = [
+        ("observation", traj.obs_dim, &traj.obs),
+        ("action", traj.cont_dim, &traj.cont),
+    ];
     for (what, width, values) in rows {
         if let Some(p) = values.iter().position(|v| !v.is_finite()) {
             return Err(format!(

@@ -216,7 +216,8 @@ impl Qmix {
             // Per joint transition: each member's observation, action, reward, flags and
             // next mask, and the state when the mixer reads it.
             let m = members.len();
-            buffer_bytes += m * (4 * obs_dim + 4 + 4 + 2 + a.action.discrete.map_or(0, |d| d.n as usize))
+            buffer_bytes += m
+                * (4 * obs_dim + 4 + 4 + 2 + a.action.discrete.map_or(0, |d| d.n as usize))
                 + 4 * sd;
             let net = Mlp::new(&sizes, Activation::Relu, Activation::Identity, ts ^ 0x0A6E);
             let mixer = Mixer::new(

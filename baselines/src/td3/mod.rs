@@ -141,12 +141,16 @@ impl Td3 {
             .iter()
             .map(|(_, members)| {
                 let a = &spec.agents[members[0]];
-                let act_dim =
-                    a.action.continuous_dim() + usize::from(a.action.discrete.is_some());
+                let act_dim = a.action.continuous_dim() + usize::from(a.action.discrete.is_some());
                 ReplayBuffer::bytes_per_transition(a.observation.dim() + id_dim, act_dim, k)
             })
             .sum();
-        crate::learner::check_buffer_memory(algo, "buffer_size", config.buffer_size, per_transition)?;
+        crate::learner::check_buffer_memory(
+            algo,
+            "buffer_size",
+            config.buffer_size,
+            per_transition,
+        )?;
         let mut team_of = vec![0; spec.n_agents()];
         let mut actors = Vec::new();
         let mut teams = Vec::new();

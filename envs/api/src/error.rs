@@ -61,10 +61,10 @@ pub enum EnvError {
         allowed: String,
     },
 
-    #[error("the episode has finished (every agent terminated or truncated); call reset first")]
+    #[error("the episode has finished (every agent terminated or truncated); a new episode must be started (reset) before stepping again")]
     EpisodeFinished,
 
-    #[error("the environment has not been reset; call reset or set_state first")]
+    #[error("no episode has been started; start one (reset with a seed, or set_state from a state file, as `eftb replay --init` does) first")]
     NotReset,
 
     #[error("unknown parameter '{name}'; allowed: {allowed}")]
@@ -93,6 +93,31 @@ impl EnvError {
         EnvError::InvalidState {
             field: field.into(),
             reason: reason.into(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// What a command-line user reads: what to do (start an episode, load a state file), with
+    /// the API call in brackets for library users.
+    #[test]
+    fn episode_errors_say_what_to_do() {
+        let finished = EnvError::EpisodeFinished.to_string();
+        assert!(
+            finished.contains("a new episode must be started (reset)"),
+            "{finished}"
+        );
+        let not_reset = EnvError::NotReset.to_string();
+        assert!(
+            not_reset.starts_with("no episode has been started; start one")
+                && not_reset.contains("`eftb replay --init`"),
+            "{not_reset}"
+        );
+        for m in [finished, not_reset] {
+            assert!(!m.contains("call reset"), "{m}");
         }
     }
 }

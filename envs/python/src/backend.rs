@@ -205,7 +205,11 @@ impl Env for PyEnv {
                 }
             };
             if let Err(e) = called {
-                let msg = match backend_err(py, &format!("{id}: reset({seed})"), &e) {
+                let msg = match backend_err(
+                    py,
+                    &format!("{id}: starting an episode with seed {seed} (reset)"),
+                    &e,
+                ) {
                     EnvError::Backend(m) => m,
                     other => other.to_string(),
                 };
@@ -220,10 +224,11 @@ impl Env for PyEnv {
 
     fn set_state(&mut self, _state: &serde_json::Value) -> Result<(), EnvError> {
         Err(EnvError::Backend(format!(
-            "{}: the Python bridge cannot restore a state from JSON (Python environments keep \
-             their state in Python objects); use reset(seed) to start an episode and fork() to \
-             branch one",
-            self.spec.id
+            "{id}: the Python bridge cannot restore a state from JSON (Python environments keep \
+             their state in Python objects), so `eftb replay --init` cannot start it from a state \
+             file; `eftb rollout --env {id} --seed N` reproduces an episode from its seed instead \
+             (in code: reset(seed), and fork() to branch one)",
+            id = self.spec.id
         )))
     }
 
@@ -330,7 +335,13 @@ impl Env for PyEnv {
                 h.adapter
                     .call_method0(py, "fork")
                     .and_then(|a| Handles::new(a.into_bound(py)))
-                    .map_err(|e| format!("{}: fork: {}", self.spec.id, format_err(py, &e)))
+                    .map_err(|e| {
+                        format!(
+                            "{}: copying the environment to imagine a step ahead (fork): {}",
+                            self.spec.id,
+                            format_err(py, &e)
+                        )
+                    })
             }),
         };
         let (py, broken) = match copied {
