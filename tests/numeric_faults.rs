@@ -12,7 +12,7 @@ use eftb_api::{Action, AgentStatus, Env, EnvError, EnvSpec};
 use eftb_baselines::learner::{train, Budget, Progress, TrainContext};
 use eftb_baselines::runner::{run_episode, ActWith, Characters, PolicyAgent, StepView};
 use eftb_baselines::td3::{Td3, Td3Config, Td3Policy};
-use eftb_baselines::{CharacterSpace, Learner, LearnerError};
+use eftb_baselines::{CharacterSpace, LearnerError};
 
 #[derive(Clone, Copy, PartialEq)]
 enum Fault {

@@ -18,7 +18,7 @@ pub fn run(args: Args) -> Result<()> {
         .filter(|sc| {
             args.filter
                 .as_ref()
-                .map_or(true, |f| sc.id.contains(f.as_str()))
+                .is_none_or(|f| sc.id.contains(f.as_str()))
         })
         .collect();
     if shown.is_empty() {
