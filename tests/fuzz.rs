@@ -376,3 +376,107 @@ fn fuzz_checkpoints_and_character_spaces() {
     }
     eprintln!("fuzz: checkpoints: {n_ck} cases; character spaces: {n_space} cases; 0 panics");
 }
+
+/// Counts on the command line (issue 17, limits): a value in `1..=cap` parses, anything else
+/// (0, past the cap, negative, not an integer, u64::MAX) is refused by clap naming the flag,
+/// before anything runs.
+#[test]
+fn fuzz_count_flags() {
+    use clap::Parser;
+    use eftb::cli::{limits, Cli};
+    let base = |cmd: &str| -> Vec<&'static str> {
+        match cmd {
+            "rollout" => vec!["eftb", "rollout", "--env", "toy/line"],
+            "train" => vec![
+                "eftb", "train", "--env", "toy/line", "--algo", "eft", "--seed", "0", "--out", "o",
+            ],
+            "eval" => vec![
+                "eftb",
+                "eval",
+                "--checkpoint",
+                "c",
+                "--env",
+                "toy/line",
+                "--method",
+                "proposed",
+                "--out",
+                "o",
+            ],
+            _ => vec![
+                "eftb",
+                "infer",
+                "--checkpoint",
+                "c",
+                "--env",
+                "toy/line",
+                "--character",
+                "1,1",
+                "--seed",
+                "0",
+                "--out",
+                "o",
+            ],
+        }
+    };
+    let flags: [(&str, &str, u64); 14] = [
+        ("rollout", "--episodes", limits::EPISODES),
+        ("train", "--episodes", limits::EPISODES),
+        ("train", "--frames", limits::FRAMES),
+        ("train", "--steps", limits::STEPS),
+        ("train", "--groups", limits::GROUPS),
+        ("eval", "--seeds", limits::SEEDS),
+        ("eval", "--steps", limits::STEPS),
+        ("eval", "--groups", limits::GROUPS),
+        ("eval", "--observe-steps", limits::STEPS),
+        ("eval", "--iterations", limits::ITERATIONS),
+        ("eval", "--restarts", limits::RESTARTS),
+        ("infer", "--steps", limits::STEPS),
+        ("infer", "--iterations", limits::ITERATIONS),
+        ("infer", "--restarts", limits::RESTARTS),
+    ];
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let (mut n, mut accepted) = (0, 0);
+    for _ in 0..CASES {
+        let (cmd, flag, cap) = flags[rng.gen_range(0..flags.len())];
+        let value = match rng.gen_range(0..9) {
+            0 => "0".to_string(),
+            1 => cap.to_string(),
+            2 => (cap + 1).to_string(),
+            3 => u64::MAX.to_string(),
+            4 => rng.gen::<u64>().to_string(),
+            5 => rng.gen_range(1..=cap).to_string(),
+            6 => format!("-{}", rng.gen_range(1..100)),
+            7 => "1e3".to_string(),
+            _ => nasty(&mut rng),
+        };
+        let mut args = base(cmd);
+        // eval needs --seeds and infer --steps/--iterations unless they are the flag tried.
+        for (c, f) in [
+            ("eval", "--seeds"),
+            ("infer", "--steps"),
+            ("infer", "--iterations"),
+        ] {
+            if cmd == c && flag != f {
+                args.extend([f, "1"]);
+            }
+        }
+        let shown = format!("{} {flag} {value}", args.join(" "));
+        let mut all: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+        all.push(format!("{flag}={value}"));
+        let parsed = no_panic("clap", &shown, || Cli::try_parse_from(&all));
+        let fits = value.parse::<u64>().is_ok_and(|v| (1..=cap).contains(&v));
+        match parsed {
+            Ok(_) => {
+                assert!(fits, "accepted {shown}");
+                accepted += 1;
+            }
+            Err(e) => {
+                assert!(!fits, "refused {shown}: {e}");
+                assert!(e.to_string().contains(flag), "{shown}: {e}");
+            }
+        }
+        n += 1;
+    }
+    assert!(accepted > 0 && accepted < n);
+    eprintln!("fuzz: count flags: {n} cases ({accepted} in range), 0 panics");
+}
