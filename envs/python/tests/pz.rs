@@ -74,20 +74,52 @@ fn mpe2_conforms_except_json_state() {
     }
 }
 
+/// The bridge's default reward against an independent run of the same PettingZoo env, built and
+/// stepped directly in Python with the same seed and actions (not the bridge's own copy of the
+/// native reward, which equals the default one by construction).
 #[test]
 fn rewards_are_the_envs_own() {
     for id in MPE {
+        let module = id.trim_start_matches("pz/");
         let mut env = eftb_python::make_py(id, &params(&[("continuous_actions", "true")])).unwrap();
         env.reset(11).unwrap();
+        let names: Vec<String> = env.spec().agents.iter().map(|a| a.name.clone()).collect();
+        let direct: Py<PyAny> = Python::attach(|py| -> PyResult<Py<PyAny>> {
+            let kwargs = PyDict::new(py);
+            kwargs.set_item("continuous_actions", true)?;
+            let pe = py
+                .import(module)?
+                .getattr("parallel_env")?
+                .call((), Some(&kwargs))?;
+            let kw = PyDict::new(py);
+            kw.set_item("seed", 11)?;
+            pe.call_method("reset", (), Some(&kw))?;
+            Ok(pe.unbind())
+        })
+        .unwrap();
         let mut rng = CheckRng::new(11);
         let mut nonzero = false;
         while !env.is_finished() {
             let a = conformance::random_actions(&env, &mut rng);
             env.step(&a).unwrap();
-            for i in 0..env.n_agents() {
-                let native = env.native_rewards()[i];
-                assert_eq!(env.default_reward(i), native as f32, "{id} agent {i}");
-                nonzero |= native != 0.0;
+            let theirs: Vec<f64> = Python::attach(|py| -> PyResult<Vec<f64>> {
+                let np = py.import("numpy")?;
+                let acts = PyDict::new(py);
+                for (name, act) in names.iter().zip(&a) {
+                    let arr = np.call_method1("array", (act.continuous.clone(), "float32"))?;
+                    acts.set_item(name, arr)?;
+                }
+                let out = direct.bind(py).call_method1("step", (acts,))?;
+                let rewards = out.get_item(1)?;
+                names
+                    .iter()
+                    .map(|n| rewards.get_item(n)?.extract::<f64>())
+                    .collect()
+            })
+            .unwrap();
+            for (i, r) in theirs.iter().enumerate() {
+                assert_eq!(env.default_reward(i), *r as f32, "{id} agent {i}");
+                nonzero |= *r != 0.0;
             }
         }
         assert!(nonzero, "{id}: every reward was zero");
