@@ -24,6 +24,16 @@ pub const DEFAULT_SENSITIVITY: f64 = 5.0;
 /// Below this argument `exp` is exactly zero in f64, so the contact term vanishes.
 const EXP_UNDERFLOW: f64 = -750.0;
 
+/// Pairs farther apart than `dist_min + FAR` have `x = -(dist - dist_min) / CONTACT_MARGIN`
+/// below -760, well under [`EXP_UNDERFLOW`]: they are skipped on the squared distance, before
+/// the square root and the division (the margin of 10 in `x` dwarfs any rounding, so exactly
+/// the pairs the full test skips, and a few more near -750 that it would also skip).
+const FAR: f64 = 0.76;
+
+/// Below this `log1p(y)` is `y` itself in f64 (`y - y^2/2` is within half an ulp of `y`, and
+/// glibc's `log1p`, which NumPy calls, returns its argument there).
+const LOG1P_IDENTITY: f64 = 1.0 / 18_014_398_509_481_984.0; // 2^-54
+
 /// Fixed properties of one agent.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AgentProps {
@@ -42,8 +52,9 @@ pub struct Layout {
     pub n_landmarks: usize,
     pub landmark_size: f64,
     pub landmark_collide: bool,
-    /// Entity pairs `(a, b, s_a + s_b)` with `a < b` that exert contact forces, in mpe2's order.
-    pairs: Vec<(usize, usize, f64)>,
+    /// Entity pairs `(a, b, s_a + s_b, (s_a + s_b + FAR)^2)` with `a < b` that exert contact
+    /// forces, in mpe2's order.
+    pairs: Vec<(usize, usize, f64, f64)>,
 }
 
 impl Layout {
@@ -73,7 +84,8 @@ impl Layout {
             for b in a + 1..na + n_landmarks {
                 // Landmarks never move, so landmark-landmark pairs change nothing.
                 if collide(a) && collide(b) && a < na {
-                    pairs.push((a, b, size(a) + size(b)));
+                    let dist_min = size(a) + size(b);
+                    pairs.push((a, b, dist_min, (dist_min + FAR) * (dist_min + FAR)));
                 }
             }
         }
@@ -101,7 +113,13 @@ pub fn logaddexp0(x: f64) -> f64 {
     if x == 0.0 {
         std::f64::consts::LN_2
     } else if -x > 0.0 {
-        x.exp().ln_1p()
+        let y = x.exp();
+        // Most contact terms are of far-apart pairs: skip log1p where it is the identity.
+        if y < LOG1P_IDENTITY {
+            y
+        } else {
+            y.ln_1p()
+        }
     } else {
         x + (-x).exp().ln_1p()
     }
@@ -112,10 +130,14 @@ pub fn logaddexp0(x: f64) -> f64 {
 #[inline]
 pub fn step(layout: &Layout, pos: &mut [[f64; 2]], vel: &mut [[f64; 2]], force: &mut [[f64; 2]]) {
     let na = layout.agents.len();
-    for &(a, b, dist_min) in &layout.pairs {
+    for &(a, b, dist_min, far2) in &layout.pairs {
         let dx = pos[a][0] - pos[b][0];
         let dy = pos[a][1] - pos[b][1];
-        let dist = (dx * dx + dy * dy).sqrt();
+        let d2 = dx * dx + dy * dy;
+        if d2 > far2 {
+            continue;
+        }
+        let dist = d2.sqrt();
         let x = -(dist - dist_min) / CONTACT_MARGIN;
         if x < EXP_UNDERFLOW {
             continue;
@@ -152,9 +174,15 @@ pub fn step(layout: &Layout, pos: &mut [[f64; 2]], vel: &mut [[f64; 2]], force: 
 /// Euclidean distance between two points, as mpe2 computes it.
 #[inline]
 pub fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    dist2(a, b).sqrt()
+}
+
+/// The squared distance `dx * dx + dy * dy` (the radicand of [`dist`]).
+#[inline]
+pub fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
     let dx = a[0] - b[0];
     let dy = a[1] - b[1];
-    (dx * dx + dy * dy).sqrt()
+    dx * dx + dy * dy
 }
 
 #[cfg(test)]

@@ -231,3 +231,64 @@ fn episode_metrics_count_what_the_rewards_count() {
     env.reset(0).unwrap();
     assert!(env.episode_metrics().is_empty());
 }
+
+/// The spaces' own check of a joint action (the contract's default `check_actions`).
+fn spaces_check(env: &dyn Env, actions: &[Action]) -> Result<(), EnvError> {
+    let agents = &env.spec().agents;
+    if actions.len() != agents.len() {
+        return Err(EnvError::ActionCount {
+            expected: agents.len(),
+            got: actions.len(),
+        });
+    }
+    for (i, (a, s)) in actions.iter().zip(agents).enumerate() {
+        s.action.check(i, a)?;
+    }
+    Ok(())
+}
+
+#[test]
+fn the_fast_action_check_agrees_with_the_spaces() {
+    for cont in [false, true] {
+        let env = MpeEnv::new(MpeConfig::default_for(Kind::Spread).continuous(cont));
+        let good: Vec<Action> = (0..3)
+            .map(|i| {
+                if cont {
+                    Action::continuous(vec![0.0, 1.0, 0.25, 0.5, 1.0])
+                } else {
+                    Action::discrete(i + 2)
+                }
+            })
+            .collect();
+        let mut cases = vec![good.clone(), good[..2].to_vec()];
+        let mut bad_values: Vec<Action> = vec![
+            Action::discrete(-1),
+            Action::discrete(5),
+            Action::continuous(vec![0.5; 5]),
+            Action::continuous(vec![0.5; 4]),
+            Action::continuous(vec![f32::NAN, 0.0, 0.0, 0.0, 0.0]),
+            Action::continuous(vec![0.0, 1.5, 0.0, 0.0, 0.0]),
+            Action::continuous(vec![0.0, -0.1, 0.0, 0.0, 0.0]),
+            Action::new(vec![0.5; 5], Some(1)),
+            Action::new(vec![], None),
+        ];
+        for bad in bad_values.drain(..) {
+            let mut joint = good.clone();
+            joint[1] = bad;
+            cases.push(joint);
+        }
+        let mut rejected = 0;
+        for joint in &cases {
+            let fast = env.check_actions(joint);
+            assert_eq!(
+                format!("{fast:?}"),
+                format!("{:?}", spaces_check(&env, joint)),
+                "continuous={cont}: {joint:?}"
+            );
+            rejected += usize::from(fast.is_err());
+        }
+        assert_eq!(env.check_actions(&good), Ok(()));
+        // All but the well-formed joint action (and, in continuous mode, the in-range box).
+        assert_eq!(rejected, if cont { 9 } else { 10 }, "continuous={cont}");
+    }
+}

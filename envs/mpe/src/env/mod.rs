@@ -314,6 +314,30 @@ fn rel(out: &mut [f32], to: [f64; 2], from: [f64; 2]) {
     out[1] = (to[1] - from[1]) as f32;
 }
 
+/// Write `p - from` for every `p` of `points` into the front of `out` (two entries each, as
+/// f32); returns the rest of `out`. One bounds check for the whole run (panics when `out` is
+/// too short, like indexing).
+#[inline]
+fn put_rel<'a>(out: &'a mut [f32], points: &[[f64; 2]], from: [f64; 2]) -> &'a mut [f32] {
+    let (head, rest) = out.split_at_mut(2 * points.len());
+    for (o, p) in head.chunks_exact_mut(2).zip(points) {
+        o[0] = (p[0] - from[0]) as f32;
+        o[1] = (p[1] - from[1]) as f32;
+    }
+    rest
+}
+
+/// Write `v` for every `v` of `vels` into the front of `out`, as f32; returns the rest.
+#[inline]
+fn put_vec<'a>(out: &'a mut [f32], vels: &[[f64; 2]]) -> &'a mut [f32] {
+    let (head, rest) = out.split_at_mut(2 * vels.len());
+    for (o, v) in head.chunks_exact_mut(2).zip(vels) {
+        o[0] = v[0] as f32;
+        o[1] = v[1] as f32;
+    }
+    rest
+}
+
 impl Env for MpeEnv {
     fn spec(&self) -> &EnvSpec {
         &self.spec
@@ -357,47 +381,80 @@ impl Env for MpeEnv {
         Ok(())
     }
 
+    /// The contract's check, with a fast path for the usual well-formed joint action (every
+    /// action is checked on every step, so walking the spaces showed in profiles); anything
+    /// the fast path does not accept goes through the spaces, which name what is wrong.
+    fn check_actions(&self, actions: &[Action]) -> Result<(), EnvError> {
+        let well_formed = actions.len() == self.layout.n_agents()
+            && if self.cfg.continuous_actions {
+                actions.iter().all(|a| {
+                    a.discrete.is_none()
+                        && a.continuous.len() == ACTION_DIM
+                        && a.continuous.iter().all(|&v| (0.0..=1.0).contains(&v))
+                })
+            } else {
+                actions.iter().all(|a| {
+                    a.continuous.is_empty()
+                        && matches!(a.discrete, Some(d) if (0..ACTION_DIM as i32).contains(&d))
+                })
+            };
+        if well_formed {
+            return Ok(());
+        }
+        let agents = &self.spec.agents;
+        if actions.len() != agents.len() {
+            return Err(EnvError::ActionCount {
+                expected: agents.len(),
+                got: actions.len(),
+            });
+        }
+        for (i, (a, s)) in actions.iter().zip(agents).enumerate() {
+            s.action.check(i, a)?;
+        }
+        Ok(())
+    }
+
     fn observe(&self, agent: usize, out: &mut [f32]) {
         let na = self.layout.n_agents();
         let me = self.pos[agent];
-        let mut k = 0;
-        let put_vel_pos = |out: &mut [f32], k: &mut usize| {
-            let v = self.vel[agent];
-            out[0] = v[0] as f32;
-            out[1] = v[1] as f32;
-            out[2] = me[0] as f32;
-            out[3] = me[1] as f32;
-            *k += 4;
-        };
-        // Every landmark's, then every other agent's position relative to mine.
-        let put_landmarks_and_others = |out: &mut [f32], k: &mut usize| {
-            let others = (na..self.pos.len()).chain((0..na).filter(|&j| j != agent));
-            for e in others {
-                rel(&mut out[*k..], self.pos[e], me);
-                *k += 2;
-            }
+        let (agents, landmarks) = self.pos.split_at(na);
+        // Every landmark's, then every other agent's position relative to mine (written run by
+        // run: no per-entry index arithmetic in this hot path).
+        let landmarks_and_others = |out: &mut [f32]| -> usize {
+            let before = out.len();
+            let rest = put_rel(out, landmarks, me);
+            let rest = put_rel(rest, &agents[..agent], me);
+            let rest = put_rel(rest, &agents[agent + 1..], me);
+            before - rest.len()
         };
         match self.cfg.kind {
             Kind::Spread => {
-                put_vel_pos(out, &mut k);
-                put_landmarks_and_others(out, &mut k);
+                let rest = put_vec(out, &self.vel[agent..agent + 1]);
+                let rest = put_vec(rest, &[me]);
+                let k = landmarks_and_others(rest);
                 // The others' communication state: spread's agents are silent, so zeros.
-                out[k..k + 2 * (na - 1)].fill(0.0);
+                rest[k..k + 2 * (na - 1)].fill(0.0);
             }
             Kind::Adversary => {
+                let mut k = 0;
                 if agent >= self.n_adversaries {
-                    rel(&mut out[k..], self.pos[na + self.goal], me);
-                    k += 2;
+                    rel(out, landmarks[self.goal], me);
+                    k = 2;
                 }
-                put_landmarks_and_others(out, &mut k);
+                landmarks_and_others(&mut out[k..]);
             }
             Kind::Tag => {
-                put_vel_pos(out, &mut k);
-                put_landmarks_and_others(out, &mut k);
-                for j in (self.n_adversaries..na).filter(|&j| j != agent) {
-                    out[k] = self.vel[j][0] as f32;
-                    out[k + 1] = self.vel[j][1] as f32;
-                    k += 2;
+                let rest = put_vec(out, &self.vel[agent..agent + 1]);
+                let rest = put_vec(rest, &[me]);
+                let k = landmarks_and_others(rest);
+                // The other good agents' velocities.
+                let good = self.n_adversaries;
+                let rest = &mut rest[k..];
+                if agent < good {
+                    put_vec(rest, &self.vel[good..na]);
+                } else {
+                    let rest = put_vec(rest, &self.vel[good..agent]);
+                    put_vec(rest, &self.vel[agent + 1..na]);
                 }
             }
         }

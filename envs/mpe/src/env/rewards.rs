@@ -1,7 +1,7 @@
 //! mpe2's rewards as reward components, and the episode metrics that count the same contacts.
 
 use super::{Kind, MpeEnv};
-use crate::world::dist;
+use crate::world::{dist, dist2};
 
 /// simple_spread: a landmark is occupied when an agent is within this distance of it (mpe2's
 /// `benchmark_data`).
@@ -27,31 +27,40 @@ impl MpeEnv {
         let na = self.layout.n_agents();
         match self.cfg.kind {
             Kind::Spread => {
+                // min over agents of |a - l| is the square root of the least squared distance
+                // (sqrt is correctly rounded and monotone, so the value is mpe2's bit for bit):
+                // one square root per landmark instead of one per (landmark, agent).
+                let (agents, landmarks) = self.pos.split_at(na);
                 let mut global = 0.0f64;
-                for l in na..self.pos.len() {
-                    let mut m = f64::INFINITY;
-                    for a in 0..na {
-                        let d = dist(self.pos[a], self.pos[l]);
-                        if d < m {
-                            m = d;
+                for &l in landmarks {
+                    let mut m2 = f64::INFINITY;
+                    for &a in agents {
+                        let d2 = dist2(a, l);
+                        if d2 < m2 {
+                            m2 = d2;
                         }
                     }
-                    global -= m;
+                    global -= m2.sqrt();
                 }
+                // Each agent's collision count: -1 per other agent it overlaps. The test is
+                // symmetric (mpe2's `is_collision(j, i)` squares the same differences), so each
+                // pair is measured once and counted for both.
+                let sizes = &self.layout.agents;
                 let mut touching = 0u64;
                 for i in 0..na {
-                    let mut collisions = 0.0f64;
-                    for j in 0..na {
-                        if j != i && self.is_collision(j, i) {
-                            collisions -= 1.0;
+                    self.components[2 * i] = global as f32;
+                    self.components[2 * i + 1] = 0.0;
+                }
+                for i in 0..na {
+                    for j in i + 1..na {
+                        if dist(agents[j], agents[i]) < sizes[j].size + sizes[i].size {
+                            self.components[2 * i + 1] -= 1.0;
+                            self.components[2 * j + 1] -= 1.0;
                             touching += 1;
                         }
                     }
-                    self.components[2 * i] = global as f32;
-                    self.components[2 * i + 1] = collisions as f32;
                 }
-                // Each touching pair was counted from both sides.
-                self.contacts += touching / 2;
+                self.contacts += touching;
             }
             Kind::Adversary => {
                 let goal = self.pos[na + self.goal];
