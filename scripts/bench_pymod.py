@@ -12,6 +12,15 @@
    number of copies, from Python (NumPy actions drawn ahead of time; auto-reset counted in), on
    every core (`num_threads` default) and on one.
 
+3. `--vmas`: VMAS's CPU simple_spread (`vmas.make_env("simple_spread", num_envs=copies,
+   device="cpu", max_steps=25)`, 3 agents, the same discrete or continuous random actions drawn
+   ahead of time as torch tensors) at the same numbers of copies, env-steps/s next to VecEnv's
+   in the same process. Every copy starts together and ends after 25 steps, so one `reset()` of
+   the batch every 25 steps is VMAS's auto-reset (counted in). torch uses its default intra-op
+   threads (printed). Needs the torch venv: `/work/benchmarl-venv/bin/python
+   scripts/bench_pymod.py --vmas` after installing the eftb wheel and `vmas` there
+   (scripts/setup-benchmarl.sh does both).
+
 The best of `--repeats` runs is reported (the machine is shared: load average printed). Prints a
 JSON object; numbers are per second.
 """
@@ -74,6 +83,35 @@ def bench_vec(copies: int, steps: int, num_threads: int | None, continuous: bool
     return copies * steps / elapsed
 
 
+def bench_vmas(copies: int, steps: int, continuous: bool) -> float:
+    import torch
+    import vmas
+
+    env = vmas.make_env(
+        "simple_spread", num_envs=copies, device="cpu", continuous_actions=continuous,
+        max_steps=25, seed=0, n_agents=3,
+    )
+    env.reset()
+    g = torch.Generator().manual_seed(0)
+    k = 16
+    if continuous:
+        # VMAS's continuous action is the 2-D force in [-u_range, u_range] (u_range 1).
+        table = [[torch.rand((copies, 2), generator=g) * 2 - 1 for _ in range(3)] for _ in range(k)]
+    else:
+        table = [[torch.randint(0, 5, (copies,), generator=g) for _ in range(3)] for _ in range(k)]
+    for t in range(min(steps, 5)):
+        env.step(table[t % k])
+    env.reset()
+    start = time.perf_counter()
+    for t in range(steps):
+        if t % 25 == 24:
+            env.reset()
+        else:
+            env.step(table[t % k])
+    elapsed = time.perf_counter() - start
+    return copies * steps / elapsed
+
+
 def best(f, repeats: int) -> float:
     return max(f() for _ in range(repeats))
 
@@ -86,6 +124,11 @@ def main() -> None:
     ap.add_argument("--copies", default="1,64,1024")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-mpe2", action="store_true")
+    ap.add_argument("--no-parallel", action="store_true", help="skip the parallel_env part")
+    ap.add_argument("--vmas", action="store_true",
+                    help="also VMAS's CPU simple_spread at the same copies (needs torch, vmas)")
+    ap.add_argument("--vmas-steps", type=int, default=0,
+                    help="VMAS steps per run (default: about 5e3 env-steps / copies, 50 to 500)")
     args = ap.parse_args()
 
     out: dict = {
@@ -97,7 +140,14 @@ def main() -> None:
         "parallel_env_steps_per_s": {},
         "vecenv_env_steps_per_s": {},
     }
-    for continuous in (False, True):
+    if args.vmas:
+        import torch
+        import vmas
+
+        out["machine"]["torch_threads"] = torch.get_num_threads()
+        out["machine"]["vmas"] = vmas.__version__
+        out["machine"]["torch"] = torch.__version__
+    for continuous in () if args.no_parallel else (False, True):
         mode = "continuous" if continuous else "discrete"
         row = {}
         row["eftb"] = best(
@@ -129,6 +179,10 @@ def main() -> None:
                 "one_thread": best(lambda: bench_vec(copies, steps, 1, continuous), args.repeats),
             }
             row["agent_steps_all_cores"] = 3 * row["all_cores"]
+            if args.vmas:
+                vsteps = args.vmas_steps or min(500, max(50, 5_000 // copies))
+                row["vmas_cpu"] = best(lambda: bench_vmas(copies, vsteps, continuous), args.repeats)
+                row["eftb_over_vmas"] = row["all_cores"] / row["vmas_cpu"]
             out["vecenv_env_steps_per_s"][f"simple_spread_n3_{mode}_e{copies}"] = row
     out["machine"]["load_average_at_end"] = os.getloadavg()
     print(json.dumps(out, indent=2))
