@@ -236,6 +236,8 @@ impl Inner {
             if let Err(err) = env.step(&slot.actions) {
                 return Some((e, err));
             }
+            // Every agent done is `Env::is_finished`, read off the statuses already fetched.
+            let mut finished = true;
             for i in 0..n {
                 let c = env.reward_components(i);
                 let f = env.fixed_reward(i);
@@ -245,8 +247,9 @@ impl Inner {
                 let st = env.status(i);
                 term[i] = st.terminated;
                 trunc[i] = st.truncated;
+                finished &= st.done();
             }
-            if env.is_finished() {
+            if finished {
                 observe_all(env, spec, d, fin);
                 slot.episode += 1;
                 *done = true;

@@ -32,8 +32,14 @@
 //! simple_adversary none. No action masks.
 //!
 //! `step`, `observe` and the reward accessors allocate nothing (tested). Throughput:
-//! `cargo bench -p eftb-mpe --bench mpe_step` (one thread, and 64 copies with rayon); mpe2's own
-//! figure on the same machine: `.venv/bin/python scripts/bench_mpe2.py`.
+//! `cargo bench -p eftb-mpe --bench mpe_step` (one thread, and 64 copies with rayon), and
+//! `cargo run --release -p eftb-mpe --example raw_step` (simple_spread with `eftb.VecEnv`'s work per
+//! env-step, for callgrind); mpe2's own figure on the same machine:
+//! `.venv/bin/python scripts/bench_mpe2.py`. The hot path keeps mpe2's arithmetic where it shows
+//! in the results and drops only work whose result is known exactly: a square root where only
+//! the comparison or the minimum is used (sqrt is correctly rounded and monotone), contact pairs
+//! far enough apart that their term underflows to zero, and `log1p(y)` for `y < 2^-54`, where
+//! it is `y`.
 
 pub mod env;
 pub mod rng;
