@@ -10,6 +10,8 @@ use eftb_api::EnvError;
 pub const PZ_PREFIX: &str = "pz/";
 /// The highway-env prefix.
 pub const HIGHWAY_PREFIX: &str = "highway/";
+/// The SUMO prefix (`sumo/ring`, `sumo/ring-humans`, `sumo/ring-single`; see `sumo.rs`).
+pub const SUMO_PREFIX: &str = "sumo/";
 /// The constructor `pz/<module>` calls when none is named.
 pub const DEFAULT_PZ_CTOR: &str = "parallel_env";
 
@@ -22,9 +24,9 @@ pub enum PyEnvId {
     Highway { gym_id: String },
 }
 
-/// Whether `id` is one of the bridge's (starts with `pz/` or `highway/`).
+/// Whether `id` is one of the bridge's (starts with `pz/`, `highway/` or `sumo/`).
 pub fn is_python_id(id: &str) -> bool {
-    id.starts_with(PZ_PREFIX) || id.starts_with(HIGHWAY_PREFIX)
+    id.starts_with(PZ_PREFIX) || id.starts_with(HIGHWAY_PREFIX) || id.starts_with(SUMO_PREFIX)
 }
 
 fn is_identifier(s: &str) -> bool {

@@ -22,14 +22,21 @@ mod make;
 #[cfg(feature = "python")]
 mod runtime;
 #[cfg(feature = "python")]
+pub mod sumo;
+#[cfg(feature = "python")]
 mod transfer;
 
 pub use id::{is_python_id, parse_id, PyEnvId};
 
 #[cfg(feature = "python")]
 pub use backend::PyEnv;
+/// The bridge scenarios `eftb envs` lists: PettingZoo and highway-env's, then SUMO's.
 #[cfg(feature = "python")]
-pub use known::scenarios;
+pub fn scenarios() -> Vec<eftb_api::Scenario> {
+    let mut v = known::scenarios();
+    v.extend(sumo::scenarios());
+    v
+}
 #[cfg(feature = "python")]
 pub use make::BRIDGE_PARAMS;
 /// The pyo3 this crate uses (for [`PyEnv::with_python_env`] callers).
@@ -49,7 +56,17 @@ pub fn make(
     id: &str,
     params: &eftb_api::Params,
 ) -> Result<Box<dyn eftb_api::Env>, eftb_api::EnvError> {
+    if id.starts_with(id::SUMO_PREFIX) {
+        return Ok(Box::new(sumo::build(id, params)?));
+    }
     Ok(Box::new(make::build(id, params)?))
+}
+
+/// Build `sumo/ring`, `sumo/ring-humans` or `sumo/ring-single` as the concrete type (vehicle
+/// states, termination reasons, the crash hooks of the tests).
+#[cfg(feature = "python")]
+pub fn make_sumo(id: &str, params: &eftb_api::Params) -> Result<sumo::SumoEnv, eftb_api::EnvError> {
+    sumo::build(id, params)
 }
 
 /// [`make`], returning the concrete type (for [`PyEnv::native_rewards`] and friends).
