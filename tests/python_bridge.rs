@@ -37,6 +37,34 @@ mod with_python {
     }
 
     #[test]
+    fn sumo_envs_are_listed_and_roll_out_alike_on_any_thread_count() {
+        let ids: Vec<String> = registry::scenarios().into_iter().map(|s| s.id).collect();
+        for id in ["sumo/ring", "sumo/ring-humans", "sumo/ring-single"] {
+            assert!(ids.iter().any(|i| i == id), "{id} not listed: {ids:?}");
+        }
+        // Evaluation episodes in parallel: one SUMO process per environment.
+        let cfg = RolloutConfig {
+            policy: FixedPolicy::Random,
+            episodes: 4,
+            seed: 3,
+            character: None,
+        };
+        let mut p = Params::new();
+        p.insert("horizon".into(), "25".into());
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| rollout("sumo/ring", &p, &cfg, &|| {}).unwrap())
+        };
+        let one = run(1);
+        assert_eq!(one, run(3));
+        assert_eq!(one[0].steps, 25);
+        assert_ne!(one[0].returns, one[1].returns);
+    }
+
+    #[test]
     fn python_rollouts_are_reproducible_on_any_thread_count() {
         let cfg = RolloutConfig {
             policy: FixedPolicy::Random,

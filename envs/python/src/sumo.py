@@ -364,11 +364,13 @@ class SumoSim:
         """A second SUMO process with this one's state (`simulation.saveState` then
         `loadState`, every value written with 17 digits and the random number generators
         included), so both continue identically under the same commands."""
-        path = os.path.join(_workdir(), f"state-{self.label}-{_LABELS[0]}.xml")
-        self.conn.simulation.saveState(path)
         twin = SumoSim.__new__(SumoSim)
         twin.__dict__.update(self.__dict__)
         twin.conn = twin.proc = twin.label = twin.vehicles_path = None
+        if self.conn is None:
+            return twin  # never reset: the twin starts its own SUMO at its first reset
+        path = os.path.join(_workdir(), f"state-{self.label}-{_LABELS[0]}.xml")
+        self.conn.simulation.saveState(path)
         try:
             twin._start(twin._args(0))
             twin.conn.simulation.loadState(path)
