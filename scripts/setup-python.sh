@@ -40,3 +40,10 @@ import mpe2.simple_spread_v3, highway_env  # noqa: F401  (import check)
 print(f"setup-python: ok ({sys.version.split()[0]} at {sys.prefix})")
 PY
 "$venv/bin/python" "$root/scripts/check_stats.py" --imports
+# The sumo/ backends (issue 14): the SUMO binaries in the eclipse-sumo wheel, and TraCI.
+"$venv/bin/python" - <<'PY'
+import importlib.metadata as m, os, sumo, traci  # noqa: F401  (import check)
+b = os.path.join(sumo.SUMO_HOME, "bin")
+assert all(os.access(os.path.join(b, n), os.X_OK) for n in ("sumo", "netconvert")), b
+print(f"setup-python: eclipse-sumo {m.version('eclipse-sumo')}, traci {m.version('traci')}")
+PY
