@@ -152,9 +152,9 @@ fn observation_and_rewards_follow_sumos_vehicle_states() {
             assert_eq!(env.reward_components(i), &c[..], "agent {i}");
             let failed = d != 0 && !lane_changed;
             assert_eq!(env.fixed_reward(i), if failed { -0.3 } else { 0.0 });
+            // A lane moves only on a request, and only to the requested lane.
             assert!(
-                (d == 0 && ego.lane == old.lane)
-                    || (d != 0 && (ego.lane == old.lane || lane_changed)),
+                ego.lane == old.lane || lane_changed,
                 "agent {i}: lane {} -> {} on request {d}",
                 old.lane,
                 ego.lane
