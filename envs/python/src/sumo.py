@@ -10,7 +10,8 @@ simulation loaded from `simulation.saveState`) and several environments per proc
 simulations at once. TraCI costs a socket round trip per command.
 
 The ring network is generated here with netconvert, from node and edge XML written into a
-temporary folder, once per road (lanes, length, lane width, speed limit) and process.
+temporary folder, at the first reset, once per road (lanes, length, lane width, speed limit,
+vehicle types) and process.
 """
 
 import contextlib
@@ -147,7 +148,7 @@ class SumoSim:
     def __init__(self, cfg):
         self.traci, self.tc, self.bin = _import_sumo()
         self.cfg = cfg
-        self.folder = _write_road(self.bin["netconvert"], cfg)
+        self.folder = None  # the road files, written at the first reset (`_road`)
         self.conn = None
         self.proc = None
         self.label = None
@@ -160,8 +161,14 @@ class SumoSim:
 
     # ------------------------------------------------------------ process
 
+    def _road(self):
+        if self.folder is None or not os.path.exists(self.folder):
+            self.folder = _write_road(self.bin["netconvert"], self.cfg)
+        return self.folder
+
     def _args(self, seed, vehicles=None):
         c = self.cfg
+        self._road()
         routes = os.path.join(self.folder, "defs.rou.xml")
         if vehicles is not None:
             routes += "," + vehicles
