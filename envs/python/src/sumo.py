@@ -14,14 +14,13 @@ temporary folder, at the first reset, once per road (lanes, length, lane width, 
 vehicle types) and process.
 """
 
-import contextlib
-import io
 import math
 import os
 import shutil
 import socket
 import subprocess
 import tempfile
+import time
 
 INSTALL_HINT = (
     "SUMO is not installed in the Python venv: run scripts/setup-python.sh, which installs "
@@ -191,12 +190,18 @@ class SumoSim:
         _LABELS[0] += 1
         self.label = f"eftb-sumo-{os.getpid()}-{_LABELS[0]}"
         try:
-            # traci prints each retry while SUMO opens its port; keep stdout clean.
-            with contextlib.redirect_stdout(io.StringIO()):
-                self.conn = self.traci.connect(
-                    port=port, numRetries=400, proc=self.proc, waitBetweenRetries=0.01,
-                    label=self.label,
-                )
+            # One try per call (traci prints a line on each of its own retries, and redirecting
+            # stdout is not thread-safe); wait up to 20 s for SUMO to open its port.
+            for attempt in range(2000):
+                try:
+                    self.conn = self.traci.connect(
+                        port=port, numRetries=0, proc=self.proc, label=self.label
+                    )
+                    break
+                except self.traci.FatalTraCIError:
+                    if attempt == 1999:
+                        raise
+                    time.sleep(0.01)
         except Exception as e:
             err = ""
             if self.proc.poll() is not None:

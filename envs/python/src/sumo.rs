@@ -101,6 +101,9 @@ pub fn param_specs(name: &str) -> Vec<ParamSpec> {
                              false = 6 (no safe-speed check; collisions end the episode)"
                 .into();
         }
+        if s.name == "lc_humans" {
+            s.description = "lane-changing (IDM + SUMO's LC2013) human drivers".into();
+        }
         if s.name == "safety_gap" {
             s.description = "the agents' minGap in SUMO (the gap its safe speed keeps)".into();
         }
