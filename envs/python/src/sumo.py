@@ -10,10 +10,11 @@ simulation loaded from `simulation.saveState`) and several environments per proc
 simulations at once. TraCI costs a socket round trip per command.
 
 The ring network is generated here with netconvert, from node and edge XML written into a
-temporary folder, at the first reset, once per road (lanes, length, lane width, speed limit,
-vehicle types) and process.
+temporary folder (`_workdir`), at the first reset, once per road (lanes, length, lane width,
+speed limit, vehicle types).
 """
 
+import hashlib
 import math
 import os
 import shutil
@@ -49,16 +50,13 @@ def _import_sumo():
     return traci, tc, binaries
 
 
-# Road files, one set per road and process: {key: folder}.
-_ROADS = {}
-_WORKDIR = None
-
-
 def _workdir():
-    global _WORKDIR
-    if _WORKDIR is None or not os.path.isdir(_WORKDIR):
-        _WORKDIR = tempfile.mkdtemp(prefix="eftb-sumo-")
-    return _WORKDIR
+    """One folder per user under the system's temporary folder: road files (one subfolder per
+    distinct road, shared by every process), and per-env vehicle files, logs and fork states
+    (removed when their env or process is done with them)."""
+    path = os.path.join(tempfile.gettempdir(), f"eftb-sumo-{os.getuid()}")
+    os.makedirs(path, exist_ok=True)
+    return path
 
 
 QUARTERS = 4
@@ -72,9 +70,12 @@ def _write_road(netconvert, cfg):
         cfg["lanes"], cfg["length"], cfg["lane_width"], cfg["speed_limit"], cfg["route_edges"],
         tuple(sorted((k, tuple(sorted(v.items()))) for k, v in cfg["types"].items())),
     )
-    if key in _ROADS and os.path.exists(os.path.join(_ROADS[key], "ring.net.xml")):
-        return _ROADS[key]
-    folder = tempfile.mkdtemp(prefix="road-", dir=_workdir())
+    final = os.path.join(_workdir(), "road-" + hashlib.sha256(repr(key).encode()).hexdigest()[:20])
+    if os.path.exists(os.path.join(final, "defs.rou.xml")):
+        return final
+    # Written aside, then renamed into place: processes building the same road never see a
+    # half-written folder.
+    folder = tempfile.mkdtemp(prefix="building-", dir=_workdir())
     length = cfg["length"]
     radius = length / (2 * math.pi)
 
@@ -117,8 +118,11 @@ def _write_road(netconvert, cfg):
             edges = " ".join(f"e{(k + j) % QUARTERS}" for j in range(cfg["route_edges"]))
             f.write(f'  <route id="r{k}" edges="{edges}"/>\n')
         f.write("</routes>\n")
-    _ROADS[key] = folder
-    return folder
+    try:
+        os.rename(folder, final)
+    except OSError:
+        shutil.rmtree(folder, ignore_errors=True)  # another process finished it first
+    return final
 
 
 def _free_port():
@@ -183,12 +187,24 @@ class SumoSim:
         ]
 
     def _start(self, args):
+        """Start SUMO on a free port and connect; a port taken by someone else between the
+        probe and SUMO's bind makes SUMO exit, and then a new port is tried (three times)."""
+        for attempt in range(3):
+            try:
+                return self._start_on(args, _free_port())
+            except RuntimeError:
+                if attempt == 2:
+                    raise
+
+    def _start_on(self, args, port):
         self.close()
-        port = _free_port()
         cmd = [self.bin["sumo"], "--remote-port", str(port)] + args
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         _LABELS[0] += 1
         self.label = f"eftb-sumo-{os.getpid()}-{_LABELS[0]}"
+        # SUMO's messages go to a file (a pipe nobody reads could fill and block SUMO).
+        log_path = os.path.join(_workdir(), f"{self.label}.log")
+        with open(log_path, "wb") as log:
+            self.proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log)
         try:
             # One try per call (traci prints a line on each of its own retries, and redirecting
             # stdout is not thread-safe); wait up to 20 s for SUMO to open its port.
@@ -203,9 +219,8 @@ class SumoSim:
                         raise
                     time.sleep(0.01)
         except Exception as e:
-            err = ""
-            if self.proc.poll() is not None:
-                err = self.proc.stderr.read().decode(errors="replace").strip()
+            with open(log_path, errors="replace") as log:
+                err = log.read().strip()
             self.close()
             raise RuntimeError(f"could not start SUMO ({' '.join(cmd)}): {e} {err}") from None
 
@@ -223,9 +238,11 @@ class SumoSim:
                 self.proc.wait(timeout=5)
             except Exception:
                 pass
-            if self.proc.stderr is not None:
-                self.proc.stderr.close()
             self.proc = None
+            try:
+                os.remove(os.path.join(_workdir(), f"{self.label}.log"))
+            except OSError:
+                pass
 
     def dispose(self):
         """Close the simulation and delete this environment's vehicle file (the env is dropped)."""
@@ -398,11 +415,3 @@ class SumoSim:
                 pass
         return twin
 
-
-def remove_workdir():
-    """Delete this process's road files (for tools that want a clean /tmp; envs need them)."""
-    global _WORKDIR
-    if _WORKDIR is not None:
-        shutil.rmtree(_WORKDIR, ignore_errors=True)
-        _WORKDIR = None
-        _ROADS.clear()
