@@ -5,6 +5,7 @@ use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyList, PyModule, PyTuple};
 
+use crate::make::Extras;
 use crate::runtime::{backend_err, format_err};
 use crate::transfer::{check_len, fill_f32, fill_f64, read_obs};
 
@@ -49,6 +50,14 @@ pub struct PyEnv {
     visible: Vec<Vec<usize>>,
     native: Vec<f64>,
     nulls: Vec<Action>,
+    /// Whether the adapter's results carry action masks (SMAX), and then every agent's mask,
+    /// agent after agent (`mask_at[i]..mask_at[i + 1]` is agent `i`'s).
+    has_masks: bool,
+    masks: Vec<bool>,
+    mask_at: Vec<usize>,
+    /// The adapter's episode metrics (SMAX: `won`, ...), names and current values.
+    metric_names: Vec<String>,
+    metrics: Vec<f64>,
     steps: usize,
     started: bool,
     /// Set by a Python exception; cleared by a successful reset.
@@ -56,8 +65,13 @@ pub struct PyEnv {
 }
 
 impl PyEnv {
-    pub(crate) fn from_parts(spec: EnvSpec, handles: Handles, nulls: Vec<Action>) -> Self {
+    pub(crate) fn from_parts(spec: EnvSpec, handles: Handles, extras: Extras) -> Self {
         let n = spec.agents.len();
+        let mut mask_at = vec![0];
+        for a in &spec.agents {
+            let d = a.action.discrete.map_or(0, |d| d.n as usize);
+            mask_at.push(mask_at.last().copied().unwrap_or(0) + d);
+        }
         let k = spec.reward_components.len();
         let mut offsets = vec![0];
         for a in &spec.agents {
@@ -78,7 +92,12 @@ impl PyEnv {
             status: vec![AgentStatus::default(); n],
             visible,
             native: vec![0.0; n],
-            nulls,
+            nulls: extras.nulls,
+            has_masks: extras.masks,
+            masks: vec![true; mask_at[n]],
+            mask_at,
+            metrics: vec![0.0; extras.metrics.len()],
+            metric_names: extras.metrics,
             steps: 0,
             started: false,
             broken: None,
@@ -94,7 +113,8 @@ impl PyEnv {
             .ok_or_else(|| EnvError::Backend(format!("{}: no Python environment", self.spec.id)))
     }
 
-    /// Copy an adapter result `(obs, comps, native, term, trunc, visible)` into Rust.
+    /// Copy an adapter result `(obs, comps, native, term, trunc, visible)` into Rust, followed
+    /// by `(masks, metrics)` for adapters that have them (SMAX).
     fn pull(&mut self, result: &Bound<'_, PyAny>) -> PyResult<()> {
         let h = self
             .py
@@ -102,7 +122,18 @@ impl PyEnv {
             .ok_or_else(|| pyo3::exceptions::PyRuntimeError::new_err("no Python environment"))?;
         let flat32 = h.flat32.bind(result.py());
         let t = result.cast::<PyTuple>()?;
-        check_len(t.len(), 6, "adapter result")?;
+        let extended = self.has_masks || !self.metric_names.is_empty();
+        check_len(t.len(), if extended { 8 } else { 6 }, "adapter result")?;
+        if extended {
+            if self.has_masks {
+                let masks: Vec<bool> = t.get_item(6)?.extract()?;
+                check_len(masks.len(), self.masks.len(), "action masks")?;
+                self.masks = masks;
+            }
+            let metrics: Vec<f64> = t.get_item(7)?.extract()?;
+            check_len(metrics.len(), self.metric_names.len(), "episode metrics")?;
+            self.metrics = metrics;
+        }
         let obs = t.get_item(0)?;
         let obs = obs.cast::<PyList>()?;
         check_len(obs.len(), self.n, "observation list")?;
@@ -254,6 +285,9 @@ impl Env for PyEnv {
             return Err(EnvError::EpisodeFinished);
         }
         self.check_actions(actions)?;
+        if self.has_masks {
+            self.check_mask(actions)?;
+        }
         let id = self.spec.id.clone();
         let t = self.steps;
         Python::attach(|py| {
@@ -349,6 +383,11 @@ impl Env for PyEnv {
             visible: self.visible.clone(),
             native: self.native.clone(),
             nulls: self.nulls.clone(),
+            has_masks: self.has_masks,
+            masks: self.masks.clone(),
+            mask_at: self.mask_at.clone(),
+            metric_names: self.metric_names.clone(),
+            metrics: self.metrics.clone(),
             steps: self.steps,
             started: self.started,
             broken,
@@ -357,6 +396,24 @@ impl Env for PyEnv {
 
     fn step_count(&self) -> usize {
         self.steps
+    }
+
+    /// SMAX's available actions (the adapter's masks); everything elsewhere.
+    fn action_mask(&self, agent: usize, out: &mut [bool]) {
+        if self.has_masks {
+            out.copy_from_slice(&self.masks[self.mask_at[agent]..self.mask_at[agent + 1]]);
+        } else {
+            out.fill(true);
+        }
+    }
+
+    /// The adapter's episode metrics (SMAX: `won`, `allies_alive`, `enemies_alive`).
+    fn episode_metrics(&self) -> Vec<(String, f64)> {
+        self.metric_names
+            .iter()
+            .cloned()
+            .zip(self.metrics.iter().copied())
+            .collect()
     }
 
     /// A ParallelEnv's own `state()` where it has one (`state_space` set: then

@@ -57,6 +57,19 @@ const MPE_COMMON: [(&str, Rule); 2] = [
     ("continuous_actions", Rule::Bool),
 ];
 
+/// Every `smax/<map>`'s (the others it takes, `won_battle_bonus`, `observation_type` and
+/// `attack_mode`, are checked by the adapter).
+const SMAX: [(&str, Rule); 8] = [
+    ("max_steps", Rule::PositiveInt),
+    ("world_steps_per_env_step", Rule::PositiveInt),
+    ("map_width", Rule::PositiveInt),
+    ("map_height", Rule::PositiveInt),
+    ("time_per_step", Rule::PositiveNumber),
+    ("see_enemy_actions", Rule::Bool),
+    ("walls_cause_death", Rule::Bool),
+    ("enemy_shoots", Rule::Bool),
+];
+
 /// The documented parameters of bridge environment `id` (empty for ids `eftb envs` does not
 /// list, except `controlled_vehicles`, which every highway-env multi-agent config takes).
 pub fn rules(id: &str) -> Vec<(&'static str, Rule)> {
@@ -83,6 +96,7 @@ pub fn rules(id: &str) -> Vec<(&'static str, Rule)> {
             ("duration", Rule::PositiveNumber),
         ],
         _ if id.starts_with("highway/") => vec![("controlled_vehicles", Rule::PositiveInt)],
+        _ if id.starts_with("smax/") => SMAX.to_vec(),
         _ => Vec::new(),
     };
     if id.starts_with("pz/mpe2.simple_") && !v.is_empty() {
@@ -143,6 +157,9 @@ mod tests {
         assert!(check("pz/mpe2.simple_spread_v3", &p("continuous_actions", "yes")).is_err());
         assert!(check("highway/highway-v0", &p("duration", "0")).is_err());
         assert!(check("highway/highway-v0", &p("duration", "12.5")).is_ok());
+        assert!(check("smax/2s3z", &p("max_steps", "0")).is_err());
+        assert!(check("smax/6h_vs_8z", &p("enemy_shoots", "1")).is_err());
+        assert!(check("smax/2s3z", &p("time_per_step", "0.125")).is_ok());
         // Undocumented keys and environments go to Python as they are.
         assert!(check("pz/mpe2.simple_spread_v3", &p("render_mode", "none")).is_ok());
         assert!(check("pz/some.other_env", &p("N", "0")).is_ok());

@@ -2,7 +2,9 @@
 //!
 //! * `pz/<module>` builds `<module>.parallel_env(**params)`, e.g. `pz/mpe2.simple_spread_v3`;
 //! * `pz/<module>:<callable>` names another constructor, e.g. `pz/mypkg.envs:make_parallel`;
-//! * `highway/<gymnasium id>` builds a highway-env environment, e.g. `highway/highway-fast-v0`.
+//! * `highway/<gymnasium id>` builds a highway-env environment, e.g. `highway/highway-fast-v0`;
+//! * `smax/<map>` builds JaxMARL's SMAX on a SMAC map, e.g. `smax/2s3z` (the known maps are
+//!   SMAX's `map_name_to_scenario` table; an unknown one is refused with the list).
 
 use eftb_api::EnvError;
 
@@ -10,6 +12,8 @@ use eftb_api::EnvError;
 pub const PZ_PREFIX: &str = "pz/";
 /// The highway-env prefix.
 pub const HIGHWAY_PREFIX: &str = "highway/";
+/// The SMAX (JaxMARL) prefix.
+pub const SMAX_PREFIX: &str = "smax/";
 /// The constructor `pz/<module>` calls when none is named.
 pub const DEFAULT_PZ_CTOR: &str = "parallel_env";
 
@@ -20,11 +24,13 @@ pub enum PyEnvId {
     Pz { module: String, ctor: String },
     /// A highway-env environment registered with gymnasium under `gym_id`.
     Highway { gym_id: String },
+    /// JaxMARL's SMAX on the SMAC map `map` (allies against SMAX's heuristic enemy).
+    Smax { map: String },
 }
 
-/// Whether `id` is one of the bridge's (starts with `pz/` or `highway/`).
+/// Whether `id` is one of the bridge's (starts with `pz/`, `highway/` or `smax/`).
 pub fn is_python_id(id: &str) -> bool {
-    id.starts_with(PZ_PREFIX) || id.starts_with(HIGHWAY_PREFIX)
+    id.starts_with(PZ_PREFIX) || id.starts_with(HIGHWAY_PREFIX) || id.starts_with(SMAX_PREFIX)
 }
 
 fn is_identifier(s: &str) -> bool {
@@ -40,7 +46,7 @@ fn bad(id: &str, allowed: &str) -> EnvError {
     }
 }
 
-/// Parse a bridge id; `None` when `id` has neither prefix.
+/// Parse a bridge id; `None` when `id` has none of the prefixes.
 pub fn parse_id(id: &str) -> Option<Result<PyEnvId, EnvError>> {
     if let Some(rest) = id.strip_prefix(PZ_PREFIX) {
         let (module, ctor) = match rest.split_once(':') {
@@ -75,6 +81,16 @@ pub fn parse_id(id: &str) -> Option<Result<PyEnvId, EnvError>> {
                 id,
                 "highway/<gymnasium id>, e.g. highway/highway-fast-v0",
             ))
+        });
+    }
+    if let Some(map) = id.strip_prefix(SMAX_PREFIX) {
+        let ok = !map.is_empty() && map.chars().all(|c| c == '_' || c.is_ascii_alphanumeric());
+        return Some(if ok {
+            Ok(PyEnvId::Smax {
+                map: map.to_string(),
+            })
+        } else {
+            Err(bad(id, "smax/<SMAX map name>, e.g. smax/2s3z"))
         });
     }
     None
@@ -128,5 +144,23 @@ mod tests {
         assert!(parse_id("highway/a b").unwrap().is_err());
         assert_eq!(parse_id("mpe/simple_spread"), None);
         assert!(is_python_id("pz/x") && is_python_id("highway/x") && !is_python_id("toy/line"));
+    }
+
+    #[test]
+    fn parses_smax_ids() {
+        assert_eq!(
+            parse_id("smax/3s5z_vs_3s6z"),
+            Some(Ok(PyEnvId::Smax {
+                map: "3s5z_vs_3s6z".into()
+            }))
+        );
+        assert!(is_python_id("smax/2s3z"));
+        for bad in ["smax/", "smax/2s 3z", "smax/a/b", "smax/x.y"] {
+            let err = parse_id(bad).unwrap().unwrap_err();
+            assert!(
+                err.to_string().contains("smax/<SMAX map name>"),
+                "{bad}: {err}"
+            );
+        }
     }
 }

@@ -1,5 +1,6 @@
-//! The bridge environments `eftb envs` lists. Any other `pz/<module>` or `highway/<id>` builds
-//! too (the registry dispatches on the prefix); these are the ones the bridge is tested on.
+//! The bridge environments `eftb envs` lists. Any other `pz/<module>`, `highway/<id>` or
+//! `smax/<map>` builds too (the registry dispatches on the prefix); these are the ones the bridge
+//! is tested on.
 
 use eftb_api::{ParamSpec, Scenario};
 
@@ -75,6 +76,79 @@ fn highway_params(
     v
 }
 
+/// `smax/<map>`'s parameters (SMAX's constructor keywords, with its defaults).
+fn smax_params() -> Vec<ParamSpec> {
+    vec![
+        ParamSpec::new("max_steps", 100, Rule::PositiveInt.text(), "episode length"),
+        ParamSpec::new(
+            "won_battle_bonus",
+            1.0,
+            "finite number",
+            "reward for winning (the default weight of the win component)",
+        ),
+        ParamSpec::new(
+            "enemy_shoots",
+            true,
+            Rule::Bool.text(),
+            "whether the heuristic enemy attacks",
+        ),
+        ParamSpec::new(
+            "attack_mode",
+            "closest",
+            "closest or random",
+            "the heuristic enemy's target choice",
+        ),
+        ParamSpec::new(
+            "observation_type",
+            "unit_list",
+            "unit_list or conic",
+            "SMAX's observation layout",
+        ),
+        ParamSpec::new(
+            "see_enemy_actions",
+            true,
+            Rule::Bool.text(),
+            "observations include enemies' last actions",
+        ),
+        ParamSpec::new(
+            "walls_cause_death",
+            true,
+            Rule::Bool.text(),
+            "units touching the map edge die",
+        ),
+        ParamSpec::new(
+            "world_steps_per_env_step",
+            8,
+            Rule::PositiveInt.text(),
+            "simulation steps per env step",
+        ),
+        ParamSpec::new(
+            "time_per_step",
+            0.0625,
+            Rule::PositiveNumber.text(),
+            "seconds per simulation step",
+        ),
+        ParamSpec::new("map_width", 32, Rule::PositiveInt.text(), "map width"),
+        ParamSpec::new("map_height", 32, Rule::PositiveInt.text(), "map height"),
+        ParamSpec::new(
+            "bridge.gamma",
+            "0.99",
+            "real in [0, 1]",
+            "discount the learners use",
+        ),
+    ]
+}
+
+/// The SMAX maps `eftb envs` lists (the paper's three; any other SMAX map name builds too).
+pub const SMAX_LISTED: [(&str, &str); 3] = [
+    ("smax/2s3z", "2 stalkers + 3 zealots vs the same"),
+    (
+        "smax/3s5z_vs_3s6z",
+        "3 stalkers + 5 zealots vs 3 stalkers + 6 zealots",
+    ),
+    ("smax/6h_vs_8z", "6 hydralisks vs 8 zealots"),
+];
+
 /// The listed bridge scenarios.
 pub fn scenarios() -> Vec<Scenario> {
     let mut spread = vec![
@@ -103,7 +177,7 @@ pub fn scenarios() -> Vec<Scenario> {
     ];
     mpe_common(&mut tag);
     tag.extend(bridge_params(true));
-    vec![
+    let mut v = vec![
         Scenario {
             id: "pz/mpe2.simple_spread_v3".into(),
             description: "mpe2 simple_spread through PettingZoo (Python; any constructor keyword)"
@@ -137,5 +211,25 @@ pub fn scenarios() -> Vec<Scenario> {
             params: highway_params(1, 50, 4, 40),
             make: |p| crate::make("highway/highway-v0", p),
         },
-    ]
+    ];
+    let smax_make: [eftb_api::MakeFn; 3] = [
+        |p| crate::make(SMAX_LISTED[0].0, p),
+        |p| crate::make(SMAX_LISTED[1].0, p),
+        |p| crate::make(SMAX_LISTED[2].0, p),
+    ];
+    v.extend(
+        SMAX_LISTED
+            .iter()
+            .zip(smax_make)
+            .map(|((id, units), make)| Scenario {
+                id: id.to_string(),
+                description: format!(
+                    "SMAC map through JaxMARL's SMAX, {units}, against SMAX's heuristic enemy \
+             (Python + jax; any SMAX map as smax/<map>)"
+                ),
+                params: smax_params(),
+                make,
+            }),
+    );
+    v
 }

@@ -6,11 +6,11 @@ use eftb_api::{
     Action, ActionSpace, AgentSpec, BoxSpace, DiscreteSpace, EnvError, EnvSpec, Params,
 };
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::{PyDict, PyList, PyModule};
 
 use crate::backend::{Handles, PyEnv};
 use crate::id::{parse_id, PyEnvId};
-use crate::runtime::{backend_err, bridge};
+use crate::runtime::{backend_err, bridge, smax_module};
 use crate::transfer::to_py;
 use crate::value::parse_value;
 
@@ -20,10 +20,19 @@ pub const BRIDGE_PARAMS: [&str; 2] = ["bridge.max_steps", "bridge.gamma"];
 
 const DEFAULT_GAMMA_PZ: f64 = 0.95;
 const DEFAULT_GAMMA_HIGHWAY: f64 = 0.99;
+const DEFAULT_GAMMA_SMAX: f64 = 0.99;
 
 fn get<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
     d.get_item(key)?
         .ok_or_else(|| pyo3::exceptions::PyKeyError::new_err(key.to_string()))
+}
+
+/// What `describe()` says beyond the spec: the null actions and the optional extras (SMAX's):
+/// whether the results carry action masks, and the episode metrics' names.
+pub(crate) struct Extras {
+    pub nulls: Vec<Action>,
+    pub masks: bool,
+    pub metrics: Vec<String>,
 }
 
 fn read_spec(
@@ -32,7 +41,7 @@ fn read_spec(
     adapter: &Bound<'_, PyAny>,
     gamma: f64,
     extra_params: Vec<(String, String)>,
-) -> PyResult<(EnvSpec, Vec<Action>)> {
+) -> PyResult<(EnvSpec, Extras)> {
     let _ = py;
     let d = adapter.call_method0("describe")?.cast_into::<PyDict>()?;
     let mut agents = Vec::new();
@@ -79,7 +88,22 @@ fn read_spec(
         params,
         global_state_dim: get(&d, "state_dim")?.extract()?,
     };
-    Ok((spec, nulls))
+    let metrics: Option<Vec<String>> = match d.get_item("metrics")? {
+        Some(v) => v.extract()?,
+        None => None,
+    };
+    let masks: Option<bool> = match d.get_item("masks")? {
+        Some(v) => v.extract()?,
+        None => None,
+    };
+    Ok((
+        spec,
+        Extras {
+            nulls,
+            masks: masks.unwrap_or(false),
+            metrics: metrics.unwrap_or_default(),
+        },
+    ))
 }
 
 fn invalid(name: &str, value: &str, allowed: &str) -> EnvError {
@@ -116,6 +140,13 @@ pub(crate) fn build(id: &str, params: &Params) -> Result<PyEnv, EnvError> {
                         "not used by highway-env: set the episode length with duration=SECONDS",
                     ));
                 }
+                if matches!(parsed, PyEnvId::Smax { .. }) {
+                    return Err(invalid(
+                        k,
+                        v,
+                        "not used by SMAX: set the episode length with max_steps=N",
+                    ));
+                }
                 max_steps = Some(n);
             }
             "bridge.gamma" => {
@@ -138,12 +169,17 @@ pub(crate) fn build(id: &str, params: &Params) -> Result<PyEnv, EnvError> {
     let gamma = gamma.unwrap_or(match parsed {
         PyEnvId::Pz { .. } => DEFAULT_GAMMA_PZ,
         PyEnvId::Highway { .. } => DEFAULT_GAMMA_HIGHWAY,
+        PyEnvId::Smax { .. } => DEFAULT_GAMMA_SMAX,
     });
     let mut extra = vec![("bridge.gamma".to_string(), gamma.to_string())];
     if let Some(m) = max_steps {
         extra.push(("bridge.max_steps".into(), m.to_string()));
     }
     let module = bridge(id)?;
+    let smax = match &parsed {
+        PyEnvId::Smax { .. } => Some(smax_module(id)?),
+        _ => None,
+    };
     Python::attach(|py| {
         let m = module.bind(py);
         let made = (|| -> PyResult<Bound<'_, PyAny>> {
@@ -158,6 +194,12 @@ pub(crate) fn build(id: &str, params: &Params) -> Result<PyEnv, EnvError> {
                 PyEnvId::Highway { gym_id } => {
                     m.getattr("HighwayAdapter")?.call1((id, gym_id, kwargs))
                 }
+                PyEnvId::Smax { map } => smax
+                    .as_ref()
+                    .expect("loaded above for smax ids")
+                    .bind(py)
+                    .getattr("SmaxAdapter")?
+                    .call1((id, map, kwargs)),
             }
         })();
         let adapter = match made {
@@ -181,12 +223,60 @@ pub(crate) fn build(id: &str, params: &Params) -> Result<PyEnv, EnvError> {
                         allowed: allowed.join(", "),
                     });
                 }
+                if let Some(s) = &smax {
+                    if let Some(err) = smax_error(py, id, s.bind(py), &e) {
+                        return Err(err);
+                    }
+                }
                 return Err(backend_err(py, &format!("building {id}"), &e));
             }
         };
-        let (spec, nulls) = read_spec(py, id, &adapter, gamma, extra)
+        let (spec, extras) = read_spec(py, id, &adapter, gamma, extra)
             .map_err(|e| backend_err(py, &format!("reading the spaces of {id}"), &e))?;
         let handles = Handles::new(adapter).map_err(|e| backend_err(py, "bridge buffers", &e))?;
-        Ok(PyEnv::from_parts(spec, handles, nulls))
+        Ok(PyEnv::from_parts(spec, handles, extras))
     })
+}
+
+/// The SMAX adapter's own failures as clear errors: an unknown map (with the known ones), and
+/// jaxmarl missing from the venv (with how to install it). `None` for anything else.
+fn smax_error(py: Python<'_>, id: &str, smax: &Bound<'_, PyModule>, e: &PyErr) -> Option<EnvError> {
+    let is = |name: &str| smax.getattr(name).is_ok_and(|c| e.is_instance(py, &c));
+    if is("UnknownMap") {
+        let known: Vec<String> = e
+            .value(py)
+            .getattr("known")
+            .and_then(|k| k.extract())
+            .unwrap_or_default();
+        let known: Vec<String> = known.iter().map(|m| format!("smax/{m}")).collect();
+        return Some(EnvError::UnknownEnv {
+            name: id.into(),
+            known: format!("the SMAX maps {}", known.join(", ")),
+        });
+    }
+    if is("BadValue") {
+        let v = e.value(py);
+        let text = |k: &str| {
+            v.getattr(k)
+                .and_then(|x| x.str().map(|s| s.to_string()))
+                .unwrap_or_default()
+        };
+        return Some(EnvError::InvalidParameter {
+            name: text("name"),
+            value: text("value"),
+            allowed: text("allowed"),
+        });
+    }
+    if is("MissingJaxmarl") {
+        let venv = crate::venv::locate()
+            .map(|v| v.root.display().to_string())
+            .unwrap_or_else(|_| "the venv".into());
+        return Some(EnvError::Backend(format!(
+            "{id}: jaxmarl is not installed in {venv} ({}); install it with \
+             scripts/setup-python.sh (it installs requirements-smax.txt: jaxmarl 0.2.0 and jax \
+             on the CPU)",
+            e.value(py)
+        )));
+    }
+    None
 }

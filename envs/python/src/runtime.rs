@@ -11,8 +11,12 @@ use pyo3::types::{PyList, PyModule};
 use crate::venv;
 
 const BRIDGE_SRC: &str = include_str!("bridge.py");
+/// The SMAX adapter, loaded as `eftb_smax` only when a `smax/` environment is built (it imports
+/// jax, which the other environments never need).
+const SMAX_SRC: &str = include_str!("smax.py");
 
 static BRIDGE: OnceLock<Result<Py<PyModule>, String>> = OnceLock::new();
+static SMAX: OnceLock<Result<Py<PyModule>, String>> = OnceLock::new();
 
 /// A Python exception as text: type, message and traceback, as Python prints them.
 pub(crate) fn format_err(py: Python<'_>, err: &PyErr) -> String {
@@ -137,6 +141,25 @@ pub(crate) fn bridge(py_context: &str) -> Result<Py<PyModule>, EnvError> {
         Ok(m) => Ok(Python::attach(|py| m.clone_ref(py))),
         Err(msg) => Err(EnvError::Backend(format!(
             "{py_context}: the Python bridge is unavailable: {msg}"
+        ))),
+    }
+}
+
+/// The SMAX adapter module (after the bridge itself; see [`bridge`]).
+pub(crate) fn smax_module(py_context: &str) -> Result<Py<PyModule>, EnvError> {
+    bridge(py_context)?;
+    let r = SMAX.get_or_init(|| {
+        Python::attach(|py| {
+            let code = CString::new(SMAX_SRC).expect("smax.py has no NUL byte");
+            PyModule::from_code(py, &code, c"eftb_smax.py", c"eftb_smax")
+                .map(|m| m.unbind())
+                .map_err(|e| format_err(py, &e))
+        })
+    });
+    match r {
+        Ok(m) => Ok(Python::attach(|py| m.clone_ref(py))),
+        Err(msg) => Err(EnvError::Backend(format!(
+            "{py_context}: the SMAX adapter did not load: {msg}"
         ))),
     }
 }
