@@ -29,6 +29,8 @@ export PIP_DISABLE_PIP_VERSION_CHECK=1
 # The statistics check (tests/stats_python.rs): rliable, statsmodels, marl-eval.
 "$venv/bin/python" -m pip install --quiet -r "$root/requirements-stats.txt"
 "$venv/bin/python" -m pip install --quiet --no-deps id-marl-eval==0.0.4
+# The smax/<map> backends: jaxmarl 0.2.0 and jax on the CPU (--no-deps: see the file's header).
+"$venv/bin/python" -m pip install --quiet --no-deps -r "$root/requirements-smax.txt"
 
 # Fail early, with the versions, if anything the bridge imports is missing.
 SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy "$venv/bin/python" - <<'PY'
@@ -39,4 +41,8 @@ for name in ("pettingzoo", "mpe2", "highway-env", "gymnasium", "numpy", "rliable
 import mpe2.simple_spread_v3, highway_env  # noqa: F401  (import check)
 print(f"setup-python: ok ({sys.version.split()[0]} at {sys.prefix})")
 PY
+# The SMAX import check (jaxmarl prints a line on import; it goes to /dev/null).
+JAX_PLATFORMS=cpu "$venv/bin/python" -c "import jaxmarl.environments.smax" >/dev/null
+JAX_PLATFORMS=cpu "$venv/bin/python" -c "import importlib.metadata as m
+print('setup-python: jaxmarl', m.version('jaxmarl'), 'jax', m.version('jax'))"
 "$venv/bin/python" "$root/scripts/check_stats.py" --imports
