@@ -113,6 +113,8 @@ fn parse_thinkers(s: &str) -> Result<Thinkers, String> {
 
 /// One seed's rows: `(agent, group, thinking, return, default return)`.
 pub type SeedRows = Vec<(usize, usize, bool, f32, f32)>;
+/// One seed's episode metrics (`Env::episode_metrics` at the end of the evaluated episode).
+type Metrics = Vec<(String, f64)>;
 
 pub fn run(args: Args) -> Result<()> {
     let ck = Checkpoint::load(&args.checkpoint)?;
@@ -209,11 +211,11 @@ pub fn run(args: Args) -> Result<()> {
             args.groups.map_or("checkpoint".into(), |g| g.to_string())
         ),
     );
-    let results: Vec<Result<SeedRows>> = (0..args.seeds)
+    let results: Vec<Result<(SeedRows, Metrics)>> = (0..args.seeds)
         .into_par_iter()
         .map_init(
             || template.lock().unwrap_or_else(|e| e.into_inner()).fork(),
-            |env, s| -> Result<SeedRows> {
+            |env, s| -> Result<(SeedRows, Metrics)> {
                 let base = seed::derive(args.seed, s);
                 let (characters, group) = match (args.groups, &space) {
                     (Some(g), Some(space)) => {
@@ -278,14 +280,20 @@ pub fn run(args: Args) -> Result<()> {
                     }
                 };
                 pb.inc(1);
-                Ok((0..n_agents)
+                let rows = (0..n_agents)
                     .map(|i| (i, group[i], thinking[i], returns[i], default_returns[i]))
-                    .collect())
+                    .collect();
+                // The evaluated episode's metrics (e.g. SMAX's `won`), from the env it ran on.
+                Ok((rows, env.episode_metrics()))
             },
         )
         .collect();
     pb.finish_and_clear();
-    let results: Vec<SeedRows> = results.into_iter().collect::<Result<_>>()?;
+    let (results, metrics): (Vec<SeedRows>, Vec<Metrics>) = results
+        .into_iter()
+        .collect::<Result<Vec<_>>>()?
+        .into_iter()
+        .unzip();
     let header: Vec<String> = [
         "seed",
         "agent",
@@ -354,6 +362,13 @@ pub fn run(args: Args) -> Result<()> {
         println!("  return of agent 0:            {}", stats::ci95(&focal));
     }
     println!("  return of all agents:        {}", stats::ci95(&all));
+    // The backend's episode metrics, mean over seeds (e.g. `won`: the win rate).
+    if let Some(first) = metrics.first() {
+        for (k, (name, _)) in first.iter().enumerate() {
+            let xs: Vec<f64> = metrics.iter().map(|m| m[k].1).collect();
+            println!("  episode metric {name}: {}", stats::ci95(&xs));
+        }
+    }
     Ok(())
 }
 

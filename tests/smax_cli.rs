@@ -1,0 +1,119 @@
+//! `smax/<map>` through the binary (with the `python` feature): `eftb envs` lists the maps with
+//! their parameters; QMIX and MAPPO train a few episodes on smax/2s3z with finite losses, the
+//! win metric in `train.csv`, and `eftb eval --method policy` reports the win rate.
+#![cfg(feature = "python")]
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn eftb(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_eftb"))
+        .args(args)
+        .output()
+        .expect("eftb runs")
+}
+
+fn ok(out: &Output) -> String {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("eftb_smax_cli_{name}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// The column `name` of a CSV, as strings.
+fn column(csv: &str, name: &str) -> Vec<String> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let k = header
+        .iter()
+        .position(|h| *h == name)
+        .unwrap_or_else(|| panic!("no column {name} in {header:?}"));
+    lines
+        .map(|l| l.split(',').nth(k).unwrap().to_string())
+        .collect()
+}
+
+#[test]
+fn envs_lists_the_smax_maps_with_their_parameters() {
+    let text = ok(&eftb(&["envs", "smax"]));
+    for id in ["smax/2s3z", "smax/3s5z_vs_3s6z", "smax/6h_vs_8z"] {
+        assert!(text.contains(id), "{text}");
+    }
+    for param in [
+        "won_battle_bonus",
+        "max_steps",
+        "enemy_shoots",
+        "attack_mode",
+    ] {
+        assert!(text.contains(param), "{text}");
+    }
+}
+
+#[test]
+fn qmix_and_mappo_train_on_2s3z_and_eval_reports_the_win_rate() {
+    for (algo, cfg) in [
+        ("qmix", vec!["--config", "batch_size=2"]),
+        (
+            "mappo",
+            vec!["--config", "n_envs=2", "--config", "epochs=2"],
+        ),
+    ] {
+        let dir = tmp(algo);
+        let d = dir.to_str().unwrap();
+        let mut args = vec![
+            "train",
+            "--algo",
+            algo,
+            "--env",
+            "smax/2s3z",
+            "--frames",
+            "300",
+            "--seed",
+            "1",
+            "--out",
+            d,
+        ];
+        args.extend(&cfg);
+        ok(&eftb(&args));
+        let csv = std::fs::read_to_string(dir.join("train.csv")).unwrap();
+        let losses: Vec<f32> = column(&csv, "critic_loss")
+            .iter()
+            .filter(|c| !c.is_empty())
+            .map(|c| c.parse().unwrap())
+            .collect();
+        assert!(!losses.is_empty(), "{algo}: no update ran\n{csv}");
+        assert!(losses.iter().all(|l| l.is_finite()), "{algo}: {losses:?}");
+        for w in column(&csv, "m_won") {
+            assert!(w == "0" || w == "1", "{algo}: m_won {w}");
+        }
+        if algo == "qmix" {
+            let ck = dir.join("checkpoint.json");
+            let out = dir.join("eval.csv");
+            let text = ok(&eftb(&[
+                "eval",
+                "--checkpoint",
+                ck.to_str().unwrap(),
+                "--env",
+                "smax/2s3z",
+                "--method",
+                "policy",
+                "--seeds",
+                "2",
+                "--out",
+                out.to_str().unwrap(),
+            ]));
+            assert!(text.contains("episode metric won:"), "{text}");
+            let eval = std::fs::read_to_string(out).unwrap();
+            assert_eq!(eval.lines().count(), 1 + 2 * 5, "{eval}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
