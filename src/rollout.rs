@@ -100,6 +100,7 @@ pub fn run_episode_capped(
     struct Fixed<'a> {
         policy: FixedPolicy,
         rng: ChaCha8Rng,
+        mask: Vec<bool>,
         on_step: &'a mut dyn FnMut(&dyn Env) -> Result<(), EnvError>,
     }
     impl EpisodeAgent for Fixed<'_> {
@@ -110,7 +111,25 @@ pub fn run_episode_capped(
             if self.policy == FixedPolicy::Random {
                 for (i, a) in actions.iter_mut().enumerate() {
                     // Drawn for every agent, so the stream does not depend on who is done.
-                    let r = random_action(&view.env.spec().agents[i].action, &mut self.rng);
+                    let space = &view.env.spec().agents[i].action;
+                    let mut r = random_action(space, &mut self.rng);
+                    // A choice the backend masks (SMAX's unavailable actions) is drawn again
+                    // among the allowed ones; backends without masks never get here, so their
+                    // random stream is unchanged.
+                    if let (Some(d), Some(v)) = (space.discrete, r.discrete) {
+                        let mask = &mut self.mask;
+                        mask.clear();
+                        mask.resize(d.n as usize, true);
+                        view.env.action_mask(i, mask);
+                        if !mask[(v - d.start) as usize] {
+                            let allowed: Vec<usize> =
+                                (0..mask.len()).filter(|&k| mask[k]).collect();
+                            if !allowed.is_empty() {
+                                let k = allowed[self.rng.gen_range(0..allowed.len())];
+                                r.discrete = Some(d.value_at(k));
+                            }
+                        }
+                    }
                     if view.active[i] {
                         *a = r;
                     }
@@ -135,6 +154,7 @@ pub fn run_episode_capped(
     let mut agent = Fixed {
         policy,
         rng: ChaCha8Rng::seed_from_u64(seed::derive(episode_seed, 0xAC71)),
+        mask: Vec::new(),
         on_step,
     };
     let out = runner::run_episode(env, episode_seed, max_steps, &characters, &mut agent)?;

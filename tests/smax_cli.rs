@@ -1,5 +1,5 @@
 //! `smax/<map>` through the binary (with the `python` feature): `eftb envs` lists the maps with
-//! their parameters; QMIX and MAPPO train a few episodes on smax/2s3z with finite losses, the
+//! their parameters; `eftb rollout --policy random` respects SMAX's masks; QMIX and MAPPO train a few episodes on smax/2s3z with finite losses, the
 //! win metric in `train.csv`, and `eftb eval --method policy` reports the win rate.
 #![cfg(feature = "python")]
 
@@ -55,6 +55,17 @@ fn envs_lists_the_smax_maps_with_their_parameters() {
     ] {
         assert!(text.contains(param), "{text}");
     }
+    // The random policy of `eftb rollout` draws among the available actions only.
+    let text = ok(&eftb(&[
+        "rollout",
+        "--env",
+        "smax/2s3z",
+        "--policy",
+        "random",
+        "--episodes",
+        "2",
+    ]));
+    assert!(text.contains("ally_4"), "{text}");
 }
 
 #[test]
