@@ -181,6 +181,26 @@ pub fn welch_t_test(a: &[f64], b: &[f64]) -> Option<Welch> {
     Some(Welch { t, df, p })
 }
 
+/// The paired t-test of `a` against `b` (as `scipy.stats.ttest_rel(a, b)`): a one-sample t-test
+/// of the differences `a[i] - b[i]`, `df = k - 1`. `None` with fewer than two pairs, unequal
+/// lengths, or differences without variance.
+pub fn paired_t_test(a: &[f64], b: &[f64]) -> Option<Welch> {
+    if a.len() != b.len() || a.len() < 2 {
+        return None;
+    }
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+    let k = d.len() as f64;
+    let se = std_dev(&d) / k.sqrt();
+    if se <= 0.0 || !se.is_finite() {
+        return None;
+    }
+    let t = mean(&d) / se;
+    let df = k - 1.0;
+    let dist = StudentsT::new(0.0, 1.0, df).ok()?;
+    let p = (2.0 * dist.cdf(-t.abs())).min(1.0);
+    Some(Welch { t, df, p })
+}
+
 /// Holm's step-down adjustment of `p` (family-wise error), in the input order
 /// (as `statsmodels.stats.multitest.multipletests(p, method="holm")`).
 pub fn holm(p: &[f64]) -> Vec<f64> {
@@ -355,6 +375,22 @@ mod tests {
         assert!(
             two.starts_with("2.0000 ± ") && two.ends_with("(95% CI, n = 2)"),
             "{two}"
+        );
+    }
+
+    #[test]
+    fn paired_t_test_matches_scipy() {
+        // scipy.stats.ttest_rel([1.0, 2.5, 3.1, 4.7, 5.2], [0.8, 2.9, 2.2, 4.1, 4.0])
+        let a = [1.0, 2.5, 3.1, 4.7, 5.2];
+        let b = [0.8, 2.9, 2.2, 4.1, 4.0];
+        let w = paired_t_test(&a, &b).unwrap();
+        assert!((w.t - 1.790287185098583).abs() < 1e-12, "{}", w.t);
+        assert!((w.p - 0.14790115775852858).abs() < 1e-9, "{}", w.p);
+        assert_eq!(w.df, 4.0);
+        assert!(paired_t_test(&a, &b[..4]).is_none());
+        assert!(
+            paired_t_test(&[1.0, 2.0], &[0.0, 1.0]).is_none(),
+            "no variance"
         );
     }
 

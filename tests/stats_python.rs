@@ -110,6 +110,9 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
     close(w.t, g(&r["welch"]["t"]), 1e-9, "Welch t");
     close(w.df, g(&r["welch"]["df"]), 1e-9, "Welch df");
     close(w.p, g(&r["welch"]["p"]), 1e-9, "Welch p");
+    let pt = stats::paired_t_test(&a, &b[..a.len()]).unwrap();
+    close(pt.t, g(&r["paired"]["t"]), 1e-9, "paired t");
+    close(pt.p, g(&r["paired"]["p"]), 1e-9, "paired p");
     for (o, h) in stats::holm(&p).iter().zip(r["holm"].as_array().unwrap()) {
         close(*o, g(h), 1e-12, "Holm");
     }

@@ -380,6 +380,87 @@ pub fn table(data: &Data, experiment: &str) -> Vec<Cell> {
     cells
 }
 
+/// One cell of the paired table: a method minus the reference at one n, paired by training seed
+/// and evaluation society (both ran in the same societies: the EFT methods and
+/// `without:<learner>` against an EFT-method reference).
+#[derive(Clone, Debug)]
+pub struct PairedCell {
+    pub experiment: String,
+    pub method: String,
+    pub n: u64,
+    /// The differences' mean and 95% t interval over the pairs.
+    pub summary: stats::Summary,
+    pub test: Option<stats::Welch>,
+    pub p_holm: Option<f64>,
+}
+
+impl PairedCell {
+    pub fn significant(&self) -> bool {
+        self.p_holm.is_some_and(|p| p < 0.05)
+    }
+}
+
+/// The paired differences to the reference (`paired.csv`): for each method that met the same
+/// societies as the reference, per n, the focal agent's return minus the reference's in each
+/// (training seed, evaluation society) pair; a paired t-test per cell and Holm's correction
+/// across the table. Empty when the reference is not run in the EFT-policy society.
+pub fn paired(data: &Data, experiment: &str) -> Vec<PairedCell> {
+    let scores = main_scores(data, experiment);
+    let reference = data.reference.get(experiment).cloned().unwrap_or_default();
+    if !crate::suite::job::runs_eft_society(&reference) {
+        return Vec::new();
+    }
+    let methods = ordered(scores.iter().map(|s| s.method.clone()));
+    let ns: BTreeSet<u64> = scores.iter().map(|s| s.n).collect();
+    let find = |m: &str, n: u64, seed: u64| {
+        scores
+            .iter()
+            .find(|s| s.method == m && s.n == n && s.seed == seed)
+    };
+    let mut cells = Vec::new();
+    for m in methods
+        .iter()
+        .filter(|m| **m != reference && crate::suite::job::runs_eft_society(m))
+    {
+        for &n in &ns {
+            let (mut xs, mut rs) = (Vec::new(), Vec::new());
+            for s in scores.iter().filter(|s| &s.method == m && s.n == n) {
+                if let Some(r) = find(&reference, n, s.seed) {
+                    if r.per_seed.len() == s.per_seed.len() {
+                        xs.extend(&s.per_seed);
+                        rs.extend(&r.per_seed);
+                    }
+                }
+            }
+            if xs.is_empty() {
+                continue;
+            }
+            let d: Vec<f64> = xs.iter().zip(&rs).map(|(x, r)| x - r).collect();
+            cells.push(PairedCell {
+                experiment: experiment.to_string(),
+                method: m.clone(),
+                n,
+                summary: stats::ci95(&d),
+                test: stats::paired_t_test(&xs, &rs),
+                p_holm: None,
+            });
+        }
+    }
+    let tested: Vec<usize> = (0..cells.len())
+        .filter(|&i| cells[i].test.is_some())
+        .collect();
+    let adj = stats::holm(
+        &tested
+            .iter()
+            .map(|&i| cells[i].test.map_or(1.0, |w| w.p))
+            .collect::<Vec<_>>(),
+    );
+    for (k, &i) in tested.iter().enumerate() {
+        cells[i].p_holm = Some(adj[k]);
+    }
+    cells
+}
+
 /// Keep first-seen order, drop repeats.
 fn ordered(it: impl Iterator<Item = String>) -> Vec<String> {
     let mut seen = BTreeSet::new();
@@ -695,6 +776,60 @@ fn experiments(data: &Data) -> Vec<String> {
     ordered(data.runs.iter().map(|r| r.experiment.clone()))
 }
 
+/// The paired-differences table of one experiment (`paired.csv`), in Markdown and HTML.
+fn paired_section(
+    md: &mut String,
+    html: &mut String,
+    reference: &str,
+    ns: &[u64],
+    cells: &[PairedCell],
+) {
+    if cells.is_empty() {
+        return;
+    }
+    let pairs = cells.iter().map(|c| c.summary.n).max().unwrap_or(0);
+    let intro = format!(
+        "Paired differences to `{reference}` (the same societies: training seed x evaluation \
+         society, up to {pairs} pairs; mean ± 95% t half-width; † a paired t-test significant at \
+         5% after Holm's correction; `paired.csv`):"
+    );
+    let _ = writeln!(md, "{intro}\n");
+    let _ = write!(md, "| method − {reference} |");
+    let _ = write!(
+        html,
+        "<p>{}</p><table><tr><th>method − {}</th>",
+        esc(&intro),
+        esc(reference)
+    );
+    for n in ns {
+        let _ = write!(md, " n = {n} |");
+        let _ = write!(html, "<th>n = {n}</th>");
+    }
+    let _ = writeln!(md, "\n|---|{}", "---|".repeat(ns.len()));
+    html.push_str("</tr>");
+    for m in ordered(cells.iter().map(|c| c.method.clone())) {
+        let _ = write!(md, "| {m} |");
+        let _ = write!(html, "<tr><td>{}</td>", esc(&m));
+        for n in ns {
+            let text =
+                cells
+                    .iter()
+                    .find(|c| c.method == m && c.n == *n)
+                    .map_or("–".to_string(), |c| {
+                        let mark = if c.significant() { " †" } else { "" };
+                        let sign = if c.summary.mean > 0.0 { "+" } else { "" };
+                        format!("{sign}{}{mark}", c.summary.mean_pm(svg::fmt_num))
+                    });
+            let _ = write!(md, " {text} |");
+            let _ = write!(html, "<td>{}</td>", esc(&text));
+        }
+        md.push('\n');
+        html.push_str("</tr>");
+    }
+    md.push('\n');
+    html.push_str("</table>");
+}
+
 fn cell_text(c: &Cell, md: bool) -> String {
     let s = &c.summary;
     let mark = if c.significant() { " †" } else { "" };
@@ -788,6 +923,44 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
                     c.p_holm.map_or(String::new(), f),
                     c.significant().to_string(),
                     c.best.to_string(),
+                ]
+            })
+        }),
+    )?;
+    let paired_tables: Vec<(String, Vec<PairedCell>)> =
+        exps.iter().map(|e| (e.clone(), paired(&data, e))).collect();
+    write_csv_atomic(
+        &out.join("paired.csv"),
+        &strings(&[
+            "experiment",
+            "method",
+            "n",
+            "reference",
+            "pairs",
+            "mean_diff",
+            "ci95_low",
+            "ci95_high",
+            "t",
+            "p",
+            "p_holm",
+            "significant",
+        ]),
+        paired_tables.iter().flat_map(|(e, cells)| {
+            let reference = data.reference.get(e).cloned().unwrap_or_default();
+            cells.iter().map(move |c| {
+                vec![
+                    c.experiment.clone(),
+                    c.method.clone(),
+                    c.n.to_string(),
+                    reference.clone(),
+                    c.summary.n.to_string(),
+                    f(c.summary.mean),
+                    f(c.summary.low()),
+                    f(c.summary.high()),
+                    c.test.map_or(String::new(), |w| f(w.t)),
+                    c.test.map_or(String::new(), |w| f(w.p)),
+                    c.p_holm.map_or(String::new(), f),
+                    c.significant().to_string(),
                 ]
             })
         }),
@@ -1016,8 +1189,8 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
     let _ = writeln!(
         md,
         "{} of {} runs finished (`{}`). Every number below is in a CSV of this folder: \
-         `scores.csv` (one row per evaluation run), `table.csv`, `aggregate.csv`, `profiles.csv`, \
-         `curves.csv`, `infer_l1.csv`, `infer_reach.csv`, `noise.csv`.\n\n\
+         `scores.csv` (one row per evaluation run), `table.csv`, `paired.csv`, `aggregate.csv`, \
+         `profiles.csv`, `curves.csv`, `infer_l1.csv`, `infer_reach.csv`, `noise.csv`.\n\n\
          Scores: the thinking agent's return (agent 0 unless `thinkers = \"all\"`), averaged over \
          the evaluation societies of a run; statistics are over training seeds. Cells: mean ± 95% \
          Student-t half-width; **bold** the best mean per n; † a Welch t-test against the \
@@ -1034,7 +1207,7 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
          th:first-child,td:first-child{{text-align:left}}.plots{{display:flex;flex-wrap:wrap;gap:10px}}\
          .note{{color:#555;font-size:90%}}</style></head><body><h1>Suite <code>{}</code></h1>\
          <p class=\"note\">{} of {} runs finished. Every number here is in a CSV beside this file \
-         (scores.csv, table.csv, aggregate.csv, profiles.csv, curves.csv, infer_l1.csv, infer_reach.csv, noise.csv). \
+         (scores.csv, table.csv, paired.csv, aggregate.csv, profiles.csv, curves.csv, infer_l1.csv, infer_reach.csv, noise.csv). \
          Scores: the thinking agent's return averaged over a run's evaluation societies; statistics \
          over training seeds. Cells: mean ± 95% Student-t half-width; <b>bold</b> the best per n; \
          † Welch t-test against the reference, significant at 5% after Holm's correction.</p>",
@@ -1098,6 +1271,16 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
             }
             md.push('\n');
             html.push_str("</table>");
+            paired_section(
+                &mut md,
+                &mut html,
+                &reference,
+                &ns,
+                paired_tables
+                    .iter()
+                    .find(|(x, _)| x == e)
+                    .map_or(&[][..], |(_, c)| c),
+            );
             let series: Vec<(String, Vec<Option<Pt>>)> = methods
                 .iter()
                 .map(|m| {
