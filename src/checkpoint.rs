@@ -371,6 +371,14 @@ impl Checkpoint {
     /// Refuse an environment this checkpoint was not trained for. Parameters named in
     /// `free_params` (e.g. a horizon) may differ.
     pub fn check_env(&self, spec: &EnvSpec, free_params: &[&str]) -> Result<(), CheckpointError> {
+        self.env.check(spec, free_params)
+    }
+}
+
+impl EnvFingerprint {
+    /// Refuse an environment other than the one recorded here. Parameters named in
+    /// `free_params` (e.g. a horizon) may differ.
+    pub fn check(&self, spec: &EnvSpec, free_params: &[&str]) -> Result<(), CheckpointError> {
         let now = EnvFingerprint::of(spec);
         let mism = |field: String, c: String, a: String| {
             Err(CheckpointError::Mismatch {
@@ -380,7 +388,7 @@ impl Checkpoint {
                 actual: a,
             })
         };
-        let ck = &self.env;
+        let ck = self;
         if ck.id != now.id {
             return mism("scenario id".into(), ck.id.clone(), now.id);
         }

@@ -11,3 +11,4 @@ pub mod rollout;
 pub mod seed;
 pub mod stats;
 pub mod suite;
+pub mod train_state;

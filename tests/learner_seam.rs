@@ -200,19 +200,20 @@ fn tmp(name: &str) -> PathBuf {
 
 fn train_args(out: &std::path::Path, episodes: u64, config: Vec<String>) -> train::Args {
     train::Args {
-        env: "toy/line".into(),
+        env: Some("toy/line".into()),
         params: vec![],
-        algo: "es_linear".into(),
+        algo: Some("es_linear".into()),
         episodes: Some(episodes),
         frames: None,
         steps: None,
-        seed: 4,
-        out: out.to_path_buf(),
+        seed: Some(4),
+        out: Some(out.to_path_buf()),
         space: None,
         groups: None,
         config,
         relabel: None,
-        checkpoint_every: 0,
+        checkpoint_every: None,
+        resume: None,
     }
 }
 

@@ -2,6 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::state::{StateError, StateReader, StateWriter};
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Adam {
     pub lr: f32,
@@ -30,6 +32,20 @@ impl Adam {
     /// Steps taken so far.
     pub fn steps(&self) -> u64 {
         self.t
+    }
+
+    /// Write the step count and both moments (the rates come from the configuration).
+    pub fn save_state(&self, w: &mut StateWriter) -> std::io::Result<()> {
+        w.u64(self.t)?;
+        w.f32s(&self.m)?;
+        w.f32s(&self.v)
+    }
+
+    /// Read back what [`Adam::save_state`] wrote; `field` names this optimiser in errors.
+    pub fn load_state(&mut self, r: &mut StateReader, field: &str) -> Result<(), StateError> {
+        self.t = r.u64(&format!("{field} step"))?;
+        r.f32s_exact(&format!("{field} first moment"), &mut self.m)?;
+        r.f32s_exact(&format!("{field} second moment"), &mut self.v)
     }
 
     /// One descent step: `params -= lr * m_hat / (sqrt(v_hat) + eps)`.

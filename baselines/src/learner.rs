@@ -150,6 +150,38 @@ pub trait Learner: Send {
         serde_json::Value::Null
     }
 
+    /// Whether [`Learner::save_state`] and [`Learner::load_state`] capture everything a run
+    /// needs to continue bit for bit (`eftb train --resume`). Learners that return `false`
+    /// are refused by `--resume`.
+    fn resumable(&self) -> bool {
+        false
+    }
+
+    /// Write the whole training state: weights, optimiser moments, target networks, random
+    /// streams, counters and the replay buffer, so that [`Learner::load_state`] on a learner
+    /// built from the same setup continues exactly where this one stands. Called between
+    /// training iterations only.
+    fn save_state(&self, w: &mut crate::state::StateWriter) -> std::io::Result<()> {
+        let _ = w;
+        Err(std::io::Error::other(format!(
+            "{} cannot save its training state (resume is not supported)",
+            self.algo()
+        )))
+    }
+
+    /// Read back what [`Learner::save_state`] wrote, into a learner freshly built from the same
+    /// setup. On an error this learner is left in an unspecified state: drop it.
+    fn load_state(
+        &mut self,
+        r: &mut crate::state::StateReader,
+    ) -> Result<(), crate::state::StateError> {
+        let _ = r;
+        Err(crate::state::StateError::Shape {
+            field: "algo".into(),
+            detail: format!("{} cannot resume", self.algo()),
+        })
+    }
+
     /// Episodes finished so far.
     fn episodes(&self) -> usize;
 

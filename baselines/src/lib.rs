@@ -34,6 +34,7 @@ pub mod qmix;
 pub mod registry;
 pub mod replay;
 pub mod runner;
+pub mod state;
 pub mod td3;
 
 pub use adam::Adam;

@@ -8,6 +8,7 @@
 use rand::Rng;
 
 use crate::character::CharacterSpace;
+use crate::state::{StateError, StateReader, StateWriter};
 
 /// A sampled minibatch, row-major; `obs` and `next_obs` rows are `[o, c]` (the character appended,
 /// `K = 0` for plain TD3).
@@ -108,6 +109,46 @@ impl ReplayBuffer {
             self.terminal[i] = terminal;
         }
         self.next = (self.next + 1) % self.capacity;
+    }
+
+    /// Write the stored transitions (only the filled part) and the ring position.
+    pub fn save_state(&self, w: &mut StateWriter) -> std::io::Result<()> {
+        w.usize(self.capacity)?;
+        w.usize(self.len)?;
+        w.usize(self.next)?;
+        w.f32s(&self.obs)?;
+        w.f32s(&self.next_obs)?;
+        w.f32s(&self.action)?;
+        w.f32s(&self.components)?;
+        w.f32s(&self.fixed)?;
+        w.f32s(&self.character)?;
+        w.bools(&self.terminal)
+    }
+
+    /// Read back what [`ReplayBuffer::save_state`] wrote into this (empty, same-shaped) buffer;
+    /// `field` names it in errors.
+    pub fn load_state(&mut self, r: &mut StateReader, field: &str) -> Result<(), StateError> {
+        r.expect_usize(&format!("{field} capacity"), self.capacity)?;
+        let len = r.usize(&format!("{field} length"))?;
+        let next = r.usize(&format!("{field} ring position"))?;
+        if len > self.capacity || next >= self.capacity || (len < self.capacity && next != len) {
+            return Err(StateError::Corrupt(format!(
+                "{field}: length {len} and ring position {next} do not fit capacity {}",
+                self.capacity
+            )));
+        }
+        let (od, ad, k) = (self.obs_dim, self.act_dim, self.k);
+        let f = |what: &str| format!("{field} {what}");
+        r.f32s_into(&f("observations"), Some(len * od), &mut self.obs)?;
+        r.f32s_into(&f("next observations"), Some(len * od), &mut self.next_obs)?;
+        r.f32s_into(&f("actions"), Some(len * ad), &mut self.action)?;
+        r.f32s_into(&f("reward components"), Some(len * k), &mut self.components)?;
+        r.f32s_into(&f("fixed rewards"), Some(len), &mut self.fixed)?;
+        r.f32s_into(&f("characters"), Some(len * k), &mut self.character)?;
+        r.bools_into(&f("terminal flags"), len, &mut self.terminal)?;
+        self.len = len;
+        self.next = next;
+        Ok(())
     }
 
     /// Sample `size` transitions uniformly (with replacement). With `character_dim_in_input`

@@ -1,6 +1,7 @@
 //! `eftb train`: train any registered learner (`eftb algos`) and write `DIR/checkpoint.json` and
 //! `DIR/train.csv`. `--algo eft` is the multi-character policy (Algorithm 1), `--algo td3` plain
-//! TD3 (the "without EFT" learner).
+//! TD3 (the "without EFT" learner). `--checkpoint-every N` also writes `DIR/train_state.bin`
+//! (the whole training state, [`crate::train_state`]) and `--resume DIR` continues from it.
 
 use std::path::PathBuf;
 
@@ -13,21 +14,22 @@ use eftb_baselines::{CharacterSpace, EpisodeRecord, Learner, LearnerSetup};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::checkpoint::Checkpoint;
+use crate::checkpoint::{Checkpoint, EnvFingerprint};
 use crate::io::{write_atomic, write_csv_atomic};
+use crate::train_state::{self, RunRecord};
 use crate::{registry as envs, seed};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Environment id (see `eftb envs`).
-    #[arg(long)]
-    pub env: String,
+    /// Environment id (see `eftb envs`). Required unless --resume gives it.
+    #[arg(long, required_unless_present = "resume")]
+    pub env: Option<String>,
     /// Backend parameter KEY=VALUE (repeatable).
     #[arg(long = "param", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     pub params: Vec<String>,
-    /// The learner (see `eftb algos`): eft, td3, ...
-    #[arg(long)]
-    pub algo: String,
+    /// The learner (see `eftb algos`): eft, td3, ... Required unless --resume gives it.
+    #[arg(long, required_unless_present = "resume")]
+    pub algo: Option<String>,
     /// Training episodes (default 100 unless --frames is given).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub episodes: Option<u64>,
@@ -38,11 +40,12 @@ pub struct Args {
     /// Steps per episode (at most; the environment's horizon also ends an episode).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub steps: Option<u64>,
-    #[arg(long)]
-    pub seed: u64,
-    /// Output folder.
-    #[arg(long)]
-    pub out: PathBuf,
+    /// The run's seed. Required unless --resume gives it.
+    #[arg(long, required_unless_present = "resume")]
+    pub seed: Option<u64>,
+    /// Output folder. Required unless --resume gives it (the resumed run's folder).
+    #[arg(long, required_unless_present = "resume")]
+    pub out: Option<PathBuf>,
     /// Character space as JSON (or @FILE): {"kind":"box","low":[..],"high":[..]},
     /// {"kind":"union","boxes":[..]} or {"kind":"finite","points":[..]}. With it every agent
     /// draws its own character from the space each episode. Default: `[0,1]^K` for
@@ -61,10 +64,18 @@ pub struct Args {
     /// Probability of relabelling a sampled transition with a fresh character (eft).
     #[arg(long)]
     pub relabel: Option<f32>,
-    /// Write the checkpoint and train.csv every N episodes as well as at the end (0: only at
-    /// the end).
-    #[arg(long, default_value_t = 0)]
-    pub checkpoint_every: u64,
+    /// Write the checkpoint and train.csv every N episodes as well as at the end (default 0:
+    /// only at the end). With N > 0, learners that can resume (eft, td3) also write
+    /// DIR/train_state.bin (weights, optimiser state, random streams, counters, the replay
+    /// buffer and the rows of train.csv) for --resume.
+    #[arg(long)]
+    pub checkpoint_every: Option<u64>,
+    /// Continue the run in DIR from its last checkpoint (DIR/train_state.bin, written by
+    /// --checkpoint-every): the result equals an uninterrupted run bit for bit. Flags not given
+    /// are taken from the run; flags given must agree with it (the budget --episodes / --frames
+    /// and --checkpoint-every may change, e.g. to extend a finished run).
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
 }
 
 /// Read `s` as JSON text, or the file it names after `@`.
@@ -96,7 +107,7 @@ pub struct Plan {
 /// Resolve the learner, its configuration and the characters for `spec`, refusing what does
 /// not fit before anything runs.
 pub fn plan(args: &Args, spec: &EnvSpec) -> Result<Plan> {
-    let entry = registry::find(&args.algo)?;
+    let entry = registry::find(need(&args.algo, "--algo")?)?;
     entry.check_env(spec)?;
     let k = spec.n_components();
     let mut overrides = args.config.clone();
@@ -129,7 +140,7 @@ pub fn plan(args: &Args, spec: &EnvSpec) -> Result<Plan> {
                 Some(s) => s,
                 None => unit()?,
             };
-            let mut rng = ChaCha8Rng::seed_from_u64(society_seed(args.seed));
+            let mut rng = ChaCha8Rng::seed_from_u64(society_seed(*need(&args.seed, "--seed")?));
             let soc = Society::draw(n, g as usize, &space, &mut rng);
             (
                 Characters::Fixed {
@@ -196,9 +207,172 @@ fn row(r: &EpisodeRecord) -> Vec<String> {
     v
 }
 
-pub fn run(args: Args) -> Result<()> {
+/// A flag that is required unless `--resume` fills it in.
+fn need<'a, T>(v: &'a Option<T>, flag: &str) -> Result<&'a T> {
+    v.as_ref()
+        .with_context(|| format!("{flag} is required (or --resume DIR)"))
+}
+
+/// Fill the flags not given from the run recorded in `dir`, and refuse flags that disagree with
+/// it, naming the flag and both values. What needs the environment (parameters, steps, space,
+/// configuration) is checked by [`check_resolved`].
+fn merge_recorded(args: &mut Args, dir: &std::path::Path, rec: &RunRecord) -> Result<()> {
+    let differs = |flag: &str, given: String, recorded: String| {
+        anyhow::anyhow!(
+            "--resume {}: {flag} {given} on the command line, but the run there has {recorded}",
+            dir.display()
+        )
+    };
+    macro_rules! same {
+        ($field:ident, $flag:literal, $rec:expr) => {
+            match &args.$field {
+                Some(v) if *v != $rec => {
+                    return Err(differs($flag, format!("{v}"), format!("{}", $rec)))
+                }
+                _ => args.$field = Some($rec),
+            }
+        };
+    }
+    same!(env, "--env", rec.env.clone());
+    same!(algo, "--algo", rec.algo.clone());
+    same!(seed, "--seed", rec.seed);
+    match (args.groups, rec.groups) {
+        (Some(g), r) if Some(g) != r => {
+            let r = r.map_or("no --groups".to_string(), |r| r.to_string());
+            return Err(differs("--groups", g.to_string(), r));
+        }
+        _ => args.groups = rec.groups,
+    }
+    match &args.out {
+        Some(o) if !same_dir(o, dir) => {
+            bail!(
+                "--resume {}: --out {} names another folder; a resumed run continues in its own folder",
+                dir.display(),
+                o.display()
+            )
+        }
+        _ => args.out = Some(dir.to_path_buf()),
+    }
+    // Recorded parameters first: a given KEY=VALUE replaces the recorded one, and the
+    // environment check names it when it changes the scenario.
+    let key = |p: &String| p.split_once('=').map(|(k, _)| k.trim().to_string());
+    let given: Vec<Option<String>> = args.params.iter().map(key).collect();
+    let mut params: Vec<String> = rec
+        .params
+        .iter()
+        .filter(|p| !given.contains(&key(p)))
+        .cloned()
+        .collect();
+    params.append(&mut args.params);
+    args.params = params;
+    // The recorded configuration first, then the given overrides: a given value that differs
+    // from the recorded one is named by `check_resolved`.
+    let mut config = vec![rec.config.to_string()];
+    config.append(&mut args.config);
+    args.config = config;
+    if args.steps.is_none() {
+        args.steps = Some(rec.steps);
+    }
+    if args.space.is_none() {
+        args.space = rec.space.clone();
+    }
+    if args.episodes.is_none() && args.frames.is_none() {
+        args.episodes = rec.episodes;
+        args.frames = rec.frames;
+    }
+    if args.checkpoint_every.is_none() {
+        args.checkpoint_every = Some(rec.checkpoint_every);
+    }
+    Ok(())
+}
+
+fn same_dir(a: &std::path::Path, b: &std::path::Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
+    }
+}
+
+/// After the environment and plan are resolved: the same scenario, steps, character space and
+/// configuration as the recorded run, each difference named.
+fn check_resolved(
+    dir: &std::path::Path,
+    header: &train_state::Header,
+    spec: &EnvSpec,
+    record: &RunRecord,
+) -> Result<()> {
+    let rec = &header.run;
+    let at = || format!("--resume {}", dir.display());
+    header.env.check(spec, &[]).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: the command line's --env/--param give another environment than the run there: {e}",
+            at()
+        )
+    })?;
+    if record.steps != rec.steps {
+        bail!(
+            "{}: --steps {} on the command line, but the run there has {}",
+            at(),
+            record.steps,
+            rec.steps
+        );
+    }
+    let k = spec.n_components();
+    let space = |t: &Option<String>| -> Result<Option<CharacterSpace>> {
+        t.as_deref()
+            .map(|t| CharacterSpace::from_json(t, k).map_err(anyhow::Error::from))
+            .transpose()
+    };
+    if space(&record.space)? != space(&rec.space)? {
+        bail!(
+            "{}: --space {} on the command line, but the run there has {}",
+            at(),
+            record.space.as_deref().unwrap_or("(none)"),
+            rec.space.as_deref().unwrap_or("(none)")
+        );
+    }
+    if record.config != rec.config {
+        let (a, b) = (&record.config, &rec.config);
+        let keys: Vec<String> = match (a, b) {
+            (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
+                let mut k: Vec<String> = x.keys().chain(y.keys()).cloned().collect();
+                k.sort();
+                k.dedup();
+                k.into_iter().filter(|k| x.get(k) != y.get(k)).collect()
+            }
+            _ => vec![],
+        };
+        let show = |v: &serde_json::Value| {
+            keys.iter()
+                .map(|k| format!("{k}={}", v.get(k).unwrap_or(&serde_json::Value::Null)))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        bail!(
+            "{}: --config {} on the command line, but the run there has {}",
+            at(),
+            show(a),
+            show(b)
+        );
+    }
+    Ok(())
+}
+
+pub fn run(mut args: Args) -> Result<()> {
+    let resumed = match args.resume.clone() {
+        Some(dir) => {
+            let opened = train_state::open(&dir)?;
+            merge_recorded(&mut args, &dir, &opened.header.run)?;
+            Some((dir, opened))
+        }
+        None => None,
+    };
+    let env_id = need(&args.env, "--env")?.clone();
+    let seed = *need(&args.seed, "--seed")?;
+    let out = need(&args.out, "--out")?.clone();
+    let checkpoint_every = args.checkpoint_every.unwrap_or(0);
     let params = parse_params(&args.params)?;
-    let mut env = envs::make(&args.env, &params)?;
+    let mut env = envs::make(&env_id, &params)?;
     let spec = env.spec().clone();
     let plan = plan(&args, &spec)?;
     if args.episodes.is_some() && args.frames.is_some() {
@@ -212,23 +386,70 @@ pub fn run(args: Args) -> Result<()> {
         frames: args.frames.map(|f| f as usize),
     };
     let steps = args.steps.map_or(spec.max_steps, |s| s as usize);
+    let record = RunRecord {
+        env: env_id.clone(),
+        params: args.params.clone(),
+        algo: plan.entry.name.to_string(),
+        seed,
+        episodes: budget.episodes.map(|e| e as u64),
+        frames: args.frames,
+        steps: steps as u64,
+        space: args
+            .space
+            .as_deref()
+            .map(|s| json_arg(s, "--space"))
+            .transpose()?,
+        groups: args.groups,
+        config: plan.config.clone(),
+        checkpoint_every,
+    };
+    if let Some((dir, opened)) = &resumed {
+        check_resolved(dir, &opened.header, &spec, &record)?;
+    }
     let setup = LearnerSetup {
         config: plan.config.clone(),
-        seed: args.seed,
+        seed,
         characters: plan.characters.clone(),
         space: plan.space.clone(),
     };
     let mut learner = (plan.entry.new)(&spec, &setup)?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    let ck_path = args.out.join("checkpoint.json");
-    let csv_path = args.out.join("train.csv");
-    let save = |l: &dyn Learner| -> Result<()> {
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    let mut head: Option<Vec<String>> = None;
+    if let Some((_, opened)) = resumed {
+        let h = opened.load_into(learner.as_mut())?;
+        rows = h.rows;
+        head = (!h.csv_header.is_empty()).then_some(h.csv_header);
+    }
+    if checkpoint_every > 0 && !learner.resumable() {
+        eprintln!(
+            "note: {} cannot save its training state; this run writes checkpoints but cannot be resumed",
+            plan.entry.name
+        );
+    }
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let ck_path = out.join("checkpoint.json");
+    let csv_path = out.join("train.csv");
+    let fingerprint = EnvFingerprint::of(&spec);
+    let save = |l: &dyn Learner, head: Option<&Vec<String>>, rows: &[Vec<String>]| -> Result<()> {
+        if let Some(h) = head {
+            write_csv_atomic(&csv_path, h, rows.iter())?;
+        }
+        if checkpoint_every > 0 && l.resumable() {
+            let header = train_state::Header {
+                format: "eftb-train-state".into(),
+                version: 1,
+                run: record.clone(),
+                env: fingerprint.clone(),
+                csv_header: head.cloned().unwrap_or_default(),
+                rows: rows.to_vec(),
+            };
+            train_state::write(&out, &header, l)?;
+        }
         let ck = Checkpoint::of_learner(
             l,
             &spec,
             plan.config.clone(),
-            args.seed,
+            seed,
             plan.characters.clone(),
             plan.space.clone(),
             plan.society.clone(),
@@ -237,7 +458,7 @@ pub fn run(args: Args) -> Result<()> {
         write_atomic(&ck_path, |w| Ok(w.write_all(text.as_bytes())?))
     };
     let ctx = TrainContext {
-        seed: args.seed,
+        seed,
         max_steps: steps,
         characters: plan.characters.clone(),
     };
@@ -252,10 +473,18 @@ pub fn run(args: Args) -> Result<()> {
             "training frames"
         },
     );
-    let mut rows: Vec<Vec<String>> = Vec::new();
-    let mut head: Option<Vec<String>> = None;
-    let mut lengths: Vec<usize> = Vec::new();
     let mut last_steps = 0;
+    let mut lengths: Vec<usize> = Vec::new();
+    for r in &rows {
+        let at: usize = r.get(1).and_then(|v| v.parse().ok()).unwrap_or(last_steps);
+        lengths.push(at - last_steps.min(at));
+        last_steps = at;
+    }
+    if budget.episodes.is_some() {
+        pb.inc(rows.len() as u64);
+    } else {
+        pb.set_position(last_steps as u64);
+    }
     let result = learner::train(learner.as_mut(), env.as_mut(), &ctx, budget, &mut |l, r| {
         let h = head.get_or_insert_with(|| header(l, r));
         rows.push(row(r));
@@ -267,10 +496,9 @@ pub fn run(args: Args) -> Result<()> {
         } else {
             pb.set_position(r.env_steps as u64);
         }
-        if args.checkpoint_every > 0 && (r.episode + 1) % args.checkpoint_every as usize == 0 {
-            save(l).map_err(|e| eftb_baselines::LearnerError::Checkpoint(e.to_string()))?;
-            write_csv_atomic(&csv_path, h, rows.iter())
-                .map_err(|e| eftb_baselines::LearnerError::Checkpoint(e.to_string()))?;
+        if checkpoint_every > 0 && (r.episode + 1) % checkpoint_every as usize == 0 {
+            save(l, Some(h), &rows)
+                .map_err(|e| eftb_baselines::LearnerError::Checkpoint(format!("{e:#}")))?;
         }
         Ok(Progress::Continue)
     });
@@ -283,10 +511,7 @@ pub fn run(args: Args) -> Result<()> {
         };
         bail!("training {} on {}: {e}{kept}", plan.entry.name, spec.id);
     }
-    save(learner.as_ref())?;
-    if let Some(h) = &head {
-        write_csv_atomic(&csv_path, h, rows.iter())?;
-    }
+    save(learner.as_ref(), head.as_ref(), &rows)?;
     let last: Vec<f32> = rows
         .iter()
         .rev()

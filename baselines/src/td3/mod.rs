@@ -39,6 +39,7 @@ use crate::policy::Policy;
 use crate::registry::{AlgoEntry, Supports};
 use crate::replay::{Batch, ReplayBuffer};
 use crate::runner::{run_episode, Characters, EpisodeAgent, StepView, TransitionView};
+use crate::state::{StateError, StateReader, StateWriter};
 
 /// One team's critics, targets, optimisers, replay buffer and scratch.
 struct Team {
@@ -53,9 +54,10 @@ struct Team {
     cache_a: MlpCache,
     cache_q: [MlpCache; 2],
     grad_a: Vec<f32>,
-    grad_q: Vec<f32>,
+    grad_q: [Vec<f32>; 2],
     xbuf: Vec<f32>,
-    dbuf: Vec<f32>,
+    dbuf: [Vec<f32>; 2],
+    work: update::Work,
 }
 
 /// The learner: the policy, and per team twin critics, targets, optimisers and a replay buffer.
@@ -194,9 +196,10 @@ impl Td3 {
                 cache_a: MlpCache::default(),
                 cache_q: [MlpCache::default(), MlpCache::default()],
                 grad_a: vec![0.0; na],
-                grad_q: vec![0.0; nq],
+                grad_q: [vec![0.0; nq], vec![0.0; nq]],
                 xbuf: Vec::new(),
-                dbuf: Vec::new(),
+                dbuf: [Vec::new(), Vec::new()],
+                work: update::Work::default(),
             });
             for &i in members {
                 team_of[i] = t;
@@ -439,6 +442,58 @@ impl Learner for Td3 {
     fn state_json(&self) -> Value {
         let critics: Vec<&Mlp> = self.teams.iter().flat_map(|t| t.critics.iter()).collect();
         serde_json::json!({ "critics": critics })
+    }
+
+    fn resumable(&self) -> bool {
+        true
+    }
+
+    fn save_state(&self, w: &mut StateWriter) -> std::io::Result<()> {
+        w.usize(self.episodes)?;
+        w.usize(self.env_steps)?;
+        w.usize(self.updates)?;
+        w.rng(&self.rng)?;
+        w.usize(self.teams.len())?;
+        for (t, team) in self.teams.iter().enumerate() {
+            w.f32s(&self.policy.teams[t].actor.params)?;
+            w.f32s(&team.actor_target.params)?;
+            for k in 0..2 {
+                w.f32s(&team.critics[k].params)?;
+                w.f32s(&team.critic_targets[k].params)?;
+            }
+            team.actor_opt.save_state(w)?;
+            for opt in &team.critic_opts {
+                opt.save_state(w)?;
+            }
+            team.buffer.save_state(w)?;
+        }
+        Ok(())
+    }
+
+    fn load_state(&mut self, r: &mut StateReader) -> Result<(), StateError> {
+        self.episodes = r.usize("episodes")?;
+        self.env_steps = r.usize("env_steps")?;
+        self.updates = r.usize("updates")?;
+        self.rng = r.rng("random stream")?;
+        r.expect_usize("teams", self.teams.len())?;
+        for (t, team) in self.teams.iter_mut().enumerate() {
+            let f = |what: &str| format!("team {t} {what}");
+            r.f32s_exact(&f("actor"), &mut self.policy.teams[t].actor.params)?;
+            r.f32s_exact(&f("target actor"), &mut team.actor_target.params)?;
+            for k in 0..2 {
+                r.f32s_exact(&f(&format!("critic {k}")), &mut team.critics[k].params)?;
+                r.f32s_exact(
+                    &f(&format!("target critic {k}")),
+                    &mut team.critic_targets[k].params,
+                )?;
+            }
+            team.actor_opt.load_state(r, &f("actor optimiser"))?;
+            for (k, opt) in team.critic_opts.iter_mut().enumerate() {
+                opt.load_state(r, &f(&format!("critic {k} optimiser")))?;
+            }
+            team.buffer.load_state(r, &f("replay buffer"))?;
+        }
+        Ok(())
     }
 
     fn episodes(&self) -> usize {

@@ -1,13 +1,21 @@
 //! One TD3 update of one team, top to bottom: targets with smoothed target actions, both
 //! critics by mean squared error, and every `policy_delay` updates the actor by `-Q1` and the
 //! soft target updates.
+//!
+//! The twin critics are independent of each other once the targets are known, and the actor
+//! step reads only the first critic, so the two target forwards and then the two critic steps
+//! (the first followed by the actor step) run as the two halves of `rayon::join`. Every random
+//! draw happens before the split, each half writes only its own networks and buffers, and every
+//! sum is taken in the order of the sequential update: the result is the same bit for bit on
+//! one thread or two.
 
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::{Td3Config, Team};
+use crate::adam::Adam;
 use crate::character::CharacterSpace;
-use crate::nn::{mse_loss, Mlp};
+use crate::nn::{mse_loss, Mlp, MlpCache};
 
 /// Update `team` (whose actor is `actor`) from one minibatch; `index` is this update's number
 /// (1-based) for the policy delay. Returns `(critic loss, actor loss if the actor moved)`.
@@ -22,94 +30,193 @@ pub(super) fn update(
 ) -> (f32, Option<f32>) {
     let bs = config.batch_size;
     let ad = actor.output_dim();
-    team.buffer.sample(
+    let Team {
+        actor_target,
+        critics,
+        critic_targets,
+        actor_opt,
+        critic_opts,
+        buffer,
+        batch,
+        cache_a,
+        cache_q,
+        grad_a,
+        grad_q,
+        xbuf,
+        dbuf,
+        work,
+        ..
+    } = team;
+    buffer.sample(
         bs,
         rng,
         config.character_input,
         config.relabel,
         space,
         None,
-        &mut team.batch,
+        batch,
     );
     let row = actor.input_dim();
     let qin = row + ad;
-    let batch = &team.batch;
+    let batch = &*batch;
 
     // ---- targets: y = r + gamma * not_done * min_k Q'_k(o', pi'(o') + clipped noise)
-    let next_a = team
-        .actor_target
-        .forward(&batch.next_obs, bs, &mut team.cache_a)
-        .to_vec();
-    team.xbuf.clear();
+    let next_a = actor_target.forward(&batch.next_obs, bs, cache_a);
+    xbuf.clear();
     for r in 0..bs {
-        team.xbuf
-            .extend_from_slice(&batch.next_obs[r * row..(r + 1) * row]);
+        xbuf.extend_from_slice(&batch.next_obs[r * row..(r + 1) * row]);
         for j in 0..ad {
             let n: f32 = StandardNormal.sample(rng);
             let n = (n * config.target_noise)
                 .clamp(-config.target_noise_clip, config.target_noise_clip);
-            team.xbuf.push((next_a[r * ad + j] + n).clamp(-1.0, 1.0));
+            xbuf.push((next_a[r * ad + j] + n).clamp(-1.0, 1.0));
         }
     }
-    let qt1 = team.critic_targets[0]
-        .forward(&team.xbuf, bs, &mut team.cache_q[0])
-        .to_vec();
-    let qt2 = team.critic_targets[1].forward(&team.xbuf, bs, &mut team.cache_q[1]);
-    let target: Vec<f32> = (0..bs)
-        .map(|r| batch.reward[r] + gamma * batch.not_done[r] * qt1[r].min(qt2[r]))
-        .collect();
-
-    // ---- critics
-    team.xbuf.clear();
-    for r in 0..bs {
-        team.xbuf
-            .extend_from_slice(&batch.obs[r * row..(r + 1) * row]);
-        team.xbuf
-            .extend_from_slice(&batch.action[r * ad..(r + 1) * ad]);
-    }
-    debug_assert_eq!(team.xbuf.len(), bs * qin);
-    let mut closs = 0.0;
-    team.dbuf.resize(bs, 0.0);
-    for k in 0..2 {
-        let q = team.critics[k].forward(&team.xbuf, bs, &mut team.cache_q[k]);
-        closs += mse_loss(q, &target, &mut team.dbuf);
-        team.grad_q.fill(0.0);
-        team.critics[k].backward(
-            &mut team.cache_q[k],
-            &team.dbuf,
-            Some(&mut team.grad_q),
-            None,
+    {
+        let [ct1, ct2] = &*critic_targets;
+        let [c1, c2] = &mut *cache_q;
+        let x = &*xbuf;
+        let (qt1, qt2) = rayon::join(|| ct1.forward(x, bs, c1), || ct2.forward(x, bs, c2));
+        work.target.clear();
+        work.target.extend(
+            (0..bs).map(|r| batch.reward[r] + gamma * batch.not_done[r] * qt1[r].min(qt2[r])),
         );
-        team.critic_opts[k].step(&mut team.critics[k].params, &team.grad_q);
     }
 
-    // ---- delayed policy update and soft target updates
-    let mut aloss = None;
-    if index % config.policy_delay == 0 {
-        let a = actor.forward(&batch.obs, bs, &mut team.cache_a).to_vec();
-        team.xbuf.clear();
-        for r in 0..bs {
-            team.xbuf
-                .extend_from_slice(&batch.obs[r * row..(r + 1) * row]);
-            team.xbuf.extend_from_slice(&a[r * ad..(r + 1) * ad]);
-        }
-        let q = team.critics[0].forward(&team.xbuf, bs, &mut team.cache_q[0]);
-        aloss = Some(-q.iter().sum::<f32>() / bs as f32);
-        let dq = vec![-1.0 / bs as f32; bs];
-        let mut dx = vec![0.0; bs * qin];
-        team.critics[0].backward(&mut team.cache_q[0], &dq, None, Some(&mut dx));
-        let mut da = vec![0.0; bs * ad];
-        for r in 0..bs {
-            da[r * ad..(r + 1) * ad].copy_from_slice(&dx[r * qin + row..(r + 1) * qin]);
-        }
-        team.grad_a.fill(0.0);
-        actor.backward(&mut team.cache_a, &da, Some(&mut team.grad_a), None);
-        team.actor_opt.step(&mut actor.params, &team.grad_a);
-        let tau = config.tau;
-        team.actor_target.soft_update(actor, tau);
-        for k in 0..2 {
-            team.critic_targets[k].soft_update(&team.critics[k], tau);
-        }
+    // ---- critics (the first one followed by the delayed policy step), side by side
+    xbuf.clear();
+    for r in 0..bs {
+        xbuf.extend_from_slice(&batch.obs[r * row..(r + 1) * row]);
+        xbuf.extend_from_slice(&batch.action[r * ad..(r + 1) * ad]);
     }
+    debug_assert_eq!(xbuf.len(), bs * qin);
+    let policy_step = index % config.policy_delay == 0;
+    let tau = config.tau;
+    let [q1, q2] = critics;
+    let [t1, t2] = critic_targets;
+    let [o1, o2] = critic_opts;
+    let [c1, c2] = cache_q;
+    let [g1, g2] = grad_q;
+    let [d1, d2] = dbuf;
+    let Work {
+        target,
+        xact,
+        dq,
+        dx,
+        da,
+    } = &mut *work;
+    let (x, target) = (&*xbuf, &*target);
+    let ((l1, aloss), l2) = rayon::join(
+        || {
+            let l1 = critic_step(q1, o1, x, bs, target, c1, d1, g1);
+            let aloss = policy_step.then(|| {
+                let loss = actor_step(
+                    actor,
+                    q1,
+                    actor_opt,
+                    &batch.obs,
+                    bs,
+                    cache_a,
+                    c1,
+                    ActorWork {
+                        xact,
+                        dq,
+                        dx,
+                        da,
+                        grad: grad_a,
+                    },
+                );
+                actor_target.soft_update(actor, tau);
+                t1.soft_update(q1, tau);
+                loss
+            });
+            (l1, aloss)
+        },
+        || {
+            let l2 = critic_step(q2, o2, x, bs, target, c2, d2, g2);
+            if policy_step {
+                t2.soft_update(q2, tau);
+            }
+            l2
+        },
+    );
+    let mut closs = 0.0;
+    closs += l1;
+    closs += l2;
     (closs / 2.0, aloss)
+}
+
+/// Reusable buffers of the update beyond the ones every team had.
+#[derive(Default)]
+pub(super) struct Work {
+    target: Vec<f32>,
+    xact: Vec<f32>,
+    dq: Vec<f32>,
+    dx: Vec<f32>,
+    da: Vec<f32>,
+}
+
+/// One critic by mean squared error against `target`; returns the loss.
+#[allow(clippy::too_many_arguments)]
+fn critic_step(
+    q: &mut Mlp,
+    opt: &mut Adam,
+    x: &[f32],
+    bs: usize,
+    target: &[f32],
+    cache: &mut MlpCache,
+    d: &mut Vec<f32>,
+    grad: &mut [f32],
+) -> f32 {
+    d.resize(bs, 0.0);
+    let y = q.forward(x, bs, cache);
+    let loss = mse_loss(y, target, d);
+    grad.fill(0.0);
+    q.backward(cache, d, Some(grad), None);
+    opt.step(&mut q.params, grad);
+    loss
+}
+
+struct ActorWork<'a> {
+    xact: &'a mut Vec<f32>,
+    dq: &'a mut Vec<f32>,
+    dx: &'a mut Vec<f32>,
+    da: &'a mut Vec<f32>,
+    grad: &'a mut [f32],
+}
+
+/// The actor by `-mean Q1(o, pi(o))`; returns the loss.
+#[allow(clippy::too_many_arguments)]
+fn actor_step(
+    actor: &mut Mlp,
+    q1: &Mlp,
+    opt: &mut Adam,
+    obs: &[f32],
+    bs: usize,
+    cache_a: &mut MlpCache,
+    cache_q: &mut MlpCache,
+    w: ActorWork,
+) -> f32 {
+    let (row, ad) = (actor.input_dim(), actor.output_dim());
+    let qin = row + ad;
+    let a = actor.forward(obs, bs, cache_a);
+    w.xact.clear();
+    for r in 0..bs {
+        w.xact.extend_from_slice(&obs[r * row..(r + 1) * row]);
+        w.xact.extend_from_slice(&a[r * ad..(r + 1) * ad]);
+    }
+    let q = q1.forward(w.xact, bs, cache_q);
+    let loss = -q.iter().sum::<f32>() / bs as f32;
+    w.dq.clear();
+    w.dq.resize(bs, -1.0 / bs as f32);
+    w.dx.resize(bs * qin, 0.0);
+    q1.backward(cache_q, w.dq, None, Some(w.dx));
+    w.da.resize(bs * ad, 0.0);
+    for r in 0..bs {
+        w.da[r * ad..(r + 1) * ad].copy_from_slice(&w.dx[r * qin + row..(r + 1) * qin]);
+    }
+    w.grad.fill(0.0);
+    actor.backward(cache_a, w.da, Some(w.grad), None);
+    opt.step(&mut actor.params, w.grad);
+    loss
 }

@@ -1,0 +1,387 @@
+//! The compact binary training state behind `eftb train --resume`: every number a learner needs
+//! to continue a run bit for bit (weights, optimiser moments, target networks, random streams,
+//! counters, the replay buffer), written field by field in little-endian order and closed by a
+//! 64-bit FNV-1a checksum of everything before it.
+//!
+//! The writer streams (a 4e6-transition replay buffer is never copied in memory). The reader is
+//! used twice: [`verify`] streams the whole file once and checks its length and checksum, so a
+//! truncated or flipped file is refused before anything is parsed; only then does a learner
+//! read its fields, each checked against the shape the learner expects. A learner reads into a
+//! freshly built copy of itself, so a refused file never leaves a half-loaded learner behind.
+
+use std::io::{self, Read, Write};
+
+use rand_chacha::ChaCha8Rng;
+
+/// Why a state file cannot be read back; names the field or what was wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum StateError {
+    #[error("{0}")]
+    Io(#[from] io::Error),
+    #[error("the training state is corrupted: {0}")]
+    Corrupt(String),
+    #[error("the training state does not fit this run: `{field}` {detail}")]
+    Shape { field: String, detail: String },
+}
+
+const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+const FNV_PRIME: u64 = 0x0000_0100_0000_01b3;
+
+fn fnv(mut h: u64, bytes: &[u8]) -> u64 {
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(FNV_PRIME);
+    }
+    h
+}
+
+/// Writes fields and keeps the running checksum; [`StateWriter::finish`] appends it.
+pub struct StateWriter<'a> {
+    w: &'a mut dyn Write,
+    hash: u64,
+    buf: Vec<u8>,
+}
+
+impl<'a> StateWriter<'a> {
+    pub fn new(w: &'a mut dyn Write) -> Self {
+        Self {
+            w,
+            hash: FNV_OFFSET,
+            buf: Vec::new(),
+        }
+    }
+
+    pub fn bytes(&mut self, b: &[u8]) -> io::Result<()> {
+        self.hash = fnv(self.hash, b);
+        self.w.write_all(b)
+    }
+
+    pub fn u64(&mut self, v: u64) -> io::Result<()> {
+        self.bytes(&v.to_le_bytes())
+    }
+
+    pub fn usize(&mut self, v: usize) -> io::Result<()> {
+        self.u64(v as u64)
+    }
+
+    /// A length-prefixed byte string.
+    pub fn blob(&mut self, b: &[u8]) -> io::Result<()> {
+        self.usize(b.len())?;
+        self.bytes(b)
+    }
+
+    /// A length-prefixed run of `f32`s (their exact bits).
+    pub fn f32s(&mut self, v: &[f32]) -> io::Result<()> {
+        self.usize(v.len())?;
+        for chunk in v.chunks(16 * 1024) {
+            let mut buf = std::mem::take(&mut self.buf);
+            buf.clear();
+            for x in chunk {
+                buf.extend_from_slice(&x.to_le_bytes());
+            }
+            let r = self.bytes(&buf);
+            self.buf = buf;
+            r?;
+        }
+        Ok(())
+    }
+
+    /// A length-prefixed run of booleans (one byte each).
+    pub fn bools(&mut self, v: &[bool]) -> io::Result<()> {
+        self.usize(v.len())?;
+        for chunk in v.chunks(64 * 1024) {
+            let bytes: Vec<u8> = chunk.iter().map(|&b| u8::from(b)).collect();
+            self.bytes(&bytes)?;
+        }
+        Ok(())
+    }
+
+    /// A ChaCha8 stream's exact position (seed, stream, word position).
+    pub fn rng(&mut self, rng: &ChaCha8Rng) -> io::Result<()> {
+        self.bytes(&rng.get_seed())?;
+        self.u64(rng.get_stream())?;
+        self.bytes(&rng.get_word_pos().to_le_bytes())
+    }
+
+    /// Append the checksum; the file is complete after this.
+    pub fn finish(self) -> io::Result<()> {
+        let h = self.hash;
+        self.w.write_all(&h.to_le_bytes())
+    }
+}
+
+/// Stream `r` to its end and check the trailing checksum against everything before it. Returns
+/// the payload length (the file minus its 8-byte checksum).
+pub fn verify(r: &mut dyn Read) -> Result<u64, StateError> {
+    let mut hash = FNV_OFFSET;
+    let mut tail: Vec<u8> = Vec::with_capacity(8);
+    let mut buf = vec![0u8; 1 << 20];
+    let mut total: u64 = 0;
+    loop {
+        let n = r.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        total += n as u64;
+        // Keep the last 8 bytes out of the hash until the end is known.
+        tail.extend_from_slice(&buf[..n]);
+        if tail.len() > 8 {
+            let cut = tail.len() - 8;
+            hash = fnv(hash, &tail[..cut]);
+            tail.drain(..cut);
+        }
+    }
+    if tail.len() < 8 {
+        return Err(StateError::Corrupt(format!(
+            "{total} bytes, shorter than its checksum"
+        )));
+    }
+    let want = u64::from_le_bytes(tail[..8].try_into().expect("8 bytes"));
+    if want != hash {
+        return Err(StateError::Corrupt(format!(
+            "checksum {hash:016x} of the contents differs from the recorded {want:016x} (a truncated or altered file)"
+        )));
+    }
+    Ok(total - 8)
+}
+
+/// Reads fields back in the order they were written; every read names its field in errors.
+pub struct StateReader<'a> {
+    r: &'a mut dyn Read,
+    /// Payload bytes not yet read (from [`verify`]): a length field can never ask for more.
+    left: u64,
+}
+
+impl<'a> StateReader<'a> {
+    /// A reader over a payload of `len` bytes (as [`verify`] returned).
+    pub fn new(r: &'a mut dyn Read, len: u64) -> Self {
+        Self { r, left: len }
+    }
+
+    fn take(&mut self, field: &str, out: &mut [u8]) -> Result<(), StateError> {
+        if out.len() as u64 > self.left {
+            return Err(StateError::Corrupt(format!(
+                "`{field}` needs {} bytes, {} left",
+                out.len(),
+                self.left
+            )));
+        }
+        self.r.read_exact(out)?;
+        self.left -= out.len() as u64;
+        Ok(())
+    }
+
+    /// Bytes not yet read.
+    pub fn left(&self) -> u64 {
+        self.left
+    }
+
+    /// Exactly `out.len()` raw bytes (a magic number).
+    pub fn raw(&mut self, field: &str, out: &mut [u8]) -> Result<(), StateError> {
+        self.take(field, out)
+    }
+
+    pub fn u64(&mut self, field: &str) -> Result<u64, StateError> {
+        let mut b = [0u8; 8];
+        self.take(field, &mut b)?;
+        Ok(u64::from_le_bytes(b))
+    }
+
+    pub fn usize(&mut self, field: &str) -> Result<usize, StateError> {
+        let v = self.u64(field)?;
+        usize::try_from(v).map_err(|_| StateError::Corrupt(format!("`{field}` = {v}")))
+    }
+
+    /// A length prefix of `width`-byte items, checked against what is left.
+    fn len(&mut self, field: &str, width: u64) -> Result<usize, StateError> {
+        let n = self.usize(field)?;
+        if (n as u64).saturating_mul(width) > self.left {
+            return Err(StateError::Corrupt(format!(
+                "`{field}` claims {n} values, more than the file holds"
+            )));
+        }
+        Ok(n)
+    }
+
+    pub fn blob(&mut self, field: &str) -> Result<Vec<u8>, StateError> {
+        let n = self.len(field, 1)?;
+        let mut v = vec![0u8; n];
+        self.take(field, &mut v)?;
+        Ok(v)
+    }
+
+    /// `f32`s into `out` (cleared first); `expect` is the count the caller needs, if known.
+    pub fn f32s_into(
+        &mut self,
+        field: &str,
+        expect: Option<usize>,
+        out: &mut Vec<f32>,
+    ) -> Result<(), StateError> {
+        let n = self.len(field, 4)?;
+        if let Some(e) = expect {
+            if n != e {
+                return Err(StateError::Shape {
+                    field: field.into(),
+                    detail: format!("has {n} values, this run needs {e}"),
+                });
+            }
+        }
+        out.clear();
+        out.reserve_exact(n);
+        let mut buf = vec![0u8; 4 * n.min(16 * 1024)];
+        let mut left = n;
+        while left > 0 {
+            let m = left.min(16 * 1024);
+            self.take(field, &mut buf[..4 * m])?;
+            out.extend(
+                buf[..4 * m]
+                    .chunks_exact(4)
+                    .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))),
+            );
+            left -= m;
+        }
+        Ok(())
+    }
+
+    /// `f32`s into a slice of exactly its length (network weights, optimiser moments).
+    pub fn f32s_exact(&mut self, field: &str, out: &mut [f32]) -> Result<(), StateError> {
+        let mut v = Vec::new();
+        self.f32s_into(field, Some(out.len()), &mut v)?;
+        out.copy_from_slice(&v);
+        Ok(())
+    }
+
+    pub fn bools_into(
+        &mut self,
+        field: &str,
+        expect: usize,
+        out: &mut Vec<bool>,
+    ) -> Result<(), StateError> {
+        let n = self.len(field, 1)?;
+        if n != expect {
+            return Err(StateError::Shape {
+                field: field.into(),
+                detail: format!("has {n} values, this run needs {expect}"),
+            });
+        }
+        let mut b = vec![0u8; n];
+        self.take(field, &mut b)?;
+        out.clear();
+        out.reserve_exact(n);
+        for (i, &x) in b.iter().enumerate() {
+            match x {
+                0 => out.push(false),
+                1 => out.push(true),
+                _ => {
+                    return Err(StateError::Corrupt(format!(
+                        "`{field}`[{i}] = {x}, not a boolean"
+                    )))
+                }
+            }
+        }
+        Ok(())
+    }
+
+    pub fn rng(&mut self, field: &str) -> Result<ChaCha8Rng, StateError> {
+        use rand::SeedableRng;
+        let mut seed = [0u8; 32];
+        self.take(field, &mut seed)?;
+        let stream = self.u64(field)?;
+        let mut pos = [0u8; 16];
+        self.take(field, &mut pos)?;
+        let mut rng = ChaCha8Rng::from_seed(seed);
+        rng.set_stream(stream);
+        rng.set_word_pos(u128::from_le_bytes(pos));
+        Ok(rng)
+    }
+
+    /// Require the payload to be fully consumed (no trailing fields of another layout).
+    pub fn end(&self) -> Result<(), StateError> {
+        if self.left != 0 {
+            return Err(StateError::Corrupt(format!(
+                "{} bytes left after the last field",
+                self.left
+            )));
+        }
+        Ok(())
+    }
+
+    /// A counter that must equal what the caller already knows.
+    pub fn expect_usize(&mut self, field: &str, want: usize) -> Result<(), StateError> {
+        let v = self.usize(field)?;
+        if v != want {
+            return Err(StateError::Shape {
+                field: field.into(),
+                detail: format!("is {v}, this run has {want}"),
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn sample() -> Vec<u8> {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let _: u32 = rng.gen();
+        let mut out = Vec::new();
+        let mut w = StateWriter::new(&mut out);
+        w.u64(7).unwrap();
+        w.f32s(&[1.5, -0.0, f32::MIN_POSITIVE]).unwrap();
+        w.bools(&[true, false]).unwrap();
+        w.rng(&rng).unwrap();
+        w.blob(b"hi").unwrap();
+        w.finish().unwrap();
+        out
+    }
+
+    #[test]
+    fn round_trips_exact_bits_and_rng_position() {
+        let bytes = sample();
+        let len = verify(&mut bytes.as_slice()).unwrap();
+        let mut src = bytes.as_slice();
+        let mut r = StateReader::new(&mut src, len);
+        assert_eq!(r.u64("a").unwrap(), 7);
+        let mut v = Vec::new();
+        r.f32s_into("b", Some(3), &mut v).unwrap();
+        assert_eq!(v[1].to_bits(), (-0.0f32).to_bits());
+        let mut b = Vec::new();
+        r.bools_into("c", 2, &mut b).unwrap();
+        assert_eq!(b, vec![true, false]);
+        let mut back = r.rng("rng").unwrap();
+        let mut want = ChaCha8Rng::seed_from_u64(5);
+        let _: u32 = want.gen();
+        assert_eq!(back.gen::<u64>(), want.gen::<u64>());
+        assert_eq!(r.blob("d").unwrap(), b"hi");
+        r.end().unwrap();
+    }
+
+    #[test]
+    fn refuses_flipped_truncated_and_misshaped_files() {
+        let bytes = sample();
+        for i in [0, 9, bytes.len() - 1] {
+            let mut bad = bytes.clone();
+            bad[i] ^= 0x10;
+            let e = verify(&mut bad.as_slice()).unwrap_err().to_string();
+            assert!(e.contains("checksum"), "{e}");
+        }
+        let e = verify(&mut &bytes[..bytes.len() - 3]).unwrap_err();
+        assert!(e.to_string().contains("corrupted"), "{e}");
+        let e = verify(&mut &bytes[..4]).unwrap_err();
+        assert!(e.to_string().contains("shorter"), "{e}");
+        // A valid file whose field has another length: named.
+        let len = verify(&mut bytes.as_slice()).unwrap();
+        let mut src = bytes.as_slice();
+        let mut r = StateReader::new(&mut src, len);
+        r.u64("a").unwrap();
+        let e = r.f32s_into("critic", Some(4), &mut Vec::new()).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("`critic` has 3 values, this run needs 4"),
+            "{e}"
+        );
+    }
+}
