@@ -56,6 +56,27 @@ impl Fixtures {
                 String::from_utf8_lossy(&out.stderr)
             );
         }
+        // A run `train --resume` can continue (the base `train` run's flags, checkpointed).
+        let out = eftb(&s(&[
+            "train",
+            "--env",
+            "toy/line",
+            "--algo",
+            "td3",
+            "--episodes",
+            "1",
+            "--seed",
+            "1",
+            "--checkpoint-every",
+            "1",
+            "--out",
+            &f.p("resumable"),
+        ]));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         // A state and an actions file for replay.
         std::fs::write(
             f.dir.join("state.json"),
@@ -221,6 +242,21 @@ steps = 5
             ("train", "config") => ok(&["--config", "tau=0.01"]),
             ("train", "relabel") => Some((s(&["--relabel", "0.5"]), false)), // td3: refused
             ("train", "checkpoint_every") => ok(&["--checkpoint-every", "1"]),
+            // Required unless --resume gives them: given again, they must agree with the run.
+            ("train", "env") => ok(&["--env", "toy/line"]),
+            ("train", "algo") => ok(&["--algo", "eft"]),
+            ("train", "seed") => ok(&["--seed", "2"]),
+            ("train", "out") => ok(&["--out", &self.p("train_out")]),
+            // Continue the fixture's resumable run (the base's flags agree with it) for one
+            // more episode.
+            ("train", "resume") => ok(&[
+                "--resume",
+                &self.p("resumable"),
+                "--out",
+                &self.p("resumable"),
+                "--episodes",
+                "2",
+            ]),
             ("infer", "noise") | ("eval", "noise") => ok(&["--noise", "0.05"]),
             ("infer", "agent") => ok(&["--agent", "0"]),
             ("infer", "lr") => ok(&["--lr", "0.05"]),

@@ -62,14 +62,16 @@ impl Adam {
         let c2 = 1.0 - b2.powi(self.t.min(i32::MAX as u64) as i32);
         let step = self.lr / c1;
         let c2s = c2.sqrt();
-        for ((p, &g), (m, v)) in params
-            .iter_mut()
-            .zip(grad)
-            .zip(self.m.iter_mut().zip(self.v.iter_mut()))
-        {
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
-            *p -= step * *m / (v.sqrt() / c2s + self.eps);
+        let (k1, k2, eps) = (1.0 - b1, 1.0 - b2, self.eps);
+        // Indexed over slices of one length so the loop vectorises (sqrt and division are
+        // exact per lane: the same bits as one value at a time).
+        let n = params.len();
+        let (m, v, g) = (&mut self.m[..n], &mut self.v[..n], &grad[..n]);
+        for i in 0..n {
+            let gi = g[i];
+            m[i] = b1 * m[i] + k1 * gi;
+            v[i] = b2 * v[i] + k2 * gi * gi;
+            params[i] -= step * m[i] / (v[i].sqrt() / c2s + eps);
         }
     }
 }

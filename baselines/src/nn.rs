@@ -334,7 +334,7 @@ impl Mlp {
             }
             if l > 0 || need_input {
                 // dX (batch x din) = delta (batch x dlo) * W (dlo x din)
-                delta_prev.clear();
+                // Overwritten whole by the product (beta = 0 never reads it): no zeroing.
                 delta_prev.resize(batch * din, 0.0);
                 gemm(
                     batch,

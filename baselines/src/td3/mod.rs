@@ -52,6 +52,9 @@ struct Team {
     buffer: ReplayBuffer,
     batch: Batch,
     cache_a: MlpCache,
+    /// The actor's cache for acting (its batch, the team's agents, differs from the update's:
+    /// one cache each keeps both from reallocating every step).
+    cache_act: MlpCache,
     cache_q: [MlpCache; 2],
     grad_a: Vec<f32>,
     grad_q: [Vec<f32>; 2],
@@ -194,6 +197,7 @@ impl Td3 {
                 buffer: ReplayBuffer::new(config.buffer_size, obs_dim + id_dim, act_dim, k),
                 batch: Batch::default(),
                 cache_a: MlpCache::default(),
+                cache_act: MlpCache::default(),
                 cache_q: [MlpCache::default(), MlpCache::default()],
                 grad_a: vec![0.0; na],
                 grad_q: [vec![0.0; nq], vec![0.0; nq]],
@@ -333,7 +337,7 @@ impl EpisodeAgent for Td3 {
             }
             let out = actor
                 .actor
-                .forward(&self.x, team.agents.len(), &mut team.cache_a);
+                .forward(&self.x, team.agents.len(), &mut team.cache_act);
             let ad = actor.act_dim();
             for (r, &i) in team.agents.iter().enumerate() {
                 self.raws[offsets[i]..offsets[i] + ad].copy_from_slice(&out[r * ad..(r + 1) * ad]);

@@ -3,8 +3,9 @@
 //! soft target updates.
 //!
 //! The twin critics are independent of each other once the targets are known, and the actor
-//! step reads only the first critic, so the two target forwards and then the two critic steps
-//! (the first followed by the actor step) run as the two halves of `rayon::join`. Every random
+//! step reads only the first critic, so the two target forwards, then the two critic steps
+//! (or, on a policy step, the first critic's step beside the actor's forward pass, then the
+//! actor's step beside the second critic's step) run as the two halves of `rayon::join`. Every random
 //! draw happens before the split, each half writes only its own networks and buffers, and every
 //! sum is taken in the order of the sequential update: the result is the same bit for bit on
 //! one thread or two.
@@ -106,15 +107,19 @@ pub(super) fn update(
         da,
     } = &mut *work;
     let (x, target) = (&*xbuf, &*target);
-    let ((l1, aloss), l2) = rayon::join(
-        || {
-            let l1 = critic_step(q1, o1, x, bs, target, c1, d1, g1);
-            let aloss = policy_step.then(|| {
+    let (l1, aloss, l2) = if policy_step {
+        // The actor's forward pass beside the first critic's step, then the actor's step
+        // through the updated first critic beside the second critic's step.
+        let (l1, ()) = rayon::join(
+            || critic_step(q1, o1, x, bs, target, c1, d1, g1),
+            || actor_forward(actor, &batch.obs, bs, cache_a, xact),
+        );
+        let (aloss, l2) = rayon::join(
+            || {
                 let loss = actor_step(
                     actor,
                     q1,
                     actor_opt,
-                    &batch.obs,
                     bs,
                     cache_a,
                     c1,
@@ -129,17 +134,21 @@ pub(super) fn update(
                 actor_target.soft_update(actor, tau);
                 t1.soft_update(q1, tau);
                 loss
-            });
-            (l1, aloss)
-        },
-        || {
-            let l2 = critic_step(q2, o2, x, bs, target, c2, d2, g2);
-            if policy_step {
+            },
+            || {
+                let l2 = critic_step(q2, o2, x, bs, target, c2, d2, g2);
                 t2.soft_update(q2, tau);
-            }
-            l2
-        },
-    );
+                l2
+            },
+        );
+        (l1, Some(aloss), l2)
+    } else {
+        let (l1, l2) = rayon::join(
+            || critic_step(q1, o1, x, bs, target, c1, d1, g1),
+            || critic_step(q2, o2, x, bs, target, c2, d2, g2),
+        );
+        (l1, None, l2)
+    };
     let mut closs = 0.0;
     closs += l1;
     closs += l2;
@@ -185,13 +194,29 @@ struct ActorWork<'a> {
     grad: &'a mut [f32],
 }
 
-/// The actor by `-mean Q1(o, pi(o))`; returns the loss.
-#[allow(clippy::too_many_arguments)]
+/// The actor's forward pass on the batch's observations, and the first critic's input
+/// `[o, pi(o)]` from it.
+fn actor_forward(
+    actor: &Mlp,
+    obs: &[f32],
+    bs: usize,
+    cache_a: &mut MlpCache,
+    xact: &mut Vec<f32>,
+) {
+    let (row, ad) = (actor.input_dim(), actor.output_dim());
+    let a = actor.forward(obs, bs, cache_a);
+    xact.clear();
+    for r in 0..bs {
+        xact.extend_from_slice(&obs[r * row..(r + 1) * row]);
+        xact.extend_from_slice(&a[r * ad..(r + 1) * ad]);
+    }
+}
+
+/// The actor by `-mean Q1(o, pi(o))` after [`actor_forward`]; returns the loss.
 fn actor_step(
     actor: &mut Mlp,
     q1: &Mlp,
     opt: &mut Adam,
-    obs: &[f32],
     bs: usize,
     cache_a: &mut MlpCache,
     cache_q: &mut MlpCache,
@@ -199,12 +224,6 @@ fn actor_step(
 ) -> f32 {
     let (row, ad) = (actor.input_dim(), actor.output_dim());
     let qin = row + ad;
-    let a = actor.forward(obs, bs, cache_a);
-    w.xact.clear();
-    for r in 0..bs {
-        w.xact.extend_from_slice(&obs[r * row..(r + 1) * row]);
-        w.xact.extend_from_slice(&a[r * ad..(r + 1) * ad]);
-    }
     let q = q1.forward(w.xact, bs, cache_q);
     let loss = -q.iter().sum::<f32>() / bs as f32;
     w.dq.clear();
