@@ -176,3 +176,62 @@ fn render_writes_svg_frames_and_an_animation() {
     assert!(!ok);
     assert!(err.contains("driving"), "{err}");
 }
+
+/// TD3's update runs its twin critics (and the actor step) side by side with rayon: the run is
+/// the same bit for bit on one thread or two, and the same as before that change (the rows
+/// below were written by the sequential update of commit c346311 with this command).
+#[test]
+fn eft_training_on_the_ring_is_the_same_on_one_and_two_threads_and_as_before() {
+    let space = concat!(env!("CARGO_MANIFEST_DIR"), "/results/driving/space.json");
+    let space = format!("@{space}");
+    let run = |threads: &str| {
+        let dir = tmp(&format!("threads{threads}"));
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_eftb"))
+            .args([
+                "train",
+                "--env",
+                "driving/ring",
+                "--algo",
+                "eft",
+                "--episodes",
+                "2",
+                "--steps",
+                "40",
+                "--seed",
+                "3",
+                "--space",
+                &space,
+                "--config",
+                "learning_starts=100",
+                "--config",
+                "batch_size=32",
+                "--out",
+                dir.to_str().unwrap(),
+            ])
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let csv = std::fs::read_to_string(dir.join("train.csv")).unwrap();
+        let ck = std::fs::read(dir.join("checkpoint.json")).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        (csv, ck)
+    };
+    let (one, ck1) = run("1");
+    let (two, ck2) = run("2");
+    assert_eq!(one, two, "train.csv differs between 1 and 2 threads");
+    assert!(
+        ck1 == ck2,
+        "checkpoint.json differs between 1 and 2 threads"
+    );
+    let before = "\
+episode,env_steps,mean_return,critic_loss,actor_loss,updates,default_return,focal_return,m_collisions,m_safety_interventions,m_lane_changes,m_failed_lane_changes,m_mean_speed
+0,40,2.8724256,0.014134683,-0.04339255,36,2.9278202,6.091894,0,0,74,79,0.22011439561843876
+1,80,12.075433,0.021511735,-0.11441814,40,11.96407,11.888726,0,1,76,52,0.6493210573245214
+";
+    assert_eq!(one, before, "the update's arithmetic changed");
+}

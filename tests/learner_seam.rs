@@ -344,7 +344,7 @@ fn a_learner_that_cannot_act_on_the_space_is_refused_before_running() {
     registry::register(e);
     let dir = tmp("refused");
     let mut a = train_args(&dir, 3, vec![]);
-    a.algo = "es_discrete_only".into();
+    a.algo = Some("es_discrete_only".into());
     let err = format!("{:#}", train::run(a).unwrap_err());
     assert!(
         err.contains("discrete {0..1}") && err.contains("es_discrete_only supports discrete"),

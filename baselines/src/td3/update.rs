@@ -196,13 +196,7 @@ struct ActorWork<'a> {
 
 /// The actor's forward pass on the batch's observations, and the first critic's input
 /// `[o, pi(o)]` from it.
-fn actor_forward(
-    actor: &Mlp,
-    obs: &[f32],
-    bs: usize,
-    cache_a: &mut MlpCache,
-    xact: &mut Vec<f32>,
-) {
+fn actor_forward(actor: &Mlp, obs: &[f32], bs: usize, cache_a: &mut MlpCache, xact: &mut Vec<f32>) {
     let (row, ad) = (actor.input_dim(), actor.output_dim());
     let a = actor.forward(obs, bs, cache_a);
     xact.clear();
