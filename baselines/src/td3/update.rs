@@ -62,15 +62,34 @@ pub(super) fn update(
     let batch = &*batch;
 
     // ---- targets: y = r + gamma * not_done * min_k Q'_k(o', pi'(o') + clipped noise)
-    let next_a = actor_target.forward(&batch.next_obs, bs, cache_a);
+    // The smoothing noise first, in the order the rows use it; then the target actor on the
+    // two halves of the batch side by side (each output row depends on its input row only,
+    // and halves of at least two rows take the same matrix-product path as the whole).
+    work.noise.clear();
+    for _ in 0..bs * ad {
+        let n: f32 = StandardNormal.sample(rng);
+        work.noise.push(
+            (n * config.target_noise).clamp(-config.target_noise_clip, config.target_noise_clip),
+        );
+    }
+    let h = if bs >= 4 { bs / 2 } else { bs };
+    let (lo, hi) = batch.next_obs.split_at(h * row);
+    let cache_half = &mut work.cache_half;
+    let (a_lo, a_hi) = rayon::join(
+        || actor_target.forward(lo, h, cache_a),
+        || (bs > h).then(|| actor_target.forward(hi, bs - h, cache_half)),
+    );
     xbuf.clear();
     for r in 0..bs {
         xbuf.extend_from_slice(&batch.next_obs[r * row..(r + 1) * row]);
+        let a = if r < h {
+            &a_lo[r * ad..(r + 1) * ad]
+        } else {
+            let a_hi = a_hi.as_deref().expect("second half");
+            &a_hi[(r - h) * ad..(r - h + 1) * ad]
+        };
         for j in 0..ad {
-            let n: f32 = StandardNormal.sample(rng);
-            let n = (n * config.target_noise)
-                .clamp(-config.target_noise_clip, config.target_noise_clip);
-            xbuf.push((next_a[r * ad + j] + n).clamp(-1.0, 1.0));
+            xbuf.push((a[j] + work.noise[r * ad + j]).clamp(-1.0, 1.0));
         }
     }
     {
@@ -105,6 +124,7 @@ pub(super) fn update(
         dq,
         dx,
         da,
+        ..
     } = &mut *work;
     let (x, target) = (&*xbuf, &*target);
     let (l1, aloss, l2) = if policy_step {
@@ -158,6 +178,8 @@ pub(super) fn update(
 /// Reusable buffers of the update beyond the ones every team had.
 #[derive(Default)]
 pub(super) struct Work {
+    noise: Vec<f32>,
+    cache_half: MlpCache,
     target: Vec<f32>,
     xact: Vec<f32>,
     dq: Vec<f32>,
