@@ -85,11 +85,12 @@ pub(super) fn update(
         let a = if r < h {
             &a_lo[r * ad..(r + 1) * ad]
         } else {
-            let a_hi = a_hi.as_deref().expect("second half");
+            let a_hi = a_hi.expect("second half");
             &a_hi[(r - h) * ad..(r - h + 1) * ad]
         };
-        for j in 0..ad {
-            xbuf.push((a[j] + work.noise[r * ad + j]).clamp(-1.0, 1.0));
+        let noise = &work.noise[r * ad..(r + 1) * ad];
+        for (v, n) in a.iter().zip(noise) {
+            xbuf.push((v + n).clamp(-1.0, 1.0));
         }
     }
     {
