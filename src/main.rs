@@ -6,6 +6,12 @@ use clap::Parser;
 use eftb::cli;
 
 fn main() -> ExitCode {
+    // The main thread is worker 0 of rayon's pool (`RAYON_NUM_THREADS` threads in all): the
+    // fine-grained `rayon::join`s of a TD3 update then run on it directly instead of being
+    // handed to another thread and waited for (a futex round trip per join).
+    let _ = rayon::ThreadPoolBuilder::new()
+        .use_current_thread()
+        .build_global();
     let result = cli::run(cli::Cli::parse());
     match result {
         Ok(()) => ExitCode::SUCCESS,
