@@ -2,6 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::state::{StateError, StateReader, StateWriter};
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Adam {
     pub lr: f32,
@@ -32,6 +34,20 @@ impl Adam {
         self.t
     }
 
+    /// Write the step count and both moments (the rates come from the configuration).
+    pub fn save_state(&self, w: &mut StateWriter) -> std::io::Result<()> {
+        w.u64(self.t)?;
+        w.f32s(&self.m)?;
+        w.f32s(&self.v)
+    }
+
+    /// Read back what [`Adam::save_state`] wrote; `field` names this optimiser in errors.
+    pub fn load_state(&mut self, r: &mut StateReader, field: &str) -> Result<(), StateError> {
+        self.t = r.u64(&format!("{field} step"))?;
+        r.f32s_exact(&format!("{field} first moment"), &mut self.m)?;
+        r.f32s_exact(&format!("{field} second moment"), &mut self.v)
+    }
+
     /// One descent step: `params -= lr * m_hat / (sqrt(v_hat) + eps)`.
     pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
         assert_eq!(
@@ -46,14 +62,16 @@ impl Adam {
         let c2 = 1.0 - b2.powi(self.t.min(i32::MAX as u64) as i32);
         let step = self.lr / c1;
         let c2s = c2.sqrt();
-        for ((p, &g), (m, v)) in params
-            .iter_mut()
-            .zip(grad)
-            .zip(self.m.iter_mut().zip(self.v.iter_mut()))
-        {
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
-            *p -= step * *m / (v.sqrt() / c2s + self.eps);
+        let (k1, k2, eps) = (1.0 - b1, 1.0 - b2, self.eps);
+        // Indexed over slices of one length so the loop vectorises (sqrt and division are
+        // exact per lane: the same bits as one value at a time).
+        let n = params.len();
+        let (m, v, g) = (&mut self.m[..n], &mut self.v[..n], &grad[..n]);
+        for i in 0..n {
+            let gi = g[i];
+            m[i] = b1 * m[i] + k1 * gi;
+            v[i] = b2 * v[i] + k2 * gi * gi;
+            params[i] -= step * m[i] / (v[i].sqrt() / c2s + eps);
         }
     }
 }
