@@ -7,13 +7,18 @@ use eftb::cli;
 
 fn main() -> ExitCode {
     restore_sigpipe();
+    let cli = cli::Cli::parse();
     // The main thread is worker 0 of rayon's pool (`RAYON_NUM_THREADS` threads in all): the
     // fine-grained `rayon::join`s of a TD3 update then run on it directly instead of being
-    // handed to another thread and waited for (a futex round trip per join).
-    let _ = rayon::ThreadPoolBuilder::new()
-        .use_current_thread()
-        .build_global();
-    let result = cli::run(cli::Cli::parse());
+    // handed to another thread and waited for (a futex round trip per join). Not for `suite`:
+    // its runs go on threads of their own while the main thread waits for them, and a waiting
+    // worker 0 would leave the runs' joins to the pool's other threads alone.
+    if !matches!(cli.command, cli::Command::Suite(_)) {
+        let _ = rayon::ThreadPoolBuilder::new()
+            .use_current_thread()
+            .build_global();
+    }
+    let result = cli::run(cli);
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
