@@ -217,6 +217,13 @@ pub fn holm(p: &[f64]) -> Vec<f64> {
     out
 }
 
+/// Holm's adjustment over the entries that have a p-value (`None`: no test), in the input order.
+pub fn holm_where_tested(p: &[Option<f64>]) -> Vec<Option<f64>> {
+    let adj = holm(&p.iter().flatten().copied().collect::<Vec<_>>());
+    let mut adj = adj.into_iter();
+    p.iter().map(|x| x.and_then(|_| adj.next())).collect()
+}
+
 /// Scores of one method: `runs x tasks` (rliable's layout); every task has the same runs count.
 pub type ScoreMatrix = Vec<Vec<f64>>;
 

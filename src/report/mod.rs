@@ -355,17 +355,9 @@ pub fn table(data: &Data, experiment: &str) -> Vec<Cell> {
             });
         }
     }
-    let tested: Vec<usize> = (0..cells.len())
-        .filter(|&i| cells[i].welch.is_some())
-        .collect();
-    let adj = stats::holm(
-        &tested
-            .iter()
-            .map(|&i| cells[i].welch.map_or(1.0, |w| w.p))
-            .collect::<Vec<_>>(),
-    );
-    for (k, &i) in tested.iter().enumerate() {
-        cells[i].p_holm = Some(adj[k]);
+    let p: Vec<Option<f64>> = cells.iter().map(|c| c.welch.map(|w| w.p)).collect();
+    for (c, adj) in cells.iter_mut().zip(stats::holm_where_tested(&p)) {
+        c.p_holm = adj;
     }
     for &n in &ns {
         let best = cells
@@ -446,17 +438,9 @@ pub fn paired(data: &Data, experiment: &str) -> Vec<PairedCell> {
             });
         }
     }
-    let tested: Vec<usize> = (0..cells.len())
-        .filter(|&i| cells[i].test.is_some())
-        .collect();
-    let adj = stats::holm(
-        &tested
-            .iter()
-            .map(|&i| cells[i].test.map_or(1.0, |w| w.p))
-            .collect::<Vec<_>>(),
-    );
-    for (k, &i) in tested.iter().enumerate() {
-        cells[i].p_holm = Some(adj[k]);
+    let p: Vec<Option<f64>> = cells.iter().map(|c| c.test.map(|w| w.p)).collect();
+    for (c, adj) in cells.iter_mut().zip(stats::holm_where_tested(&p)) {
+        c.p_holm = adj;
     }
     cells
 }
