@@ -21,10 +21,25 @@ Exceptions propagate to Rust, which turns them into `EnvError::Backend` with the
 import copy
 import importlib
 import inspect
+import threading
 
 import numpy as np
 
 _F32 = np.float32
+
+# Building an adapter imports its environment's packages the first time. Two Rust threads doing
+# that at once (cargo's parallel tests, a suite's jobs) can break a package with circular imports:
+# importlib's deadlock avoidance hands one thread the other's half-initialised module
+# (pettingzoo 1.27: "cannot import name 'aec_to_parallel' from partially initialized module").
+# Rust builds every adapter through `build`, one at a time per process. Waiting on the lock
+# releases the GIL, so a thread holding it never waits on a thread waiting for it.
+_BUILD_LOCK = threading.RLock()
+
+
+def build(factory, *args):
+    """`factory(*args)` under the process-wide build lock (see `_BUILD_LOCK`)."""
+    with _BUILD_LOCK:
+        return factory(*args)
 
 
 # ---------------------------------------------------------------- deep copies that keep state

@@ -187,19 +187,24 @@ pub(crate) fn build(id: &str, params: &Params) -> Result<PyEnv, EnvError> {
             for (k, v) in &env_params {
                 kwargs.set_item(k, to_py(py, v)?)?;
             }
+            // Through the bridge's `build`: one adapter built at a time (first imports race).
+            let build = m.getattr("build")?;
             match &parsed {
-                PyEnvId::Pz { module, ctor } => m
-                    .getattr("PzAdapter")?
-                    .call1((id, module, ctor, kwargs, max_steps)),
-                PyEnvId::Highway { gym_id } => {
-                    m.getattr("HighwayAdapter")?.call1((id, gym_id, kwargs))
+                PyEnvId::Pz { module, ctor } => {
+                    build.call1((m.getattr("PzAdapter")?, id, module, ctor, kwargs, max_steps))
                 }
-                PyEnvId::Smax { map } => smax
-                    .as_ref()
-                    .expect("loaded above for smax ids")
-                    .bind(py)
-                    .getattr("SmaxAdapter")?
-                    .call1((id, map, kwargs)),
+                PyEnvId::Highway { gym_id } => {
+                    build.call1((m.getattr("HighwayAdapter")?, id, gym_id, kwargs))
+                }
+                PyEnvId::Smax { map } => build.call1((
+                    smax.as_ref()
+                        .expect("loaded above for smax ids")
+                        .bind(py)
+                        .getattr("SmaxAdapter")?,
+                    id,
+                    map,
+                    kwargs,
+                )),
             }
         })();
         let adapter = match made {

@@ -52,8 +52,9 @@ pub const METRICS: [&str; 5] = [
     "agents_lost",
 ];
 
-fn module(id: &str) -> Result<Py<PyModule>, EnvError> {
-    bridge(id)?;
+/// The SUMO module and the bridge (whose `build` serialises first imports across threads).
+fn module_and_bridge(id: &str) -> Result<(Py<PyModule>, Py<PyModule>), EnvError> {
+    let bridge_module = bridge(id)?;
     let r = MODULE.get_or_init(|| {
         Python::attach(|py| {
             let code = CString::new(SUMO_SRC).expect("sumo.py has no NUL byte");
@@ -63,7 +64,7 @@ fn module(id: &str) -> Result<Py<PyModule>, EnvError> {
         })
     });
     match r {
-        Ok(m) => Ok(Python::attach(|py| m.clone_ref(py))),
+        Ok(m) => Ok((Python::attach(|py| m.clone_ref(py)), bridge_module)),
         Err(msg) => Err(EnvError::Backend(format!(
             "{id}: the SUMO module did not load: {msg}"
         ))),
@@ -247,7 +248,7 @@ impl SumoEnv {
         let driving = eftb_driving::DrivingEnv::new(cfg.clone(), resolved)?;
         let mut spec = driving.spec().clone();
         spec.id = id.clone();
-        let m = module(&id)?;
+        let (m, bridge_module) = module_and_bridge(&id)?;
         let sim = Python::attach(|py| -> Result<Py<PyAny>, EnvError> {
             let build = || -> PyResult<Py<PyAny>> {
                 let d = PyDict::new(py);
@@ -267,7 +268,12 @@ impl SumoEnv {
                 d.set_item("kinds", kinds)?;
                 d.set_item("agents", cfg.agents)?;
                 d.set_item("safety", cfg.safety)?;
-                Ok(m.bind(py).getattr("SumoSim")?.call1((d,))?.unbind())
+                let sim = m.bind(py).getattr("SumoSim")?;
+                Ok(bridge_module
+                    .bind(py)
+                    .getattr("build")?
+                    .call1((sim, d))?
+                    .unbind())
             };
             build().map_err(|e| sumo_err(py, &format!("building {id}"), &e))
         })?;
