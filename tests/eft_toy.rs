@@ -463,3 +463,52 @@ fn without_can_use_a_plain_td3_policy_for_the_focal_agent() {
     assert_eq!(shared, expect);
     assert_ne!(shared[0], own[0]);
 }
+
+/// On a union of boxes inference starts in every box by default (`restarts = 1`): a single start
+/// at the centre of the bounding box projects into the first box and stays there, since the gap
+/// between the boxes is outside the space and a projected step never crosses it.
+#[test]
+fn inference_on_a_union_starts_in_every_box() {
+    let p = policy();
+    let union = CharacterSpace::from_json(
+        r#"{"kind":"union","boxes":[{"low":[0.2,0.0],"high":[1.0,0.7]},{"low":[0.2,1.3],"high":[1.0,2.0]}]}"#,
+        2,
+    )
+    .unwrap();
+    assert_eq!(union.starts(), [vec![0.6, 0.35], vec![0.6, 1.65]]);
+    let cfg = InferConfig {
+        iterations: 300,
+        lr: 2e-2,
+        restarts: 1,
+        ..InferConfig::default()
+    };
+    assert_eq!(cfg.starts(&union), 2);
+    assert_eq!(
+        InferConfig {
+            restarts: 3,
+            ..cfg.clone()
+        }
+        .starts(&union),
+        4
+    );
+    for (k, c) in [[0.35, 1.5], [0.9, 1.8]].iter().enumerate() {
+        let traj = observe(c, 300, 0.0, k as u64 + 11);
+        let r = infer_character(p, 1, &traj, &union, &cfg, || {}).unwrap();
+        assert!(union.contains(&r.character));
+        assert_eq!(
+            r.start, 1,
+            "{c:?}: the second box's start wins ({:?})",
+            r.character
+        );
+        assert!(
+            r.character[1] >= 1.3,
+            "{c:?} inferred in the wrong box: {:?}",
+            r.character
+        );
+        // What the old single start found: the best fit inside the first box alone.
+        let first = CharacterSpace::new_box(vec![0.2, 0.0], vec![1.0, 0.7]).unwrap();
+        let r1 = infer_character(p, 1, &traj, &first, &cfg, || {}).unwrap();
+        assert!(r.loglik > r1.loglik, "{c:?}: {} <= {}", r.loglik, r1.loglik);
+        assert!(l1(&r.character, c) < l1(&r1.character, c));
+    }
+}

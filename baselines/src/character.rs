@@ -254,6 +254,28 @@ impl CharacterSpace {
         }
     }
 
+    /// Where an optimisation over the space starts before any random restart: the centre of the
+    /// box; for a union, the centre of each box in order (a start in one box would otherwise stay
+    /// there, the gap between boxes being outside the space); for a finite set, the point
+    /// nearest the centre of its bounding box.
+    pub fn starts(&self) -> Vec<Vec<f32>> {
+        let centre = |l: &[f32], h: &[f32]| -> Vec<f32> {
+            l.iter().zip(h).map(|(l, h)| 0.5 * (l + h)).collect()
+        };
+        match self {
+            CharacterSpace::Box { low, high } => vec![centre(low, high)],
+            CharacterSpace::Union { boxes } => {
+                boxes.iter().map(|b| centre(&b.low, &b.high)).collect()
+            }
+            CharacterSpace::Finite { .. } => {
+                let (lo, hi) = self.bounds();
+                let mut c = centre(&lo, &hi);
+                self.project(&mut c);
+                vec![c]
+            }
+        }
+    }
+
     /// The smallest box containing the space (used to draw restarts and report ranges).
     pub fn bounds(&self) -> (Vec<f32>, Vec<f32>) {
         let k = self.dim();

@@ -61,7 +61,8 @@ pub struct Args {
     /// Inference iterations (proposed).
     #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..=super::limits::ITERATIONS))]
     pub iterations: u64,
-    /// Inference starts (proposed).
+    /// Inference starts (proposed): the centre of the space (of each box of a union), then N - 1
+    /// drawn from the space.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=super::limits::RESTARTS))]
     pub restarts: u64,
     /// Observation noise std during the observation episode (proposed).

@@ -54,7 +54,8 @@ pub struct Args {
     /// Std of the Gaussian likelihood (actor space).
     #[arg(long, default_value_t = 0.4)]
     pub sigma: f32,
-    /// Starts of the optimisation (the best final fit wins).
+    /// Starts of the optimisation: the centre of the space (of each box of a union) and N - 1
+    /// more drawn from the space; the best final fit wins.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=super::limits::RESTARTS))]
     pub restarts: u64,
 }
@@ -204,7 +205,10 @@ pub fn run(args: Args) -> Result<()> {
         args.seed,
     )
     .context("collecting the trajectory")?;
-    let pb = super::progress(args.iterations * args.restarts, "inference iterations");
+    let pb = super::progress(
+        args.iterations * cfg.starts(&space) as u64,
+        "inference iterations",
+    );
     let r = infer_character(model, agent, &traj, &space, &cfg, || pb.inc(1))
         .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();

@@ -10,8 +10,9 @@
 //! the paper's `a*_d` up to the bin scaling). Appendix F's signs are wrong; this is the correct
 //! Gaussian log-likelihood (PAPER.md). The whole trajectory is one batch through the actor; the
 //! gradient with respect to `c` is the sum of the actor's input gradients over the batch. Adam
-//! ascends it and each step is projected onto the character space; optional restarts begin from
-//! characters drawn from the space and the best final objective wins.
+//! ascends it and each step is projected onto the character space. It starts at the centre of
+//! the space, of every box of a union (a projected ascent never crosses the gap between boxes);
+//! optional restarts begin from characters drawn from the space; the best final objective wins.
 //!
 //! The objective comes from the policy's [`CharacterModel`] (any character-conditioned learner
 //! can offer one; the TD3 actor's is `eftb_baselines::td3::ActorLikelihood`, the formula above).
@@ -85,8 +86,8 @@ pub struct InferConfig {
     pub sigma: f32,
     /// Weight of the discrete penalty.
     pub discrete_weight: f32,
-    /// Starts: the first from the centre of the space's bounding box, the others drawn from
-    /// the space.
+    /// Starts: the space's own ([`CharacterSpace::starts`]: the centre of the box, of each box
+    /// of a union), then `restarts - 1` more drawn from the space. The best final fit wins.
     pub restarts: usize,
     pub seed: u64,
 }
@@ -105,6 +106,12 @@ impl Default for InferConfig {
 }
 
 impl InferConfig {
+    /// How many optimisations [`infer_character`] runs on `space`: the space's own starts, then
+    /// `restarts - 1` random ones.
+    pub fn starts(&self, space: &CharacterSpace) -> usize {
+        space.starts().len() + self.restarts.saturating_sub(1)
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         if self.iterations == 0 {
             return Err("iterations: must be >= 1".into());
@@ -170,14 +177,13 @@ pub fn infer_character(
     check_trajectory(agent, traj)?;
     let mut lik = model.likelihood(agent, traj, config.sigma, config.discrete_weight)?;
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-    let (lo, hi) = space.bounds();
+    let fixed = space.starts();
     let mut best: Option<InferResult> = None;
     let mut grad = vec![0.0; k];
-    for start in 0..config.restarts {
-        let mut c: Vec<f32> = if start == 0 {
-            lo.iter().zip(&hi).map(|(l, h)| 0.5 * (l + h)).collect()
-        } else {
-            space.sample_vec(&mut rng)
+    for start in 0..config.starts(space) {
+        let mut c: Vec<f32> = match fixed.get(start) {
+            Some(c) => c.clone(),
+            None => space.sample_vec(&mut rng),
         };
         space.project(&mut c);
         let mut opt = Adam::new(k, config.lr);
