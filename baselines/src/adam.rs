@@ -4,6 +4,20 @@ use serde::{Deserialize, Serialize};
 
 use crate::state::{StateError, StateReader, StateWriter};
 
+/// Gradients smaller than this count as zero, and moments smaller than [`TINY_MOMENT`] become
+/// zero. Subnormal floats take a microcode assist on x86, about a hundred times the cost of a
+/// normal operation, and a long run drives some moments there: a weight whose gradient is (near)
+/// zero, a dead unit's, has `m` and `v` decaying geometrically through the subnormal range (`v`
+/// by 0.999 a step: some 50,000 updates to cross it), and a gradient below 1e-19 squares into it.
+/// On `driving/ring` at episode 350 (a million updates) `Adam::step` had grown to 51 % of the
+/// training time. With these two thresholds no operand or result of the step is subnormal
+/// (`|g| >= 1e-15` gives `k2 g^2 >= 1e-33`; moments `>= 1e-30` stay normal when decayed), and
+/// what they drop is far below anything that moves a parameter: the step is
+/// `lr m / (sqrt(v) + eps)` with `eps = 1e-8`, so a flushed moment changes it by under 1e-22.
+pub const TINY_GRAD: f32 = 1e-15;
+/// See [`TINY_GRAD`].
+pub const TINY_MOMENT: f32 = 1e-30;
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Adam {
     pub lr: f32,
@@ -68,9 +82,12 @@ impl Adam {
         let n = params.len();
         let (m, v, g) = (&mut self.m[..n], &mut self.v[..n], &grad[..n]);
         for i in 0..n {
-            let gi = g[i];
-            m[i] = b1 * m[i] + k1 * gi;
-            v[i] = b2 * v[i] + k2 * gi * gi;
+            // No subnormal operand or result anywhere below (see `TINY_GRAD`).
+            let gi = if g[i].abs() < TINY_GRAD { 0.0 } else { g[i] };
+            let mi = b1 * m[i] + k1 * gi;
+            let vi = b2 * v[i] + k2 * gi * gi;
+            m[i] = if mi.abs() < TINY_MOMENT { 0.0 } else { mi };
+            v[i] = if vi < TINY_MOMENT { 0.0 } else { vi };
             params[i] -= step * m[i] / (v[i].sqrt() / c2s + eps);
         }
     }
@@ -96,6 +113,24 @@ mod tests {
         for (i, v) in x.iter().enumerate() {
             assert!((v - i as f32).abs() < 1e-2, "x[{i}] = {v}");
         }
+    }
+
+    #[test]
+    fn moments_never_go_subnormal() {
+        // A weight whose gradient vanishes: its moments decay to exactly zero, never through
+        // the subnormal range; a tiny gradient counts as none.
+        let mut x = vec![0.5f32, 0.5, 0.5];
+        let mut opt = Adam::new(3, 1e-3);
+        opt.step(&mut x, &[1e-3, 1e-18, -2.0]);
+        for _ in 0..200_000 {
+            opt.step(&mut x, &[0.0, 1e-20, 0.0]);
+            assert!(opt.m.iter().chain(&opt.v).all(|a| !a.is_subnormal()));
+        }
+        assert_eq!(opt.m, [0.0; 3]);
+        assert_eq!(opt.v, [0.0; 3]);
+        // The 1e-18 gradient moved nothing: its moments were zero throughout.
+        assert_eq!(x[1], 0.5);
+        assert!(x.iter().all(|p| p.is_normal()));
     }
 
     #[test]
