@@ -569,3 +569,157 @@ fn without_another_learner_as_the_focal_agent() {
     let scores = std::fs::read_to_string(report.join("scores.csv")).unwrap();
     assert!(scores.contains("without:td3"), "{scores}");
 }
+
+/// Training runs of a suite that sets `train.checkpoint_every` resume from their last training
+/// state: after a `kill -9` in the middle of training (the state in `runs/.partial-<id>/`), and
+/// from a run trained by hand with `eftb train --checkpoint-every` and copied there. Either way
+/// the results equal an uninterrupted suite's, `done.json` says where the run resumed, and no
+/// training state is left in the finished folders.
+#[test]
+fn training_runs_resume_from_their_last_checkpoint() {
+    let text = |episodes: u64| {
+        format!(
+            r#"
+name = "ckpt"
+
+[[experiment]]
+name = "line"
+env = "toy/line"
+seeds = [0]
+learners = ["eft"]
+
+[experiment.train]
+episodes = {episodes}
+steps = 10
+checkpoint_every = 2
+
+[experiment.train.config.eft]
+learning_starts = 20
+random_transitions = 20
+batch_size = 16
+hidden = [8]
+"#
+        )
+    };
+    let file = common::tmp("suite", "ckpt.toml");
+    std::fs::write(&file, text(400)).unwrap();
+    let s = Suite::load(&file).unwrap();
+    let runs = expand(&s);
+    assert_eq!(runs.len(), 1);
+    let run = &runs[0];
+    // checkpoint_every is no part of the fingerprint: the same run as without it.
+    let plain = Suite::parse(&file, &text(400).replace("checkpoint_every = 2\n", "")).unwrap();
+    assert_eq!(expand(&plain)[0].fingerprint(), run.fingerprint());
+    assert_eq!(run.checkpoint_every(), Some(2));
+    let e = parse(&text(4).replace("checkpoint_every = 2", "checkpoint_every = 0")).unwrap_err();
+    assert!(
+        e.contains("train.checkpoint_every") && e.contains("at least 1"),
+        "{e}"
+    );
+
+    let final_files = |dir: &Path| -> BTreeMap<String, Vec<u8>> {
+        let d = dir.join("runs").join(&run.id);
+        assert!(
+            !d.join("train_state.bin").exists(),
+            "state left in {}",
+            d.display()
+        );
+        assert!(!eftb::suite::runner::partial_dir(dir, run).exists());
+        ["train.csv", "checkpoint.json"]
+            .iter()
+            .map(|f| (f.to_string(), std::fs::read(d.join(f)).unwrap()))
+            .collect()
+    };
+    let resumed_at = |dir: &Path| -> Option<u64> {
+        let t = std::fs::read_to_string(dir.join("runs").join(&run.id).join("done.json")).unwrap();
+        let done: eftb::suite::runner::Done = serde_json::from_str(&t).unwrap();
+        done.resumed_at
+    };
+    let clean = fresh("ckpt-clean");
+    run_suite(&s, &clean, &opts(1)).unwrap();
+    assert_eq!(resumed_at(&clean), None);
+    let want = final_files(&clean);
+
+    // kill -9 once a training state exists, then run the suite again.
+    let dir = fresh("ckpt-killed");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_eftb"))
+        .args([
+            "suite",
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .args(["--no-report"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let state = eftb::suite::runner::partial_dir(&dir, run).join("train_state.bin");
+    for _ in 0..6000 {
+        if state.is_file() || child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    assert!(state.is_file(), "killed before the first checkpoint");
+    run_suite(&s, &dir, &opts(1)).unwrap();
+    let at = resumed_at(&dir).expect("resumed");
+    assert!(
+        (2..400).contains(&at) && at % 2 == 0,
+        "resumed at episode {at}"
+    );
+    assert_eq!(final_files(&dir), want);
+
+    // A run trained by hand, copied in as the partial run.
+    let by_hand = fresh("ckpt-by-hand");
+    let (ok, out, err) = common::eftb(&[
+        "train",
+        "--env",
+        "toy/line",
+        "--algo",
+        "eft",
+        "--seed",
+        "0",
+        "--episodes",
+        "6",
+        "--steps",
+        "10",
+        "--checkpoint-every",
+        "2",
+        "--config",
+        r#"{"learning_starts": 20, "random_transitions": 20, "batch_size": 16, "hidden": [8]}"#,
+        "--out",
+        by_hand.to_str().unwrap(),
+    ]);
+    assert!(ok, "{out}{err}");
+    let adopted = fresh("ckpt-adopted");
+    let partial = eftb::suite::runner::partial_dir(&adopted, run);
+    std::fs::create_dir_all(&partial).unwrap();
+    for f in ["train_state.bin", "train.csv", "checkpoint.json"] {
+        std::fs::copy(by_hand.join(f), partial.join(f)).unwrap();
+    }
+    run_suite(&s, &adopted, &opts(1)).unwrap();
+    assert_eq!(resumed_at(&adopted), Some(6));
+    assert_eq!(final_files(&adopted), want);
+
+    // A partial run of another configuration (its run.json's fingerprint differs) is
+    // discarded, not resumed.
+    let stale = fresh("ckpt-stale");
+    let partial = eftb::suite::runner::partial_dir(&stale, run);
+    std::fs::create_dir_all(&partial).unwrap();
+    for f in ["train_state.bin", "train.csv", "checkpoint.json"] {
+        std::fs::copy(by_hand.join(f), partial.join(f)).unwrap();
+    }
+    std::fs::write(
+        partial.join("run.json"),
+        serde_json::json!({"run": run, "fingerprint": "0000000000000000", "commit": "x", "outputs": []})
+            .to_string(),
+    )
+    .unwrap();
+    run_suite(&s, &stale, &opts(1)).unwrap();
+    assert_eq!(resumed_at(&stale), None);
+    assert_eq!(final_files(&stale), want);
+}

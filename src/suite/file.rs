@@ -84,6 +84,12 @@ pub struct Train {
     /// Character space (as `eftb train --space`), e.g. `{ kind = "box", low = [..], high = [..] }`.
     #[serde(default)]
     pub space: Option<Spanned<toml::Table>>,
+    /// Write a resumable training state every N episodes (learners that can resume: eft, td3):
+    /// an interrupted suite then continues each training run from its last one instead of
+    /// from scratch. Not part of the runs' fingerprints (a resumed run equals an uninterrupted
+    /// one bit for bit), so adding it to a started suite changes no run.
+    #[serde(default)]
+    pub checkpoint_every: Option<Spanned<u64>>,
     /// Hyperparameters per learner: `[experiment.train.config.td3]`.
     #[serde(default)]
     pub config: BTreeMap<String, Spanned<toml::Table>>,
@@ -435,6 +441,9 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
     }
     if let Some(s) = &e.train.steps {
         positive(cx, s, "train.steps")?;
+    }
+    if let Some(s) = &e.train.checkpoint_every {
+        positive(cx, s, "train.checkpoint_every")?;
     }
     if let Some(space) = &e.train.space {
         let json = table_json(space.get_ref()).to_string();

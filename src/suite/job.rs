@@ -123,6 +123,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             space,
             config,
             groups,
+            checkpoint_every,
         } => cli::train::run(cli::train::Args {
             env: Some(run.env.clone()),
             params: params(run),
@@ -136,8 +137,14 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             groups: *groups,
             config: config.iter().cloned().collect(),
             relabel: None,
-            checkpoint_every: None,
-            resume: None,
+            checkpoint_every: *checkpoint_every,
+            // A training state left in the folder by an interrupted suite (see
+            // `runner::execute_one`): continue from it. `eftb train --resume` refuses a state
+            // from another configuration, naming the difference.
+            resume: dir
+                .join(crate::train_state::FILE)
+                .is_file()
+                .then(|| dir.to_path_buf()),
         }),
         Job::Eval {
             method,

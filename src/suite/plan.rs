@@ -27,6 +27,10 @@ pub enum Job {
         config: Option<String>,
         /// The society trained in (baselines that train in one), else `None`.
         groups: Option<u64>,
+        /// `eftb train --checkpoint-every`: how often a resumable state is written. Left out of
+        /// [`Run::canonical`] (it changes no result).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        checkpoint_every: Option<u64>,
     },
     Eval {
         /// An EFT method (`proposed`, ...) or a baseline learner's name.
@@ -89,9 +93,28 @@ impl Run {
         format!("{}/s{}", self.experiment, self.seed)
     }
 
-    /// Canonical JSON of everything that defines the run's results.
+    /// Canonical JSON of everything that defines the run's results (not how often a training
+    /// run checkpoints).
     pub fn canonical(&self) -> String {
-        serde_json::to_string(self).expect("a run serialises")
+        let mut run = self.clone();
+        if let Job::Train {
+            checkpoint_every, ..
+        } = &mut run.job
+        {
+            *checkpoint_every = None;
+        }
+        serde_json::to_string(&run).expect("a run serialises")
+    }
+
+    /// How often this run writes a resumable training state (training runs of suites that set
+    /// `train.checkpoint_every`).
+    pub fn checkpoint_every(&self) -> Option<u64> {
+        match self.job {
+            Job::Train {
+                checkpoint_every, ..
+            } => checkpoint_every,
+            _ => None,
+        }
     }
 
     /// A fingerprint of [`Self::canonical`] (FNV-1a, 64 bits, hex).
@@ -156,6 +179,7 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
         let train_steps = e.train.steps.as_ref().map(|s| *s.get_ref());
         let episodes = e.train.episodes.as_ref().map(|v| *v.get_ref());
         let frames = e.train.frames.as_ref().map(|v| *v.get_ref());
+        let checkpoint_every = e.train.checkpoint_every.as_ref().map(|v| *v.get_ref());
         let train_cost = match (episodes, frames) {
             (_, Some(f)) => f,
             (ep, None) => ep.unwrap_or(job::DEFAULT_EPISODES) * train_steps.unwrap_or(hz).min(hz),
@@ -189,6 +213,7 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                         space: space.clone(),
                         config: config.clone(),
                         groups: n,
+                        checkpoint_every,
                     };
                     runs.push(base(seed, train_id(algo, n, seed), job, vec![], train_cost));
                 }

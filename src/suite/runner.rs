@@ -58,6 +58,10 @@ pub struct Done {
     pub fingerprint: String,
     pub commit: String,
     pub wall_s: f64,
+    /// A training run continued from the state an interrupted suite left: the episodes it had
+    /// finished then (`wall_s` is this last stretch's time).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resumed_at: Option<u64>,
 }
 
 /// `runs/<id>/error.json`.
@@ -502,14 +506,47 @@ struct Shared {
     running: usize,
 }
 
+/// The folder a training run that checkpoints (`train.checkpoint_every`) is built in: it
+/// survives an interruption (the start of a suite removes only `.staging-*` folders), and the
+/// next start continues the run from the training state in it.
+pub fn partial_dir(out: &Path, run: &Run) -> PathBuf {
+    runs_dir(out).join(format!(".partial-{}", run.id))
+}
+
 /// Run one job in a staging folder and move the folder into place, finished or failed.
+///
+/// A training run that checkpoints is built in [`partial_dir`] instead. A state left there by
+/// an interrupted start is continued (`eftb train --resume`) when its `run.json` has this
+/// run's fingerprint, or when it has no `run.json` at all: a run trained with `eftb train
+/// --checkpoint-every` and copied there by hand, which `--resume` checks against the run's
+/// flags, refusing any difference. A state of another configuration is discarded.
 fn execute_one(out: &Path, run: &Run, exec: &Executor) -> Result<()> {
     let rdir = runs_dir(out);
-    let stage = rdir.join(format!(".staging-{}-{}", run.id, std::process::id()));
-    let _ = std::fs::remove_dir_all(&stage);
-    std::fs::create_dir_all(&stage).with_context(|| format!("creating {}", stage.display()))?;
-    let commit = crate::checkpoint::build_commit().to_string();
     let fingerprint = run.fingerprint();
+    let stage = if run.checkpoint_every().is_some() {
+        let dir = partial_dir(out, run);
+        let record = std::fs::read_to_string(dir.join("run.json"))
+            .ok()
+            .map(|t| serde_json::from_str::<RunRecord>(&t).ok());
+        let same = match record {
+            None => true,
+            Some(r) => r.is_some_and(|r| r.fingerprint == fingerprint),
+        };
+        if !same {
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        dir
+    } else {
+        let dir = rdir.join(format!(".staging-{}-{}", run.id, std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir
+    };
+    std::fs::create_dir_all(&stage).with_context(|| format!("creating {}", stage.display()))?;
+    let resumed_at = stage.join(crate::train_state::FILE).is_file().then(|| {
+        std::fs::read_to_string(stage.join("train.csv"))
+            .map_or(0, |t| t.lines().count().saturating_sub(1) as u64)
+    });
+    let commit = crate::checkpoint::build_commit().to_string();
     write_json(
         &stage.join("run.json"),
         &RunRecord {
@@ -541,6 +578,9 @@ fn execute_one(out: &Path, run: &Run, exec: &Executor) -> Result<()> {
         }
         Ok(())
     });
+    // The training state is for resuming; a settled run does not need it (the paper's replay
+    // buffer makes it gigabytes).
+    let _ = std::fs::remove_file(stage.join(crate::train_state::FILE));
     match &result {
         Ok(()) => write_json(
             &stage.join("done.json"),
@@ -549,6 +589,7 @@ fn execute_one(out: &Path, run: &Run, exec: &Executor) -> Result<()> {
                 fingerprint,
                 commit,
                 wall_s: t0.elapsed().as_secs_f64(),
+                resumed_at,
             },
         )?,
         Err(e) => write_json(
