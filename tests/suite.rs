@@ -723,3 +723,62 @@ hidden = [8]
     assert_eq!(resumed_at(&stale), None);
     assert_eq!(final_files(&stale), want);
 }
+
+/// `train.baselines = "space"`: the baselines train once per seed on the character space (as
+/// the EFT policy does) and are evaluated in every society; a bad value is named.
+#[test]
+fn baselines_trained_on_the_space() {
+    let text = TOY
+        .replace("seeds = [0, 1]", "seeds = [0]")
+        .replace(
+            r#"methods = ["proposed", "fce", "without", "oracle"]"#,
+            r#"methods = ["without", "without:td3"]"#,
+        )
+        .replace(
+            "episodes = 4\n",
+            "episodes = 4\nbaselines = \"space\"\nspace = { kind = \"box\", low = [0.2, 0.0], high = [1.0, 2.0] }\n",
+        );
+    let e = parse(&text.replace("\"space\"\nspace", "\"spaces\"\nspace")).unwrap_err();
+    assert!(
+        e.contains("train.baselines") && e.contains("`spaces`: allowed society, space"),
+        "{e}"
+    );
+    let s = parse(&text).unwrap();
+    let runs = expand(&s);
+    let trains: Vec<&str> = runs
+        .iter()
+        .filter(|r| r.kind() == "train")
+        .map(|r| r.id.as_str())
+        .collect();
+    assert_eq!(trains, ["line.train.eft.s0", "line.train.td3.s0"]);
+    for r in runs.iter().filter(|r| r.kind() == "eval") {
+        let Job::Eval {
+            method,
+            groups,
+            society,
+            ..
+        } = &r.job
+        else {
+            unreachable!()
+        };
+        let want_society = (method == "td3").then_some(*groups);
+        assert_eq!(*society, want_society, "{}", r.id);
+        if method.contains("td3") {
+            assert!(
+                r.deps.contains(&"line.train.td3.s0".to_string()),
+                "{}",
+                r.id
+            );
+        }
+    }
+    let dir = fresh("baselines-space");
+    let o = run_suite(&s, &dir, &opts(2)).unwrap();
+    assert_eq!(o.failed, 0);
+    // The td3 policy's own evaluation ran in each society n (the groups column of eval.csv).
+    for n in [1, 2] {
+        let rows = read_rows(&dir.join(format!("runs/line.eval.td3.n{n}.s0/eval.csv")));
+        let groups: std::collections::BTreeSet<&str> =
+            rows.iter().map(|r| r["group"].as_str()).collect();
+        assert_eq!(groups.len(), n, "n = {n}: groups {groups:?}");
+    }
+}

@@ -90,6 +90,12 @@ pub struct Train {
     /// one bit for bit), so adding it to a started suite changes no run.
     #[serde(default)]
     pub checkpoint_every: Option<Spanned<u64>>,
+    /// How baselines (learners without a character input) train: `"society"` (default, the
+    /// paper's way, BASELINES.md): once per n and seed in the n-group society they are
+    /// evaluated in; `"space"`: once per seed as the EFT policy does, every agent drawing its
+    /// character from `space` each episode, then evaluated in every society.
+    #[serde(default)]
+    pub baselines: Option<Spanned<String>>,
     /// Hyperparameters per learner: `[experiment.train.config.td3]`.
     #[serde(default)]
     pub config: BTreeMap<String, Spanned<toml::Table>>,
@@ -277,6 +283,19 @@ fn validate(cx: &Ctx, f: &SuiteFile) -> Result<(), SuiteError> {
     Ok(())
 }
 
+/// The values of `train.baselines`.
+pub const BASELINE_TRAINING: [&str; 2] = ["society", "space"];
+
+impl Train {
+    /// Whether the baselines train on the character space (`baselines = "space"`) instead of
+    /// in each society.
+    pub fn baselines_on_space(&self) -> bool {
+        self.baselines
+            .as_ref()
+            .is_some_and(|b| b.get_ref() == "space")
+    }
+}
+
 fn positive(cx: &Ctx, v: &Spanned<u64>, key: &str) -> Result<(), SuiteError> {
     if *v.get_ref() == 0 {
         return Err(cx.err(v.span(), key, "must be at least 1"));
@@ -444,6 +463,19 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
     }
     if let Some(s) = &e.train.checkpoint_every {
         positive(cx, s, "train.checkpoint_every")?;
+    }
+    if let Some(b) = &e.train.baselines {
+        if !BASELINE_TRAINING.contains(&b.get_ref().as_str()) {
+            return Err(cx.err(
+                b.span(),
+                "train.baselines",
+                format!(
+                    "`{}`: allowed {}",
+                    b.get_ref(),
+                    BASELINE_TRAINING.join(", ")
+                ),
+            ));
+        }
     }
     if let Some(space) = &e.train.space {
         let json = table_json(space.get_ref()).to_string();

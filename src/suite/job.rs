@@ -159,6 +159,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             thinkers,
             policy,
             baseline,
+            society,
         } => {
             let eft = runs_eft_society(method);
             // `without:<learner>`: the focal agent acts with that learner's policy.
@@ -182,8 +183,9 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
                 let b = baseline
                     .as_deref()
                     .ok_or_else(|| anyhow::anyhow!("baseline `{method}` without a training run"))?;
-                // The baseline's own training society (it was trained with --groups n).
-                (ck(b), "policy", None)
+                // The baseline's own training society (it was trained with --groups n), or,
+                // trained on the character space, the society of this evaluation.
+                (ck(b), "policy", *society)
             };
             cli::eval::run(cli::eval::Args {
                 checkpoint,

@@ -3,7 +3,8 @@
 //!
 //! The society rules (`BASELINES.md`): the EFT policy is trained once per training seed and
 //! evaluated in every society n; a baseline that trains in a society (see
-//! [`job::trains_in_society`]) is trained once per n and seed.
+//! [`job::trains_in_society`]) is trained once per n and seed, or, with `train.baselines =
+//! "space"`, once per seed on the character space and evaluated in every society.
 
 use std::collections::BTreeSet;
 
@@ -48,6 +49,10 @@ pub enum Job {
         policy: Option<String>,
         /// Run id of the baseline's training run (for baseline methods).
         baseline: Option<String>,
+        /// The society n a baseline method is evaluated in when the baseline trained on the
+        /// character space (`train.baselines = "space"`); `None`: its own training society.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        society: Option<u64>,
     },
     Infer {
         character: Vec<f64>,
@@ -190,6 +195,8 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
             None => format!("{exp}.train.{algo}.s{seed}"),
         };
         let eft_id = |seed: u64| train_id(job::EFT_LEARNER, None, seed);
+        let on_space = e.train.baselines_on_space();
+        let in_society = |algo: &str| job::trains_in_society(algo) && !on_space;
         let has_eft = learners.iter().any(|l| l == job::EFT_LEARNER);
         for &seed in e.seeds.get_ref() {
             for algo in &learners {
@@ -198,7 +205,7 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                     .config
                     .get(algo)
                     .map(|t| table_json(t.get_ref()).to_string());
-                let per_society = algo != job::EFT_LEARNER && job::trains_in_society(algo);
+                let per_society = algo != job::EFT_LEARNER && in_society(algo);
                 let societies: Vec<Option<u64>> = if per_society {
                     groups.iter().map(|&n| Some(n)).collect()
                 } else {
@@ -246,7 +253,7 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                             deps.extend(policy.clone());
                             let baseline = learner
                                 .as_deref()
-                                .map(|l| train_id(l, job::trains_in_society(l).then_some(n), seed));
+                                .map(|l| train_id(l, in_society(l).then_some(n), seed));
                             deps.extend(baseline.clone());
                             let id = if infers {
                                 format!("{exp}.eval.{method}.n{n}.x{}.s{seed}", num_id(noise))
@@ -275,6 +282,7 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                                 thinkers: ev.thinkers.get_ref().clone(),
                                 policy,
                                 baseline,
+                                society: (on_space && !is_eft).then_some(n),
                             };
                             runs.push(base(seed, id, job, deps, seeds * (ep + observe)));
                         }
