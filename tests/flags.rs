@@ -262,6 +262,11 @@ steps = 5
             ("infer", "lr") => ok(&["--lr", "0.05"]),
             ("infer", "sigma") => ok(&["--sigma", "0.3"]),
             ("infer", "restarts") | ("eval", "restarts") => ok(&["--restarts", "2"]),
+            // A union searched (two starts, one per box) beyond the training space.
+            ("infer", "space") => ok(&[
+                "--space",
+                r#"{"kind":"union","boxes":[{"low":[0,0],"high":[0.4,2]},{"low":[0.6,0],"high":[1.2,2]}]}"#,
+            ]),
             ("eval", "steps") | ("render", "steps") => ok(&["--steps", "4"]),
             ("eval", "groups") => ok(&["--groups", "1"]),
             ("eval", "thinkers") => ok(&["--thinkers", "all"]),

@@ -782,3 +782,65 @@ fn baselines_trained_on_the_space() {
         assert_eq!(groups.len(), n, "n = {n}: groups {groups:?}");
     }
 }
+
+/// `infer.space`: inference searches another space than the one the policy trained on (the
+/// out-of-distribution study); without it the estimate is projected onto the training space.
+#[test]
+fn inference_searches_the_given_space() {
+    let narrow = TOY
+        .replace("seeds = [0, 1]", "seeds = [0]")
+        .replace("groups = [1, 2]", "groups = []")
+        .replace(
+            r#"methods = ["proposed", "fce", "without", "oracle"]"#,
+            "methods = []",
+        )
+        .replace(r#"learners = ["eft", "td3"]"#, r#"learners = ["eft"]"#)
+        .replace(
+            "[experiment.train.config.td3]",
+            "[experiment.train.config.unused]",
+        )
+        .replace(
+            "episodes = 4\n",
+            "episodes = 4\nspace = { kind = \"box\", low = [0.2, 0.0], high = [0.4, 2.0] }\n",
+        )
+        .replace("characters = [[0.5, 0.2]]", "characters = [[0.9, 0.2]]")
+        .replace("iterations = 5\n\"#", "iterations = 200\n\"#");
+    let cut = |t: &str, from: &str, to: &str| {
+        t[..t.find(from).unwrap()].to_string() + &t[t.find(to).unwrap()..]
+    };
+    let narrow = cut(
+        &narrow,
+        "[experiment.train.config.unused]",
+        "[experiment.eval]",
+    );
+    let narrow = cut(&narrow, "[experiment.eval]", "[experiment.infer]");
+    let wide =
+        format!("{narrow}space = {{ kind = \"box\", low = [0.0, 0.0], high = [1.0, 2.0] }}\n");
+    let bad = format!("{narrow}space = {{ kind = \"box\", low = [0.0], high = [1.0] }}\n");
+    let e = parse(&bad).unwrap_err();
+    assert!(e.contains("`infer.space`"), "{e}");
+    let last_c1 = |text: &str, tag: &str| -> Vec<f64> {
+        let s = parse(text).unwrap();
+        let dir = fresh(tag);
+        assert_eq!(run_suite(&s, &dir, &opts(1)).unwrap().failed, 0);
+        read_rows(&dir.join("runs/line.infer.c0.t10.x0.s0/infer.csv"))
+            .iter()
+            .map(|r| r["c_1"].parse().unwrap())
+            .collect()
+    };
+    let projected = last_c1(&narrow, "infer-narrow");
+    assert!(
+        projected.iter().all(|c| (0.2..=0.4).contains(c)),
+        "{projected:?}"
+    );
+    let searched = last_c1(&wide, "infer-wide");
+    assert!(
+        searched.iter().all(|c| (0.0..=1.0).contains(c)),
+        "{searched:?}"
+    );
+    // The same trajectory searched in a wider space: the estimate leaves the training space.
+    assert!(
+        searched.iter().any(|c| !(0.2..=0.4).contains(c)),
+        "{searched:?}"
+    );
+}

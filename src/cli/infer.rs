@@ -58,6 +58,12 @@ pub struct Args {
     /// more drawn from the space; the best final fit wins.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=super::limits::RESTARTS))]
     pub restarts: u64,
+    /// The space inference searches, as `eftb train --space` (JSON or @FILE); default the
+    /// checkpoint's character space. The out-of-distribution study searches beyond the space
+    /// the policy trained on (e.g. its hull, to find characters inside a gap of a union). The
+    /// other agents' characters still come from the checkpoint's space.
+    #[arg(long)]
+    pub space: Option<String>,
 }
 
 /// Roll the society out for `steps` steps (all agents on the policy: `target` with `character`,
@@ -174,6 +180,11 @@ pub fn run(args: Args) -> Result<()> {
     ck.check_env(env.spec(), FREE_PARAMS)?;
     let k = ck.env.reward_components.len();
     let truth = parse_character(&args.character, k, "--character")?;
+    let search = match &args.space {
+        Some(s) => CharacterSpace::from_json(&super::train::json_arg(s, "--space")?, k)
+            .with_context(|| format!("--space (K = {k})"))?,
+        None => space.clone(),
+    };
     let agent = args.agent.unwrap_or(1.min(env.n_agents() - 1));
     if agent >= env.n_agents() {
         bail!(
@@ -206,10 +217,10 @@ pub fn run(args: Args) -> Result<()> {
     )
     .context("collecting the trajectory")?;
     let pb = super::progress(
-        args.iterations * cfg.starts(&space) as u64,
+        args.iterations * cfg.starts(&search) as u64,
         "inference iterations",
     );
-    let r = infer_character(model, agent, &traj, &space, &cfg, || pb.inc(1))
+    let r = infer_character(model, agent, &traj, &search, &cfg, || pb.inc(1))
         .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
     let mut header = vec!["iteration".to_string()];

@@ -136,6 +136,9 @@ pub struct Infer {
     /// The observed agent (default: agent 1, or 0 on a one-agent environment).
     #[serde(default)]
     pub agent: Option<Spanned<u64>>,
+    /// The space inference searches (`eftb infer --space`); default the training space.
+    #[serde(default)]
+    pub space: Option<Spanned<toml::Table>>,
 }
 
 fn default_groups() -> Spanned<Vec<u64>> {
@@ -578,6 +581,11 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
         }
         positive(cx, &inf.iterations, "infer.iterations")?;
         noise_levels(cx, &inf.noise, "infer.noise")?;
+        if let Some(space) = &inf.space {
+            let json = table_json(space.get_ref()).to_string();
+            eftb_baselines::CharacterSpace::from_json(&json, spec.n_components())
+                .map_err(|er| cx.err(space.span(), "infer.space", er.to_string()))?;
+        }
         if let Some(a) = &inf.agent {
             if *a.get_ref() as usize >= n_agents {
                 return Err(cx.err(

@@ -217,6 +217,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             noise,
             agent,
             policy,
+            space,
             ..
         } => cli::infer::run(cli::infer::Args {
             checkpoint: ck(policy),
@@ -236,6 +237,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             lr: 1e-2,
             sigma: 0.4,
             restarts: 1,
+            space: space.clone(),
         }),
     }
 }

@@ -63,6 +63,9 @@ pub enum Job {
         noise: f64,
         agent: Option<u64>,
         policy: String,
+        /// The space searched, as JSON text (`infer.space`); `None`: the training space.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        space: Option<String>,
     },
 }
 
@@ -304,6 +307,10 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                                 noise,
                                 agent: inf.agent.as_ref().map(|a| *a.get_ref()),
                                 policy: eft_id(seed),
+                                space: inf
+                                    .space
+                                    .as_ref()
+                                    .map(|s| table_json(s.get_ref()).to_string()),
                             };
                             runs.push(base(seed, id, job, vec![eft_id(seed)], t));
                         }
