@@ -261,6 +261,7 @@ steps = 5
             ("infer", "agent") => ok(&["--agent", "0"]),
             ("infer", "lr") => ok(&["--lr", "0.05"]),
             ("infer", "sigma") => ok(&["--sigma", "0.3"]),
+            ("infer", "discrete_weight") => ok(&["--discrete-weight", "0"]),
             ("infer", "restarts") | ("eval", "restarts") => ok(&["--restarts", "2"]),
             // A union searched (two starts, one per box) beyond the training space.
             ("infer", "space") => ok(&[

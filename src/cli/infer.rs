@@ -54,6 +54,10 @@ pub struct Args {
     /// Std of the Gaussian likelihood (actor space).
     #[arg(long, default_value_t = 0.4)]
     pub sigma: f32,
+    /// Weight of the discrete-action penalty against the Gaussian log-likelihood (0: the
+    /// continuous action alone).
+    #[arg(long, default_value_t = 1.0)]
+    pub discrete_weight: f32,
     /// Starts of the optimisation: the centre of the space (of each box of a union) and N - 1
     /// more drawn from the space; the best final fit wins.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=super::limits::RESTARTS))]
@@ -200,9 +204,9 @@ pub fn run(args: Args) -> Result<()> {
         iterations: args.iterations as usize,
         lr: args.lr,
         sigma: args.sigma,
+        discrete_weight: args.discrete_weight,
         restarts: args.restarts as usize,
         seed: seed::derive(args.seed, 2),
-        ..InferConfig::default()
     };
     cfg.validate().map_err(anyhow::Error::msg)?;
     let traj = collect_trajectory(

@@ -236,6 +236,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             agent: agent.map(|a| a as usize),
             lr: 1e-2,
             sigma: 0.4,
+            discrete_weight: 1.0,
             restarts: 1,
             space: space.clone(),
         }),
