@@ -59,21 +59,21 @@ fn main() -> Result<()> {
             })
             .collect();
         if t % 10 == 0 {
-            for i in 0..n {
+            for (i, ci) in chars.iter().enumerate() {
                 env.observe(i, &mut o);
-                let (a0, d0) = accel(&o, &chars[i], i, &mut scratch);
+                let (a0, d0) = accel(&o, ci, i, &mut scratch);
                 for f in 0..14 {
                     let mut p = o.clone();
                     p[f] += h_o;
-                    let (ap, _) = accel(&p, &chars[i], i, &mut scratch);
+                    let (ap, _) = accel(&p, ci, i, &mut scratch);
                     p[f] -= 2.0 * h_o;
-                    let (am, _) = accel(&p, &chars[i], i, &mut scratch);
+                    let (am, _) = accel(&p, ci, i, &mut scratch);
                     let g = ((ap - am) / (2.0 * h_o)) as f64;
                     d_obs[f] += g.abs();
                     d_obs_sq[f] += g * g;
                 }
                 for j in 0..k {
-                    let mut c = chars[i].clone();
+                    let mut c = ci.clone();
                     c[j] += h_c;
                     let (ap, _) = accel(&o, &c, i, &mut scratch);
                     c[j] -= 2.0 * h_c;
@@ -83,7 +83,7 @@ fn main() -> Result<()> {
                 for (m, &s) in NOISE.iter().enumerate() {
                     let normal = Normal::new(0.0f32, s).expect("s > 0");
                     let p: Vec<f32> = o.iter().map(|v| v + normal.sample(&mut rng)).collect();
-                    let (a, d) = accel(&p, &chars[i], i, &mut scratch);
+                    let (a, d) = accel(&p, ci, i, &mut scratch);
                     flips[m] += usize::from(d != d0);
                     accel_shift[m] += ((a - a0) as f64).abs();
                 }
@@ -110,7 +110,9 @@ fn main() -> Result<()> {
     }
     let grad_norm = d_obs_sq.iter().sum::<f64>() / m;
     println!();
-    println!("noise,mean_abs_accel_change,lane_decision_flips,equivalent_character_change_c1,c2,c3");
+    println!(
+        "noise,mean_abs_accel_change,lane_decision_flips,equivalent_character_change_c1,c2,c3"
+    );
     for (mi, &s) in NOISE.iter().enumerate() {
         let shift = accel_shift[mi] / m;
         let eq: Vec<String> = d_char
