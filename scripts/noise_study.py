@@ -17,6 +17,7 @@ Needs `cargo build --release` (it runs target/release/eftb). Standard library on
 
 import argparse
 import csv
+import json
 import os
 import statistics
 import subprocess
@@ -70,19 +71,22 @@ def main():
     ap.add_argument("--checkpoint", required=True)
     ap.add_argument("--out", required=True)
     ap.add_argument("--noise", default="0,0.01,0.1", help="comma-separated noise stds")
+    ap.add_argument("--characters", default=None,
+                    help="JSON list of true characters (default: the 10 of suites/driving.toml)")
     ap.add_argument("--settings", default=None,
                     help="comma-separated indices into SETTINGS (default: all)")
     a = ap.parse_args()
     if not os.access(EFTB, os.X_OK):
         sys.exit(f"{EFTB} not found: run `cargo build --release` first")
     noises = [float(x) for x in a.noise.split(",")]
+    characters = CHARACTERS if a.characters is None else json.loads(a.characters)
     settings = SETTINGS if a.settings is None else [SETTINGS[int(i)] for i in a.settings.split(",")]
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     rows = []
     for name, extra in settings:
         for noise in noises:
             accs = []
-            for ci, c in enumerate(CHARACTERS):
+            for ci, c in enumerate(characters):
                 est, l1, acc = run(a.checkpoint, c, noise, extra, seed=ci)
                 accs.append(acc)
                 rows.append({
