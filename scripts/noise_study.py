@@ -86,9 +86,11 @@ def main():
     for name, extra in settings:
         for noise in noises:
             accs = []
+            errs = []
             for ci, c in enumerate(characters):
                 est, l1, acc = run(a.checkpoint, c, noise, extra, seed=ci)
                 accs.append(acc)
+                errs.append([abs(e - t) for e, t in zip(est, c)])
                 rows.append({
                     "checkpoint": a.checkpoint, "setting": name, "noise": noise,
                     "character_index": ci, "character": " ".join(map(str, c)),
@@ -96,8 +98,10 @@ def main():
                     "l1": f"{l1:.5f}", "accuracy": f"{acc:.3f}",
                 })
             sd = statistics.stdev(accs) if len(accs) > 1 else 0.0
+            per = " ".join(f"c{k + 1} {statistics.mean(e[k] for e in errs):.3f}"
+                           for k in range(len(errs[0])))
             print(f"{name:42s} noise {noise:<5} accuracy {statistics.mean(accs):6.1f} ± {sd:4.1f} % "
-                  f"(n = {len(accs)})", flush=True)
+                  f"(n = {len(accs)}); mean |error| {per}", flush=True)
     with open(a.out, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
