@@ -119,6 +119,21 @@ fn train_infer_eval_end_to_end() {
     let out = infer(&[], "0.5");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--character"));
+    // The new likelihood and search-space flags: bad values name the field and the range.
+    for (extra, want) in [
+        (&["--discrete-weight=-1"][..], "discrete_weight = -1: must be >= 0"),
+        (&["--discrete-weight", "NaN"][..], "discrete_weight = NaN"),
+        (
+            &["--space", r#"{"kind":"box","low":[0],"high":[1]}"#][..],
+            "--space (K = 2)",
+        ),
+        (&["--space", "{not json"][..], "--space"),
+    ] {
+        let out = infer(extra, "0.5,1.0");
+        assert_eq!(out.status.code(), Some(2), "{extra:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(want), "{extra:?}: {err}");
+    }
 
     let run_eval = |threads: &str, name: &str| {
         let p = dir.join(name);
