@@ -121,7 +121,10 @@ fn train_infer_eval_end_to_end() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--character"));
     // The new likelihood and search-space flags: bad values name the field and the range.
     for (extra, want) in [
-        (&["--discrete-weight=-1"][..], "discrete_weight = -1: must be >= 0"),
+        (
+            &["--discrete-weight=-1"][..],
+            "discrete_weight = -1: must be >= 0",
+        ),
         (&["--discrete-weight", "NaN"][..], "discrete_weight = NaN"),
         (
             &["--space", r#"{"kind":"box","low":[0],"high":[1]}"#][..],
