@@ -299,16 +299,11 @@ fn eft_training_on_the_ring_is_the_same_on_one_and_two_threads_and_as_before() {
     );
     let before = "\
 episode,env_steps,mean_return,critic_loss,actor_loss,updates,default_return,focal_return,m_collisions,m_safety_interventions,m_lane_changes,m_failed_lane_changes,m_mean_speed
-0,40,2.8724256,0.014134683,-0.04339255,36,2.9278202,6.091894,0,0,74,79,0.22011439561843876
-1,80,12.075433,0.021511735,-0.11441814,40,11.96407,11.888726,0,1,76,52,0.6493210573245214
+0,40,2.8724256,0.014134684,-0.04339255,36,2.9278202,6.091893,0,0,74,79,0.22011439578873776
+1,80,12.075432,0.021511735,-0.11441814,40,11.96407,11.888725,0,1,76,52,0.649321054117224
 ";
-    // The reference rows come from matrixmultiply's AVX2+FMA kernel (chosen at run time); on
-    // a CPU without them the rounding differs, and only the thread-count identity above holds.
-    #[cfg(target_arch = "x86_64")]
-    let fma = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
-    #[cfg(not(target_arch = "x86_64"))]
-    let fma = false;
-    if fma {
-        assert_eq!(one, before, "the update's arithmetic changed");
-    }
+    // The matrix products' arithmetic is fixed by definition (one fused multiply-add chain per
+    // element, `baselines/src/gemm.rs`), not by the CPU's kernel: these rows hold with FMA
+    // hardware or without.
+    assert_eq!(one, before, "the update's arithmetic changed");
 }

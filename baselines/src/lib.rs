@@ -25,6 +25,7 @@
 pub mod adam;
 pub mod character;
 pub mod config;
+mod gemm;
 pub mod learner;
 pub mod maddpg;
 pub mod mappo;

@@ -1,13 +1,16 @@
 //! A small f32 multi-layer perceptron with hand-written forward and backward passes.
 //!
 //! All parameters live in one flat vector (layer by layer: weights row-major `out x in`, then
-//! biases), so the optimiser, soft target updates and save/load are loops over one slice. Batch 1
-//! uses plain loops; larger batches use `matrixmultiply`'s sgemm (single-threaded, so it never
-//! competes with rayon).
+//! biases), so the optimiser, soft target updates and save/load are loops over one slice. The
+//! products go through the crate's `gemm` module (single-threaded, so it never competes with rayon), whose
+//! arithmetic makes a row's output independent of the batch it is in: acting on one agent gives
+//! the bits of that agent's row in a batched forward.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+
+use crate::gemm::gemm;
 
 /// Elementwise activation after a linear layer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -80,65 +83,6 @@ impl MlpCache {
     /// Activations of the last forward pass: 0 is the input, `l + 1` the output of layer `l`.
     pub fn activations(&self, l: usize) -> &[f32] {
         &self.acts[l]
-    }
-}
-
-/// `C (m x n) = alpha * A (m x k) B (k x n) + beta * C`, with explicit row and column strides.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn gemm(
-    m: usize,
-    k: usize,
-    n: usize,
-    a: &[f32],
-    rsa: isize,
-    csa: isize,
-    b: &[f32],
-    rsb: isize,
-    csb: isize,
-    beta: f32,
-    c: &mut [f32],
-    rsc: isize,
-    csc: isize,
-) {
-    if m == 0 || n == 0 {
-        return;
-    }
-    if m == 1 {
-        // Plain loops at batch 1: faster than the packing sgemm does for tiny sizes.
-        for j in 0..n {
-            let mut s = 0.0f32;
-            for p in 0..k {
-                s += a[(p as isize * csa) as usize]
-                    * b[(p as isize * rsb + j as isize * csb) as usize];
-            }
-            let ci = (j as isize * csc) as usize;
-            c[ci] = if beta == 0.0 { s } else { beta * c[ci] + s };
-        }
-        return;
-    }
-    assert!(a.len() > (m - 1) * rsa.unsigned_abs() + k.saturating_sub(1) * csa.unsigned_abs());
-    assert!(b.len() > k.saturating_sub(1) * rsb.unsigned_abs() + (n - 1) * csb.unsigned_abs());
-    assert!(c.len() > (m - 1) * rsc.unsigned_abs() + (n - 1) * csc.unsigned_abs());
-    // SAFETY: the asserts above bound every index sgemm touches within the slices; strides are
-    // non-negative in every call in this module.
-    unsafe {
-        matrixmultiply::sgemm(
-            m,
-            k,
-            n,
-            1.0,
-            a.as_ptr(),
-            rsa,
-            csa,
-            b.as_ptr(),
-            rsb,
-            csb,
-            beta,
-            c.as_mut_ptr(),
-            rsc,
-            csc,
-        );
     }
 }
 
@@ -237,21 +181,7 @@ impl Mlp {
                 y[r * dout..(r + 1) * dout].copy_from_slice(b);
             }
             // Y (batch x dout) += X (batch x din) * W^T (din x dout)
-            gemm(
-                batch,
-                din,
-                dout,
-                xin,
-                din as isize,
-                1,
-                w,
-                1,
-                din as isize,
-                1.0,
-                y,
-                dout as isize,
-                1,
-            );
+            gemm(batch, din, dout, xin, din, 1, w, 1, din, 1.0, y, dout, 1);
             let a = self.act(l);
             if a != Activation::Identity {
                 for v in y.iter_mut() {
@@ -316,13 +246,13 @@ impl Mlp {
                     din,
                     &delta,
                     1,
-                    dlo as isize,
+                    dlo,
                     xin,
-                    din as isize,
+                    din,
                     1,
                     1.0,
                     &mut g[wo..bo],
-                    din as isize,
+                    din,
                     1,
                 );
                 let gb = &mut g[bo..bo + dlo];
@@ -341,14 +271,14 @@ impl Mlp {
                     dlo,
                     din,
                     &delta,
-                    dlo as isize,
+                    dlo,
                     1,
                     &self.params[wo..bo],
-                    din as isize,
+                    din,
                     1,
                     0.0,
                     &mut delta_prev,
-                    din as isize,
+                    din,
                     1,
                 );
                 std::mem::swap(&mut delta, &mut delta_prev);

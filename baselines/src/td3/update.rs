@@ -2,13 +2,13 @@
 //! critics by mean squared error, and every `policy_delay` updates the actor by `-Q1` and the
 //! soft target updates.
 //!
-//! The twin critics are independent of each other once the targets are known, and the actor
-//! step reads only the first critic, so the two target forwards, then the two critic steps
-//! (or, on a policy step, the first critic's step beside the actor's forward pass, then the
-//! actor's step beside the second critic's step) run as the two halves of `rayon::join`. Every random
-//! draw happens before the split, each half writes only its own networks and buffers, and every
-//! sum is taken in the order of the sequential update: the result is the same bit for bit on
-//! one thread or two.
+//! The twin critics are independent of each other once the targets are known, so the target
+//! actor (on the two halves of the batch), then the two target critics, then the two critic
+//! steps run as the two halves of `rayon::join`; on a policy step the actor's step through the
+//! updated first critic follows, on the two halves of the batch side by side, its gradient being
+//! the first half's plus the second's. Every random draw happens before a split, each half
+//! writes only its own networks and buffers, and every sum is taken in an order fixed by the
+//! arithmetic, not by the threads: the result is the same bit for bit on one thread or two.
 
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -119,57 +119,34 @@ pub(super) fn update(
     let [c1, c2] = cache_q;
     let [g1, g2] = grad_q;
     let [d1, d2] = dbuf;
-    let Work {
-        target,
-        xact,
-        dq,
-        dx,
-        da,
-        ..
-    } = &mut *work;
-    let (x, target) = (&*xbuf, &*target);
-    let (l1, aloss, l2) = if policy_step {
-        // The actor's forward pass beside the first critic's step, then the actor's step
-        // through the updated first critic beside the second critic's step.
-        let (l1, ()) = rayon::join(
-            || critic_step(q1, o1, x, bs, target, c1, d1, g1),
-            || actor_forward(actor, &batch.obs, bs, cache_a, xact),
+    let (x, target) = (&*xbuf, &*work.target);
+    let (l1, l2) = rayon::join(
+        || critic_step(q1, o1, x, bs, target, c1, d1, g1),
+        || critic_step(q2, o2, x, bs, target, c2, d2, g2),
+    );
+    let aloss = policy_step.then(|| {
+        // The actor through the updated first critic, on the two halves of the batch side by
+        // side; its gradient is the first half's plus the second's (one thread adds them the
+        // same way).
+        let (q1, actor_ref) = (&*q1, &*actor);
+        let [lo, hi] = &mut work.actor_halves;
+        let (obs_lo, obs_hi) = batch.obs.split_at(h * row);
+        let (s_lo, s_hi) = rayon::join(
+            || actor_half(actor_ref, q1, obs_lo, h, bs, lo),
+            || (bs > h).then(|| actor_half(actor_ref, q1, obs_hi, bs - h, bs, hi)),
         );
-        let (aloss, l2) = rayon::join(
-            || {
-                let loss = actor_step(
-                    actor,
-                    q1,
-                    actor_opt,
-                    bs,
-                    cache_a,
-                    c1,
-                    ActorWork {
-                        xact,
-                        dq,
-                        dx,
-                        da,
-                        grad: grad_a,
-                    },
-                );
-                actor_target.soft_update(actor, tau);
-                t1.soft_update(q1, tau);
-                loss
-            },
-            || {
-                let l2 = critic_step(q2, o2, x, bs, target, c2, d2, g2);
-                t2.soft_update(q2, tau);
-                l2
-            },
-        );
-        (l1, Some(aloss), l2)
-    } else {
-        let (l1, l2) = rayon::join(
-            || critic_step(q1, o1, x, bs, target, c1, d1, g1),
-            || critic_step(q2, o2, x, bs, target, c2, d2, g2),
-        );
-        (l1, None, l2)
-    };
+        grad_a.copy_from_slice(&lo.grad);
+        if s_hi.is_some() {
+            for (g, v) in grad_a.iter_mut().zip(&hi.grad) {
+                *g += v;
+            }
+        }
+        actor_opt.step(&mut actor.params, grad_a);
+        actor_target.soft_update(actor, tau);
+        t1.soft_update(q1, tau);
+        t2.soft_update(q2, tau);
+        -(s_lo + s_hi.unwrap_or(0.0)) / bs as f32
+    });
     let mut closs = 0.0;
     closs += l1;
     closs += l2;
@@ -182,10 +159,7 @@ pub(super) struct Work {
     noise: Vec<f32>,
     cache_half: MlpCache,
     target: Vec<f32>,
-    xact: Vec<f32>,
-    dq: Vec<f32>,
-    dx: Vec<f32>,
-    da: Vec<f32>,
+    actor_halves: [ActorHalf; 2],
 }
 
 /// One critic by mean squared error against `target`; returns the loss.
@@ -209,50 +183,48 @@ fn critic_step(
     loss
 }
 
-struct ActorWork<'a> {
-    xact: &'a mut Vec<f32>,
-    dq: &'a mut Vec<f32>,
-    dx: &'a mut Vec<f32>,
-    da: &'a mut Vec<f32>,
-    grad: &'a mut [f32],
+/// Buffers of one half of the batch in the actor's step.
+#[derive(Default)]
+pub(super) struct ActorHalf {
+    cache_a: MlpCache,
+    cache_q: MlpCache,
+    xact: Vec<f32>,
+    dq: Vec<f32>,
+    dx: Vec<f32>,
+    da: Vec<f32>,
+    grad: Vec<f32>,
 }
 
-/// The actor's forward pass on the batch's observations, and the first critic's input
-/// `[o, pi(o)]` from it.
-fn actor_forward(actor: &Mlp, obs: &[f32], bs: usize, cache_a: &mut MlpCache, xact: &mut Vec<f32>) {
-    let (row, ad) = (actor.input_dim(), actor.output_dim());
-    let a = actor.forward(obs, bs, cache_a);
-    xact.clear();
-    for r in 0..bs {
-        xact.extend_from_slice(&obs[r * row..(r + 1) * row]);
-        xact.extend_from_slice(&a[r * ad..(r + 1) * ad]);
-    }
-}
-
-/// The actor by `-mean Q1(o, pi(o))` after [`actor_forward`]; returns the loss.
-fn actor_step(
-    actor: &mut Mlp,
+/// The gradient of `-sum Q1(o, pi(o)) / bs` over `rows` observations (part of a batch of `bs`)
+/// with respect to the actor's parameters, into `w.grad`; returns `sum Q1(o, pi(o))`.
+fn actor_half(
+    actor: &Mlp,
     q1: &Mlp,
-    opt: &mut Adam,
+    obs: &[f32],
+    rows: usize,
     bs: usize,
-    cache_a: &mut MlpCache,
-    cache_q: &mut MlpCache,
-    w: ActorWork,
+    w: &mut ActorHalf,
 ) -> f32 {
     let (row, ad) = (actor.input_dim(), actor.output_dim());
     let qin = row + ad;
-    let q = q1.forward(w.xact, bs, cache_q);
-    let loss = -q.iter().sum::<f32>() / bs as f32;
+    let a = actor.forward(obs, rows, &mut w.cache_a);
+    w.xact.clear();
+    for r in 0..rows {
+        w.xact.extend_from_slice(&obs[r * row..(r + 1) * row]);
+        w.xact.extend_from_slice(&a[r * ad..(r + 1) * ad]);
+    }
+    let q = q1.forward(&w.xact, rows, &mut w.cache_q);
+    let qsum = q.iter().sum::<f32>();
     w.dq.clear();
-    w.dq.resize(bs, -1.0 / bs as f32);
-    w.dx.resize(bs * qin, 0.0);
-    q1.backward(cache_q, w.dq, None, Some(w.dx));
-    w.da.resize(bs * ad, 0.0);
-    for r in 0..bs {
+    w.dq.resize(rows, -1.0 / bs as f32);
+    w.dx.resize(rows * qin, 0.0);
+    q1.backward(&mut w.cache_q, &w.dq, None, Some(&mut w.dx));
+    w.da.resize(rows * ad, 0.0);
+    for r in 0..rows {
         w.da[r * ad..(r + 1) * ad].copy_from_slice(&w.dx[r * qin + row..(r + 1) * qin]);
     }
-    w.grad.fill(0.0);
-    actor.backward(cache_a, w.da, Some(w.grad), None);
-    opt.step(&mut actor.params, w.grad);
-    loss
+    w.grad.clear();
+    w.grad.resize(actor.n_params(), 0.0);
+    actor.backward(&mut w.cache_a, &w.da, Some(&mut w.grad), None);
+    qsum
 }

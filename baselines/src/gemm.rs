@@ -1,0 +1,438 @@
+//! Small dense matrix products for the MLPs: `C = beta * C + A B`, with explicit row and column
+//! strides, sized for what these networks multiply (batch 1 to a few hundred rows, layers of a
+//! few to a few hundred units).
+//!
+//! **The arithmetic is fixed by the definition, not by the tiling.** Every element of the product
+//! is one fused multiply-add chain over `k` in order, `acc = fma(a[i][p], b[p][j], acc)` from
+//! `acc = 0`, then `c = acc` (`beta = 0`) or `c = beta * c + acc`. The blocking only decides
+//! which chains run side by side. So a row's result does not depend on how many rows are
+//! multiplied with it (acting on one agent equals a batched forward's row), on the thread, or
+//! on the CPU: with FMA hardware (x86-64 with AVX2 + FMA, chosen at run time; aarch64) or without
+//! it, where `f32::mul_add` is computed in software, slowly but to the same bits.
+//!
+//! Unlike a general sgemm (which packs both operands into panels and pads the edges of its
+//! register tiles), only `B` is copied, and only when its rows are not contiguous (the forward
+//! pass's `W^T`, a few thousand values against a product of a hundred times that); narrow
+//! outputs (a critic's single value) get tall tiles of their own instead of padding.
+
+use std::cell::RefCell;
+
+thread_local! {
+    /// `B` copied row-contiguous when the caller's `B` is not (one per thread).
+    static PACKED_B: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Rows of a product below which a strided `B` is read in place rather than copied.
+const PACK_FROM_ROWS: usize = 8;
+
+/// `C (m x n) = beta * C + A (m x k) B (k x n)`; element `(i, j)` of `X` is
+/// `x[i * rsx + j * csx]`. Strides are non-negative. See the module documentation for the
+/// exact arithmetic.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    rsa: usize,
+    csa: usize,
+    b: &[f32],
+    rsb: usize,
+    csb: usize,
+    beta: f32,
+    c: &mut [f32],
+    rsc: usize,
+    csc: usize,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k > 0 {
+        assert!(a.len() > (m - 1) * rsa + (k - 1) * csa, "gemm: A too short");
+        assert!(b.len() > (k - 1) * rsb + (n - 1) * csb, "gemm: B too short");
+    }
+    assert!(c.len() > (m - 1) * rsc + (n - 1) * csc, "gemm: C too short");
+    let mats = Mats {
+        a: a.as_ptr(),
+        rsa,
+        csa,
+        b: b.as_ptr(),
+        rsb,
+        csb,
+        c: c.as_mut_ptr(),
+        rsc,
+        csc,
+        beta,
+    };
+    if csb == 1 || m < PACK_FROM_ROWS || k == 0 {
+        // SAFETY: the asserts above bound every index the kernel touches.
+        unsafe { dispatch(m, k, n, mats) };
+        return;
+    }
+    PACKED_B.with(|cell| {
+        let mut packed = cell.borrow_mut();
+        packed.clear();
+        packed.reserve(k * n);
+        for p in 0..k {
+            packed.extend((0..n).map(|j| b[p * rsb + j * csb]));
+        }
+        let mats = Mats {
+            b: packed.as_ptr(),
+            rsb: n,
+            csb: 1,
+            ..mats
+        };
+        // SAFETY: `packed` is `k x n` row-major; A and C are bounded by the asserts above.
+        unsafe { dispatch(m, k, n, mats) };
+    });
+}
+
+/// The three operands as raw pointers with their strides, and `beta`.
+#[derive(Clone, Copy)]
+struct Mats {
+    a: *const f32,
+    rsa: usize,
+    csa: usize,
+    b: *const f32,
+    rsb: usize,
+    csb: usize,
+    c: *mut f32,
+    rsc: usize,
+    csc: usize,
+    beta: f32,
+}
+
+impl Mats {
+    /// The same matrices from row `i` and column `j` of the product on.
+    #[inline(always)]
+    unsafe fn at(self, i: usize, j: usize) -> Self {
+        Self {
+            a: self.a.add(i * self.rsa),
+            b: self.b.add(j * self.csb),
+            c: self.c.add(i * self.rsc + j * self.csc),
+            ..self
+        }
+    }
+}
+
+/// The widest kernel this CPU runs; every one computes the same bits.
+///
+/// # Safety
+/// Every index the kernel derives from `m`, `k`, `n` and the strides must lie inside the buffers.
+unsafe fn dispatch(m: usize, k: usize, n: usize, x: Mats) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            return if x.csb == 1 {
+                avx2::kernel(m, k, n, x)
+            } else {
+                avx2::kernel_strided(m, k, n, x)
+            };
+        }
+    }
+    if x.csb == 1 {
+        kernel::<true>(m, k, n, x)
+    } else {
+        kernel::<false>(m, k, n, x)
+    }
+}
+
+/// Blocks the product into register tiles of scalars: `ROWS x 8` where the output is wide, tall
+/// `8 x 1` columns where it is narrow (a value head), single rows and columns at the edges.
+#[inline(always)]
+unsafe fn kernel<const UNIT_CSB: bool>(m: usize, k: usize, n: usize, x: Mats) {
+    if n < 8 {
+        narrow::<UNIT_CSB>(m, k, n, x);
+        return;
+    }
+    let mut i = 0;
+    while i + 4 <= m {
+        row_block::<4, UNIT_CSB>(k, n, x.at(i, 0));
+        i += 4;
+    }
+    while i < m {
+        row_block::<1, UNIT_CSB>(k, n, x.at(i, 0));
+        i += 1;
+    }
+}
+
+/// A product with fewer than 8 columns: columns of 8 rows at a time.
+#[inline(always)]
+unsafe fn narrow<const UNIT_CSB: bool>(m: usize, k: usize, n: usize, x: Mats) {
+    let mut i = 0;
+    while i + 8 <= m {
+        for j in 0..n {
+            tile::<8, 1, UNIT_CSB>(k, x.at(i, j));
+        }
+        i += 8;
+    }
+    while i < m {
+        for j in 0..n {
+            tile::<1, 1, UNIT_CSB>(k, x.at(i, j));
+        }
+        i += 1;
+    }
+}
+
+/// `MR` rows of the product, all columns, in `MR x 8` tiles and single columns.
+#[inline(always)]
+unsafe fn row_block<const MR: usize, const UNIT_CSB: bool>(k: usize, n: usize, x: Mats) {
+    let mut j = 0;
+    while j + 8 <= n {
+        tile::<MR, 8, UNIT_CSB>(k, x.at(0, j));
+        j += 8;
+    }
+    while j < n {
+        tile::<MR, 1, UNIT_CSB>(k, x.at(0, j));
+        j += 1;
+    }
+}
+
+/// One `MR x NR` block of the product: `MR * NR` chains side by side, each over all of `k`.
+/// `UNIT_CSB`: `B`'s rows are contiguous (the caller checked `csb == 1`).
+#[inline(always)]
+unsafe fn tile<const MR: usize, const NR: usize, const UNIT_CSB: bool>(k: usize, x: Mats) {
+    let mut acc = [[0.0f32; NR]; MR];
+    for p in 0..k {
+        let bp = x.b.add(p * x.rsb);
+        let mut bv = [0.0f32; NR];
+        for (l, v) in bv.iter_mut().enumerate() {
+            *v = *bp.add(if UNIT_CSB { l } else { l * x.csb });
+        }
+        let ap = x.a.add(p * x.csa);
+        for (r, row) in acc.iter_mut().enumerate() {
+            let av = *ap.add(r * x.rsa);
+            for (s, &bl) in row.iter_mut().zip(&bv) {
+                *s = av.mul_add(bl, *s);
+            }
+        }
+    }
+    for (r, row) in acc.iter().enumerate() {
+        for (l, &s) in row.iter().enumerate() {
+            store(x, r, l, s);
+        }
+    }
+}
+
+/// `c[r][l] = s` or `beta * c[r][l] + s`.
+#[inline(always)]
+unsafe fn store(x: Mats, r: usize, l: usize, s: f32) {
+    let cp = x.c.add(r * x.rsc + l * x.csc);
+    *cp = if x.beta == 0.0 { s } else { x.beta * *cp + s };
+}
+
+/// The same chains in AVX2 registers: `6 x 16` tiles (twelve accumulators, two loads of `B`
+/// and six broadcasts of `A` per step of `k`), `6 x 8`, and a masked vector for the last
+/// `n % 8` columns (a value head's single column included); then pairs and single rows; for `B` with contiguous rows; a strided `B` (a few rows, read in place) takes the
+/// scalar tiles, compiled here with FMA.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::Mats;
+    use std::arch::x86_64::*;
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn kernel_strided(m: usize, k: usize, n: usize, x: Mats) {
+        super::kernel::<false>(m, k, n, x)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn kernel(m: usize, k: usize, n: usize, x: Mats) {
+        if n < 8 {
+            super::narrow::<true>(m, k, n, x);
+            return;
+        }
+        let mut i = 0;
+        while i + 6 <= m {
+            row_block::<6>(k, n, x.at(i, 0));
+            i += 6;
+        }
+        while i + 2 <= m {
+            row_block::<2>(k, n, x.at(i, 0));
+            i += 2;
+        }
+        while i < m {
+            row_block::<1>(k, n, x.at(i, 0));
+            i += 1;
+        }
+    }
+
+    /// `MR` rows, all columns: pairs of vectors, one vector, then the last `n % 8` columns as
+    /// one masked vector (its other lanes are neither read nor written).
+    #[inline(always)]
+    unsafe fn row_block<const MR: usize>(k: usize, n: usize, x: Mats) {
+        let mut j = 0;
+        while j + 16 <= n {
+            vtile::<MR, 2, false>(k, x.at(0, j), 8);
+            j += 16;
+        }
+        if j + 8 <= n {
+            vtile::<MR, 1, false>(k, x.at(0, j), 8);
+            j += 8;
+        }
+        while j < n {
+            super::tile::<MR, 1, true>(k, x.at(0, j));
+            j += 1;
+        }
+    }
+
+    /// `MR` rows by `NV` vectors of 8 columns; with `MASKED`, the last vector holds only
+    /// `tail` columns.
+    #[inline(always)]
+    unsafe fn vtile<const MR: usize, const NV: usize, const MASKED: bool>(
+        k: usize,
+        x: Mats,
+        tail: usize,
+    ) {
+        let mask = _mm256_cmpgt_epi32(
+            _mm256_set1_epi32(tail as i32),
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        );
+        let load = |ptr: *const f32, v: usize| {
+            if MASKED && v + 1 == NV {
+                _mm256_maskload_ps(ptr, mask)
+            } else {
+                _mm256_loadu_ps(ptr)
+            }
+        };
+        let mut acc = [[_mm256_setzero_ps(); NV]; MR];
+        for p in 0..k {
+            let bp = x.b.add(p * x.rsb);
+            let mut bv = [_mm256_setzero_ps(); NV];
+            for (v, b) in bv.iter_mut().enumerate() {
+                *b = load(bp.add(8 * v), v);
+            }
+            let ap = x.a.add(p * x.csa);
+            for (r, row) in acc.iter_mut().enumerate() {
+                let av = _mm256_set1_ps(*ap.add(r * x.rsa));
+                for (s, &b) in row.iter_mut().zip(&bv) {
+                    *s = _mm256_fmadd_ps(av, b, *s);
+                }
+            }
+        }
+        let beta = _mm256_set1_ps(x.beta);
+        for (r, row) in acc.iter().enumerate() {
+            for (v, &s) in row.iter().enumerate() {
+                let lanes = if MASKED && v + 1 == NV { tail } else { 8 };
+                if x.csc == 1 {
+                    let cp = x.c.add(r * x.rsc + 8 * v);
+                    let out = if x.beta == 0.0 {
+                        s
+                    } else {
+                        _mm256_add_ps(_mm256_mul_ps(beta, load(cp, v)), s)
+                    };
+                    if lanes == 8 {
+                        _mm256_storeu_ps(cp, out);
+                    } else {
+                        _mm256_maskstore_ps(cp, mask, out);
+                    }
+                } else {
+                    let mut vals = [0.0f32; 8];
+                    _mm256_storeu_ps(vals.as_mut_ptr(), s);
+                    for (l, &val) in vals.iter().enumerate().take(lanes) {
+                        super::store(x, r, 8 * v + l, val);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::gemm;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The definition, one element at a time.
+    #[allow(clippy::too_many_arguments)]
+    fn reference(
+        m: usize,
+        k: usize,
+        n: usize,
+        a: &[f32],
+        (rsa, csa): (usize, usize),
+        b: &[f32],
+        (rsb, csb): (usize, usize),
+        beta: f32,
+        c: &mut [f32],
+        (rsc, csc): (usize, usize),
+    ) {
+        for i in 0..m {
+            for j in 0..n {
+                let mut acc = 0.0f32;
+                for p in 0..k {
+                    acc = a[i * rsa + p * csa].mul_add(b[p * rsb + j * csb], acc);
+                }
+                let ci = i * rsc + j * csc;
+                c[ci] = if beta == 0.0 { acc } else { beta * c[ci] + acc };
+            }
+        }
+    }
+
+    #[test]
+    fn every_shape_and_layout_gives_the_definitions_bits() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let dims = [1usize, 2, 3, 5, 8, 15, 16, 17, 19, 21, 33, 64, 130];
+        let mut cases = 0;
+        for &m in &dims {
+            for &k in &[0usize, 1, 2, 17, 64, 128] {
+                for &n in &dims {
+                    for layout in 0..8u8 {
+                        let (ta, tb, tc) = (layout & 1 == 1, layout & 2 == 2, layout & 4 == 4);
+                        let sa = if ta { (1, m) } else { (k, 1) };
+                        let sb = if tb { (1, k) } else { (n, 1) };
+                        let sc = if tc { (1, m) } else { (n, 1) };
+                        let a: Vec<f32> = (0..m * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
+                        let b: Vec<f32> = (0..k * n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+                        let c0: Vec<f32> = (0..m * n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+                        for beta in [0.0f32, 1.0, 0.5] {
+                            let mut want = c0.clone();
+                            reference(m, k, n, &a, sa, &b, sb, beta, &mut want, sc);
+                            let mut got = c0.clone();
+                            gemm(
+                                m, k, n, &a, sa.0, sa.1, &b, sb.0, sb.1, beta, &mut got, sc.0, sc.1,
+                            );
+                            let same = want
+                                .iter()
+                                .zip(&got)
+                                .all(|(w, g)| w.to_bits() == g.to_bits());
+                            assert!(same, "m {m} k {k} n {n} layout {layout} beta {beta}");
+                            cases += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert_eq!(cases, 13 * 6 * 13 * 8 * 3);
+    }
+
+    #[test]
+    fn a_row_does_not_depend_on_the_rows_beside_it() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let (m, k, n) = (37, 19, 64);
+        let a: Vec<f32> = (0..m * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let w: Vec<f32> = (0..n * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let mut all = vec![0.0; m * n];
+        // B = W^T, as the forward pass reads it.
+        gemm(m, k, n, &a, k, 1, &w, 1, k, 0.0, &mut all, n, 1);
+        for i in 0..m {
+            let mut one = vec![0.0; n];
+            gemm(
+                1,
+                k,
+                n,
+                &a[i * k..(i + 1) * k],
+                k,
+                1,
+                &w,
+                1,
+                k,
+                0.0,
+                &mut one,
+                n,
+                1,
+            );
+            assert_eq!(one, all[i * n..(i + 1) * n], "row {i}");
+        }
+    }
+}
