@@ -14,6 +14,7 @@
 
 mod core;
 mod errors;
+mod pair;
 mod vec;
 
 use pyo3::prelude::*;

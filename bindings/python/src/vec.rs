@@ -7,8 +7,9 @@
 //! terminations and truncations `[E, N]` bool, `done` `[E]` bool.
 //!
 //! A step checks every copy's actions first and steps nothing if any is wrong (the error names
-//! the copy, the agent and the field); then it steps every copy on rayon threads with the GIL
-//! released. A copy whose every agent is done is reset at once (auto-reset): `done[e]` is set,
+//! the copy, the agent and the field); then it steps every copy with the GIL released: on the
+//! calling thread (one thread), in two halves on the calling thread and a spinning partner
+//! (exactly two threads, `pair`), or on rayon's pool (more). A copy whose every agent is done is reset at once (auto-reset): `done[e]` is set,
 //! the returned observation is the new episode's first, and the last one of the finished episode
 //! is kept for `final_observations`. Copy `e`'s `k`-th episode starts from a seed derived only
 //! from `(seed, e, k)`, so results are the same on any number of threads.
@@ -21,7 +22,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 use rayon::prelude::*;
 
-use crate::errors;
+use crate::{errors, pair};
 
 /// The seed of copy `copy`'s `episode`-th episode under the base `seed`: the harness's seed
 /// derivation (`eftb_api::seed::derive`), first over the copy, then over the episode.
@@ -114,6 +115,16 @@ impl Inner {
                 .is_some_and(|p| p.current_num_threads() == 1)
     }
 
+    /// Whether to split the copies in two halves, one on the calling thread and one on the
+    /// spinning partner (`pair`): on exactly two threads, where waking a pool's sleeping worker
+    /// costs as much as the second core gives (more threads use rayon's pool).
+    fn two_way(&self) -> bool {
+        self.pool
+            .as_ref()
+            .map_or_else(rayon::current_num_threads, |p| p.current_num_threads())
+            == 2
+    }
+
     fn min_len(&self, e: usize) -> usize {
         let threads = self
             .pool
@@ -192,9 +203,24 @@ impl Inner {
                 .err()
                 .map(|err| (e, err))
         };
+        let two_way = self.two_way();
         let slots = &mut self.slots;
         if sequential {
             return slots.iter_mut().enumerate().find_map(one);
+        }
+        if two_way {
+            let h = dims.e / 2;
+            let (lo, hi) = slots.split_at_mut(h);
+            let (a, b) = pair::join(
+                || lo.iter_mut().enumerate().find_map(&one),
+                || {
+                    hi.iter_mut()
+                        .enumerate()
+                        .map(|(e, s)| (h + e, s))
+                        .find_map(&one)
+                },
+            );
+            return a.or(b);
         }
         run(&self.pool, || {
             slots
@@ -219,6 +245,7 @@ impl Inner {
         let seed = self.seed;
         let min_len = self.min_len(ne);
         let sequential = self.sequential(ne);
+        let two_way = self.two_way();
         let Inner {
             slots,
             pool,
@@ -260,14 +287,25 @@ impl Inner {
             observe_all(env, spec, d, obs);
             None
         };
-        if sequential {
-            let res = slots
+        // Copies `e0..` of the step, on the calling thread: their slots and output rows.
+        let range = |e0: usize,
+                     slots: &mut [Slot],
+                     obs: &mut [f32],
+                     rewards: &mut [f32],
+                     terminated: &mut [bool],
+                     truncated: &mut [bool],
+                     done: &mut [bool],
+                     components: &mut [f32],
+                     fixed: &mut [f32],
+                     final_obs: &mut [f32],
+                     characters: &[f32]| {
+            slots
                 .iter_mut()
-                .zip(out.obs.chunks_mut(n * d))
-                .zip(out.rewards.chunks_mut(n))
-                .zip(out.terminated.chunks_mut(n))
-                .zip(out.truncated.chunks_mut(n))
-                .zip(out.done.iter_mut())
+                .zip(obs.chunks_mut(n * d))
+                .zip(rewards.chunks_mut(n))
+                .zip(terminated.chunks_mut(n))
+                .zip(truncated.chunks_mut(n))
+                .zip(done.iter_mut())
                 .zip(components.chunks_mut(n * k))
                 .zip(fixed.chunks_mut(n))
                 .zip(final_obs.chunks_mut(n * d))
@@ -276,7 +314,44 @@ impl Inner {
                     (a, b, c, d, e, f, g, h, i, j)
                 })
                 .enumerate()
-                .find_map(one);
+                .map(|(e, x)| (e0 + e, x))
+                .find_map(one)
+        };
+        if sequential || two_way {
+            let res = if sequential {
+                range(
+                    0,
+                    slots,
+                    &mut out.obs,
+                    &mut out.rewards,
+                    &mut out.terminated,
+                    &mut out.truncated,
+                    &mut out.done,
+                    components,
+                    fixed,
+                    final_obs,
+                    characters,
+                )
+            } else {
+                // Two threads: the first half of the copies here, the second on the spinning
+                // partner (`pair`); the lower copy's error wins, as in the other paths.
+                let h = ne / 2;
+                let (s0, s1) = slots.split_at_mut(h);
+                let (o0, o1) = out.obs.split_at_mut(h * n * d);
+                let (r0, r1) = out.rewards.split_at_mut(h * n);
+                let (t0, t1) = out.terminated.split_at_mut(h * n);
+                let (u0, u1) = out.truncated.split_at_mut(h * n);
+                let (d0, d1) = out.done.split_at_mut(h);
+                let (c0, c1) = components.split_at_mut(h * n * k);
+                let (f0, f1) = fixed.split_at_mut(h * n);
+                let (x0, x1) = final_obs.split_at_mut(h * n * d);
+                let (h0, h1) = characters.split_at(h * n * k);
+                let (a, b) = pair::join(
+                    || range(0, s0, o0, r0, t0, u0, d0, c0, f0, x0, h0),
+                    || range(h, s1, o1, r1, t1, u1, d1, c1, f1, x1, h1),
+                );
+                a.or(b)
+            };
             return match res {
                 Some(err) => Err(err),
                 None => Ok(out),

@@ -117,6 +117,26 @@ def test_vec_bad_actions_step_nothing():
     assert (v.step_counts() == 1).all()
 
 
+@pytest.mark.parametrize("num_threads", [1, 2, 3])
+def test_vec_the_lowest_bad_copy_is_named_on_any_thread_count(num_threads):
+    # Two threads split the copies in halves (the second on the spinning partner): a bad action
+    # in each half still names the lower copy, and nothing steps.
+    v = eftb.VecEnv("mpe/simple_spread", 8, continuous_actions=True, num_threads=num_threads)
+    v.reset()
+    a = np.zeros((8, 3, 5), np.float32)
+    a[6, 2, 0] = np.nan
+    a[1, 0, 4] = -2.0
+    with pytest.raises(ValueError, match=r"env 1: agent 'agent_0', field 'continuous'"):
+        v.step(a)
+    a[1, 0, 4] = 0.0
+    with pytest.raises(eftb.ActionError, match=r"env 6: agent 'agent_2'"):
+        v.step(a)
+    assert (v.step_counts() == 0).all()
+    a[6, 2, 0] = 0.0
+    v.step(a)
+    assert (v.step_counts() == 1).all()
+
+
 def test_vec_bad_discrete_and_hybrid():
     v = eftb.VecEnv("mpe/simple_spread", 2)
     v.reset()

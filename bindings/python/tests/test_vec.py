@@ -46,12 +46,14 @@ def rollout(env_id, num_envs, steps, num_threads, seed=7, **params):
     ],
 )
 def test_one_and_two_threads_give_identical_results(env_id, params):
+    # 1: the calling thread; 2: halves on the caller and the spinning partner; 3: rayon's pool.
     a = rollout(env_id, 33, 15, 1, **params)
-    b = rollout(env_id, 33, 15, 2, **params)
-    assert len(a) == len(b)
-    for x, y in zip(a, b):
-        assert x.dtype == y.dtype
-        np.testing.assert_array_equal(x, y)
+    for threads in (2, 3):
+        b = rollout(env_id, 33, 15, threads, **params)
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            assert x.dtype == y.dtype
+            np.testing.assert_array_equal(x, y)
 
 
 def test_shapes_dtypes_and_auto_reset():
