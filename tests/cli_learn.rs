@@ -180,3 +180,52 @@ fn train_infer_eval_end_to_end() {
     assert_eq!(one, two, "results differ between 1 and 2 threads");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_space_file_given_without_at_is_refused_with_the_fix() {
+    let dir = std::env::temp_dir().join(format!("eftb_space_at_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("space.json");
+    std::fs::write(&file, r#"{"kind":"box","low":[0,0],"high":[1,1]}"#).unwrap();
+    let path = file.to_str().unwrap();
+    // `eftb infer --space` reads its value through the same function.
+    let run = dir.join("run");
+    let train = |space: &str| {
+        eftb(
+            &[
+                "train",
+                "--env",
+                "toy/line",
+                "--algo",
+                "eft",
+                "--episodes",
+                "1",
+                "--steps",
+                "5",
+                "--seed",
+                "0",
+                "--out",
+                run.to_str().unwrap(),
+                "--space",
+                space,
+            ],
+            "1",
+        )
+    };
+    let out = train(path);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("that is a file, not JSON text") && err.contains(&format!("@{path}")),
+        "{err}"
+    );
+    assert!(!run.exists(), "nothing was written");
+    // With the @ the same file is read.
+    let out = train(&format!("@{path}"));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

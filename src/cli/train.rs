@@ -84,6 +84,9 @@ pub fn json_arg(s: &str, what: &str) -> Result<String> {
         Some(path) => {
             std::fs::read_to_string(path).with_context(|| format!("reading {what} file {path}"))
         }
+        None if !s.trim_start().starts_with(['{', '[']) && std::path::Path::new(s).exists() => {
+            bail!("{what} {s}: that is a file, not JSON text; to read it write {what} @{s}")
+        }
         None => Ok(s.to_string()),
     }
 }
