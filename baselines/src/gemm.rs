@@ -44,6 +44,63 @@ pub(crate) fn gemm(
     rsc: usize,
     csc: usize,
 ) {
+    product(m, k, n, a, rsa, csa, b, rsb, csb, beta, None, c, rsc, csc);
+}
+
+/// `C (m x n) = bias + A (m x k) B (k x n)`, `bias` (length `n`) added to every row:
+/// `c = bias[j] + acc`, the bits of `C = bias` followed by [`gemm`] with `beta = 1`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_bias(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    rsa: usize,
+    csa: usize,
+    b: &[f32],
+    rsb: usize,
+    csb: usize,
+    bias: &[f32],
+    c: &mut [f32],
+    rsc: usize,
+    csc: usize,
+) {
+    assert!(bias.len() >= n, "gemm: bias too short");
+    product(
+        m,
+        k,
+        n,
+        a,
+        rsa,
+        csa,
+        b,
+        rsb,
+        csb,
+        1.0,
+        Some(bias),
+        c,
+        rsc,
+        csc,
+    );
+}
+
+#[allow(clippy::too_many_arguments)]
+fn product(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    rsa: usize,
+    csa: usize,
+    b: &[f32],
+    rsb: usize,
+    csb: usize,
+    beta: f32,
+    bias: Option<&[f32]>,
+    c: &mut [f32],
+    rsc: usize,
+    csc: usize,
+) {
     if m == 0 || n == 0 {
         return;
     }
@@ -63,6 +120,7 @@ pub(crate) fn gemm(
         rsc,
         csc,
         beta,
+        bias: bias.map_or(std::ptr::null(), |v| v.as_ptr()),
     };
     if csb == 1 || m < PACK_FROM_ROWS || k == 0 {
         // SAFETY: the asserts above bound every index the kernel touches.
@@ -100,6 +158,8 @@ struct Mats {
     rsc: usize,
     csc: usize,
     beta: f32,
+    /// A row vector added instead of `beta * C` (`c = bias[j] + acc`), or null.
+    bias: *const f32,
 }
 
 impl Mats {
@@ -110,6 +170,11 @@ impl Mats {
             a: self.a.add(i * self.rsa),
             b: self.b.add(j * self.csb),
             c: self.c.add(i * self.rsc + j * self.csc),
+            bias: if self.bias.is_null() {
+                self.bias
+            } else {
+                self.bias.add(j)
+            },
             ..self
         }
     }
@@ -214,11 +279,17 @@ unsafe fn tile<const MR: usize, const NR: usize, const UNIT_CSB: bool>(k: usize,
     }
 }
 
-/// `c[r][l] = s` or `beta * c[r][l] + s`.
+/// `c[r][l] = s`, `beta * c[r][l] + s`, or `bias[l] + s`.
 #[inline(always)]
 unsafe fn store(x: Mats, r: usize, l: usize, s: f32) {
     let cp = x.c.add(r * x.rsc + l * x.csc);
-    *cp = if x.beta == 0.0 { s } else { x.beta * *cp + s };
+    *cp = if !x.bias.is_null() {
+        *x.bias.add(l) + s
+    } else if x.beta == 0.0 {
+        s
+    } else {
+        x.beta * *cp + s
+    };
 }
 
 /// The same chains in AVX2 registers: `6 x 16` tiles (twelve accumulators, two loads of `B`
@@ -262,11 +333,11 @@ mod avx2 {
     unsafe fn row_block<const MR: usize>(k: usize, n: usize, x: Mats) {
         let mut j = 0;
         while j + 16 <= n {
-            vtile::<MR, 2, false>(k, x.at(0, j), 8);
+            vtile::<MR, 2>(k, x.at(0, j));
             j += 16;
         }
         if j + 8 <= n {
-            vtile::<MR, 1, false>(k, x.at(0, j), 8);
+            vtile::<MR, 1>(k, x.at(0, j));
             j += 8;
         }
         while j < n {
@@ -275,31 +346,15 @@ mod avx2 {
         }
     }
 
-    /// `MR` rows by `NV` vectors of 8 columns; with `MASKED`, the last vector holds only
-    /// `tail` columns.
+    /// `MR` rows by `NV` vectors of 8 columns.
     #[inline(always)]
-    unsafe fn vtile<const MR: usize, const NV: usize, const MASKED: bool>(
-        k: usize,
-        x: Mats,
-        tail: usize,
-    ) {
-        let mask = _mm256_cmpgt_epi32(
-            _mm256_set1_epi32(tail as i32),
-            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
-        );
-        let load = |ptr: *const f32, v: usize| {
-            if MASKED && v + 1 == NV {
-                _mm256_maskload_ps(ptr, mask)
-            } else {
-                _mm256_loadu_ps(ptr)
-            }
-        };
+    unsafe fn vtile<const MR: usize, const NV: usize>(k: usize, x: Mats) {
         let mut acc = [[_mm256_setzero_ps(); NV]; MR];
         for p in 0..k {
             let bp = x.b.add(p * x.rsb);
             let mut bv = [_mm256_setzero_ps(); NV];
             for (v, b) in bv.iter_mut().enumerate() {
-                *b = load(bp.add(8 * v), v);
+                *b = _mm256_loadu_ps(bp.add(8 * v));
             }
             let ap = x.a.add(p * x.csa);
             for (r, row) in acc.iter_mut().enumerate() {
@@ -312,23 +367,20 @@ mod avx2 {
         let beta = _mm256_set1_ps(x.beta);
         for (r, row) in acc.iter().enumerate() {
             for (v, &s) in row.iter().enumerate() {
-                let lanes = if MASKED && v + 1 == NV { tail } else { 8 };
                 if x.csc == 1 {
                     let cp = x.c.add(r * x.rsc + 8 * v);
-                    let out = if x.beta == 0.0 {
+                    let out = if !x.bias.is_null() {
+                        _mm256_add_ps(_mm256_loadu_ps(x.bias.add(8 * v)), s)
+                    } else if x.beta == 0.0 {
                         s
                     } else {
-                        _mm256_add_ps(_mm256_mul_ps(beta, load(cp, v)), s)
+                        _mm256_add_ps(_mm256_mul_ps(beta, _mm256_loadu_ps(cp)), s)
                     };
-                    if lanes == 8 {
-                        _mm256_storeu_ps(cp, out);
-                    } else {
-                        _mm256_maskstore_ps(cp, mask, out);
-                    }
+                    _mm256_storeu_ps(cp, out);
                 } else {
                     let mut vals = [0.0f32; 8];
                     _mm256_storeu_ps(vals.as_mut_ptr(), s);
-                    for (l, &val) in vals.iter().enumerate().take(lanes) {
+                    for (l, &val) in vals.iter().enumerate() {
                         super::store(x, r, 8 * v + l, val);
                     }
                 }
@@ -404,6 +456,32 @@ mod tests {
             }
         }
         assert_eq!(cases, 13 * 6 * 13 * 8 * 3);
+    }
+
+    #[test]
+    fn a_bias_gives_the_bits_of_copying_it_first() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for &(m, k, n) in &[
+            (1, 19, 64),
+            (7, 17, 64),
+            (128, 64, 64),
+            (130, 64, 1),
+            (9, 64, 2),
+            (13, 5, 19),
+        ] {
+            let a: Vec<f32> = (0..m * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let w: Vec<f32> = (0..n * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let bias: Vec<f32> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let mut want: Vec<f32> = (0..m).flat_map(|_| bias.iter().copied()).collect();
+            gemm(m, k, n, &a, k, 1, &w, 1, k, 1.0, &mut want, n, 1);
+            let mut got = vec![f32::NAN; m * n];
+            super::gemm_bias(m, k, n, &a, k, 1, &w, 1, k, &bias, &mut got, n, 1);
+            let same = want
+                .iter()
+                .zip(&got)
+                .all(|(w, g)| w.to_bits() == g.to_bits());
+            assert!(same, "m {m} k {k} n {n}");
+        }
     }
 
     #[test]

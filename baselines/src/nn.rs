@@ -10,7 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::gemm::gemm;
+use crate::gemm::{gemm, gemm_bias};
 
 /// Elementwise activation after a linear layer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -177,11 +177,8 @@ impl Mlp {
             let (head, tail) = cache.acts.split_at_mut(l + 1);
             let xin = &head[l];
             let y = &mut tail[0];
-            for r in 0..batch {
-                y[r * dout..(r + 1) * dout].copy_from_slice(b);
-            }
-            // Y (batch x dout) += X (batch x din) * W^T (din x dout)
-            gemm(batch, din, dout, xin, din, 1, w, 1, din, 1.0, y, dout, 1);
+            // Y (batch x dout) = b + X (batch x din) * W^T (din x dout)
+            gemm_bias(batch, din, dout, xin, din, 1, w, 1, din, b, y, dout, 1);
             let a = self.act(l);
             if a != Activation::Identity {
                 for v in y.iter_mut() {

@@ -21,6 +21,10 @@ pub struct Batch {
     pub next_obs: Vec<f32>,
     /// `1 - terminated` (truncation is not termination: it still bootstraps).
     pub not_done: Vec<f32>,
+    /// Sampling's scratch: per row its buffer index and `usize::MAX` where its character was
+    /// relabelled (else the index again), and the relabelled characters in row order.
+    index: Vec<usize>,
+    relabelled: Vec<f32>,
 }
 
 #[derive(Clone, Debug)]
@@ -175,6 +179,40 @@ impl ReplayBuffer {
         Ok(())
     }
 
+    /// Ask the memory system for every cache line of row `i` (no effect on results).
+    #[inline]
+    fn prefetch(&self, i: usize) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            let (od, ad, k) = (self.obs_dim, self.act_dim, self.k);
+            let lines = |v: &[f32], at: usize, len: usize| {
+                let mut p = at;
+                while p < at + len {
+                    // SAFETY: prefetching reads nothing and cannot fault; `p` is in bounds.
+                    unsafe { _mm_prefetch::<_MM_HINT_T0>(v.as_ptr().add(p) as *const i8) };
+                    p += 16;
+                }
+                // The row's last value may sit on the next line.
+                if len > 0 {
+                    unsafe {
+                        _mm_prefetch::<_MM_HINT_T0>(v.as_ptr().add(at + len - 1) as *const i8)
+                    };
+                }
+            };
+            lines(&self.obs, i * od, od);
+            lines(&self.next_obs, i * od, od);
+            lines(&self.action, i * ad, ad);
+            lines(&self.components, i * k, k);
+            lines(&self.character, i * k, k);
+            lines(&self.fixed, i, 1);
+            // SAFETY: as above; `i < len`.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(self.terminal.as_ptr().add(i) as *const i8) };
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = i;
+    }
+
     /// Sample `size` transitions uniformly (with replacement). With `character_dim_in_input`
     /// the character is appended to the observations (multi-character TD3); the reward is always
     /// `c . components + fixed`. `relabel` in `[0, 1]` is the probability of replacing a
@@ -200,27 +238,54 @@ impl ReplayBuffer {
         out.action.clear();
         out.reward.clear();
         out.not_done.clear();
-        let mut c = vec![0.0f32; k];
+        // First every random draw, in the order the rows use them (the index, then a relabelled
+        // character where one is drawn); then the rows' data, fetched from memory ahead of use:
+        // a full buffer is hundreds of megabytes, and one row at a time would wait for each of
+        // its seven arrays' cache misses in turn.
+        out.index.clear();
+        out.relabelled.clear();
         for _ in 0..size {
             let i = rng.gen_range(0..self.len);
-            match (fixed_character, space) {
-                (Some(fc), _) => c.copy_from_slice(fc),
-                (None, Some(sp)) if relabel > 0.0 && rng.gen::<f32>() < relabel => {
-                    sp.sample(rng, &mut c)
+            out.index.push(i);
+            if fixed_character.is_none() {
+                if let Some(sp) = space.filter(|_| relabel > 0.0 && rng.gen::<f32>() < relabel) {
+                    let at = out.relabelled.len();
+                    out.relabelled.resize(at + k, 0.0);
+                    sp.sample(rng, &mut out.relabelled[at..]);
+                    out.index.push(usize::MAX);
+                    continue;
                 }
-                _ => c.copy_from_slice(&self.character[i * k..(i + 1) * k]),
             }
+            out.index.push(i);
+        }
+        // Rows `AHEAD` further on are being fetched while one is copied (all of them at once
+        // would not fit in the first-level cache).
+        const AHEAD: usize = 12;
+        for pair in out.index.chunks(2).take(AHEAD) {
+            self.prefetch(pair[0]);
+        }
+        let mut relabelled = out.relabelled.chunks(k.max(1));
+        for (r, pair) in out.index.chunks(2).enumerate() {
+            if let Some(ahead) = out.index.get(2 * (r + AHEAD)) {
+                self.prefetch(*ahead);
+            }
+            let i = pair[0];
+            let c: &[f32] = match (fixed_character, pair[1]) {
+                (Some(fc), _) => fc,
+                (None, usize::MAX) => relabelled.next().expect("a relabelled character"),
+                (None, _) => &self.character[i * k..(i + 1) * k],
+            };
             out.obs.extend_from_slice(&self.obs[i * od..(i + 1) * od]);
             out.next_obs
                 .extend_from_slice(&self.next_obs[i * od..(i + 1) * od]);
             if character_in_input {
-                out.obs.extend_from_slice(&c);
-                out.next_obs.extend_from_slice(&c);
+                out.obs.extend_from_slice(c);
+                out.next_obs.extend_from_slice(c);
             }
             out.action
                 .extend_from_slice(&self.action[i * ad..(i + 1) * ad]);
             let comps = &self.components[i * k..(i + 1) * k];
-            out.reward.push(eftb_api::reward(&c, comps, self.fixed[i]));
+            out.reward.push(eftb_api::reward(c, comps, self.fixed[i]));
             out.not_done.push(if self.terminal[i] { 0.0 } else { 1.0 });
         }
         debug_assert_eq!(out.obs.len(), size * row);
