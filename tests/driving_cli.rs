@@ -299,8 +299,8 @@ fn eft_training_on_the_ring_is_the_same_on_one_and_two_threads_and_as_before() {
     );
     let before = "\
 episode,env_steps,mean_return,critic_loss,actor_loss,updates,default_return,focal_return,m_collisions,m_safety_interventions,m_lane_changes,m_failed_lane_changes,m_mean_speed
-0,40,2.8724256,0.014134684,-0.04339255,36,2.9278202,6.091893,0,0,74,79,0.22011439578873776
-1,80,12.075432,0.021511735,-0.11441814,40,11.96407,11.888725,0,1,76,52,0.649321054117224
+0,40,3.2844543,0.011058402,-0.05527059,36,3.3151371,3.8680022,0,0,76,62,0.2205086433319819
+1,80,8.8880825,0.014836604,-0.10850232,40,9.013815,9.143916,0,0,73,80,0.5165062184844699
 ";
     // The matrix products' arithmetic is fixed by definition (one fused multiply-add chain per
     // element, `baselines/src/gemm.rs`), not by the CPU's kernel: these rows hold with FMA

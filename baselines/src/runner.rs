@@ -163,6 +163,21 @@ pub trait EpisodeAgent {
     fn wants_stop(&self) -> bool {
         false
     }
+
+    /// Step the environment (`step_env`) and, beside it, any work this agent deferred from its
+    /// last [`EpisodeAgent::transition`] (a learner's updates: they then run beside the next
+    /// step's physics, on a second core where there is one). The default defers nothing.
+    fn step_beside(
+        &mut self,
+        step_env: &mut (dyn FnMut() -> Result<(), EnvError> + Send),
+    ) -> Result<(), EnvError> {
+        step_env()
+    }
+
+    /// Finish deferred work at the end of the episode, after its last transition.
+    fn finish(&mut self) -> Result<(), EnvError> {
+        Ok(())
+    }
 }
 
 /// What one episode produced.
@@ -328,7 +343,11 @@ pub fn run_episode(
             &mut actions,
         )?;
         check_actions(steps, &active, &actions)?;
-        env.step(&actions)?;
+        {
+            let env = &mut *env;
+            let actions = &actions;
+            agent.step_beside(&mut || env.step(actions))?;
+        }
         steps += 1;
         for i in 0..n {
             env.observe(i, &mut next[i]);
@@ -363,6 +382,7 @@ pub fn run_episode(
         std::mem::swap(&mut obs, &mut next);
         std::mem::swap(&mut state, &mut next_state);
     }
+    agent.finish()?;
     Ok(EpisodeOutcome {
         seed,
         steps,

@@ -11,6 +11,15 @@
 //! With `K = 0` inputs (`Td3Config::character_input = false`) this is plain TD3, the paper's
 //! "without EFT" learner (rewards still follow each agent's character).
 //!
+//! **Updates run one environment step behind.** The updates a transition earns
+//! (`updates_per_step` once the buffer holds `learning_starts`) run beside the physics of the
+//! next step (`EpisodeAgent::step_beside`: the environment on one core, the update on the
+//! other), and the episode's last ones right after its last step. So the actions of step
+//! `t + 1` come from the actor before the update of step `t`: one update stale, as in
+//! asynchronous actor-learner implementations; every update still samples every transition
+//! stored before it. The order is fixed by this definition, not by the threads: one thread
+//! runs the same sequence and gets the same bits.
+//!
 //! Registered twice: `eft` (character input) and `td3` (none). `update.rs` holds the update math.
 
 mod config;
@@ -81,6 +90,8 @@ pub struct Td3 {
     raws: Vec<f32>,
     x: Vec<f32>,
     losses: LossSums,
+    /// Teams whose updates for the last transition have not run yet (see `step_beside`).
+    pending: Vec<usize>,
 }
 
 #[derive(Default)]
@@ -254,6 +265,7 @@ impl Td3 {
             raws: Vec::new(),
             x: Vec::new(),
             losses: LossSums::default(),
+            pending: Vec::new(),
             config,
         })
     }
@@ -302,9 +314,29 @@ impl Td3 {
         (c, a)
     }
 
+    /// The updates the last transition earned (`updates_per_step` for every team in `pending`).
+    fn run_pending(&mut self) {
+        for p in 0..self.pending.len() {
+            let t = self.pending[p];
+            for _ in 0..self.config.updates_per_step {
+                let (c, a) = self.update(t);
+                let l = &mut self.losses;
+                l.critic += c as f64;
+                l.critic_n += 1;
+                l.updates += 1;
+                if let Some(a) = a {
+                    l.actor += a as f64;
+                    l.actor_n += 1;
+                }
+            }
+        }
+        self.pending.clear();
+    }
+
     /// Run one training episode of at most `max_steps` steps on `env` (reset with `seed`):
     /// every agent gets its character from the learner's source, acts with its team's actor plus
-    /// exploration noise, stores its transitions, and the learner updates after every step.
+    /// exploration noise, stores its transitions, and the learner updates after every step (beside
+    /// the next step's physics; see the module documentation).
     pub fn train_episode(
         &mut self,
         env: &mut dyn Env,
@@ -421,21 +453,30 @@ impl EpisodeAgent for Td3 {
             }
             at += ad;
         }
+        // The updates this transition earns run beside the next step's physics
+        // (`step_beside`), or at the end of the episode (`finish`).
+        self.pending.clear();
         for t in 0..self.teams.len() {
             if self.teams[t].buffer.len() >= self.config.learning_starts.max(1) {
-                for _ in 0..self.config.updates_per_step {
-                    let (c, a) = self.update(t);
-                    let l = &mut self.losses;
-                    l.critic += c as f64;
-                    l.critic_n += 1;
-                    l.updates += 1;
-                    if let Some(a) = a {
-                        l.actor += a as f64;
-                        l.actor_n += 1;
-                    }
-                }
+                self.pending.push(t);
             }
         }
+        Ok(())
+    }
+
+    fn step_beside(
+        &mut self,
+        step_env: &mut (dyn FnMut() -> Result<(), EnvError> + Send),
+    ) -> Result<(), EnvError> {
+        if self.pending.is_empty() {
+            return step_env();
+        }
+        let (stepped, ()) = rayon::join(step_env, || self.run_pending());
+        stepped
+    }
+
+    fn finish(&mut self) -> Result<(), EnvError> {
+        self.run_pending();
         Ok(())
     }
 }
