@@ -39,6 +39,11 @@ fn space() -> CharacterSpace {
 }
 
 fn bench_td3(c: &mut Criterion) {
+    // As `eftb train` runs it: this thread is worker 0 of rayon's pool, so an update's
+    // `rayon::join`s start here instead of being handed to a pool thread and waited for.
+    let _ = rayon::ThreadPoolBuilder::new()
+        .use_current_thread()
+        .build_global();
     let spec = driving_like_spec();
     let mut td3 = Td3::new(&spec, space(), Td3Config::default(), 0).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(1);
