@@ -44,6 +44,28 @@ pub struct ReplayBuffer {
     terminal: Vec<bool>,
 }
 
+/// A column of `elems` values, allocated whole up front (pages not yet written cost no memory,
+/// so a buffer's resident size still grows with what it holds) and, on Linux, advised to use
+/// huge pages: sampling reads rows at random from hundreds of megabytes, and with 4 KB pages
+/// nearly every row's every column missed the TLB as well as the caches.
+fn column<T>(elems: usize) -> Vec<T> {
+    let v = Vec::with_capacity(elems);
+    #[cfg(target_os = "linux")]
+    {
+        const HUGE: usize = 2 << 20;
+        let (at, bytes) = (v.as_ptr() as usize, elems * std::mem::size_of::<T>());
+        let (start, end) = ((at + HUGE - 1) & !(HUGE - 1), (at + bytes) & !(HUGE - 1));
+        if end > start {
+            // SAFETY: the range lies inside `v`'s allocation; advice changes no contents, and
+            // a refusal (no transparent huge pages) only leaves the default.
+            unsafe {
+                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+    v
+}
+
 impl ReplayBuffer {
     pub fn new(capacity: usize, obs_dim: usize, act_dim: usize, k: usize) -> Self {
         assert!(capacity > 0, "replay capacity must be positive");
@@ -54,13 +76,13 @@ impl ReplayBuffer {
             k,
             len: 0,
             next: 0,
-            obs: Vec::new(),
-            next_obs: Vec::new(),
-            action: Vec::new(),
-            components: Vec::new(),
-            fixed: Vec::new(),
-            character: Vec::new(),
-            terminal: Vec::new(),
+            obs: column(capacity * obs_dim),
+            next_obs: column(capacity * obs_dim),
+            action: column(capacity * act_dim),
+            components: column(capacity * k),
+            fixed: column(capacity),
+            character: column(capacity * k),
+            terminal: column(capacity),
         }
     }
 
