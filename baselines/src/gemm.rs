@@ -25,9 +25,16 @@ thread_local! {
 /// Rows of a product below which a strided `B` is read in place rather than copied.
 const PACK_FROM_ROWS: usize = 8;
 
-/// `C (m x n) = beta * C + A (m x k) B (k x n)`; element `(i, j)` of `X` is
-/// `x[i * rsx + j * csx]`. Strides are non-negative. See the module documentation for the
-/// exact arithmetic.
+/// What the product is added to: `C` scaled (`c = beta * c + acc`, `c = acc` for `beta = 0`),
+/// or a row vector of length `n` (`c = bias[j] + acc`: the bits of `C = bias`, then `beta = 1`).
+#[derive(Clone, Copy)]
+pub(crate) enum Add<'a> {
+    Scaled(f32),
+    Bias(&'a [f32]),
+}
+
+/// `C (m x n) = add + A (m x k) B (k x n)`; element `(i, j)` of `X` is `x[i * rsx + j * csx]`.
+/// Strides are non-negative. See the module documentation for the exact arithmetic.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gemm(
     m: usize,
@@ -39,68 +46,18 @@ pub(crate) fn gemm(
     b: &[f32],
     rsb: usize,
     csb: usize,
-    beta: f32,
+    add: Add,
     c: &mut [f32],
     rsc: usize,
     csc: usize,
 ) {
-    product(m, k, n, a, rsa, csa, b, rsb, csb, beta, None, c, rsc, csc);
-}
-
-/// `C (m x n) = bias + A (m x k) B (k x n)`, `bias` (length `n`) added to every row:
-/// `c = bias[j] + acc`, the bits of `C = bias` followed by [`gemm`] with `beta = 1`.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn gemm_bias(
-    m: usize,
-    k: usize,
-    n: usize,
-    a: &[f32],
-    rsa: usize,
-    csa: usize,
-    b: &[f32],
-    rsb: usize,
-    csb: usize,
-    bias: &[f32],
-    c: &mut [f32],
-    rsc: usize,
-    csc: usize,
-) {
-    assert!(bias.len() >= n, "gemm: bias too short");
-    product(
-        m,
-        k,
-        n,
-        a,
-        rsa,
-        csa,
-        b,
-        rsb,
-        csb,
-        1.0,
-        Some(bias),
-        c,
-        rsc,
-        csc,
-    );
-}
-
-#[allow(clippy::too_many_arguments)]
-fn product(
-    m: usize,
-    k: usize,
-    n: usize,
-    a: &[f32],
-    rsa: usize,
-    csa: usize,
-    b: &[f32],
-    rsb: usize,
-    csb: usize,
-    beta: f32,
-    bias: Option<&[f32]>,
-    c: &mut [f32],
-    rsc: usize,
-    csc: usize,
-) {
+    let (beta, bias) = match add {
+        Add::Scaled(beta) => (beta, None),
+        Add::Bias(bias) => {
+            assert!(bias.len() >= n, "gemm: bias too short");
+            (1.0, Some(bias))
+        }
+    };
     if m == 0 || n == 0 {
         return;
     }
@@ -293,9 +250,10 @@ unsafe fn store(x: Mats, r: usize, l: usize, s: f32) {
 }
 
 /// The same chains in AVX2 registers: `6 x 16` tiles (twelve accumulators, two loads of `B`
-/// and six broadcasts of `A` per step of `k`), `6 x 8`, and a masked vector for the last
-/// `n % 8` columns (a value head's single column included); then pairs and single rows; for `B` with contiguous rows; a strided `B` (a few rows, read in place) takes the
-/// scalar tiles, compiled here with FMA.
+/// and six broadcasts of `A` per step of `k`) and `6 x 8`, the last `n % 8` columns and outputs
+/// narrower than 8 (a value head) in the scalar tiles; then pairs and single rows. For `B` with
+/// contiguous rows; a strided `B` (a few rows, read in place) takes the scalar tiles, compiled
+/// here with FMA.
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::Mats;
@@ -327,8 +285,8 @@ mod avx2 {
         }
     }
 
-    /// `MR` rows, all columns: pairs of vectors, one vector, then the last `n % 8` columns as
-    /// one masked vector (its other lanes are neither read nor written).
+    /// `MR` rows, all columns: pairs of vectors, one vector, then the last `n % 8` columns one
+    /// scalar column at a time.
     #[inline(always)]
     unsafe fn row_block<const MR: usize>(k: usize, n: usize, x: Mats) {
         let mut j = 0;
@@ -391,7 +349,7 @@ mod avx2 {
 
 #[cfg(test)]
 mod tests {
-    use super::gemm;
+    use super::{gemm, Add};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -442,7 +400,19 @@ mod tests {
                             reference(m, k, n, &a, sa, &b, sb, beta, &mut want, sc);
                             let mut got = c0.clone();
                             gemm(
-                                m, k, n, &a, sa.0, sa.1, &b, sb.0, sb.1, beta, &mut got, sc.0, sc.1,
+                                m,
+                                k,
+                                n,
+                                &a,
+                                sa.0,
+                                sa.1,
+                                &b,
+                                sb.0,
+                                sb.1,
+                                Add::Scaled(beta),
+                                &mut got,
+                                sc.0,
+                                sc.1,
                             );
                             let same = want
                                 .iter()
@@ -473,9 +443,37 @@ mod tests {
             let w: Vec<f32> = (0..n * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
             let bias: Vec<f32> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
             let mut want: Vec<f32> = (0..m).flat_map(|_| bias.iter().copied()).collect();
-            gemm(m, k, n, &a, k, 1, &w, 1, k, 1.0, &mut want, n, 1);
+            gemm(
+                m,
+                k,
+                n,
+                &a,
+                k,
+                1,
+                &w,
+                1,
+                k,
+                Add::Scaled(1.0),
+                &mut want,
+                n,
+                1,
+            );
             let mut got = vec![f32::NAN; m * n];
-            super::gemm_bias(m, k, n, &a, k, 1, &w, 1, k, &bias, &mut got, n, 1);
+            gemm(
+                m,
+                k,
+                n,
+                &a,
+                k,
+                1,
+                &w,
+                1,
+                k,
+                Add::Bias(&bias),
+                &mut got,
+                n,
+                1,
+            );
             let same = want
                 .iter()
                 .zip(&got)
@@ -492,7 +490,21 @@ mod tests {
         let w: Vec<f32> = (0..n * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
         let mut all = vec![0.0; m * n];
         // B = W^T, as the forward pass reads it.
-        gemm(m, k, n, &a, k, 1, &w, 1, k, 0.0, &mut all, n, 1);
+        gemm(
+            m,
+            k,
+            n,
+            &a,
+            k,
+            1,
+            &w,
+            1,
+            k,
+            Add::Scaled(0.0),
+            &mut all,
+            n,
+            1,
+        );
         for i in 0..m {
             let mut one = vec![0.0; n];
             gemm(
@@ -505,7 +517,7 @@ mod tests {
                 &w,
                 1,
                 k,
-                0.0,
+                Add::Scaled(0.0),
                 &mut one,
                 n,
                 1,

@@ -10,7 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::gemm::{gemm, gemm_bias};
+use crate::gemm::{gemm, Add};
 
 /// Elementwise activation after a linear layer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -178,7 +178,21 @@ impl Mlp {
             let xin = &head[l];
             let y = &mut tail[0];
             // Y (batch x dout) = b + X (batch x din) * W^T (din x dout)
-            gemm_bias(batch, din, dout, xin, din, 1, w, 1, din, b, y, dout, 1);
+            gemm(
+                batch,
+                din,
+                dout,
+                xin,
+                din,
+                1,
+                w,
+                1,
+                din,
+                Add::Bias(b),
+                y,
+                dout,
+                1,
+            );
             let a = self.act(l);
             if a != Activation::Identity {
                 for v in y.iter_mut() {
@@ -247,7 +261,7 @@ impl Mlp {
                     xin,
                     din,
                     1,
-                    1.0,
+                    Add::Scaled(1.0),
                     &mut g[wo..bo],
                     din,
                     1,
@@ -273,7 +287,7 @@ impl Mlp {
                     &self.params[wo..bo],
                     din,
                     1,
-                    0.0,
+                    Add::Scaled(0.0),
                     &mut delta_prev,
                     din,
                     1,
