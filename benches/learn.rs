@@ -38,24 +38,42 @@ fn space() -> CharacterSpace {
     CharacterSpace::new_box(vec![0.0; 3], vec![1.0; 3]).unwrap()
 }
 
+/// A driving-sized TD3 learner with `n` random transitions in its buffer of `capacity`.
+fn td3_with(n: usize, capacity: usize) -> Td3 {
+    let spec = driving_like_spec();
+    let config = Td3Config {
+        buffer_size: capacity,
+        ..Td3Config::default()
+    };
+    let mut td3 = Td3::new(&spec, space(), config, 0).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let sp = space();
+    for _ in 0..n {
+        let o: [f32; 14] = std::array::from_fn(|_| rng.gen_range(-1.0..1.0));
+        let o2: [f32; 14] = std::array::from_fn(|_| rng.gen_range(-1.0..1.0));
+        let a = [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)];
+        let r = [rng.gen::<f32>(), rng.gen::<f32>(), rng.gen::<f32>()];
+        let ch = sp.sample_vec(&mut rng);
+        td3.buffer_mut(0).push(&o, &a, &r, 0.0, &o2, false, &ch);
+    }
+    td3
+}
+
 fn bench_td3(c: &mut Criterion) {
     // As `eftb train` runs it: this thread is worker 0 of rayon's pool, so an update's
     // `rayon::join`s start here instead of being handed to a pool thread and waited for.
     let _ = rayon::ThreadPoolBuilder::new()
         .use_current_thread()
         .build_global();
-    let spec = driving_like_spec();
-    let mut td3 = Td3::new(&spec, space(), Td3Config::default(), 0).unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    for _ in 0..10_000 {
-        let o: Vec<f32> = (0..14).map(|_| rng.gen_range(-1.0..1.0)).collect();
-        let o2: Vec<f32> = (0..14).map(|_| rng.gen_range(-1.0..1.0)).collect();
-        let a = [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)];
-        let r = [rng.gen::<f32>(), rng.gen::<f32>(), rng.gen::<f32>()];
-        let ch = space().sample_vec(&mut rng);
-        td3.buffer_mut(0).push(&o, &a, &r, 0.0, &o2, false, &ch);
-    }
+    let mut td3 = td3_with(10_000, Td3Config::default().buffer_size);
     c.bench_function("td3_update_batch128", |b| b.iter(|| td3.update(0)));
+    // The paper's full 4e6-transition buffer (600 MB, filled on first use only): sampling
+    // reads rows from all of it, as a paper-budget run does after its first 63 episodes.
+    let mut full = None;
+    c.bench_function("td3_update_batch128_full_4e6", |b| {
+        let td3 = full.get_or_insert_with(|| td3_with(4_000_000, 4_000_000));
+        b.iter(|| td3.update(0))
+    });
 }
 
 fn bench_infer(c: &mut Criterion) {

@@ -27,6 +27,10 @@ pub struct Batch {
     relabelled: Vec<f32>,
 }
 
+/// Transitions stored row by row: each row is `[o, o', a, components, character, fixed,
+/// terminal]` (the terminal flag as 0.0 or 1.0), so sampling a transition reads one contiguous
+/// run of memory (three or four cache lines on `driving/ring`) instead of one line or two from
+/// each of seven arrays.
 #[derive(Clone, Debug)]
 pub struct ReplayBuffer {
     capacity: usize,
@@ -35,19 +39,14 @@ pub struct ReplayBuffer {
     k: usize,
     len: usize,
     next: usize,
-    obs: Vec<f32>,
-    next_obs: Vec<f32>,
-    action: Vec<f32>,
-    components: Vec<f32>,
-    fixed: Vec<f32>,
-    character: Vec<f32>,
-    terminal: Vec<bool>,
+    /// `len` rows of [`ReplayBuffer::stride`] values.
+    rows: Vec<f32>,
 }
 
-/// A column of `elems` values, allocated whole up front (pages not yet written cost no memory,
+/// A buffer of `elems` values, allocated whole up front (pages not yet written cost no memory,
 /// so a buffer's resident size still grows with what it holds) and, on Linux, advised to use
 /// huge pages: sampling reads rows at random from hundreds of megabytes, and with 4 KB pages
-/// nearly every row's every column missed the TLB as well as the caches.
+/// nearly every row missed the TLB as well as the caches.
 fn column<T>(elems: usize) -> Vec<T> {
     let v = Vec::with_capacity(elems);
     #[cfg(target_os = "linux")]
@@ -76,37 +75,38 @@ impl ReplayBuffer {
             k,
             len: 0,
             next: 0,
-            obs: column(capacity * obs_dim),
-            next_obs: column(capacity * obs_dim),
-            action: column(capacity * act_dim),
-            components: column(capacity * k),
-            fixed: column(capacity),
-            character: column(capacity * k),
-            terminal: column(capacity),
+            rows: column(capacity * Self::row_len(obs_dim, act_dim, k)),
         }
+    }
+
+    /// Values in one row: both observations, the action, the components and the character,
+    /// the fixed term and the terminal flag.
+    fn row_len(obs_dim: usize, act_dim: usize, k: usize) -> usize {
+        2 * obs_dim + act_dim + 2 * k + 2
+    }
+
+    fn stride(&self) -> usize {
+        Self::row_len(self.obs_dim, self.act_dim, self.k)
+    }
+
+    /// Where each part of a row starts: `[o, o', a, components, character, fixed, terminal]`.
+    fn offsets(&self) -> [usize; 7] {
+        let (od, ad, k) = (self.obs_dim, self.act_dim, self.k);
+        [
+            0,
+            od,
+            2 * od,
+            2 * od + ad,
+            2 * od + ad + k,
+            2 * od + ad + 2 * k,
+            2 * od + ad + 2 * k + 1,
+        ]
     }
 
     /// Bytes one stored transition takes (observations, action, components, character, fixed
-    /// term, terminal flag): a full buffer takes `capacity` times this.
+    /// term, terminal flag, four bytes each): a full buffer takes `capacity` times this.
     pub fn bytes_per_transition(obs_dim: usize, act_dim: usize, k: usize) -> usize {
-        4 * (2 * obs_dim + act_dim + 2 * k + 1) + 1
-    }
-
-    /// Grow every column for at least one more transition, by doubling but never past the
-    /// capacity, so a full buffer holds exactly `capacity` x [`Self::bytes_per_transition`]
-    /// (plain doubling could leave up to twice that allocated).
-    fn reserve_one(&mut self) {
-        if self.fixed.len() < self.fixed.capacity() {
-            return;
-        }
-        let more = self.len.max(1024).min(self.capacity - self.len);
-        self.obs.reserve_exact(more * self.obs_dim);
-        self.next_obs.reserve_exact(more * self.obs_dim);
-        self.action.reserve_exact(more * self.act_dim);
-        self.components.reserve_exact(more * self.k);
-        self.character.reserve_exact(more * self.k);
-        self.fixed.reserve_exact(more);
-        self.terminal.reserve_exact(more);
+        4 * Self::row_len(obs_dim, act_dim, k)
     }
 
     pub fn len(&self) -> usize {
@@ -138,41 +138,52 @@ impl ReplayBuffer {
         assert_eq!(action.len(), self.act_dim);
         assert_eq!(components.len(), self.k);
         assert_eq!(character.len(), self.k);
-        if self.len < self.capacity {
-            self.reserve_one();
-            self.obs.extend_from_slice(obs);
-            self.next_obs.extend_from_slice(next_obs);
-            self.action.extend_from_slice(action);
-            self.components.extend_from_slice(components);
-            self.character.extend_from_slice(character);
-            self.fixed.push(fixed);
-            self.terminal.push(terminal);
+        let (s, offsets) = (self.stride(), self.offsets());
+        let at = if self.len < self.capacity {
+            self.rows.resize((self.len + 1) * s, 0.0);
             self.len += 1;
+            (self.len - 1) * s
         } else {
-            let i = self.next;
-            self.obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(obs);
-            self.next_obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(next_obs);
-            self.action[i * self.act_dim..(i + 1) * self.act_dim].copy_from_slice(action);
-            self.components[i * self.k..(i + 1) * self.k].copy_from_slice(components);
-            self.character[i * self.k..(i + 1) * self.k].copy_from_slice(character);
-            self.fixed[i] = fixed;
-            self.terminal[i] = terminal;
+            self.next * s
+        };
+        let row = &mut self.rows[at..at + s];
+        let parts: [&[f32]; 7] = [
+            obs,
+            next_obs,
+            action,
+            components,
+            character,
+            &[fixed],
+            &[if terminal { 1.0 } else { 0.0 }],
+        ];
+        for (part, &off) in parts.iter().zip(&offsets) {
+            row[off..off + part.len()].copy_from_slice(part);
         }
         self.next = (self.next + 1) % self.capacity;
     }
 
-    /// Write the stored transitions (only the filled part) and the ring position.
+    /// Part `p` of every stored row, `width` values each, in row order.
+    fn part(&self, p: usize, width: usize) -> impl Iterator<Item = &[f32]> + '_ {
+        let off = self.offsets()[p];
+        self.rows
+            .chunks_exact(self.stride())
+            .map(move |r| &r[off..off + width])
+    }
+
+    /// Write the stored transitions (only the filled part) and the ring position: each part of
+    /// the rows as one column, as the buffer stored them before it kept rows (the same file).
     pub fn save_state(&self, w: &mut StateWriter) -> std::io::Result<()> {
+        let (od, ad, k, n) = (self.obs_dim, self.act_dim, self.k, self.len);
         w.usize(self.capacity)?;
         w.usize(self.len)?;
         w.usize(self.next)?;
-        w.f32s(&self.obs)?;
-        w.f32s(&self.next_obs)?;
-        w.f32s(&self.action)?;
-        w.f32s(&self.components)?;
-        w.f32s(&self.fixed)?;
-        w.f32s(&self.character)?;
-        w.bools(&self.terminal)
+        w.f32s_from(n * od, self.part(0, od))?;
+        w.f32s_from(n * od, self.part(1, od))?;
+        w.f32s_from(n * ad, self.part(2, ad))?;
+        w.f32s_from(n * k, self.part(3, k))?;
+        w.f32s_from(n, self.part(5, 1))?;
+        w.f32s_from(n * k, self.part(4, k))?;
+        w.bools_from(n, self.part(6, 1).map(|t| t[0] != 0.0))
     }
 
     /// Read back what [`ReplayBuffer::save_state`] wrote into this (empty, same-shaped) buffer;
@@ -187,15 +198,30 @@ impl ReplayBuffer {
                 self.capacity
             )));
         }
-        let (od, ad, k) = (self.obs_dim, self.act_dim, self.k);
+        let (od, ad, k, s) = (self.obs_dim, self.act_dim, self.k, self.stride());
+        let off = self.offsets();
         let f = |what: &str| format!("{field} {what}");
-        r.f32s_into(&f("observations"), Some(len * od), &mut self.obs)?;
-        r.f32s_into(&f("next observations"), Some(len * od), &mut self.next_obs)?;
-        r.f32s_into(&f("actions"), Some(len * ad), &mut self.action)?;
-        r.f32s_into(&f("reward components"), Some(len * k), &mut self.components)?;
-        r.f32s_into(&f("fixed rewards"), Some(len), &mut self.fixed)?;
-        r.f32s_into(&f("characters"), Some(len * k), &mut self.character)?;
-        r.bools_into(&f("terminal flags"), len, &mut self.terminal)?;
+        self.rows.clear();
+        self.rows.resize(len * s, 0.0);
+        let rows = &mut self.rows;
+        // Each column's `i`-th run of `width` values is part `p` of row `i`.
+        let mut into = |what: &str, p: usize, width: usize| {
+            if width == 0 {
+                return r.f32s_into(&f(what), Some(0), &mut Vec::new());
+            }
+            r.f32s_rows(&f(what), Some(len * width), width, |_, i, v| {
+                rows[i * s + off[p]..i * s + off[p] + width].copy_from_slice(v);
+            })
+        };
+        into("observations", 0, od)?;
+        into("next observations", 1, od)?;
+        into("actions", 2, ad)?;
+        into("reward components", 3, k)?;
+        into("fixed rewards", 5, 1)?;
+        into("characters", 4, k)?;
+        r.bools_each(&f("terminal flags"), len, |i, t| {
+            rows[i * s + off[6]] = if t { 1.0 } else { 0.0 };
+        })?;
         self.len = len;
         self.next = next;
         Ok(())
@@ -207,29 +233,16 @@ impl ReplayBuffer {
         #[cfg(target_arch = "x86_64")]
         {
             use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-            let (od, ad, k) = (self.obs_dim, self.act_dim, self.k);
-            let lines = |v: &[f32], at: usize, len: usize| {
-                let mut p = at;
-                while p < at + len {
-                    // SAFETY: prefetching reads nothing and cannot fault; `p` is in bounds.
-                    unsafe { _mm_prefetch::<_MM_HINT_T0>(v.as_ptr().add(p) as *const i8) };
-                    p += 16;
-                }
-                // The row's last value may sit on the next line.
-                if len > 0 {
-                    unsafe {
-                        _mm_prefetch::<_MM_HINT_T0>(v.as_ptr().add(at + len - 1) as *const i8)
-                    };
-                }
-            };
-            lines(&self.obs, i * od, od);
-            lines(&self.next_obs, i * od, od);
-            lines(&self.action, i * ad, ad);
-            lines(&self.components, i * k, k);
-            lines(&self.character, i * k, k);
-            lines(&self.fixed, i, 1);
-            // SAFETY: as above; `i < len`.
-            unsafe { _mm_prefetch::<_MM_HINT_T0>(self.terminal.as_ptr().add(i) as *const i8) };
+            let s = self.stride();
+            let base = self.rows[i * s..(i + 1) * s].as_ptr();
+            let mut p = 0;
+            while p < s {
+                // SAFETY: prefetching reads nothing and cannot fault; `p` is inside row `i`.
+                unsafe { _mm_prefetch::<_MM_HINT_T0>(base.add(p) as *const i8) };
+                p += 16;
+            }
+            // The row's last value may sit on the next line.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(base.add(s - 1) as *const i8) };
         }
         #[cfg(not(target_arch = "x86_64"))]
         let _ = i;
@@ -286,29 +299,29 @@ impl ReplayBuffer {
         for pair in out.index.chunks(2).take(AHEAD) {
             self.prefetch(pair[0]);
         }
+        let (s, off) = (self.stride(), self.offsets());
         let mut relabelled = out.relabelled.chunks(k.max(1));
         for (r, pair) in out.index.chunks(2).enumerate() {
             if let Some(ahead) = out.index.get(2 * (r + AHEAD)) {
                 self.prefetch(*ahead);
             }
             let i = pair[0];
+            let rw = &self.rows[i * s..(i + 1) * s];
             let c: &[f32] = match (fixed_character, pair[1]) {
                 (Some(fc), _) => fc,
                 (None, usize::MAX) => relabelled.next().expect("a relabelled character"),
-                (None, _) => &self.character[i * k..(i + 1) * k],
+                (None, _) => &rw[off[4]..off[4] + k],
             };
-            out.obs.extend_from_slice(&self.obs[i * od..(i + 1) * od]);
-            out.next_obs
-                .extend_from_slice(&self.next_obs[i * od..(i + 1) * od]);
+            out.obs.extend_from_slice(&rw[..od]);
+            out.next_obs.extend_from_slice(&rw[od..2 * od]);
             if character_in_input {
                 out.obs.extend_from_slice(c);
                 out.next_obs.extend_from_slice(c);
             }
-            out.action
-                .extend_from_slice(&self.action[i * ad..(i + 1) * ad]);
-            let comps = &self.components[i * k..(i + 1) * k];
-            out.reward.push(eftb_api::reward(c, comps, self.fixed[i]));
-            out.not_done.push(if self.terminal[i] { 0.0 } else { 1.0 });
+            out.action.extend_from_slice(&rw[off[2]..off[2] + ad]);
+            let comps = &rw[off[3]..off[3] + k];
+            out.reward.push(eftb_api::reward(c, comps, rw[off[5]]));
+            out.not_done.push(1.0 - rw[off[6]]);
         }
         debug_assert_eq!(out.obs.len(), size * row);
     }
@@ -348,6 +361,119 @@ mod tests {
         buf.sample(2, &mut rng, false, 0.0, None, Some(&[1.0, 1.0]), &mut b);
         assert_eq!(b.obs, vec![0.0, 0.0]);
         assert_eq!(b.reward, vec![1.25; 2]);
+    }
+
+    /// A buffer with `n` pushes of distinct values into capacity `cap`.
+    fn filled(cap: usize, n: usize) -> ReplayBuffer {
+        let mut buf = ReplayBuffer::new(cap, 3, 2, 2);
+        for t in 0..n {
+            let v = |j: usize| (100 * t + j) as f32;
+            buf.push(
+                &[v(0), v(1), v(2)],
+                &[v(3), v(4)],
+                &[v(5), v(6)],
+                v(7),
+                &[v(8), v(9), v(10)],
+                t % 3 == 0,
+                &[v(11), v(12)],
+            );
+        }
+        buf
+    }
+
+    #[test]
+    fn saved_state_is_the_column_file_and_reads_back_row_by_row() {
+        use crate::state::{verify, StateReader, StateWriter};
+        // 7 pushes into 5 slots: the ring has wrapped, rows 0 and 1 hold pushes 5 and 6.
+        let buf = filled(5, 7);
+        let mut got = Vec::new();
+        let mut w = StateWriter::new(&mut got);
+        buf.save_state(&mut w).unwrap();
+        w.finish().unwrap();
+        // The file as the column-per-part buffer wrote it: each part's values in slot order.
+        let slot_push = [5usize, 6, 2, 3, 4];
+        let col = |j: &[usize]| -> Vec<f32> {
+            slot_push
+                .iter()
+                .flat_map(|&t| j.iter().map(move |&j| (100 * t + j) as f32))
+                .collect()
+        };
+        let mut want = Vec::new();
+        let mut w = StateWriter::new(&mut want);
+        w.usize(5).unwrap();
+        w.usize(5).unwrap();
+        w.usize(2).unwrap();
+        w.f32s(&col(&[0, 1, 2])).unwrap();
+        w.f32s(&col(&[8, 9, 10])).unwrap();
+        w.f32s(&col(&[3, 4])).unwrap();
+        w.f32s(&col(&[5, 6])).unwrap();
+        w.f32s(&col(&[7])).unwrap();
+        w.f32s(&col(&[11, 12])).unwrap();
+        let terminal: Vec<bool> = slot_push.iter().map(|t| t % 3 == 0).collect();
+        w.bools(&terminal).unwrap();
+        w.finish().unwrap();
+        assert_eq!(got, want);
+
+        // Read back: the same rows, so the same samples from the same stream.
+        let len = verify(&mut got.as_slice()).unwrap();
+        let mut back = ReplayBuffer::new(5, 3, 2, 2);
+        back.load_state(&mut StateReader::new(&mut got.as_slice(), len), "buffer")
+            .unwrap();
+        assert_eq!(back.rows, buf.rows);
+        assert_eq!((back.len, back.next), (buf.len, buf.next));
+        let (mut b1, mut b2) = (Batch::default(), Batch::default());
+        buf.sample(
+            64,
+            &mut ChaCha8Rng::seed_from_u64(9),
+            true,
+            0.0,
+            None,
+            None,
+            &mut b1,
+        );
+        back.sample(
+            64,
+            &mut ChaCha8Rng::seed_from_u64(9),
+            true,
+            0.0,
+            None,
+            None,
+            &mut b2,
+        );
+        assert_eq!(
+            (b1.obs, b1.reward, b1.not_done),
+            (b2.obs, b2.reward, b2.not_done)
+        );
+    }
+
+    #[test]
+    fn sampled_rows_hold_their_own_transition() {
+        let buf = filled(8, 6);
+        let mut b = Batch::default();
+        buf.sample(
+            200,
+            &mut ChaCha8Rng::seed_from_u64(1),
+            true,
+            0.0,
+            None,
+            None,
+            &mut b,
+        );
+        for r in 0..200 {
+            let t = (b.obs[5 * r] / 100.0) as usize;
+            let v = |j: usize| (100 * t + j) as f32;
+            assert_eq!(&b.obs[5 * r..5 * r + 5], &[v(0), v(1), v(2), v(11), v(12)]);
+            assert_eq!(
+                &b.next_obs[5 * r..5 * r + 5],
+                &[v(8), v(9), v(10), v(11), v(12)]
+            );
+            assert_eq!(&b.action[2 * r..2 * r + 2], &[v(3), v(4)]);
+            assert_eq!(
+                b.reward[r],
+                eftb_api::reward(&[v(11), v(12)], &[v(5), v(6)], v(7))
+            );
+            assert_eq!(b.not_done[r], if t % 3 == 0 { 0.0 } else { 1.0 });
+        }
     }
 
     #[test]

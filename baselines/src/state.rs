@@ -72,27 +72,73 @@ impl<'a> StateWriter<'a> {
 
     /// A length-prefixed run of `f32`s (their exact bits).
     pub fn f32s(&mut self, v: &[f32]) -> io::Result<()> {
-        self.usize(v.len())?;
-        for chunk in v.chunks(16 * 1024) {
-            let mut buf = std::mem::take(&mut self.buf);
-            buf.clear();
-            for x in chunk {
+        self.f32s_from(v.len(), v.chunks(16 * 1024))
+    }
+
+    /// The same field as [`StateWriter::f32s`] from the runs of values `parts` hands out, `len`
+    /// in all (a column read out of a buffer's rows, never copied whole); panics if the parts
+    /// hold another number of values.
+    pub fn f32s_from<'v>(
+        &mut self,
+        len: usize,
+        parts: impl Iterator<Item = &'v [f32]>,
+    ) -> io::Result<()> {
+        const BLOCK: usize = 64 * 1024;
+        self.usize(len)?;
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        let mut written = 0;
+        let mut res = Ok(());
+        for part in parts {
+            written += part.len();
+            for x in part {
                 buf.extend_from_slice(&x.to_le_bytes());
             }
-            let r = self.bytes(&buf);
-            self.buf = buf;
-            r?;
+            if buf.len() >= BLOCK {
+                res = self.bytes(&buf);
+                buf.clear();
+                if res.is_err() {
+                    break;
+                }
+            }
         }
+        if res.is_ok() && !buf.is_empty() {
+            res = self.bytes(&buf);
+        }
+        self.buf = buf;
+        res?;
+        assert_eq!(
+            written, len,
+            "a state field had another number of values than its length"
+        );
         Ok(())
     }
 
     /// A length-prefixed run of booleans (one byte each).
     pub fn bools(&mut self, v: &[bool]) -> io::Result<()> {
-        self.usize(v.len())?;
-        for chunk in v.chunks(64 * 1024) {
-            let bytes: Vec<u8> = chunk.iter().map(|&b| u8::from(b)).collect();
+        self.bools_from(v.len(), v.iter().copied())
+    }
+
+    /// The same field as [`StateWriter::bools`] from the `len` values `values` hands out;
+    /// panics if it has fewer.
+    pub fn bools_from(&mut self, len: usize, values: impl Iterator<Item = bool>) -> io::Result<()> {
+        self.usize(len)?;
+        let mut values = values.take(len).map(u8::from);
+        let mut bytes = Vec::with_capacity(len.min(64 * 1024));
+        let mut written = 0;
+        loop {
+            bytes.clear();
+            bytes.extend(values.by_ref().take(64 * 1024));
+            if bytes.is_empty() {
+                break;
+            }
+            written += bytes.len();
             self.bytes(&bytes)?;
         }
+        assert_eq!(
+            written, len,
+            "a state field had fewer values than its length"
+        );
         Ok(())
     }
 
@@ -217,27 +263,51 @@ impl<'a> StateReader<'a> {
         expect: Option<usize>,
         out: &mut Vec<f32>,
     ) -> Result<(), StateError> {
-        let n = self.len(field, 4)?;
-        if let Some(e) = expect {
-            if n != e {
-                return Err(StateError::Shape {
-                    field: field.into(),
-                    detail: format!("has {n} values, this run needs {e}"),
-                });
-            }
-        }
         out.clear();
-        out.reserve_exact(n);
-        let mut buf = vec![0u8; 4 * n.min(16 * 1024)];
-        let mut left = n;
+        self.f32s_rows(field, expect, 1, |n, _, v| {
+            if out.capacity() < n {
+                out.reserve_exact(n);
+            }
+            out.extend_from_slice(v)
+        })
+    }
+
+    /// The field [`StateWriter::f32s`] wrote, `width` values at a time: `each(n, r, values)`
+    /// with the run's length `n`, for runs `r = 0..n / width` in order (a column spread into a
+    /// buffer's rows, never read whole). Refused unless `width` divides the length.
+    pub fn f32s_rows(
+        &mut self,
+        field: &str,
+        expect: Option<usize>,
+        width: usize,
+        mut each: impl FnMut(usize, usize, &[f32]),
+    ) -> Result<(), StateError> {
+        assert!(width > 0, "f32s_rows: width 0");
+        let n = self.run_len(field, expect, 4)?;
+        if n % width != 0 {
+            return Err(StateError::Shape {
+                field: field.into(),
+                detail: format!("has {n} values, not a whole number of rows of {width}"),
+            });
+        }
+        // Blocks of whole rows, about 16 K values each.
+        let rows_per_block = (16 * 1024 / width).max(1);
+        let mut bytes = vec![0u8; 4 * width * rows_per_block.min(n / width)];
+        let mut values = Vec::with_capacity(width * rows_per_block.min(n / width));
+        let (mut r, mut left) = (0, n / width);
         while left > 0 {
-            let m = left.min(16 * 1024);
-            self.take(field, &mut buf[..4 * m])?;
-            out.extend(
-                buf[..4 * m]
+            let m = left.min(rows_per_block);
+            self.take(field, &mut bytes[..4 * width * m])?;
+            values.clear();
+            values.extend(
+                bytes[..4 * width * m]
                     .chunks_exact(4)
                     .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))),
             );
+            for row in values.chunks_exact(width) {
+                each(n, r, row);
+                r += 1;
+            }
             left -= m;
         }
         Ok(())
@@ -257,29 +327,57 @@ impl<'a> StateReader<'a> {
         expect: usize,
         out: &mut Vec<bool>,
     ) -> Result<(), StateError> {
-        let n = self.len(field, 1)?;
-        if n != expect {
-            return Err(StateError::Shape {
-                field: field.into(),
-                detail: format!("has {n} values, this run needs {expect}"),
-            });
-        }
-        let mut b = vec![0u8; n];
-        self.take(field, &mut b)?;
         out.clear();
-        out.reserve_exact(n);
-        for (i, &x) in b.iter().enumerate() {
-            match x {
-                0 => out.push(false),
-                1 => out.push(true),
-                _ => {
-                    return Err(StateError::Corrupt(format!(
-                        "`{field}`[{i}] = {x}, not a boolean"
-                    )))
+        out.reserve_exact(expect);
+        self.bools_each(field, expect, |_, v| out.push(v))
+    }
+
+    /// The field [`StateWriter::bools`] wrote, value by value: `each(i, value)` in order; a
+    /// byte other than 0 or 1 is refused.
+    pub fn bools_each(
+        &mut self,
+        field: &str,
+        expect: usize,
+        mut each: impl FnMut(usize, bool),
+    ) -> Result<(), StateError> {
+        let n = self.run_len(field, Some(expect), 1)?;
+        let mut b = vec![0u8; n.min(64 * 1024)];
+        let (mut i, mut left) = (0, n);
+        while left > 0 {
+            let m = left.min(b.len());
+            self.take(field, &mut b[..m])?;
+            for &x in &b[..m] {
+                match x {
+                    0 => each(i, false),
+                    1 => each(i, true),
+                    _ => {
+                        return Err(StateError::Corrupt(format!(
+                            "`{field}`[{i}] = {x}, not a boolean"
+                        )))
+                    }
                 }
+                i += 1;
             }
+            left -= m;
         }
         Ok(())
+    }
+
+    /// A run's length prefix (items of `width` bytes), checked against `expect`.
+    fn run_len(
+        &mut self,
+        field: &str,
+        expect: Option<usize>,
+        width: u64,
+    ) -> Result<usize, StateError> {
+        let n = self.len(field, width)?;
+        match expect {
+            Some(e) if n != e => Err(StateError::Shape {
+                field: field.into(),
+                detail: format!("has {n} values, this run needs {e}"),
+            }),
+            _ => Ok(n),
+        }
     }
 
     pub fn rng(&mut self, field: &str) -> Result<ChaCha8Rng, StateError> {
