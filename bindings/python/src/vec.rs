@@ -16,7 +16,7 @@
 
 use std::sync::{Mutex, TryLockError};
 
-use eftb_api::{Action, Env, EnvError, EnvSpec, Params};
+use eftb_api::{Action, Collect, Env, EnvError, EnvSpec, Params};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
@@ -34,6 +34,26 @@ struct Slot {
     env: Box<dyn Env>,
     actions: Vec<Action>,
     episode: u64,
+    /// Whether some agent of the current episode is done (its action is then the null one);
+    /// false in the usual case, where loading the actions asks no agent for its status.
+    some_done: bool,
+}
+
+impl Slot {
+    fn new(env: Box<dyn Env>, actions: Vec<Action>) -> Self {
+        Self {
+            env,
+            actions,
+            episode: 0,
+            some_done: false,
+        }
+    }
+
+    /// Read `some_done` off the agents' statuses (after a reset).
+    fn refresh_done(&mut self) {
+        let env = self.env.as_ref();
+        self.some_done = (0..env.n_agents()).any(|i| env.status(i).done());
+    }
 }
 
 /// Shapes, fixed at construction.
@@ -88,14 +108,6 @@ type CopyOut<'a> = (
 /// An error in copy `.0`.
 type CopyError = (usize, EnvError);
 
-/// Write every agent's observation of `env` into `out` (`[N, D]`, zero-padded).
-fn observe_all(env: &dyn Env, spec: &EnvSpec, d: usize, out: &mut [f32]) {
-    for (i, a) in spec.agents.iter().enumerate() {
-        let dim = a.observation.dim();
-        env.observe(i, &mut out[i * d..i * d + dim]);
-    }
-}
-
 /// Run `f` on the pool when there is one, else on rayon's global pool.
 fn run<R: Send>(pool: &Option<rayon::ThreadPool>, f: impl FnOnce() -> R + Send) -> R {
     match pool {
@@ -133,7 +145,7 @@ impl Inner {
         (e / (threads * 8)).max(1)
     }
 
-    fn reset(&mut self, spec: &EnvSpec, dims: Dims, seed: u64) -> Result<Vec<f32>, CopyError> {
+    fn reset(&mut self, dims: Dims, seed: u64) -> Result<Vec<f32>, CopyError> {
         let Dims { n, d, .. } = dims;
         self.seed = seed;
         let mut obs = vec![0.0f32; dims.e * n * d];
@@ -150,7 +162,8 @@ impl Inner {
                     if let Err(err) = slot.env.reset(episode_seed(seed, e as u64, 0)) {
                         return Some((e, err));
                     }
-                    observe_all(slot.env.as_ref(), spec, d, out);
+                    slot.refresh_done();
+                    slot.env.observe_all(d, out);
                     None
                 })
                 .min_by_key(|(e, _)| *e)
@@ -182,7 +195,7 @@ impl Inner {
         let sequential = self.sequential(dims.e);
         let one = |(e, slot): (usize, &mut Slot)| {
             for (i, act) in slot.actions.iter_mut().enumerate() {
-                if slot.env.status(i).done() {
+                if slot.some_done && slot.env.status(i).done() {
                     act.clone_from(&nulls[i]);
                     continue;
                 }
@@ -233,7 +246,7 @@ impl Inner {
     }
 
     /// Phase 2: step every copy, collect outputs, auto-reset finished copies.
-    fn step(&mut self, spec: &EnvSpec, dims: Dims) -> Result<Outputs, CopyError> {
+    fn step(&mut self, dims: Dims) -> Result<Outputs, CopyError> {
         let Dims { e: ne, n, d, k, .. } = dims;
         let mut out = Outputs {
             obs: vec![0.0; ne * n * d],
@@ -260,31 +273,31 @@ impl Inner {
             CopyOut<'_>,
         )| {
             let env = slot.env.as_mut();
-            if let Err(err) = env.step(&slot.actions) {
-                return Some((e, err));
-            }
-            // Every agent done is `Env::is_finished`, read off the statuses already fetched.
-            let mut finished = true;
-            for i in 0..n {
-                let c = env.reward_components(i);
-                let f = env.fixed_reward(i);
-                comp[i * k..(i + 1) * k].copy_from_slice(c);
-                fix[i] = f;
-                rew[i] = eftb_api::reward(&chr[i * k..(i + 1) * k], c, f);
-                let st = env.status(i);
-                term[i] = st.terminated;
-                trunc[i] = st.truncated;
-                finished &= st.done();
-            }
+            // The actions were checked in phase 1: one call steps and collects every agent's
+            // outputs (`Env::step_collect`; a backend's override skips the second check).
+            let out = Collect {
+                components: comp,
+                fixed: fix,
+                rewards: rew,
+                terminated: term,
+                truncated: trunc,
+            };
+            let finished = match env.step_collect(&slot.actions, chr, out) {
+                Ok(f) => f,
+                Err(err) => return Some((e, err)),
+            };
             if finished {
-                observe_all(env, spec, d, fin);
+                env.observe_all(d, fin);
                 slot.episode += 1;
                 *done = true;
                 if let Err(err) = env.reset(episode_seed(seed, e as u64, slot.episode)) {
                     return Some((e, err));
                 }
+                slot.refresh_done();
+            } else {
+                slot.some_done = term.iter().zip(trunc.iter()).any(|(a, b)| *a || *b);
             }
-            observe_all(env, spec, d, obs);
+            slot.env.observe_all(d, obs);
             None
         };
         // Copies `e0..` of the step, on the calling thread: their slots and output rows.
@@ -299,23 +312,27 @@ impl Inner {
                      fixed: &mut [f32],
                      final_obs: &mut [f32],
                      characters: &[f32]| {
-            slots
-                .iter_mut()
-                .zip(obs.chunks_mut(n * d))
-                .zip(rewards.chunks_mut(n))
-                .zip(terminated.chunks_mut(n))
-                .zip(truncated.chunks_mut(n))
-                .zip(done.iter_mut())
-                .zip(components.chunks_mut(n * k))
-                .zip(fixed.chunks_mut(n))
-                .zip(final_obs.chunks_mut(n * d))
-                .zip(characters.chunks(n * k))
-                .map(|(((((((((a, b), c), d), e), f), g), h), i), j)| {
-                    (a, b, c, d, e, f, g, h, i, j)
-                })
-                .enumerate()
-                .map(|(e, x)| (e0 + e, x))
-                .find_map(one)
+            // Indexed rather than a ten-way `zip`, whose iterator state did not fit in
+            // registers (8 % of a step's time in profiles).
+            let (nd, nk) = (n * d, n * k);
+            for (j, slot) in slots.iter_mut().enumerate() {
+                let x = (
+                    slot,
+                    &mut obs[j * nd..(j + 1) * nd],
+                    &mut rewards[j * n..(j + 1) * n],
+                    &mut terminated[j * n..(j + 1) * n],
+                    &mut truncated[j * n..(j + 1) * n],
+                    &mut done[j],
+                    &mut components[j * nk..(j + 1) * nk],
+                    &mut fixed[j * n..(j + 1) * n],
+                    &mut final_obs[j * nd..(j + 1) * nd],
+                    &characters[j * nk..(j + 1) * nk],
+                );
+                if let Some(err) = one((e0 + j, x)) {
+                    return Some(err);
+                }
+            }
+            None
         };
         if sequential || two_way {
             let res = if sequential {
@@ -485,20 +502,9 @@ impl VecEnvCore {
         // Copies are forks of the first one (built once; a fork is a plain clone).
         let mut slots = Vec::with_capacity(num_envs);
         for _ in 1..num_envs {
-            slots.push(Slot {
-                env: first.fork(),
-                actions: nulls.clone(),
-                episode: 0,
-            });
+            slots.push(Slot::new(first.fork(), nulls.clone()));
         }
-        slots.insert(
-            0,
-            Slot {
-                env: first,
-                actions: nulls.clone(),
-                episode: 0,
-            },
-        );
+        slots.insert(0, Slot::new(first, nulls.clone()));
         let characters = (0..num_envs)
             .flat_map(|_| spec.agents.iter().flat_map(|a| a.default_character.clone()))
             .collect();
@@ -553,10 +559,10 @@ impl VecEnvCore {
     fn reset<'py>(&self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyAny>> {
         let mut inner = self.lock(py)?;
         let seed = seed.unwrap_or(inner.seed);
-        let (spec, dims) = (&self.spec, self.dims);
+        let dims = self.dims;
         let inner_ref = &mut *inner;
         let obs = py
-            .detach(|| inner_ref.reset(spec, dims, seed))
+            .detach(|| inner_ref.reset(dims, seed))
             .map_err(|e| self.copy_err(py, e))?;
         self.array3(py, obs, dims.d)
     }
@@ -644,11 +650,11 @@ impl VecEnvCore {
         if !guard.ready {
             return Err(errors::to_py(py, &EnvError::NotReset, None));
         }
-        let (spec, nulls) = (&self.spec, &self.nulls);
+        let nulls = &self.nulls;
         let inner = &mut *guard;
         let res = py.detach(|| match inner.load_actions(dims, nulls, cont, disc) {
             Some(err) => Err(err),
-            None => inner.step(spec, dims),
+            None => inner.step(dims),
         });
         let out = res.map_err(|e| self.copy_err(py, e))?;
         drop(guard);

@@ -11,7 +11,7 @@
 //! A backend that cannot restore a state from JSON (the Python bridge) runs
 //! [`check_all_with`] with [`Checks::restorable`] off.
 
-use crate::{Action, Env, EnvError};
+use crate::{Action, Collect, Env, EnvError};
 
 /// What one agent sees after a step: observation, components, fixed term, terminated, truncated.
 pub type AgentSnapshot = (Vec<f32>, Vec<f32>, f32, bool, bool);
@@ -176,6 +176,99 @@ pub fn check_fork(env: &mut dyn Env, seed: u64, steps: usize) {
         forked, original,
         "a fork and its original diverged on the same actions"
     );
+}
+
+/// [`Env::step_collect`] and [`Env::observe_all`] give exactly what [`Env::step`] and the
+/// per-agent calls give (a backend's overrides included), over a whole episode, with a
+/// character per agent that is not its default.
+pub fn check_fused_calls(env: &mut dyn Env, seed: u64, steps: usize) {
+    let n = env.n_agents();
+    let k = env.spec().n_components();
+    let stride = env
+        .spec()
+        .agents
+        .iter()
+        .map(|a| a.observation.dim())
+        .max()
+        .unwrap_or(0)
+        + 1;
+    let characters: Vec<f32> = (0..n * k).map(|j| 0.25 + 0.5 * (j % 3) as f32).collect();
+    env.reset(seed).unwrap();
+    let mut fused = env.fork();
+    let mut rng = CheckRng::new(seed + 9);
+    for t in 0..steps {
+        let mut all = vec![f32::NAN; n * stride];
+        fused.observe_all(stride, &mut all);
+        for (i, a) in env.spec().agents.iter().enumerate() {
+            let mut o = vec![0.0; a.observation.dim()];
+            env.observe(i, &mut o);
+            let row = &all[i * stride..(i + 1) * stride];
+            assert_eq!(
+                &row[..o.len()],
+                &o[..],
+                "observe_all: agent {i} at step {t}"
+            );
+            assert!(
+                row[o.len()..].iter().all(|v| v.is_nan()),
+                "observe_all wrote past agent {i}'s observation"
+            );
+        }
+        if env.is_finished() {
+            break;
+        }
+        let a = random_actions(env, &mut rng);
+        env.step(&a).expect("a valid random action is accepted");
+        let (mut comp, mut fix, mut rew) = (vec![0.0; n * k], vec![0.0; n], vec![0.0; n]);
+        let (mut term, mut trunc) = (vec![false; n], vec![false; n]);
+        let finished = fused
+            .step_collect(
+                &a,
+                &characters,
+                Collect {
+                    components: &mut comp,
+                    fixed: &mut fix,
+                    rewards: &mut rew,
+                    terminated: &mut term,
+                    truncated: &mut trunc,
+                },
+            )
+            .expect("a checked action is accepted");
+        assert_eq!(
+            finished,
+            env.is_finished(),
+            "step_collect: finished at step {t}"
+        );
+        for i in 0..n {
+            let c = env.reward_components(i);
+            assert_eq!(
+                &comp[i * k..(i + 1) * k],
+                c,
+                "step_collect: components of agent {i}"
+            );
+            assert_eq!(
+                fix[i],
+                env.fixed_reward(i),
+                "step_collect: fixed term of agent {i}"
+            );
+            assert_eq!(
+                rew[i].to_bits(),
+                env.reward_with(i, &characters[i * k..(i + 1) * k])
+                    .to_bits(),
+                "step_collect: reward of agent {i}"
+            );
+            let st = env.status(i);
+            assert_eq!(
+                (term[i], trunc[i]),
+                (st.terminated, st.truncated),
+                "step_collect: status of agent {i}"
+            );
+        }
+        assert_eq!(
+            snapshot(fused.as_ref()),
+            snapshot(env),
+            "step_collect left another state at step {t}"
+        );
+    }
 }
 
 /// Bad actions are typed errors and change nothing.
@@ -471,6 +564,8 @@ pub fn check_all_with(env: &mut dyn Env, seed: u64, checks: Checks) {
         check_state_roundtrip(env, seed, steps);
     }
     check_fork(env, seed, steps);
+    let episode = env.spec().max_steps.min(200);
+    check_fused_calls(env, seed, episode);
     check_errors(env, seed);
     check_global_state(env, seed, steps);
     check_masks(env, seed, steps);

@@ -226,6 +226,20 @@ pub fn reward(character: &[f32], components: &[f32], fixed: f32) -> f32 {
         + fixed
 }
 
+/// Where [`Env::step_collect`] writes one step's per-agent outputs (agent-major; `K` reward
+/// components per agent).
+pub struct Collect<'a> {
+    /// `[N, K]`: every agent's reward components.
+    pub components: &'a mut [f32],
+    /// `[N]`: every agent's fixed reward term.
+    pub fixed: &'a mut [f32],
+    /// `[N]`: every agent's reward under its character ([`reward`]).
+    pub rewards: &'a mut [f32],
+    /// `[N]`: every agent's [`AgentStatus`].
+    pub terminated: &'a mut [bool],
+    pub truncated: &'a mut [bool],
+}
+
 /// The MA-POMDP contract. See the [crate docs](crate) for the rules and a worked example.
 pub trait Env: Send {
     /// The environment's agents, spaces, reward components and parameters.
@@ -395,6 +409,47 @@ pub trait Env: Send {
     fn default_reward(&self, agent: usize) -> f32 {
         let c = &self.spec().agents[agent].default_character;
         reward(c, self.reward_components(agent), self.fixed_reward(agent))
+    }
+
+    /// Every agent's observation at once: agent `i`'s into the first `observation.dim()`
+    /// entries of `out[i * stride..(i + 1) * stride]` (the rest of its row untouched). The
+    /// default calls [`Env::observe`] per agent; a backend may override it to write them in one
+    /// pass (a vectorised caller makes one call per copy instead of one per agent).
+    fn observe_all(&self, stride: usize, out: &mut [f32]) {
+        for (i, a) in self.spec().agents.iter().enumerate() {
+            let dim = a.observation.dim();
+            self.observe(i, &mut out[i * stride..i * stride + dim]);
+        }
+    }
+
+    /// [`Env::step`] for a joint action that [`Env::check_actions`] has already accepted, then
+    /// every agent's reward components, fixed term, reward under its character (`characters`,
+    /// `[N, K]`) and status into `out`; returns whether every agent is now done
+    /// ([`Env::is_finished`]). The default makes exactly those calls; a backend may override it
+    /// to skip the second check of the actions and the per-agent calls (what a vectorised
+    /// caller does per copy and step). The results are the same either way. Actions that were
+    /// not checked may make an override panic, never misbehave otherwise.
+    fn step_collect(
+        &mut self,
+        actions: &[Action],
+        characters: &[f32],
+        out: Collect<'_>,
+    ) -> Result<bool, EnvError> {
+        self.step(actions)?;
+        let k = self.spec().n_components();
+        let mut finished = true;
+        for i in 0..self.n_agents() {
+            let c = self.reward_components(i);
+            let f = self.fixed_reward(i);
+            out.components[i * k..(i + 1) * k].copy_from_slice(c);
+            out.fixed[i] = f;
+            out.rewards[i] = reward(&characters[i * k..(i + 1) * k], c, f);
+            let st = self.status(i);
+            out.terminated[i] = st.terminated;
+            out.truncated[i] = st.truncated;
+            finished &= st.done();
+        }
+        Ok(finished)
     }
 
     /// Check a joint action against the spaces, without stepping.

@@ -177,6 +177,25 @@ pub fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     dist2(a, b).sqrt()
 }
 
+/// `dist(a, b) < limit` for a `limit > 0`, the same answer for every input, with the square
+/// root taken only when the squared distance is within a relative 1e-14 of `limit^2`. Why it
+/// is exact: `l2 = limit * limit` is within a relative 2^-53 of `limit^2`, and the scaled bounds
+/// within another 2^-53; a squared distance below the lower bound has its true root more than
+/// 4e-15 (over ten ulps) below `limit`, so its correctly rounded square root is below `limit`
+/// too, and symmetrically above the upper bound. NaN compares false either way.
+#[inline]
+pub fn closer_than(a: [f64; 2], b: [f64; 2], limit: f64) -> bool {
+    let d2 = dist2(a, b);
+    let l2 = limit * limit;
+    if d2 < l2 * (1.0 - 1e-14) {
+        return true;
+    }
+    if d2 > l2 * (1.0 + 1e-14) {
+        return false;
+    }
+    d2.sqrt() < limit
+}
+
 /// The squared distance `dx * dx + dy * dy` (the radicand of [`dist`]).
 #[inline]
 pub fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -201,6 +220,34 @@ mod tests {
         }
         assert_eq!(logaddexp0(-800.0), 0.0);
         assert_eq!(logaddexp0(800.0), 800.0);
+    }
+
+    #[test]
+    fn closer_than_is_the_square_root_comparison() {
+        // Points on and within a few ulps of the circle, and far from it.
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut unit = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut near = 0;
+        for _ in 0..200_000 {
+            let limit = 0.05 + unit();
+            let angle = std::f64::consts::TAU * unit();
+            let r = limit * (1.0 + (unit() - 0.5) * if unit() < 0.5 { 1e-13 } else { 0.5 });
+            let a = [unit() - 0.5, unit() - 0.5];
+            let b = [a[0] + r * angle.cos(), a[1] + r * angle.sin()];
+            let want = dist(a, b) < limit;
+            assert_eq!(closer_than(a, b, limit), want, "{a:?} {b:?} {limit}");
+            near += usize::from((dist(a, b) - limit).abs() < 1e-12 * limit);
+        }
+        assert!(near > 1000, "the boundary was exercised: {near}");
+        assert!(!closer_than([f64::NAN, 0.0], [0.0, 0.0], 1.0));
+        assert!(!closer_than([f64::INFINITY, 0.0], [0.0, 0.0], 1.0));
+        // Exactly on the circle: not closer.
+        assert!(!closer_than([0.0, 0.0], [0.3, 0.0], 0.3));
     }
 
     #[test]

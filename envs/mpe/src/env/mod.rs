@@ -3,7 +3,8 @@
 //! metrics in [`rewards`].
 
 use eftb_api::{
-    Action, ActionSpace, AgentSpec, AgentStatus, BoxSpace, DiscreteSpace, Env, EnvError, EnvSpec,
+    Action, ActionSpace, AgentSpec, AgentStatus, BoxSpace, Collect, DiscreteSpace, Env, EnvError,
+    EnvSpec,
 };
 use serde::Deserialize;
 
@@ -277,16 +278,39 @@ impl MpeEnv {
             u[0] += (c[2] - c[1]) as f64;
             u[1] += (c[4] - c[3]) as f64;
         } else {
-            match a.discrete {
-                Some(1) => u[0] = -1.0,
-                Some(2) => u[0] = 1.0,
-                Some(3) => u[1] = -1.0,
-                Some(4) => u[1] = 1.0,
-                _ => {}
+            // `[no_action, left, right, down, up]`, looked up rather than branched on: random
+            // choices made the branch unpredictable.
+            const MOVES: [[f64; 2]; ACTION_DIM] =
+                [[0.0, 0.0], [-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]];
+            if let Some(m) = a.discrete.and_then(|d| MOVES.get(usize::try_from(d).ok()?)) {
+                u = *m;
             }
         }
         let s = self.layout.agents[agent].sensitivity;
         [u[0] * s, u[1] * s]
+    }
+
+    /// Whether a step may be taken now.
+    #[inline]
+    fn check_steppable(&self) -> Result<(), EnvError> {
+        if !self.ready {
+            return Err(EnvError::NotReset);
+        }
+        if self.steps >= self.cfg.max_cycles {
+            return Err(EnvError::EpisodeFinished);
+        }
+        Ok(())
+    }
+
+    /// One step with checked actions: the action forces, the physics, the rewards.
+    #[inline]
+    fn advance(&mut self, actions: &[Action]) {
+        for (i, a) in actions.iter().enumerate() {
+            self.force[i] = self.action_force(i, a);
+        }
+        world::step(&self.layout, &mut self.pos, &mut self.vel, &mut self.force);
+        self.steps += 1;
+        self.compute_rewards();
     }
 
     /// Draw mpe2's initial state from `rng` (`Scenario.reset_world`).
@@ -365,20 +389,44 @@ impl Env for MpeEnv {
     }
 
     fn step(&mut self, actions: &[Action]) -> Result<(), EnvError> {
-        if !self.ready {
-            return Err(EnvError::NotReset);
-        }
-        if self.steps >= self.cfg.max_cycles {
-            return Err(EnvError::EpisodeFinished);
-        }
+        self.check_steppable()?;
         self.check_actions(actions)?;
-        for (i, a) in actions.iter().enumerate() {
-            self.force[i] = self.action_force(i, a);
-        }
-        world::step(&self.layout, &mut self.pos, &mut self.vel, &mut self.force);
-        self.steps += 1;
-        self.compute_rewards();
+        self.advance(actions);
         Ok(())
+    }
+
+    /// One pass: the step without the second check of the actions, then the components
+    /// (every fixed term is 0) and statuses (every agent is truncated together).
+    fn step_collect(
+        &mut self,
+        actions: &[Action],
+        characters: &[f32],
+        out: Collect<'_>,
+    ) -> Result<bool, EnvError> {
+        self.check_steppable()?;
+        debug_assert!(self.check_actions(actions).is_ok());
+        self.advance(actions);
+        out.components.copy_from_slice(&self.components);
+        out.fixed.fill(0.0);
+        for ((r, c), comps) in out
+            .rewards
+            .iter_mut()
+            .zip(characters.chunks_exact(2))
+            .zip(self.components.chunks_exact(2))
+        {
+            *r = eftb_api::reward(c, comps, 0.0);
+        }
+        let finished = self.steps >= self.cfg.max_cycles;
+        out.terminated.fill(false);
+        out.truncated.fill(finished);
+        Ok(finished)
+    }
+
+    fn observe_all(&self, stride: usize, out: &mut [f32]) {
+        for (i, a) in self.spec.agents.iter().enumerate() {
+            let dim = a.observation.dim();
+            self.observe(i, &mut out[i * stride..i * stride + dim]);
+        }
     }
 
     /// The contract's check, with a fast path for the usual well-formed joint action (every

@@ -1,7 +1,7 @@
 //! mpe2's rewards as reward components, and the episode metrics that count the same contacts.
 
 use super::{Kind, MpeEnv};
-use crate::world::{dist, dist2};
+use crate::world::{closer_than, dist, dist2};
 
 /// simple_spread: a landmark is occupied when an agent is within this distance of it (mpe2's
 /// `benchmark_data`).
@@ -19,7 +19,11 @@ fn bound(x: f64) -> f64 {
 
 impl MpeEnv {
     fn is_collision(&self, a: usize, b: usize) -> bool {
-        dist(self.pos[a], self.pos[b]) < self.layout.agents[a].size + self.layout.agents[b].size
+        closer_than(
+            self.pos[a],
+            self.pos[b],
+            self.layout.agents[a].size + self.layout.agents[b].size,
+        )
     }
 
     /// Each agent's reward components on the current state.
@@ -53,7 +57,7 @@ impl MpeEnv {
                 }
                 for i in 0..na {
                     for j in i + 1..na {
-                        if dist(agents[j], agents[i]) < sizes[j].size + sizes[i].size {
+                        if closer_than(agents[j], agents[i], sizes[j].size + sizes[i].size) {
                             self.components[2 * i + 1] -= 1.0;
                             self.components[2 * j + 1] -= 1.0;
                             touching += 1;
