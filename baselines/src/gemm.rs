@@ -86,11 +86,7 @@ pub(crate) fn gemm(
     }
     PACKED_B.with(|cell| {
         let mut packed = cell.borrow_mut();
-        packed.clear();
-        packed.reserve(k * n);
-        for p in 0..k {
-            packed.extend((0..n).map(|j| b[p * rsb + j * csb]));
-        }
+        pack_b(b, k, n, rsb, csb, &mut packed);
         let mats = Mats {
             b: packed.as_ptr(),
             rsb: n,
@@ -100,6 +96,39 @@ pub(crate) fn gemm(
         // SAFETY: `packed` is `k x n` row-major; A and C are bounded by the asserts above.
         unsafe { dispatch(m, k, n, mats) };
     });
+}
+
+/// `out = B` row-major (`out[p * n + j] = b[p * rsb + j * csb]`), `k x n`. The usual case is the
+/// forward pass's `W^T` (`rsb = 1`: `B`'s columns are contiguous), a transpose, done in 8 x 8
+/// blocks in registers where the CPU has AVX (it was a tenth of a training step's time one
+/// element at a time). An exact copy either way.
+fn pack_b(b: &[f32], k: usize, n: usize, rsb: usize, csb: usize, out: &mut Vec<f32>) {
+    out.clear();
+    out.resize(k * n, 0.0);
+    if k == 0 || n == 0 {
+        return;
+    }
+    assert!(
+        b.len() > (k - 1) * rsb + (n - 1) * csb,
+        "pack_b: B too short"
+    );
+    let (mut kb, mut nb) = (0, 0);
+    #[cfg(target_arch = "x86_64")]
+    {
+        if rsb == 1 && std::is_x86_feature_detected!("avx") {
+            (kb, nb) = (k / 8 * 8, n / 8 * 8);
+            // SAFETY: the assert bounds every read (`p < kb <= k`, `j < nb <= n`); writes are
+            // inside `out`, `k x n`.
+            unsafe { avx2::transpose_blocks(b, csb, kb, nb, n, out) };
+        }
+    }
+    // What the blocks did not cover: every row past `kb`, every column past `nb`.
+    for p in 0..k {
+        let j0 = if p < kb { nb } else { 0 };
+        for j in j0..n {
+            out[p * n + j] = b[p * rsb + j * csb];
+        }
+    }
 }
 
 /// The three operands as raw pointers with their strides, and `beta`.
@@ -259,6 +288,55 @@ mod avx2 {
     use super::Mats;
     use std::arch::x86_64::*;
 
+    /// `out[p * n + j] = b[j * csb + p]` for `p < kb`, `j < nb` (both multiples of 8), by 8 x 8
+    /// blocks: eight rows of `B^T` loaded, transposed in registers, stored as eight rows of `B`.
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn transpose_blocks(
+        b: &[f32],
+        csb: usize,
+        kb: usize,
+        nb: usize,
+        n: usize,
+        out: &mut [f32],
+    ) {
+        let (src, dst) = (b.as_ptr(), out.as_mut_ptr());
+        for j0 in (0..nb).step_by(8) {
+            for p0 in (0..kb).step_by(8) {
+                let r: [__m256; 8] =
+                    std::array::from_fn(|r| _mm256_loadu_ps(src.add((j0 + r) * csb + p0)));
+                let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+                let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+                let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+                let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+                let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+                let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+                let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+                let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+                let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+                let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+                let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+                let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+                let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+                let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+                let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+                let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+                let rows = [
+                    _mm256_permute2f128_ps::<0x20>(u0, u4),
+                    _mm256_permute2f128_ps::<0x20>(u1, u5),
+                    _mm256_permute2f128_ps::<0x20>(u2, u6),
+                    _mm256_permute2f128_ps::<0x20>(u3, u7),
+                    _mm256_permute2f128_ps::<0x31>(u0, u4),
+                    _mm256_permute2f128_ps::<0x31>(u1, u5),
+                    _mm256_permute2f128_ps::<0x31>(u2, u6),
+                    _mm256_permute2f128_ps::<0x31>(u3, u7),
+                ];
+                for (q, row) in rows.iter().enumerate() {
+                    _mm256_storeu_ps(dst.add((p0 + q) * n + j0), *row);
+                }
+            }
+        }
+    }
+
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn kernel_strided(m: usize, k: usize, n: usize, x: Mats) {
         super::kernel::<false>(m, k, n, x)
@@ -349,7 +427,7 @@ mod avx2 {
 
 #[cfg(test)]
 mod tests {
-    use super::{gemm, Add};
+    use super::{gemm, pack_b, Add};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -426,6 +504,34 @@ mod tests {
             }
         }
         assert_eq!(cases, 13 * 6 * 13 * 8 * 3);
+    }
+
+    #[test]
+    fn packing_copies_b_exactly() {
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        for &(k, n) in &[
+            (19, 64),
+            (64, 64),
+            (17, 64),
+            (64, 1),
+            (9, 15),
+            (8, 8),
+            (3, 130),
+            (130, 9),
+        ] {
+            for (rsb, csb) in [(1, k), (n, 1), (2, 2 * k)] {
+                let b: Vec<f32> = (0..(k - 1) * rsb + (n - 1) * csb + 1)
+                    .map(|_| rng.gen_range(-1.0..1.0))
+                    .collect();
+                let mut out = vec![f32::NAN; 3];
+                pack_b(&b, k, n, rsb, csb, &mut out);
+                let want: Vec<f32> = (0..k)
+                    .flat_map(|p| (0..n).map(move |j| (p, j)))
+                    .map(|(p, j)| b[p * rsb + j * csb])
+                    .collect();
+                assert_eq!(out, want, "k {k} n {n} rsb {rsb} csb {csb}");
+            }
+        }
     }
 
     #[test]
