@@ -30,6 +30,7 @@ pub mod learner;
 pub mod maddpg;
 pub mod mappo;
 pub mod nn;
+pub mod pair;
 pub mod policy;
 pub mod qmix;
 pub mod registry;
