@@ -19,8 +19,12 @@
 //!   loop), [`runner`] (the one episode loop, characters and societies), [`config`]
 //!   (`--config KEY=VALUE` over an algorithm's defaults) and [`registry`] (name -> learner).
 //!
+//! * [`pair`]: the two-core fork-join a TD3 update and the environment step beside it run on
+//!   (the idle side spins between joins instead of sleeping).
+//!
 //! Everything is deterministic from its seed (on any number of rayon threads) and uses no thread
-//! pool of its own.
+//! pool of its own: rayon's global pool, and [`pair`]'s one partner thread, started at its first
+//! join.
 
 pub mod adam;
 pub mod character;

@@ -13,8 +13,9 @@
 //! Nesting works as in rayon: a thread waiting for its posted half runs whatever half is posted
 //! meanwhile (the other thread's nested joins), so both cores stay in use through a join inside a
 //! join. When the slot is taken (several threads joining at once), the half runs on the caller.
-//! On one thread (`rayon::current_num_threads() == 1`, e.g. `RAYON_NUM_THREADS=1`) both halves
-//! run on the caller. Whichever thread runs a half runs the same code on the same data, so
+//! [`join_if_parallel`] is [`join`] where rayon's pool has two threads or more and both halves on
+//! the caller where it has one (`RAYON_NUM_THREADS=1`): what training uses, so that the thread
+//! count a user sets holds. Whichever thread runs a half runs the same code on the same data, so
 //! results never depend on who took it.
 
 use std::cell::UnsafeCell;
@@ -26,6 +27,11 @@ use std::time::{Duration, Instant};
 
 /// How long the partner spins after its last job before it parks.
 pub const SPIN: Duration = Duration::from_millis(2);
+
+/// A spinning thread yields its core every this many turns (some tens of microseconds), so that
+/// on a loaded machine the thread it waits for (or any other) gets to run instead of waiting out
+/// a time slice. (Every 128 turns was measurably slower on an idle machine.)
+const YIELD_EVERY: u32 = 1024;
 
 /// A posted half as any thread sees it: how to run it, and whether it has finished.
 struct Header {
@@ -90,6 +96,9 @@ fn serve(s: &'static Shared) -> ! {
         }
         std::hint::spin_loop();
         spins = spins.wrapping_add(1);
+        if spins % YIELD_EVERY == 0 {
+            std::thread::yield_now();
+        }
         if spins % 1024 == 0 && last.elapsed() > SPIN {
             s.parked.store(true, Ordering::SeqCst);
             if s.slot.load(Ordering::SeqCst).is_null() {
@@ -121,9 +130,8 @@ unsafe fn run_job<B: FnOnce() -> RB, RB>(h: *const Header) {
     job.header.done.store(true, Ordering::Release);
 }
 
-/// Run `a` and `b`, `b` on the other core where it is free, and return both results.
-/// Either half's panic is raised here once both have finished.
-pub fn join<A, B, RA, RB>(a: A, b: B) -> (RA, RB)
+/// [`join`] where rayon's global pool has two threads or more, else `(a(), b())`.
+pub fn join_if_parallel<A, B, RA, RB>(a: A, b: B) -> (RA, RB)
 where
     A: FnOnce() -> RA + Send,
     B: FnOnce() -> RB + Send,
@@ -133,6 +141,18 @@ where
     if rayon::current_num_threads() < 2 {
         return (a(), b());
     }
+    join(a, b)
+}
+
+/// Run `a` and `b`, `b` on the other core where it is free, and return both results.
+/// Either half's panic is raised here once both have finished.
+pub fn join<A, B, RA, RB>(a: A, b: B) -> (RA, RB)
+where
+    A: FnOnce() -> RA + Send,
+    B: FnOnce() -> RB + Send,
+    RA: Send,
+    RB: Send,
+{
     let s = shared();
     let job = Job::<B, RB> {
         header: Header {
@@ -170,9 +190,14 @@ where
         unsafe { run_job::<B, RB>(h) };
     } else {
         // Taken: help with whatever is posted meanwhile until it is done.
+        let mut spins = 0u32;
         while !job.header.done.load(Ordering::Acquire) {
             if !run_posted(s) {
                 std::hint::spin_loop();
+                spins = spins.wrapping_add(1);
+                if spins % YIELD_EVERY == 0 {
+                    std::thread::yield_now();
+                }
             }
         }
     }

@@ -471,7 +471,7 @@ impl EpisodeAgent for Td3 {
         if self.pending.is_empty() {
             return step_env();
         }
-        let (stepped, ()) = crate::pair::join(step_env, || self.run_pending());
+        let (stepped, ()) = crate::pair::join_if_parallel(step_env, || self.run_pending());
         stepped
     }
 

@@ -4,11 +4,11 @@
 //!
 //! The twin critics are independent of each other once the targets are known, so the target
 //! actor (on the two halves of the batch), then the two target critics, then the two critic
-//! steps run as the two halves of `crate::pair::join` (rayon's join woke a sleeping worker
-//! through the kernel each time); on a policy step the actor's step through the updated first
-//! critic follows, on the two halves of the batch side by side, its gradient being the first
-//! half's plus the second's. Every random draw happens before a split, each half
-//! writes only its own networks and buffers, and every sum is taken in an order fixed by the
+//! steps run as the two halves of a join (`pair::join_if_parallel`: rayon's join woke a sleeping
+//! worker through the kernel each time); on a policy step the actor's step through the updated
+//! first critic follows, on the two halves of the batch side by side, its gradient being the
+//! first half's plus the second's. Every random draw happens before a split, each half writes
+//! only its own networks and buffers, and every sum is taken in an order fixed by the
 //! arithmetic, not by the threads: the result is the same bit for bit on one thread or two.
 
 use rand_chacha::ChaCha8Rng;
@@ -18,6 +18,7 @@ use super::{Td3Config, Team};
 use crate::adam::Adam;
 use crate::character::CharacterSpace;
 use crate::nn::{mse_loss, Mlp, MlpCache};
+use crate::pair::join_if_parallel;
 
 /// Update `team` (whose actor is `actor`) from one minibatch; `index` is this update's number
 /// (1-based) for the policy delay. Returns `(critic loss, actor loss if the actor moved)`.
@@ -76,7 +77,7 @@ pub(super) fn update(
     let h = if bs >= 4 { bs / 2 } else { bs };
     let (lo, hi) = batch.next_obs.split_at(h * row);
     let cache_half = &mut work.cache_half;
-    let (a_lo, a_hi) = crate::pair::join(
+    let (a_lo, a_hi) = join_if_parallel(
         || actor_target.forward(lo, h, cache_a),
         || (bs > h).then(|| actor_target.forward(hi, bs - h, cache_half)),
     );
@@ -98,7 +99,7 @@ pub(super) fn update(
         let [ct1, ct2] = &*critic_targets;
         let [c1, c2] = &mut *cache_q;
         let x = &*xbuf;
-        let (qt1, qt2) = crate::pair::join(|| ct1.forward(x, bs, c1), || ct2.forward(x, bs, c2));
+        let (qt1, qt2) = join_if_parallel(|| ct1.forward(x, bs, c1), || ct2.forward(x, bs, c2));
         work.target.clear();
         work.target.extend(
             (0..bs).map(|r| batch.reward[r] + gamma * batch.not_done[r] * qt1[r].min(qt2[r])),
@@ -121,7 +122,7 @@ pub(super) fn update(
     let [g1, g2] = grad_q;
     let [d1, d2] = dbuf;
     let (x, target) = (&*xbuf, &*work.target);
-    let (l1, l2) = crate::pair::join(
+    let (l1, l2) = join_if_parallel(
         || critic_step(q1, o1, x, bs, target, c1, d1, g1),
         || critic_step(q2, o2, x, bs, target, c2, d2, g2),
     );
@@ -132,7 +133,7 @@ pub(super) fn update(
         let (q1, actor_ref) = (&*q1, &*actor);
         let [lo, hi] = &mut work.actor_halves;
         let (obs_lo, obs_hi) = batch.obs.split_at(h * row);
-        let (s_lo, s_hi) = crate::pair::join(
+        let (s_lo, s_hi) = join_if_parallel(
             || actor_half(actor_ref, q1, obs_lo, h, bs, lo),
             || (bs > h).then(|| actor_half(actor_ref, q1, obs_hi, bs - h, bs, hi)),
         );
