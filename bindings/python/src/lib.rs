@@ -14,7 +14,6 @@
 
 mod core;
 mod errors;
-mod pair;
 mod vec;
 
 use pyo3::prelude::*;
