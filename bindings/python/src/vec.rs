@@ -250,8 +250,16 @@ impl Inner {
     /// Phase 2: step every copy, collect outputs, auto-reset finished copies.
     fn step(&mut self, dims: Dims) -> Result<Outputs, CopyError> {
         let Dims { e: ne, n, d, k, .. } = dims;
+        let sequential = self.sequential(ne);
+        let two_way = self.two_way() && !sequential;
+        // On two threads each half zeroes its own part of the observations (the largest
+        // output) beside the other instead of one serial memset before the split.
+        let mut obs = Vec::with_capacity(ne * n * d);
+        if !two_way {
+            obs.resize(ne * n * d, 0.0);
+        }
         let mut out = Outputs {
-            obs: vec![0.0; ne * n * d],
+            obs,
             rewards: vec![0.0; ne * n],
             terminated: vec![false; ne * n],
             truncated: vec![false; ne * n],
@@ -259,8 +267,6 @@ impl Inner {
         };
         let seed = self.seed;
         let min_len = self.min_len(ne);
-        let sequential = self.sequential(ne);
-        let two_way = self.two_way();
         let Inner {
             slots,
             pool,
@@ -356,7 +362,7 @@ impl Inner {
                 // partner (`pair`); the lower copy's error wins, as in the other paths.
                 let h = ne / 2;
                 let (s0, s1) = slots.split_at_mut(h);
-                let (o0, o1) = out.obs.split_at_mut(h * n * d);
+                let (o0, o1) = out.obs.spare_capacity_mut()[..ne * n * d].split_at_mut(h * n * d);
                 let (r0, r1) = out.rewards.split_at_mut(h * n);
                 let (t0, t1) = out.terminated.split_at_mut(h * n);
                 let (u0, u1) = out.truncated.split_at_mut(h * n);
@@ -366,9 +372,12 @@ impl Inner {
                 let (x0, x1) = final_obs.split_at_mut(h * n * d);
                 let (h0, h1) = characters.split_at(h * n * k);
                 let (a, b) = pair::join(
-                    || range(0, s0, o0, r0, t0, u0, d0, c0, f0, x0, h0),
-                    || range(h, s1, o1, r1, t1, u1, d1, c1, f1, x1, h1),
+                    || range(0, s0, zeroed(o0), r0, t0, u0, d0, c0, f0, x0, h0),
+                    || range(h, s1, zeroed(o1), r1, t1, u1, d1, c1, f1, x1, h1),
                 );
+                // SAFETY: both halves zeroed their part (`zeroed`), so every element of the
+                // first `ne * n * d` is initialised.
+                unsafe { out.obs.set_len(ne * n * d) };
                 a.or(b)
             };
             return match res {
@@ -401,6 +410,13 @@ impl Inner {
             None => Ok(out),
         }
     }
+}
+
+/// `s` set to zeros, as the initialised slice it now is.
+fn zeroed(s: &mut [std::mem::MaybeUninit<f32>]) -> &mut [f32] {
+    s.fill(std::mem::MaybeUninit::new(0.0));
+    // SAFETY: every element was just written; `MaybeUninit<f32>` has `f32`'s layout.
+    unsafe { &mut *(s as *mut [std::mem::MaybeUninit<f32>] as *mut [f32]) }
 }
 
 /// Many copies of one environment. Internal: use `eftb.VecEnv`.
