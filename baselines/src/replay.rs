@@ -421,25 +421,13 @@ mod tests {
             .unwrap();
         assert_eq!(back.rows, buf.rows);
         assert_eq!((back.len, back.next), (buf.len, buf.next));
-        let (mut b1, mut b2) = (Batch::default(), Batch::default());
-        buf.sample(
-            64,
-            &mut ChaCha8Rng::seed_from_u64(9),
-            true,
-            0.0,
-            None,
-            None,
-            &mut b1,
-        );
-        back.sample(
-            64,
-            &mut ChaCha8Rng::seed_from_u64(9),
-            true,
-            0.0,
-            None,
-            None,
-            &mut b2,
-        );
+        let draw = |b: &ReplayBuffer| {
+            let mut batch = Batch::default();
+            let mut rng = ChaCha8Rng::seed_from_u64(9);
+            b.sample(64, &mut rng, true, 0.0, None, None, &mut batch);
+            batch
+        };
+        let (b1, b2) = (draw(&buf), draw(&back));
         assert_eq!(
             (b1.obs, b1.reward, b1.not_done),
             (b2.obs, b2.reward, b2.not_done)
