@@ -2,7 +2,9 @@
 //!
 //! * [`nn`]: a small hand-written f32 MLP (linear, ReLU, tanh) with forward, backward (including
 //!   the gradient with respect to the input), seeded initialisation, soft target updates and
-//!   save/load; [`adam`]: the Adam optimiser over a flat parameter vector.
+//!   save/load; [`nn_jacobian`]: the input Jacobian's squared row norms and their exact gradient
+//!   (second derivatives through the MLP), for the errors-in-variables likelihood; [`adam`]: the
+//!   Adam optimiser over a flat parameter vector.
 //! * [`character`]: character spaces given as data (box, union of boxes, finite set), sampling
 //!   and projection.
 //! * [`replay`]: a replay buffer that stores reward components, so a sampled reward is formed from
@@ -34,6 +36,7 @@ pub mod learner;
 pub mod maddpg;
 pub mod mappo;
 pub mod nn;
+pub mod nn_jacobian;
 pub mod pair;
 pub mod policy;
 pub mod qmix;

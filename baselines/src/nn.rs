@@ -32,7 +32,7 @@ impl Activation {
 
     /// Derivative expressed through the activation's output `y`.
     #[inline]
-    fn deriv_from_output(self, y: f32) -> f32 {
+    pub(crate) fn deriv_from_output(self, y: f32) -> f32 {
         match self {
             Activation::Identity => 1.0,
             Activation::Relu => {
@@ -43,6 +43,16 @@ impl Activation {
                 }
             }
             Activation::Tanh => 1.0 - y * y,
+        }
+    }
+
+    /// Second derivative expressed through the activation's output `y` (0 for ReLU, whose
+    /// derivative is piecewise constant: the almost-everywhere derivative).
+    #[inline]
+    pub(crate) fn second_deriv_from_output(self, y: f32) -> f32 {
+        match self {
+            Activation::Identity | Activation::Relu => 0.0,
+            Activation::Tanh => -2.0 * y * (1.0 - y * y),
         }
     }
 }
@@ -62,9 +72,9 @@ pub struct Mlp {
 /// size to avoid allocations.
 #[derive(Clone, Debug, Default)]
 pub struct MlpCache {
-    batch: usize,
+    pub(crate) batch: usize,
     /// `acts[0]` is the input, `acts[l + 1]` the output of layer `l` after its activation.
-    acts: Vec<Vec<f32>>,
+    pub(crate) acts: Vec<Vec<f32>>,
     /// Gradient buffers for the backward pass (two ping-pong buffers).
     delta: Vec<f32>,
     delta_prev: Vec<f32>,
@@ -132,7 +142,7 @@ impl Mlp {
     }
 
     /// Offsets of layer `l`'s weights and biases in [`Mlp::params`].
-    fn layer_offsets(&self, l: usize) -> (usize, usize) {
+    pub(crate) fn layer_offsets(&self, l: usize) -> (usize, usize) {
         let mut off = 0;
         for w in self.sizes.windows(2).take(l) {
             off += w[0] * w[1] + w[1];
@@ -140,7 +150,7 @@ impl Mlp {
         (off, off + self.sizes[l] * self.sizes[l + 1])
     }
 
-    fn act(&self, l: usize) -> Activation {
+    pub(crate) fn act(&self, l: usize) -> Activation {
         if l + 1 == self.n_layers() {
             self.output
         } else {
