@@ -187,4 +187,27 @@ pub trait CharacterModel: Sync {
         sigma: f32,
         discrete_weight: f32,
     ) -> Result<Box<dyn Likelihood + 'a>, String>;
+
+    /// The errors-in-variables likelihood of `traj` for observations seen through Gaussian noise
+    /// of std `obs_noise` (per value): as [`CharacterModel::likelihood`], but continuous action
+    /// dimension `d` has variance `sigma^2 + obs_noise^2 |d mu_d / d o|^2` at each step (`mu` the
+    /// policy's continuous output, `o` the observation; the diagonal only, no covariance between
+    /// action dimensions), and the gradient with respect to the character includes how that
+    /// variance moves with it. The discrete part is scored as by
+    /// [`CharacterModel::likelihood`]. With `obs_noise = 0` it equals
+    /// [`CharacterModel::likelihood`] bit for bit.
+    ///
+    /// The default refuses: a model must give the Jacobian of its actions with respect to the
+    /// observation, and its derivative with respect to the character, to offer it.
+    fn likelihood_eiv<'a>(
+        &'a self,
+        agent: usize,
+        traj: &'a Trajectory,
+        sigma: f32,
+        discrete_weight: f32,
+        obs_noise: f32,
+    ) -> Result<Box<dyn Likelihood + 'a>, String> {
+        let _ = (agent, traj, sigma, discrete_weight, obs_noise);
+        Err("this policy does not give the Jacobian of its actions with respect to the observation (d mu / d o), which the errors-in-variables likelihood needs; use the default likelihood".into())
+    }
 }

@@ -7,6 +7,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::nn::{Mlp, MlpCache};
+use crate::nn_jacobian::JacobianCache;
 use crate::policy::{CharacterModel, Likelihood, Policy, Scratch, Trajectory};
 
 /// The paper's post-processor `g(x, W) = clamp(floor((2W+1)/(2W) (x + W/(2W+1))), -W, W)` for a
@@ -271,6 +272,26 @@ impl CharacterModel for Td3Policy {
             discrete_weight,
         )?))
     }
+
+    fn likelihood_eiv<'a>(
+        &'a self,
+        agent: usize,
+        traj: &'a Trajectory,
+        sigma: f32,
+        discrete_weight: f32,
+        obs_noise: f32,
+    ) -> Result<Box<dyn Likelihood + 'a>, String> {
+        if agent >= self.team_of.len() {
+            return Err(format!(
+                "agent {agent}: the policy acts for agents 0..{}",
+                self.team_of.len()
+            ));
+        }
+        Ok(Box::new(
+            ActorLikelihood::new(self.actor_of(agent), agent, traj, sigma, discrete_weight)?
+                .with_obs_noise(obs_noise)?,
+        ))
+    }
 }
 
 /// The inference objective of one agent's trajectory under a TD3 actor:
@@ -279,6 +300,16 @@ impl CharacterModel for Td3Policy {
 /// `pen_t = w |x*_t - abar_t(o_t; c)|` counts only when `g(abar_t) != a^d_t` (`abar` the
 /// proto-action, `x*` the centre of the observed value's bin). The whole trajectory is one batch
 /// through the actor; the gradient with respect to `c` is the sum of the actor's input gradients.
+///
+/// With an observation noise `s > 0` ([`ActorLikelihood::with_obs_noise`], the
+/// errors-in-variables likelihood) the variance of continuous dimension `j` at step `t` is
+/// `V_tj = s_a^2 + s^2 q_tj`, `q_tj = |d mu_j / d o (o_t; c)|^2` (the observation's inputs only,
+/// not the id or the character; no covariance between action dimensions), and the Gaussian
+/// term is `ln N(a; mu, V) = -0.5 ln(2 pi V) - (a - mu)^2 / (2 V)`. Its gradient is exact:
+/// `d/dc = sum [ (a - mu)/V d mu/dc + s^2 ((a - mu)^2 - V) / (2 V^2) d q/dc ]`, the second term
+/// by the second-order pass of [`crate::nn_jacobian`] (for a ReLU actor, `q` depends on `c`
+/// through the tanh output inside each activation pattern; the jumps between patterns have no
+/// derivative and are not followed).
 pub struct ActorLikelihood<'a> {
     actor: &'a TeamActor,
     traj: &'a Trajectory,
@@ -290,6 +321,13 @@ pub struct ActorLikelihood<'a> {
     dout: Vec<f32>,
     dx: Vec<f32>,
     cache: MlpCache,
+    /// Std of the observation noise of the errors-in-variables variance (0: the plain
+    /// likelihood).
+    obs_noise: f32,
+    jac: JacobianCache,
+    /// `q_tj` and the weights `dobj / dq_tj` (`T x cont_dim`).
+    q: Vec<f32>,
+    wq: Vec<f32>,
 }
 
 impl<'a> ActorLikelihood<'a> {
@@ -346,7 +384,26 @@ impl<'a> ActorLikelihood<'a> {
             dout: vec![0.0; t * actor.act_dim()],
             dx: vec![0.0; t * row],
             cache: MlpCache::default(),
+            obs_noise: 0.0,
+            jac: JacobianCache::default(),
+            q: Vec::new(),
+            wq: Vec::new(),
         })
+    }
+
+    /// The errors-in-variables likelihood for observations seen through Gaussian noise of std
+    /// `s` (see the type's documentation); `s = 0` leaves the plain likelihood.
+    pub fn with_obs_noise(mut self, s: f32) -> Result<Self, String> {
+        if !(s.is_finite() && s >= 0.0) {
+            return Err(format!(
+                "observation noise {s}: the errors-in-variables likelihood needs a finite std >= 0"
+            ));
+        }
+        self.obs_noise = s;
+        let n = self.traj.len() * self.actor.cont_dim();
+        self.q = vec![0.0; n];
+        self.wq = vec![0.0; n];
+        Ok(self)
     }
 }
 
@@ -359,8 +416,15 @@ impl Likelihood for ActorLikelihood<'_> {
         for r in 0..t {
             self.x[r * row + co..r * row + co + k].copy_from_slice(c);
         }
-        let out = p.actor.forward(&self.x, t, &mut self.cache);
+        p.actor.forward(&self.x, t, &mut self.cache);
+        let eiv = self.obs_noise > 0.0 && cd > 0;
+        if eiv {
+            p.actor
+                .jacobian_sq_norms(&self.cache, 0..cd, 0..p.obs_dim, &mut self.jac, &mut self.q);
+        }
+        let out = self.cache.output();
         let s2 = self.sigma * self.sigma;
+        let n2 = self.obs_noise * self.obs_noise;
         let log_norm = -0.5 * (2.0 * std::f32::consts::PI * s2).ln();
         let mut obj = 0.0f64;
         let tf = t as f32;
@@ -369,9 +433,18 @@ impl Likelihood for ActorLikelihood<'_> {
                 let mu = out[r * ad + j];
                 let a = self.cont[r * cd + j];
                 let d = a - mu;
-                obj += (log_norm - d * d / (2.0 * s2)) as f64;
-                // d obj / d mu = (a - mu) / s^2; we ascend, so keep the sign.
-                self.dout[r * ad + j] = d / s2 / tf;
+                if eiv {
+                    let v = s2 + n2 * self.q[r * cd + j];
+                    let ln = -0.5 * (2.0 * std::f32::consts::PI * v).ln();
+                    obj += (ln - d * d / (2.0 * v)) as f64;
+                    self.dout[r * ad + j] = d / v / tf;
+                    // d obj / d q = s^2 d obj / d V, d obj / d V = (d^2 - V) / (2 V^2).
+                    self.wq[r * cd + j] = n2 * (d * d - v) / (2.0 * v * v) / tf;
+                } else {
+                    obj += (log_norm - d * d / (2.0 * s2)) as f64;
+                    // d obj / d mu = (a - mu) / s^2; we ascend, so keep the sign.
+                    self.dout[r * ad + j] = d / s2 / tf;
+                }
             }
             if let Some(disc) = &p.discrete {
                 let xbar = out[r * ad + cd];
@@ -385,8 +458,18 @@ impl Likelihood for ActorLikelihood<'_> {
                 }
             }
         }
-        p.actor
-            .backward(&mut self.cache, &self.dout, None, Some(&mut self.dx));
+        if eiv {
+            p.actor.jacobian_backward(
+                &self.cache,
+                &mut self.jac,
+                &self.dout,
+                &self.wq,
+                &mut self.dx,
+            );
+        } else {
+            p.actor
+                .backward(&mut self.cache, &self.dout, None, Some(&mut self.dx));
+        }
         grad.fill(0.0);
         for r in 0..t {
             for (g, v) in grad
