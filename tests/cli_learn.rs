@@ -131,6 +131,10 @@ fn train_infer_eval_end_to_end() {
             "--space (K = 2)",
         ),
         (&["--space", "{not json"][..], "--space"),
+        (
+            &["--likelihood", "exact"][..],
+            "--likelihood `exact`: allowed default, eiv",
+        ),
     ] {
         let out = infer(extra, "0.5,1.0");
         assert_eq!(out.status.code(), Some(2), "{extra:?}");
@@ -138,32 +142,61 @@ fn train_infer_eval_end_to_end() {
         assert!(err.contains(want), "{extra:?}: {err}");
     }
 
+    // The errors-in-variables likelihood runs on this policy, and at noise 0 writes the
+    // default's trace byte for byte.
+    let trace = |extra: &[&str]| {
+        let out = infer(extra, "0.5,1.0");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        std::fs::read(&inf).unwrap()
+    };
+    assert_eq!(trace(&["--likelihood", "eiv"]), trace(&[]));
+    assert_ne!(
+        trace(&["--likelihood", "eiv", "--noise", "0.2"]),
+        trace(&["--noise", "0.2"])
+    );
+
+    // `eftb eval` with the checkpoint above; `extra` flags after the common ones.
+    let eval = |threads: &str, p: &std::path::Path, extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--checkpoint",
+            ck,
+            "--env",
+            "toy/line",
+            "--method",
+            "proposed",
+            "--groups",
+            "2",
+            "--seeds",
+            "4",
+            "--observe-steps",
+            "20",
+            "--iterations",
+            "10",
+            "--steps",
+            "20",
+            "--out",
+            p.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        eftb(&args, threads)
+    };
+    let bad = eval("1", &dir.join("bad.csv"), &["--likelihood", "exact"]);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(bad.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--likelihood `exact`: allowed default, eiv"),
+        "{err}"
+    );
+    assert!(!dir.join("bad.csv").exists());
+
     let run_eval = |threads: &str, name: &str| {
         let p = dir.join(name);
-        let out = eftb(
-            &[
-                "eval",
-                "--checkpoint",
-                ck,
-                "--env",
-                "toy/line",
-                "--method",
-                "proposed",
-                "--groups",
-                "2",
-                "--seeds",
-                "4",
-                "--observe-steps",
-                "20",
-                "--iterations",
-                "10",
-                "--steps",
-                "20",
-                "--out",
-                p.to_str().unwrap(),
-            ],
-            threads,
-        );
+        let out = eval(threads, &p, &[]);
         assert!(
             out.status.success(),
             "{}",
@@ -178,6 +211,15 @@ fn train_infer_eval_end_to_end() {
     assert_eq!(one.lines().count(), 1 + 4 * 2);
     assert!(one.contains(",proposed,") && one.contains(",policy,"));
     assert_eq!(one, two, "results differ between 1 and 2 threads");
+    // `--likelihood eiv` reaches the proposed method's inference: at noise 0 it is the default.
+    let p = dir.join("eval_eiv.csv");
+    let out = eval("1", &p, &["--likelihood", "eiv"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(std::fs::read_to_string(p).unwrap(), one);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

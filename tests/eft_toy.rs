@@ -512,3 +512,41 @@ fn inference_on_a_union_starts_in_every_box() {
         assert!(l1(&r.character, c) < l1(&r1.character, c));
     }
 }
+
+/// The errors-in-variables likelihood through `infer_character`: at noise 0 it gives the
+/// default's result bit for bit on held-out characters; under noise it ascends another objective
+/// (another estimate and log-likelihood) and stays in the space. (Whether it recovers characters
+/// better is measured on driving in `results/eiv/`; on this toy neither likelihood does well
+/// under noise, so no ordering is asserted.)
+#[test]
+fn eiv_through_inference_is_the_default_at_noise_0_and_differs_under_noise() {
+    use eftb::eft::infer::LikelihoodKind;
+    let p = policy();
+    let sp = space();
+    let chars = [[0.35, 1.5], [0.9, 0.3], [0.5, 0.7]];
+    let fit = |c: &[f32], noise: f32, kind: LikelihoodKind, seed: u64| {
+        let cfg = InferConfig {
+            likelihood: kind,
+            obs_noise: noise,
+            ..InferConfig::default()
+        };
+        infer_character(p, 1, &observe(c, 300, noise, seed), &sp, &cfg, || {}).unwrap()
+    };
+    for (k, c) in chars.iter().enumerate() {
+        let seed = 20 + k as u64;
+        let a = fit(c, 0.0, LikelihoodKind::Default, seed);
+        let b = fit(c, 0.0, LikelihoodKind::Eiv, seed);
+        assert_eq!(a, b, "noise 0: eiv must be the default");
+        let d = fit(c, 0.2, LikelihoodKind::Default, seed);
+        let e = fit(c, 0.2, LikelihoodKind::Eiv, seed);
+        assert!(sp.contains(&e.character), "{:?}", e.character);
+        assert!(
+            e.loglik != d.loglik && e.character != d.character,
+            "noise 0.2: eiv {:?} {} vs default {:?} {}",
+            e.character,
+            e.loglik,
+            d.character,
+            d.loglik
+        );
+    }
+}

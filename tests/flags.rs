@@ -261,6 +261,8 @@ steps = 5
             ("infer", "agent") => ok(&["--agent", "0"]),
             ("infer", "lr") => ok(&["--lr", "0.05"]),
             ("infer", "sigma") => ok(&["--sigma", "0.3"]),
+            ("infer", "likelihood") => ok(&["--likelihood", "eiv", "--noise", "0.05"]),
+            ("eval", "likelihood") => ok(&["--likelihood", "eiv", "--noise", "0.05"]),
             ("infer", "discrete_weight") => ok(&["--discrete-weight", "0"]),
             ("infer", "restarts") | ("eval", "restarts") => ok(&["--restarts", "2"]),
             // A union searched (two starts, one per box) beyond the training space.

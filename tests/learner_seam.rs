@@ -234,6 +234,7 @@ fn eval_policy(ck: PathBuf, out: PathBuf) -> eval::Args {
         restarts: 1,
         noise: 0.0,
         imagination: "exact".into(),
+        likelihood: "default".into(),
         without_checkpoint: None,
     }
 }

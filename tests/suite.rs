@@ -844,3 +844,37 @@ fn inference_searches_the_given_space() {
         "{searched:?}"
     );
 }
+
+/// `infer.likelihood`: `eiv` reaches every inference run of the experiment; an unknown name is
+/// refused with the allowed ones; leaving it out (or `default`) plans the runs as before.
+#[test]
+fn inference_likelihood_key() {
+    let with = |v: &str| {
+        TOY.replace(
+            "[experiment.infer]\n",
+            &format!("[experiment.infer]\nlikelihood = \"{v}\"\nnoise = [0.0, 0.1]\n"),
+        )
+    };
+    let likelihoods = |text: &str| -> Vec<Option<String>> {
+        expand(&parse(text).unwrap())
+            .into_iter()
+            .filter_map(|r| match r.job {
+                Job::Infer { likelihood, .. } => Some(likelihood),
+                _ => None,
+            })
+            .collect()
+    };
+    let eiv = likelihoods(&with("eiv"));
+    assert!(
+        !eiv.is_empty() && eiv.iter().all(|l| l.as_deref() == Some("eiv")),
+        "{eiv:?}"
+    );
+    let plain = likelihoods(&with("default"));
+    assert!(plain.iter().all(Option::is_none), "{plain:?}");
+    assert!(likelihoods(TOY).iter().all(Option::is_none));
+    let e = parse(&with("exact")).unwrap_err();
+    assert!(
+        e.contains("`infer.likelihood`") && e.contains("allowed default, eiv"),
+        "{e}"
+    );
+}

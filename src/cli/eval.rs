@@ -15,7 +15,7 @@ use eftb_baselines::runner::{run_episode, PolicyAgent, Society as Groups};
 use eftb_baselines::Policy;
 
 use crate::eft::checkpoint::FREE_PARAMS;
-use crate::eft::infer::InferConfig;
+use crate::eft::infer::{InferConfig, LikelihoodKind};
 use crate::eft::kinematic::KinematicImagination;
 use crate::eft::think::{ExactImagination, Imagination, Method, Society, Thinkers};
 use crate::eft::Checkpoint;
@@ -68,6 +68,10 @@ pub struct Args {
     /// Observation noise std during the observation episode (proposed).
     #[arg(long, default_value_t = 0.0)]
     pub noise: f32,
+    /// The likelihood inference ascends (proposed): `default` or `eiv` (errors in variables,
+    /// with --noise as the observation noise; as `eftb infer --likelihood`).
+    #[arg(long, default_value = "default")]
+    pub likelihood: String,
     /// The mental simulator D: exact (fork the world and step it) or kinematic (the authors'
     /// one-step approximation; driving scenarios only).
     #[arg(long, default_value = "exact")]
@@ -198,6 +202,9 @@ pub fn run(args: Args) -> Result<()> {
     let infer = InferConfig {
         iterations: args.iterations as usize,
         restarts: args.restarts.max(1) as usize,
+        likelihood: LikelihoodKind::parse(&args.likelihood)
+            .map_err(|e| anyhow::anyhow!("--likelihood {e}"))?,
+        obs_noise: args.noise,
         ..InferConfig::default()
     };
     infer.validate().map_err(anyhow::Error::msg)?;

@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::eft::checkpoint::FREE_PARAMS;
-use crate::eft::infer::{infer_character, l1, InferConfig, Trajectory};
+use crate::eft::infer::{infer_character, l1, InferConfig, LikelihoodKind, Trajectory};
 use crate::eft::Checkpoint;
 use crate::io::write_csv_atomic;
 use crate::{registry, seed};
@@ -51,6 +51,11 @@ pub struct Args {
     /// Adam learning rate.
     #[arg(long, default_value_t = 1e-2)]
     pub lr: f32,
+    /// The likelihood ascended: `default` (the paper's, observations taken as exact) or `eiv`
+    /// (errors in variables: each continuous action's variance is sigma^2 + s^2 |d mu / d o|^2,
+    /// `s` the --noise of this run; equal to `default` at --noise 0).
+    #[arg(long, default_value = "default")]
+    pub likelihood: String,
     /// Std of the Gaussian likelihood (actor space).
     #[arg(long, default_value_t = 0.4)]
     pub sigma: f32,
@@ -207,8 +212,24 @@ pub fn run(args: Args) -> Result<()> {
         discrete_weight: args.discrete_weight,
         restarts: args.restarts as usize,
         seed: seed::derive(args.seed, 2),
+        likelihood: LikelihoodKind::parse(&args.likelihood)
+            .map_err(|e| anyhow::anyhow!("--likelihood {e}"))?,
+        obs_noise: args.noise,
     };
     cfg.validate().map_err(anyhow::Error::msg)?;
+    if cfg.likelihood == LikelihoodKind::Eiv {
+        // Refuse before the rollout a policy that cannot give d mu / d o.
+        let empty = Trajectory::for_agent(&env.spec().agents[agent]);
+        model
+            .likelihood_eiv(agent, &empty, cfg.sigma, cfg.discrete_weight, cfg.obs_noise)
+            .map_err(|e| {
+                anyhow::anyhow!(
+                    "--likelihood eiv: {} (`{}` policy): {e}",
+                    args.checkpoint.display(),
+                    ck.algo
+                )
+            })?;
+    }
     let traj = collect_trajectory(
         policy.as_ref(),
         &space,
@@ -245,7 +266,7 @@ pub fn run(args: Args) -> Result<()> {
         .find(|s| l1(&s.character, &truth) < 0.05)
         .map(|s| s.iteration);
     println!(
-        "{} | true c {:?} | inferred {:?} | L1 {:.4} | loglik {:.4} | T = {} | noise {} | first iteration with L1 < 0.05: {}",
+        "{} | true c {:?} | inferred {:?} | L1 {:.4} | loglik {:.4} | T = {} | noise {} | first iteration with L1 < 0.05: {}{}",
         ck.env.id,
         truth,
         r.character,
@@ -253,7 +274,11 @@ pub fn run(args: Args) -> Result<()> {
         r.loglik,
         traj.len(),
         args.noise,
-        first_below.map_or("never".to_string(), |i| i.to_string())
+        first_below.map_or("never".to_string(), |i| i.to_string()),
+        match cfg.likelihood {
+            LikelihoodKind::Default => String::new(),
+            other => format!(" | likelihood {}", other.name()),
+        }
     );
     Ok(())
 }

@@ -14,6 +14,10 @@
 //! the space, of every box of a union (a projected ascent never crosses the gap between boxes);
 //! optional restarts begin from characters drawn from the space; the best final objective wins.
 //!
+//! Under observation noise the errors-in-variables likelihood ([`LikelihoodKind::Eiv`]) widens
+//! each step's Gaussian by the noise carried through the policy: variance
+//! `s^2 + noise^2 |d mu_j / d o|^2`, its gradient exact (second derivatives through the actor).
+//!
 //! The objective comes from the policy's [`CharacterModel`] (any character-conditioned learner
 //! can offer one; the TD3 actor's is `eftb_baselines::td3::ActorLikelihood`, the formula above).
 
@@ -75,6 +79,48 @@ impl Observer {
     }
 }
 
+/// Which likelihood inference ascends (`eftb infer --likelihood`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LikelihoodKind {
+    /// The paper's: the observed observation taken as exact ([`CharacterModel::likelihood`]).
+    #[default]
+    Default,
+    /// Errors in variables: each continuous action's variance is `sigma^2 + s^2 |d mu / d o|^2`
+    /// for observation noise `s` ([`CharacterModel::likelihood_eiv`]).
+    Eiv,
+}
+
+impl LikelihoodKind {
+    /// The names `--likelihood` and the suite key `infer.likelihood` take.
+    pub const NAMES: &'static [&'static str] = &["default", "eiv"];
+
+    /// Parse a name, refusing an unknown one with the allowed names.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "default" => Ok(Self::Default),
+            "eiv" => Ok(Self::Eiv),
+            other => Err(format!("`{other}`: allowed {}", Self::NAMES.join(", "))),
+        }
+    }
+
+    /// The name [`LikelihoodKind::parse`] reads.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Default => "default",
+            Self::Eiv => "eiv",
+        }
+    }
+
+    fn is_default(&self) -> bool {
+        *self == Self::Default
+    }
+}
+
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
+}
+
 /// Inference settings; defaults follow the authors' code (Adam lr 1e-2, s = 0.4) with the
 /// iteration count of Fig. 3 (500).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -90,6 +136,14 @@ pub struct InferConfig {
     /// of a union), then `restarts - 1` more drawn from the space. The best final fit wins.
     pub restarts: usize,
     pub seed: u64,
+    /// The likelihood ascended (not written when it is the default, so older configurations
+    /// serialise as before).
+    #[serde(skip_serializing_if = "LikelihoodKind::is_default")]
+    pub likelihood: LikelihoodKind,
+    /// Std of the observation noise the errors-in-variables likelihood assumes (the run's
+    /// `--noise`); unused by the default likelihood.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub obs_noise: f32,
 }
 
 impl Default for InferConfig {
@@ -101,6 +155,8 @@ impl Default for InferConfig {
             discrete_weight: 1.0,
             restarts: 1,
             seed: 0,
+            likelihood: LikelihoodKind::Default,
+            obs_noise: 0.0,
         }
     }
 }
@@ -126,6 +182,12 @@ impl InferConfig {
             return Err(format!(
                 "discrete_weight = {}: must be >= 0",
                 self.discrete_weight
+            ));
+        }
+        if !(self.obs_noise.is_finite() && self.obs_noise >= 0.0) {
+            return Err(format!(
+                "obs_noise = {}: must be a finite value >= 0",
+                self.obs_noise
             ));
         }
         if self.restarts == 0 {
@@ -175,7 +237,20 @@ pub fn infer_character(
     }
     space.validate(Some(k)).map_err(|e| e.to_string())?;
     check_trajectory(agent, traj)?;
-    let mut lik = model.likelihood(agent, traj, config.sigma, config.discrete_weight)?;
+    let mut lik = match config.likelihood {
+        LikelihoodKind::Default => {
+            model.likelihood(agent, traj, config.sigma, config.discrete_weight)?
+        }
+        LikelihoodKind::Eiv => model
+            .likelihood_eiv(
+                agent,
+                traj,
+                config.sigma,
+                config.discrete_weight,
+                config.obs_noise,
+            )
+            .map_err(|e| format!("likelihood `eiv`: {e}"))?,
+    };
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let fixed = space.starts();
     let mut best: Option<InferResult> = None;

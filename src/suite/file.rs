@@ -139,6 +139,10 @@ pub struct Infer {
     /// The space inference searches (`eftb infer --space`); default the training space.
     #[serde(default)]
     pub space: Option<Spanned<toml::Table>>,
+    /// The likelihood ascended (`eftb infer --likelihood`): `default` or `eiv` (errors in
+    /// variables, with each run's noise level as the observation noise).
+    #[serde(default)]
+    pub likelihood: Option<Spanned<String>>,
 }
 
 fn default_groups() -> Spanned<Vec<u64>> {
@@ -581,6 +585,10 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
         }
         positive(cx, &inf.iterations, "infer.iterations")?;
         noise_levels(cx, &inf.noise, "infer.noise")?;
+        if let Some(l) = &inf.likelihood {
+            crate::eft::infer::LikelihoodKind::parse(l.get_ref())
+                .map_err(|er| cx.err(l.span(), "infer.likelihood", er))?;
+        }
         if let Some(space) = &inf.space {
             let json = table_json(space.get_ref()).to_string();
             eftb_baselines::CharacterSpace::from_json(&json, spec.n_components())

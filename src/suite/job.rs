@@ -207,6 +207,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
                 restarts: (*restarts).max(1),
                 noise: *noise as f32,
                 imagination: imagination.clone(),
+                likelihood: "default".into(),
                 without_checkpoint,
             })
         }
@@ -218,6 +219,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             agent,
             policy,
             space,
+            likelihood,
             ..
         } => cli::infer::run(cli::infer::Args {
             checkpoint: ck(policy),
@@ -239,6 +241,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             discrete_weight: 1.0,
             restarts: 1,
             space: space.clone(),
+            likelihood: likelihood.clone().unwrap_or_else(|| "default".into()),
         }),
     }
 }

@@ -66,6 +66,9 @@ pub enum Job {
         /// The space searched, as JSON text (`infer.space`); `None`: the training space.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         space: Option<String>,
+        /// The likelihood (`infer.likelihood`); `None`: the default.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        likelihood: Option<String>,
     },
 }
 
@@ -311,6 +314,11 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                                     .space
                                     .as_ref()
                                     .map(|s| table_json(s.get_ref()).to_string()),
+                                likelihood: inf
+                                    .likelihood
+                                    .as_ref()
+                                    .map(|l| l.get_ref().clone())
+                                    .filter(|l| l != "default"),
                             };
                             runs.push(base(seed, id, job, vec![eft_id(seed)], t));
                         }
