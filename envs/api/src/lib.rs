@@ -338,6 +338,14 @@ pub trait Env: Send {
         None
     }
 
+    /// The character space the scenario's own training draws characters from, as the JSON a
+    /// character space is written in (`{"kind": "box", "low": [...], "high": [...]}`, `"union"`
+    /// of boxes, or `"finite"` points; see `eftb_baselines::character`). The harness uses it
+    /// where a run gives no `--space`. Default: `None` (the harness's `[0, 1]^K`).
+    fn character_space(&self) -> Option<serde_json::Value> {
+        None
+    }
+
     // ---- provided ----
 
     /// The names of the optional capabilities this environment offers (`render`, `trace`,

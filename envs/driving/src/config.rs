@@ -19,6 +19,23 @@ pub enum Placement {
     Uniform,
 }
 
+/// Which reward terms the scenario uses.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RewardForm {
+    /// The paper's text (Appendix G): components `R1, R2, R3`, each agent's `v*` fixed by the
+    /// scenario (`target_speed`, `target_speeds`), `R3` on normalised bumper gaps, `r_fail` for
+    /// a refused lane change. Character `[c1, c2, c3]`.
+    #[default]
+    Paper,
+    /// The authors' code (DongsuLeeTech/flow, `flow/flow/envs/multiagent/ring/MADLC_Des_Ring.py`,
+    /// class `TD3MADLC_DESAccelEnv`): `v*` is part of the character, so `R1` is one component per
+    /// value of `target_speed_values` (`R1@3.5`, `R1@4.0`, ...), then `R2`, `R3`. Character
+    /// `[c1 1{v*=v_1}, ..., c1 1{v*=v_m}, c2, c3]`: exact and linear, so relabelling a stored
+    /// transition with any character is exact. See [`crate::env::eftm_components`].
+    Eftm,
+}
+
 /// Constants of the reward terms (Appendix G, authors' code where the paper is silent).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -35,6 +52,9 @@ pub struct RewardConfig {
     pub r2_floor: f64,
     /// The fixed term for an infeasible lane change. Authors' code: -0.3.
     pub r_fail: f64,
+    /// The factor of `R3` in the `eftm` form: the authors' code multiplies the paper's product
+    /// of normalised headways by 130 (`MADLC_Des_Ring.py` lines 165-167). Unused by `paper`.
+    pub eftm_r3_scale: f64,
 }
 
 impl Default for RewardConfig {
@@ -46,6 +66,7 @@ impl Default for RewardConfig {
             s0: 2.0,
             r2_floor: -5.0,
             r_fail: -0.3,
+            eftm_r3_scale: 130.0,
         }
     }
 }
@@ -58,6 +79,12 @@ pub struct IdmConfig {
     /// Each human's desired speed `v0` is drawn uniformly in `[v0_min, v0_max]` per episode (m/s).
     pub v0_min: f64,
     pub v0_max: f64,
+    /// When not empty, the IDM humans' `v0` is drawn uniformly from these values instead (the
+    /// authors' config draws from `np.arange(3.0, 4.0, 0.2)`).
+    pub v0_values: Vec<f64>,
+    /// When not empty, the lane-changing humans' `v0` is drawn uniformly from these values (the
+    /// authors' config: `np.arange(3.5, 4.0, 0.2)`); empty: as the IDM humans.
+    pub lc_v0_values: Vec<f64>,
     /// Safe time headway `T` (s).
     pub time_headway: f64,
     /// Maximum acceleration `a` (m/s^2).
@@ -78,6 +105,8 @@ impl Default for IdmConfig {
         Self {
             v0_min: 3.0,
             v0_max: 4.0,
+            v0_values: Vec::new(),
+            lc_v0_values: Vec::new(),
             time_headway: 1.0,
             accel: 1.0,
             decel: 1.5,
@@ -151,6 +180,21 @@ pub struct ScenarioConfig {
     /// the braking capability the safety layer assumes of every vehicle.
     pub a_min: f64,
     pub a_max: f64,
+    /// The agents' own acceleration bounds (their action space), when they differ from
+    /// `[a_min, a_max]`: the authors' experiment bounds the learning vehicle at +-1 m/s^2 while
+    /// the humans keep their car-following limits. `None`: `a_min` / `a_max`.
+    pub agent_a_min: Option<f64>,
+    pub agent_a_max: Option<f64>,
+    /// The ranges `[low, high]` of `c1`, `c2`, `c3` that the scenario's training draws from, or
+    /// empty (no declared space: the harness's default). In the `eftm` form the space is the
+    /// union, over the `v*` values, of the boxes with that value's `R1` weight in the `c1` range
+    /// and the other `R1` weights 0 ([`ScenarioConfig::character_space`]).
+    pub character_ranges: Vec<[f32; 2]>,
+    /// Which reward terms (see [`RewardForm`]).
+    pub reward_form: RewardForm,
+    /// `eftm` form: the target speeds `v*` a character can choose among, one `R1` component
+    /// each (m/s, each in `(0, speed_limit]`, distinct). Unused by `paper`.
+    pub target_speed_values: Vec<f64>,
     /// Duration of a lane change's lateral move (s); `0` moves in one step. A lane-change command
     /// while a lane change is under way is ignored (not refused, no `r_fail`).
     pub lane_change_time: f64,
@@ -167,7 +211,8 @@ pub struct ScenarioConfig {
     /// Agents see leaders and followers within this bumper-to-bumper distance (m); `None` (the
     /// default) sees the nearest ones wherever they are on the ring, as FLOW does.
     pub sensing_range: Option<f64>,
-    /// The character `c = [c1, c2, c3]` the contract reports as each agent's default.
+    /// The character the contract reports as each agent's default: `[c1, c2, c3]` (`paper`) or
+    /// one weight per `target_speed_values` entry, then `c2, c3` (`eftm`).
     pub default_character: Vec<f32>,
     /// Discount the paper's learners use.
     pub gamma: f32,
@@ -197,6 +242,11 @@ impl Default for ScenarioConfig {
             target_speeds: Vec::new(),
             a_min: -3.0,
             a_max: 3.0,
+            agent_a_min: None,
+            agent_a_max: None,
+            character_ranges: Vec::new(),
+            reward_form: RewardForm::Paper,
+            target_speed_values: Vec::new(),
             lane_change_time: 1.0,
             placement: Placement::Random,
             min_spacing: 1.0,
@@ -240,6 +290,99 @@ impl ScenarioConfig {
     /// Every vehicle: agents, IDM humans and lane-changing humans.
     pub fn n_vehicles(&self) -> usize {
         self.agents + self.idm_humans + self.lc_humans
+    }
+
+    /// The agents' acceleration bounds (their action space).
+    pub fn agent_accel_bounds(&self) -> (f64, f64) {
+        (
+            self.agent_a_min.unwrap_or(self.a_min),
+            self.agent_a_max.unwrap_or(self.a_max),
+        )
+    }
+
+    /// `K`, the number of reward components: 3 (`paper`), or one per `v*` value plus 2 (`eftm`).
+    pub fn n_components(&self) -> usize {
+        match self.reward_form {
+            RewardForm::Paper => 3,
+            RewardForm::Eftm => self.target_speed_values.len() + 2,
+        }
+    }
+
+    /// The reward components' names, in order.
+    pub fn component_names(&self) -> Vec<String> {
+        match self.reward_form {
+            RewardForm::Paper => ["R1", "R2", "R3"].iter().map(|s| s.to_string()).collect(),
+            RewardForm::Eftm => self
+                .target_speed_values
+                .iter()
+                .map(|v| format!("R1@{v:?}"))
+                .chain(["R2".to_string(), "R3".to_string()])
+                .collect(),
+        }
+    }
+
+    /// The target speed `v*` a character stands for: in the `eftm` form the `v*` value whose
+    /// `R1` weight is largest (the first on a tie), in the `paper` form agent `agent`'s
+    /// configured `v*`.
+    pub fn target_speed_for(&self, agent: usize, character: &[f32]) -> f64 {
+        match self.reward_form {
+            RewardForm::Paper => self.target_speed_of(agent),
+            RewardForm::Eftm => {
+                let m = self.target_speed_values.len();
+                let mut best = 0;
+                for k in 1..m.min(character.len()) {
+                    if character[k] > character[best] {
+                        best = k;
+                    }
+                }
+                self.target_speed_values
+                    .get(best)
+                    .copied()
+                    .unwrap_or(self.target_speed)
+            }
+        }
+    }
+
+    /// The declared character space as JSON (see [`eftb_api::Env::character_space`]), when
+    /// `character_ranges` is given: a box over `[c1, c2, c3]` in the `paper` form, a union of
+    /// one box per `v*` value in the `eftm` form.
+    pub fn character_space(&self) -> Option<serde_json::Value> {
+        if self.character_ranges.is_empty() {
+            return None;
+        }
+        // The ranges as the file writes them (0.1, not the f32's 0.10000000149).
+        let dec = |x: f32| -> f64 { x.to_string().parse().unwrap_or(x as f64) };
+        let r: Vec<[f64; 2]> = self
+            .character_ranges
+            .iter()
+            .map(|&[a, b]| [dec(a), dec(b)])
+            .collect();
+        let c23 = |low: &mut Vec<f64>, high: &mut Vec<f64>| {
+            for range in &r[1..] {
+                low.push(range[0]);
+                high.push(range[1]);
+            }
+        };
+        match self.reward_form {
+            RewardForm::Paper => {
+                let (mut low, mut high) = (vec![r[0][0]], vec![r[0][1]]);
+                c23(&mut low, &mut high);
+                Some(serde_json::json!({"kind": "box", "low": low, "high": high}))
+            }
+            RewardForm::Eftm => {
+                let m = self.target_speed_values.len();
+                let boxes: Vec<serde_json::Value> = (0..m)
+                    .map(|k| {
+                        let (mut low, mut high) = (vec![0.0f64; m], vec![0.0f64; m]);
+                        low[k] = r[0][0];
+                        high[k] = r[0][1];
+                        c23(&mut low, &mut high);
+                        serde_json::json!({"low": low, "high": high})
+                    })
+                    .collect();
+                Some(serde_json::json!({"kind": "union", "boxes": boxes}))
+            }
+        }
     }
 
     /// Agent `i`'s target speed `v*`.
@@ -291,6 +434,77 @@ impl ScenarioConfig {
         }
         finite_in("a_min", self.a_min, -50.0, -0.01)?;
         finite_in("a_max", self.a_max, 0.01, 50.0)?;
+        if let Some(a) = self.agent_a_min {
+            finite_in("agent_a_min", a, -50.0, -0.01)?;
+        }
+        if let Some(a) = self.agent_a_max {
+            finite_in("agent_a_max", a, 0.01, 50.0)?;
+        }
+        match self.reward_form {
+            RewardForm::Paper => {
+                if !self.target_speed_values.is_empty() {
+                    return Err(bad(
+                        "target_speed_values",
+                        format!("{:?}", self.target_speed_values),
+                        "empty unless reward_form = \"eftm\" (the paper's form takes v* from \
+                         target_speed / target_speeds)",
+                    ));
+                }
+            }
+            RewardForm::Eftm => {
+                let vs = &self.target_speed_values;
+                if vs.is_empty() || vs.len() > 16 {
+                    return Err(bad(
+                        "target_speed_values",
+                        format!("{} values", vs.len()),
+                        "1 to 16 target speeds v* (m/s) with reward_form = \"eftm\"",
+                    ));
+                }
+                for (k, &v) in vs.iter().enumerate() {
+                    if !(v.is_finite() && v > 0.0 && v <= self.speed_limit) {
+                        return Err(bad(
+                            &format!("target_speed_values[{k}]"),
+                            v,
+                            &format!("a v* in (0, speed_limit] = (0, {}]", self.speed_limit),
+                        ));
+                    }
+                    if vs[..k].contains(&v) {
+                        return Err(bad(
+                            &format!("target_speed_values[{k}]"),
+                            v,
+                            "distinct values (each is one R1 component)",
+                        ));
+                    }
+                }
+            }
+        }
+        for (name, list) in [
+            ("idm.v0_values", &self.idm.v0_values),
+            ("idm.lc_v0_values", &self.idm.lc_v0_values),
+        ] {
+            for (k, &v) in list.iter().enumerate() {
+                finite_in(&format!("{name}[{k}]"), v, 0.01, 1000.0)?;
+            }
+        }
+        finite_in("reward.eftm_r3_scale", self.reward.eftm_r3_scale, 0.0, 1e6)?;
+        if !self.character_ranges.is_empty() {
+            if self.character_ranges.len() != 3 {
+                return Err(bad(
+                    "character_ranges",
+                    format!("{} ranges", self.character_ranges.len()),
+                    "empty or three [low, high] ranges: c1 (every R1 weight), c2, c3",
+                ));
+            }
+            for (k, [lo, hi]) in self.character_ranges.iter().enumerate() {
+                if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                    return Err(bad(
+                        &format!("character_ranges[{k}]"),
+                        format!("[{lo}, {hi}]"),
+                        "finite low <= high",
+                    ));
+                }
+            }
+        }
         finite_in("lane_change_time", self.lane_change_time, 0.0, 60.0)?;
         finite_in("min_spacing", self.min_spacing, 0.0, 1000.0)?;
         finite_in("initial_speed", self.initial_speed, 0.0, self.speed_limit)?;
@@ -305,13 +519,17 @@ impl ScenarioConfig {
         if let Some(r) = self.sensing_range {
             finite_in("sensing_range", r, 0.0, 1e9)?;
         }
-        if self.default_character.len() != 3
+        let k = self.n_components();
+        if self.default_character.len() != k
             || self.default_character.iter().any(|c| !c.is_finite())
         {
             return Err(bad(
                 "default_character",
                 format!("{:?}", self.default_character),
-                "three finite numbers [c1, c2, c3]",
+                &format!(
+                    "{k} finite numbers, one per reward component ({})",
+                    self.component_names().join(", ")
+                ),
             ));
         }
         if !(self.gamma > 0.0 && self.gamma <= 1.0) {

@@ -7,12 +7,13 @@ use eftb_api::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::config::ScenarioConfig;
-use crate::observation::{write_observation, Neighbours, OBS_DIM, SAME};
+use crate::config::{RewardForm, ScenarioConfig};
+use crate::observation::{write_observation, Neighbours, LEFT, OBS_DIM, RIGHT, SAME};
 use crate::road::{RoadView, VehicleState};
 use crate::world::{Command, Vehicle, World, WorldSnapshot};
 
-/// Names of the reward components, in order.
+/// Names of the reward components of the paper's form, in order (the `eftm` form's are
+/// [`ScenarioConfig::component_names`]).
 pub const COMPONENTS: [&str; 3] = ["R1", "R2", "R3"];
 
 /// The three reward components of Appendix G for one agent and one step `t -> t+1`.
@@ -36,8 +37,20 @@ pub fn reward_components(
     lane_changed: bool,
 ) -> [f32; 3] {
     let r1 = 1.0 - (ego_after.speed - target_speed).abs() / target_speed;
+    let r2 = r2(cfg, ego_after, after);
+    let r3 = if lane_changed {
+        let after_gap = normalised_leader_gap(cfg, after);
+        leader_gap_before * (after_gap - leader_gap_before).min(0.0)
+    } else {
+        0.0
+    };
+    [r1 as f32, r2 as f32, r3 as f32]
+}
+
+/// `R2` of Appendix G (both forms): the IDM desired gap toward the follower in the same lane.
+fn r2(cfg: &ScenarioConfig, ego_after: &VehicleState, after: &Neighbours) -> f64 {
     let rc = &cfg.reward;
-    let r2 = match after.follower[SAME] {
+    match after.follower[SAME] {
         None => 0.0,
         Some(f) if f.gap <= 0.0 => rc.r2_floor,
         Some(f) => {
@@ -46,14 +59,56 @@ pub fn reward_components(
                 rc.s0 + (f.speed * (rc.t_star + dv / (2.0 * (rc.a * rc.b).sqrt()))).max(0.0);
             (1.0 - (s_star / f.gap).powi(2)).min(0.0).max(rc.r2_floor)
         }
-    };
-    let r3 = if lane_changed {
-        let after_gap = normalised_leader_gap(cfg, after);
-        leader_gap_before * (after_gap - leader_gap_before).min(0.0)
+    }
+}
+
+/// The reward components of the authors' code (`eftm` form) for one agent and one step, written
+/// into `out` (`m + 2` values for `m` target speeds). File and lines:
+/// DongsuLeeTech/flow, `flow/flow/envs/multiagent/ring/MADLC_Des_Ring.py`, `compute_reward`.
+///
+/// * `R1@v_k = 1 - |v_{t+1} - v_k| / v_k` for every `v_k` in `target_speed_values`, and 0 at
+///   standstill (lines 127-150: the term is skipped when the speed is 0). The character weights
+///   exactly one of them by `c1` (the agent's `v*`), so `c1 R1(v*)` is `c . components`.
+/// * `R2`: as in the paper's form (lines 174-200: `s* = s0 + max(0, v_f T + v_f (v_f - v) /
+///   (2 sqrt(a b)))`, `max(-5, min(0, 1 - (s*/gap)^2))`, `T = a = b = 1`, `s0 = 2`).
+/// * `R3`, only on a step whose lane change was executed (lines 154-172): with `h_prev` and
+///   `h_cur` the headways to the leaders in the previous and the new lane after the step, as
+///   a fraction of the ring (centre to centre, `(x_leader - x) mod L / L`), `R3 = -130 h_prev
+///   (h_prev - h_cur)` when `h_prev > h_cur`, else 0 (a lane with no sensed leader counts 1).
+///   The paper's text has no factor 130 and takes `h_prev` before the step.
+pub fn eftm_components(
+    cfg: &ScenarioConfig,
+    ego_after: &VehicleState,
+    after: &Neighbours,
+    lane_change: i32,
+    out: &mut [f32],
+) {
+    let m = cfg.target_speed_values.len();
+    let v = ego_after.speed;
+    for (o, &vs) in out[..m].iter_mut().zip(&cfg.target_speed_values) {
+        *o = if v > 0.0 {
+            (1.0 - (v - vs).abs() / vs) as f32
+        } else {
+            0.0
+        };
+    }
+    out[m] = r2(cfg, ego_after, after) as f32;
+    out[m + 1] = if lane_change != 0 {
+        // The lane the vehicle came from is now on the other side: a change to the left (+1)
+        // leaves the old lane on the right.
+        let prev = if lane_change > 0 { RIGHT } else { LEFT };
+        let headway = |slot: usize| {
+            after.leader[slot].map_or(1.0, |l| (l.gap + cfg.vehicle_length) / cfg.length)
+        };
+        let (h_prev, h_cur) = (headway(prev), headway(SAME));
+        if h_prev > h_cur {
+            (-cfg.reward.eftm_r3_scale * h_prev * (h_prev - h_cur)) as f32
+        } else {
+            0.0
+        }
     } else {
         0.0
     };
-    [r1 as f32, r2 as f32, r3 as f32]
 }
 
 /// `dp_lS` as the observation has it: gap / ring length, 1 when no leader is sensed.
@@ -126,13 +181,14 @@ impl DrivingEnv {
                 allowed: "at least 1 policy-driven agent (humans are not agents)".into(),
             });
         }
+        let (a_lo, a_hi) = cfg.agent_accel_bounds();
         let agents = (0..cfg.agents)
             .map(|i| AgentSpec {
                 name: format!("veh_{i}"),
                 team: "agent".into(),
                 observation: obs_space(),
                 action: ActionSpace::hybrid(
-                    BoxSpace::uniform(1, cfg.a_min as f32, cfg.a_max as f32),
+                    BoxSpace::uniform(1, a_lo as f32, a_hi as f32),
                     DiscreteSpace::symmetric(1),
                 ),
                 default_character: cfg.default_character.clone(),
@@ -141,7 +197,7 @@ impl DrivingEnv {
         let spec = EnvSpec {
             id: format!("driving/{}", cfg.name),
             agents,
-            reward_components: COMPONENTS.iter().map(|s| s.to_string()).collect(),
+            reward_components: cfg.component_names(),
             fixed_reward: Some("r_fail".into()),
             max_steps: cfg.horizon,
             gamma: cfg.gamma,
@@ -154,7 +210,7 @@ impl DrivingEnv {
             world: None,
             step: 0,
             terminated: false,
-            components: vec![0.0; 3 * n],
+            components: vec![0.0; cfg.n_components() * n],
             fixed: vec![0.0; n],
             commands: vec![Command::default(); n],
             gaps_before: vec![1.0; n],
@@ -245,17 +301,30 @@ impl DrivingEnv {
         for i in 0..self.cfg.agents {
             let v = &world.vehicles()[i];
             let nb = world.neighbours(i);
-            let c = reward_components(
-                &self.cfg,
-                self.cfg.target_speed_of(i),
-                &v.state(),
-                &nb,
-                self.gaps_before[i],
-                v.lane_change != 0,
-            );
-            self.components[3 * i..3 * i + 3].copy_from_slice(&c);
+            let k = self.cfg.n_components();
+            let out = &mut self.components[k * i..k * (i + 1)];
+            let failed = match self.cfg.reward_form {
+                RewardForm::Paper => {
+                    let c = reward_components(
+                        &self.cfg,
+                        self.cfg.target_speed_of(i),
+                        &v.state(),
+                        &nb,
+                        self.gaps_before[i],
+                        v.lane_change != 0,
+                    );
+                    out.copy_from_slice(&c);
+                    v.lane_change_failed
+                }
+                RewardForm::Eftm => {
+                    eftm_components(&self.cfg, &v.state(), &nb, v.lane_change, out);
+                    // The authors' penalty (lines 204-220): a lane-change command that did not
+                    // change the lane, refused or ignored alike.
+                    self.commands[i].lane_change != 0 && v.lane_change == 0
+                }
+            };
             self.gaps_before[i] = normalised_leader_gap(&self.cfg, &nb);
-            self.fixed[i] = if v.lane_change_failed {
+            self.fixed[i] = if failed {
                 self.cfg.reward.r_fail as f32
             } else {
                 0.0
@@ -306,10 +375,11 @@ impl Env for DrivingEnv {
         let s: EnvState = serde_json::from_value(state.clone())
             .map_err(|e| EnvError::state("state", e.to_string()))?;
         let n = self.cfg.agents;
-        if s.components.len() != 3 * n || s.fixed.len() != n {
+        let k = self.cfg.n_components();
+        if s.components.len() != k * n || s.fixed.len() != n {
             return Err(EnvError::state(
                 "components/fixed",
-                format!("need {} and {n} values", 3 * n),
+                format!("need {} and {n} values", k * n),
             ));
         }
         if s.step > self.cfg.horizon {
@@ -376,7 +446,8 @@ impl Env for DrivingEnv {
     }
 
     fn reward_components(&self, agent: usize) -> &[f32] {
-        &self.components[3 * agent..3 * agent + 3]
+        let k = self.cfg.n_components();
+        &self.components[k * agent..k * (agent + 1)]
     }
 
     fn fixed_reward(&self, agent: usize) -> f32 {
@@ -464,6 +535,10 @@ impl Env for DrivingEnv {
             .zip(values)
             .map(|(n, v)| (n.to_string(), v))
             .collect()
+    }
+
+    fn character_space(&self) -> Option<serde_json::Value> {
+        self.cfg.character_space()
     }
 
     fn render(&self) -> Option<&dyn eftb_api::Render> {

@@ -12,10 +12,51 @@
 //! | `driving/ring` | the paper's text: 21 policy agents, 5 lanes, 300 m, speed limit 5 m/s, dt 0.1 s, horizon 3000 |
 //! | `driving/ring-humans` | the authors' code: 1 agent + 10 IDM + 10 lane-changing humans, 750 warm-up steps |
 //! | `driving/ring-single` | one lane, 230 m, 1 agent + 21 IDM humans (the Sugiyama et al. 2008 ring) |
+//! | `driving/ring-eftm` | the authors' experiment as their code runs it: `v*` in the character, accel ±1, `R3` ×130, 1 agent + 10 IDM + 10 lane-changing humans (below) |
 //!
 //! Each is a TOML file in `envs/driving/scenarios/`, parsed into [`ScenarioConfig`] (every field
 //! and its default documented there). `--param KEY=VALUE` overrides fields (see [`param_specs`]),
 //! `--param file=PATH` starts from a TOML file of one's own.
+//!
+//! ## `driving/ring-eftm`: the authors' code, where it differs from the paper's text
+//!
+//! `driving/ring` follows the paper's text; `driving/ring-eftm` follows the code the paper's
+//! experiments ran on (GitHub `DongsuLeeTech/flow`, `flow/flow/envs/multiagent/ring/MADLC_Des_Ring.py`,
+//! and `DongsuLeeTech/EFTM`, `exp_configs/rl/multiagent/MATD3_Desvelo.py`). Each value's file and
+//! line is beside it in `scenarios/ring-eftm.toml`. Where they disagree it follows the code:
+//!
+//! * **The target speed `v*` is part of the character.** The authors draw each agent's `v*` per
+//!   episode from `{3.5, 4.0}` and feed it to the policy (`MADLC_Des_Ring.py` lines 401-417: 18
+//!   observed values = the 14 + `c/3` + `v*/v_max`). Here the reward has one `R1` component per
+//!   target speed, `["R1@3.5", "R1@4.0", "R2", "R3"]`, and the character `[c1 1{v*=3.5},
+//!   c1 1{v*=4.0}, c2, c3]` weights the one of the agent's `v*` by `c1`: the reward is still
+//!   exactly `c . components + r_fail`, so relabelling (the EFT learner's multi-character
+//!   training), inference of `v*` and the FCE / oracle baselines mean what they say. The EFT
+//!   policy reads `[o, c]`, 14 + 4 = 18 values (the character unnormalised; the authors divide
+//!   `c` by 3 and `v*` by `v_max`, which a linear first layer absorbs). `--param
+//!   v_star_values=3.6,3.7,3.8` gives other (discrete) target speeds, one component each; a
+//!   continuous `v*` range is refused because `R1` is not linear in `v*`, so relabelling would not
+//!   be exact.
+//! * **The character space** ([`eftb_api::Env::character_space`]) is the authors' training draw:
+//!   a union of one box per `v*` (`c1` in `np.arange(1.5, 2.1, 0.1)`, i.e. 1.5-2.1 inclusive,
+//!   `c2`, `c3` in 0.1-0.5); the default character is `[0, 1.8, 0.3, 0.3]` (`v* = 4.0`, the
+//!   experiment's `target_velocity`, line 119).
+//! * **Acceleration is bounded at ±1 m/s²** for the agents (lines 117-118 override the env's ±3);
+//!   humans keep ±3 and the safety layer may still brake an agent by up to 3 m/s².
+//! * **`R1 = 1 - |v - v*| / v*`, 0 at standstill** (lines 127-150). **`R3 = -130 h_prev (h_prev -
+//!   h_cur)`** when the executed lane change lost headway (lines 154-172): centre-to-centre headways
+//!   to the leaders of the previous and the new lane after the step, over the ring length, 130
+//!   times the paper's formula ([`env::eftm_components`]). **`r_fail = -0.3` whenever a lane-change
+//!   command was not executed** (lines 204-220: refused or ignored alike).
+//! * **Society**: training has 1 learning vehicle among 10 IDM humans (`v0` in {3.0, 3.2, ...,
+//!   3.8}) and 10 lane-changing humans (`v0` in {3.5, 3.7, 3.9}), noise 0.2, all starting at rest,
+//!   750 IDM warm-up steps (`MATD3_Desvelo.py` lines 34, 46-80, 113-114). Lane changes are
+//!   instantaneous (SUMO's default, `lane_change_time = 0`).
+//! * **Evaluation in the paper's society of 21 agents**: `--param agents=21` (with the humans
+//!   beside them) or also `idm_humans=0,lc_humans=0` (agents only). A TD3 / EFT policy trained
+//!   with one vehicle drives each of them: the checkpoint check lets the vehicle counts
+//!   (`agents`, `idm_humans`, `lc_humans`) differ for a policy without agent-id inputs and
+//!   refuses everything else by name (`eftb::checkpoint::POPULATION_PARAMS`).
 //!
 //! ## Geometry and physics
 //!
@@ -149,15 +190,18 @@ use eftb_api::{Env, EnvError, ParamReader, ParamSpec, Params, Scenario};
 const RING: &str = include_str!("../scenarios/ring.toml");
 const RING_HUMANS: &str = include_str!("../scenarios/ring-humans.toml");
 const RING_SINGLE: &str = include_str!("../scenarios/ring-single.toml");
+const RING_EFTM: &str = include_str!("../scenarios/ring-eftm.toml");
 
 /// The built-in scenario files, by name.
-pub const BUILTIN: [(&str, &str); 3] = [
+pub const BUILTIN: [(&str, &str); 4] = [
     ("ring", RING),
     ("ring-humans", RING_HUMANS),
     ("ring-single", RING_SINGLE),
+    ("ring-eftm", RING_EFTM),
 ];
 
-/// The built-in scenario `name` (`ring`, `ring-humans`, `ring-single`; `driving/` optional).
+/// The built-in scenario `name` (`ring`, `ring-humans`, `ring-single`, `ring-eftm`; `driving/`
+/// optional).
 pub fn builtin(name: &str) -> Result<ScenarioConfig, EnvError> {
     let short = name.strip_prefix("driving/").unwrap_or(name);
     let text = BUILTIN
@@ -198,7 +242,8 @@ pub fn param_specs(base: &ScenarioConfig) -> Vec<ParamSpec> {
         ParamSpec::new("agents", base.agents, "integer in 1..=1000", "policy-driven vehicles"),
         ParamSpec::new("idm_humans", base.idm_humans, "integer in 0..=1000", "IDM human drivers"),
         ParamSpec::new("lc_humans", base.lc_humans, "integer in 0..=1000", "lane-changing (IDM + MOBIL) human drivers"),
-        ParamSpec::new("v_star", base.target_speed, V_STAR_RANGE, "agents' target speed v*"),
+        ParamSpec::new("v_star", base.target_speed, V_STAR_RANGE, "agents' target speed v* (eftm form: only the warm-up's)"),
+        ParamSpec::new("v_star_values", list(&base.target_speed_values), "eftm form: comma-separated distinct m/s in (0, speed_limit]", "the v* a character chooses among, one R1 component each"),
         ParamSpec::new("placement", match base.placement { Placement::Random => "random", Placement::Uniform => "uniform" }, "random or uniform", "initial placement"),
         ParamSpec::new("initial_speed", base.initial_speed, "m/s in [0, speed_limit]", "initial speed of every vehicle"),
         ParamSpec::new("lane_change_time", base.lane_change_time, "seconds in [0, 60]", "duration of a lane change"),
@@ -318,6 +363,46 @@ pub fn build(name: &str, params: &Params) -> Result<DrivingEnv, EnvError> {
     if given("idm_noise") {
         cfg.idm.noise = r.float("idm_noise", 0.0, 100.0)?;
     }
+    if given("v_star_values") {
+        let raw = r.string("v_star_values")?;
+        if cfg.reward_form != config::RewardForm::Eftm {
+            return Err(EnvError::InvalidParameter {
+                name: "v_star_values".into(),
+                value: raw,
+                allowed: "only on a scenario with reward_form = \"eftm\" (driving/ring-eftm)"
+                    .into(),
+            });
+        }
+        let vs = floats("v_star_values", &raw)?;
+        let ok = vs.iter().enumerate().all(|(k, v)| {
+            v.is_finite() && *v > 0.0 && *v <= cfg.speed_limit && !vs[..k].contains(v)
+        });
+        if vs.is_empty() || vs.len() > 16 || !ok {
+            return Err(EnvError::InvalidParameter {
+                name: "v_star_values".into(),
+                value: raw,
+                allowed: format!(
+                    "1 to 16 distinct target speeds v* in (0, speed_limit] = (0, {}] m/s",
+                    cfg.speed_limit
+                ),
+            });
+        }
+        cfg.target_speed_values = vs;
+        if !given("default_character") {
+            // One weight per v* now: c1 on the last value (the default v* of the scenario file
+            // is its last), c2 and c3 as before.
+            let m = cfg.target_speed_values.len();
+            let old = &cfg.default_character;
+            let (c1, rest) = (
+                old[..old.len() - 2].iter().copied().fold(0.0f32, f32::max),
+                old[old.len() - 2..].to_vec(),
+            );
+            let mut c = vec![0.0f32; m];
+            c[m - 1] = c1;
+            c.extend(rest);
+            cfg.default_character = c;
+        }
+    }
     if given("default_character") {
         cfg.default_character = floats("default_character", &r.string("default_character")?)?
             .into_iter()
@@ -362,7 +447,9 @@ pub fn build(name: &str, params: &Params) -> Result<DrivingEnv, EnvError> {
             )
         })
         .collect();
-    resolved.retain(|(k, v)| !(k == "file" && v.is_empty()));
+    // Empty keys are left out, so the fingerprints of checkpoints written before they existed
+    // still match.
+    resolved.retain(|(k, v)| !((k == "file" || k == "v_star_values") && v.is_empty()));
     DrivingEnv::new(cfg, resolved)
 }
 
@@ -378,9 +465,18 @@ fn make_ring_single(p: &Params) -> Result<Box<dyn Env>, EnvError> {
     Ok(Box::new(build("ring-single", p)?))
 }
 
+fn make_ring_eftm(p: &Params) -> Result<Box<dyn Env>, EnvError> {
+    Ok(Box::new(build("ring-eftm", p)?))
+}
+
 /// The driving scenarios, as `eftb envs` lists them.
 pub fn scenarios() -> Vec<Scenario> {
-    let makers: [eftb_api::MakeFn; 3] = [make_ring, make_ring_humans, make_ring_single];
+    let makers: [eftb_api::MakeFn; 4] = [
+        make_ring,
+        make_ring_humans,
+        make_ring_single,
+        make_ring_eftm,
+    ];
     BUILTIN
         .iter()
         .zip(makers)

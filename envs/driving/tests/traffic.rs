@@ -449,6 +449,7 @@ fn every_scenario_conforms_to_the_contract() {
             vec![("horizon", "40"), ("warmup_steps", "30")],
         ),
         ("ring-single", vec![("horizon", "40")]),
+        ("ring-eftm", vec![("horizon", "40"), ("warmup_steps", "30")]),
     ] {
         let mut env = build(name, &params(&extra)).unwrap();
         check_all(&mut env, 9);

@@ -270,8 +270,13 @@ impl World {
                     a
                 }
             };
-            a = a.clamp(cfg.a_min, cfg.a_max);
             let v = &self.vehicles[i];
+            a = if v.kind == VehicleKind::Agent {
+                let (lo, hi) = cfg.agent_accel_bounds();
+                a.clamp(lo, hi)
+            } else {
+                a.clamp(cfg.a_min, cfg.a_max)
+            };
             let mut v_new = (v.speed + cfg.dt * a).clamp(0.0, cfg.speed_limit);
             if cfg.safety {
                 let floor = (v.speed - b * cfg.dt).max(0.0);

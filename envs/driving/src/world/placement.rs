@@ -74,6 +74,14 @@ pub(super) fn place(cfg: &ScenarioConfig, rng: &mut ChaCha8Rng) -> Vec<Vehicle> 
             let kind = kind_of(cfg, i);
             let v0 = match kind {
                 VehicleKind::Agent => cfg.target_speed_of(i),
+                VehicleKind::LaneChanger if !cfg.idm.lc_v0_values.is_empty() => {
+                    let vs = &cfg.idm.lc_v0_values;
+                    vs[rng.gen_range(0..vs.len())]
+                }
+                _ if !cfg.idm.v0_values.is_empty() => {
+                    let vs = &cfg.idm.v0_values;
+                    vs[rng.gen_range(0..vs.len())]
+                }
                 _ => {
                     if cfg.idm.v0_max > cfg.idm.v0_min {
                         rng.gen_range(cfg.idm.v0_min..=cfg.idm.v0_max)
