@@ -26,6 +26,12 @@ pub const VERSION: u32 = 2;
 /// neither the observation nor the action.
 pub const FREE_PARAMS: &[&str] = &["horizon", "max_steps"];
 
+/// Scenario parameters that set how many agents share the world and nothing of any one agent's
+/// spaces (the driving backend's vehicle counts). They may differ between training and use for
+/// a policy that can act for any number of agents ([`Policy::for_society`]): a TD3 / EFT
+/// policy trained with one learning vehicle drives each vehicle of the paper's 21-agent society.
+pub const POPULATION_PARAMS: &[&str] = &["agents", "idm_humans", "lc_humans"];
+
 /// The commit this binary was built from (`-dirty` when the tree had changes).
 pub fn build_commit() -> &'static str {
     option_env!("EFTB_GIT_COMMIT").unwrap_or("unknown")
@@ -395,6 +401,32 @@ impl Checkpoint {
     pub fn check_env(&self, spec: &EnvSpec, free_params: &[&str]) -> Result<(), CheckpointError> {
         self.env.check(spec, free_params)
     }
+
+    /// The policy, checked against `spec` and made to act for its agents: the recorded policy
+    /// when the numbers of agents match ([`Checkpoint::check_env`]), else, when only the
+    /// [`POPULATION_PARAMS`] differ and every agent of `spec` has a recorded agent of its team
+    /// with the same spaces, the policy acting for the larger (or smaller) society
+    /// ([`Policy::for_society`]). Refuses, naming the field, what the policy cannot act for.
+    pub fn policy_for(
+        &self,
+        spec: &EnvSpec,
+        free_params: &[&str],
+    ) -> Result<Box<dyn Policy>, CheckpointError> {
+        let p = self.load_policy()?;
+        match self.env.society_map(spec, free_params)? {
+            None => Ok(p),
+            Some(map) => p.for_society(&map).ok_or_else(|| CheckpointError::Mismatch {
+                env: spec.id.clone(),
+                field: "number of agents".into(),
+                checkpoint: self.env.n_agents.to_string(),
+                actual: format!(
+                    "{} (a `{}` policy acts only for as many agents as it was trained with: it reads who acts)",
+                    spec.n_agents(),
+                    self.algo
+                ),
+            }),
+        }
+    }
 }
 
 impl EnvFingerprint {
@@ -402,98 +434,191 @@ impl EnvFingerprint {
     /// `free_params` (e.g. a horizon) may differ.
     pub fn check(&self, spec: &EnvSpec, free_params: &[&str]) -> Result<(), CheckpointError> {
         let now = EnvFingerprint::of(spec);
-        let mism = |field: String, c: String, a: String| {
-            Err(CheckpointError::Mismatch {
-                env: spec.id.clone(),
-                field,
-                checkpoint: c,
-                actual: a,
-            })
-        };
         let ck = self;
         if ck.id != now.id {
-            return mism("scenario id".into(), ck.id.clone(), now.id);
+            return Err(mismatch(spec, "scenario id", &ck.id, &now.id));
         }
         if ck.n_agents != now.n_agents {
-            return mism(
-                "number of agents".into(),
-                ck.n_agents.to_string(),
-                now.n_agents.to_string(),
-            );
+            return Err(mismatch(
+                spec,
+                "number of agents",
+                ck.n_agents,
+                now.n_agents,
+            ));
         }
         for (i, (a, b)) in ck.agents.iter().zip(&now.agents).enumerate() {
-            let who = if b.name.is_empty() {
-                format!("agent {i}")
-            } else {
-                format!("agent {i} ({})", b.name)
-            };
-            if a.observation.dim() != b.observation.dim() {
-                return mism(
-                    format!("{who} observation size"),
-                    a.observation.dim().to_string(),
-                    b.observation.dim().to_string(),
-                );
-            }
-            if a.observation != b.observation {
-                return mism(
-                    format!("{who} observation bounds"),
-                    eftb_api::describe_box(&a.observation),
-                    eftb_api::describe_box(&b.observation),
-                );
-            }
-            if a.action != b.action {
-                return mism(
-                    format!("{who} action space"),
-                    a.action.describe(),
-                    b.action.describe(),
-                );
-            }
-            if !a.team.is_empty() && a.team != b.team {
-                return mism(format!("{who} team"), a.team.clone(), b.team.clone());
-            }
+            same_agent(spec, i, a, b)?;
         }
-        if ck.reward_components != now.reward_components {
-            return mism(
-                "reward components".into(),
-                ck.reward_components.join(","),
-                now.reward_components.join(","),
-            );
-        }
-        let keep = |ps: &[(String, String)]| -> Vec<(String, String)> {
-            ps.iter()
-                .filter(|(k, _)| !free_params.contains(&k.as_str()))
-                .cloned()
-                .collect()
-        };
-        let (a, b) = (keep(&ck.params), keep(&now.params));
-        if a != b {
-            // Name the parameters that differ, with both values.
-            let get = |v: &[(String, String)], k: &str| {
-                v.iter()
-                    .find(|(x, _)| x == k)
-                    .map_or("(unset)".to_string(), |(_, x)| x.clone())
-            };
-            let mut keys: Vec<&str> = a.iter().chain(&b).map(|(k, _)| k.as_str()).collect();
-            keys.sort();
-            keys.dedup();
-            let diff: Vec<&str> = keys
-                .into_iter()
-                .filter(|k| get(&a, k) != get(&b, k))
-                .collect();
-            let show = |v: &[(String, String)]| {
-                diff.iter()
-                    .map(|k| format!("{k}={}", get(v, k)))
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            };
-            return mism(
-                format!("scenario parameter(s) {}", diff.join(", ")),
-                show(&a),
-                show(&b),
-            );
-        }
-        Ok(())
+        same_rest(spec, ck, &now, free_params)
     }
+
+    /// For an environment with another number of agents than recorded: which recorded agent
+    /// each of its agents acts as (the first of the same team with the same spaces), refusing
+    /// what [`EnvFingerprint::check`] refuses except the agent count and the
+    /// [`POPULATION_PARAMS`]. `None` when the numbers match and [`EnvFingerprint::check`]
+    /// passes.
+    pub fn society_map(
+        &self,
+        spec: &EnvSpec,
+        free_params: &[&str],
+    ) -> Result<Option<Vec<usize>>, CheckpointError> {
+        if self.n_agents == spec.n_agents() {
+            return self.check(spec, free_params).map(|()| None);
+        }
+        let now = EnvFingerprint::of(spec);
+        if self.id != now.id {
+            return Err(mismatch(spec, "scenario id", &self.id, &now.id));
+        }
+        let mut map = Vec::with_capacity(now.agents.len());
+        for (j, b) in now.agents.iter().enumerate() {
+            let team: Vec<(usize, &AgentShape)> = self
+                .agents
+                .iter()
+                .enumerate()
+                .filter(|(_, a)| a.team.is_empty() || a.team == b.team)
+                .collect();
+            let Some(&(i0, a0)) = team.first() else {
+                return Err(mismatch(
+                    spec,
+                    &format!("{} team", who(j, b)),
+                    self.agents
+                        .iter()
+                        .map(|a| a.team.as_str())
+                        .collect::<Vec<_>>()
+                        .join(","),
+                    &b.team,
+                ));
+            };
+            match team
+                .iter()
+                .find(|(i, a)| same_agent(spec, *i, a, b).is_ok())
+            {
+                Some(&(i, _)) => map.push(i),
+                // Name what differs from the team's first recorded agent.
+                None => {
+                    same_agent(spec, j, a0, b)?;
+                    map.push(i0);
+                }
+            }
+        }
+        let mut free: Vec<&str> = free_params.to_vec();
+        free.extend_from_slice(POPULATION_PARAMS);
+        same_rest(spec, self, &now, &free)?;
+        Ok(Some(map))
+    }
+}
+
+fn mismatch(
+    spec: &EnvSpec,
+    field: &str,
+    checkpoint: impl ToString,
+    actual: impl ToString,
+) -> CheckpointError {
+    CheckpointError::Mismatch {
+        env: spec.id.clone(),
+        field: field.into(),
+        checkpoint: checkpoint.to_string(),
+        actual: actual.to_string(),
+    }
+}
+
+fn who(i: usize, b: &AgentShape) -> String {
+    if b.name.is_empty() {
+        format!("agent {i}")
+    } else {
+        format!("agent {i} ({})", b.name)
+    }
+}
+
+/// Refuse agent `b` of `spec` acting as the recorded agent `a` when their spaces or teams
+/// differ.
+fn same_agent(
+    spec: &EnvSpec,
+    i: usize,
+    a: &AgentShape,
+    b: &AgentShape,
+) -> Result<(), CheckpointError> {
+    let who = who(i, b);
+    if a.observation.dim() != b.observation.dim() {
+        return Err(mismatch(
+            spec,
+            &format!("{who} observation size"),
+            a.observation.dim(),
+            b.observation.dim(),
+        ));
+    }
+    if a.observation != b.observation {
+        return Err(mismatch(
+            spec,
+            &format!("{who} observation bounds"),
+            eftb_api::describe_box(&a.observation),
+            eftb_api::describe_box(&b.observation),
+        ));
+    }
+    if a.action != b.action {
+        return Err(mismatch(
+            spec,
+            &format!("{who} action space"),
+            a.action.describe(),
+            b.action.describe(),
+        ));
+    }
+    if !a.team.is_empty() && a.team != b.team {
+        return Err(mismatch(spec, &format!("{who} team"), &a.team, &b.team));
+    }
+    Ok(())
+}
+
+/// Refuse other reward components, or scenario parameters other than `free_params` that differ.
+fn same_rest(
+    spec: &EnvSpec,
+    ck: &EnvFingerprint,
+    now: &EnvFingerprint,
+    free_params: &[&str],
+) -> Result<(), CheckpointError> {
+    if ck.reward_components != now.reward_components {
+        return Err(mismatch(
+            spec,
+            "reward components",
+            ck.reward_components.join(","),
+            now.reward_components.join(","),
+        ));
+    }
+    let keep = |ps: &[(String, String)]| -> Vec<(String, String)> {
+        ps.iter()
+            .filter(|(k, _)| !free_params.contains(&k.as_str()))
+            .cloned()
+            .collect()
+    };
+    let (a, b) = (keep(&ck.params), keep(&now.params));
+    if a != b {
+        // Name the parameters that differ, with both values.
+        let get = |v: &[(String, String)], k: &str| {
+            v.iter()
+                .find(|(x, _)| x == k)
+                .map_or("(unset)".to_string(), |(_, x)| x.clone())
+        };
+        let mut keys: Vec<&str> = a.iter().chain(&b).map(|(k, _)| k.as_str()).collect();
+        keys.sort();
+        keys.dedup();
+        let diff: Vec<&str> = keys
+            .into_iter()
+            .filter(|k| get(&a, k) != get(&b, k))
+            .collect();
+        let show = |v: &[(String, String)]| {
+            diff.iter()
+                .map(|k| format!("{k}={}", get(v, k)))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        return Err(mismatch(
+            spec,
+            &format!("scenario parameter(s) {}", diff.join(", ")),
+            show(&a),
+            show(&b),
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -538,6 +663,39 @@ mod tests {
             "{e}"
         );
         back.check_env(other.spec(), &["max_steps"]).unwrap();
+    }
+
+    #[test]
+    fn another_number_of_agents_needs_a_policy_that_can_act_for_them() {
+        let env = LineWorld::new(2, 25);
+        let ck = ckpt(&env);
+        // The toy's observation grows with the number of agents: refused, naming the field.
+        let e = ck
+            .policy_for(LineWorld::new(3, 25).spec(), &[])
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("observation size"), "{e}");
+        assert_eq!(ck.policy_for(env.spec(), &[]).unwrap().n_agents(), 2);
+        // A TD3 actor without agent-id inputs acts for any number of its team's agents; one
+        // that reads who acts does not.
+        let p = ck.load_policy().unwrap();
+        let wide = p.for_society(&[0, 1, 1, 0, 1]).unwrap();
+        assert_eq!(wide.n_agents(), 5);
+        let mut s = eftb_baselines::policy::Scratch::default();
+        let o = vec![0.3f32; 3];
+        let c = [0.5f32, 0.5];
+        assert_eq!(
+            wide.act(4, &o, &c, None, &mut s),
+            p.act(1, &o, &c, None, &mut s)
+        );
+        let space = CharacterSpace::new_box(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap();
+        let cfg = Td3Config {
+            agent_id: true,
+            ..Td3Config::default()
+        };
+        let td3 = Td3::new(env.spec(), space, cfg, 3).unwrap();
+        assert!(td3.policy().for_society(&[0, 1, 1]).is_none());
     }
 
     #[test]

@@ -13,7 +13,12 @@ use std::collections::HashMap;
 fn envs_lists_the_driving_scenarios() {
     let (ok, out, _) = eftb(&["envs"]);
     assert!(ok);
-    for id in ["driving/ring", "driving/ring-humans", "driving/ring-single"] {
+    for id in [
+        "driving/ring",
+        "driving/ring-humans",
+        "driving/ring-single",
+        "driving/ring-eftm",
+    ] {
         assert!(out.contains(id), "{id} missing");
     }
     assert!(out.contains("reward components: R1, R2, R3 (fixed term: r_fail)"));
@@ -306,4 +311,171 @@ episode,env_steps,mean_return,critic_loss,actor_loss,updates,default_return,foca
     // element, `baselines/src/gemm.rs`), not by the CPU's kernel: these rows hold with FMA
     // hardware or without.
     assert_eq!(one, before, "the update's arithmetic changed");
+}
+
+/// `driving/ring-eftm` (issue 23): a policy trained with its one learning vehicle (v* drawn
+/// from the scenario's own character space) evaluates in the paper's society of 21 agents,
+/// with or without the humans beside them; a `driving/ring` checkpoint and a policy that reads
+/// who acts are refused, naming the field.
+#[test]
+fn a_one_vehicle_ring_eftm_policy_evaluates_in_a_society_of_21() {
+    let dir = tmp("eftm-train");
+    let short = ["--param", "warmup_steps=5", "--param", "horizon=30"];
+    let mut train = vec![
+        "train",
+        "--env",
+        "driving/ring-eftm",
+        "--algo",
+        "eft",
+        "--episodes",
+        "2",
+        "--seed",
+        "1",
+        "--config",
+        "learning_starts=20",
+        "--config",
+        "batch_size=16",
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    train.extend(short);
+    let (ok, _, err) = eftb(&train);
+    assert!(ok, "{err}");
+    let ck = dir.join("checkpoint.json");
+    let ck_text = std::fs::read_to_string(&ck).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&ck_text).unwrap();
+    // The scenario's own space: one box per v*, recorded in the checkpoint.
+    assert_eq!(
+        v["character_space"]["kind"], "union",
+        "{}",
+        v["character_space"]
+    );
+    assert_eq!(v["env"]["n_agents"], 1);
+    for (label, society) in [
+        ("humans", vec!["--param", "agents=21"]),
+        (
+            "agents only",
+            vec![
+                "--param",
+                "agents=21",
+                "--param",
+                "idm_humans=0",
+                "--param",
+                "lc_humans=0",
+            ],
+        ),
+    ] {
+        let out = tmp(&format!("eftm-eval-{}.csv", label.replace(' ', "-")));
+        let mut eval = vec![
+            "eval",
+            "--checkpoint",
+            ck.to_str().unwrap(),
+            "--env",
+            "driving/ring-eftm",
+            "--method",
+            "policy",
+            "--groups",
+            "3",
+            "--seeds",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        eval.extend(short);
+        eval.extend(society);
+        let (ok, _, err) = eftb(&eval);
+        assert!(ok, "{label}: {err}");
+        let csv = std::fs::read_to_string(&out).unwrap();
+        let agents: std::collections::HashSet<&str> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(1).unwrap())
+            .collect();
+        assert_eq!(agents.len(), 21, "{label}: one row per agent of 21\n{csv}");
+    }
+    let out = tmp("eftm-eval-nogroups.csv");
+    let (ok, _, err) = eftb(&[
+        "eval",
+        "--checkpoint",
+        ck.to_str().unwrap(),
+        "--env",
+        "driving/ring-eftm",
+        "--param",
+        "agents=21",
+        "--method",
+        "policy",
+        "--seeds",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    // Trained on characters drawn per episode, the checkpoint holds no society: each of the 21
+    // agents takes the scenario's default character.
+    assert!(ok, "{err}");
+    // Another ring length is not a population parameter: refused, named.
+    let (ok, _, err) = eftb(&[
+        "eval",
+        "--checkpoint",
+        ck.to_str().unwrap(),
+        "--env",
+        "driving/ring-eftm",
+        "--param",
+        "agents=21",
+        "--param",
+        "length=400",
+        "--method",
+        "policy",
+        "--groups",
+        "2",
+        "--seeds",
+        "1",
+        "--out",
+        tmp("eftm-eval-len.csv").to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(err.contains("scenario parameter(s) length"), "{err}");
+    assert!(!tmp("eftm-eval-len.csv").exists());
+
+    // A driving/ring checkpoint into driving/ring-eftm: refused, naming the field.
+    let ring = tmp("ring-train");
+    let (ok, _, err) = eftb(&[
+        "train",
+        "--env",
+        "driving/ring",
+        "--algo",
+        "eft",
+        "--episodes",
+        "1",
+        "--steps",
+        "10",
+        "--param",
+        "agents=1",
+        "--config",
+        "learning_starts=5",
+        "--config",
+        "batch_size=4",
+        "--out",
+        ring.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let out = tmp("eftm-eval-ring.csv");
+    let (ok, _, err) = eftb(&[
+        "eval",
+        "--checkpoint",
+        ring.join("checkpoint.json").to_str().unwrap(),
+        "--env",
+        "driving/ring-eftm",
+        "--method",
+        "policy",
+        "--seeds",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(err.contains("scenario id"), "{err}");
+    assert!(!out.exists());
+    for d in [dir, ring] {
+        let _ = std::fs::remove_dir_all(d);
+    }
 }

@@ -89,6 +89,16 @@ pub trait Policy: Send + Sync {
         None
     }
 
+    /// The same policy acting for a society of `trained_agent_of.len()` agents, agent `i`
+    /// acting as the trained agent `trained_agent_of[i]` (one of the same team and shapes), or
+    /// `None` when the policy depends on who acts (an agent-id input, a centralised part) and so
+    /// cannot act for another number of agents. Lets a policy trained with one learning vehicle
+    /// drive each vehicle of a larger society. The default is `None`.
+    fn for_society(&self, trained_agent_of: &[usize]) -> Option<Box<dyn Policy>> {
+        let _ = trained_agent_of;
+        None
+    }
+
     /// The policy as JSON, as the learner's registry entry loads it back.
     fn to_json(&self) -> serde_json::Value;
 }

@@ -119,10 +119,9 @@ type Metrics = Vec<(String, f64)>;
 
 pub fn run(args: Args) -> Result<()> {
     let ck = Checkpoint::load(&args.checkpoint)?;
-    let policy = ck.load_policy()?;
     let params = parse_params(&args.params)?;
     let env = registry::make(&args.env, &params)?;
-    ck.check_env(env.spec(), FREE_PARAMS)?;
+    let policy = ck.policy_for(env.spec(), FREE_PARAMS)?;
     let default_chars: Vec<Vec<f32>> = env
         .spec()
         .agents
@@ -176,9 +175,10 @@ pub fn run(args: Args) -> Result<()> {
     let without_policy: Option<Box<dyn Policy>> = match &args.without_checkpoint {
         Some(p) if method == Some(Method::Without) => {
             let w = Checkpoint::load(p)?;
-            w.check_env(env.spec(), FREE_PARAMS)
-                .with_context(|| format!("--without-checkpoint {}", p.display()))?;
-            Some(w.load_policy()?)
+            Some(
+                w.policy_for(env.spec(), FREE_PARAMS)
+                    .with_context(|| format!("--without-checkpoint {}", p.display()))?,
+            )
         }
         Some(_) => bail!("--without-checkpoint is only used with --method without"),
         None => None,
@@ -204,6 +204,14 @@ pub fn run(args: Args) -> Result<()> {
     // The society of the `policy` method when --groups is not given: the checkpoint's own
     // (training) society, else each agent's default character.
     let trained = ck.training_characters();
+    if args.groups.is_none() && ck.env.n_agents != n_agents && trained.is_some() {
+        bail!(
+            "{} was trained in a society of {} agents and {} has {n_agents}: give --groups n to draw the characters of this one",
+            args.checkpoint.display(),
+            ck.env.n_agents,
+            args.env
+        );
+    }
     let pb = super::progress(
         args.seeds,
         &format!(

@@ -165,7 +165,9 @@ pub fn collect_trajectory(
 
 pub fn run(args: Args) -> Result<()> {
     let ck = Checkpoint::load(&args.checkpoint)?;
-    let policy = ck.load_policy()?;
+    let params = parse_params(&args.params)?;
+    let mut env = registry::make(&args.env, &params)?;
+    let policy = ck.policy_for(env.spec(), FREE_PARAMS)?;
     let model = policy.character_model().with_context(|| {
         format!(
             "{}: a `{}` policy takes no character, so there is nothing to infer; train one with --algo eft",
@@ -179,9 +181,6 @@ pub fn run(args: Args) -> Result<()> {
             args.checkpoint.display()
         )
     })?;
-    let params = parse_params(&args.params)?;
-    let mut env = registry::make(&args.env, &params)?;
-    ck.check_env(env.spec(), FREE_PARAMS)?;
     let k = ck.env.reward_components.len();
     let truth = parse_character(&args.character, k, "--character")?;
     let search = match &args.space {

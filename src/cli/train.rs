@@ -108,8 +108,10 @@ pub struct Plan {
 }
 
 /// Resolve the learner, its configuration and the characters for `spec`, refusing what does
-/// not fit before anything runs.
-pub fn plan(args: &Args, spec: &EnvSpec) -> Result<Plan> {
+/// not fit before anything runs. `declared` is the environment's own training space
+/// ([`eftb_api::Env::character_space`]), used where `--space` is not given; without either a
+/// character-conditioned learner draws from `[0, 1]^K`.
+pub fn plan(args: &Args, spec: &EnvSpec, declared: Option<serde_json::Value>) -> Result<Plan> {
     let entry = registry::find(need(&args.algo, "--algo")?)?;
     entry.check_env(spec)?;
     let k = spec.n_components();
@@ -132,7 +134,19 @@ pub fn plan(args: &Args, spec: &EnvSpec) -> Result<Plan> {
         ),
         None => None,
     };
-    let unit = || CharacterSpace::new_box(vec![0.0; k], vec![1.0; k]);
+    let declared = match declared {
+        Some(v) => Some(
+            CharacterSpace::from_json(&v.to_string(), k)
+                .with_context(|| format!("the character space {} declares", spec.id))?,
+        ),
+        None => None,
+    };
+    let unit = || -> Result<CharacterSpace> {
+        match &declared {
+            Some(s) => Ok(s.clone()),
+            None => Ok(CharacterSpace::new_box(vec![0.0; k], vec![1.0; k])?),
+        }
+    };
     let (characters, space, society) = match args.groups {
         Some(g) => {
             let n = spec.n_agents();
@@ -377,7 +391,7 @@ pub fn run(mut args: Args) -> Result<()> {
     let params = parse_params(&args.params)?;
     let mut env = envs::make(&env_id, &params)?;
     let spec = env.spec().clone();
-    let plan = plan(&args, &spec)?;
+    let plan = plan(&args, &spec, env.character_space())?;
     if args.episodes.is_some() && args.frames.is_some() {
         bail!("--episodes and --frames: give one budget, not both");
     }

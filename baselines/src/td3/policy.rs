@@ -240,6 +240,19 @@ impl Policy for Td3Policy {
         (Policy::character_dim(self) > 0).then_some(self as &dyn CharacterModel)
     }
 
+    /// Without agent-id inputs an actor's action depends only on its team, the observation and
+    /// the character, so any number of agents of the trained teams can use it.
+    fn for_society(&self, trained_agent_of: &[usize]) -> Option<Box<dyn Policy>> {
+        if self.teams.iter().any(|t| t.id_dim > 0)
+            || trained_agent_of.iter().any(|&a| a >= self.team_of.len())
+        {
+            return None;
+        }
+        let mut p = self.clone();
+        p.team_of = trained_agent_of.iter().map(|&a| self.team_of[a]).collect();
+        Some(Box::new(p))
+    }
+
     fn to_json(&self) -> serde_json::Value {
         serde_json::to_value(self).expect("policy serialises")
     }
