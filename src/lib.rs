@@ -4,6 +4,7 @@ pub mod checkpoint;
 pub mod cli;
 pub mod eft;
 pub mod io;
+pub mod presets;
 pub mod registry;
 pub mod replay;
 pub mod report;

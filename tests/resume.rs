@@ -180,6 +180,61 @@ fn a_finished_mpe_run_extends_to_the_longer_run_bit_for_bit() {
 }
 
 #[test]
+fn a_prioritized_run_extends_to_the_longer_run_bit_for_bit() {
+    // The ring buffer (300) wraps and the priorities with it; beta anneals across the resume.
+    let long = tmp("per_long");
+    let short = tmp("per_short");
+    let base = |out: &Path, episodes: &str| -> Vec<String> {
+        [
+            "train",
+            "--env",
+            "toy/line",
+            "--algo",
+            "eft",
+            "--steps",
+            "20",
+            "--seed",
+            "4",
+            "--config",
+            r#"{"learning_starts":32,"batch_size":16,"hidden":[16,16],"buffer_size":300}"#,
+            "--config",
+            "replay=prioritized",
+            "--config",
+            "per_beta_final=1",
+            "--config",
+            "per_beta_steps=500",
+            "--checkpoint-every",
+            "5",
+            "--episodes",
+            episodes,
+            "--out",
+            s(out),
+        ]
+        .iter()
+        .map(|x| x.to_string())
+        .collect()
+    };
+    run_vec(&base(&long, "40"));
+    run_vec(&base(&short, "20"));
+    let mut again = base(&short, "40");
+    again.push("--resume".into());
+    again.push(s(&short).into());
+    run_vec(&again);
+    assert_same(&long, &short);
+    // The state carries the priorities: a uniform run's state is smaller by them.
+    let uniform = tmp("per_uniform");
+    let mut u = base(&uniform, "40");
+    let at = u.iter().position(|a| a == "replay=prioritized").unwrap();
+    u[at] = "replay=uniform".into();
+    run_vec(&u);
+    let size = |d: &Path| std::fs::metadata(d.join("train_state.bin")).unwrap().len();
+    assert_eq!(size(&long), size(&uniform) + 8 * (3 + 300));
+    for d in [&long, &short, &uniform] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+#[test]
 fn resume_refuses_another_run_and_corrupted_files() {
     let dir = tmp("bad");
     run_vec(&line(&dir, "4", "2"));

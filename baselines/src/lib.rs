@@ -35,6 +35,7 @@ pub mod maddpg;
 pub mod mappo;
 pub mod nn;
 pub mod pair;
+pub mod per;
 pub mod policy;
 pub mod qmix;
 pub mod registry;

@@ -352,6 +352,21 @@ pub fn mse_loss(y: &[f32], target: &[f32], grad: &mut [f32]) -> f32 {
     loss / n
 }
 
+/// Importance-weighted mean squared error `sum_i w_i (y_i - t_i)^2 / n` and its gradient with
+/// respect to `y` (prioritized replay's critic loss).
+pub fn weighted_mse_loss(y: &[f32], target: &[f32], weights: &[f32], grad: &mut [f32]) -> f32 {
+    assert_eq!(y.len(), target.len());
+    assert_eq!(y.len(), weights.len());
+    let n = y.len() as f32;
+    let mut loss = 0.0;
+    for (((g, &a), &b), &w) in grad.iter_mut().zip(y).zip(target).zip(weights) {
+        let d = a - b;
+        loss += w * d * d;
+        *g = 2.0 * w * d / n;
+    }
+    loss / n
+}
+
 /// Scale `grad` so its L2 norm is at most `max_norm` (gradient-norm clipping, as PyTorch's
 /// `clip_grad_norm_`); returns the norm before clipping. A non-finite norm leaves `grad` as it
 /// is (the caller's NaN guard reports it).

@@ -132,7 +132,7 @@ impl ReplayBuffer {
         next_obs: &[f32],
         terminal: bool,
         character: &[f32],
-    ) {
+    ) -> usize {
         assert_eq!(obs.len(), self.obs_dim);
         assert_eq!(next_obs.len(), self.obs_dim);
         assert_eq!(action.len(), self.act_dim);
@@ -160,6 +160,7 @@ impl ReplayBuffer {
             row[off..off + part.len()].copy_from_slice(part);
         }
         self.next = (self.next + 1) % self.capacity;
+        at / s
     }
 
     /// Part `p` of every stored row, `width` values each, in row order.
@@ -254,10 +255,10 @@ impl ReplayBuffer {
     /// transition's character with a fresh draw from `space` (ignored when `space` is `None`).
     /// When the character is not an input, `fixed_character` (length K) weights the components.
     #[allow(clippy::too_many_arguments)]
-    pub fn sample(
+    pub fn sample<R: Rng>(
         &self,
         size: usize,
-        rng: &mut impl Rng,
+        rng: &mut R,
         character_in_input: bool,
         relabel: f32,
         space: Option<&CharacterSpace>,
@@ -265,6 +266,65 @@ impl ReplayBuffer {
         out: &mut Batch,
     ) {
         assert!(self.len > 0, "sampling an empty replay buffer");
+        let len = self.len;
+        self.fill(
+            size,
+            &mut |rng: &mut R| rng.gen_range(0..len),
+            rng,
+            character_in_input,
+            relabel,
+            space,
+            fixed_character,
+            out,
+        );
+    }
+
+    /// As [`ReplayBuffer::sample`], the rows being `slots` (drawn elsewhere, e.g. by a
+    /// prioritized sampler) in order; relabelling still draws from `rng`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn sample_slots<R: Rng>(
+        &self,
+        slots: &[usize],
+        rng: &mut R,
+        character_in_input: bool,
+        relabel: f32,
+        space: Option<&CharacterSpace>,
+        fixed_character: Option<&[f32]>,
+        out: &mut Batch,
+    ) {
+        assert!(
+            slots.iter().all(|&i| i < self.len),
+            "a slot beyond the filled buffer"
+        );
+        let mut at = 0;
+        self.fill(
+            slots.len(),
+            &mut |_: &mut R| {
+                at += 1;
+                slots[at - 1]
+            },
+            rng,
+            character_in_input,
+            relabel,
+            space,
+            fixed_character,
+            out,
+        );
+    }
+
+    /// The rows `pick` names, one per draw, with their relabelled characters.
+    #[allow(clippy::too_many_arguments)]
+    fn fill<R: Rng>(
+        &self,
+        size: usize,
+        pick: &mut dyn FnMut(&mut R) -> usize,
+        rng: &mut R,
+        character_in_input: bool,
+        relabel: f32,
+        space: Option<&CharacterSpace>,
+        fixed_character: Option<&[f32]>,
+        out: &mut Batch,
+    ) {
         let (od, ad, k) = (self.obs_dim, self.act_dim, self.k);
         let row = od + if character_in_input { k } else { 0 };
         out.size = size;
@@ -280,7 +340,7 @@ impl ReplayBuffer {
         out.index.clear();
         out.relabelled.clear();
         for _ in 0..size {
-            let i = rng.gen_range(0..self.len);
+            let i = pick(rng);
             out.index.push(i);
             if fixed_character.is_none() {
                 if let Some(sp) = space.filter(|_| relabel > 0.0 && rng.gen::<f32>() < relabel) {

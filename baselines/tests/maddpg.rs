@@ -106,8 +106,12 @@ fn small() -> MaddpgConfig {
 }
 
 fn learns(centralised: bool, episodes: u64) {
+    learns_with(small(), centralised, episodes);
+}
+
+fn learns_with(cfg: MaddpgConfig, centralised: bool, episodes: u64) {
     let mut env = LineWorld::new(2, 25);
-    let mut l = Maddpg::new(env.spec(), Characters::Default, small(), 0, centralised).unwrap();
+    let mut l = Maddpg::new(env.spec(), Characters::Default, cfg, 0, centralised).unwrap();
     let untrained = eval(&l.policy, &mut env);
     let random = random_return(&mut env);
     for ep in 0..episodes {
@@ -130,6 +134,39 @@ fn maddpg_beats_untrained_and_random_on_toy_line() {
 #[test]
 fn iddpg_beats_untrained_and_random_on_toy_line() {
     learns(false, 60);
+}
+
+#[test]
+fn maddpg_with_prioritized_replay_learns_too() {
+    let cfg = MaddpgConfig {
+        replay: eftb_baselines::per::ReplayKind::Prioritized,
+        ..small()
+    };
+    learns_with(cfg, true, 60);
+}
+
+#[test]
+fn prioritized_maddpg_is_deterministic_and_differs_from_uniform() {
+    let run = |replay| {
+        let mut env = LineWorld::new(2, 10);
+        let cfg = MaddpgConfig {
+            replay,
+            batch_size: 16,
+            learning_starts: 32,
+            update_every: 1,
+            ..MaddpgConfig::default()
+        };
+        let mut l = Maddpg::new(env.spec(), Characters::Default, cfg, 3, true).unwrap();
+        for ep in 0..6 {
+            let r = l.train_episode(&mut env, ep, 10).unwrap();
+            assert!(r.critic_loss.is_some_and(f32::is_finite) || r.updates == 0);
+        }
+        l.policy.units[0].actor.params.clone()
+    };
+    use eftb_baselines::per::ReplayKind;
+    let per = run(ReplayKind::Prioritized);
+    assert_eq!(per, run(ReplayKind::Prioritized));
+    assert_ne!(per, run(ReplayKind::Uniform));
 }
 
 #[test]

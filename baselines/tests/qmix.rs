@@ -562,3 +562,64 @@ fn greedy_and_random_choices_skip_masked_actions() {
     assert!(picks.iter().all(|&a| a != 1));
     assert!(picks.contains(&0) && picks.contains(&2));
 }
+
+#[test]
+fn prioritized_replay_trains_over_episodes_and_transitions() {
+    use eftb_baselines::per::ReplayKind;
+    use eftb_baselines::qmix::BatchUnit;
+    for (mixer, unit) in [
+        (MixerKind::Qmix, BatchUnit::Episodes),
+        (MixerKind::Qmix, BatchUnit::Transitions),
+        (MixerKind::None, BatchUnit::Transitions),
+    ] {
+        let run = |replay| {
+            let mut env = spread();
+            let cfg = QmixConfig {
+                replay,
+                batch_unit: unit,
+                batch_size: 4,
+                update_interval: 5,
+                buffer_episodes: 6,
+                buffer_transitions: 90,
+                ..QmixConfig::for_mixer(mixer)
+            };
+            let mut l = Qmix::build(env.spec(), Characters::Default, cfg, 5).unwrap();
+            let mut losses = Vec::new();
+            for ep in 0..10 {
+                let r = l.train_episode(&mut env, ep, 25).unwrap();
+                assert!(r.critic_loss.is_some_and(f32::is_finite) || r.updates == 0);
+                losses.extend(r.critic_loss);
+            }
+            assert!(!losses.is_empty(), "{mixer:?} {unit:?}: no update");
+            l.policy.teams[0].net.params.clone()
+        };
+        // The FIFO wraps (6 episodes, 90 transitions) and stays drawable; same seed, same bits.
+        let per = run(ReplayKind::Prioritized);
+        assert_eq!(per, run(ReplayKind::Prioritized), "{mixer:?} {unit:?}");
+        assert_ne!(per, run(ReplayKind::Uniform), "{mixer:?} {unit:?}");
+    }
+}
+
+#[test]
+fn two_step_game_qmix_with_prioritized_replay_still_finds_8() {
+    let mut env = TwoStep::new(false);
+    let cfg = QmixConfig {
+        replay: eftb_baselines::per::ReplayKind::Prioritized,
+        ..two_step_config(MixerKind::Qmix)
+    };
+    let mut learner = Qmix::build(env.spec(), Characters::Default, cfg, 1).unwrap();
+    let ctx = TrainContext {
+        seed: 1,
+        max_steps: 2,
+        characters: Characters::Default,
+    };
+    let budget = Budget {
+        episodes: Some(700),
+        frames: None,
+    };
+    train(&mut learner, &mut env, &ctx, budget, &mut |_, _| {
+        Ok(Progress::Continue)
+    })
+    .unwrap();
+    assert_eq!(greedy_team_return(&learner.policy, &mut env), 8.0);
+}

@@ -2,6 +2,7 @@
 
 use eftb_api::toy::LineWorld;
 use eftb_api::{Action, DiscreteSpace, Env};
+use eftb_baselines::per::ReplayKind;
 use eftb_baselines::td3::{
     evaluate_policy, post_process, post_process_w, proto_bin_centre, Td3, Td3Config,
 };
@@ -86,12 +87,29 @@ fn random_return(env: &mut LineWorld, chars: &[Vec<Vec<f32>>]) -> f32 {
 
 #[test]
 fn multi_character_td3_beats_untrained_and_random_on_toy_line() {
-    let mut env = LineWorld::new(2, 25);
-    let space = CharacterSpace::new_box(vec![0.2, 0.0], vec![1.0, 2.0]).unwrap();
-    let cfg = Td3Config {
+    multi_character_learns(Td3Config {
         learning_starts: 256,
         ..Td3Config::default()
-    };
+    });
+}
+
+#[test]
+fn multi_character_td3_with_prioritized_replay_learns_too() {
+    multi_character_learns(Td3Config {
+        learning_starts: 256,
+        replay: ReplayKind::Prioritized,
+        // Beta annealed to 1 over the run (4000 steps), RLlib's other defaults.
+        per_beta_final: 1.0,
+        per_beta_steps: 4000,
+        ..Td3Config::default()
+    });
+}
+
+/// 160 episodes of `cfg` on `toy/line`: the trained policy beats the untrained one and random
+/// actions by a margin, and uses its character.
+fn multi_character_learns(cfg: Td3Config) {
+    let mut env = LineWorld::new(2, 25);
+    let space = CharacterSpace::new_box(vec![0.2, 0.0], vec![1.0, 2.0]).unwrap();
     let mut td3 = Td3::new(env.spec(), space.clone(), cfg, 0).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(999);
     let chars: Vec<Vec<Vec<f32>>> = (0..20)
@@ -262,5 +280,84 @@ fn a_team_with_two_shapes_is_refused_by_every_learner() {
                 entry.name
             );
         }
+    }
+}
+
+#[test]
+fn prioritized_replay_is_deterministic_and_its_priorities_matter() {
+    let run = |replay: ReplayKind, alpha: f64| {
+        let mut env = LineWorld::new(2, 10);
+        let space = CharacterSpace::new_box(vec![0.2, 0.0], vec![1.0, 2.0]).unwrap();
+        let cfg = Td3Config {
+            learning_starts: 32,
+            batch_size: 16,
+            relabel: 0.5,
+            replay,
+            per_alpha: alpha,
+            ..Td3Config::default()
+        };
+        let mut td3 = Td3::new(env.spec(), space, cfg, 7).unwrap();
+        for ep in 0..6 {
+            td3.train_episode(&mut env, ep, 10).unwrap();
+        }
+        td3.policy.teams[0].actor.params.clone()
+    };
+    let per = run(ReplayKind::Prioritized, 0.6);
+    assert_eq!(per, run(ReplayKind::Prioritized, 0.6));
+    assert_ne!(per, run(ReplayKind::Uniform, 0.6));
+    // The priorities steer the draws: another exponent, other draws.
+    assert_ne!(per, run(ReplayKind::Prioritized, 0.0));
+}
+
+#[test]
+fn exploration_scale_follows_rllibs_gaussian_noise_schedule() {
+    let cfg = Td3Config {
+        random_transitions: 100,
+        explore_final_scale: 0.01,
+        explore_scale_steps: 1000,
+        ..Td3Config::default()
+    };
+    assert_eq!(cfg.explore_scale(0), 1.0);
+    assert_eq!(cfg.explore_scale(100), 1.0);
+    assert!((cfg.explore_scale(600) - 0.505).abs() < 1e-6);
+    assert_eq!(cfg.explore_scale(1100), 0.01);
+    assert_eq!(cfg.explore_scale(1_000_000), 0.01);
+    // The default: no decay at all.
+    assert_eq!(Td3Config::default().explore_scale(1_000_000), 1.0);
+}
+
+#[test]
+fn per_exponents_outside_the_unit_interval_are_refused_naming_the_key() {
+    let env = LineWorld::new(2, 25);
+    let space = CharacterSpace::new_box(vec![0.2, 0.0], vec![1.0, 2.0]).unwrap();
+    for (cfg, key) in [
+        (
+            Td3Config {
+                per_alpha: 1.5,
+                ..Td3Config::default()
+            },
+            "per_alpha",
+        ),
+        (
+            Td3Config {
+                per_beta: -0.5,
+                ..Td3Config::default()
+            },
+            "per_beta",
+        ),
+        (
+            Td3Config {
+                per_beta_final: 2.0,
+                ..Td3Config::default()
+            },
+            "per_beta_final",
+        ),
+    ] {
+        let e = Td3::new(env.spec(), space.clone(), cfg, 0).err().unwrap();
+        let msg = e.to_string();
+        assert!(
+            msg.contains(&format!("`{key}`")) && msg.contains("[0, 1]"),
+            "{msg}"
+        );
     }
 }

@@ -45,6 +45,13 @@ pub fn run(args: Args) -> Result<()> {
                 println!("    {} = {}  ({})", f.key, f.default, f.help);
             }
         }
+        let presets: Vec<_> = crate::presets::for_algo(e.name).collect();
+        if !presets.is_empty() {
+            println!("  presets (--config preset=NAME, later --config keys override):");
+            for p in presets {
+                println!("    {}  ({})", p.name, p.summary);
+            }
+        }
         println!();
     }
     Ok(())

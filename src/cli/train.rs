@@ -57,8 +57,10 @@ pub struct Args {
     /// the checkpoint (`eval --method policy` evaluates in it).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::GROUPS))]
     pub groups: Option<u64>,
-    /// Hyperparameters: KEY=VALUE (repeatable), a JSON object, or @FILE with one. See
-    /// `eftb algos` for each learner's keys, defaults and ranges.
+    /// Hyperparameters: KEY=VALUE (repeatable), a JSON object, @FILE with one (JSON, or TOML
+    /// when the name ends in .toml), or preset=NAME (a named configuration, listed by
+    /// `eftb algos`). Later ones override earlier ones. See `eftb algos` for each learner's
+    /// keys, defaults and ranges.
     #[arg(long, value_name = "KEY=VALUE", allow_hyphen_values = true)]
     pub config: Vec<String>,
     /// Probability of relabelling a sampled transition with a fresh character (eft).
@@ -117,7 +119,20 @@ pub fn plan(args: &Args, spec: &EnvSpec) -> Result<Plan> {
     if let Some(r) = args.relabel {
         overrides.push(format!("relabel={r}"));
     }
-    let read = |p: &str| std::fs::read_to_string(p).map_err(|e| format!("reading {p}: {e}"));
+    // `preset=NAME` stands for the preset's keys; `@FILE.toml` is read as TOML.
+    for o in overrides.iter_mut() {
+        if let Some(name) = o.trim().strip_prefix("preset=") {
+            *o = crate::presets::expand(name.trim(), entry.name)?;
+        }
+    }
+    let read = |p: &str| {
+        let text = std::fs::read_to_string(p).map_err(|e| format!("reading {p}: {e}"))?;
+        if p.ends_with(".toml") {
+            crate::presets::toml_to_json(&text, p).map_err(|e| e.to_string())
+        } else {
+            Ok(text)
+        }
+    };
     let config = eftb_baselines::config::apply_overrides(
         entry.name,
         &(entry.default_config)(),

@@ -101,8 +101,9 @@ impl JointBuffer {
         self.len == 0
     }
 
-    /// Store one joint step; the oldest is overwritten once the buffer is full.
-    pub fn push(&mut self, s: &JointStep) {
+    /// Store one joint step; the oldest is overwritten once the buffer is full. Returns the
+    /// row it went to.
+    pub fn push(&mut self, s: &JointStep) -> usize {
         let w = self.w;
         assert_eq!(s.state.len(), w.state);
         assert_eq!(s.next_state.len(), w.state);
@@ -129,6 +130,7 @@ impl JointBuffer {
         put(&mut self.next_mask, i, s.next_mask);
         self.len = (self.len + 1).min(self.capacity);
         self.next = (self.next + 1) % self.capacity;
+        i
     }
 
     fn row<T>(col: &[T], i: usize, w: usize) -> &[T] {

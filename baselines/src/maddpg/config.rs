@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::learner::LearnerError;
+use crate::per::{PerSettings, ReplayKind};
 
 /// Hyperparameters. Sources: EPyMARL's `maddpg.yaml` and `default.yaml` (Papoudakis et al.
 /// 2021), BenchMARL 1.5.2's off-policy defaults, or chosen here (said per field).
@@ -44,10 +45,23 @@ pub struct MaddpgConfig {
     pub share_params: bool,
     /// Whether actors and critics also read a one-hot agent id (EPyMARL `obs_agent_id: True`).
     pub agent_id: bool,
+    /// `uniform` (the default) or `prioritized` replay (`crate::per`).
+    pub replay: ReplayKind,
+    /// PER priority exponent, `[0, 1]` (RLlib default 0.6).
+    pub per_alpha: f64,
+    /// PER importance-weight exponent at the start, `[0, 1]` (RLlib default 0.4).
+    pub per_beta: f64,
+    /// PER importance-weight exponent after `per_beta_steps`, `[0, 1]` (default 1, Schaul et al.).
+    pub per_beta_final: f64,
+    /// Environment steps of the linear `beta` schedule (RLlib default 20000).
+    pub per_beta_steps: usize,
+    /// Added to `|TD error|`, `> 0` (RLlib default 1e-6).
+    pub per_eps: f64,
 }
 
 impl Default for MaddpgConfig {
     fn default() -> Self {
+        let d = PerSettings::default();
         Self {
             hidden: vec![128, 128],
             actor_lr: 5e-4,
@@ -64,6 +78,12 @@ impl Default for MaddpgConfig {
             explore_noise: 0.1,
             share_params: true,
             agent_id: true,
+            replay: ReplayKind::Uniform,
+            per_alpha: d.alpha,
+            per_beta: d.beta,
+            per_beta_final: d.beta_final,
+            per_beta_steps: d.beta_steps,
+            per_eps: d.eps,
         }
     }
 }
@@ -120,13 +140,27 @@ impl MaddpgConfig {
                 return bad(f, ">= 1", "0".into());
             }
         }
+        if let Err((f, allowed, v)) = self.per().check() {
+            return bad(f, allowed, v);
+        }
         Ok(())
+    }
+
+    /// The prioritized-replay settings of the `per_*` keys.
+    pub fn per(&self) -> PerSettings {
+        PerSettings {
+            alpha: self.per_alpha,
+            beta: self.per_beta,
+            beta_final: self.per_beta_final,
+            beta_steps: self.per_beta_steps,
+            eps: self.per_eps,
+        }
     }
 }
 
 /// Help texts for `eftb algos`.
 pub fn help() -> Vec<(&'static str, &'static str)> {
-    vec![
+    let mut h = vec![
         (
             "hidden",
             "hidden layer sizes of actors and critics (EPyMARL 128)",
@@ -172,5 +206,7 @@ pub fn help() -> Vec<(&'static str, &'static str)> {
             "agent_id",
             "one-hot agent id as an extra actor and critic input",
         ),
-    ]
+    ];
+    h.extend(crate::per::help());
+    h
 }

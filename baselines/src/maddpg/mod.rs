@@ -40,6 +40,7 @@ use crate::learner::{
     team_layout, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext,
 };
 use crate::nn::{Activation, Mlp, MlpCache};
+use crate::per::{Prioritized, ReplayKind};
 use crate::policy::Policy;
 use crate::registry::{AlgoEntry, Supports};
 use crate::runner::{run_episode, Characters, EpisodeAgent, StepView, TransitionView};
@@ -125,6 +126,11 @@ struct Work {
     noise: Vec<f32>,
     dz: Vec<f32>,
     slots: Vec<usize>,
+    /// Prioritized replay: each sampled row's importance weight, and the sum and count of
+    /// its agents' `|TD error|`s over the units.
+    iw: Vec<f32>,
+    td_sum: Vec<f32>,
+    td_n: Vec<f32>,
 }
 
 /// The learner (`maddpg` with centralised critics, `iddpg` with independent ones).
@@ -135,6 +141,8 @@ pub struct Maddpg {
     units: Vec<Unit>,
     layout: Layout,
     buffer: JointBuffer,
+    /// The buffer's priorities under `replay = "prioritized"`.
+    per: Option<Prioritized>,
     /// Where the agents' characters (their rewards) come from.
     pub characters: Characters,
     gamma: f32,
@@ -306,6 +314,8 @@ impl Maddpg {
             units,
             layout: lay,
             buffer: JointBuffer::new(config.buffer_size, widths),
+            per: (config.replay == ReplayKind::Prioritized)
+                .then(|| Prioritized::new(config.buffer_size, config.per())),
             characters,
             gamma: config.gamma.unwrap_or(spec.gamma),
             rng: ChaCha8Rng::seed_from_u64(seed),
@@ -439,7 +449,7 @@ impl EpisodeAgent for Maddpg {
             wk.terminal.push(t);
             wk.next_active.push(view.active[i] && !t);
         }
-        self.buffer.push(&JointStep {
+        let row = self.buffer.push(&JointStep {
             state: if own { view.state } else { &[] },
             next_state: if own { view.next_state } else { &[] },
             obs: &wk.obs,
@@ -452,6 +462,9 @@ impl EpisodeAgent for Maddpg {
             mask: &wk.mask,
             next_mask: &wk.next_mask,
         });
+        if let Some(per) = &mut self.per {
+            per.insert(row);
+        }
         if self.buffer.len() >= self.config.learning_starts
             && self.env_steps % self.config.update_every == 0
         {

@@ -82,16 +82,30 @@ impl Maddpg {
             units,
             layout: lay,
             buffer: buf,
+            per,
             gamma,
             rng,
             work: wk,
+            env_steps,
             ..
         } = self;
         let (bs, ta, cent) = (cfg.batch_size, lay.total_act, *centralised);
-        wk.idx.clear();
-        for _ in 0..bs {
-            wk.idx.push(rng.gen_range(0..buf.len()));
+        match per {
+            None => {
+                wk.idx.clear();
+                for _ in 0..bs {
+                    wk.idx.push(rng.gen_range(0..buf.len()));
+                }
+            }
+            Some(p) => {
+                p.sample(bs, buf.len(), *env_steps, rng, &mut wk.idx, &mut wk.iw);
+                wk.td_sum.clear();
+                wk.td_sum.resize(bs, 0.0);
+                wk.td_n.clear();
+                wk.td_n.resize(bs, 0.0);
+            }
         }
+        let prioritized = per.is_some();
 
         // ---- 1. target joint action at s'
         wk.next_act.clear();
@@ -164,10 +178,20 @@ impl Maddpg {
             let q = unit.critic.forward(&wk.x, rows, &mut unit.cache_q);
             let (mut closs, mut qmean) = (0.0f32, 0.0f32);
             wk.dq.clear();
-            for ((&qr, &yr), &wr) in q.iter().zip(&wk.y).zip(&wk.w) {
+            for (j, ((&qr, &yr), &wr)) in q.iter().zip(&wk.y).zip(&wk.w).enumerate() {
                 let d = qr - yr;
-                closs += wr * d * d;
+                // Prioritized replay: the row's importance weight scales its squared error,
+                // and its agents' |TD error|s (of those that acted) make its new priority.
                 qmean += wr * qr;
+                let wr = if prioritized {
+                    let k = j / na;
+                    wk.td_sum[k] += wr * d.abs();
+                    wk.td_n[k] += wr;
+                    wr * wk.iw[k]
+                } else {
+                    wr
+                };
+                closs += wr * d * d;
                 wk.dq.push(2.0 * wr * d / wsum);
             }
             unit.grad_q.fill(0.0);
@@ -285,6 +309,14 @@ impl Maddpg {
             st.reg += reg / nu;
             st.critic_norm += cnorm / nu;
             st.actor_norm += anorm / nu;
+        }
+        if let Some(p) = per {
+            // A row's priority: the mean |TD error| over every unit's agents that acted in
+            // it (a row where none acted keeps its priority).
+            for (s, n) in wk.td_sum.iter_mut().zip(&wk.td_n) {
+                *s = if *n > 0.0 { *s / n } else { f32::NAN };
+            }
+            p.update(&wk.idx, &wk.td_sum);
         }
         st
     }

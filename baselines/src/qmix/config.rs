@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::learner::LearnerError;
+use crate::per::{PerSettings, ReplayKind};
 
 /// How the team's per-agent utilities are combined (set by the registered algorithm).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -78,10 +79,25 @@ pub struct QmixConfig {
     pub levels: Option<usize>,
     /// Most joint actions per agent the grid may have.
     pub max_actions: usize,
+    /// `uniform` (the default) or `prioritized` replay (`crate::per`): priorities per episode
+    /// under `batch_unit = episodes` (the mean |TD error| of its steps), per transition under
+    /// `transitions`.
+    pub replay: ReplayKind,
+    /// PER priority exponent, `[0, 1]` (RLlib default 0.6).
+    pub per_alpha: f64,
+    /// PER importance-weight exponent at the start, `[0, 1]` (RLlib default 0.4).
+    pub per_beta: f64,
+    /// PER importance-weight exponent after `per_beta_steps`, `[0, 1]` (default 1, Schaul et al.).
+    pub per_beta_final: f64,
+    /// Frames of the linear `beta` schedule (RLlib default 20000).
+    pub per_beta_steps: usize,
+    /// Added to `|TD error|`, `> 0` (RLlib default 1e-6).
+    pub per_eps: f64,
 }
 
 impl Default for QmixConfig {
     fn default() -> Self {
+        let d = PerSettings::default();
         Self {
             mixer: MixerKind::Qmix,
             hidden: vec![64, 64],
@@ -104,6 +120,12 @@ impl Default for QmixConfig {
             hypernet_embed: 64,
             levels: None,
             max_actions: 1024,
+            replay: ReplayKind::Uniform,
+            per_alpha: d.alpha,
+            per_beta: d.beta,
+            per_beta_final: d.beta_final,
+            per_beta_steps: d.beta_steps,
+            per_eps: d.eps,
         }
     }
 }
@@ -203,13 +225,27 @@ impl QmixConfig {
                 "0".into(),
             );
         }
+        if let Err((f, allowed, v)) = self.per().check() {
+            return bad(f, allowed, v);
+        }
         Ok(())
+    }
+
+    /// The prioritized-replay settings of the `per_*` keys.
+    pub fn per(&self) -> PerSettings {
+        PerSettings {
+            alpha: self.per_alpha,
+            beta: self.per_beta,
+            beta_final: self.per_beta_final,
+            beta_steps: self.per_beta_steps,
+            eps: self.per_eps,
+        }
     }
 }
 
 /// Help texts for `eftb algos`.
 pub fn help() -> Vec<(&'static str, &'static str)> {
-    vec![
+    let mut h = vec![
         (
             "mixer",
             "set by the algorithm: qmix (hypernetwork mixer), vdn (sum), none (iql)",
@@ -255,5 +291,7 @@ pub fn help() -> Vec<(&'static str, &'static str)> {
             "quantisation grid: levels per continuous action dim (none: 7 where there is one; e.g. driving/ring 7 accel x 3 lanes = 21 actions)",
         ),
         ("max_actions", "most joint actions per agent the grid may have"),
-    ]
+    ];
+    h.extend(crate::per::help());
+    h
 }

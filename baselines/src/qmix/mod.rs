@@ -46,6 +46,7 @@ use crate::learner::{
     team_layout, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext,
 };
 use crate::nn::{Activation, Mlp, MlpCache};
+use crate::per::ReplayKind;
 use crate::policy::Policy;
 use crate::registry::{AlgoEntry, Supports};
 use crate::runner::{run_episode, Characters, EpisodeAgent, StepView, TransitionView};
@@ -54,6 +55,11 @@ use crate::runner::{run_episode, Characters, EpisodeAgent, StepView, TransitionV
 #[derive(Default)]
 struct UpdateScratch {
     idx: Vec<(usize, usize)>,
+    /// Prioritized replay: each row's importance weight, and the sum and count of its
+    /// `|TD error|`s.
+    iw: Vec<f32>,
+    td_sum: Vec<f32>,
+    td_n: Vec<f32>,
     x: Vec<f32>,
     xn: Vec<f32>,
     st: Vec<f32>,
@@ -239,7 +245,17 @@ impl Qmix {
                     .map(|m| Adam::new(m.n_params(), config.lr))
                     .collect(),
                 mixer,
-                buffer: EpisodeBuffer::new(config.buffer_episodes, config.buffer_transitions),
+                buffer: match config.replay {
+                    ReplayKind::Uniform => {
+                        EpisodeBuffer::new(config.buffer_episodes, config.buffer_transitions)
+                    }
+                    ReplayKind::Prioritized => EpisodeBuffer::prioritized(
+                        config.buffer_episodes,
+                        config.buffer_transitions,
+                        config.batch_unit,
+                        config.per(),
+                    ),
+                },
                 current: Episode::default(),
                 rms: RunningMeanStd::default(),
                 scratch: UpdateScratch::default(),
@@ -313,6 +329,7 @@ impl Qmix {
                 &self.config,
                 self.gamma,
                 self.updates + 1,
+                self.env_steps,
                 &mut self.rng,
             );
             if let Some(s) = stats {

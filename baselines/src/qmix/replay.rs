@@ -9,6 +9,24 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::config::BatchUnit;
+use crate::per::{PerSettings, Prioritized};
+
+/// Prioritized replay over an episode FIFO: one priority per episode or per transition (the
+/// batch unit), in ring slots numbered by arrival (`seq % capacity`), so the live items (the
+/// newest ones) never share a slot.
+#[derive(Clone, Debug)]
+struct EpisodePriorities {
+    unit: BatchUnit,
+    tree: Prioritized,
+    /// Arrival numbers of the front episode and of its first transition.
+    first_episode: usize,
+    first_transition: usize,
+    /// The last draw: per sampled unit, its slot and its run of rows in the batch.
+    drawn: Vec<(usize, usize, usize)>,
+    slots: Vec<usize>,
+    weights: Vec<f32>,
+    td: Vec<f32>,
+}
 
 /// One team's episode.
 #[derive(Clone, Debug, Default)]
@@ -100,6 +118,7 @@ pub struct EpisodeBuffer {
     /// `prefix[e]`: transitions in the episodes before `e` (rebuilt after each push).
     prefix: Vec<usize>,
     order: Vec<usize>,
+    per: Option<EpisodePriorities>,
 }
 
 impl EpisodeBuffer {
@@ -109,6 +128,37 @@ impl EpisodeBuffer {
             max_transitions,
             ..Self::default()
         }
+    }
+
+    /// The same FIFO, sampled by prioritized replay over `unit`s (episodes or transitions).
+    pub fn prioritized(
+        max_episodes: usize,
+        max_transitions: usize,
+        unit: BatchUnit,
+        settings: PerSettings,
+    ) -> Self {
+        let cap = match unit {
+            BatchUnit::Episodes => max_episodes,
+            BatchUnit::Transitions => max_transitions,
+        };
+        Self {
+            per: Some(EpisodePriorities {
+                unit,
+                tree: Prioritized::new(cap.max(1), settings),
+                first_episode: 0,
+                first_transition: 0,
+                drawn: Vec::new(),
+                slots: Vec::new(),
+                weights: Vec::new(),
+                td: Vec::new(),
+            }),
+            ..Self::new(max_episodes, max_transitions)
+        }
+    }
+
+    /// Whether sampling is prioritized.
+    pub fn is_prioritized(&self) -> bool {
+        self.per.is_some()
     }
 
     pub fn n_episodes(&self) -> usize {
@@ -125,13 +175,20 @@ impl EpisodeBuffer {
             return;
         }
         self.transitions += ep.len;
+        let new_len = ep.len;
         self.episodes.push_back(ep);
         while self.episodes.len() > 1
             && (self.episodes.len() > self.max_episodes || self.transitions > self.max_transitions)
         {
             if let Some(old) = self.episodes.pop_front() {
                 self.transitions -= old.len;
+                if let Some(p) = &mut self.per {
+                    p.evict(old.len);
+                }
             }
+        }
+        if let Some(p) = &mut self.per {
+            p.admit(self.episodes.len(), self.transitions, new_len);
         }
         self.prefix.clear();
         let mut at = 0;
@@ -147,6 +204,73 @@ impl EpisodeBuffer {
             BatchUnit::Episodes => self.n_episodes() >= size,
             BatchUnit::Transitions => self.n_transitions() >= size,
         }
+    }
+
+    /// Prioritized replay: draw `size` units (episodes with every step, or transitions) by
+    /// stratified segments at `step` (for `beta`), into `out` as [`EpisodeBuffer::sample`] does
+    /// and into `weights` each row's importance weight (an episode's steps share its weight).
+    /// Panics on a uniform buffer.
+    pub fn sample_prioritized(
+        &mut self,
+        size: usize,
+        step: usize,
+        rng: &mut ChaCha8Rng,
+        out: &mut Vec<(usize, usize)>,
+        weights: &mut Vec<f32>,
+    ) {
+        let n_units = match self.per.as_ref().expect("a prioritized buffer").unit {
+            BatchUnit::Episodes => self.n_episodes(),
+            BatchUnit::Transitions => self.n_transitions(),
+        };
+        let p = self.per.as_mut().expect("a prioritized buffer");
+        let cap = p.tree.capacity();
+        let n_units = n_units.min(cap);
+        p.tree
+            .sample(size, n_units, step, rng, &mut p.slots, &mut p.weights);
+        out.clear();
+        weights.clear();
+        p.drawn.clear();
+        for (&slot, &w) in p.slots.iter().zip(&p.weights) {
+            let start = out.len();
+            match p.unit {
+                BatchUnit::Episodes => {
+                    let e = (slot + cap - p.first_episode % cap) % cap;
+                    out.extend((0..self.episodes[e].len).map(|t| (e, t)));
+                }
+                BatchUnit::Transitions => {
+                    let mut g = (slot + cap - p.first_transition % cap) % cap;
+                    // A lone episode longer than the capacity: its last `cap` steps.
+                    let skip = self.transitions.saturating_sub(cap);
+                    if g < skip {
+                        g += (skip - g).div_ceil(cap) * cap;
+                    }
+                    let e = self.prefix.partition_point(|&q| q <= g) - 1;
+                    out.push((e, g - self.prefix[e]));
+                }
+            }
+            weights.extend(std::iter::repeat(w).take(out.len() - start));
+            p.drawn.push((slot, start, out.len() - start));
+        }
+    }
+
+    /// Prioritized replay: the new `|TD error|` of every row of the last prioritized draw
+    /// (`NaN` where a row has none); a unit's priority is the mean over its rows that have one.
+    pub fn update_priorities(&mut self, td_abs: &[f32]) {
+        let Some(p) = &mut self.per else { return };
+        p.td.clear();
+        for &(_, start, n) in &p.drawn {
+            let (mut s, mut k) = (0.0f32, 0usize);
+            for &d in &td_abs[start..start + n] {
+                if d.is_finite() {
+                    s += d;
+                    k += 1;
+                }
+            }
+            p.td.push(if k > 0 { s / k as f32 } else { f32::NAN });
+        }
+        p.slots.clear();
+        p.slots.extend(p.drawn.iter().map(|d| d.0));
+        p.tree.update(&p.slots, &p.td);
     }
 
     /// Sample transitions `(episode, step)` into `out`: `size` distinct episodes with every
@@ -177,6 +301,39 @@ impl EpisodeBuffer {
                     let g = rng.gen_range(0..self.transitions);
                     let e = self.prefix.partition_point(|&p| p <= g) - 1;
                     out.push((e, g - self.prefix[e]));
+                }
+            }
+        }
+    }
+}
+
+impl EpisodePriorities {
+    /// The front episode (`len` steps) left the buffer.
+    fn evict(&mut self, len: usize) {
+        let cap = self.tree.capacity();
+        match self.unit {
+            BatchUnit::Episodes => self.tree.remove(self.first_episode % cap),
+            BatchUnit::Transitions => {
+                for g in self.first_transition..self.first_transition + len {
+                    self.tree.remove(g % cap);
+                }
+            }
+        }
+        self.first_episode += 1;
+        self.first_transition += len;
+    }
+
+    /// The newest episode (`len` steps) arrived; the buffer now holds `episodes` episodes and
+    /// `transitions` transitions. Its unit(s) get the largest priority so far. A lone episode
+    /// longer than the transition capacity keeps only its last `capacity` steps drawable.
+    fn admit(&mut self, episodes: usize, transitions: usize, len: usize) {
+        let cap = self.tree.capacity();
+        match self.unit {
+            BatchUnit::Episodes => self.tree.insert((self.first_episode + episodes - 1) % cap),
+            BatchUnit::Transitions => {
+                let end = self.first_transition + transitions;
+                for g in (end - len).max(end.saturating_sub(cap))..end {
+                    self.tree.insert(g % cap);
                 }
             }
         }

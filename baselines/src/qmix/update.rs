@@ -23,21 +23,33 @@ pub struct UpdateStats {
 }
 
 /// Update `team` (whose agent network is `qnet`) from one sampled batch; `index` is this
-/// update's number (1-based) for the target schedule. `None` when the buffer cannot sample yet.
+/// update's number (1-based) for the target schedule, `frames` the frames so far (prioritized
+/// replay's `beta` schedule). `None` when the buffer cannot sample yet.
+///
+/// Under prioritized replay each row's squared TD error is weighted by its importance weight,
+/// and each sampled unit gets the mean `|TD error|` of its rows as its new priority (IQL: a
+/// row's error is the mean over its agents that acted).
 pub(super) fn update(
     team: &mut Team,
     qnet: &mut TeamQ,
     config: &QmixConfig,
     gamma: f32,
     index: usize,
+    frames: usize,
     rng: &mut ChaCha8Rng,
 ) -> Option<UpdateStats> {
     if !team.buffer.can_sample(config.batch_unit, config.batch_size) {
         return None;
     }
     let s = &mut team.scratch;
-    team.buffer
-        .sample(config.batch_unit, config.batch_size, rng, &mut s.idx);
+    let prioritized = team.buffer.is_prioritized();
+    if prioritized {
+        team.buffer
+            .sample_prioritized(config.batch_size, frames, rng, &mut s.idx, &mut s.iw);
+    } else {
+        team.buffer
+            .sample(config.batch_unit, config.batch_size, rng, &mut s.idx);
+    }
     let m = team.agents.len();
     let (od, na) = (qnet.obs_dim, qnet.grid.n_actions());
     let nd = qnet.grid.n_disc();
@@ -111,6 +123,12 @@ pub(super) fn update(
     // ---- TD targets and the loss gradient with respect to each chosen utility
     s.dq.clear();
     s.dq.resize(rows, 0.0);
+    if prioritized {
+        s.td_sum.clear();
+        s.td_sum.resize(bs, 0.0);
+        s.td_n.clear();
+        s.td_n.resize(bs, 0.0);
+    }
     let nq = qnet.net.n_params();
     s.grad.clear();
     s.grad.resize(nq + team.mixer.n_params(), 0.0);
@@ -131,9 +149,17 @@ pub(super) fn update(
                 s.rew[r]
             };
             let td = s.chosen[r] - (rew + gamma * s.next_u[r]);
-            loss += (td * td) as f64;
             qsum += s.chosen[r] as f64;
-            s.dq[r] = 2.0 * td / n;
+            if prioritized {
+                let b = r / m;
+                s.td_sum[b] += td.abs();
+                s.td_n[b] += 1.0;
+                loss += (s.iw[b] * td * td) as f64;
+                s.dq[r] = 2.0 * s.iw[b] * td / n;
+            } else {
+                loss += (td * td) as f64;
+                s.dq[r] = 2.0 * td / n;
+            }
         }
         ((loss / n as f64) as f32, (qsum / n as f64) as f32)
     } else {
@@ -159,9 +185,16 @@ pub(super) fn update(
             let boot = s.boot[b * m..(b + 1) * m].iter().any(|&x| x);
             let y = s.target[b] + if boot { gamma * s.qtot_next[b] } else { 0.0 };
             let td = s.qtot[b] - y;
-            loss += (td * td) as f64;
             qsum += s.qtot[b] as f64;
-            s.dtot.push(2.0 * td / bs as f32);
+            if prioritized {
+                s.td_sum[b] = td.abs();
+                s.td_n[b] = 1.0;
+                loss += (s.iw[b] * td * td) as f64;
+                s.dtot.push(2.0 * s.iw[b] * td / bs as f32);
+            } else {
+                loss += (td * td) as f64;
+                s.dtot.push(2.0 * td / bs as f32);
+            }
         }
         team.mixer
             .backward(&mut s.mcache, &s.dtot, &mut s.grad[nq..], &mut s.dq);
@@ -172,6 +205,13 @@ pub(super) fn update(
         }
         ((loss / bs as f64) as f32, (qsum / bs as f64) as f32)
     };
+
+    if prioritized {
+        for (v, &k) in s.td_sum.iter_mut().zip(&s.td_n) {
+            *v = if k > 0.0 { *v / k } else { f32::NAN };
+        }
+        team.buffer.update_priorities(&s.td_sum);
+    }
 
     // ---- backward through the agent network (only the taken action's output has a gradient)
     s.dout.clear();

@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::learner::LearnerError;
+use crate::per::{PerSettings, ReplayKind};
 
 /// Hyperparameters; defaults follow the paper's Appendix C.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -36,10 +37,35 @@ pub struct Td3Config {
     /// Whether the actor and critics also read a one-hot agent id (parameter sharing with ids,
     /// as EPyMARL does; off in the paper's setting).
     pub agent_id: bool,
+    /// Exploration-noise scale reached after `explore_scale_steps` (RLlib `GaussianNoise`'s
+    /// `final_scale`); the scale starts at 1 once `random_transitions` have been collected and
+    /// moves linearly. 1 (the default): no decay.
+    pub explore_final_scale: f32,
+    /// Environment steps over which the exploration scale moves from 1 to
+    /// `explore_final_scale` (RLlib `scale_timesteps`); 0 (the default): no decay.
+    pub explore_scale_steps: usize,
+    /// Explore the discrete part epsilon-greedily instead of by `proto_noise`: with probability
+    /// `explore_scale` (the same schedule) the proto-action is a uniformly drawn value's bin
+    /// centre, else the actor's own (the authors' `gaussian_noise.py` does this for the lane
+    /// change). False (the default): Gaussian `proto_noise`.
+    pub proto_epsilon_greedy: bool,
+    /// `uniform` (the default) or `prioritized` replay.
+    pub replay: ReplayKind,
+    /// PER priority exponent (RLlib default 0.6).
+    pub per_alpha: f64,
+    /// PER importance-weight exponent at the start (RLlib default 0.4).
+    pub per_beta: f64,
+    /// PER importance-weight exponent after `per_beta_steps`, `[0, 1]` (default 1, Schaul et al.).
+    pub per_beta_final: f64,
+    /// Environment steps of the linear `beta` schedule (RLlib default 20000).
+    pub per_beta_steps: usize,
+    /// Added to `|TD error|` (RLlib default 1e-6).
+    pub per_eps: f64,
 }
 
 impl Default for Td3Config {
     fn default() -> Self {
+        let d = PerSettings::default();
         Self {
             hidden: vec![64, 64],
             actor_lr: 5e-4,
@@ -59,6 +85,15 @@ impl Default for Td3Config {
             relabel: 0.0,
             character_input: true,
             agent_id: false,
+            explore_final_scale: 1.0,
+            explore_scale_steps: 0,
+            proto_epsilon_greedy: false,
+            replay: ReplayKind::Uniform,
+            per_alpha: d.alpha,
+            per_beta: d.beta,
+            per_beta_final: d.beta_final,
+            per_beta_steps: d.beta_steps,
+            per_eps: d.eps,
         }
     }
 }
@@ -118,13 +153,49 @@ impl Td3Config {
         if !(0.0..=1.0).contains(&self.relabel) {
             return bad("relabel", "[0, 1]", self.relabel.to_string());
         }
+        if !(self.explore_final_scale.is_finite() && self.explore_final_scale >= 0.0) {
+            return bad(
+                "explore_final_scale",
+                ">= 0",
+                self.explore_final_scale.to_string(),
+            );
+        }
+        if let Err((f, allowed, v)) = self.per().check() {
+            return bad(f, allowed, v);
+        }
         Ok(())
+    }
+
+    /// The prioritized-replay settings of the `per_*` keys.
+    pub fn per(&self) -> PerSettings {
+        PerSettings {
+            alpha: self.per_alpha,
+            beta: self.per_beta,
+            beta_final: self.per_beta_final,
+            beta_steps: self.per_beta_steps,
+            eps: self.per_eps,
+        }
+    }
+
+    /// The exploration-noise scale after `env_steps` steps: 1 through the random phase, then
+    /// linear from 1 to `explore_final_scale` over `explore_scale_steps` (RLlib's
+    /// `GaussianNoise` schedule, `PiecewiseSchedule([(random, 1), (random + steps, final)])`).
+    pub fn explore_scale(&self, env_steps: usize) -> f32 {
+        if self.explore_scale_steps == 0 {
+            return 1.0;
+        }
+        let t = env_steps.saturating_sub(self.random_transitions);
+        if t >= self.explore_scale_steps {
+            return self.explore_final_scale;
+        }
+        let f = t as f64 / self.explore_scale_steps as f64;
+        (1.0 + f * (self.explore_final_scale as f64 - 1.0)) as f32
     }
 }
 
 /// Help texts for `eftb algos`.
 pub fn help() -> Vec<(&'static str, &'static str)> {
-    vec![
+    let mut h = vec![
         ("hidden", "hidden layer sizes of actor and critics"),
         ("actor_lr", "actor Adam learning rate"),
         ("critic_lr", "critic Adam learning rate"),
@@ -158,5 +229,19 @@ pub fn help() -> Vec<(&'static str, &'static str)> {
             "character as a policy input (set by the algorithm: eft true, td3 false)",
         ),
         ("agent_id", "one-hot agent id as an extra input"),
-    ]
+        (
+            "explore_final_scale",
+            "exploration-noise scale after explore_scale_steps (1: no decay; RLlib GaussianNoise final_scale)",
+        ),
+        (
+            "explore_scale_steps",
+            "env steps after the random phase over which the noise scale goes 1 -> explore_final_scale (0: constant)",
+        ),
+        (
+            "proto_epsilon_greedy",
+            "discrete part: a random value with probability = the noise scale instead of proto_noise (the authors' lane-change exploration)",
+        ),
+    ];
+    h.extend(crate::per::help());
+    h
 }

@@ -44,6 +44,7 @@ use crate::learner::{
     team_layout, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext,
 };
 use crate::nn::{Activation, Mlp, MlpCache};
+use crate::per::{Prioritized, ReplayKind};
 use crate::policy::Policy;
 use crate::registry::{AlgoEntry, Supports};
 use crate::replay::{Batch, ReplayBuffer};
@@ -59,6 +60,8 @@ struct Team {
     actor_opt: Adam,
     critic_opts: [Adam; 2],
     buffer: ReplayBuffer,
+    /// The buffer's priorities under `replay = "prioritized"`.
+    per: Option<Prioritized>,
     batch: Batch,
     cache_a: MlpCache,
     /// The actor's cache for acting (its batch, the team's agents, differs from the update's:
@@ -221,6 +224,8 @@ impl Td3 {
                     Adam::new(nq, config.critic_lr),
                 ],
                 buffer: ReplayBuffer::new(config.buffer_size, obs_dim + id_dim, act_dim, k),
+                per: (config.replay == ReplayKind::Prioritized)
+                    .then(|| Prioritized::new(config.buffer_size, config.per())),
                 batch: Batch::default(),
                 cache_a: MlpCache::default(),
                 cache_act: MlpCache::default(),
@@ -297,6 +302,20 @@ impl Td3 {
         &mut self.teams[t].buffer
     }
 
+    /// Under prioritized replay, give every filled slot of team `t`'s buffer that has no
+    /// priority yet the largest one so far (after filling the buffer by hand with
+    /// [`Td3::buffer_mut`]); nothing under uniform replay.
+    pub fn sync_priorities(&mut self, t: usize) {
+        let team = &mut self.teams[t];
+        if let Some(per) = &mut team.per {
+            for slot in 0..team.buffer.len() {
+                if per.priority(slot) == 0.0 {
+                    per.insert(slot);
+                }
+            }
+        }
+    }
+
     /// One TD3 update of team `t` from a sampled minibatch; returns `(critic loss, actor loss
     /// if the policy was updated)`.
     pub fn update(&mut self, t: usize) -> (f32, Option<f32>) {
@@ -308,6 +327,7 @@ impl Td3 {
             self.space.as_ref(),
             self.gamma,
             self.updates + 1,
+            self.env_steps,
             &mut self.rng,
         );
         self.updates += 1;
@@ -392,7 +412,8 @@ impl EpisodeAgent for Td3 {
             }
         }
         // Exploration, in agent order: uniform actions while a team fills its buffer, then
-        // Gaussian noise on the actor's output.
+        // Gaussian noise on the actor's output (its std times the decay schedule's scale).
+        let scale = self.config.explore_scale(self.env_steps);
         for i in 0..n {
             let actor = self.policy.actor_of(i);
             let (ad, cd) = (actor.act_dim(), actor.cont_dim());
@@ -404,11 +425,21 @@ impl EpisodeAgent for Td3 {
                 continue;
             }
             for (j, v) in raw.iter_mut().enumerate() {
-                let s = if j < cd {
-                    self.config.explore_noise
-                } else {
-                    self.config.proto_noise
-                };
+                if j >= cd && self.config.proto_epsilon_greedy {
+                    if let Some(d) = actor.discrete.as_ref() {
+                        if self.rng.gen::<f32>() < scale {
+                            let k = self.rng.gen_range(0..d.n) as i32;
+                            *v = proto_bin_centre(d.start + k, d);
+                        }
+                    }
+                    continue;
+                }
+                let s = scale
+                    * if j < cd {
+                        self.config.explore_noise
+                    } else {
+                        self.config.proto_noise
+                    };
                 let e: f32 = StandardNormal.sample(&mut self.rng);
                 *v = (*v + s * e).clamp(-1.0, 1.0);
             }
@@ -441,7 +472,7 @@ impl EpisodeAgent for Td3 {
                 } else {
                     (&view.obs[i], &view.next_obs[i])
                 };
-                team.buffer.push(
+                let slot = team.buffer.push(
                     obs,
                     &self.raws[at..at + ad],
                     view.env.reward_components(i),
@@ -450,6 +481,9 @@ impl EpisodeAgent for Td3 {
                     view.terminated(i),
                     &view.characters[i],
                 );
+                if let Some(per) = &mut team.per {
+                    per.insert(slot);
+                }
             }
             at += ad;
         }
@@ -526,6 +560,9 @@ impl Learner for Td3 {
                 opt.save_state(w)?;
             }
             team.buffer.save_state(w)?;
+            if let Some(per) = &team.per {
+                per.save_state(w)?;
+            }
         }
         Ok(())
     }
@@ -552,6 +589,9 @@ impl Learner for Td3 {
                 opt.load_state(r, &f(&format!("critic {k} optimiser")))?;
             }
             team.buffer.load_state(r, &f("replay buffer"))?;
+            if let Some(per) = &mut team.per {
+                per.load_state(r, &f("replay priorities"))?;
+            }
         }
         Ok(())
     }

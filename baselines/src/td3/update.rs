@@ -17,11 +17,18 @@ use rand_distr::{Distribution, StandardNormal};
 use super::{Td3Config, Team};
 use crate::adam::Adam;
 use crate::character::CharacterSpace;
-use crate::nn::{mse_loss, Mlp, MlpCache};
+use crate::nn::{mse_loss, weighted_mse_loss, Mlp, MlpCache};
 use crate::pair::join_if_parallel;
 
 /// Update `team` (whose actor is `actor`) from one minibatch; `index` is this update's number
-/// (1-based) for the policy delay. Returns `(critic loss, actor loss if the actor moved)`.
+/// (1-based) for the policy delay, `env_steps` the steps so far (prioritized replay's `beta`
+/// schedule). Returns `(critic loss, actor loss if the actor moved)`.
+///
+/// Under prioritized replay each row's squared TD error is weighted by its importance weight in
+/// both critics' losses (RLlib: `mean(weights * 0.5 (td1^2 + td2^2))`), and the sampled slots
+/// get the first critic's `|TD error|` before its step as their new priority (RLlib's
+/// `td_error` of TD3's twin Q is the first critic's).
+#[allow(clippy::too_many_arguments)]
 pub(super) fn update(
     team: &mut Team,
     actor: &mut Mlp,
@@ -29,6 +36,7 @@ pub(super) fn update(
     space: Option<&CharacterSpace>,
     gamma: f32,
     index: usize,
+    env_steps: usize,
     rng: &mut ChaCha8Rng,
 ) -> (f32, Option<f32>) {
     let bs = config.batch_size;
@@ -40,6 +48,7 @@ pub(super) fn update(
         actor_opt,
         critic_opts,
         buffer,
+        per,
         batch,
         cache_a,
         cache_q,
@@ -50,15 +59,37 @@ pub(super) fn update(
         work,
         ..
     } = team;
-    buffer.sample(
-        bs,
-        rng,
-        config.character_input,
-        config.relabel,
-        space,
-        None,
-        batch,
-    );
+    match per {
+        None => buffer.sample(
+            bs,
+            rng,
+            config.character_input,
+            config.relabel,
+            space,
+            None,
+            batch,
+        ),
+        Some(p) => {
+            p.sample(
+                bs,
+                buffer.len(),
+                env_steps,
+                rng,
+                &mut work.slots,
+                &mut work.weights,
+            );
+            buffer.sample_slots(
+                &work.slots,
+                rng,
+                config.character_input,
+                config.relabel,
+                space,
+                None,
+                batch,
+            );
+        }
+    }
+    let weights = per.is_some().then_some(&work.weights[..]);
     let row = actor.input_dim();
     let qin = row + ad;
     let batch = &*batch;
@@ -122,10 +153,14 @@ pub(super) fn update(
     let [g1, g2] = grad_q;
     let [d1, d2] = dbuf;
     let (x, target) = (&*xbuf, &*work.target);
+    let td1 = &mut work.td;
     let (l1, l2) = join_if_parallel(
-        || critic_step(q1, o1, x, bs, target, c1, d1, g1),
-        || critic_step(q2, o2, x, bs, target, c2, d2, g2),
+        || critic_step(q1, o1, x, bs, target, weights, Some(td1), c1, d1, g1),
+        || critic_step(q2, o2, x, bs, target, weights, None, c2, d2, g2),
     );
+    if let Some(p) = per {
+        p.update(&work.slots, &work.td);
+    }
     let aloss = policy_step.then(|| {
         // The actor through the updated first critic, on the two halves of the batch side by
         // side; its gradient is the first half's plus the second's (one thread adds them the
@@ -162,9 +197,16 @@ pub(super) struct Work {
     cache_half: MlpCache,
     target: Vec<f32>,
     actor_halves: [ActorHalf; 2],
+    /// Prioritized replay: the sampled slots, their importance weights, and the first
+    /// critic's `|TD error|` of each row.
+    slots: Vec<usize>,
+    weights: Vec<f32>,
+    td: Vec<f32>,
 }
 
-/// One critic by mean squared error against `target`; returns the loss.
+/// One critic by mean squared error against `target` (weighted per row by `weights` under
+/// prioritized replay); returns the loss. `td`, when given, receives each row's `|y - target|`
+/// before the step.
 #[allow(clippy::too_many_arguments)]
 fn critic_step(
     q: &mut Mlp,
@@ -172,13 +214,22 @@ fn critic_step(
     x: &[f32],
     bs: usize,
     target: &[f32],
+    weights: Option<&[f32]>,
+    td: Option<&mut Vec<f32>>,
     cache: &mut MlpCache,
     d: &mut Vec<f32>,
     grad: &mut [f32],
 ) -> f32 {
     d.resize(bs, 0.0);
     let y = q.forward(x, bs, cache);
-    let loss = mse_loss(y, target, d);
+    if let Some(td) = td {
+        td.clear();
+        td.extend(y.iter().zip(target).map(|(a, b)| (a - b).abs()));
+    }
+    let loss = match weights {
+        None => mse_loss(y, target, d),
+        Some(w) => weighted_mse_loss(y, target, w, d),
+    };
     grad.fill(0.0);
     q.backward(cache, d, Some(grad), None);
     opt.step(&mut q.params, grad);
