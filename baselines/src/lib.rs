@@ -38,6 +38,7 @@ pub mod mappo;
 pub mod nn;
 pub mod nn_jacobian;
 pub mod pair;
+pub mod per;
 pub mod policy;
 pub mod qmix;
 pub mod registry;
