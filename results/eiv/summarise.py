@@ -8,14 +8,15 @@ over the components whose true value is not 0 (as scripts/noise_study.py writes 
 driving/ring-eftm that leaves the three of the true v*'s box). Each table gives its mean over the
 characters with a 95 % t interval, per noise level, for the default likelihood and `eiv`; the
 paired difference eiv - default (the same trajectories: the study seeds each character's run by
-its index); the mean L1 of each; and beside them the two chance baselines with the same
+its index); the mean L1 of each; and beside them (in accuracy and in L1) the two chance baselines with the same
 definition on the same characters:
 
 * box centre: always answering the centre of one box of the checkpoint's `character_space` (for
   a union of boxes, the box whose centre scores best on these characters: the stronger
   baseline);
 * uniform: a uniform random guess in the space, its expectation, exact: E|U - c| =
-  ((c - lo)^2 + (hi - c)^2) / (2 (hi - lo)) for U uniform on [lo, hi] (|lo - c| where lo = hi);
+  ((c - lo)^2 + (hi - c)^2) / (2 (hi - lo)) for U uniform on [lo, hi] and c inside it
+  (|(lo + hi) / 2 - c| outside it, or where lo = hi);
   for a union, each box with probability 1 / (number of boxes) (the authors draw v* uniformly
   from its two values).
 
@@ -51,9 +52,15 @@ def accuracy(est, c):
     return accuracy_of([abs(e - t) for e, t in zip(est, c)], c)
 
 
+def uniform_error(t, lo, hi):
+    """E|U - t| for U uniform on [lo, hi]."""
+    if t <= lo or t >= hi:
+        return abs((lo + hi) / 2 - t)
+    return ((t - lo) ** 2 + (hi - t) ** 2) / (2 * (hi - lo))
+
+
 def uniform_errors(c, lo, hi):
-    return [abs(l - t) if h == l else ((t - l) ** 2 + (h - t) ** 2) / (2 * (h - l))
-            for t, l, h in zip(c, lo, hi)]
+    return [uniform_error(t, l, h) for t, l, h in zip(c, lo, hi)]
 
 
 def boxes_of(space, path):
@@ -102,14 +109,19 @@ def main():
             right.setdefault(key, {})[i] = bool(home) and inside(est, home[0])
         cs = [chars[i] for i in sorted(chars)]
         centres = [[(a + b) / 2 for a, b in zip(lo, hi)] for lo, hi in boxes]
-        box = max(([accuracy(ce, c) for c in cs] for ce in centres), key=statistics.mean)
+        best = max(centres, key=lambda ce: statistics.mean(accuracy(ce, c) for c in cs))
+        box = [accuracy(best, c) for c in cs]
         unif = [statistics.mean(accuracy_of(uniform_errors(c, lo, hi), c) for lo, hi in boxes)
                 for c in cs]
+        box_l1 = statistics.mean(sum(abs(e - t) for e, t in zip(best, c)) for c in cs)
+        unif_l1 = statistics.mean(statistics.mean(sum(uniform_errors(c, lo, hi))
+                                                  for lo, hi in boxes) for c in cs)
         union = len(boxes) > 1
         env = rows[0].get("env", "driving/ring")
         print(f"## {path} ({env}, {len(cs)} characters; {ckpt})\n")
         head = ["noise std", "default %", "eiv %", "eiv − default (paired)", "L1 default",
-                "L1 eiv", "chance: box centre %", "chance: uniform %"]
+                "L1 eiv", "chance: box centre %", "chance: uniform %",
+                "chance L1: centre / uniform"]
         if union:
             head.append("in the true box: default / eiv")
         print("| " + " | ".join(head) + " |")
@@ -123,7 +135,7 @@ def main():
                      f"{diff[0]:+.1f} ± {diff[1]:.1f}" if diff else "–",
                      f"{statistics.mean(ld.values()):.3f}" if ld else "–",
                      f"{statistics.mean(le.values()):.3f}" if le else "–",
-                     fmt(box), fmt(unif)]
+                     fmt(box), fmt(unif), f"{box_l1:.3f} / {unif_l1:.3f}"]
             if union:
                 rd, re_ = right.get((noise, "default"), {}), right.get((noise, "eiv"), {})
                 cells.append(f"{sum(rd.values())}/{len(rd)} / {sum(re_.values())}/{len(re_)}")
