@@ -183,6 +183,95 @@ fn errors_name_file_line_key_and_allowed() {
 }
 
 #[test]
+fn a_learner_config_may_name_a_preset_and_override_its_keys() {
+    let with = |eft: &str| {
+        TOY.replace(
+            "learning_starts = 20\nrandom_transitions = 20\nbatch_size = 16\nhidden = [8]\n\n[experiment.train.config.td3]",
+            &format!("{eft}\n\n[experiment.train.config.td3]"),
+        )
+    };
+    let s = parse(&with("preset = \"eftm-td3\"\nhidden = [8]")).unwrap();
+    let config = expand(&s)
+        .into_iter()
+        .find_map(|r| match r.job {
+            Job::Train { algo, config, .. } if algo == "eft" => config,
+            _ => None,
+        })
+        .expect("the eft training run has a configuration");
+    let v: serde_json::Value = serde_json::from_str(&config).unwrap();
+    // The preset's keys, the table's own key over the preset's, and no `preset` key left.
+    assert_eq!(v["replay"], "prioritized", "{v}");
+    assert_eq!(v["learning_starts"], 30_000, "{v}");
+    assert_eq!(v["hidden"], serde_json::json!([8]), "{v}");
+    assert!(v.get("preset").is_none(), "{v}");
+
+    let e = parse(&with("preset = \"nope\"")).unwrap_err();
+    assert!(
+        e.contains("train.config.eft") && e.contains("nope") && e.contains("eftm-td3"),
+        "{e}"
+    );
+    let e = parse(&with("preset = 3")).unwrap_err();
+    assert!(
+        e.contains("train.config.eft") && e.contains("preset"),
+        "{e}"
+    );
+    // The preset's values are checked like the table's: an override out of range is refused.
+    let e = parse(&with("preset = \"eftm-td3\"\nper_alpha = 2.0")).unwrap_err();
+    assert!(e.contains("per_alpha"), "{e}");
+}
+
+#[test]
+fn evaluation_societies_may_take_other_parameters_than_training() {
+    // Trained as one learning vehicle among humans, evaluated as a society of 3 agents.
+    let text = r#"
+name = "eftm"
+
+[[experiment]]
+name = "one"
+env = "driving/ring-eftm"
+params = { agents = 1, horizon = 20, warmup_steps = 5 }
+seeds = [0]
+learners = ["eft"]
+methods = ["fce"]
+groups = [2, 3]
+
+[experiment.train]
+episodes = 1
+
+[experiment.eval]
+seeds = 1
+params = { agents = 3, idm_humans = 0 }
+"#;
+    let s = parse(text).unwrap();
+    let runs = expand(&s);
+    let p = |r: &eftb::suite::plan::Run, k: &str| {
+        r.params
+            .iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, v)| v.clone())
+    };
+    let train = runs.iter().find(|r| r.kind() == "train").unwrap();
+    assert_eq!(p(train, "agents").as_deref(), Some("1"));
+    assert_eq!(p(train, "idm_humans"), None);
+    let evals: Vec<_> = runs.iter().filter(|r| r.kind() == "eval").collect();
+    assert_eq!(evals.len(), 2);
+    for r in evals {
+        assert_eq!(p(r, "agents").as_deref(), Some("3"), "{}", r.id);
+        assert_eq!(p(r, "idm_humans").as_deref(), Some("0"), "{}", r.id);
+        // The experiment's other parameters stay.
+        assert_eq!(p(r, "horizon").as_deref(), Some("20"), "{}", r.id);
+    }
+    // Without eval.params the societies have the training's one agent: n = 2 is refused.
+    let e = parse(&text.replace("params = { agents = 3, idm_humans = 0 }\n", "")).unwrap_err();
+    assert!(e.contains("`groups`") && e.contains("allowed 1..=1"), "{e}");
+    // A bad evaluation parameter is named.
+    let e = parse(&text.replace("agents = 3,", "agents = 0,")).unwrap_err();
+    assert!(e.contains("eval.params"), "{e}");
+    let e = parse(&text.replace("idm_humans = 0", "idm_humans = [0]")).unwrap_err();
+    assert!(e.contains("eval.params.idm_humans"), "{e}");
+}
+
+#[test]
 fn unwritable_output_is_an_error_before_any_run() {
     let s = parse(TOY).unwrap();
     let blocker = common::tmp("suite", "a-file");

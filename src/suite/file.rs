@@ -121,6 +121,11 @@ pub struct Eval {
     pub imagination: Spanned<String>,
     #[serde(default = "default_thinkers")]
     pub thinkers: Spanned<String>,
+    /// Backend parameters of the evaluated societies, over the experiment's `params` (e.g.
+    /// `agents = 21` where the policies trained as one learning vehicle among humans). Training
+    /// and inference keep the experiment's.
+    #[serde(default)]
+    pub params: Option<Spanned<toml::Table>>,
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -217,16 +222,28 @@ fn is_name(s: &str) -> bool {
 impl Experiment {
     /// `KEY=VALUE` backend parameters, sorted by key.
     pub fn param_list(&self) -> Vec<(String, String)> {
-        self.params
-            .as_ref()
-            .map(|t| {
-                t.get_ref()
-                    .iter()
-                    .filter_map(|(k, v)| scalar_text(v).map(|s| (k.clone(), s)))
-                    .collect()
-            })
-            .unwrap_or_default()
+        scalar_params(self.params.as_ref())
     }
+
+    /// The evaluation runs' backend parameters: [`Experiment::param_list`] with `eval.params`
+    /// over it, sorted by key.
+    pub fn eval_param_list(&self) -> Vec<(String, String)> {
+        let mut all: BTreeMap<String, String> = self.param_list().into_iter().collect();
+        if let Some(ev) = &self.eval {
+            all.extend(scalar_params(ev.params.as_ref()));
+        }
+        all.into_iter().collect()
+    }
+}
+
+fn scalar_params(t: Option<&Spanned<toml::Table>>) -> Vec<(String, String)> {
+    t.map(|t| {
+        t.get_ref()
+            .iter()
+            .filter_map(|(k, v)| scalar_text(v).map(|s| (k.clone(), s)))
+            .collect()
+    })
+    .unwrap_or_default()
 }
 
 impl Suite {
@@ -373,8 +390,32 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
         )
     })?;
     let spec = env.spec().clone();
-    let n_agents = env.n_agents();
+    let mut n_agents = env.n_agents();
     drop(env);
+    // The evaluated societies' environment, where `eval.params` changes it.
+    if let Some(p) = e.eval.as_ref().and_then(|ev| ev.params.as_ref()) {
+        for (k, v) in p.get_ref() {
+            if scalar_text(v).is_none() {
+                return Err(cx.err(
+                    p.span(),
+                    &format!("eval.params.{k}"),
+                    "allowed: a string, number or boolean",
+                ));
+            }
+        }
+        let list: Vec<String> = e
+            .eval_param_list()
+            .into_iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect();
+        let env = eftb_api::parse_params(&list)
+            .map_err(|er| er.to_string())
+            .and_then(|parsed| {
+                crate::registry::make(e.env.get_ref(), &parsed).map_err(|er| er.to_string())
+            })
+            .map_err(|er| cx.err(p.span(), "eval.params", er))?;
+        n_agents = env.n_agents();
+    }
 
     if e.seeds.get_ref().is_empty() {
         return Err(cx.err(e.seeds.span(), "seeds", "give at least one training seed"));

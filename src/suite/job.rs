@@ -56,10 +56,33 @@ pub fn check_learner(algo: &str, spec: &EnvSpec) -> Result<(), String> {
     entry.check_env(spec).map_err(|e| e.to_string())
 }
 
+/// The key of a learner's configuration table that names a preset (`preset = "eftm-td3"`, as
+/// `eftb train --config preset=NAME`): its keys come first, the table's other keys override them.
+pub const PRESET_KEY: &str = "preset";
+
+/// A learner's configuration table as the one JSON object `eftb train --config` reads, with a
+/// `preset` key replaced by the preset's keys (the table's own keys win).
+pub fn config_json(algo: &str, table: &toml::Table) -> Result<String, String> {
+    let mut table = table.clone();
+    let Some(name) = table.remove(PRESET_KEY) else {
+        return Ok(super::file::table_json(&table).to_string());
+    };
+    let name = name.as_str().ok_or_else(|| {
+        format!("{PRESET_KEY}: a preset's name as a string (see `eftb algos`), not {name}")
+    })?;
+    let expanded = crate::presets::expand(name, algo).map_err(|e| e.to_string())?;
+    let mut obj: serde_json::Map<String, serde_json::Value> =
+        serde_json::from_str(&expanded).map_err(|e| format!("preset {name}: {e}"))?;
+    if let serde_json::Value::Object(own) = super::file::table_json(&table) {
+        obj.extend(own);
+    }
+    Ok(serde_json::Value::Object(obj).to_string())
+}
+
 /// Whether a learner's configuration table is valid for it: known keys, values in range.
 pub fn check_config(algo: &str, table: &toml::Table) -> Result<(), String> {
     let entry = registry::find(algo).map_err(|e| e.to_string())?;
-    let json = super::file::table_json(table).to_string();
+    let json = config_json(algo, table)?;
     let no_files = |p: &str| Err(format!("{p}: files are not read from suite files"));
     let cfg = eftb_baselines::config::apply_overrides(
         entry.name,

@@ -207,7 +207,11 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                     .train
                     .config
                     .get(algo)
-                    .map(|t| table_json(t.get_ref()).to_string());
+                    // Checked when the file was read (`job::check_config`).
+                    .map(|t| {
+                        job::config_json(algo, t.get_ref())
+                            .unwrap_or_else(|_| table_json(t.get_ref()).to_string())
+                    });
                 let per_society = algo != job::EFT_LEARNER && in_society(algo);
                 let societies: Vec<Option<u64>> = if per_society {
                     groups.iter().map(|&n| Some(n)).collect()
@@ -287,7 +291,9 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                                 baseline,
                                 society: (on_space && !is_eft).then_some(n),
                             };
-                            runs.push(base(seed, id, job, deps, seeds * (ep + observe)));
+                            let mut run = base(seed, id, job, deps, seeds * (ep + observe));
+                            run.params = e.eval_param_list();
+                            runs.push(run);
                         }
                     }
                 }
