@@ -394,7 +394,7 @@ fn a_one_vehicle_ring_eftm_policy_evaluates_in_a_society_of_21() {
         assert_eq!(agents.len(), 21, "{label}: one row per agent of 21\n{csv}");
     }
     let out = tmp("eftm-eval-nogroups.csv");
-    let (ok, _, err) = eftb(&[
+    let mut eval = vec![
         "eval",
         "--checkpoint",
         ck.to_str().unwrap(),
@@ -408,7 +408,9 @@ fn a_one_vehicle_ring_eftm_policy_evaluates_in_a_society_of_21() {
         "1",
         "--out",
         out.to_str().unwrap(),
-    ]);
+    ];
+    eval.extend(short);
+    let (ok, _, err) = eftb(&eval);
     // Trained on characters drawn per episode, the checkpoint holds no society: each of the 21
     // agents takes the scenario's default character.
     assert!(ok, "{err}");
@@ -448,6 +450,8 @@ fn a_one_vehicle_ring_eftm_policy_evaluates_in_a_society_of_21() {
         "1",
         "--steps",
         "10",
+        "--seed",
+        "0",
         "--param",
         "agents=1",
         "--config",
