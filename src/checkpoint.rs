@@ -494,9 +494,20 @@ impl EnvFingerprint {
                 .find(|(i, a)| same_agent(spec, *i, a, b).is_ok())
             {
                 Some(&(i, _)) => map.push(i),
-                // Name what differs from the team's first recorded agent.
+                // Name what differs from the team's first recorded agent, and that the agent
+                // count is why its shape was compared.
                 None => {
-                    same_agent(spec, j, a0, b)?;
+                    same_agent(spec, j, a0, b).map_err(|e| {
+                        mismatch(
+                            spec,
+                            "number of agents",
+                            self.n_agents,
+                            format!(
+                                "{} (no recorded agent has the shape of this one: {e})",
+                                now.n_agents
+                            ),
+                        )
+                    })?;
                     map.push(i0);
                 }
             }
@@ -675,7 +686,10 @@ mod tests {
             .err()
             .unwrap()
             .to_string();
-        assert!(e.contains("observation size"), "{e}");
+        assert!(
+            e.contains("number of agents") && e.contains("observation size"),
+            "{e}"
+        );
         assert_eq!(ck.policy_for(env.spec(), &[]).unwrap().n_agents(), 2);
         // A TD3 actor without agent-id inputs acts for any number of its team's agents; one
         // that reads who acts does not.
