@@ -2,6 +2,7 @@
 
 pub mod checkpoint;
 pub mod cli;
+pub mod diversity;
 pub mod eft;
 pub mod io;
 pub mod registry;

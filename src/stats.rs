@@ -5,7 +5,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use statrs::distribution::{ContinuousCDF, StudentsT};
+use statrs::distribution::{ContinuousCDF, FisherSnedecor, StudentsT};
 
 /// Mean and a two-sided confidence interval.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -201,6 +201,67 @@ pub fn paired_t_test(a: &[f64], b: &[f64]) -> Option<Welch> {
     Some(Welch { t, df, p })
 }
 
+/// A one-way analysis of variance over groups (e.g. one group per character, its samples the
+/// placements): the between-group share of the variance and Fisher's F test.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Anova {
+    /// `eta^2 = SS_between / SS_total` in `[0, 1]`; `NaN` when every sample is equal.
+    pub eta2: f64,
+    /// `F = (SS_between / df_between) / (SS_within / df_within)`; infinite when the groups
+    /// differ but not within, `NaN` when nothing varies or a degree of freedom is 0.
+    pub f: f64,
+    /// `groups - 1`.
+    pub df_between: usize,
+    /// `samples - groups`.
+    pub df_within: usize,
+    /// `P(F' >= F)` under the null of equal group means (as `scipy.stats.f_oneway`); `NaN`
+    /// where `F` is.
+    pub p: f64,
+}
+
+/// One-way ANOVA of `groups` (each a list of samples; empty groups are skipped).
+pub fn one_way_anova(groups: &[Vec<f64>]) -> Anova {
+    let groups: Vec<&Vec<f64>> = groups.iter().filter(|g| !g.is_empty()).collect();
+    let all: Vec<f64> = groups.iter().flat_map(|g| g.iter().copied()).collect();
+    let grand = mean(&all);
+    let ss_total: f64 = all.iter().map(|x| (x - grand).powi(2)).sum();
+    let ss_between: f64 = groups
+        .iter()
+        .map(|g| g.len() as f64 * (mean(g) - grand).powi(2))
+        .sum();
+    let ss_within: f64 = groups
+        .iter()
+        .map(|g| {
+            let m = mean(g);
+            g.iter().map(|x| (x - m).powi(2)).sum::<f64>()
+        })
+        .sum();
+    let df_between = groups.len().saturating_sub(1);
+    let df_within = all.len().saturating_sub(groups.len());
+    let eta2 = if ss_total > 0.0 {
+        (ss_between / ss_total).clamp(0.0, 1.0)
+    } else {
+        f64::NAN
+    };
+    let (f, p) = if df_between == 0 || df_within == 0 || ss_total <= 0.0 {
+        (f64::NAN, f64::NAN)
+    } else if ss_within <= 0.0 {
+        (f64::INFINITY, 0.0)
+    } else {
+        let f = (ss_between / df_between as f64) / (ss_within / df_within as f64);
+        let p = FisherSnedecor::new(df_between as f64, df_within as f64)
+            .map_or(f64::NAN, |d| (1.0 - d.cdf(f)).clamp(0.0, 1.0));
+        (f, p)
+    };
+    Anova {
+        eta2,
+        f,
+        df_between,
+        df_within,
+        p,
+    }
+}
+
 /// Holm's step-down adjustment of `p` (family-wise error), in the input order
 /// (as `statsmodels.stats.multitest.multipletests(p, method="holm")`).
 pub fn holm(p: &[f64]) -> Vec<f64> {
@@ -359,6 +420,25 @@ pub fn performance_profile(scores: &[Vec<f64>], taus: &[f64]) -> Vec<f64> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn one_way_anova_matches_scipy() {
+        // SS_total 40, SS_between 24, F(2, 6) = (24 / 2) / (16 / 6) = 4.5; with 2 numerator
+        // degrees of freedom P(F' >= f) = (1 + 2 f / 6)^-3 = 2.5^-3 = 0.064 exactly.
+        let a = super::one_way_anova(&[
+            vec![1.0, 2.0, 3.0],
+            vec![2.0, 4.0, 6.0],
+            vec![5.0, 5.0, 8.0],
+        ]);
+        assert!((a.f - 4.5).abs() < 1e-12, "{a:?}");
+        assert!((a.p - 0.064).abs() < 1e-9, "{a:?}");
+        assert!((a.eta2 - 0.6).abs() < 1e-12, "{a:?}");
+        assert_eq!((a.df_between, a.df_within), (2, 6));
+        let flat = super::one_way_anova(&[vec![1.0, 1.0], vec![1.0, 1.0]]);
+        assert!(flat.eta2.is_nan() && flat.f.is_nan());
+        let apart = super::one_way_anova(&[vec![1.0, 1.0], vec![2.0, 2.0]]);
+        assert_eq!((apart.eta2, apart.f, apart.p), (1.0, f64::INFINITY, 0.0));
+    }
+
     use super::*;
 
     #[test]

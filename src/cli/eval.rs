@@ -17,10 +17,10 @@ use eftb_baselines::Policy;
 use crate::eft::checkpoint::FREE_PARAMS;
 use crate::eft::infer::InferConfig;
 use crate::eft::kinematic::KinematicImagination;
-use crate::eft::think::{ExactImagination, Imagination, Method, Society, Thinkers};
+use crate::eft::think::{EvalSeeds, ExactImagination, Imagination, Method, Society, Thinkers};
 use crate::eft::Checkpoint;
 use crate::io::write_csv_atomic;
-use crate::{registry, seed, stats};
+use crate::{registry, stats};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -217,10 +217,10 @@ pub fn run(args: Args) -> Result<()> {
         .map_init(
             || template.lock().unwrap_or_else(|e| e.into_inner()).fork(),
             |env, s| -> Result<(SeedRows, Metrics)> {
-                let base = seed::derive(args.seed, s);
+                let seeds = EvalSeeds::of(args.seed, s);
                 let (characters, group) = match (args.groups, &space) {
                     (Some(g), Some(space)) => {
-                        let mut rng = ChaCha8Rng::seed_from_u64(seed::derive(base, 0));
+                        let mut rng = ChaCha8Rng::seed_from_u64(seeds.society);
                         let soc = Groups::draw(n_agents, g as usize, space, &mut rng);
                         (soc.characters(), soc.group_of)
                     }
@@ -236,7 +236,7 @@ pub fn run(args: Args) -> Result<()> {
                         let mut agent = PolicyAgent::new(policy.as_ref());
                         let out = run_episode(
                             env.as_mut(),
-                            seed::derive(base, 4),
+                            seeds.episode,
                             steps,
                             &characters,
                             &mut agent,
@@ -253,29 +253,15 @@ pub fn run(args: Args) -> Result<()> {
                             imagination,
                             space: space.as_ref().expect("checked: --groups needs a space"),
                             infer: InferConfig {
-                                seed: seed::derive(base, 2),
+                                seed: seeds.infer,
                                 ..infer.clone()
                             },
                             observe_steps: args.observe_steps as usize,
                             noise: args.noise,
                             without_policy: without_policy.as_deref(),
                         };
-                        let inferred = if m == Method::Proposed {
-                            Some(soc.infer_characters(
-                                env.as_mut(),
-                                seed::derive(base, 3),
-                                || {},
-                            )?)
-                        } else {
-                            None
-                        };
                         let r = soc
-                            .run_episode(
-                                env.as_mut(),
-                                seed::derive(base, 4),
-                                steps,
-                                inferred.as_ref(),
-                            )
+                            .evaluate(env.as_mut(), seeds, steps)
                             .with_context(|| format!("seed {s}"))?;
                         (r.returns, r.default_returns, r.thinking)
                     }

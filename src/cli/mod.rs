@@ -1,6 +1,7 @@
 //! The `eftb` subcommands, one file each.
 
 pub mod algos;
+pub mod diversity;
 pub mod envs;
 pub mod eval;
 pub mod infer;
@@ -46,6 +47,9 @@ pub enum Command {
     Infer(infer::Args),
     /// Evaluate episodic future thinking in a society of character groups.
     Eval(eval::Args),
+    /// How much the character shapes behaviour and return: per character in mixed societies,
+    /// eta^2, the swap-regret matrix, headroom, oracle - fce.
+    Diversity(diversity::Args),
     /// Run a benchmark suite (resumable, parallel, shardable) or merge shard folders.
     Suite(suite::Args),
     /// Tables, statistics and plots (Markdown, HTML) of a suite folder.
@@ -63,6 +67,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(a) => train::run(a),
         Command::Infer(a) => infer::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Diversity(a) => diversity::run(a),
         Command::Suite(a) => suite::run(a),
         Command::Report(a) => report::run(a),
     }

@@ -139,7 +139,10 @@ mod tests {
         assert!(for_env(env.as_ref()).is_err());
         let env = crate::registry::make("driving/ring", &Params::new()).unwrap();
         assert!(for_env(env.as_ref()).is_ok());
-        assert_eq!(env.capabilities(), ["render", "trace", "kinematic"]);
+        assert_eq!(
+            env.capabilities(),
+            ["render", "trace", "kinematic", "behaviour"]
+        );
         // Handed an environment without it, imagine is an error, not a panic.
         let mut toy = crate::registry::make("toy/line", &Params::new()).unwrap();
         toy.reset(1).unwrap();

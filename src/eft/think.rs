@@ -234,6 +234,52 @@ impl<'a> Society<'a> {
     }
 }
 
+/// The seeds of evaluation society `s` of a run seeded `seed`, as `eftb eval` derives them
+/// (every caller that evaluates societies uses these, so its numbers equal `eftb eval`'s).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EvalSeeds {
+    /// Draws the society's group characters.
+    pub society: u64,
+    /// Seeds character inference (`proposed`).
+    pub infer: u64,
+    /// Resets the observation episode (`proposed`).
+    pub observe: u64,
+    /// Resets the evaluated episode.
+    pub episode: u64,
+}
+
+impl EvalSeeds {
+    /// The seeds of society `s` under base seed `seed`.
+    pub fn of(seed: u64, s: u64) -> Self {
+        let base = crate::seed::derive(seed, s);
+        Self {
+            society: crate::seed::derive(base, 0),
+            infer: crate::seed::derive(base, 2),
+            observe: crate::seed::derive(base, 3),
+            episode: crate::seed::derive(base, 4),
+        }
+    }
+}
+
+impl Society<'_> {
+    /// One evaluation of this society as `eftb eval` runs it: with `proposed`, the observation
+    /// episode and inference first (seeded by `seeds.observe`; `self.infer.seed` should be
+    /// `seeds.infer`), then the evaluated episode of at most `steps` steps (`seeds.episode`).
+    pub fn evaluate(
+        &self,
+        env: &mut dyn Env,
+        seeds: EvalSeeds,
+        steps: usize,
+    ) -> Result<SocietyResult, EnvError> {
+        let inferred = if self.method == Method::Proposed {
+            Some(self.infer_characters(env, seeds.observe, || {})?)
+        } else {
+            None
+        };
+        self.run_episode(env, seeds.episode, steps, inferred.as_ref())
+    }
+}
+
 /// The observation episode: everyone on the policy with its true character, the thinkers'
 /// observers recording what they see.
 struct Watch<'s, 'a> {

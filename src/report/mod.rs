@@ -93,6 +93,23 @@ impl Trace {
     }
 }
 
+/// One `eftb diversity` run's headline figures (`[experiment.diversity]`).
+#[derive(Clone, Debug)]
+pub struct DiversityRow {
+    pub experiment: String,
+    pub seed: u64,
+    pub run: String,
+    /// `(quantity, eta^2)` in `eta2.csv`'s order (`NaN` where the quantity is constant).
+    pub eta2: Vec<(String, f64)>,
+    /// The swap-regret rows whose own character is best by more than the interval, of those
+    /// with a verdict.
+    pub own_best: (usize, usize),
+    /// Mean headroom over the mean ceiling, over the characters (`None` without a ceiling).
+    pub headroom_share: Option<f64>,
+    /// `(n, oracle − fce mean)`.
+    pub oracle_fce: Vec<(u64, f64)>,
+}
+
 /// Everything read from a suite folder.
 #[derive(Clone, Debug, Default)]
 pub struct Data {
@@ -102,6 +119,7 @@ pub struct Data {
     pub scores: Vec<Score>,
     pub curves: Vec<Curve>,
     pub traces: Vec<Trace>,
+    pub diversity: Vec<DiversityRow>,
     /// Experiment -> reference method.
     pub reference: BTreeMap<String, String>,
 }
@@ -269,9 +287,72 @@ pub fn load(dir: &Path) -> Result<Data> {
                     l1,
                 });
             }
+            Job::Diversity { .. } => data.diversity.push(load_diversity(&rd, run)?),
         }
     }
     Ok(data)
+}
+
+/// A number cell that may be empty (`NaN`).
+fn num_or_nan(s: &str, path: &Path) -> Result<f64> {
+    if s.is_empty() {
+        Ok(f64::NAN)
+    } else {
+        num(s, path)
+    }
+}
+
+/// The headline figures of a finished `eftb diversity` run in `rd`.
+fn load_diversity(rd: &Path, run: &Run) -> Result<DiversityRow> {
+    let p = rd.join("eta2.csv");
+    let (h, rows) = read_csv(&p)?;
+    let (cq, ce) = (col(&h, "quantity", &p)?, col(&h, "eta2", &p)?);
+    let eta2 = rows
+        .iter()
+        .map(|r| Ok((r[cq].clone(), num_or_nan(&r[ce], &p)?)))
+        .collect::<Result<_>>()?;
+    let p = rd.join("swap_regret.csv");
+    let (h, rows) = read_csv(&p)?;
+    let co = col(&h, "own_best", &p)?;
+    let verdicts: Vec<&str> = rows
+        .iter()
+        .map(|r| r[co].as_str())
+        .filter(|v| !v.is_empty())
+        .collect();
+    let own_best = (
+        verdicts.iter().filter(|v| **v == "true").count(),
+        verdicts.len(),
+    );
+    let p = rd.join("headroom.csv");
+    let (h, rows) = read_csv(&p)?;
+    let (chm, ccm) = (col(&h, "headroom_mean", &p)?, col(&h, "ceiling_mean", &p)?);
+    let mut sums = Some((0.0, 0.0));
+    for r in &rows {
+        let (hm, cm) = (num_or_nan(&r[chm], &p)?, num_or_nan(&r[ccm], &p)?);
+        sums = sums
+            .filter(|_| hm.is_finite() && cm.is_finite())
+            .map(|(a, b)| (a + hm, b + cm));
+    }
+    let headroom_share = sums.filter(|_| !rows.is_empty()).map(|(a, b)| a / b);
+    let p = rd.join("oracle_fce.csv");
+    let oracle_fce = if p.is_file() {
+        let (h, rows) = read_csv(&p)?;
+        let (cn, cd) = (col(&h, "n", &p)?, col(&h, "diff_mean", &p)?);
+        rows.iter()
+            .map(|r| Ok((num(&r[cn], &p)? as u64, num_or_nan(&r[cd], &p)?)))
+            .collect::<Result<_>>()?
+    } else {
+        Vec::new()
+    };
+    Ok(DiversityRow {
+        experiment: run.experiment.clone(),
+        seed: run.seed,
+        run: run.id.clone(),
+        eta2,
+        own_best,
+        headroom_share,
+        oracle_fce,
+    })
 }
 
 fn strings(v: &[&str]) -> Vec<String> {
@@ -828,6 +909,54 @@ fn cell_text(c: &Cell, md: bool) -> String {
 
 /// Write the report's CSVs, `report.md`, `report.html` (and with `marl_eval`,
 /// `marl_eval.json`) into `out`; returns `out`.
+/// The Markdown section of an experiment's `eftb diversity` runs (one row per training seed).
+fn diversity_section(md: &mut String, rows: &[&DiversityRow]) {
+    use crate::diversity::{EXPECT_ETA2_SPEED, EXPECT_HEADROOM, EXPECT_OWN_BEST};
+    let eta = |d: &DiversityRow, q: &str| -> String {
+        d.eta2
+            .iter()
+            .find(|(n, _)| n == q)
+            .map_or("–".into(), |(_, v)| {
+                if v.is_nan() {
+                    "–".into()
+                } else {
+                    format!("{v:.3}")
+                }
+            })
+    };
+    let _ = writeln!(
+        md,
+        "Character diversity (`eftb diversity`, `diversity.csv`; a task where characters matter: \
+         eta² of mean speed >= {EXPECT_ETA2_SPEED}, own character best in >= {:.0} % of the \
+         swap-regret rows, headroom >= {:.0} % of the ceiling; a character-blind policy has \
+         eta² 0 and swap regret 0):\n\n\
+         | training seed | eta² speed | eta² return | own best (swap regret) | headroom % | oracle − fce |\n\
+         |---|---|---|---|---|---|",
+        100.0 * EXPECT_OWN_BEST,
+        100.0 * EXPECT_HEADROOM
+    );
+    for d in rows {
+        let of: Vec<String> = d
+            .oracle_fce
+            .iter()
+            .map(|(n, v)| format!("n = {n}: {}", f(*v)))
+            .collect();
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {}/{} | {} | {} |",
+            d.seed,
+            eta(d, "speed"),
+            eta(d, "return"),
+            d.own_best.0,
+            d.own_best.1,
+            d.headroom_share
+                .map_or("–".into(), |h| format!("{:.2}", 100.0 * h)),
+            of.join(", ")
+        );
+    }
+    md.push('\n');
+}
+
 pub fn build(dir: &Path, out: &Path) -> Result<PathBuf> {
     build_with(dir, out, false)
 }
@@ -1166,6 +1295,33 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
         }),
     )?;
 
+    write_csv_atomic(
+        &out.join("diversity.csv"),
+        &strings(&[
+            "experiment",
+            "seed",
+            "quantity",
+            "eta2",
+            "own_best_rows",
+            "verdict_rows",
+            "headroom_share",
+            "run",
+        ]),
+        data.diversity.iter().flat_map(|d| {
+            d.eta2.iter().map(move |(q, v)| {
+                vec![
+                    d.experiment.clone(),
+                    d.seed.to_string(),
+                    q.clone(),
+                    if v.is_nan() { String::new() } else { f(*v) },
+                    d.own_best.0.to_string(),
+                    d.own_best.1.to_string(),
+                    d.headroom_share.map_or(String::new(), f),
+                    d.run.clone(),
+                ]
+            })
+        }),
+    )?;
     // Markdown and HTML.
     let mut md = String::new();
     let mut html = String::new();
@@ -1521,6 +1677,14 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
                 let _ = writeln!(md, "| {} | {a} | {w} |", r.noise);
             }
             md.push('\n');
+        }
+        let div: Vec<&DiversityRow> = data
+            .diversity
+            .iter()
+            .filter(|d| &d.experiment == e)
+            .collect();
+        if !div.is_empty() {
+            diversity_section(&mut md, &div);
         }
         if !plots.is_empty() {
             let _ = writeln!(md, "Plots: see `report.html`.\n");

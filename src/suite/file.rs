@@ -66,6 +66,43 @@ pub struct Experiment {
     pub eval: Option<Eval>,
     #[serde(default)]
     pub infer: Option<Infer>,
+    /// `eftb diversity` on the `eft` policy of every training seed; its η², swap-regret
+    /// diagonal share and headroom become a section of the report.
+    #[serde(default)]
+    pub diversity: Option<Diversity>,
+}
+
+/// `[experiment.diversity]`: the settings of `eftb diversity` (its flags of the same names).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Diversity {
+    /// `corners+centre` (default), `grid:N`, or a list of characters.
+    #[serde(default = "default_characters")]
+    pub characters: Spanned<DiversityCharacters>,
+    /// Mixed societies per character (default 10).
+    #[serde(default = "default_placements")]
+    pub placements: Spanned<u64>,
+    /// Steps per episode (default: the environment's horizon).
+    #[serde(default)]
+    pub steps: Option<Spanned<u64>>,
+}
+
+/// `diversity.characters`: a selection by name or an explicit list.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum DiversityCharacters {
+    Named(String),
+    List(Vec<Vec<f64>>),
+}
+
+impl DiversityCharacters {
+    /// As `eftb diversity --characters` takes it inline (a list as JSON text).
+    pub fn text(&self) -> String {
+        match self {
+            Self::Named(s) => s.clone(),
+            Self::List(l) => serde_json::to_string(l).unwrap_or_default(),
+        }
+    }
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -158,6 +195,12 @@ fn default_noise() -> Spanned<Vec<f64>> {
 }
 fn default_imagination() -> Spanned<String> {
     Spanned::new(0..0, "exact".into())
+}
+fn default_characters() -> Spanned<DiversityCharacters> {
+    Spanned::new(0..0, DiversityCharacters::Named("corners+centre".into()))
+}
+fn default_placements() -> Spanned<u64> {
+    Spanned::new(0..0, crate::diversity::DEFAULT_PLACEMENTS as u64)
 }
 fn default_thinkers() -> Spanned<String> {
     Spanned::new(0..0, "one".into())
@@ -595,6 +638,55 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
                 ));
             }
         }
+    }
+    if let Some(d) = &e.diversity {
+        if !learners.contains(job::EFT_LEARNER) {
+            return Err(cx.err(
+                d.placements.span(),
+                "diversity",
+                format!(
+                    "diversity studies the `{}` policy: add it to `learners`",
+                    job::EFT_LEARNER
+                ),
+            ));
+        }
+        positive(cx, &d.placements, "diversity.placements")?;
+        if let Some(s) = &d.steps {
+            positive(cx, s, "diversity.steps")?;
+        }
+        let text = d.characters.get_ref().text();
+        let sel = match d.characters.get_ref() {
+            DiversityCharacters::Named(n) if n.starts_with('@') => {
+                Err(crate::diversity::DiversityError::Characters(
+                    "files are not read from suite files: list the characters".into(),
+                ))
+            }
+            DiversityCharacters::Named(_) => crate::diversity::Selection::parse(&text),
+            DiversityCharacters::List(l) => Ok(crate::diversity::Selection::List(
+                l.iter()
+                    .map(|c| c.iter().map(|v| *v as f32).collect())
+                    .collect(),
+            )),
+        };
+        let space = e.train.space.as_ref().map(|sp| {
+            eftb_baselines::CharacterSpace::from_json(
+                &table_json(sp.get_ref()).to_string(),
+                spec.n_components(),
+            )
+        });
+        let checked = sel.and_then(|sel| match space {
+            Some(Ok(space)) => sel.characters(&space, &spec.reward_components).map(|_| ()),
+            _ => Ok(()),
+        });
+        checked.map_err(|er| {
+            cx.err(
+                d.characters.span(),
+                "diversity.characters",
+                er.to_string()
+                    .trim_start_matches("--characters: ")
+                    .to_string(),
+            )
+        })?;
     }
     Ok(())
 }

@@ -102,6 +102,7 @@ pub fn outputs(job: &Job) -> &'static [&'static str] {
         Job::Train { .. } => &["checkpoint.json", "train.csv"],
         Job::Eval { .. } => &["eval.csv"],
         Job::Infer { .. } => &["infer.csv"],
+        Job::Diversity { .. } => &["eta2.csv", "swap_regret.csv", "headroom.csv", "summary.md"],
     }
 }
 
@@ -239,6 +240,21 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             discrete_weight: 1.0,
             restarts: 1,
             space: space.clone(),
+        }),
+        Job::Diversity {
+            characters,
+            placements,
+            steps,
+            policy,
+        } => cli::diversity::run_in(cli::diversity::Args {
+            checkpoint: ck(policy),
+            env: run.env.clone(),
+            params: params(run),
+            characters: characters.clone(),
+            placements: *placements,
+            steps: *steps,
+            seed: run.seed,
+            out: dir.to_path_buf(),
         }),
     }
 }

@@ -67,6 +67,15 @@ pub enum Job {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         space: Option<String>,
     },
+    /// `eftb diversity` on the EFT policy (`[experiment.diversity]`).
+    Diversity {
+        /// `--characters` as text (a name, or a JSON list).
+        characters: String,
+        placements: u64,
+        steps: Option<u64>,
+        /// Run id of the EFT policy's training run.
+        policy: String,
+    },
 }
 
 /// One run of a suite.
@@ -92,6 +101,7 @@ impl Run {
             Job::Train { .. } => "train",
             Job::Eval { .. } => "eval",
             Job::Infer { .. } => "infer",
+            Job::Diversity { .. } => "diversity",
         }
     }
 
@@ -316,6 +326,22 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                         }
                     }
                 }
+            }
+        }
+        if let Some(d) = &e.diversity {
+            let steps = d.steps.as_ref().map(|s| *s.get_ref());
+            let placements = *d.placements.get_ref();
+            // About 81 + 4 episodes per placement (9 characters), for the estimate.
+            let cost = placements * steps.unwrap_or(hz).min(hz) * 85;
+            for &seed in e.seeds.get_ref() {
+                let job = Job::Diversity {
+                    characters: d.characters.get_ref().text(),
+                    placements,
+                    steps,
+                    policy: eft_id(seed),
+                };
+                let id = format!("{exp}.diversity.s{seed}");
+                runs.push(base(seed, id, job, vec![eft_id(seed)], cost));
             }
         }
     }

@@ -1,8 +1,9 @@
-//! Optional capabilities a backend offers beyond the contract: pictures, per-step traces and a
-//! fast approximate mental simulator.
+//! Optional capabilities a backend offers beyond the contract: pictures, per-step traces, a
+//! fast approximate mental simulator and per-step behaviour measures.
 //!
 //! The harness reaches them through [`Env::render`](crate::Env::render),
-//! [`Env::trace`](crate::Env::trace) and [`Env::kinematic`](crate::Env::kinematic), which return
+//! [`Env::trace`](crate::Env::trace), [`Env::kinematic`](crate::Env::kinematic) and
+//! [`Env::behaviour`](crate::Env::behaviour), which return
 //! `None` by default, so it never needs to know which backend it holds. A backend that offers one
 //! implements the trait and returns `Some(self)`.
 
@@ -113,6 +114,28 @@ pub trait Kinematic {
         predicted: &[(usize, Action)],
         out: &mut [f32],
     ) -> Result<(), EnvError>;
+}
+
+/// Per-agent, per-step behaviour measures and the per-step reward ceiling of a character: what
+/// `eftb diversity` needs to say how much the character shapes behaviour and return.
+///
+/// The measures describe the state after the last step (call after [`Env::step`](crate::Env::step));
+/// some depend on the agent's character (the driving world's `speed_error` is `|v - v*(c)|`),
+/// so the character the agent is rewarded under is passed in.
+pub trait Behaviour {
+    /// The names of the measures, in the order [`Behaviour::measure`] writes them (the same for
+    /// every agent and step).
+    fn measure_names(&self) -> &[&'static str];
+
+    /// Write agent `agent`'s measures of the current state into `out` (length
+    /// [`Behaviour::measure_names`]), `character` being the character it is rewarded under
+    /// (length `K`). [`EnvError::NotReset`] before the first reset.
+    fn measure(&self, agent: usize, character: &[f32], out: &mut [f64]) -> Result<(), EnvError>;
+
+    /// An upper bound of agent `agent`'s per-step reward `c . components + fixed` under
+    /// `character`, where the backend knows one (`None` otherwise): an episode of `T` steps
+    /// then earns at most `T` times this.
+    fn step_reward_ceiling(&self, agent: usize, character: &[f32]) -> Option<f64>;
 }
 
 #[cfg(test)]

@@ -84,7 +84,7 @@ pub mod seed;
 pub mod space;
 pub mod toy;
 
-pub use capability::{Kinematic, Render, SvgAnimation, Trace};
+pub use capability::{Behaviour, Kinematic, Render, SvgAnimation, Trace};
 pub use error::EnvError;
 pub use params::{parse_params, ParamReader, ParamSpec, Params};
 pub use space::{describe_box, ActionSpace, BoxSpace, DiscreteSpace};
@@ -289,7 +289,7 @@ pub trait Env: Send {
 
     /// The concrete backend, for code inside a backend's own crate that knows it. The harness
     /// does not use it: backend extras are capabilities ([`Env::render`], [`Env::trace`],
-    /// [`Env::kinematic`]). Backends keep the default `None` unless they need it.
+    /// [`Env::kinematic`], [`Env::behaviour`]). Backends keep the default `None` unless they need it.
     fn as_any(&self) -> Option<&dyn std::any::Any> {
         None
     }
@@ -338,10 +338,24 @@ pub trait Env: Send {
         None
     }
 
+    /// Per-step behaviour measures and a per-step reward ceiling ([`Behaviour`]), where the
+    /// backend has them. Default: `None`.
+    fn behaviour(&self) -> Option<&dyn Behaviour> {
+        None
+    }
+
+    /// The space the scenario's characters are drawn from (the JSON of a character space:
+    /// `{"kind": "box", "low": [...], "high": [...]}` and the other kinds `--space` takes), where
+    /// the scenario defines one; `eftb diversity` studies it when a checkpoint records none.
+    /// Default: `None`.
+    fn character_space(&self) -> Option<serde_json::Value> {
+        None
+    }
+
     // ---- provided ----
 
     /// The names of the optional capabilities this environment offers (`render`, `trace`,
-    /// `kinematic`), for listings and error messages.
+    /// `kinematic`, `behaviour`), for listings and error messages.
     fn capabilities(&self) -> Vec<&'static str> {
         let mut v = Vec::new();
         if self.render().is_some() {
@@ -352,6 +366,9 @@ pub trait Env: Send {
         }
         if self.kinematic().is_some() {
             v.push("kinematic");
+        }
+        if self.behaviour().is_some() {
+            v.push("behaviour");
         }
         v
     }

@@ -9,11 +9,16 @@
 //! [`LineWorld::with_boost_mask`] is the same world with an action mask: the boost is masked
 //! (refused with [`EnvError::MaskedAction`]) for an agent within [`BOOST_MASK_RADIUS`] of its
 //! goal. It shows the mask part of the contract; `toy/line` itself masks nothing.
+//!
+//! Behaviour measures ([`crate::Behaviour`], for `eftb diversity`), per agent after each step:
+//! `velocity` (the commanded `v`), `boost` (1 when it boosted, else 0) and `distance`
+//! (`abs(goal - x)` after the step). No reward ceiling is given.
 
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    Action, ActionSpace, AgentSpec, AgentStatus, BoxSpace, DiscreteSpace, Env, EnvError, EnvSpec,
+    Action, ActionSpace, AgentSpec, AgentStatus, Behaviour, BoxSpace, DiscreteSpace, Env, EnvError,
+    EnvSpec,
 };
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -33,8 +38,13 @@ pub struct LineWorld {
     state: Option<LineState>,
     components: Vec<f32>,
     fixed: Vec<f32>,
+    /// The last step's commanded velocity and boost per agent (behaviour measures).
+    last: Vec<(f32, bool)>,
     boost_mask: bool,
 }
+
+/// The names of `toy/line`'s behaviour measures, in order (see the [module docs](self)).
+pub const LINE_MEASURES: [&str; 3] = ["velocity", "boost", "distance"];
 
 impl LineWorld {
     pub fn new(n: usize, max_steps: usize) -> Self {
@@ -65,6 +75,7 @@ impl LineWorld {
             state: None,
             components: vec![0.0; 2 * n],
             fixed: vec![0.0; n],
+            last: vec![(0.0, false); n],
             boost_mask: false,
         }
     }
@@ -105,6 +116,7 @@ impl Env for LineWorld {
         self.state = Some(LineState { x, goal, step: 0 });
         self.components.fill(0.0);
         self.fixed.fill(0.0);
+        self.last.fill((0.0, false));
         Ok(())
     }
 
@@ -140,6 +152,7 @@ impl Env for LineWorld {
             self.components[2 * i] = 10.0 * (before - after);
             self.components[2 * i + 1] = -v * v;
             self.fixed[i] = if boost { -0.05 } else { 0.0 };
+            self.last[i] = (v, boost);
         }
         st.step += 1;
         Ok(())
@@ -198,6 +211,46 @@ impl Env for LineWorld {
 
     fn step_count(&self) -> usize {
         self.state.as_ref().map_or(0, |s| s.step)
+    }
+
+    fn behaviour(&self) -> Option<&dyn Behaviour> {
+        Some(self)
+    }
+}
+
+impl Behaviour for LineWorld {
+    fn measure_names(&self) -> &[&'static str] {
+        &LINE_MEASURES
+    }
+
+    fn measure(&self, agent: usize, _character: &[f32], out: &mut [f64]) -> Result<(), EnvError> {
+        let st = self.state.as_ref().ok_or(EnvError::NotReset)?;
+        let n = st.x.len();
+        if agent >= n {
+            return Err(EnvError::state(
+                "agent",
+                format!("{agent} is not an agent (0..{n})"),
+            ));
+        }
+        if out.len() != LINE_MEASURES.len() {
+            return Err(EnvError::state(
+                "out",
+                format!(
+                    "{} values, toy/line has {} measures",
+                    out.len(),
+                    LINE_MEASURES.len()
+                ),
+            ));
+        }
+        let (v, boost) = self.last[agent];
+        out[0] = f64::from(v);
+        out[1] = f64::from(u8::from(boost));
+        out[2] = f64::from((st.goal[agent] - st.x[agent]).abs());
+        Ok(())
+    }
+
+    fn step_reward_ceiling(&self, _agent: usize, _character: &[f32]) -> Option<f64> {
+        None
     }
 }
 
@@ -271,5 +324,33 @@ mod tests {
         plain.action_mask(0, &mut mask);
         assert_eq!(mask, [true, true]);
         plain.step(&acts).unwrap();
+    }
+
+    #[test]
+    fn behaviour_measures_are_the_last_command_and_the_distance() {
+        let mut env = LineWorld::new(2, 10);
+        let mut out = [0.0; 3];
+        assert_eq!(
+            env.behaviour().unwrap().measure(0, &[1.0, 0.1], &mut out),
+            Err(EnvError::NotReset)
+        );
+        env.reset(3).unwrap();
+        env.step(&[
+            Action::new(vec![0.5], Some(1)),
+            Action::new(vec![-0.25], Some(0)),
+        ])
+        .unwrap();
+        let b = env.behaviour().unwrap();
+        assert_eq!(b.measure_names(), LINE_MEASURES);
+        let st = env.st().clone();
+        b.measure(0, &[1.0, 0.1], &mut out).unwrap();
+        assert_eq!(out[..2], [0.5, 1.0]);
+        assert_eq!(out[2], f64::from((st.goal[0] - st.x[0]).abs()));
+        b.measure(1, &[1.0, 0.1], &mut out).unwrap();
+        assert_eq!(out[..2], [-0.25, 0.0]);
+        assert!(b.measure(2, &[1.0, 0.1], &mut out).is_err());
+        assert!(b.measure(0, &[1.0, 0.1], &mut [0.0; 2]).is_err());
+        assert_eq!(b.step_reward_ceiling(0, &[1.0, 0.1]), None);
+        assert!(env.capabilities().contains(&"behaviour"));
     }
 }

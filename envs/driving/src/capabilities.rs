@@ -1,7 +1,26 @@
 //! The driving world's optional capabilities ([`eftb_api::capability`]): SVG pictures
-//! ([`crate::svg`]), per-vehicle traces ([`crate::trace`]) and the authors' one-step kinematic
-//! `D` for the EFT agent, reached by the harness through `Env::render`, `Env::trace` and
-//! `Env::kinematic`.
+//! ([`crate::svg`]), per-vehicle traces ([`crate::trace`]), the authors' one-step kinematic
+//! `D` for the EFT agent, and per-step behaviour measures with the reward ceiling
+//! (`eftb diversity`), reached by the harness through `Env::render`, `Env::trace`,
+//! `Env::kinematic` and `Env::behaviour`.
+//!
+//! ## Behaviour measures
+//!
+//! After each step, per agent, in the order of [`BEHAVIOUR_MEASURES`]:
+//!
+//! | name | value |
+//! |---|---|
+//! | `speed` | the agent's speed `v` (m/s) |
+//! | `speed_error` | `abs(v - v*(c))` (m/s), `v*(c)` from [`DrivingEnv::target_speed_for`] |
+//! | `follower_gap` | bumper-to-bumper gap (m) to the nearest follower in the agent's lane; the ring length when none is sensed (the observation's "whole ring of room") |
+//! | `leader_gap` | the same toward the nearest leader |
+//! | `lane_change` | 1 when a lane change was executed (started) on this step, else 0 |
+//! | `failed_change` | 1 when a commanded lane change was refused (the step that cost `r_fail`), else 0 |
+//!
+//! The per-step reward ceiling of a character is the sum of its weights on the `R1`-type
+//! components (names `R1` or `R1@...`): `R1 = 1 - abs(v - v*) / v* <= 1`, while `R2 <= 0`,
+//! `R3 <= 0` and `r_fail <= 0`. It holds when every weight is `>= 0` and `r_fail <= 0`; for other
+//! characters (or a positive `r_fail`) no ceiling is given.
 //!
 //! ## The kinematic `D`
 //!
@@ -14,10 +33,10 @@
 
 use std::io;
 
-use eftb_api::{Action, EnvError, Kinematic, Render, SvgAnimation, Trace};
+use eftb_api::{Action, Behaviour, Env, EnvError, Kinematic, Render, SvgAnimation, Trace};
 
 use crate::env::DrivingEnv;
-use crate::observation::{observation_from_neighbours, OBS_DIM};
+use crate::observation::{observation_from_neighbours, OBS_DIM, SAME};
 use crate::road::RoadView;
 use crate::trace::{write_world, TRACE_HEADER};
 
@@ -90,5 +109,139 @@ impl Kinematic for DrivingEnv {
         }
         observation_from_neighbours(&road, &ego, &others, out);
         Ok(())
+    }
+}
+
+/// The names of the driving world's behaviour measures, in order (see the module docs).
+pub const BEHAVIOUR_MEASURES: [&str; 6] = [
+    "speed",
+    "speed_error",
+    "follower_gap",
+    "leader_gap",
+    "lane_change",
+    "failed_change",
+];
+
+impl DrivingEnv {
+    /// The target speed `v*` (m/s) agent `agent` is rewarded for under `character`. Where the
+    /// scenario splits `R1` by target speed (components named `R1@<v*>`, the character's weight
+    /// on one of them active), the `v*` of the component with the largest positive weight;
+    /// otherwise (or when no such weight is positive) the agent's configured one
+    /// (`target_speed`, or its entry of `target_speeds`).
+    pub fn target_speed_for(&self, agent: usize, character: &[f32]) -> f64 {
+        let names = &self.spec().reward_components;
+        names
+            .iter()
+            .zip(character)
+            .filter_map(|(n, c)| {
+                let v: f64 = n.strip_prefix("R1@")?.parse().ok()?;
+                (*c > 0.0 && v > 0.0).then_some((v, *c))
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map_or_else(|| self.config().target_speed_of(agent), |(v, _)| v)
+    }
+}
+
+impl Behaviour for DrivingEnv {
+    fn measure_names(&self) -> &[&'static str] {
+        &BEHAVIOUR_MEASURES
+    }
+
+    fn measure(&self, agent: usize, character: &[f32], out: &mut [f64]) -> Result<(), EnvError> {
+        let world = self.world().ok_or(EnvError::NotReset)?;
+        if agent >= self.config().agents {
+            return Err(EnvError::state(
+                "agent",
+                format!("{agent} is not an agent (0..{})", self.config().agents),
+            ));
+        }
+        if out.len() != BEHAVIOUR_MEASURES.len() {
+            return Err(EnvError::state(
+                "out",
+                format!(
+                    "{} values, the driving world has {} measures",
+                    out.len(),
+                    BEHAVIOUR_MEASURES.len()
+                ),
+            ));
+        }
+        let v = &world.vehicles()[agent];
+        let nb = world.neighbours(agent);
+        let length = self.config().length;
+        out[0] = v.speed;
+        out[1] = (v.speed - self.target_speed_for(agent, character)).abs();
+        out[2] = nb.follower[SAME].map_or(length, |f| f.gap);
+        out[3] = nb.leader[SAME].map_or(length, |l| l.gap);
+        out[4] = f64::from(u8::from(v.lane_change != 0));
+        out[5] = f64::from(u8::from(v.lane_change_failed));
+        Ok(())
+    }
+
+    fn step_reward_ceiling(&self, _agent: usize, character: &[f32]) -> Option<f64> {
+        let names = &self.spec().reward_components;
+        if character.len() != names.len()
+            || character.iter().any(|c| !(c.is_finite() && *c >= 0.0))
+            || self.config().reward.r_fail > 0.0
+        {
+            return None;
+        }
+        Some(
+            names
+                .iter()
+                .zip(character)
+                .filter(|(n, _)| *n == "R1" || n.starts_with("R1@"))
+                .map(|(_, c)| f64::from(*c))
+                .sum(),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use eftb_api::{Env, Params};
+
+    use super::*;
+
+    #[test]
+    fn behaviour_measures_follow_the_world_and_the_ceiling_is_the_r1_weight() {
+        let mut env = crate::build("ring", &Params::new()).unwrap();
+        let b = env.behaviour().unwrap();
+        let mut out = [0.0; 6];
+        assert!(
+            b.measure(0, &[1.75, 0.3, 0.3], &mut out).is_err(),
+            "before reset"
+        );
+        env.reset(4).unwrap();
+        env.step(&vec![Action::new(vec![0.5], Some(1)); env.n_agents()])
+            .unwrap();
+        let b = env.behaviour().unwrap();
+        assert_eq!(b.measure_names(), BEHAVIOUR_MEASURES);
+        for i in 0..env.n_agents() {
+            b.measure(i, &[1.75, 0.3, 0.3], &mut out).unwrap();
+            let v = &env.vehicles()[i];
+            assert_eq!(out[0], v.speed);
+            assert!((out[1] - (v.speed - 3.5).abs()).abs() < 1e-12);
+            assert!(out[2] >= 0.0 && out[2] <= 300.0 && out[3] >= 0.0 && out[3] <= 300.0);
+            assert_eq!(out[4], f64::from(u8::from(v.lane_change != 0)));
+            assert_eq!(out[5], f64::from(u8::from(v.lane_change_failed)));
+            // Executed and refused are exclusive.
+            assert!(out[4] + out[5] <= 1.0);
+        }
+        assert!(b.measure(99, &[1.75, 0.3, 0.3], &mut out).is_err());
+        assert_eq!(b.step_reward_ceiling(0, &[1.75, 0.3, 0.3]), Some(1.75));
+        assert_eq!(b.step_reward_ceiling(0, &[1.75, -0.3, 0.3]), None);
+        assert!(env.capabilities().contains(&"behaviour"));
+        // The per-step reward never exceeds the ceiling.
+        let mut env = crate::build("ring", &Params::new()).unwrap();
+        env.reset(5).unwrap();
+        for _ in 0..50 {
+            env.step(&vec![Action::new(vec![0.2], Some(-1)); env.n_agents()])
+                .unwrap();
+            for i in 0..env.n_agents() {
+                let c = [2.0, 0.5, 0.1];
+                let ceil = env.behaviour().unwrap().step_reward_ceiling(i, &c).unwrap();
+                assert!(f64::from(env.reward_with(i, &c)) <= ceil + 1e-6);
+            }
+        }
     }
 }

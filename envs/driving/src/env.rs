@@ -477,4 +477,8 @@ impl Env for DrivingEnv {
     fn kinematic(&self) -> Option<&dyn eftb_api::Kinematic> {
         Some(self)
     }
+
+    fn behaviour(&self) -> Option<&dyn eftb_api::Behaviour> {
+        Some(self)
+    }
 }
