@@ -582,6 +582,9 @@ pub struct Headline {
     /// The largest change of the mean return under the true character from feeding another,
     /// relative to the own-character return.
     pub max_swap_change: f64,
+    /// The largest swap regret: own-character mean return minus fed-another's, over the rows
+    /// (`NaN` with one character; negative where feeding any other character helps).
+    pub max_regret: f64,
 }
 
 impl Outcome {
@@ -610,6 +613,23 @@ impl Outcome {
             quantity: "return".into(),
             anova: stats::one_way_anova(&returns),
         });
+        // The return as a share of the ceiling: the character's reward weights scale the return
+        // (eta^2 of the return is near 1 whenever they differ); this share is what is left.
+        let shares: Option<Vec<Vec<f64>>> = (0..self.characters.len())
+            .map(|c| {
+                self.ceilings[c]
+                    .iter()
+                    .zip(&self.swap[c][c])
+                    .map(|(ceil, r)| ceil.filter(|x| *x > 0.0).map(|x| r / x))
+                    .collect()
+            })
+            .collect();
+        if let Some(shares) = shares {
+            out.push(Eta2Row {
+                quantity: "return_share".into(),
+                anova: stats::one_way_anova(&shares),
+            });
+        }
         out
     }
 
@@ -659,7 +679,10 @@ impl Outcome {
             .iter()
             .find(|r| r.quantity == "speed")
             .map(|r| r.anova.eta2);
-        let eta2_return = eta.last().map_or(f64::NAN, |r| r.anova.eta2);
+        let eta2_return = eta
+            .iter()
+            .find(|r| r.quantity == "return")
+            .map_or(f64::NAN, |r| r.anova.eta2);
         let rows = self.swap_rows();
         let verdicts: Vec<bool> = rows.iter().filter_map(SwapRow::own_best).collect();
         let own_best_share = (!verdicts.is_empty())
@@ -680,7 +703,19 @@ impl Outcome {
             })
             .filter(|x| x.is_finite())
             .fold(0.0, f64::max);
+        let max_regret = rows
+            .iter()
+            .flat_map(|r| {
+                let own = r.means[r.index];
+                r.means
+                    .iter()
+                    .enumerate()
+                    .filter(move |(f, _)| *f != r.index)
+                    .map(move |(_, x)| own - x)
+            })
+            .fold(f64::NAN, f64::max);
         Headline {
+            max_regret,
             eta2_speed,
             eta2_return,
             own_best_share,
@@ -720,7 +755,7 @@ impl Outcome {
         header.extend(self.char_header());
         header.push("placement".into());
         header.extend(self.measure_names.iter().cloned());
-        header.extend(h(&["return", "ceiling", "headroom"]));
+        header.extend(h(&["return", "ceiling", "headroom", "return_share"]));
         let mut rows = Vec::new();
         for c in 0..m {
             for p in 0..self.placements {
@@ -734,6 +769,7 @@ impl Outcome {
                 r.push(ret.to_string());
                 r.push(opt(ceil));
                 r.push(opt(ceil.map(|x| x - ret)));
+                r.push(opt(ceil.filter(|x| *x > 0.0).map(|x| ret / x)));
                 rows.push(r);
             }
         }
@@ -916,12 +952,15 @@ impl Outcome {
              `swap_regret.csv`, `swap_regret_cells.csv`, `headroom.csv`, `oracle_fce.csv`.\n",
             self.placements, self.steps, self.seed
         );
-        let _ = writeln!(s, "| figure | value | a task where characters matter |");
-        let _ = writeln!(s, "|---|---|---|");
+        let _ = writeln!(
+            s,
+            "| figure | value | a character-blind policy | a task where characters matter |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|");
         let pct = |x: f64| format!("{:.1} %", 100.0 * x);
         let _ = writeln!(
             s,
-            "| eta² of mean speed | {} | >= {EXPECT_ETA2_SPEED} |",
+            "| eta² of mean speed | {} | 0 | >= {EXPECT_ETA2_SPEED} |",
             hl.eta2_speed
                 .map_or("unavailable (no behaviour measures)".into(), |x| format!(
                     "{x:.3}"
@@ -929,23 +968,40 @@ impl Outcome {
         );
         let _ = writeln!(
             s,
-            "| own character best in swap-regret rows (by more than the 95 % interval) | {} | >= {} |",
+            "| own character best in swap-regret rows (by more than the 95 % interval) | {} | 0 % | >= {} |",
             hl.own_best_share.map_or("n/a (one character)".into(), pct),
             pct(EXPECT_OWN_BEST)
         );
         let _ = writeln!(
             s,
-            "| headroom (ceiling − return) / ceiling | {} | >= {} |",
+            "| largest swap regret (own − fed, mean over placements) | {} | 0 | |",
+            fmt3(hl.max_regret)
+        );
+        let _ = writeln!(
+            s,
+            "| largest change of the return from feeding another character | {} | 0 % | |",
+            pct(hl.max_swap_change)
+        );
+        let _ = writeln!(
+            s,
+            "| headroom (ceiling − return) / ceiling | {} | | >= {} |",
             hl.headroom_share
                 .map_or("unavailable (no reward ceiling)".into(), pct),
             pct(EXPECT_HEADROOM)
         );
-        let _ = writeln!(s, "| eta² of return | {} | |", num(hl.eta2_return));
         let _ = writeln!(
             s,
-            "| largest change of the return from feeding another character | {} | |\n",
-            pct(hl.max_swap_change)
+            "| eta² of return (the reward weights scale it) | {} | | |",
+            fmt3(hl.eta2_return)
         );
+        if let Some(e) = self.eta2().iter().find(|e| e.quantity == "return_share") {
+            let _ = writeln!(
+                s,
+                "| eta² of return / ceiling | {} | | |",
+                fmt3(e.anova.eta2)
+            );
+        }
+        s.push('\n');
         if self.measure_names.is_empty() {
             let _ = writeln!(
                 s,

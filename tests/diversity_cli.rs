@@ -157,7 +157,7 @@ fn ring_tables_have_their_shapes_and_agree_with_each_other_and_with_eval() {
     let per = Csv::read(&out.join("per_character.csv"));
     let mut want = vec!["index", "c_1", "c_2", "c_3", "placement"];
     want.extend(MEASURES);
-    want.extend(["return", "ceiling", "headroom"]);
+    want.extend(["return", "ceiling", "headroom", "return_share"]);
     assert_eq!(per.header, want);
     assert_eq!(per.rows.len(), 9 * 3);
     for r in 0..per.rows.len() {
@@ -191,7 +191,7 @@ fn ring_tables_have_their_shapes_and_agree_with_each_other_and_with_eval() {
     );
     let quantities: Vec<&str> = eta.rows.iter().map(|r| r[0].as_str()).collect();
     let mut want: Vec<&str> = MEASURES.to_vec();
-    want.push("return");
+    want.extend(["return", "return_share"]);
     assert_eq!(quantities, want);
     for (i, q) in want.iter().enumerate() {
         let mut groups: BTreeMap<usize, Vec<f64>> = BTreeMap::new();

@@ -907,8 +907,6 @@ fn cell_text(c: &Cell, md: bool) -> String {
     }
 }
 
-/// Write the report's CSVs, `report.md`, `report.html` (and with `marl_eval`,
-/// `marl_eval.json`) into `out`; returns `out`.
 /// The Markdown section of an experiment's `eftb diversity` runs (one row per training seed).
 fn diversity_section(md: &mut String, rows: &[&DiversityRow]) {
     use crate::diversity::{EXPECT_ETA2_SPEED, EXPECT_HEADROOM, EXPECT_OWN_BEST};
@@ -957,6 +955,8 @@ fn diversity_section(md: &mut String, rows: &[&DiversityRow]) {
     md.push('\n');
 }
 
+/// Write the report's CSVs, `report.md`, `report.html` (and with `marl_eval`,
+/// `marl_eval.json`) into `out`; returns `out`.
 pub fn build(dir: &Path, out: &Path) -> Result<PathBuf> {
     build_with(dir, out, false)
 }
