@@ -344,10 +344,10 @@ pub trait Env: Send {
         None
     }
 
-    /// The space the scenario's characters are drawn from (the JSON of a character space:
-    /// `{"kind": "box", "low": [...], "high": [...]}` and the other kinds `--space` takes), where
-    /// the scenario defines one; `eftb diversity` studies it when a checkpoint records none.
-    /// Default: `None`.
+    /// The character space the scenario's own training draws characters from, as the JSON a
+    /// character space is written in (`{"kind": "box", "low": [...], "high": [...]}`, `"union"`
+    /// of boxes, or `"finite"` points; see `eftb_baselines::character`). The harness uses it
+    /// where a run gives no `--space`. Default: `None` (the harness's `[0, 1]^K`).
     fn character_space(&self) -> Option<serde_json::Value> {
         None
     }
