@@ -11,11 +11,11 @@
 //! | name | value |
 //! |---|---|
 //! | `speed` | the agent's speed `v` (m/s) |
-//! | `speed_error` | `abs(v - v*(c))` (m/s), `v*(c)` from [`DrivingEnv::target_speed_for`] |
+//! | `speed_error` | `abs(v - v*(c))` (m/s), `v*(c)` from [`crate::config::ScenarioConfig::target_speed_for`] (the `eftm` form: the `v*` of the character's largest `R1@v*` weight) |
 //! | `follower_gap` | bumper-to-bumper gap (m) to the nearest follower in the agent's lane; the ring length when none is sensed (the observation's "whole ring of room") |
 //! | `leader_gap` | the same toward the nearest leader |
 //! | `lane_change` | 1 when a lane change was executed (started) on this step, else 0 |
-//! | `failed_change` | 1 when a commanded lane change was refused (the step that cost `r_fail`), else 0 |
+//! | `failed_change` | 1 on a step that cost `r_fail` (`paper` form: a commanded lane change the world refused; `eftm` form: any command other than 0 that did not change the lane), else 0 |
 //!
 //! The per-step reward ceiling of a character is the sum of its weights on the `R1`-type
 //! components (names `R1` or `R1@...`): `R1 = 1 - abs(v - v*) / v* <= 1`, while `R2 <= 0`,
@@ -122,26 +122,6 @@ pub const BEHAVIOUR_MEASURES: [&str; 6] = [
     "failed_change",
 ];
 
-impl DrivingEnv {
-    /// The target speed `v*` (m/s) agent `agent` is rewarded for under `character`. Where the
-    /// scenario splits `R1` by target speed (components named `R1@<v*>`, the character's weight
-    /// on one of them active), the `v*` of the component with the largest positive weight;
-    /// otherwise (or when no such weight is positive) the agent's configured one
-    /// (`target_speed`, or its entry of `target_speeds`).
-    pub fn target_speed_for(&self, agent: usize, character: &[f32]) -> f64 {
-        let names = &self.spec().reward_components;
-        names
-            .iter()
-            .zip(character)
-            .filter_map(|(n, c)| {
-                let v: f64 = n.strip_prefix("R1@")?.parse().ok()?;
-                (*c > 0.0 && v > 0.0).then_some((v, *c))
-            })
-            .max_by(|a, b| a.1.total_cmp(&b.1))
-            .map_or_else(|| self.config().target_speed_of(agent), |(v, _)| v)
-    }
-}
-
 impl Behaviour for DrivingEnv {
     fn measure_names(&self) -> &[&'static str] {
         &BEHAVIOUR_MEASURES
@@ -169,11 +149,11 @@ impl Behaviour for DrivingEnv {
         let nb = world.neighbours(agent);
         let length = self.config().length;
         out[0] = v.speed;
-        out[1] = (v.speed - self.target_speed_for(agent, character)).abs();
+        out[1] = (v.speed - self.config().target_speed_for(agent, character)).abs();
         out[2] = nb.follower[SAME].map_or(length, |f| f.gap);
         out[3] = nb.leader[SAME].map_or(length, |l| l.gap);
         out[4] = f64::from(u8::from(v.lane_change != 0));
-        out[5] = f64::from(u8::from(v.lane_change_failed));
+        out[5] = f64::from(u8::from(self.change_failed(agent)));
         Ok(())
     }
 
@@ -243,5 +223,44 @@ mod tests {
                 assert!(f64::from(env.reward_with(i, &c)) <= ceil + 1e-6);
             }
         }
+    }
+
+    #[test]
+    fn ring_eftm_measures_take_v_star_from_the_character_and_failed_changes_as_charged() {
+        let mut env = crate::build("ring-eftm", &Params::new()).unwrap();
+        env.reset(6).unwrap();
+        let (slow, fast) = ([1.8f32, 0.0, 0.3, 0.3], [0.0f32, 1.8, 0.3, 0.3]);
+        let mut out = [0.0; 6];
+        let (mut failed, mut changed) = (0, 0);
+        for t in 0..200 {
+            // Lane-change commands every other step: some change the lane, some do not.
+            let cmd = if t % 2 == 0 { 1 } else { 0 };
+            env.step(&vec![Action::new(vec![0.5], Some(cmd)); env.n_agents()])
+                .unwrap();
+            let b = env.behaviour().unwrap();
+            let v = env.vehicles()[0].clone();
+            b.measure(0, &slow, &mut out).unwrap();
+            assert_eq!(out[0], v.speed);
+            assert!((out[1] - (v.speed - 3.5).abs()).abs() < 1e-12, "v* = 3.5");
+            // The authors' failed change: a command that did not change the lane, exactly the
+            // steps charged r_fail.
+            let charged = env.fixed_reward(0) != 0.0;
+            assert_eq!(out[5], f64::from(u8::from(charged)), "step {t}");
+            assert_eq!(charged, cmd != 0 && v.lane_change == 0, "step {t}");
+            failed += usize::from(charged);
+            changed += usize::from(out[4] == 1.0);
+            b.measure(0, &fast, &mut out).unwrap();
+            assert!((out[1] - (v.speed - 4.0).abs()).abs() < 1e-12, "v* = 4.0");
+            // The per-step reward never exceeds the ceiling c1.
+            for c in [slow, fast] {
+                let ceil = b.step_reward_ceiling(0, &c).unwrap();
+                assert!((ceil - 1.8).abs() < 1e-6);
+                assert!(f64::from(env.reward_with(0, &c)) <= ceil + 1e-6);
+            }
+        }
+        assert!(
+            failed > 0 && changed > 0,
+            "failed {failed}, changed {changed}"
+        );
     }
 }

@@ -296,14 +296,31 @@ impl DrivingEnv {
         c.speed_sum += speed / agents.len() as f64;
     }
 
+    /// Whether agent `agent`'s lane-change command of the last step failed as the reward form
+    /// charges `r_fail` for it: in the `paper` form a change the world refused; in the `eftm`
+    /// form (the authors' penalty, lines 204-220) a command other than 0 that did not change the
+    /// lane, refused or ignored alike. `false` before a reset.
+    pub(crate) fn change_failed(&self, agent: usize) -> bool {
+        let Some(v) = self.world.as_ref().and_then(|w| w.vehicles().get(agent)) else {
+            return false;
+        };
+        match self.cfg.reward_form {
+            RewardForm::Paper => v.lane_change_failed,
+            RewardForm::Eftm => {
+                self.commands.get(agent).is_some_and(|c| c.lane_change != 0) && v.lane_change == 0
+            }
+        }
+    }
+
     fn finish_step_rewards(&mut self) {
         let world = self.world.as_ref().expect("reset");
         for i in 0..self.cfg.agents {
             let v = &world.vehicles()[i];
             let nb = world.neighbours(i);
+            let failed = self.change_failed(i);
             let k = self.cfg.n_components();
             let out = &mut self.components[k * i..k * (i + 1)];
-            let failed = match self.cfg.reward_form {
+            match self.cfg.reward_form {
                 RewardForm::Paper => {
                     let c = reward_components(
                         &self.cfg,
@@ -314,15 +331,11 @@ impl DrivingEnv {
                         v.lane_change != 0,
                     );
                     out.copy_from_slice(&c);
-                    v.lane_change_failed
                 }
                 RewardForm::Eftm => {
                     eftm_components(&self.cfg, &v.state(), &nb, v.lane_change, out);
-                    // The authors' penalty (lines 204-220): a lane-change command that did not
-                    // change the lane, refused or ignored alike.
-                    self.commands[i].lane_change != 0 && v.lane_change == 0
                 }
-            };
+            }
             self.gaps_before[i] = normalised_leader_gap(&self.cfg, &nb);
             self.fixed[i] = if failed {
                 self.cfg.reward.r_fail as f32
