@@ -3,12 +3,14 @@
 //!
 //! ## What is run
 //!
-//! * **Characters** ([`Selection`]): `corners+centre` (every corner of the bounding box of the
-//!   checkpoint's character space, then its centre), `grid:N` (`N` evenly spaced values per
+//! * **Characters** ([`Selection`]): `corners+centre` (every corner of the checkpoint's
+//!   character space's box, then its centre), `grid:N` (`N` evenly spaced values per
 //!   component, bounds included), or a JSON list of characters from a file (`@FILE`). A
-//!   component whose range is one value gives one value. Of a union of boxes only the points
-//!   inside the space are kept (the centre is projected onto it); of a finite space the grid
-//!   selections give its points. Every character must lie in the space.
+//!   component whose range is one value gives one value. Of a union of boxes each box in turn
+//!   (its corners then its centre, or its grid; a point two boxes share is kept once), so
+//!   `driving/ring-eftm`'s character space, one box per target speed `v*`, gives both `v*`
+//!   values; of a finite space the grid selections give its points. Every character must lie
+//!   in the space.
 //! * **Mixed society** (one per placement `p = 0..K`): the focal agent, agent 0, has the
 //!   character under study `c`; every other agent `j` has a character drawn from the space,
 //!   agent by agent, from a generator seeded `derive(derive(seed, p), 0)` (the same for every
@@ -86,7 +88,7 @@ pub enum DiversityError {
 /// Which characters to study (`--characters`).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Selection {
-    /// The corners of the space's bounding box, then its centre.
+    /// The corners of the space's box, then its centre (of a union: box by box).
     CornersCentre,
     /// `N` evenly spaced values per component.
     Grid(usize),
@@ -149,19 +151,17 @@ impl Selection {
         names: &[String],
     ) -> Result<Vec<Vec<f32>>, DiversityError> {
         let k = space.dim();
-        let (lo, hi) = space.bounds();
-        let axis = |i: usize, n: usize| -> Vec<f32> {
-            if hi[i] <= lo[i] {
-                return vec![lo[i]];
-            }
-            (0..n)
-                .map(|j| lo[i] + (hi[i] - lo[i]) * j as f32 / (n - 1) as f32)
-                .collect()
-        };
-        let grid = |n: usize| -> Vec<Vec<f32>> {
+        // A grid of `n` values per component over the box `lo..hi`.
+        let grid = |lo: &[f32], hi: &[f32], n: usize| -> Vec<Vec<f32>> {
             let mut out: Vec<Vec<f32>> = vec![Vec::new()];
             for i in 0..k {
-                let vals = axis(i, n);
+                let vals: Vec<f32> = if hi[i] <= lo[i] {
+                    vec![lo[i]]
+                } else {
+                    (0..n)
+                        .map(|j| lo[i] + (hi[i] - lo[i]) * j as f32 / (n - 1) as f32)
+                        .collect()
+                };
                 out = out
                     .iter()
                     .flat_map(|p| {
@@ -175,15 +175,31 @@ impl Selection {
             }
             out
         };
+        // The boxes the grids are laid over: a union's own boxes, one after the other (its
+        // bounding box would put most grid points in the gaps between them: driving/ring-eftm's
+        // v* boxes), else the space's box.
+        let boxes: Vec<(Vec<f32>, Vec<f32>)> = match space {
+            CharacterSpace::Union { boxes } => boxes
+                .iter()
+                .map(|b| (b.low.clone(), b.high.clone()))
+                .collect(),
+            _ => vec![space.bounds()],
+        };
+        let centre = |lo: &[f32], hi: &[f32]| -> Vec<f32> {
+            lo.iter().zip(hi).map(|(l, h)| 0.5 * (l + h)).collect()
+        };
         let mut list = match (self, space) {
             (Self::List(l), _) => l.clone(),
             (_, CharacterSpace::Finite { points }) => points.clone(),
-            (Self::Grid(n), _) => grid(*n),
-            (Self::CornersCentre, _) => {
-                let mut g = grid(2);
-                g.push(space.starts().swap_remove(0));
-                g
-            }
+            (Self::Grid(n), _) => boxes.iter().flat_map(|(l, h)| grid(l, h, *n)).collect(),
+            (Self::CornersCentre, _) => boxes
+                .iter()
+                .flat_map(|(l, h)| {
+                    let mut g = grid(l, h, 2);
+                    g.push(centre(l, h));
+                    g
+                })
+                .collect(),
         };
         if !matches!(self, Self::List(_)) {
             list.retain(|c| space.contains(c));
@@ -827,10 +843,10 @@ impl Outcome {
             }),
         )?;
         let mut cells = Vec::new();
-        for t in 0..m {
+        for (t, row) in rows.iter().enumerate() {
             for f in 0..m {
                 let s = stats::ci95(&self.swap[t][f]);
-                let own = rows[t].means[t];
+                let own = row.means[t];
                 cells.push(vec![
                     t.to_string(),
                     f.to_string(),
@@ -1116,6 +1132,31 @@ mod tests {
         let flat = CharacterSpace::new_box(vec![1.0, 0.2], vec![2.0, 0.2]).unwrap();
         let two = ["a".to_string(), "b".to_string()];
         assert_eq!(cc.characters(&flat, &two).unwrap().len(), 3);
+        // A union, box by box: driving/ring-eftm's one box per v* gives both v* values (its
+        // bounding box's corners would have both R1 weights 0 or both 2.1, outside the space).
+        let eftm = CharacterSpace::from_json(
+            r#"{"kind": "union", "boxes": [
+                {"low": [1.5, 0, 0.1, 0.1], "high": [2.1, 0, 0.5, 0.5]},
+                {"low": [0, 1.5, 0.1, 0.1], "high": [0, 2.1, 0.5, 0.5]}]}"#,
+            4,
+        )
+        .unwrap();
+        let four: Vec<String> = ["R1@3.5", "R1@4.0", "R2", "R3"].map(String::from).to_vec();
+        let c = cc.characters(&eftm, &four).unwrap();
+        assert_eq!(c.len(), 18);
+        assert_eq!(c[0], [1.5, 0.0, 0.1, 0.1]);
+        assert_eq!(c[8], [1.8, 0.0, 0.3, 0.3]);
+        assert_eq!(c[17], [0.0, 1.8, 0.3, 0.3]);
+        assert!(c.iter().all(|x| (x[0] == 0.0) != (x[1] == 0.0)));
+        assert_eq!(g.characters(&eftm, &four).unwrap().len(), 54);
+        // Touching boxes: a shared corner once.
+        let touching = CharacterSpace::from_json(
+            r#"{"kind": "union", "boxes": [{"low": [0, 0], "high": [1, 1]},
+                {"low": [1, 0], "high": [2, 1]}]}"#,
+            2,
+        )
+        .unwrap();
+        assert_eq!(cc.characters(&touching, &two).unwrap().len(), 8);
         for bad in ["grid:1", "grid:x", "corners", "@/nonexistent/x.json"] {
             let e = Selection::parse(bad).unwrap_err().to_string();
             assert!(e.starts_with("--characters"), "{e}");

@@ -2,15 +2,16 @@
 //! `per_character.csv`, the swap-regret diagonal against the per-character return, oracle − fce
 //! against `eftb eval`, the same bits on one and two threads, and refused inputs.
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
+/// A path `name` inside this test binary's own temporary folder.
 fn tmp(name: &str) -> PathBuf {
-    common::tmp("diversity-cli", name)
+    let d = std::env::temp_dir().join(format!("eftb-diversity-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
 }
 
 fn eftb(args: &[&str], threads: &str) -> std::process::Output {
@@ -332,14 +333,15 @@ fn bad_inputs_are_refused_naming_the_flag() {
             ck,
             "--env",
             "driving/ring",
-            "--steps",
-            "5",
             "--out",
             out.to_str().unwrap(),
         ]
         .iter()
         .map(|s| s.to_string())
         .collect();
+        if !extra.contains(&"--steps") {
+            v.extend(["--steps".to_string(), "5".to_string()]);
+        }
         v.extend(extra.iter().map(|s| s.to_string()));
         v
     };
@@ -642,4 +644,151 @@ fn a_failed_run_leaves_the_earlier_results_and_writes_nothing() {
         .filter(|n| n.contains(".partial-") || n.contains(".old-"))
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+/// driving/ring-eftm (v* a character component, one learning vehicle among 20 humans): a
+/// checkpoint trained on it studied in its own society and in the paper's 21 learning agents
+/// (the one-vehicle policy acting for each), its character space's boxes (one per v*) giving
+/// both target speeds, oracle − fce against `eftb eval` in that society, and a driving/ring
+/// checkpoint (14 observation values, not 18) refused.
+#[test]
+fn ring_eftm_studies_both_target_speeds_and_the_papers_society() {
+    let ck = train("driving/ring-eftm", "eft", "eftm", &["--steps", "150"]);
+    // Two v* = 3.5 and two v* = 4.0 characters ([c1 1{v*=3.5}, c1 1{v*=4.0}, c2, c3]).
+    let chars = "[[1.5, 0, 0.1, 0.1], [2.1, 0, 0.5, 0.5], [0, 1.5, 0.1, 0.1], [0, 2.1, 0.5, 0.5]]";
+    let paper = [
+        "--param",
+        "agents=21",
+        "--param",
+        "idm_humans=0",
+        "--param",
+        "lc_humans=0",
+    ];
+    let run = |name: &str, extra: &[&str]| -> PathBuf {
+        let out = tmp(name);
+        let mut args = vec![
+            "diversity",
+            "--checkpoint",
+            &ck,
+            "--env",
+            "driving/ring-eftm",
+            "--characters",
+            chars,
+            "--placements",
+            "2",
+            "--steps",
+            "30",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        ok(&args);
+        out
+    };
+    for (name, extra, agents) in [("eftm-own", &[][..], 1), ("eftm-paper", &paper[..], 21)] {
+        let out = run(name, extra);
+        let per = Csv::read(&out.join("per_character.csv"));
+        let mut want = vec!["index", "c_1", "c_2", "c_3", "c_4", "placement"];
+        want.extend(MEASURES);
+        want.extend(["return", "ceiling", "headroom", "return_share"]);
+        assert_eq!(per.header, want, "{name}");
+        assert_eq!(per.rows.len(), 4 * 2, "{name}");
+        for r in 0..per.rows.len() {
+            let (w35, w40) = (per.f(r, "c_1"), per.f(r, "c_2"));
+            // The ceiling is the R1 weight c1 per step, whichever v* carries it.
+            assert!(
+                (per.f(r, "ceiling") - 30.0 * (w35 + w40)).abs() < 1e-4,
+                "{name} row {r}"
+            );
+            assert!(per.f(r, "headroom") >= 0.0, "{name} row {r}");
+            // speed_error is |v − v*| with the character's v*: its mean is at least
+            // |mean speed − v*|.
+            let v_star = if w35 > 0.0 { 3.5 } else { 4.0 };
+            let gap = (per.f(r, "speed") - v_star).abs();
+            assert!(
+                per.f(r, "speed_error") >= gap - 1e-9,
+                "{name} row {r}: {} < {gap}",
+                per.f(r, "speed_error")
+            );
+        }
+        let eta = Csv::read(&out.join("eta2.csv"));
+        assert_eq!(eta.rows.len(), MEASURES.len() + 2, "{name}");
+        let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+        let of = Csv::read(&out.join("oracle_fce.csv"));
+        if agents == 1 {
+            assert_eq!(of.rows.len(), 0, "{name}: one agent, no n-group society");
+            assert!(
+                summary.contains("n = 2: not run (driving/ring-eftm has 1 agent(s)"),
+                "{summary}"
+            );
+            continue;
+        }
+        assert_eq!(of.rows.len(), 2, "{name}");
+        let per_p = Csv::read(&out.join("oracle_fce_placements.csv"));
+        for method in ["oracle", "fce"] {
+            let e = tmp(&format!("eftm-eval-{method}.csv"));
+            let mut args = vec![
+                "eval",
+                "--checkpoint",
+                &ck,
+                "--env",
+                "driving/ring-eftm",
+                "--method",
+                method,
+                "--groups",
+                "2",
+                "--seeds",
+                "2",
+                "--steps",
+                "30",
+                "--out",
+                e.to_str().unwrap(),
+            ];
+            args.extend_from_slice(&paper);
+            ok(&args);
+            let ev = Csv::read(&e);
+            for p in 0..2 {
+                let row = (0..ev.rows.len())
+                    .find(|&r| ev.f(r, "seed") as usize == p && ev.f(r, "agent") == 0.0)
+                    .unwrap();
+                assert!(
+                    (ev.f(row, "return") - per_p.f(p, method)).abs() < 1e-3,
+                    "{method} seed {p}"
+                );
+            }
+        }
+    }
+    // corners+centre on the union of the two v* boxes: each box's 8 corners and its centre.
+    let sel = tmp("eftm-corners");
+    ok(&[
+        "diversity",
+        "--checkpoint",
+        &ck,
+        "--env",
+        "driving/ring-eftm",
+        "--placements",
+        "1",
+        "--steps",
+        "2",
+        "--out",
+        sel.to_str().unwrap(),
+    ]);
+    let chars = Csv::read(&sel.join("characters.csv"));
+    assert_eq!(chars.rows.len(), 18);
+    let v35 = (0..18).filter(|&r| chars.f(r, "c_1") > 0.0).count();
+    let v40 = (0..18).filter(|&r| chars.f(r, "c_2") > 0.0).count();
+    assert_eq!((v35, v40), (9, 9));
+    // A driving/ring checkpoint is refused, naming the field.
+    refused(
+        &[
+            "diversity",
+            "--checkpoint",
+            ring_checkpoint(),
+            "--env",
+            "driving/ring-eftm",
+            "--out",
+            tmp("eftm-refused").to_str().unwrap(),
+        ],
+        &["--checkpoint", "scenario id"],
+    );
 }

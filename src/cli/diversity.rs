@@ -23,8 +23,8 @@ pub struct Args {
     /// Backend parameter KEY=VALUE (repeatable).
     #[arg(long = "param", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     pub params: Vec<String>,
-    /// corners+centre (the corners of the character space's box, then its centre), grid:N (N
-    /// values per component, bounds included), @FILE (a JSON list [[c1, c2, ...], ...]) or
+    /// corners+centre (the corners of the character space's box, then its centre; of a union
+    /// of boxes, box by box), grid:N (N values per component, bounds included; box by box), @FILE (a JSON list [[c1, c2, ...], ...]) or
     /// such a list inline.
     #[arg(long, default_value = "corners+centre")]
     pub characters: String,
@@ -93,9 +93,11 @@ pub fn run_in(args: Args) -> Result<()> {
     let ck = Checkpoint::load(&args.checkpoint)?;
     let params = parse_params(&args.params)?;
     let env = registry::make(&args.env, &params)?;
-    ck.check_env(env.spec(), FREE_PARAMS)
+    // A policy trained with fewer learning vehicles (driving/ring-eftm: one) acts for every
+    // agent of a larger society, as in `eftb eval`.
+    let policy = ck
+        .policy_for(env.spec(), FREE_PARAMS)
         .with_context(|| format!("--checkpoint {}", args.checkpoint.display()))?;
-    let policy = ck.load_policy()?;
     if policy.character_model().is_none() {
         bail!(
             "--checkpoint {}: its policy (field `algo` = `{}`) takes no character; diversity needs a character-conditioned policy (trained with --algo eft)",
