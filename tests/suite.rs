@@ -844,3 +844,87 @@ fn inference_searches_the_given_space() {
         "{searched:?}"
     );
 }
+
+/// `[experiment.diversity]`: `eftb diversity` on each seed's eft policy, its figures in the
+/// report's `diversity.csv` and a section of `report.md`; bad settings refused naming the key.
+#[test]
+fn diversity_runs_on_each_seeds_policy_and_reaches_the_report() {
+    let text = TOY.replace("groups = [1, 2]", "groups = []").replace(
+        r#"methods = ["proposed", "fce", "without", "oracle"]"#,
+        "methods = []",
+    );
+    let text = text[..text.find("[experiment.eval]").unwrap()].to_string();
+    let with = |block: &str| format!("{text}\n[experiment.diversity]\n{block}");
+    let e = parse(&with("characters = \"grid:1\"\n")).unwrap_err();
+    assert!(
+        e.contains("diversity.characters") && e.contains("N >= 2"),
+        "{e}"
+    );
+    let e = parse(&with("characters = [[0.5, 3.0]]\n")).unwrap_err();
+    assert!(
+        e.contains("diversity.characters") && e.contains("[0, 1]"),
+        "{e}"
+    );
+    let e = parse(&with("placements = 0\n")).unwrap_err();
+    assert!(e.contains("diversity.placements"), "{e}");
+    let no_eft =
+        with("placements = 2\n").replace(r#"learners = ["eft", "td3"]"#, r#"learners = ["td3"]"#);
+    let (a, b) = (
+        no_eft.find("[experiment.train.config.eft]").unwrap(),
+        no_eft.find("[experiment.train.config.td3]").unwrap(),
+    );
+    let e = parse(&format!("{}{}", &no_eft[..a], &no_eft[b..])).unwrap_err();
+    assert!(e.contains("add it to `learners`"), "{e}");
+
+    let s = parse(&with("placements = 2\nsteps = 10\n")).unwrap();
+    let ids: Vec<String> = expand(&s)
+        .iter()
+        .filter(|r| r.kind() == "diversity")
+        .map(|r| format!("{} <- {:?}", r.id, r.deps))
+        .collect();
+    assert_eq!(
+        ids,
+        [
+            r#"line.diversity.s0 <- ["line.train.eft.s0"]"#,
+            r#"line.diversity.s1 <- ["line.train.eft.s1"]"#
+        ]
+    );
+    let dir = fresh("diversity");
+    assert_eq!(run_suite(&s, &dir, &opts(2)).unwrap().failed, 0);
+    let rep = eftb::report::build(&dir, &dir.join("report")).unwrap();
+    let rows = read_rows(&rep.join("diversity.csv"));
+    for seed in ["0", "1"] {
+        let run = dir.join(format!("runs/line.diversity.s{seed}"));
+        // The report's eta^2 are the run's own.
+        let eta = read_rows(&run.join("eta2.csv"));
+        let mine: Vec<&BTreeMap<String, String>> =
+            rows.iter().filter(|r| r["seed"] == seed).collect();
+        assert_eq!(mine.len(), eta.len(), "seed {seed}");
+        for (r, e) in mine.iter().zip(&eta) {
+            assert_eq!(r["quantity"], e["quantity"]);
+            let (a, b) = (&r["eta2"], &e["eta2"]);
+            assert!(
+                a == b || (a.parse::<f64>().unwrap() - b.parse::<f64>().unwrap()).abs() < 1e-9,
+                "seed {seed} {}: {a} vs {b}",
+                r["quantity"]
+            );
+            assert_eq!(r["run"], format!("line.diversity.s{seed}"));
+        }
+        // corners+centre of [0, 1]^2: 5 characters, 2 placements each.
+        assert_eq!(read_rows(&run.join("per_character.csv")).len(), 5 * 2);
+    }
+    let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    assert!(md.contains("Character diversity (`eftb diversity`"), "{md}");
+    assert!(
+        md.contains("| training seed | eta² speed | eta² return | eta² return / ceiling |"),
+        "{md}"
+    );
+    // One row per training seed, a cell for every column.
+    for seed in ["0", "1"] {
+        let row = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| {seed} | ")))
+            .unwrap_or_else(|| panic!("no row for seed {seed}: {md}"));
+        assert_eq!(row.matches('|').count(), 8, "{row}");
+    }
+}

@@ -927,9 +927,10 @@ fn diversity_section(md: &mut String, rows: &[&DiversityRow]) {
         "Character diversity (`eftb diversity`, `diversity.csv`; a task where characters matter: \
          eta² of mean speed >= {EXPECT_ETA2_SPEED}, own character best in >= {:.0} % of the \
          swap-regret rows, headroom >= {:.0} % of the ceiling; a character-blind policy has \
-         eta² 0 and swap regret 0):\n\n\
-         | training seed | eta² speed | eta² return | own best (swap regret) | headroom % | oracle − fce |\n\
-         |---|---|---|---|---|---|",
+         eta² 0 and swap regret 0; the reward weights scale the return, so its eta² is near 1 \
+         whenever they differ, and eta² of return / ceiling is what is left):\n\n\
+         | training seed | eta² speed | eta² return | eta² return / ceiling | own best (swap regret) | headroom % | oracle − fce |\n\
+         |---|---|---|---|---|---|---|",
         100.0 * EXPECT_OWN_BEST,
         100.0 * EXPECT_HEADROOM
     );
@@ -941,10 +942,11 @@ fn diversity_section(md: &mut String, rows: &[&DiversityRow]) {
             .collect();
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {}/{} | {} | {} |",
+            "| {} | {} | {} | {} | {}/{} | {} | {} |",
             d.seed,
             eta(d, "speed"),
             eta(d, "return"),
+            eta(d, "return_share"),
             d.own_best.0,
             d.own_best.1,
             d.headroom_share

@@ -417,6 +417,7 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
     })?;
     let spec = env.spec().clone();
     let n_agents = env.n_agents();
+    let declared_space = env.character_space();
     drop(env);
 
     if e.seeds.get_ref().is_empty() {
@@ -668,12 +669,20 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
                     .collect(),
             )),
         };
-        let space = e.train.space.as_ref().map(|sp| {
-            eftb_baselines::CharacterSpace::from_json(
+        // The space the eft policy trains on: `train.space`, else the scenario's, else
+        // [0, 1]^K (as `eftb train`).
+        let k = spec.n_components();
+        let space = match (&e.train.space, &declared_space) {
+            (Some(sp), _) => Some(eftb_baselines::CharacterSpace::from_json(
                 &table_json(sp.get_ref()).to_string(),
-                spec.n_components(),
-            )
-        });
+                k,
+            )),
+            (None, Some(v)) => Some(eftb_baselines::CharacterSpace::from_json(&v.to_string(), k)),
+            (None, None) => Some(eftb_baselines::CharacterSpace::new_box(
+                vec![0.0; k],
+                vec![1.0; k],
+            )),
+        };
         let checked = sel.and_then(|sel| match space {
             Some(Ok(space)) => sel.characters(&space, &spec.reward_components).map(|_| ()),
             _ => Ok(()),
