@@ -1017,3 +1017,49 @@ fn diversity_runs_on_each_seeds_policy_and_reaches_the_report() {
         assert_eq!(row.matches('|').count(), 8, "{row}");
     }
 }
+
+/// A diversity run meets the evaluated societies (`eval.params` over `params`), as the eval
+/// runs do: a one-vehicle ring-eftm policy studied among 3 learning agents.
+#[test]
+fn diversity_runs_in_the_evaluated_societies() {
+    let text = r#"
+name = "eftm"
+
+[[experiment]]
+name = "one"
+env = "driving/ring-eftm"
+params = { agents = 1, horizon = 20, warmup_steps = 5 }
+seeds = [0]
+learners = ["eft"]
+methods = ["fce"]
+groups = [2]
+
+[experiment.train]
+episodes = 1
+
+[experiment.eval]
+seeds = 1
+params = { agents = 3, idm_humans = 0 }
+
+[experiment.diversity]
+placements = 1
+"#;
+    let runs = expand(&parse(text).unwrap());
+    let params = |kind: &str| -> Vec<(String, String)> {
+        runs.iter()
+            .find(|r| r.kind() == kind)
+            .unwrap()
+            .params
+            .clone()
+    };
+    let div = params("diversity");
+    let get = |k: &str| {
+        div.iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, v)| v.as_str())
+    };
+    assert_eq!(get("agents"), Some("3"));
+    assert_eq!(get("idm_humans"), Some("0"));
+    assert_eq!(get("horizon"), Some("20"));
+    assert_ne!(params("train"), div);
+}

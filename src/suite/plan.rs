@@ -347,7 +347,10 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                     policy: eft_id(seed),
                 };
                 let id = format!("{exp}.diversity.s{seed}");
-                runs.push(base(seed, id, job, vec![eft_id(seed)], cost));
+                // In the evaluated societies (`eval.params`), as the eval runs.
+                let mut run = base(seed, id, job, vec![eft_id(seed)], cost);
+                run.params = e.eval_param_list();
+                runs.push(run);
             }
         }
     }
