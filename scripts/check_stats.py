@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""Reference statistics for tests/stats_python.rs: the same data through scipy, statsmodels,
-rliable and marl-eval. Reads a JSON request on stdin, writes a JSON answer on stdout.
+"""Reference statistics for tests/stats_python.rs: the same data through scipy (incl. the
+Wilcoxon signed-rank test), statsmodels, rliable and marl-eval. Reads a JSON request on stdin, writes a JSON answer on stdout.
 
     .venv/bin/python scripts/check_stats.py < request.json
     .venv/bin/python scripts/check_stats.py --imports      # only check that everything imports
@@ -73,6 +73,12 @@ out["mean_ci"] = cis["x"][:, 1].tolist()
 _, cis = rly.get_interval_estimates(
     {"x,y": [x, y]}, metrics.probability_of_improvement, reps=reps, random_state=rs)
 out["poi_ci"] = np.asarray(cis["x,y"]).ravel().tolist()
+
+# Wilcoxon signed-rank tests with scipy's defaults, and medians, of each difference vector.
+out["wilcoxon"] = []
+for d in req.get("wilcoxon", []):
+    w = scipy.stats.wilcoxon(np.array(d))
+    out["wilcoxon"].append([float(w.statistic), float(w.pvalue), float(np.median(d))])
 
 # marl-eval: its own pipeline must read our JSON and give back our scores as its matrices.
 if "marl_eval" in req:

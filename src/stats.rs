@@ -1,11 +1,12 @@
-//! Statistics for results: means with Student-t intervals, bootstrap intervals, IQM.
+//! Statistics for results: means with Student-t intervals, bootstrap intervals, IQM, paired
+//! t and Wilcoxon signed-rank tests, medians.
 //!
 //! Every interval is computed from the samples it is given; nothing is looked up or assumed.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use statrs::distribution::{ContinuousCDF, StudentsT};
+use statrs::distribution::{ContinuousCDF, Normal, StudentsT};
 
 /// Mean and a two-sided confidence interval.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -199,6 +200,151 @@ pub fn paired_t_test(a: &[f64], b: &[f64]) -> Option<Welch> {
     let dist = StudentsT::new(0.0, 1.0, df).ok()?;
     let p = (2.0 * dist.cdf(-t.abs())).min(1.0);
     Some(Welch { t, df, p })
+}
+
+/// The median (numpy's: the mean of the two middle values for an even count); NaN when empty.
+pub fn median(xs: &[f64]) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    quantile_sorted(&v, 0.5)
+}
+
+/// How [`wilcoxon_signed_rank`] computed its p-value (scipy's `method="auto"` choice).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WilcoxonMethod {
+    /// The exact null distribution of the signed-rank statistic (n <= 50, no ties, no zeros).
+    Exact,
+    /// Every one of the 2^n sign flips of the observed differences, with their average ranks
+    /// (n <= 13 with ties or zeros; scipy's exhaustive permutation test).
+    Permutation,
+    /// The normal approximation with the tie correction of the variance and no continuity
+    /// correction (n > 50, or ties or zeros with n > 13).
+    Normal,
+}
+
+impl WilcoxonMethod {
+    /// The name written into the report (`exact`, `permutation`, `normal`).
+    pub fn name(self) -> &'static str {
+        match self {
+            WilcoxonMethod::Exact => "exact",
+            WilcoxonMethod::Permutation => "permutation",
+            WilcoxonMethod::Normal => "normal",
+        }
+    }
+}
+
+/// The Wilcoxon signed-rank test of differences.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Wilcoxon {
+    /// `min(R+, R-)`: the smaller of the rank sums of the positive and negative differences
+    /// (scipy's statistic for the two-sided test).
+    pub statistic: f64,
+    /// Two-sided p-value.
+    pub p: f64,
+    /// Differences given (zeros included).
+    pub n: usize,
+    /// Zero differences, dropped before ranking (`zero_method="wilcox"`).
+    pub zeros: usize,
+    pub method: WilcoxonMethod,
+}
+
+/// The two-sided Wilcoxon signed-rank test of `d` (paired differences) against a median of 0,
+/// as `scipy.stats.wilcoxon(d)` with its defaults (scipy 1.17: `zero_method="wilcox"`,
+/// `correction=False`, `method="auto"`): zeros are dropped, the absolute values of the rest
+/// ranked (ties get their average rank), `R+` is the rank sum of the positive ones. The
+/// p-value, by the size `n` of `d` (zeros counted):
+/// - n <= 50 without ties or zeros: the exact distribution of `R+`,
+///   `p = 2 min(P(R+ <= r), P(R+ >= r))`, at most 1;
+/// - n <= 13 with ties or zeros: the same over all 2^n sign flips of the observed ranks;
+/// - otherwise: `z = (r - m(m+1)/4) / sqrt((m(m+1)(2m+1) - sum(t^3 - t)/2) / 24)` over the
+///   m nonzero differences (t the sizes of the tie groups), `p = 2 Phi(-|z|)`.
+///
+/// `None` when `d` is empty, has no nonzero difference, or holds a non-finite value.
+pub fn wilcoxon_signed_rank(d: &[f64]) -> Option<Wilcoxon> {
+    if d.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    let n = d.len();
+    let mut nz: Vec<f64> = d.iter().copied().filter(|x| *x != 0.0).collect();
+    let zeros = n - nz.len();
+    let m = nz.len();
+    if m == 0 {
+        return None;
+    }
+    nz.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
+    // Average ranks, doubled so that they are integers; tie group sizes.
+    let mut rank2 = vec![0u64; m];
+    let mut ties = Vec::new();
+    let mut i = 0;
+    while i < m {
+        let mut j = i;
+        while j + 1 < m && nz[j + 1].abs() == nz[i].abs() {
+            j += 1;
+        }
+        // ranks i+1 ..= j+1, average (i + j + 2) / 2, doubled: i + j + 2
+        for r in rank2.iter_mut().take(j + 1).skip(i) {
+            *r = (i + j + 2) as u64;
+        }
+        ties.push(j - i + 1);
+        i = j + 1;
+    }
+    let has_ties = ties.iter().any(|&t| t > 1);
+    let r_plus2: u64 = nz
+        .iter()
+        .zip(&rank2)
+        .filter(|(x, _)| **x > 0.0)
+        .map(|(_, r)| r)
+        .sum();
+    let total2: u64 = rank2.iter().sum();
+    let r_plus = r_plus2 as f64 / 2.0;
+    let statistic = r_plus.min((total2 - r_plus2) as f64 / 2.0);
+    let method = if n > 50 {
+        WilcoxonMethod::Normal
+    } else if !has_ties && zeros == 0 {
+        WilcoxonMethod::Exact
+    } else if n <= 13 {
+        WilcoxonMethod::Permutation
+    } else {
+        WilcoxonMethod::Normal
+    };
+    let p = match method {
+        WilcoxonMethod::Exact | WilcoxonMethod::Permutation => {
+            // Null distribution of 2 R+: each rank's sign is + or - with probability 1/2.
+            let mut counts = vec![0f64; total2 as usize + 1];
+            counts[0] = 1.0;
+            let mut top = 0usize;
+            for &r in &rank2 {
+                let r = r as usize;
+                for s in (0..=top).rev() {
+                    if counts[s] != 0.0 {
+                        counts[s + r] += counts[s];
+                    }
+                }
+                top += r;
+            }
+            let all: f64 = counts.iter().sum();
+            let obs = r_plus2 as usize;
+            let le: f64 = counts[..=obs].iter().sum::<f64>() / all;
+            let ge: f64 = counts[obs..].iter().sum::<f64>() / all;
+            (2.0 * le.min(ge)).min(1.0)
+        }
+        WilcoxonMethod::Normal => {
+            let mf = m as f64;
+            let tie: f64 = ties.iter().map(|&t| (t * t * t - t) as f64).sum();
+            let se = ((mf * (mf + 1.0) * (2.0 * mf + 1.0) - tie / 2.0) / 24.0).sqrt();
+            let z = (r_plus - mf * (mf + 1.0) / 4.0) / se;
+            let normal = Normal::new(0.0, 1.0).expect("standard normal");
+            (2.0 * normal.cdf(-z.abs())).min(1.0)
+        }
+    };
+    Some(Wilcoxon {
+        statistic,
+        p,
+        n,
+        zeros,
+        method,
+    })
 }
 
 /// Holm's step-down adjustment of `p` (family-wise error), in the input order
@@ -399,6 +545,62 @@ mod tests {
             paired_t_test(&[1.0, 2.0], &[0.0, 1.0]).is_none(),
             "no variance"
         );
+    }
+
+    #[test]
+    fn wilcoxon_matches_scipy() {
+        // scipy.stats.wilcoxon(d) (scipy 1.17.1, defaults): (statistic, p)
+        let cases: [(&[f64], f64, f64, WilcoxonMethod); 4] = [
+            (
+                &[1.5, -0.3, 2.2, 0.7, -1.1],
+                4.0,
+                0.4375,
+                WilcoxonMethod::Exact,
+            ),
+            (
+                &[1.0, 2.0, 3.0, 4.0, 5.0],
+                0.0,
+                0.0625,
+                WilcoxonMethod::Exact,
+            ),
+            (&[-1.0, 2.0], 1.0, 1.0, WilcoxonMethod::Exact),
+            // a tie (0.3, 0.3; |-0.2| = 0.2) and a zero: the 2^7 sign flips
+            (
+                &[0.2, -0.1, 0.3, 0.3, 0.0, 0.5, -0.2],
+                3.5,
+                0.1875,
+                WilcoxonMethod::Permutation,
+            ),
+        ];
+        for (d, stat, p, method) in cases {
+            let w = wilcoxon_signed_rank(d).unwrap();
+            assert_eq!(w.statistic, stat, "{d:?}");
+            assert!((w.p - p).abs() < 1e-12, "{d:?}: {} vs {p}", w.p);
+            assert_eq!(w.method, method, "{d:?}");
+        }
+        // n = 20 with ties and two zeros: the normal approximation
+        let d = [
+            0.8, 1.3, 0.8, -0.8, 1.4, 0.9, -0.0, 1.1, 0.9, 0.8, 0.5, 1.0, -0.2, 0.3, 0.0, 1.1, 0.5,
+            0.2, -0.3, 0.2,
+        ];
+        let w = wilcoxon_signed_rank(&d).unwrap();
+        assert_eq!((w.statistic, w.zeros, w.n), (16.0, 2, 20));
+        assert_eq!(w.method, WilcoxonMethod::Normal);
+        assert!((w.p - 0.002419521787322154).abs() < 1e-12, "{}", w.p);
+        // symmetric in the sign of the differences
+        let neg: Vec<f64> = d.iter().map(|x| -x).collect();
+        assert_eq!(wilcoxon_signed_rank(&neg).unwrap().p, w.p);
+        assert!(wilcoxon_signed_rank(&[]).is_none());
+        assert!(wilcoxon_signed_rank(&[0.0, 0.0]).is_none());
+        assert!(wilcoxon_signed_rank(&[1.0, f64::NAN]).is_none());
+    }
+
+    #[test]
+    fn median_of_odd_and_even_counts() {
+        assert_eq!(median(&[3.0, -1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert_eq!(median(&[-113.0, 1.0, 2.0, 119.0, 0.5]), 1.0);
+        assert!(median(&[]).is_nan());
     }
 
     #[test]

@@ -498,6 +498,35 @@ fn absurd_counts_are_refused_naming_the_flag_and_range() {
             "'n'",
             "1..=16",
         ),
+        // The convergence criterion of inference must be a positive L1.
+        (
+            vec![
+                "infer",
+                "--checkpoint",
+                ck,
+                "--env",
+                "toy/line",
+                "--character",
+                "0.5,0.5",
+                "--seed",
+                "0",
+                "--out",
+                out,
+                "--steps",
+                "5",
+                "--iterations",
+                "5",
+                "--converge-l1",
+                "0",
+            ],
+            "--converge-l1",
+            "allowed finite values > 0",
+        ),
+        (
+            vec!["report", out, "--converge-l1", "inf"],
+            "--converge-l1",
+            "allowed finite values > 0",
+        ),
         // Replay capacity: refused when full buffers would exceed physical memory (TD3 keeps
         // one buffer per team, MADDPG one joint buffer, QMIX counts joint transitions).
         (

@@ -263,6 +263,7 @@ steps = 5
             ("infer", "sigma") => ok(&["--sigma", "0.3"]),
             ("infer", "discrete_weight") => ok(&["--discrete-weight", "0"]),
             ("infer", "restarts") | ("eval", "restarts") => ok(&["--restarts", "2"]),
+            ("infer", "converge_l1") => ok(&["--converge-l1", "0.01"]),
             // A union searched (two starts, one per box) beyond the training space.
             ("infer", "space") => ok(&[
                 "--space",
@@ -292,6 +293,7 @@ steps = 5
             ("suite run", "no_report") => ok(&["--no-report", "--jobs", "1"]),
             ("report", "out") => ok(&["--out", &self.p("report")]),
             ("report", "format") => ok(&["--format", "marl-eval"]),
+            ("report", "converge_l1") => ok(&["--converge-l1", "0.05"]),
             _ => None,
         }
     }

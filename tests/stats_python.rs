@@ -1,5 +1,5 @@
 //! The statistics against the Python libraries themselves on the same data: scipy (t interval,
-//! Welch's test), statsmodels (Holm), rliable (IQM, mean, probability of improvement,
+//! Welch's test, paired t, Wilcoxon signed-rank test, median), statsmodels (Holm), rliable (IQM, mean, probability of improvement,
 //! performance profiles, stratified bootstrap intervals) and marl-eval (reading our JSON).
 //!
 //! Needs the venv of `scripts/setup-python.sh` (which installs `requirements-stats.txt`); it is
@@ -50,6 +50,27 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
     let y = matrix(&mut rng, 7, 3, 0.0);
     let taus: Vec<f64> = (0..20).map(|i| -2.0 + i as f64 * 0.3).collect();
     let reps = 5_000;
+    // Wilcoxon signed-rank vectors, n = 5..30: continuous (exact distribution), rounded to one
+    // decimal (ties), and with zeros; scipy's `auto` switches between exact, sign flips
+    // (n <= 13 with ties or zeros) and the normal approximation on exactly these.
+    let mut wil: Vec<Vec<f64>> = Vec::new();
+    for n in [5usize, 6, 8, 10, 12, 13, 14, 17, 20, 25, 30] {
+        let cont: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..2.0)).collect();
+        let tied: Vec<f64> = cont.iter().map(|x| (x * 10.0f64).round() / 10.0).collect();
+        let mut zeros = tied.clone();
+        zeros[0] = 0.0;
+        zeros[n / 2] = 0.0;
+        wil.extend([cont, tied, zeros]);
+    }
+    // Big ties: every |d| one of three values.
+    wil.push(vec![
+        1.0, -1.0, 2.0, 2.0, -3.0, 1.0, 3.0, 2.0, -2.0, 1.0, 3.0,
+    ]);
+    wil.push((0..20).map(|i| [1.0, -2.0, 2.0, 3.0][i % 4]).collect());
+    // The full-budget driving pattern: small differences and one society far out.
+    wil.push(vec![
+        -0.4, 0.2, -1.1, 0.3, -0.5, 119.0, -0.2, 0.1, -0.9, 0.6,
+    ]);
     // marl-eval: three methods, two tasks (n levels), three seeds.
     let mut data = Data::default();
     for m in ["proposed", "fce", "without"] {
@@ -76,7 +97,7 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
     let marl = eftb::report::marl_eval::to_json_experiments(&data, &["ring".to_string()]);
     let req = serde_json::json!({
         "a": a, "b": b, "p": p, "x": x, "y": y, "taus": taus, "reps": reps,
-        "marl_eval": marl, "marl_eval_env": "driving",
+        "marl_eval": marl, "marl_eval_env": "driving", "wilcoxon": wil,
     });
     let mut child = Command::new(&py)
         .arg(concat!(
@@ -113,6 +134,31 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
     let pt = stats::paired_t_test(&a, &b[..a.len()]).unwrap();
     close(pt.t, g(&r["paired"]["t"]), 1e-9, "paired t");
     close(pt.p, g(&r["paired"]["p"]), 1e-9, "paired p");
+    let refs = r["wilcoxon"].as_array().unwrap();
+    assert_eq!(refs.len(), wil.len());
+    let mut methods = std::collections::BTreeSet::new();
+    for (d, h) in wil.iter().zip(refs) {
+        let w = stats::wilcoxon_signed_rank(d).unwrap();
+        methods.insert(w.method.name());
+        close(
+            w.statistic,
+            g(&h[0]),
+            1e-9,
+            &format!("Wilcoxon statistic {d:?}"),
+        );
+        close(
+            w.p,
+            g(&h[1]),
+            1e-9,
+            &format!("Wilcoxon p ({:?}) {d:?}", w.method),
+        );
+        close(stats::median(d), g(&h[2]), 1e-12, &format!("median {d:?}"));
+    }
+    assert_eq!(
+        methods.len(),
+        3,
+        "every p-value method checked: {methods:?}"
+    );
     for (o, h) in stats::holm(&p).iter().zip(r["holm"].as_array().unwrap()) {
         close(*o, g(h), 1e-12, "Holm");
     }

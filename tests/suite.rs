@@ -306,6 +306,79 @@ fn same_results_for_any_jobs_resume_and_changed_suites() {
         assert_eq!(xs.len(), 2);
         assert!((mean - eftb::stats::mean(&xs)).abs() < 1e-9, "{row:?}");
     }
+    // paired.csv: two training seeds, so the seed is the unit; every new column recomputed
+    // from scores.csv (a seed's mean difference is its focal return minus the reference's).
+    let paired = read_rows(&rep.join("paired.csv"));
+    assert_eq!(
+        paired.len(),
+        3 * 2,
+        "proposed, fce, oracle against without, 2 n"
+    );
+    let focal = |m: &str, n: &str, seed: &str| -> f64 {
+        scores
+            .iter()
+            .find(|s| {
+                s["method"] == m
+                    && s["n"] == n
+                    && s["seed"] == seed
+                    && (m != "proposed" || s["noise"] == "0")
+            })
+            .unwrap()["focal_return"]
+            .parse()
+            .unwrap()
+    };
+    for row in &paired {
+        let (m, n) = (row["method"].as_str(), row["n"].as_str());
+        let d: Vec<f64> = ["0", "1"]
+            .iter()
+            .map(|s| focal(m, n, s) - focal("without", n, s))
+            .collect();
+        let num = |k: &str| -> f64 { row[k].parse().unwrap() };
+        assert_eq!(row["unit"], "training_seed", "{row:?}");
+        assert_eq!((row["units"].as_str(), row["pairs"].as_str()), ("2", "4"));
+        assert!(
+            (num("mean_diff") - eftb::stats::mean(&d)).abs() < 1e-9,
+            "{row:?}"
+        );
+        assert!((num("median_diff") - eftb::stats::median(&d)).abs() < 1e-9);
+        assert_eq!(
+            row["seed_mean_diffs"].split(';').count(),
+            2,
+            "{}",
+            row["seed_mean_diffs"]
+        );
+        match eftb::stats::wilcoxon_signed_rank(&d) {
+            Some(w) => {
+                assert!((num("wilcoxon_p") - w.p).abs() < 1e-9, "{row:?}");
+                assert_eq!(row["wilcoxon_method"], w.method.name());
+            }
+            None => assert!(row["wilcoxon_p"].is_empty(), "{row:?}"),
+        }
+        if let Some(t) = eftb::stats::paired_t_test(&d, &[0.0, 0.0]) {
+            assert!((num("p") - t.p).abs() < 1e-9, "{row:?}");
+            assert_eq!(row["df"], "1");
+        }
+    }
+    // infer_reach.csv: the paper's criterion by default, ours beside it; noise.csv: the chance
+    // baselines beside the accuracy.
+    let reach = read_rows(&rep.join("infer_reach.csv"));
+    assert!(!reach.is_empty());
+    for r in &reach {
+        assert_eq!(r["threshold_l1"], "0.0005", "{r:?}");
+        assert_eq!(r["ours_threshold_l1"], "0.05", "{r:?}");
+        let (a, b): (usize, usize) = (
+            r["reached"].parse().unwrap(),
+            r["ours_reached"].parse().unwrap(),
+        );
+        assert!(a <= b, "{r:?}");
+    }
+    let noise = read_rows(&rep.join("noise.csv"));
+    assert!(noise.iter().any(|r| !r["accuracy_mean"].is_empty()));
+    for r in noise.iter().filter(|r| !r["accuracy_mean"].is_empty()) {
+        assert!(
+            r.contains_key("chance_centre_accuracy") && r.contains_key("chance_uniform_accuracy")
+        );
+    }
     let agg = read_rows(&rep.join("aggregate.csv"));
     assert_eq!(agg.len(), 5);
     assert!(agg
@@ -568,6 +641,37 @@ fn without_another_learner_as_the_focal_agent() {
     let report = eftb::report::build(&out, &out.join("report")).unwrap();
     let scores = std::fs::read_to_string(report.join("scores.csv")).unwrap();
     assert!(scores.contains("without:td3"), "{scores}");
+    // One training seed: the unit is the society; recomputed from the eval.csv rows of agent 0.
+    let focal = |id: &str| -> Vec<f64> {
+        let rows = read_rows(&out.join("runs").join(id).join("eval.csv"));
+        let mut by: BTreeMap<u64, f64> = BTreeMap::new();
+        for r in rows.iter().filter(|r| r["agent"] == "0") {
+            by.insert(r["seed"].parse().unwrap(), r["return"].parse().unwrap());
+        }
+        by.into_values().collect()
+    };
+    let (x, r) = (
+        focal("line.eval.without-td3.n2.s0"),
+        focal("line.eval.without.n2.s0"),
+    );
+    let d: Vec<f64> = x.iter().zip(&r).map(|(a, b)| a - b).collect();
+    let paired = read_rows(&report.join("paired.csv"));
+    assert_eq!(paired.len(), 1, "{paired:?}");
+    let row = &paired[0];
+    assert_eq!(row["unit"], "society");
+    assert_eq!(row["units"], d.len().to_string());
+    assert_eq!(row["pairs"], d.len().to_string());
+    let num = |k: &str| -> f64 { row[k].parse().unwrap() };
+    assert!(
+        (num("mean_diff") - eftb::stats::mean(&d)).abs() < 1e-9,
+        "{row:?}"
+    );
+    assert!((num("median_diff") - eftb::stats::median(&d)).abs() < 1e-9);
+    if let Some(w) = eftb::stats::wilcoxon_signed_rank(&d) {
+        assert!((num("wilcoxon_p") - w.p).abs() < 1e-9, "{row:?}");
+    }
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    assert!(md.contains("within-seed evidence only"), "{md}");
 }
 
 /// Training runs of a suite that sets `train.checkpoint_every` resume from their last training

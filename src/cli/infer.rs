@@ -68,6 +68,10 @@ pub struct Args {
     /// other agents' characters still come from the checkpoint's space.
     #[arg(long)]
     pub space: Option<String>,
+    /// Convergence criterion of the printed summary: the first iteration with L1 at or below
+    /// this (default 5e-4, the paper's, tex line 312; changes no result).
+    #[arg(long, default_value_t = crate::report::CONVERGE_L1)]
+    pub converge_l1: f64,
 }
 
 /// Roll the society out for `steps` steps (all agents on the policy: `target` with `character`,
@@ -164,6 +168,12 @@ pub fn collect_trajectory(
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if !(args.converge_l1.is_finite() && args.converge_l1 > 0.0) {
+        bail!(
+            "--converge-l1 {}: allowed finite values > 0 (the paper's is 5e-4)",
+            args.converge_l1
+        );
+    }
     let ck = Checkpoint::load(&args.checkpoint)?;
     let policy = ck.load_policy()?;
     let model = policy.character_model().with_context(|| {
@@ -239,13 +249,14 @@ pub fn run(args: Args) -> Result<()> {
         row
     });
     write_csv_atomic(&args.out, &header, rows)?;
-    let first_below = r
-        .trace
-        .iter()
-        .find(|s| l1(&s.character, &truth) < 0.05)
-        .map(|s| s.iteration);
+    let first_below = |x: f64| {
+        r.trace
+            .iter()
+            .find(|s| f64::from(l1(&s.character, &truth)) <= x)
+            .map_or("never".to_string(), |s| s.iteration.to_string())
+    };
     println!(
-        "{} | true c {:?} | inferred {:?} | L1 {:.4} | loglik {:.4} | T = {} | noise {} | first iteration with L1 < 0.05: {}",
+        "{} | true c {:?} | inferred {:?} | L1 {:.4} | loglik {:.4} | T = {} | noise {} | first iteration with L1 <= {}: {} | ours, L1 < 0.05: {}",
         ck.env.id,
         truth,
         r.character,
@@ -253,7 +264,12 @@ pub fn run(args: Args) -> Result<()> {
         r.loglik,
         traj.len(),
         args.noise,
-        first_below.map_or("never".to_string(), |i| i.to_string())
+        args.converge_l1,
+        first_below(args.converge_l1),
+        r.trace
+            .iter()
+            .find(|s| f64::from(l1(&s.character, &truth)) < crate::report::REACH_L1)
+            .map_or("never".to_string(), |s| s.iteration.to_string())
     );
     Ok(())
 }

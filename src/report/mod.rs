@@ -70,27 +70,115 @@ pub struct Trace {
     pub last: Vec<f64>,
     /// `(iteration, l1)`.
     pub l1: Vec<(u64, f64)>,
+    /// The box inference searched, `(low, high)` (`infer.space`, else the training run's
+    /// space); `None` when it is not one box (a union, a finite set) or not recorded.
+    pub space: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 impl Trace {
     /// Inference accuracy in percent: `100 (1 - mean_k |c_hat_k - c_k| / |c_k|)` (the error of a
     /// component whose true value is 0 counts absolutely).
     pub fn accuracy(&self) -> f64 {
+        accuracy_of(&self.truth, &self.last)
+    }
+
+    /// The centre of the searched box (the guess that knows nothing), if the space is a box.
+    pub fn centre(&self) -> Option<Vec<f64>> {
+        let (lo, hi) = self.space.as_ref()?;
+        Some(lo.iter().zip(hi).map(|(a, b)| (a + b) / 2.0).collect())
+    }
+
+    /// Chance baseline: the accuracy of always answering the box centre, with the definition
+    /// of [`Trace::accuracy`], on this trace's true character.
+    pub fn centre_accuracy(&self) -> Option<f64> {
+        let c = self.centre()?;
+        Some(accuracy_of(&self.truth, &c))
+    }
+
+    /// Chance baseline: the expected accuracy of a guess drawn uniformly from the box, exactly:
+    /// per component `E|U - c| = ((c - a)^2 + (b - c)^2) / (2 (b - a))` for `c` in `[a, b]`
+    /// (`|(a + b) / 2 - c|` outside it), relative to `|c|` as [`Trace::accuracy`] does;
+    /// accuracy is linear in the errors, so its expectation is that of the errors.
+    pub fn uniform_accuracy(&self) -> Option<f64> {
+        let (lo, hi) = self.space.as_ref()?;
         let errs: Vec<f64> = self
             .truth
             .iter()
-            .zip(&self.last)
-            .map(|(c, h)| {
-                let d = (h - c).abs();
+            .zip(lo.iter().zip(hi))
+            .map(|(c, (a, b))| {
+                let e = expected_abs_uniform(*a, *b, *c);
                 if *c == 0.0 {
-                    d
+                    e
                 } else {
-                    d / c.abs()
+                    e / c.abs()
                 }
             })
             .collect();
-        100.0 * (1.0 - stats::mean(&errs))
+        Some(100.0 * (1.0 - stats::mean(&errs)))
     }
+
+    /// Chance baseline in L1: the L1 distance of the box centre to the true character.
+    pub fn centre_l1(&self) -> Option<f64> {
+        let c = self.centre()?;
+        Some(self.truth.iter().zip(&c).map(|(t, g)| (t - g).abs()).sum())
+    }
+
+    /// Chance baseline in L1: the expected L1 distance of a uniform guess in the box (exact).
+    pub fn uniform_l1(&self) -> Option<f64> {
+        let (lo, hi) = self.space.as_ref()?;
+        Some(
+            self.truth
+                .iter()
+                .zip(lo.iter().zip(hi))
+                .map(|(c, (a, b))| expected_abs_uniform(*a, *b, *c))
+                .sum(),
+        )
+    }
+}
+
+/// [`Trace::accuracy`] of the guess `guess` for the true character `truth`.
+pub fn accuracy_of(truth: &[f64], guess: &[f64]) -> f64 {
+    let errs: Vec<f64> = truth
+        .iter()
+        .zip(guess)
+        .map(|(c, h)| {
+            let d = (h - c).abs();
+            if *c == 0.0 {
+                d
+            } else {
+                d / c.abs()
+            }
+        })
+        .collect();
+    100.0 * (1.0 - stats::mean(&errs))
+}
+
+/// `E|U - c|` for `U` uniform on `[a, b]` (`|a - c|` when the interval is a point).
+pub fn expected_abs_uniform(a: f64, b: f64, c: f64) -> f64 {
+    if b <= a {
+        return (a - c).abs();
+    }
+    if c <= a {
+        (a + b) / 2.0 - c
+    } else if c >= b {
+        c - (a + b) / 2.0
+    } else {
+        ((c - a).powi(2) + (b - c).powi(2)) / (2.0 * (b - a))
+    }
+}
+
+/// The box of a character-space JSON text (`{"kind": "box", "low": [..], "high": [..]}`), in
+/// f64 as written; `None` for any other space.
+pub fn box_of(space_json: &str) -> Option<(Vec<f64>, Vec<f64>)> {
+    let v: serde_json::Value = serde_json::from_str(space_json).ok()?;
+    if v.get("kind")?.as_str()? != "box" {
+        return None;
+    }
+    let nums = |k: &str| -> Option<Vec<f64>> {
+        v.get(k)?.as_array()?.iter().map(|x| x.as_f64()).collect()
+    };
+    let (lo, hi) = (nums("low")?, nums("high")?);
+    (lo.len() == hi.len()).then_some((lo, hi))
 }
 
 /// Everything read from a suite folder.
@@ -104,6 +192,11 @@ pub struct Data {
     pub traces: Vec<Trace>,
     /// Experiment -> reference method.
     pub reference: BTreeMap<String, String>,
+    /// Experiment -> the L1 at or below which an inference counts as converged
+    /// (`infer.converge_l1`; default [`CONVERGE_L1`], the paper's).
+    pub converge_l1: BTreeMap<String, f64>,
+    /// The suite folders read.
+    pub dirs: Vec<PathBuf>,
 }
 
 fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
@@ -137,6 +230,7 @@ pub fn load(dir: &Path) -> Result<Data> {
     let mut data = Data {
         suite: plan.suite.clone(),
         runs: plan.runs.clone(),
+        dirs: vec![dir.to_path_buf()],
         ..Data::default()
     };
     if let Some(t) = suite_text {
@@ -152,6 +246,10 @@ pub fn load(dir: &Path) -> Result<Data> {
                     .or_else(|| methods.first().cloned());
                 if let Some(r) = r {
                     data.reference.insert(e.name.get_ref().clone(), r);
+                }
+                if let Some(c) = e.infer.as_ref().and_then(|i| i.converge_l1.as_ref()) {
+                    data.converge_l1
+                        .insert(e.name.get_ref().clone(), *c.get_ref());
                 }
             }
         }
@@ -244,8 +342,17 @@ pub fn load(dir: &Path) -> Result<Data> {
                 noise,
                 character,
                 character_index,
+                policy,
+                space,
                 ..
             } => {
+                let searched = match space {
+                    Some(s) => box_of(s),
+                    None => by_id.get(policy.as_str()).and_then(|r| match &r.job {
+                        Job::Train { space: Some(s), .. } => box_of(s),
+                        _ => None,
+                    }),
+                };
                 let p = rd.join("infer.csv");
                 let (h, rows) = read_csv(&p)?;
                 let (ci, cl) = (col(&h, "iteration", &p)?, col(&h, "l1", &p)?);
@@ -267,11 +374,58 @@ pub fn load(dir: &Path) -> Result<Data> {
                     truth: character.clone(),
                     last,
                     l1,
+                    space: searched,
                 });
             }
         }
     }
     Ok(data)
+}
+
+/// Read the finished runs of several suite folders as one (e.g. one folder per training seed):
+/// their runs, scores, curves and traces side by side. Refused: a run id in two folders (join
+/// shards of one suite with `eftb suite merge` instead), or one experiment with two reference
+/// methods.
+pub fn load_many(dirs: &[&Path]) -> Result<Data> {
+    let mut out: Option<Data> = None;
+    for d in dirs {
+        let data = load(d)?;
+        let Some(acc) = out.as_mut() else {
+            out = Some(data);
+            continue;
+        };
+        let ids: BTreeSet<&str> = acc.runs.iter().map(|r| r.id.as_str()).collect();
+        if let Some(r) = data.runs.iter().find(|r| ids.contains(r.id.as_str())) {
+            anyhow::bail!(
+                "run {} is in {} and in an earlier folder: give folders of different training \
+                 seeds (shards of one suite: `eftb suite merge`)",
+                r.id,
+                d.display()
+            );
+        }
+        for (e, r) in &data.reference {
+            if let Some(q) = acc.reference.get(e) {
+                if q != r {
+                    anyhow::bail!(
+                        "experiment {e}: reference `{q}` in one folder, `{r}` in {}",
+                        d.display()
+                    );
+                }
+            }
+        }
+        acc.suite = format!("{} + {}", acc.suite, data.suite);
+        acc.runs.extend(data.runs);
+        acc.done += data.done;
+        acc.scores.extend(data.scores);
+        acc.curves.extend(data.curves);
+        acc.traces.extend(data.traces);
+        acc.reference.extend(data.reference);
+        for (e, c) in data.converge_l1 {
+            acc.converge_l1.entry(e).or_insert(c);
+        }
+        acc.dirs.extend(data.dirs);
+    }
+    out.context("report: give at least one suite folder")
 }
 
 fn strings(v: &[&str]) -> Vec<String> {
@@ -372,6 +526,28 @@ pub fn table(data: &Data, experiment: &str) -> Vec<Cell> {
     cells
 }
 
+/// The unit of a paired test: what one difference is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Unit {
+    /// Several training seeds: the unit is the training seed, its difference the mean over its
+    /// evaluation societies (societies of one seed share its policy: they are not independent
+    /// replicates of the method).
+    TrainingSeed,
+    /// One training seed: the unit is the evaluation society. Within-seed evidence only: it
+    /// says how this one trained policy behaves, not how the method does across training.
+    Society,
+}
+
+impl Unit {
+    /// The name in `paired.csv` (`training_seed`, `society`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Unit::TrainingSeed => "training_seed",
+            Unit::Society => "society",
+        }
+    }
+}
+
 /// One cell of the paired table: a method minus the reference at one n, paired by training seed
 /// and evaluation society (both ran in the same societies: the EFT methods and
 /// `without:<learner>` against an EFT-method reference).
@@ -380,10 +556,27 @@ pub struct PairedCell {
     pub experiment: String,
     pub method: String,
     pub n: u64,
-    /// The differences' mean and 95% t interval over the pairs.
+    /// What one difference is: a training seed (the mean over its societies) where the cell
+    /// has several, else an evaluation society.
+    pub unit: Unit,
+    /// (training seed, evaluation society) pairs the cell rests on.
+    pub pairs: usize,
+    /// The mean difference of each training seed (over its societies), by seed.
+    pub seed_means: Vec<(u64, f64)>,
+    /// The differences' mean and 95% t interval over the units.
     pub summary: stats::Summary,
+    /// Paired t-test over the units (`df = units - 1`).
     pub test: Option<stats::Welch>,
     pub p_holm: Option<f64>,
+    /// Wilcoxon signed-rank test of the units' differences.
+    pub wilcoxon: Option<stats::Wilcoxon>,
+    /// Holm's adjustment of the Wilcoxon p-values across the table.
+    pub wilcoxon_p_holm: Option<f64>,
+    /// The median of the units' differences (plain median, not Hodges-Lehmann).
+    pub median: f64,
+    /// The paired t-test over every (seed, society) pair as if they were independent (what
+    /// `p` was before the seed became the unit); for comparison only.
+    pub pairs_test: Option<stats::Welch>,
 }
 
 impl PairedCell {
@@ -394,8 +587,12 @@ impl PairedCell {
 
 /// The paired differences to the reference (`paired.csv`): for each method that met the same
 /// societies as the reference, per n, the focal agent's return minus the reference's in each
-/// (training seed, evaluation society) pair; a paired t-test per cell and Holm's correction
-/// across the table. Empty when the reference is not run in the EFT-policy society.
+/// (training seed, evaluation society) pair. With several training seeds the unit is the
+/// training seed: each seed's differences are averaged over its societies first, and the tests
+/// run across seeds ([`Unit::TrainingSeed`]); with one, across its societies
+/// ([`Unit::Society`]). Per cell a paired t-test, a Wilcoxon signed-rank test and the median of
+/// the units' differences; Holm's correction across the table for each test. Empty when the
+/// reference is not run in the EFT-policy society.
 pub fn paired(data: &Data, experiment: &str) -> Vec<PairedCell> {
     let scores = main_scores(data, experiment);
     let reference = data.reference.get(experiment).cloned().unwrap_or_default();
@@ -415,32 +612,63 @@ pub fn paired(data: &Data, experiment: &str) -> Vec<PairedCell> {
         .filter(|m| **m != reference && crate::suite::job::runs_eft_society(m))
     {
         for &n in &ns {
-            let (mut xs, mut rs) = (Vec::new(), Vec::new());
+            // Per training seed: (the method's returns, the reference's), society by society.
+            let mut by_seed: BTreeMap<u64, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
             for s in scores.iter().filter(|s| &s.method == m && s.n == n) {
                 if let Some(r) = find(&reference, n, s.seed) {
-                    if r.per_seed.len() == s.per_seed.len() {
-                        xs.extend(&s.per_seed);
-                        rs.extend(&r.per_seed);
+                    if r.per_seed.len() == s.per_seed.len() && !s.per_seed.is_empty() {
+                        let e = by_seed.entry(s.seed).or_default();
+                        e.0.extend(&s.per_seed);
+                        e.1.extend(&r.per_seed);
                     }
                 }
             }
-            if xs.is_empty() {
+            if by_seed.is_empty() {
                 continue;
             }
+            let pairs = by_seed.values().map(|v| v.0.len()).sum();
+            let (all_x, all_r): (Vec<f64>, Vec<f64>) = by_seed
+                .values()
+                .flat_map(|(x, r)| x.iter().copied().zip(r.iter().copied()))
+                .unzip();
+            let pairs_test = stats::paired_t_test(&all_x, &all_r);
+            let seed_means: Vec<(u64, f64)> = by_seed
+                .iter()
+                .map(|(seed, (x, r))| (*seed, stats::mean(x) - stats::mean(r)))
+                .collect();
+            let (unit, xs, rs) = if by_seed.len() > 1 {
+                let x: Vec<f64> = by_seed.values().map(|v| stats::mean(&v.0)).collect();
+                let r: Vec<f64> = by_seed.values().map(|v| stats::mean(&v.1)).collect();
+                (Unit::TrainingSeed, x, r)
+            } else {
+                let (x, r) = by_seed.into_values().next().expect("one seed");
+                (Unit::Society, x, r)
+            };
             let d: Vec<f64> = xs.iter().zip(&rs).map(|(x, r)| x - r).collect();
             cells.push(PairedCell {
                 experiment: experiment.to_string(),
                 method: m.clone(),
                 n,
+                unit,
+                pairs,
+                seed_means,
                 summary: stats::ci95(&d),
                 test: stats::paired_t_test(&xs, &rs),
                 p_holm: None,
+                wilcoxon: stats::wilcoxon_signed_rank(&d),
+                wilcoxon_p_holm: None,
+                median: stats::median(&d),
+                pairs_test,
             });
         }
     }
     let p: Vec<Option<f64>> = cells.iter().map(|c| c.test.map(|w| w.p)).collect();
     for (c, adj) in cells.iter_mut().zip(stats::holm_where_tested(&p)) {
         c.p_holm = adj;
+    }
+    let p: Vec<Option<f64>> = cells.iter().map(|c| c.wilcoxon.map(|w| w.p)).collect();
+    for (c, adj) in cells.iter_mut().zip(stats::holm_where_tested(&p)) {
+        c.wilcoxon_p_holm = adj;
     }
     cells
 }
@@ -651,20 +879,51 @@ pub fn l1_curves(data: &Data, experiment: &str) -> L1Curves {
     out
 }
 
-/// L1 below which an inference counts as converged in `infer_reach.csv`.
+/// The paper's convergence criterion (tex line 312): L1 <= 5e-4. The default of
+/// `infer.converge_l1` and `eftb report --converge-l1`.
+pub const CONVERGE_L1: f64 = 5e-4;
+
+/// Our own, looser criterion (L1 <= 0.05), reported beside the paper's and labelled as ours
+/// (`ours_*` columns of `infer_reach.csv`). It was the only criterion before.
 pub const REACH_L1: f64 = 0.05;
 
-/// Per (T, noise): how many inference runs reached L1 < [`REACH_L1`], and the mean first
-/// iteration at which they did (the paper's iterations-against-T study).
+/// Per (T, noise): how many inference runs reached L1 <= the experiment's criterion
+/// ([`Data::converge_l1`], default [`CONVERGE_L1`]) and, beside it, ours ([`REACH_L1`]), with
+/// the mean first iteration that did (the paper's iterations-against-T study), and the chance
+/// baselines in L1 (the box centre's L1 and a uniform guess's expected L1, exact).
 pub struct Reach {
     pub steps: u64,
     pub noise: f64,
     pub runs: usize,
+    /// The criterion of `reached` and `first`.
+    pub threshold: f64,
     pub reached: usize,
     pub first: Option<stats::Summary>,
+    /// Runs that reached L1 <= [`REACH_L1`] (ours).
+    pub ours_reached: usize,
+    pub ours_first: Option<stats::Summary>,
+    /// Mean over the group's true characters of the box centre's L1.
+    pub centre_l1: Option<f64>,
+    /// Mean over the group's true characters of a uniform guess's expected L1.
+    pub uniform_l1: Option<f64>,
+}
+
+/// The convergence criterion of `experiment` ([`Data::converge_l1`], else [`CONVERGE_L1`]).
+pub fn converge_l1(data: &Data, experiment: &str) -> f64 {
+    data.converge_l1
+        .get(experiment)
+        .copied()
+        .unwrap_or(CONVERGE_L1)
+}
+
+/// Mean of `f` over `traces` when every trace has it.
+fn mean_where_all<T>(traces: &[T], f: impl Fn(&T) -> Option<f64>) -> Option<f64> {
+    let xs: Option<Vec<f64>> = traces.iter().map(f).collect();
+    xs.filter(|v| !v.is_empty()).map(|v| stats::mean(&v))
 }
 
 pub fn reach(data: &Data, experiment: &str) -> Vec<Reach> {
+    let threshold = converge_l1(data, experiment);
     let ts: Vec<&Trace> = data
         .traces
         .iter()
@@ -678,16 +937,24 @@ pub fn reach(data: &Data, experiment: &str) -> Vec<Reach> {
                 .iter()
                 .filter(|t| t.steps == steps && t.noise == noise)
                 .collect();
-            let firsts: Vec<f64> = group
-                .iter()
-                .filter_map(|t| t.l1.iter().find(|l| l.1 < REACH_L1).map(|l| l.0 as f64))
-                .collect();
+            let firsts_at = |x: f64| -> Vec<f64> {
+                group
+                    .iter()
+                    .filter_map(|t| t.l1.iter().find(|l| l.1 <= x).map(|l| l.0 as f64))
+                    .collect()
+            };
+            let (firsts, ours) = (firsts_at(threshold), firsts_at(REACH_L1));
             Reach {
                 steps,
                 noise,
                 runs: group.len(),
+                threshold,
                 reached: firsts.len(),
                 first: (!firsts.is_empty()).then(|| stats::ci95(&firsts)),
+                ours_reached: ours.len(),
+                ours_first: (!ours.is_empty()).then(|| stats::ci95(&ours)),
+                centre_l1: mean_where_all(&group, |t| t.centre_l1()),
+                uniform_l1: mean_where_all(&group, |t| t.uniform_l1()),
             }
         })
         .collect()
@@ -699,6 +966,12 @@ pub struct NoiseRow {
     pub noise: f64,
     pub accuracy: Option<stats::Summary>,
     pub reward: Option<stats::Summary>,
+    /// Chance baseline on the same traces: always answering the box centre
+    /// ([`Trace::centre_accuracy`], mean over the traces).
+    pub centre_accuracy: Option<f64>,
+    /// Chance baseline on the same traces: a uniform guess in the box, expected accuracy
+    /// ([`Trace::uniform_accuracy`], exact, mean over the traces).
+    pub uniform_accuracy: Option<f64>,
 }
 
 pub fn noise_study(data: &Data, experiment: &str) -> Vec<NoiseRow> {
@@ -723,12 +996,12 @@ pub fn noise_study(data: &Data, experiment: &str) -> Vec<NoiseRow> {
     levels
         .into_iter()
         .map(|noise| {
-            let acc: Vec<f64> = ts
+            let used: Vec<&&Trace> = ts
                 .iter()
                 .filter(|t| Some(t.steps) == tmax && t.noise == noise)
                 .filter(|t| !t.last.is_empty())
-                .map(|t| t.accuracy())
                 .collect();
+            let acc: Vec<f64> = used.iter().map(|t| t.accuracy()).collect();
             // A seed's reward: its proposed score averaged over the n levels.
             let seeds: BTreeSet<u64> = props
                 .iter()
@@ -751,6 +1024,8 @@ pub fn noise_study(data: &Data, experiment: &str) -> Vec<NoiseRow> {
                 noise,
                 accuracy: (!acc.is_empty()).then(|| stats::ci95(&acc)),
                 reward: (!rew.is_empty()).then(|| stats::ci95(&rew)),
+                centre_accuracy: mean_where_all(&used, |t| t.centre_accuracy()),
+                uniform_accuracy: mean_where_all(&used, |t| t.uniform_accuracy()),
             }
         })
         .collect()
@@ -771,11 +1046,38 @@ fn paired_section(
     if cells.is_empty() {
         return;
     }
-    let pairs = cells.iter().map(|c| c.summary.n).max().unwrap_or(0);
+    let pairs = cells.iter().map(|c| c.pairs).max().unwrap_or(0);
+    let units = cells.iter().map(|c| c.summary.n).max().unwrap_or(0);
+    let by_seed = cells.iter().any(|c| c.unit == Unit::TrainingSeed);
+    let unit_text = if by_seed {
+        format!(
+            "the unit is the training seed: each seed's differences are averaged over its \
+             evaluation societies first, then tested across the {units} seeds (the societies of \
+             one seed share its trained policy, so they are not independent replicates). With \
+             {units} units the t-test has {} degree(s) of freedom{}",
+            units.saturating_sub(1),
+            if units <= 5 {
+                format!(
+                    " and the smallest two-sided Wilcoxon p possible is {}",
+                    svg::fmt_num((2.0 * 0.5f64.powi(units as i32)).min(1.0))
+                )
+            } else {
+                String::new()
+            }
+        )
+    } else {
+        "one training seed: the unit is the evaluation society, so this is within-seed \
+         evidence only (it says how this one trained policy behaves, not how the method does \
+         across training runs)"
+            .to_string()
+    };
     let intro = format!(
         "Paired differences to `{reference}` (the same societies: training seed x evaluation \
-         society, up to {pairs} pairs; mean ± 95% t half-width; † a paired t-test significant at \
-         5% after Holm's correction; `paired.csv`):"
+         society, up to {pairs} pairs; {unit_text}). Cells: mean ± 95% t half-width over the \
+         units; in brackets the median difference and the two-sided Wilcoxon signed-rank p \
+         (scipy's defaults: exact distribution without ties or zeros, else sign flips for \
+         n <= 13, else normal); † a paired t-test significant at 5% after Holm's correction \
+         (`paired.csv`, which also has the seed-level means and Holm on the Wilcoxon p):"
     );
     let _ = writeln!(md, "{intro}\n");
     let _ = write!(md, "| method − {reference} |");
@@ -791,6 +1093,10 @@ fn paired_section(
     }
     let _ = writeln!(md, "\n|---|{}", "---|".repeat(ns.len()));
     html.push_str("</tr>");
+    let signed = |v: f64| {
+        let sign = if v > 0.0 { "+" } else { "" };
+        format!("{sign}{}", svg::fmt_num(v))
+    };
     for m in ordered(cells.iter().map(|c| c.method.clone())) {
         let _ = write!(md, "| {m} |");
         let _ = write!(html, "<tr><td>{}</td>", esc(&m));
@@ -802,12 +1108,142 @@ fn paired_section(
                     .map_or("–".to_string(), |c| {
                         let mark = if c.significant() { " †" } else { "" };
                         let sign = if c.summary.mean > 0.0 { "+" } else { "" };
-                        format!("{sign}{}{mark}", c.summary.mean_pm(svg::fmt_num))
+                        let w = c.wilcoxon.map_or("–".to_string(), |w| svg::fmt_num(w.p));
+                        format!(
+                            "{sign}{}{mark} (median {}, W p {w})",
+                            c.summary.mean_pm(svg::fmt_num),
+                            signed(c.median)
+                        )
                     });
             let _ = write!(md, " {text} |");
             let _ = write!(html, "<td>{}</td>", esc(&text));
         }
         md.push('\n');
+        html.push_str("</tr>");
+    }
+    md.push('\n');
+    html.push_str("</table>");
+    if by_seed {
+        let seeds: Vec<u64> = cells
+            .iter()
+            .flat_map(|c| c.seed_means.iter().map(|s| s.0))
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        let _ = writeln!(
+            md,
+            "Seed-level mean differences (each training seed's mean over its societies):\n"
+        );
+        let _ = write!(
+            html,
+            "<p>Seed-level mean differences (each training seed's mean over its societies)</p>\
+             <table><tr><th>method</th><th>n</th>"
+        );
+        let _ = write!(md, "| method | n |");
+        for s in &seeds {
+            let _ = write!(md, " seed {s} |");
+            let _ = write!(html, "<th>seed {s}</th>");
+        }
+        let _ = writeln!(md, "\n|---|---|{}", "---|".repeat(seeds.len()));
+        html.push_str("</tr>");
+        for c in cells {
+            let _ = write!(md, "| {} | {} |", c.method, c.n);
+            let _ = write!(html, "<tr><td>{}</td><td>{}</td>", esc(&c.method), c.n);
+            for s in &seeds {
+                let v = c
+                    .seed_means
+                    .iter()
+                    .find(|x| x.0 == *s)
+                    .map_or("–".to_string(), |x| signed(x.1));
+                let _ = write!(md, " {v} |");
+                let _ = write!(html, "<td>{}</td>", esc(&v));
+            }
+            md.push('\n');
+            html.push_str("</tr>");
+        }
+        md.push('\n');
+        html.push_str("</table>");
+    }
+    let head = strings(&[
+        "method",
+        "n",
+        "unit",
+        "units",
+        "pairs",
+        "mean diff",
+        "seed-level mean diff",
+        "median diff",
+        "t",
+        "df",
+        "t p",
+        "t p (Holm)",
+        "Wilcoxon W",
+        "Wilcoxon p",
+        "Wilcoxon method",
+        "Wilcoxon p (Holm)",
+        "t p over all pairs as if independent",
+    ]);
+    let opt = |v: Option<f64>| v.map_or("–".to_string(), svg::fmt_num);
+    let rows: Vec<Vec<String>> = cells
+        .iter()
+        .map(|c| {
+            let seed_means: Vec<f64> = c.seed_means.iter().map(|s| s.1).collect();
+            vec![
+                c.method.clone(),
+                c.n.to_string(),
+                c.unit.name().to_string(),
+                c.summary.n.to_string(),
+                c.pairs.to_string(),
+                signed(c.summary.mean),
+                signed(stats::mean(&seed_means)),
+                signed(c.median),
+                opt(c.test.map(|w| w.t)),
+                opt(c.test.map(|w| w.df)),
+                opt(c.test.map(|w| w.p)),
+                opt(c.p_holm),
+                opt(c.wilcoxon.map(|w| w.statistic)),
+                opt(c.wilcoxon.map(|w| w.p)),
+                c.wilcoxon
+                    .map_or("–".to_string(), |w| w.method.name().to_string()),
+                opt(c.wilcoxon_p_holm),
+                opt(c.pairs_test.map(|w| w.p)),
+            ]
+        })
+        .collect();
+    text_table(
+        md,
+        html,
+        "Every paired cell's tests (`paired.csv`): the paired t-test and the Wilcoxon \
+         signed-rank test over the units, each with Holm's correction across the table; the \
+         last column treats every (seed, society) pair as independent, as this report did \
+         before the seed became the unit, and is shown for comparison only:",
+        &head,
+        &rows,
+    );
+}
+
+/// A plain table with an introduction, in Markdown and HTML.
+fn text_table(
+    md: &mut String,
+    html: &mut String,
+    intro: &str,
+    head: &[String],
+    rows: &[Vec<String>],
+) {
+    let _ = writeln!(md, "{intro}\n");
+    let _ = writeln!(md, "| {} |", head.join(" | "));
+    let _ = writeln!(md, "|{}", "---|".repeat(head.len()));
+    let _ = write!(html, "<p>{}</p><table><tr>", esc(intro));
+    for h in head {
+        let _ = write!(html, "<th>{}</th>", esc(h));
+    }
+    html.push_str("</tr>");
+    for r in rows {
+        let _ = writeln!(md, "| {} |", r.join(" | "));
+        html.push_str("<tr>");
+        for c in r {
+            let _ = write!(html, "<td>{}</td>", esc(c));
+        }
         html.push_str("</tr>");
     }
     md.push('\n');
@@ -832,8 +1268,50 @@ pub fn build(dir: &Path, out: &Path) -> Result<PathBuf> {
     build_with(dir, out, false)
 }
 
+/// As [`build`], with marl-eval's JSON when `marl`.
 pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
-    let data = load(dir)?;
+    build_from(
+        &[dir],
+        out,
+        &Options {
+            marl,
+            ..Options::default()
+        },
+    )
+}
+
+/// How a report is made.
+#[derive(Clone, Debug, Default)]
+pub struct Options {
+    /// Also write `marl_eval.json`.
+    pub marl: bool,
+    /// The convergence criterion (L1 at or below it) for every experiment, overriding the
+    /// suite's `infer.converge_l1` (whose default is [`CONVERGE_L1`], the paper's 5e-4).
+    pub converge_l1: Option<f64>,
+}
+
+/// The report of one or several suite folders read as one ([`load_many`]: e.g. one folder per
+/// training seed, so that the training seed becomes the unit of the paired tests).
+pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf> {
+    if let Some(c) = opts.converge_l1 {
+        anyhow::ensure!(
+            c.is_finite() && c > 0.0,
+            "--converge-l1 {c}: allowed finite values > 0 (the paper's is 5e-4)"
+        );
+    }
+    let mut data = load_many(dirs)?;
+    if let Some(c) = opts.converge_l1 {
+        for e in experiments(&data) {
+            data.converge_l1.insert(e, c);
+        }
+    }
+    let marl = opts.marl;
+    let runs_dirs = data
+        .dirs
+        .iter()
+        .map(|d| format!("`{}`", d.join("runs").display()))
+        .collect::<Vec<_>>()
+        .join(", ");
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let exps = experiments(&data);
 
@@ -928,6 +1406,18 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
             "p",
             "p_holm",
             "significant",
+            "unit",
+            "units",
+            "df",
+            "wilcoxon_statistic",
+            "wilcoxon_p",
+            "wilcoxon_method",
+            "wilcoxon_p_holm",
+            "median_diff",
+            "seed_mean_diffs",
+            "seeds",
+            "seed_mean_diff",
+            "pairs_t_p",
         ]),
         paired_tables.iter().flat_map(|(e, cells)| {
             let reference = data.reference.get(e).cloned().unwrap_or_default();
@@ -937,7 +1427,7 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
                     c.method.clone(),
                     c.n.to_string(),
                     reference.clone(),
-                    c.summary.n.to_string(),
+                    c.pairs.to_string(),
                     f(c.summary.mean),
                     f(c.summary.low()),
                     f(c.summary.high()),
@@ -945,6 +1435,25 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
                     c.test.map_or(String::new(), |w| f(w.p)),
                     c.p_holm.map_or(String::new(), f),
                     c.significant().to_string(),
+                    c.unit.name().to_string(),
+                    c.summary.n.to_string(),
+                    c.test.map_or(String::new(), |w| f(w.df)),
+                    c.wilcoxon.map_or(String::new(), |w| f(w.statistic)),
+                    c.wilcoxon.map_or(String::new(), |w| f(w.p)),
+                    c.wilcoxon
+                        .map_or(String::new(), |w| w.method.name().to_string()),
+                    c.wilcoxon_p_holm.map_or(String::new(), f),
+                    f(c.median),
+                    c.seed_means
+                        .iter()
+                        .map(|(s, d)| format!("s{s}:{}", f(*d)))
+                        .collect::<Vec<_>>()
+                        .join(";"),
+                    c.seed_means.len().to_string(),
+                    f(stats::mean(
+                        &c.seed_means.iter().map(|s| s.1).collect::<Vec<_>>(),
+                    )),
+                    c.pairs_test.map_or(String::new(), |w| f(w.p)),
                 ]
             })
         }),
@@ -1111,6 +1620,13 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
             "first_iteration_mean",
             "first_iteration_ci95_low",
             "first_iteration_ci95_high",
+            "ours_threshold_l1",
+            "ours_reached",
+            "ours_first_iteration_mean",
+            "ours_first_iteration_ci95_low",
+            "ours_first_iteration_ci95_high",
+            "chance_centre_l1",
+            "chance_uniform_l1",
         ]),
         reach_data.iter().flat_map(|(e, rows)| {
             rows.iter().map(move |r| {
@@ -1118,12 +1634,19 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
                     e.clone(),
                     r.steps.to_string(),
                     f(r.noise),
-                    f(REACH_L1),
+                    f(r.threshold),
                     r.runs.to_string(),
                     r.reached.to_string(),
                     r.first.map_or(String::new(), |s| f(s.mean)),
                     r.first.map_or(String::new(), |s| f(s.low())),
                     r.first.map_or(String::new(), |s| f(s.high())),
+                    f(REACH_L1),
+                    r.ours_reached.to_string(),
+                    r.ours_first.map_or(String::new(), |s| f(s.mean)),
+                    r.ours_first.map_or(String::new(), |s| f(s.low())),
+                    r.ours_first.map_or(String::new(), |s| f(s.high())),
+                    r.centre_l1.map_or(String::new(), f),
+                    r.uniform_l1.map_or(String::new(), f),
                 ]
             })
         }),
@@ -1145,6 +1668,8 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
             "proposed_return_ci95_low",
             "proposed_return_ci95_high",
             "return_runs",
+            "chance_centre_accuracy",
+            "chance_uniform_accuracy",
         ]),
         noise_data.iter().flat_map(|(e, rows)| {
             rows.iter().map(move |r| {
@@ -1161,6 +1686,8 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
                     w.map_or(String::new(), |s| f(s.low())),
                     w.map_or(String::new(), |s| f(s.high())),
                     w.map_or("0".into(), |s| s.n.to_string()),
+                    r.centre_accuracy.map_or(String::new(), f),
+                    r.uniform_accuracy.map_or(String::new(), f),
                 ]
             })
         }),
@@ -1172,7 +1699,7 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
     let _ = writeln!(md, "# Suite `{}`\n", data.suite);
     let _ = writeln!(
         md,
-        "{} of {} runs finished (`{}`). Every number below is in a CSV of this folder: \
+        "{} of {} runs finished ({}). Every number below is in a CSV of this folder: \
          `scores.csv` (one row per evaluation run), `table.csv`, `paired.csv`, `aggregate.csv`, \
          `profiles.csv`, `curves.csv`, `infer_l1.csv`, `infer_reach.csv`, `noise.csv`.\n\n\
          Scores: the thinking agent's return (agent 0 unless `thinkers = \"all\"`), averaged over \
@@ -1181,7 +1708,7 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
          reference method significant at 5% after Holm's correction across the table.\n",
         data.done,
         data.runs.len(),
-        dir.join("runs").display()
+        runs_dirs
     );
     let _ = write!(
         html,
@@ -1434,27 +1961,54 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
                 "L1(c_hat, c)",
                 &series,
             ));
-            let _ = writeln!(md, "Character inference: final L1 (`infer_l1.csv`) and the first iteration with L1 < {REACH_L1} (`infer_reach.csv`):\n\n| T | noise | final L1 (mean ± 95%) | runs | reached L1 < {REACH_L1} | first iteration (mean ± 95%) |\n|---|---|---|---|---|---|");
             let reach_rows = &reach_data
                 .iter()
                 .find(|(x, _)| x == e)
                 .expect("reach per experiment")
                 .1;
+            let thr = converge_l1(&data, e);
+            let intro = format!(
+                "Character inference: final L1 (`infer_l1.csv`); the runs that reached the \
+                 convergence criterion L1 <= {thr} (the paper's is 5e-4, tex line 312) and \
+                 ours, L1 <= {REACH_L1}, with the first iteration that did; chance baselines in \
+                 L1 on the same true characters: the box centre's L1 and a uniform guess's \
+                 expected L1 (exact) (`infer_reach.csv`):"
+            );
+            let head = [
+                "T".to_string(),
+                "noise".into(),
+                "final L1 (mean ± 95%)".into(),
+                "runs".into(),
+                format!("reached L1 <= {thr}"),
+                "first iteration (mean ± 95%)".into(),
+                format!("ours: reached L1 <= {REACH_L1}"),
+                "ours: first iteration".into(),
+                "L1 of the box centre".into(),
+                "L1 of a uniform guess".into(),
+            ];
+            let mut rows = Vec::new();
             for (t, x, pts) in l1 {
                 if let Some((_, p, n)) = pts.last() {
                     let r = reach_rows.iter().find(|r| r.steps == *t && r.noise == *x);
-                    let first = r
-                        .and_then(|r| r.first)
-                        .map_or("–".to_string(), |s| s.mean_pm(svg::fmt_num));
-                    let _ = writeln!(
-                        md,
-                        "| {t} | {x} | {} | {n} | {}/{n} | {first} |",
+                    let ms = |s: Option<stats::Summary>| {
+                        s.map_or("–".to_string(), |s| s.mean_pm(svg::fmt_num))
+                    };
+                    let opt = |v: Option<f64>| v.map_or("–".to_string(), svg::fmt_num);
+                    rows.push(vec![
+                        t.to_string(),
+                        x.to_string(),
                         stats::mean_pm(p.y, p.hi - p.y, *n, svg::fmt_num),
-                        r.map_or(0, |r| r.reached)
-                    );
+                        n.to_string(),
+                        format!("{}/{n}", r.map_or(0, |r| r.reached)),
+                        ms(r.and_then(|r| r.first)),
+                        format!("{}/{n}", r.map_or(0, |r| r.ours_reached)),
+                        ms(r.and_then(|r| r.ours_first)),
+                        opt(r.and_then(|r| r.centre_l1)),
+                        opt(r.and_then(|r| r.uniform_l1)),
+                    ]);
                 }
             }
-            md.push('\n');
+            text_table(&mut md, &mut html, &intro, &head, &rows);
         }
         let nz = &noise_data
             .iter()
@@ -1513,14 +2067,33 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
                 }],
             ));
         }
-        if !nz.is_empty() && nz.len() > 1 {
-            let _ = writeln!(md, "Noise study (`noise.csv`):\n\n| noise | inference accuracy % | proposed return |\n|---|---|---|");
-            for r in nz {
-                let a = r.accuracy.map_or("–".into(), |s| s.mean_pm(svg::fmt_num));
-                let w = r.reward.map_or("–".into(), |s| s.mean_pm(svg::fmt_num));
-                let _ = writeln!(md, "| {} | {a} | {w} |", r.noise);
-            }
-            md.push('\n');
+        if nz.len() > 1 || nz.iter().any(|r| r.accuracy.is_some()) {
+            let intro = "Inference accuracy, 100 (1 - mean_k |c_hat_k - c_k| / |c_k|) at the \
+                         largest T, with two chance baselines on the same true characters: \
+                         always answering the centre of the searched box, and the expected \
+                         accuracy of a guess drawn uniformly from the box (exact, not sampled); \
+                         and the proposed method's return (`noise.csv`):";
+            let head = strings(&[
+                "noise",
+                "inference accuracy % (mean ± 95%)",
+                "chance: box centre %",
+                "chance: uniform guess %",
+                "proposed return",
+            ]);
+            let opt = |v: Option<f64>| v.map_or("–".to_string(), svg::fmt_num);
+            let rows: Vec<Vec<String>> = nz
+                .iter()
+                .map(|r| {
+                    vec![
+                        r.noise.to_string(),
+                        r.accuracy.map_or("–".into(), |s| s.mean_pm(svg::fmt_num)),
+                        opt(r.centre_accuracy),
+                        opt(r.uniform_accuracy),
+                        r.reward.map_or("–".into(), |s| s.mean_pm(svg::fmt_num)),
+                    ]
+                })
+                .collect();
+            text_table(&mut md, &mut html, intro, &head, &rows);
         }
         if !plots.is_empty() {
             let _ = writeln!(md, "Plots: see `report.html`.\n");
@@ -1544,4 +2117,178 @@ pub fn build_with(dir: &Path, out: &Path, marl: bool) -> Result<PathBuf> {
         })?;
     }
     Ok(out.to_path_buf())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn score(method: &str, seed: u64, per_seed: Vec<f64>) -> Score {
+        Score {
+            experiment: "e".into(),
+            env: "toy/line".into(),
+            method: method.into(),
+            n: 1,
+            noise: 0.0,
+            seed,
+            focal: stats::mean(&per_seed),
+            all: 0.0,
+            per_seed,
+            run: format!("{method}.s{seed}"),
+            frames: 0,
+        }
+    }
+
+    fn data(scores: Vec<Score>) -> Data {
+        let mut d = Data {
+            scores,
+            ..Data::default()
+        };
+        d.reference.insert("e".into(), "without".into());
+        d
+    }
+
+    #[test]
+    fn several_training_seeds_make_the_seed_the_unit() {
+        // Seed 0: differences 1, 2, 3 (mean 2); seed 1: 10, 10, 40 (mean 20).
+        let d = data(vec![
+            score("without", 0, vec![0.0, 0.0, 0.0]),
+            score("proposed", 0, vec![1.0, 2.0, 3.0]),
+            score("without", 1, vec![5.0, 5.0, 5.0]),
+            score("proposed", 1, vec![15.0, 15.0, 45.0]),
+            score("without", 2, vec![1.0, 1.0, 1.0]),
+            score("proposed", 2, vec![0.0, 0.0, -3.0]),
+        ]);
+        let cells = paired(&d, "e");
+        assert_eq!(cells.len(), 1);
+        let c = &cells[0];
+        assert_eq!(c.unit, Unit::TrainingSeed);
+        assert_eq!((c.pairs, c.summary.n), (9, 3), "9 pairs, 3 units");
+        assert_eq!(c.seed_means, vec![(0, 2.0), (1, 20.0), (2, -2.0)]);
+        assert!((c.summary.mean - 20.0 / 3.0).abs() < 1e-12);
+        assert_eq!(c.median, 2.0);
+        let t = c.test.unwrap();
+        assert_eq!(t.df, 2.0, "df = seeds - 1, not pairs - 1");
+        let want = stats::paired_t_test(&[2.0, 25.0, -1.0], &[0.0, 5.0, 1.0]).unwrap();
+        assert!((t.p - want.p).abs() < 1e-12);
+        let w = c.wilcoxon.unwrap();
+        assert_eq!(w.n, 3);
+        assert_eq!(
+            w.p,
+            stats::wilcoxon_signed_rank(&[2.0, 20.0, -2.0]).unwrap().p
+        );
+    }
+
+    #[test]
+    fn one_training_seed_makes_the_society_the_unit() {
+        let d = data(vec![
+            score("without", 4, vec![0.0, 0.0, 0.0, 0.0, 0.0]),
+            score("proposed", 4, vec![1.0, -2.0, 3.0, 119.0, 0.5]),
+        ]);
+        let c = &paired(&d, "e")[0];
+        assert_eq!(c.unit, Unit::Society);
+        assert_eq!((c.pairs, c.summary.n), (5, 5));
+        assert_eq!(c.median, 1.0, "the median ignores the 119");
+        assert!((c.summary.mean - 24.3).abs() < 1e-12);
+        assert_eq!(c.test.unwrap().df, 4.0);
+        assert_eq!(c.wilcoxon.unwrap().method, stats::WilcoxonMethod::Exact);
+    }
+
+    /// The 10 held-out characters of `suites/driving.toml` in the authors' box: always
+    /// answering the centre scores 70.6 %, a uniform guess 62.0 % (issue 23).
+    #[test]
+    fn chance_baselines_of_the_driving_characters() {
+        let chars = [
+            [1.560, 0.301, 0.305],
+            [1.930, 0.141, 0.189],
+            [1.801, 0.323, 0.413],
+            [1.774, 0.392, 0.407],
+            [1.876, 0.335, 0.196],
+            [1.807, 0.144, 0.427],
+            [1.725, 0.426, 0.374],
+            [1.840, 0.184, 0.201],
+            [1.990, 0.472, 0.422],
+            [2.000, 0.305, 0.131],
+        ];
+        let space = box_of(r#"{"high":[2.0,0.5,0.5],"kind":"box","low":[1.5,0.1,0.1]}"#);
+        assert_eq!(
+            space,
+            Some((vec![1.5, 0.1, 0.1], vec![2.0, 0.5, 0.5])),
+            "read as written, in f64"
+        );
+        let traces: Vec<Trace> = chars
+            .iter()
+            .map(|c| Trace {
+                experiment: "e".into(),
+                steps: 1000,
+                noise: 0.0,
+                seed: 0,
+                character: 0,
+                truth: c.to_vec(),
+                last: c.to_vec(),
+                l1: vec![],
+                space: space.clone(),
+            })
+            .collect();
+        let centre = mean_where_all(&traces, |t| t.centre_accuracy()).unwrap();
+        let uniform = mean_where_all(&traces, |t| t.uniform_accuracy()).unwrap();
+        assert!((centre - 70.55287163912017).abs() < 1e-9, "{centre}");
+        assert!((uniform - 62.00874132073662).abs() < 1e-9, "{uniform}");
+        // The exact expectation against a Monte Carlo of uniform guesses.
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
+        let (lo, hi) = space.clone().unwrap();
+        let draws = 200_000;
+        let mut sum = 0.0;
+        for i in 0..draws {
+            let t = &traces[i % traces.len()];
+            let g: Vec<f64> = lo
+                .iter()
+                .zip(&hi)
+                .map(|(a, b)| rand::Rng::gen_range(&mut rng, *a..*b))
+                .collect();
+            sum += accuracy_of(&t.truth, &g);
+        }
+        let mc = sum / draws as f64;
+        assert!(
+            (mc - uniform).abs() < 0.1,
+            "Monte Carlo {mc} vs exact {uniform}"
+        );
+        // In L1: the centre's and a uniform guess's, outside the box too.
+        let t = &traces[0];
+        assert!((t.centre_l1().unwrap() - (0.19 + 0.001 + 0.005)).abs() < 1e-12);
+        assert_eq!(expected_abs_uniform(0.0, 1.0, 2.0), 1.5);
+        assert_eq!(expected_abs_uniform(0.0, 1.0, 0.5), 0.25);
+        assert!(box_of(r#"{"kind":"union","boxes":[]}"#).is_none());
+    }
+
+    #[test]
+    fn convergence_is_the_papers_criterion_by_default() {
+        let mut d = Data::default();
+        let trace = |l1: Vec<(u64, f64)>| Trace {
+            experiment: "e".into(),
+            steps: 10,
+            noise: 0.0,
+            seed: 0,
+            character: 0,
+            truth: vec![0.5],
+            last: vec![0.5],
+            l1,
+            space: None,
+        };
+        d.traces = vec![
+            trace(vec![(0, 0.3), (1, 0.04), (2, 4e-4)]),
+            trace(vec![(0, 0.3), (1, 0.05), (2, 6e-4)]),
+        ];
+        let r = &reach(&d, "e")[0];
+        assert_eq!(r.threshold, 5e-4);
+        assert_eq!(
+            (r.reached, r.ours_reached),
+            (1, 2),
+            "L1 <= 5e-4; ours L1 <= 0.05"
+        );
+        assert_eq!(r.first.unwrap().mean, 2.0);
+        assert_eq!(r.ours_first.unwrap().mean, 1.0, "0.05 itself counts (<=)");
+        d.converge_l1.insert("e".into(), 0.1);
+        assert_eq!(reach(&d, "e")[0].reached, 2);
+    }
 }

@@ -139,6 +139,11 @@ pub struct Infer {
     /// The space inference searches (`eftb infer --space`); default the training space.
     #[serde(default)]
     pub space: Option<Spanned<toml::Table>>,
+    /// The report's convergence criterion: an inference has converged at the first iteration
+    /// with L1 <= this (default 5e-4, the paper's; `eftb report --converge-l1` overrides it).
+    /// Read by the report only: it changes no run.
+    #[serde(default)]
+    pub converge_l1: Option<Spanned<f64>>,
 }
 
 fn default_groups() -> Spanned<Vec<u64>> {
@@ -581,6 +586,16 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
         }
         positive(cx, &inf.iterations, "infer.iterations")?;
         noise_levels(cx, &inf.noise, "infer.noise")?;
+        if let Some(c) = &inf.converge_l1 {
+            let v = *c.get_ref();
+            if !(v.is_finite() && v > 0.0) {
+                return Err(cx.err(
+                    c.span(),
+                    "infer.converge_l1",
+                    format!("{v}: allowed finite values > 0 (the paper's is 5e-4)"),
+                ));
+            }
+        }
         if let Some(space) = &inf.space {
             let json = table_json(space.get_ref()).to_string();
             eftb_baselines::CharacterSpace::from_json(&json, spec.n_components())

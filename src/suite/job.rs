@@ -239,6 +239,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             discrete_weight: 1.0,
             restarts: 1,
             space: space.clone(),
+            converge_l1: crate::report::CONVERGE_L1,
         }),
     }
 }
