@@ -80,6 +80,12 @@ for d in req.get("wilcoxon", []):
     w = scipy.stats.wilcoxon(np.array(d))
     out["wilcoxon"].append([float(w.statistic), float(w.pvalue), float(np.median(d))])
 
+# Chance baselines of inference: E|U - c| for U uniform on [a, b], by scipy's own integration.
+out["uniform_abs"] = [
+    float(scipy.stats.uniform(loc=a, scale=b - a).expect(lambda u, c=c: abs(u - c)))
+    for a, b, c in req.get("uniform_abs", [])
+]
+
 # marl-eval: its own pipeline must read our JSON and give back our scores as its matrices.
 if "marl_eval" in req:
     raw = req["marl_eval"]

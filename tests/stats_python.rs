@@ -1,6 +1,7 @@
 //! The statistics against the Python libraries themselves on the same data: scipy (t interval,
-//! Welch's test, paired t, Wilcoxon signed-rank test, median), statsmodels (Holm), rliable (IQM, mean, probability of improvement,
-//! performance profiles, stratified bootstrap intervals) and marl-eval (reading our JSON).
+//! Welch's test, paired t, Wilcoxon signed-rank test, median, a uniform guess's expected error),
+//! statsmodels (Holm), rliable (IQM, mean, probability of improvement, performance profiles,
+//! stratified bootstrap intervals) and marl-eval (reading our JSON).
 //!
 //! Needs the venv of `scripts/setup-python.sh` (which installs `requirements-stats.txt`); it is
 //! skipped, saying so, when `.venv/bin/python` is absent. CI creates the venv, so there it runs.
@@ -71,6 +72,17 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
     wil.push(vec![
         -0.4, 0.2, -1.1, 0.3, -0.5, 119.0, -0.2, 0.1, -0.9, 0.6,
     ]);
+    // Chance baselines: a uniform guess's expected error in the authors' box, for true values
+    // inside it, on its edges and outside it.
+    let uniform_abs: Vec<[f64; 3]> = vec![
+        [1.5, 2.0, 1.56],
+        [1.5, 2.0, 2.0],
+        [0.1, 0.5, 0.141],
+        [0.1, 0.5, 0.1],
+        [0.2, 0.8, 0.0],
+        [0.2, 0.8, 0.95],
+        [0.0, 1.0, 0.5],
+    ];
     // marl-eval: three methods, two tasks (n levels), three seeds.
     let mut data = Data::default();
     for m in ["proposed", "fce", "without"] {
@@ -97,7 +109,7 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
     let marl = eftb::report::marl_eval::to_json_experiments(&data, &["ring".to_string()]);
     let req = serde_json::json!({
         "a": a, "b": b, "p": p, "x": x, "y": y, "taus": taus, "reps": reps,
-        "marl_eval": marl, "marl_eval_env": "driving", "wilcoxon": wil,
+        "marl_eval": marl, "marl_eval_env": "driving", "wilcoxon": wil, "uniform_abs": uniform_abs,
     });
     let mut child = Command::new(&py)
         .arg(concat!(
@@ -159,6 +171,12 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
         3,
         "every p-value method checked: {methods:?}"
     );
+    let refs = r["uniform_abs"].as_array().unwrap();
+    assert_eq!(refs.len(), uniform_abs.len());
+    for ([a, b, c], h) in uniform_abs.iter().zip(refs) {
+        let ours = eftb::report::expected_abs_uniform(*a, *b, *c);
+        close(ours, g(h), 1e-9, &format!("E|U({a}, {b}) - {c}|"));
+    }
     for (o, h) in stats::holm(&p).iter().zip(r["holm"].as_array().unwrap()) {
         close(*o, g(h), 1e-12, "Holm");
     }

@@ -883,7 +883,7 @@ pub fn l1_curves(data: &Data, experiment: &str) -> L1Curves {
 /// `infer.converge_l1` and `eftb report --converge-l1`.
 pub const CONVERGE_L1: f64 = 5e-4;
 
-/// Our own, looser criterion (L1 <= 0.05), reported beside the paper's and labelled as ours
+/// Our own, looser criterion (L1 < 0.05), reported beside the paper's and labelled as ours
 /// (`ours_*` columns of `infer_reach.csv`). It was the only criterion before.
 pub const REACH_L1: f64 = 0.05;
 
@@ -899,7 +899,7 @@ pub struct Reach {
     pub threshold: f64,
     pub reached: usize,
     pub first: Option<stats::Summary>,
-    /// Runs that reached L1 <= [`REACH_L1`] (ours).
+    /// Runs that reached L1 < [`REACH_L1`] (ours).
     pub ours_reached: usize,
     pub ours_first: Option<stats::Summary>,
     /// Mean over the group's true characters of the box centre's L1.
@@ -937,13 +937,15 @@ pub fn reach(data: &Data, experiment: &str) -> Vec<Reach> {
                 .iter()
                 .filter(|t| t.steps == steps && t.noise == noise)
                 .collect();
-            let firsts_at = |x: f64| -> Vec<f64> {
+            // The paper's criterion is L1 <= x; ours stays L1 < 0.05, as it always was.
+            let firsts_at = |hit: &dyn Fn(f64) -> bool| -> Vec<f64> {
                 group
                     .iter()
-                    .filter_map(|t| t.l1.iter().find(|l| l.1 <= x).map(|l| l.0 as f64))
+                    .filter_map(|t| t.l1.iter().find(|l| hit(l.1)).map(|l| l.0 as f64))
                     .collect()
             };
-            let (firsts, ours) = (firsts_at(threshold), firsts_at(REACH_L1));
+            let firsts = firsts_at(&|l| l <= threshold);
+            let ours = firsts_at(&|l| l < REACH_L1);
             Reach {
                 steps,
                 noise,
@@ -972,6 +974,11 @@ pub struct NoiseRow {
     /// Chance baseline on the same traces: a uniform guess in the box, expected accuracy
     /// ([`Trace::uniform_accuracy`], exact, mean over the traces).
     pub uniform_accuracy: Option<f64>,
+    /// Each training seed's accuracy (the mean over its traces), by seed: with several seeds
+    /// the seed is the unit, and [`NoiseRow::seed_accuracy`] is over these.
+    pub seed_accuracies: Vec<(u64, f64)>,
+    /// Mean and 95% t interval over the training seeds' accuracies.
+    pub seed_accuracy: Option<stats::Summary>,
 }
 
 pub fn noise_study(data: &Data, experiment: &str) -> Vec<NoiseRow> {
@@ -1002,6 +1009,14 @@ pub fn noise_study(data: &Data, experiment: &str) -> Vec<NoiseRow> {
                 .filter(|t| !t.last.is_empty())
                 .collect();
             let acc: Vec<f64> = used.iter().map(|t| t.accuracy()).collect();
+            let mut by_seed: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
+            for t in &used {
+                by_seed.entry(t.seed).or_default().push(t.accuracy());
+            }
+            let seed_accuracies: Vec<(u64, f64)> = by_seed
+                .into_iter()
+                .map(|(s, a)| (s, stats::mean(&a)))
+                .collect();
             // A seed's reward: its proposed score averaged over the n levels.
             let seeds: BTreeSet<u64> = props
                 .iter()
@@ -1026,6 +1041,9 @@ pub fn noise_study(data: &Data, experiment: &str) -> Vec<NoiseRow> {
                 reward: (!rew.is_empty()).then(|| stats::ci95(&rew)),
                 centre_accuracy: mean_where_all(&used, |t| t.centre_accuracy()),
                 uniform_accuracy: mean_where_all(&used, |t| t.uniform_accuracy()),
+                seed_accuracy: (!seed_accuracies.is_empty())
+                    .then(|| stats::ci95(&seed_accuracies.iter().map(|s| s.1).collect::<Vec<_>>())),
+                seed_accuracies,
             }
         })
         .collect()
@@ -1670,6 +1688,11 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
             "return_runs",
             "chance_centre_accuracy",
             "chance_uniform_accuracy",
+            "seeds",
+            "seed_accuracy_mean",
+            "seed_accuracy_ci95_low",
+            "seed_accuracy_ci95_high",
+            "seed_accuracies",
         ]),
         noise_data.iter().flat_map(|(e, rows)| {
             rows.iter().map(move |r| {
@@ -1688,6 +1711,15 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
                     w.map_or("0".into(), |s| s.n.to_string()),
                     r.centre_accuracy.map_or(String::new(), f),
                     r.uniform_accuracy.map_or(String::new(), f),
+                    r.seed_accuracies.len().to_string(),
+                    r.seed_accuracy.map_or(String::new(), |s| f(s.mean)),
+                    r.seed_accuracy.map_or(String::new(), |s| f(s.low())),
+                    r.seed_accuracy.map_or(String::new(), |s| f(s.high())),
+                    r.seed_accuracies
+                        .iter()
+                        .map(|(s, a)| format!("s{s}:{}", f(*a)))
+                        .collect::<Vec<_>>()
+                        .join(";"),
                 ]
             })
         }),
@@ -1970,7 +2002,7 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
             let intro = format!(
                 "Character inference: final L1 (`infer_l1.csv`); the runs that reached the \
                  convergence criterion L1 <= {thr} (the paper's is 5e-4, tex line 312) and \
-                 ours, L1 <= {REACH_L1}, with the first iteration that did; chance baselines in \
+                 ours, L1 < {REACH_L1}, with the first iteration that did; chance baselines in \
                  L1 on the same true characters: the box centre's L1 and a uniform guess's \
                  expected L1 (exact) (`infer_reach.csv`):"
             );
@@ -1981,7 +2013,7 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
                 "runs".into(),
                 format!("reached L1 <= {thr}"),
                 "first iteration (mean ± 95%)".into(),
-                format!("ours: reached L1 <= {REACH_L1}"),
+                format!("ours: reached L1 < {REACH_L1}"),
                 "ours: first iteration".into(),
                 "L1 of the box centre".into(),
                 "L1 of a uniform guess".into(),
@@ -2072,12 +2104,15 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
                          largest T, with two chance baselines on the same true characters: \
                          always answering the centre of the searched box, and the expected \
                          accuracy of a guess drawn uniformly from the box (exact, not sampled); \
+                         the accuracy with the training seed as the unit (each seed's mean over \
+                         its characters, then mean ± 95% over the seeds; `–` with one seed); \
                          and the proposed method's return (`noise.csv`):";
             let head = strings(&[
                 "noise",
                 "inference accuracy % (mean ± 95%)",
                 "chance: box centre %",
                 "chance: uniform guess %",
+                "seed-level accuracy % (seeds)",
                 "proposed return",
             ]);
             let opt = |v: Option<f64>| v.map_or("–".to_string(), svg::fmt_num);
@@ -2089,6 +2124,12 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
                         r.accuracy.map_or("–".into(), |s| s.mean_pm(svg::fmt_num)),
                         opt(r.centre_accuracy),
                         opt(r.uniform_accuracy),
+                        match r.seed_accuracy {
+                            Some(s) if s.n > 1 => {
+                                format!("{} ({})", s.mean_pm(svg::fmt_num), s.n)
+                            }
+                            _ => "–".into(),
+                        },
                         r.reward.map_or("–".into(), |s| s.mean_pm(svg::fmt_num)),
                     ]
                 })
@@ -2194,6 +2235,45 @@ mod tests {
         assert_eq!(c.wilcoxon.unwrap().method, stats::WilcoxonMethod::Exact);
     }
 
+    #[test]
+    fn inference_accuracy_has_the_training_seed_as_its_unit() {
+        // Seed 0: three characters at accuracy 100, 90, 80 (mean 90); seed 1: one at 50.
+        let trace = |seed: u64, guess: f64| Trace {
+            experiment: "e".into(),
+            steps: 1000,
+            noise: 0.0,
+            seed,
+            character: 0,
+            truth: vec![1.0],
+            last: vec![guess],
+            l1: vec![],
+            space: None,
+        };
+        let d = Data {
+            traces: vec![trace(0, 1.0), trace(0, 1.1), trace(0, 0.8), trace(1, 1.5)],
+            ..Data::default()
+        };
+        let rows = noise_study(&d, "e");
+        assert_eq!(rows.len(), 1);
+        let r = &rows[0];
+        let acc = r.accuracy.unwrap();
+        assert_eq!(acc.n, 4, "pooled over the traces");
+        assert!((acc.mean - 80.0).abs() < 1e-9, "{}", acc.mean);
+        assert_eq!(r.seed_accuracies.len(), 2);
+        assert_eq!(r.seed_accuracies[0].0, 0);
+        assert!((r.seed_accuracies[0].1 - 90.0).abs() < 1e-9);
+        assert_eq!(r.seed_accuracies[1], (1, 50.0));
+        let s = r.seed_accuracy.unwrap();
+        assert_eq!(s.n, 2, "two units, not four");
+        assert!((s.mean - 70.0).abs() < 1e-9, "mean of the seed means");
+        let want = stats::ci95(&[r.seed_accuracies[0].1, 50.0]);
+        assert!((s.low() - want.low()).abs() < 1e-9);
+        assert_eq!(
+            r.centre_accuracy, None,
+            "no box recorded: no chance baseline"
+        );
+    }
+
     /// The 10 held-out characters of `suites/driving.toml` in the authors' box: always
     /// answering the centre scores 70.6 %, a uniform guess 62.0 % (issue 23).
     #[test]
@@ -2284,10 +2364,14 @@ mod tests {
         assert_eq!(
             (r.reached, r.ours_reached),
             (1, 2),
-            "L1 <= 5e-4; ours L1 <= 0.05"
+            "L1 <= 5e-4; ours L1 < 0.05"
         );
         assert_eq!(r.first.unwrap().mean, 2.0);
-        assert_eq!(r.ours_first.unwrap().mean, 1.0, "0.05 itself counts (<=)");
+        assert_eq!(
+            r.ours_first.unwrap().mean,
+            1.5,
+            "0.05 itself does not count for ours (<, as before); 6e-4 does"
+        );
         d.converge_l1.insert("e".into(), 0.1);
         assert_eq!(reach(&d, "e")[0].reached, 2);
     }
