@@ -57,8 +57,10 @@ pub struct Args {
     /// the checkpoint (`eval --method policy` evaluates in it).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::GROUPS))]
     pub groups: Option<u64>,
-    /// Hyperparameters: KEY=VALUE (repeatable), a JSON object, or @FILE with one. See
-    /// `eftb algos` for each learner's keys, defaults and ranges.
+    /// Hyperparameters: KEY=VALUE (repeatable), a JSON object, @FILE with one (JSON, or TOML
+    /// when the name ends in .toml), or preset=NAME (a named configuration, listed by
+    /// `eftb algos`). Later ones override earlier ones. See `eftb algos` for each learner's
+    /// keys, defaults and ranges.
     #[arg(long, value_name = "KEY=VALUE", allow_hyphen_values = true)]
     pub config: Vec<String>,
     /// Probability of relabelling a sampled transition with a fresh character (eft).
@@ -108,8 +110,10 @@ pub struct Plan {
 }
 
 /// Resolve the learner, its configuration and the characters for `spec`, refusing what does
-/// not fit before anything runs.
-pub fn plan(args: &Args, spec: &EnvSpec) -> Result<Plan> {
+/// not fit before anything runs. `declared` is the environment's own training space
+/// ([`eftb_api::Env::character_space`]), used where `--space` is not given; without either a
+/// character-conditioned learner draws from `[0, 1]^K`.
+pub fn plan(args: &Args, spec: &EnvSpec, declared: Option<serde_json::Value>) -> Result<Plan> {
     let entry = registry::find(need(&args.algo, "--algo")?)?;
     entry.check_env(spec)?;
     let k = spec.n_components();
@@ -117,7 +121,20 @@ pub fn plan(args: &Args, spec: &EnvSpec) -> Result<Plan> {
     if let Some(r) = args.relabel {
         overrides.push(format!("relabel={r}"));
     }
-    let read = |p: &str| std::fs::read_to_string(p).map_err(|e| format!("reading {p}: {e}"));
+    // `preset=NAME` stands for the preset's keys; `@FILE.toml` is read as TOML.
+    for o in overrides.iter_mut() {
+        if let Some(name) = o.trim().strip_prefix("preset=") {
+            *o = crate::presets::expand(name.trim(), entry.name)?;
+        }
+    }
+    let read = |p: &str| {
+        let text = std::fs::read_to_string(p).map_err(|e| format!("reading {p}: {e}"))?;
+        if p.ends_with(".toml") {
+            crate::presets::toml_to_json(&text, p).map_err(|e| e.to_string())
+        } else {
+            Ok(text)
+        }
+    };
     let config = eftb_baselines::config::apply_overrides(
         entry.name,
         &(entry.default_config)(),
@@ -132,7 +149,19 @@ pub fn plan(args: &Args, spec: &EnvSpec) -> Result<Plan> {
         ),
         None => None,
     };
-    let unit = || CharacterSpace::new_box(vec![0.0; k], vec![1.0; k]);
+    let declared = match declared {
+        Some(v) => Some(
+            CharacterSpace::from_json(&v.to_string(), k)
+                .with_context(|| format!("the character space {} declares", spec.id))?,
+        ),
+        None => None,
+    };
+    let unit = || -> Result<CharacterSpace> {
+        match &declared {
+            Some(s) => Ok(s.clone()),
+            None => Ok(CharacterSpace::new_box(vec![0.0; k], vec![1.0; k])?),
+        }
+    };
     let (characters, space, society) = match args.groups {
         Some(g) => {
             let n = spec.n_agents();
@@ -377,7 +406,7 @@ pub fn run(mut args: Args) -> Result<()> {
     let params = parse_params(&args.params)?;
     let mut env = envs::make(&env_id, &params)?;
     let spec = env.spec().clone();
-    let plan = plan(&args, &spec)?;
+    let plan = plan(&args, &spec, env.character_space())?;
     if args.episodes.is_some() && args.frames.is_some() {
         bail!("--episodes and --frames: give one budget, not both");
     }
