@@ -183,6 +183,95 @@ fn errors_name_file_line_key_and_allowed() {
 }
 
 #[test]
+fn a_learner_config_may_name_a_preset_and_override_its_keys() {
+    let with = |eft: &str| {
+        TOY.replace(
+            "learning_starts = 20\nrandom_transitions = 20\nbatch_size = 16\nhidden = [8]\n\n[experiment.train.config.td3]",
+            &format!("{eft}\n\n[experiment.train.config.td3]"),
+        )
+    };
+    let s = parse(&with("preset = \"eftm-td3\"\nhidden = [8]")).unwrap();
+    let config = expand(&s)
+        .into_iter()
+        .find_map(|r| match r.job {
+            Job::Train { algo, config, .. } if algo == "eft" => config,
+            _ => None,
+        })
+        .expect("the eft training run has a configuration");
+    let v: serde_json::Value = serde_json::from_str(&config).unwrap();
+    // The preset's keys, the table's own key over the preset's, and no `preset` key left.
+    assert_eq!(v["replay"], "prioritized", "{v}");
+    assert_eq!(v["learning_starts"], 30_000, "{v}");
+    assert_eq!(v["hidden"], serde_json::json!([8]), "{v}");
+    assert!(v.get("preset").is_none(), "{v}");
+
+    let e = parse(&with("preset = \"nope\"")).unwrap_err();
+    assert!(
+        e.contains("train.config.eft") && e.contains("nope") && e.contains("eftm-td3"),
+        "{e}"
+    );
+    let e = parse(&with("preset = 3")).unwrap_err();
+    assert!(
+        e.contains("train.config.eft") && e.contains("preset"),
+        "{e}"
+    );
+    // The preset's values are checked like the table's: an override out of range is refused.
+    let e = parse(&with("preset = \"eftm-td3\"\nper_alpha = 2.0")).unwrap_err();
+    assert!(e.contains("per_alpha"), "{e}");
+}
+
+#[test]
+fn evaluation_societies_may_take_other_parameters_than_training() {
+    // Trained as one learning vehicle among humans, evaluated as a society of 3 agents.
+    let text = r#"
+name = "eftm"
+
+[[experiment]]
+name = "one"
+env = "driving/ring-eftm"
+params = { agents = 1, horizon = 20, warmup_steps = 5 }
+seeds = [0]
+learners = ["eft"]
+methods = ["fce"]
+groups = [2, 3]
+
+[experiment.train]
+episodes = 1
+
+[experiment.eval]
+seeds = 1
+params = { agents = 3, idm_humans = 0 }
+"#;
+    let s = parse(text).unwrap();
+    let runs = expand(&s);
+    let p = |r: &eftb::suite::plan::Run, k: &str| {
+        r.params
+            .iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, v)| v.clone())
+    };
+    let train = runs.iter().find(|r| r.kind() == "train").unwrap();
+    assert_eq!(p(train, "agents").as_deref(), Some("1"));
+    assert_eq!(p(train, "idm_humans"), None);
+    let evals: Vec<_> = runs.iter().filter(|r| r.kind() == "eval").collect();
+    assert_eq!(evals.len(), 2);
+    for r in evals {
+        assert_eq!(p(r, "agents").as_deref(), Some("3"), "{}", r.id);
+        assert_eq!(p(r, "idm_humans").as_deref(), Some("0"), "{}", r.id);
+        // The experiment's other parameters stay.
+        assert_eq!(p(r, "horizon").as_deref(), Some("20"), "{}", r.id);
+    }
+    // Without eval.params the societies have the training's one agent: n = 2 is refused.
+    let e = parse(&text.replace("params = { agents = 3, idm_humans = 0 }\n", "")).unwrap_err();
+    assert!(e.contains("`groups`") && e.contains("allowed 1..=1"), "{e}");
+    // A bad evaluation parameter is named.
+    let e = parse(&text.replace("agents = 3,", "agents = 0,")).unwrap_err();
+    assert!(e.contains("eval.params"), "{e}");
+    let e = parse(&text.replace("idm_humans = 0", "idm_humans = [0]")).unwrap_err();
+    assert!(e.contains("eval.params.idm_humans"), "{e}");
+}
+
+#[test]
 fn unwritable_output_is_an_error_before_any_run() {
     let s = parse(TOY).unwrap();
     let blocker = common::tmp("suite", "a-file");
@@ -947,4 +1036,134 @@ fn inference_searches_the_given_space() {
         searched.iter().any(|c| !(0.2..=0.4).contains(c)),
         "{searched:?}"
     );
+}
+
+/// `[experiment.diversity]`: `eftb diversity` on each seed's eft policy, its figures in the
+/// report's `diversity.csv` and a section of `report.md`; bad settings refused naming the key.
+#[test]
+fn diversity_runs_on_each_seeds_policy_and_reaches_the_report() {
+    let text = TOY.replace("groups = [1, 2]", "groups = []").replace(
+        r#"methods = ["proposed", "fce", "without", "oracle"]"#,
+        "methods = []",
+    );
+    let text = text[..text.find("[experiment.eval]").unwrap()].to_string();
+    let with = |block: &str| format!("{text}\n[experiment.diversity]\n{block}");
+    let e = parse(&with("characters = \"grid:1\"\n")).unwrap_err();
+    assert!(
+        e.contains("diversity.characters") && e.contains("N >= 2"),
+        "{e}"
+    );
+    let e = parse(&with("characters = [[0.5, 3.0]]\n")).unwrap_err();
+    assert!(
+        e.contains("diversity.characters") && e.contains("[0, 1]"),
+        "{e}"
+    );
+    let e = parse(&with("placements = 0\n")).unwrap_err();
+    assert!(e.contains("diversity.placements"), "{e}");
+    let no_eft =
+        with("placements = 2\n").replace(r#"learners = ["eft", "td3"]"#, r#"learners = ["td3"]"#);
+    let (a, b) = (
+        no_eft.find("[experiment.train.config.eft]").unwrap(),
+        no_eft.find("[experiment.train.config.td3]").unwrap(),
+    );
+    let e = parse(&format!("{}{}", &no_eft[..a], &no_eft[b..])).unwrap_err();
+    assert!(e.contains("add it to `learners`"), "{e}");
+
+    let s = parse(&with("placements = 2\nsteps = 10\n")).unwrap();
+    let ids: Vec<String> = expand(&s)
+        .iter()
+        .filter(|r| r.kind() == "diversity")
+        .map(|r| format!("{} <- {:?}", r.id, r.deps))
+        .collect();
+    assert_eq!(
+        ids,
+        [
+            r#"line.diversity.s0 <- ["line.train.eft.s0"]"#,
+            r#"line.diversity.s1 <- ["line.train.eft.s1"]"#
+        ]
+    );
+    let dir = fresh("diversity");
+    assert_eq!(run_suite(&s, &dir, &opts(2)).unwrap().failed, 0);
+    let rep = eftb::report::build(&dir, &dir.join("report")).unwrap();
+    let rows = read_rows(&rep.join("diversity.csv"));
+    for seed in ["0", "1"] {
+        let run = dir.join(format!("runs/line.diversity.s{seed}"));
+        // The report's eta^2 are the run's own.
+        let eta = read_rows(&run.join("eta2.csv"));
+        let mine: Vec<&BTreeMap<String, String>> =
+            rows.iter().filter(|r| r["seed"] == seed).collect();
+        assert_eq!(mine.len(), eta.len(), "seed {seed}");
+        for (r, e) in mine.iter().zip(&eta) {
+            assert_eq!(r["quantity"], e["quantity"]);
+            let (a, b) = (&r["eta2"], &e["eta2"]);
+            assert!(
+                a == b || (a.parse::<f64>().unwrap() - b.parse::<f64>().unwrap()).abs() < 1e-9,
+                "seed {seed} {}: {a} vs {b}",
+                r["quantity"]
+            );
+            assert_eq!(r["run"], format!("line.diversity.s{seed}"));
+        }
+        // corners+centre of [0, 1]^2: 5 characters, 2 placements each.
+        assert_eq!(read_rows(&run.join("per_character.csv")).len(), 5 * 2);
+    }
+    let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    assert!(md.contains("Character diversity (`eftb diversity`"), "{md}");
+    assert!(
+        md.contains("| training seed | eta² speed | eta² return | eta² return / ceiling |"),
+        "{md}"
+    );
+    // One row per training seed, a cell for every column.
+    for seed in ["0", "1"] {
+        let row = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| {seed} | ")))
+            .unwrap_or_else(|| panic!("no row for seed {seed}: {md}"));
+        assert_eq!(row.matches('|').count(), 8, "{row}");
+    }
+}
+
+/// A diversity run meets the evaluated societies (`eval.params` over `params`), as the eval
+/// runs do: a one-vehicle ring-eftm policy studied among 3 learning agents.
+#[test]
+fn diversity_runs_in_the_evaluated_societies() {
+    let text = r#"
+name = "eftm"
+
+[[experiment]]
+name = "one"
+env = "driving/ring-eftm"
+params = { agents = 1, horizon = 20, warmup_steps = 5 }
+seeds = [0]
+learners = ["eft"]
+methods = ["fce"]
+groups = [2]
+
+[experiment.train]
+episodes = 1
+
+[experiment.eval]
+seeds = 1
+params = { agents = 3, idm_humans = 0 }
+
+[experiment.diversity]
+placements = 1
+"#;
+    let runs = expand(&parse(text).unwrap());
+    let params = |kind: &str| -> Vec<(String, String)> {
+        runs.iter()
+            .find(|r| r.kind() == kind)
+            .unwrap()
+            .params
+            .clone()
+    };
+    let div = params("diversity");
+    let get = |k: &str| {
+        div.iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, v)| v.as_str())
+    };
+    assert_eq!(get("agents"), Some("3"));
+    assert_eq!(get("idm_humans"), Some("0"));
+    assert_eq!(get("horizon"), Some("20"));
+    assert_ne!(params("train"), div);
 }

@@ -66,6 +66,43 @@ pub struct Experiment {
     pub eval: Option<Eval>,
     #[serde(default)]
     pub infer: Option<Infer>,
+    /// `eftb diversity` on the `eft` policy of every training seed; its η², swap-regret
+    /// diagonal share and headroom become a section of the report.
+    #[serde(default)]
+    pub diversity: Option<Diversity>,
+}
+
+/// `[experiment.diversity]`: the settings of `eftb diversity` (its flags of the same names).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Diversity {
+    /// `corners+centre` (default), `grid:N`, or a list of characters.
+    #[serde(default = "default_characters")]
+    pub characters: Spanned<DiversityCharacters>,
+    /// Mixed societies per character (default 10).
+    #[serde(default = "default_placements")]
+    pub placements: Spanned<u64>,
+    /// Steps per episode (default: the environment's horizon).
+    #[serde(default)]
+    pub steps: Option<Spanned<u64>>,
+}
+
+/// `diversity.characters`: a selection by name or an explicit list.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum DiversityCharacters {
+    Named(String),
+    List(Vec<Vec<f64>>),
+}
+
+impl DiversityCharacters {
+    /// As `eftb diversity --characters` takes it inline (a list as JSON text).
+    pub fn text(&self) -> String {
+        match self {
+            Self::Named(s) => s.clone(),
+            Self::List(l) => serde_json::to_string(l).unwrap_or_default(),
+        }
+    }
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -121,6 +158,11 @@ pub struct Eval {
     pub imagination: Spanned<String>,
     #[serde(default = "default_thinkers")]
     pub thinkers: Spanned<String>,
+    /// Backend parameters of the evaluated societies, over the experiment's `params` (e.g.
+    /// `agents = 21` where the policies trained as one learning vehicle among humans). Training
+    /// and inference keep the experiment's.
+    #[serde(default)]
+    pub params: Option<Spanned<toml::Table>>,
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -163,6 +205,12 @@ fn default_noise() -> Spanned<Vec<f64>> {
 }
 fn default_imagination() -> Spanned<String> {
     Spanned::new(0..0, "exact".into())
+}
+fn default_characters() -> Spanned<DiversityCharacters> {
+    Spanned::new(0..0, DiversityCharacters::Named("corners+centre".into()))
+}
+fn default_placements() -> Spanned<u64> {
+    Spanned::new(0..0, crate::diversity::DEFAULT_PLACEMENTS as u64)
 }
 fn default_thinkers() -> Spanned<String> {
     Spanned::new(0..0, "one".into())
@@ -222,16 +270,28 @@ fn is_name(s: &str) -> bool {
 impl Experiment {
     /// `KEY=VALUE` backend parameters, sorted by key.
     pub fn param_list(&self) -> Vec<(String, String)> {
-        self.params
-            .as_ref()
-            .map(|t| {
-                t.get_ref()
-                    .iter()
-                    .filter_map(|(k, v)| scalar_text(v).map(|s| (k.clone(), s)))
-                    .collect()
-            })
-            .unwrap_or_default()
+        scalar_params(self.params.as_ref())
     }
+
+    /// The evaluation runs' backend parameters: [`Experiment::param_list`] with `eval.params`
+    /// over it, sorted by key.
+    pub fn eval_param_list(&self) -> Vec<(String, String)> {
+        let mut all: BTreeMap<String, String> = self.param_list().into_iter().collect();
+        if let Some(ev) = &self.eval {
+            all.extend(scalar_params(ev.params.as_ref()));
+        }
+        all.into_iter().collect()
+    }
+}
+
+fn scalar_params(t: Option<&Spanned<toml::Table>>) -> Vec<(String, String)> {
+    t.map(|t| {
+        t.get_ref()
+            .iter()
+            .filter_map(|(k, v)| scalar_text(v).map(|s| (k.clone(), s)))
+            .collect()
+    })
+    .unwrap_or_default()
 }
 
 impl Suite {
@@ -378,8 +438,33 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
         )
     })?;
     let spec = env.spec().clone();
-    let n_agents = env.n_agents();
+    let mut n_agents = env.n_agents();
+    let declared_space = env.character_space();
     drop(env);
+    // The evaluated societies' environment, where `eval.params` changes it.
+    if let Some(p) = e.eval.as_ref().and_then(|ev| ev.params.as_ref()) {
+        for (k, v) in p.get_ref() {
+            if scalar_text(v).is_none() {
+                return Err(cx.err(
+                    p.span(),
+                    &format!("eval.params.{k}"),
+                    "allowed: a string, number or boolean",
+                ));
+            }
+        }
+        let list: Vec<String> = e
+            .eval_param_list()
+            .into_iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect();
+        let env = eftb_api::parse_params(&list)
+            .map_err(|er| er.to_string())
+            .and_then(|parsed| {
+                crate::registry::make(e.env.get_ref(), &parsed).map_err(|er| er.to_string())
+            })
+            .map_err(|er| cx.err(p.span(), "eval.params", er))?;
+        n_agents = env.n_agents();
+    }
 
     if e.seeds.get_ref().is_empty() {
         return Err(cx.err(e.seeds.span(), "seeds", "give at least one training seed"));
@@ -610,6 +695,63 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
                 ));
             }
         }
+    }
+    if let Some(d) = &e.diversity {
+        if !learners.contains(job::EFT_LEARNER) {
+            return Err(cx.err(
+                d.placements.span(),
+                "diversity",
+                format!(
+                    "diversity studies the `{}` policy: add it to `learners`",
+                    job::EFT_LEARNER
+                ),
+            ));
+        }
+        positive(cx, &d.placements, "diversity.placements")?;
+        if let Some(s) = &d.steps {
+            positive(cx, s, "diversity.steps")?;
+        }
+        let text = d.characters.get_ref().text();
+        let sel = match d.characters.get_ref() {
+            DiversityCharacters::Named(n) if n.starts_with('@') => {
+                Err(crate::diversity::DiversityError::Characters(
+                    "files are not read from suite files: list the characters".into(),
+                ))
+            }
+            DiversityCharacters::Named(_) => crate::diversity::Selection::parse(&text),
+            DiversityCharacters::List(l) => Ok(crate::diversity::Selection::List(
+                l.iter()
+                    .map(|c| c.iter().map(|v| *v as f32).collect())
+                    .collect(),
+            )),
+        };
+        // The space the eft policy trains on: `train.space`, else the scenario's, else
+        // [0, 1]^K (as `eftb train`).
+        let k = spec.n_components();
+        let space = match (&e.train.space, &declared_space) {
+            (Some(sp), _) => Some(eftb_baselines::CharacterSpace::from_json(
+                &table_json(sp.get_ref()).to_string(),
+                k,
+            )),
+            (None, Some(v)) => Some(eftb_baselines::CharacterSpace::from_json(&v.to_string(), k)),
+            (None, None) => Some(eftb_baselines::CharacterSpace::new_box(
+                vec![0.0; k],
+                vec![1.0; k],
+            )),
+        };
+        let checked = sel.and_then(|sel| match space {
+            Some(Ok(space)) => sel.characters(&space, &spec.reward_components).map(|_| ()),
+            _ => Ok(()),
+        });
+        checked.map_err(|er| {
+            cx.err(
+                d.characters.span(),
+                "diversity.characters",
+                er.to_string()
+                    .trim_start_matches("--characters: ")
+                    .to_string(),
+            )
+        })?;
     }
     Ok(())
 }

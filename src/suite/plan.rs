@@ -67,6 +67,15 @@ pub enum Job {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         space: Option<String>,
     },
+    /// `eftb diversity` on the EFT policy (`[experiment.diversity]`).
+    Diversity {
+        /// `--characters` as text (a name, or a JSON list).
+        characters: String,
+        placements: u64,
+        steps: Option<u64>,
+        /// Run id of the EFT policy's training run.
+        policy: String,
+    },
 }
 
 /// One run of a suite.
@@ -92,6 +101,7 @@ impl Run {
             Job::Train { .. } => "train",
             Job::Eval { .. } => "eval",
             Job::Infer { .. } => "infer",
+            Job::Diversity { .. } => "diversity",
         }
     }
 
@@ -207,7 +217,11 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                     .train
                     .config
                     .get(algo)
-                    .map(|t| table_json(t.get_ref()).to_string());
+                    // Checked when the file was read (`job::check_config`).
+                    .map(|t| {
+                        job::config_json(algo, t.get_ref())
+                            .unwrap_or_else(|_| table_json(t.get_ref()).to_string())
+                    });
                 let per_society = algo != job::EFT_LEARNER && in_society(algo);
                 let societies: Vec<Option<u64>> = if per_society {
                     groups.iter().map(|&n| Some(n)).collect()
@@ -287,7 +301,9 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                                 baseline,
                                 society: (on_space && !is_eft).then_some(n),
                             };
-                            runs.push(base(seed, id, job, deps, seeds * (ep + observe)));
+                            let mut run = base(seed, id, job, deps, seeds * (ep + observe));
+                            run.params = e.eval_param_list();
+                            runs.push(run);
                         }
                     }
                 }
@@ -316,6 +332,25 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                         }
                     }
                 }
+            }
+        }
+        if let Some(d) = &e.diversity {
+            let steps = d.steps.as_ref().map(|s| *s.get_ref());
+            let placements = *d.placements.get_ref();
+            // About 81 + 4 episodes per placement (9 characters), for the estimate.
+            let cost = placements * steps.unwrap_or(hz).min(hz) * 85;
+            for &seed in e.seeds.get_ref() {
+                let job = Job::Diversity {
+                    characters: d.characters.get_ref().text(),
+                    placements,
+                    steps,
+                    policy: eft_id(seed),
+                };
+                let id = format!("{exp}.diversity.s{seed}");
+                // In the evaluated societies (`eval.params`), as the eval runs.
+                let mut run = base(seed, id, job, vec![eft_id(seed)], cost);
+                run.params = e.eval_param_list();
+                runs.push(run);
             }
         }
     }
