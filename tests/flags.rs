@@ -265,6 +265,7 @@ steps = 5
             ("eval", "likelihood") => ok(&["--likelihood", "eiv", "--noise", "0.05"]),
             ("infer", "discrete_weight") => ok(&["--discrete-weight", "0"]),
             ("infer", "restarts") | ("eval", "restarts") => ok(&["--restarts", "2"]),
+            ("infer", "converge_l1") => ok(&["--converge-l1", "0.01"]),
             // A union searched (two starts, one per box) beyond the training space.
             ("infer", "space") => ok(&[
                 "--space",
@@ -294,6 +295,7 @@ steps = 5
             ("suite run", "no_report") => ok(&["--no-report", "--jobs", "1"]),
             ("report", "out") => ok(&["--out", &self.p("report")]),
             ("report", "format") => ok(&["--format", "marl-eval"]),
+            ("report", "converge_l1") => ok(&["--converge-l1", "0.05"]),
             _ => None,
         }
     }

@@ -266,6 +266,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             restarts: 1,
             space: space.clone(),
             likelihood: likelihood.clone().unwrap_or_else(|| "default".into()),
+            converge_l1: crate::report::CONVERGE_L1,
         }),
         Job::Diversity {
             characters,
