@@ -208,6 +208,19 @@ steps = 5
                 &self.p("merged"),
             ]),
             "report" => s(&["report", &self.p("suite")]),
+            "diversity" => s(&[
+                "diversity",
+                "--checkpoint",
+                &self.ck("eft"),
+                "--env",
+                "toy/line",
+                "--placements",
+                "2",
+                "--steps",
+                "5",
+                "--out",
+                &self.p("diversity"),
+            ]),
             other => panic!("no base invocation for `eftb {other}`: add one to tests/flags.rs"),
         };
         v
@@ -269,7 +282,12 @@ steps = 5
                 "--space",
                 r#"{"kind":"union","boxes":[{"low":[0,0],"high":[0.4,2]},{"low":[0.6,0],"high":[1.2,2]}]}"#,
             ]),
-            ("eval", "steps") | ("render", "steps") => ok(&["--steps", "4"]),
+            ("eval", "steps") | ("render", "steps") | ("diversity", "steps") => {
+                ok(&["--steps", "4"])
+            }
+            ("diversity", "characters") => ok(&["--characters", "[[0.2, 0.4], [0.8, 0.9]]"]),
+            ("diversity", "placements") => ok(&["--placements", "3"]),
+            ("diversity", "seed") => ok(&["--seed", "7"]),
             ("eval", "groups") => ok(&["--groups", "1"]),
             ("eval", "thinkers") => ok(&["--thinkers", "all"]),
             ("eval", "observe_steps") => ok(&["--observe-steps", "5"]),

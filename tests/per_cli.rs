@@ -105,6 +105,8 @@ fn per_exponents_outside_the_unit_interval_are_refused_and_nothing_is_written() 
             "eft",
             "--episodes",
             "1",
+            "--seed",
+            "0",
             "--config",
             "replay=ranked",
             "--out",
@@ -261,7 +263,8 @@ fn the_preset_file_and_the_named_preset_are_the_same_run() {
             "for eft, td3",
         ),
         ("eft", "toy/line", "preset=nope", "known: eftm-td3"),
-        ("eft", "toy/line", "@Cargo.toml", "Cargo.toml"),
+        // A TOML file that is no learner configuration: its first unknown key is named.
+        ("eft", "toy/line", "@Cargo.toml", "config `bench`"),
     ] {
         let c = tmp("refused");
         let r = eftb(
@@ -273,6 +276,8 @@ fn the_preset_file_and_the_named_preset_are_the_same_run() {
                 algo,
                 "--episodes",
                 "1",
+                "--seed",
+                "0",
                 "--config",
                 cfg,
                 "--out",

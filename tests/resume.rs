@@ -227,7 +227,13 @@ fn a_prioritized_run_extends_to_the_longer_run_bit_for_bit() {
     let at = u.iter().position(|a| a == "replay=prioritized").unwrap();
     u[at] = "replay=uniform".into();
     run_vec(&u);
-    let size = |d: &Path| std::fs::metadata(d.join("train_state.bin")).unwrap().len();
+    // The learner's part of the file: all of it but the JSON header, whose train.csv rows (the
+    // losses as text) differ in length from run to run.
+    let size = |d: &Path| {
+        let header = eftb::train_state::open(d).unwrap().header;
+        let json = serde_json::to_vec(&header).unwrap().len() as u64;
+        std::fs::metadata(d.join("train_state.bin")).unwrap().len() - json
+    };
     assert_eq!(size(&long), size(&uniform) + 8 * (3 + 300));
     for d in [&long, &short, &uniform] {
         let _ = std::fs::remove_dir_all(d);

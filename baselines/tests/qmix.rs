@@ -580,7 +580,8 @@ fn prioritized_replay_trains_over_episodes_and_transitions() {
                 batch_size: 4,
                 update_interval: 5,
                 buffer_episodes: 6,
-                buffer_transitions: 90,
+                // Holds 4 episodes of 25 steps (the batch) but not 5: it wraps.
+                buffer_transitions: 120,
                 ..QmixConfig::for_mixer(mixer)
             };
             let mut l = Qmix::build(env.spec(), Characters::Default, cfg, 5).unwrap();
@@ -593,7 +594,7 @@ fn prioritized_replay_trains_over_episodes_and_transitions() {
             assert!(!losses.is_empty(), "{mixer:?} {unit:?}: no update");
             l.policy.teams[0].net.params.clone()
         };
-        // The FIFO wraps (6 episodes, 90 transitions) and stays drawable; same seed, same bits.
+        // The FIFO wraps (6 episodes, 120 transitions) and stays drawable; same seed, same bits.
         let per = run(ReplayKind::Prioritized);
         assert_eq!(per, run(ReplayKind::Prioritized), "{mixer:?} {unit:?}");
         assert_ne!(per, run(ReplayKind::Uniform), "{mixer:?} {unit:?}");
