@@ -70,9 +70,10 @@ pub struct Trace {
     pub last: Vec<f64>,
     /// `(iteration, l1)`.
     pub l1: Vec<(u64, f64)>,
-    /// The box inference searched, `(low, high)` (`infer.space`, else the training run's
-    /// space); `None` when it is not one box (a union, a finite set) or not recorded.
-    pub space: Option<(Vec<f64>, Vec<f64>)>,
+    /// The boxes of the space inference searched, `(low, high)` each (`infer.space`, else the
+    /// training run's space): one for a box, several for a union of boxes; empty for a finite
+    /// set or when not recorded (no chance baseline then).
+    pub boxes: Vec<(Vec<f64>, Vec<f64>)>,
 }
 
 impl Trace {
@@ -82,57 +83,78 @@ impl Trace {
         accuracy_of(&self.truth, &self.last)
     }
 
-    /// The centre of the searched box (the guess that knows nothing), if the space is a box.
-    pub fn centre(&self) -> Option<Vec<f64>> {
-        let (lo, hi) = self.space.as_ref()?;
-        Some(lo.iter().zip(hi).map(|(a, b)| (a + b) / 2.0).collect())
+    /// The centres of the searched boxes (the guesses that know nothing).
+    pub fn centres(&self) -> Vec<Vec<f64>> {
+        self.boxes
+            .iter()
+            .map(|(lo, hi)| lo.iter().zip(hi).map(|(a, b)| (a + b) / 2.0).collect())
+            .collect()
+    }
+
+    /// The mean of `f` over the searched boxes (each box with probability 1 / their number: a
+    /// union's boxes are the authors' equally likely draws, e.g. v* in driving/ring-eftm);
+    /// `None` without a recorded box.
+    fn over_boxes(&self, f: impl Fn(&[f64], &[f64]) -> f64) -> Option<f64> {
+        (!self.boxes.is_empty()).then(|| {
+            self.boxes.iter().map(|(lo, hi)| f(lo, hi)).sum::<f64>() / self.boxes.len() as f64
+        })
     }
 
     /// Chance baseline: the accuracy of always answering the box centre, with the definition
-    /// of [`Trace::accuracy`], on this trace's true character.
+    /// of [`Trace::accuracy`], on this trace's true character; for a union of boxes, the
+    /// centre of a box drawn uniformly, in expectation.
     pub fn centre_accuracy(&self) -> Option<f64> {
-        let c = self.centre()?;
-        Some(accuracy_of(&self.truth, &c))
+        let cs = self.centres();
+        (!cs.is_empty())
+            .then(|| cs.iter().map(|c| accuracy_of(&self.truth, c)).sum::<f64>() / cs.len() as f64)
     }
 
     /// Chance baseline: the expected accuracy of a guess drawn uniformly from the box, exactly:
     /// per component `E|U - c| = ((c - a)^2 + (b - c)^2) / (2 (b - a))` for `c` in `[a, b]`
     /// (`|(a + b) / 2 - c|` outside it), relative to `|c|` as [`Trace::accuracy`] does;
-    /// accuracy is linear in the errors, so its expectation is that of the errors.
+    /// accuracy is linear in the errors, so its expectation is that of the errors. For a union
+    /// of boxes: a box drawn uniformly, then a uniform guess in it.
     pub fn uniform_accuracy(&self) -> Option<f64> {
-        let (lo, hi) = self.space.as_ref()?;
-        let errs: Vec<f64> = self
-            .truth
-            .iter()
-            .zip(lo.iter().zip(hi))
-            .map(|(c, (a, b))| {
-                let e = expected_abs_uniform(*a, *b, *c);
-                if *c == 0.0 {
-                    e
-                } else {
-                    e / c.abs()
-                }
-            })
-            .collect();
-        Some(100.0 * (1.0 - stats::mean(&errs)))
+        self.over_boxes(|lo, hi| {
+            let errs: Vec<f64> = self
+                .truth
+                .iter()
+                .zip(lo.iter().zip(hi))
+                .map(|(c, (a, b))| {
+                    let e = expected_abs_uniform(*a, *b, *c);
+                    if *c == 0.0 {
+                        e
+                    } else {
+                        e / c.abs()
+                    }
+                })
+                .collect();
+            100.0 * (1.0 - stats::mean(&errs))
+        })
     }
 
-    /// Chance baseline in L1: the L1 distance of the box centre to the true character.
+    /// Chance baseline in L1: the L1 distance of the box centre to the true character (for a
+    /// union, of a box drawn uniformly, in expectation).
     pub fn centre_l1(&self) -> Option<f64> {
-        let c = self.centre()?;
-        Some(self.truth.iter().zip(&c).map(|(t, g)| (t - g).abs()).sum())
+        self.over_boxes(|lo, hi| {
+            self.truth
+                .iter()
+                .zip(lo.iter().zip(hi))
+                .map(|(t, (a, b))| (t - (a + b) / 2.0).abs())
+                .sum()
+        })
     }
 
-    /// Chance baseline in L1: the expected L1 distance of a uniform guess in the box (exact).
+    /// Chance baseline in L1: the expected L1 distance of a uniform guess in the box (exact; for
+    /// a union, a box drawn uniformly).
     pub fn uniform_l1(&self) -> Option<f64> {
-        let (lo, hi) = self.space.as_ref()?;
-        Some(
+        self.over_boxes(|lo, hi| {
             self.truth
                 .iter()
                 .zip(lo.iter().zip(hi))
                 .map(|(c, (a, b))| expected_abs_uniform(*a, *b, *c))
-                .sum(),
-        )
+                .sum()
+        })
     }
 }
 
@@ -174,6 +196,27 @@ pub fn box_of(space_json: &str) -> Option<(Vec<f64>, Vec<f64>)> {
     if v.get("kind")?.as_str()? != "box" {
         return None;
     }
+    bounds_of(&v)
+}
+
+/// The boxes of a character-space JSON text: one for a box, each of a union's (`{"kind":
+/// "union", "boxes": [{"low": .., "high": ..}, ..]}`); empty for any other space.
+pub fn boxes_of(space_json: &str) -> Vec<(Vec<f64>, Vec<f64>)> {
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(space_json) else {
+        return Vec::new();
+    };
+    match v.get("kind").and_then(|k| k.as_str()) {
+        Some("box") => bounds_of(&v).into_iter().collect(),
+        Some("union") => v
+            .get("boxes")
+            .and_then(|b| b.as_array())
+            .and_then(|bs| bs.iter().map(bounds_of).collect::<Option<Vec<_>>>())
+            .unwrap_or_default(),
+        _ => Vec::new(),
+    }
+}
+
+fn bounds_of(v: &serde_json::Value) -> Option<(Vec<f64>, Vec<f64>)> {
     let nums = |k: &str| -> Option<Vec<f64>> {
         v.get(k)?.as_array()?.iter().map(|x| x.as_f64()).collect()
     };
@@ -365,11 +408,14 @@ pub fn load(dir: &Path) -> Result<Data> {
                 ..
             } => {
                 let searched = match space {
-                    Some(s) => box_of(s),
-                    None => by_id.get(policy.as_str()).and_then(|r| match &r.job {
-                        Job::Train { space: Some(s), .. } => box_of(s),
-                        _ => None,
-                    }),
+                    Some(s) => boxes_of(s),
+                    None => by_id
+                        .get(policy.as_str())
+                        .map(|r| match &r.job {
+                            Job::Train { space: Some(s), .. } => boxes_of(s),
+                            _ => Vec::new(),
+                        })
+                        .unwrap_or_default(),
                 };
                 let p = rd.join("infer.csv");
                 let (h, rows) = read_csv(&p)?;
@@ -392,7 +438,7 @@ pub fn load(dir: &Path) -> Result<Data> {
                     truth: character.clone(),
                     last,
                     l1,
-                    space: searched,
+                    boxes: searched,
                 });
             }
             Job::Diversity { .. } => data.diversity.push(load_diversity(&rd, run)?),
@@ -2262,7 +2308,8 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
             let intro = "Inference accuracy, 100 (1 - mean_k |c_hat_k - c_k| / |c_k|) at the \
                          largest T, with two chance baselines on the same true characters: \
                          always answering the centre of the searched box, and the expected \
-                         accuracy of a guess drawn uniformly from the box (exact, not sampled); \
+                         accuracy of a guess drawn uniformly from the box (exact, not sampled; \
+                         for a union of boxes, of a box drawn uniformly, each equally likely); \
                          the accuracy with the training seed as the unit (each seed's mean over \
                          its characters, then mean ± 95% over the seeds; `–` with one seed); \
                          and the proposed method's return (`noise.csv`):";
@@ -2414,7 +2461,7 @@ mod tests {
             truth: vec![1.0],
             last: vec![guess],
             l1: vec![],
-            space: None,
+            boxes: Vec::new(),
         };
         let d = Data {
             traces: vec![trace(0, 1.0), trace(0, 1.1), trace(0, 0.8), trace(1, 1.5)],
@@ -2443,6 +2490,43 @@ mod tests {
 
     /// The 10 held-out characters of `suites/driving.toml` in the authors' box: always
     /// answering the centre scores 70.6 %, a uniform guess 62.0 % (issue 23).
+    #[test]
+    fn chance_baselines_of_a_union_average_its_boxes() {
+        let json = r#"{"kind":"union","boxes":[{"low":[1.5,0.0,0.1],"high":[2.1,0.0,0.5]},{"low":[0.0,1.5,0.1],"high":[0.0,2.1,0.5]}]}"#;
+        let boxes = boxes_of(json);
+        assert_eq!(boxes.len(), 2);
+        assert_eq!(boxes[1], (vec![0.0, 1.5, 0.1], vec![0.0, 2.1, 0.5]));
+        assert!(boxes_of(r#"{"kind":"finite","points":[[0.1]]}"#).is_empty());
+        let truth = vec![0.0, 1.8, 0.3];
+        let t = |boxes: Vec<(Vec<f64>, Vec<f64>)>| Trace {
+            experiment: "e".into(),
+            steps: 10,
+            noise: 0.0,
+            seed: 0,
+            character: 0,
+            truth: truth.clone(),
+            last: truth.clone(),
+            l1: vec![],
+            boxes,
+        };
+        let union = t(boxes.clone());
+        let (a, b) = (t(vec![boxes[0].clone()]), t(vec![boxes[1].clone()]));
+        for f in [
+            Trace::centre_accuracy as fn(&Trace) -> Option<f64>,
+            Trace::uniform_accuracy,
+            Trace::centre_l1,
+            Trace::uniform_l1,
+        ] {
+            let (u, x, y) = (f(&union).unwrap(), f(&a).unwrap(), f(&b).unwrap());
+            assert!((u - (x + y) / 2.0).abs() < 1e-12, "{u} {x} {y}");
+        }
+        // The right box's centre is the truth here: accuracy 100, L1 0; the other box's centre
+        // [1.8, 0, 0.3] misses c_1 by 1.8 (absolute, the truth is 0) and c_2 by 1.8 / 1.8.
+        assert_eq!(b.centre_accuracy(), Some(100.0));
+        assert!((a.centre_accuracy().unwrap() - 100.0 * (1.0 - (1.8 + 1.0) / 3.0)).abs() < 1e-9);
+        assert!((union.centre_l1().unwrap() - 1.8).abs() < 1e-12);
+    }
+
     #[test]
     fn chance_baselines_of_the_driving_characters() {
         let chars = [
@@ -2474,7 +2558,7 @@ mod tests {
                 truth: c.to_vec(),
                 last: c.to_vec(),
                 l1: vec![],
-                space: space.clone(),
+                boxes: space.clone().into_iter().collect(),
             })
             .collect();
         let centre = mean_where_all(&traces, |t| t.centre_accuracy()).unwrap();
@@ -2520,7 +2604,7 @@ mod tests {
             truth: vec![0.5],
             last: vec![0.5],
             l1,
-            space: None,
+            boxes: Vec::new(),
         };
         d.traces = vec![
             trace(vec![(0, 0.3), (1, 0.04), (2, 4e-4)]),
