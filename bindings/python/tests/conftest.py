@@ -17,6 +17,7 @@ ENV_CASES = [
     ("driving/ring", {"horizon": 40, "warmup_steps": 0}),
     ("driving/ring-humans", {"horizon": 40, "warmup_steps": 0}),
     ("driving/ring-single", {"horizon": 40, "warmup_steps": 0}),
+    ("driving/ring-eftm", {"horizon": 40, "warmup_steps": 0}),
 ]
 
 
