@@ -1,34 +1,11 @@
 //! `driving/ring-eftm`, the authors' code as a scenario (issue 23, item 1): its spec, its
 //! character space, and each reward component against a hand computation.
 
-use eftb_api::{Action, Env, Params};
-use eftb_driving::{build, builtin, DrivingEnv};
+mod common;
+use common::{act, params, place};
 
-fn params(pairs: &[(&str, &str)]) -> Params {
-    pairs
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect()
-}
-
-/// Put vehicles where a test wants them: `(lane, position, speed)` per vehicle.
-fn place(env: &mut DrivingEnv, at: &[(usize, f64, f64)]) {
-    env.reset(0).unwrap();
-    let mut s = env.state();
-    let vs = s["world"]["vehicles"].as_array_mut().unwrap();
-    assert_eq!(vs.len(), at.len());
-    for (v, &(lane, pos, speed)) in vs.iter_mut().zip(at) {
-        v["lane"] = lane.into();
-        v["lateral"] = (lane as f64).into();
-        v["position"] = pos.into();
-        v["speed"] = speed.into();
-    }
-    env.set_state(&s).unwrap();
-}
-
-fn act(accel: f32, lc: i32) -> Action {
-    Action::new(vec![accel], Some(lc))
-}
+use eftb_api::{Env, Params};
+use eftb_driving::{build, builtin};
 
 #[test]
 fn the_scenario_is_the_authors_setting() {

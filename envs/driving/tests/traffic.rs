@@ -1,19 +1,15 @@
 //! The driving world checked against known traffic results and the contract (issue 3, (a)-(e)).
 
+mod common;
+use common::{act, params, place};
+
 use eftb_api::conformance::{check_all, random_actions, CheckRng};
-use eftb_api::{Action, Env, Params};
+use eftb_api::Env;
 use eftb_driving::models::Idm;
 use eftb_driving::observation::{find_neighbours, SAME};
 use eftb_driving::physics::boxes_intersect;
 use eftb_driving::world::signed_wrap;
-use eftb_driving::{build, builtin, DrivingEnv, ScenarioConfig, World};
-
-fn params(pairs: &[(&str, &str)]) -> Params {
-    pairs
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect()
-}
+use eftb_driving::{build, builtin, ScenarioConfig, World};
 
 fn speeds(w: &World) -> Vec<f64> {
     w.vehicles().iter().map(|v| v.speed).collect()
@@ -217,25 +213,6 @@ fn without_the_safety_layer_random_driving_crashes() {
     assert!(env.status(0).terminated, "no crash in {steps} steps");
     assert!(env.vehicles().iter().any(|v| v.collided));
     assert!(!overlapping_pairs(env.world().unwrap()).is_empty());
-}
-
-/// Put vehicles where a test wants them: `(lane, position, speed)` per vehicle.
-fn place(env: &mut DrivingEnv, at: &[(usize, f64, f64)]) {
-    env.reset(0).unwrap();
-    let mut s = env.state();
-    let vs = s["world"]["vehicles"].as_array_mut().unwrap();
-    assert_eq!(vs.len(), at.len());
-    for (v, &(lane, pos, speed)) in vs.iter_mut().zip(at) {
-        v["lane"] = lane.into();
-        v["lateral"] = (lane as f64).into();
-        v["position"] = pos.into();
-        v["speed"] = speed.into();
-    }
-    env.set_state(&s).unwrap();
-}
-
-fn act(accel: f32, lc: i32) -> Action {
-    Action::new(vec![accel], Some(lc))
 }
 
 /// (d) A lane change into an occupied gap is refused and costs r_fail; so is one off the road;

@@ -1,34 +1,11 @@
 //! The driving world's centralised-training views (global state, episode metrics) and its
 //! capabilities (render, trace), checked against hand counts.
 
-use eftb_api::{Action, Env, Params};
-use eftb_driving::{build, DrivingEnv};
+mod common;
+use common::{act, params, place};
 
-fn params(pairs: &[(&str, &str)]) -> Params {
-    pairs
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect()
-}
-
-/// Reset, then put the vehicles at `(lane, position, speed)`.
-fn place(env: &mut DrivingEnv, at: &[(usize, f64, f64)]) {
-    env.reset(0).unwrap();
-    let mut s = env.state();
-    let vs = s["world"]["vehicles"].as_array_mut().unwrap();
-    assert_eq!(vs.len(), at.len());
-    for (v, &(lane, pos, speed)) in vs.iter_mut().zip(at) {
-        v["lane"] = lane.into();
-        v["lateral"] = (lane as f64).into();
-        v["position"] = pos.into();
-        v["speed"] = speed.into();
-    }
-    env.set_state(&s).unwrap();
-}
-
-fn act(accel: f32, lc: i32) -> Action {
-    Action::new(vec![accel], Some(lc))
-}
+use eftb_api::Env;
+use eftb_driving::build;
 
 /// The centralised-training views: the compact global state (4 values per vehicle) and the
 /// episode metrics, checked against hand counts.
