@@ -271,14 +271,7 @@ impl CharacterModel for Td3Policy {
         sigma: f32,
         discrete_weight: f32,
     ) -> Result<Box<dyn Likelihood + 'a>, String> {
-        if agent >= self.team_of.len() {
-            return Err(format!(
-                "agent {agent}: the policy acts for agents 0..{}",
-                self.team_of.len()
-            ));
-        }
-        Ok(Box::new(ActorLikelihood::new(
-            self.actor_of(agent),
+        Ok(Box::new(self.actor_likelihood(
             agent,
             traj,
             sigma,
@@ -294,16 +287,30 @@ impl CharacterModel for Td3Policy {
         discrete_weight: f32,
         obs_noise: f32,
     ) -> Result<Box<dyn Likelihood + 'a>, String> {
+        Ok(Box::new(
+            self.actor_likelihood(agent, traj, sigma, discrete_weight)?
+                .with_obs_noise(obs_noise)?,
+        ))
+    }
+}
+
+impl Td3Policy {
+    /// The plain likelihood of `agent`'s trajectory under its team's actor, refusing an agent the
+    /// policy does not act for.
+    fn actor_likelihood<'a>(
+        &'a self,
+        agent: usize,
+        traj: &'a Trajectory,
+        sigma: f32,
+        discrete_weight: f32,
+    ) -> Result<ActorLikelihood<'a>, String> {
         if agent >= self.team_of.len() {
             return Err(format!(
                 "agent {agent}: the policy acts for agents 0..{}",
                 self.team_of.len()
             ));
         }
-        Ok(Box::new(
-            ActorLikelihood::new(self.actor_of(agent), agent, traj, sigma, discrete_weight)?
-                .with_obs_noise(obs_noise)?,
-        ))
+        ActorLikelihood::new(self.actor_of(agent), agent, traj, sigma, discrete_weight)
     }
 }
 
