@@ -482,6 +482,106 @@ fn same_results_for_any_jobs_resume_and_changed_suites() {
     assert_eq!(run["absolute_metrics"]["return"], run["step_0"]["return"]);
 }
 
+/// A changed training key reruns every run made from that training run (issue 24): with
+/// `--force` the folder ends byte for byte as a fresh folder of the changed suite; `done.json`
+/// records the inputs' fingerprints; the report refuses a folder where a result was made from
+/// another checkpoint than the one it holds, and says which runs it could not check.
+#[test]
+fn a_changed_training_run_reruns_everything_made_from_it() {
+    let s = parse(TOY).unwrap();
+    let dir = fresh("upstream");
+    run_suite(&s, &dir, &opts(2)).unwrap();
+    let changed = parse(&TOY.replace("episodes = 4", "episodes = 6")).unwrap();
+    let e = format!("{:#}", run_suite(&changed, &dir, &opts(2)).unwrap_err());
+    for id in [
+        "line.train.eft.s0 (changed)",
+        "line.train.td3.n1.s1 (changed)",
+        "line.eval.fce.n1.s0 (input changed)",
+        "32 runs differ",
+    ] {
+        assert!(e.contains(id), "{id} in {e}");
+    }
+    let forced = run_suite(
+        &changed,
+        &dir,
+        &Options {
+            force: true,
+            ..opts(2)
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        (forced.ran, forced.skipped),
+        (expand(&changed).len(), 0),
+        "every run depends on a training run"
+    );
+    let clean = fresh("upstream-clean");
+    run_suite(&changed, &clean, &opts(1)).unwrap();
+    assert_eq!(result_files(&dir), result_files(&clean));
+
+    // done.json names the inputs with their fingerprints, as the inputs' records have them.
+    let done = |d: &Path, id: &str| -> serde_json::Value {
+        serde_json::from_str(
+            &std::fs::read_to_string(d.join("runs").join(id).join("done.json")).unwrap(),
+        )
+        .unwrap()
+    };
+    let ev = done(&dir, "line.eval.fce.n1.s0");
+    assert_eq!(
+        ev["inputs"]["line.train.eft.s0"],
+        done(&dir, "line.train.eft.s0")["fingerprint"]
+    );
+    assert!(done(&dir, "line.train.eft.s0").get("inputs").is_none());
+
+    // An evaluation of the old checkpoint put back beside the new one: the report refuses it.
+    let stale = dir.join("stale");
+    let old = std::fs::read_dir(&stale)
+        .unwrap()
+        .flatten()
+        .find(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with("line.eval.fce.n1.s0-")
+        })
+        .unwrap()
+        .path();
+    let here = dir.join("runs/line.eval.fce.n1.s0");
+    std::fs::remove_dir_all(&here).unwrap();
+    std::fs::rename(&old, &here).unwrap();
+    let e = format!("{:#}", eftb::report::load(&dir).unwrap_err());
+    assert!(
+        e.contains("line.eval.fce.n1.s0 (made from line.train.eft.s0 at")
+            && e.contains("eftb suite run"),
+        "{e}"
+    );
+    // ... and the next run redoes it, byte for byte.
+    let again = run_suite(&changed, &dir, &opts(2)).unwrap();
+    assert_eq!(again.ran, 1);
+    assert_eq!(result_files(&dir), result_files(&clean));
+
+    // A record from before inputs were kept: read, and said; the next run redoes it.
+    let p = clean.join("runs/line.eval.fce.n1.s0/done.json");
+    let mut v = done(&clean, "line.eval.fce.n1.s0");
+    let own = expand(&changed)
+        .into_iter()
+        .find(|r| r.id == "line.eval.fce.n1.s0")
+        .unwrap()
+        .fingerprint();
+    v.as_object_mut().unwrap().remove("inputs");
+    v["fingerprint"] = serde_json::Value::String(own);
+    std::fs::write(&p, serde_json::to_string(&v).unwrap()).unwrap();
+    let data = eftb::report::load(&clean).unwrap();
+    assert_eq!((data.done, data.legacy), (expand(&changed).len(), 1));
+    let rep = eftb::report::build_with(&clean, &clean.join("report"), true).unwrap();
+    let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    assert!(
+        md.contains("1 finished run(s) were recorded before"),
+        "{md}"
+    );
+    assert_eq!(run_suite(&changed, &clean, &opts(1)).unwrap().ran, 1);
+    assert_eq!(eftb::report::load(&clean).unwrap().legacy, 0);
+}
+
 fn read_rows(p: &Path) -> Vec<BTreeMap<String, String>> {
     let mut r = csv::Reader::from_path(p).unwrap();
     let h: Vec<String> = r.headers().unwrap().iter().map(str::to_string).collect();
@@ -639,9 +739,10 @@ fn kill_9_mid_suite_then_resume() {
     // staging folders, which never count.
     let s = Suite::load(&file).unwrap();
     let runs = expand(&s);
+    let fps = eftb::suite::plan::fingerprints(&runs);
     for id in &at_kill {
         let run = runs.iter().find(|r| &r.id == id).unwrap();
-        let (state, _, _) = eftb::suite::runner::state_on_disk(&dir, run);
+        let (state, _, _) = eftb::suite::runner::state_on_disk(&dir, run, &fps);
         assert_eq!(state, State::Done, "{id}");
     }
     let kept: BTreeMap<String, Vec<u8>> = at_kill

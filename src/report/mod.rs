@@ -18,7 +18,7 @@ use anyhow::{Context, Result};
 use crate::io::{write_atomic, write_csv_atomic};
 use crate::stats;
 use crate::suite::plan::{Job, Run};
-use crate::suite::runner::{load_plan, runs_dir, state_on_disk, State};
+use crate::suite::runner::{check_records, load_plan, runs_dir, state_on_disk, State};
 use svg::{esc, Pt, Series};
 
 /// Bootstrap resamples of the aggregate intervals.
@@ -247,6 +247,11 @@ pub struct Data {
     pub suite: String,
     pub runs: Vec<Run>,
     pub done: usize,
+    /// Finished runs whose record predates the recording of inputs
+    /// ([`crate::suite::runner::Records::legacy`]); counted in `done`.
+    pub legacy: usize,
+    /// Runs with a record of another configuration or other inputs than the plan's, left out.
+    pub outdated: usize,
     pub scores: Vec<Score>,
     pub curves: Vec<Curve>,
     pub traces: Vec<Trace>,
@@ -283,14 +288,42 @@ fn num(s: &str, path: &Path) -> Result<f64> {
         .with_context(|| format!("{}: `{s}` is not a number", path.display()))
 }
 
-/// Read the finished runs of `dir`.
+/// Read the finished runs of `dir`. Refused: a folder where a run's record names an input
+/// (the checkpoint it evaluated) that the input's own record no longer has. Runs outdated by a
+/// changed configuration are left out and counted; runs recorded before inputs were recorded
+/// are read and counted as such.
 pub fn load(dir: &Path) -> Result<Data> {
     let plan = load_plan(dir)?
         .with_context(|| format!("{}: no plan.json (not a suite folder)", dir.display()))?;
+    let records = check_records(dir, &plan.runs);
+    if !records.disagree.is_empty() {
+        let shown: Vec<&str> = records
+            .disagree
+            .iter()
+            .take(5)
+            .map(String::as_str)
+            .collect();
+        anyhow::bail!(
+            "{}: {} run(s) were made from another version of their inputs than the folder \
+             holds: {}{}; run `eftb suite run` on the folder to redo them",
+            dir.display(),
+            records.disagree.len(),
+            shown.join(", "),
+            if records.disagree.len() > shown.len() {
+                ", ..."
+            } else {
+                ""
+            }
+        );
+    }
+    let fps = crate::suite::plan::fingerprints(&plan.runs);
+    let legacy: BTreeSet<&str> = records.legacy.iter().map(String::as_str).collect();
     let suite_text = std::fs::read_to_string(dir.join("suite.toml")).ok();
     let mut data = Data {
         suite: plan.suite.clone(),
         runs: plan.runs.clone(),
+        legacy: records.legacy.len(),
+        outdated: records.outdated.len(),
         dirs: vec![dir.to_path_buf()],
         ..Data::default()
     };
@@ -322,7 +355,7 @@ pub fn load(dir: &Path) -> Result<Data> {
             .map_or(0, |r| r.cost)
     };
     for run in &plan.runs {
-        if state_on_disk(dir, run).0 != State::Done {
+        if state_on_disk(dir, run, &fps).0 != State::Done && !legacy.contains(run.id.as_str()) {
             continue;
         }
         data.done += 1;
@@ -447,6 +480,28 @@ pub fn load(dir: &Path) -> Result<Data> {
     Ok(data)
 }
 
+/// What the header says of runs left out as outdated and of runs whose inputs could not be
+/// checked, if any.
+fn records_note(data: &Data) -> Option<String> {
+    let mut parts = Vec::new();
+    if data.outdated > 0 {
+        parts.push(format!(
+            "{} run(s) are left out as outdated: their configuration or an input (a training run \
+             they evaluate) changed since they ran; `eftb suite run` redoes them.",
+            data.outdated
+        ));
+    }
+    if data.legacy > 0 {
+        parts.push(format!(
+            "{} finished run(s) were recorded before eftb kept their inputs' fingerprints: their \
+             own configuration is the plan's, but that they were made from the training runs \
+             in this folder cannot be checked; `eftb suite run` redoes them with the record.",
+            data.legacy
+        ));
+    }
+    (!parts.is_empty()).then(|| parts.join(" "))
+}
+
 /// Read the finished runs of several suite folders as one (e.g. one folder per training seed):
 /// their runs, scores, curves and traces side by side. Refused: a run id in two folders (join
 /// shards of one suite with `eftb suite merge` instead), or one experiment with two reference
@@ -481,6 +536,8 @@ pub fn load_many(dirs: &[&Path]) -> Result<Data> {
         acc.suite = format!("{} + {}", acc.suite, data.suite);
         acc.runs.extend(data.runs);
         acc.done += data.done;
+        acc.legacy += data.legacy;
+        acc.outdated += data.outdated;
         acc.scores.extend(data.scores);
         acc.curves.extend(data.curves);
         acc.traces.extend(data.traces);
@@ -1947,6 +2004,10 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
         data.runs.len(),
         runs_dirs
     );
+    let records = records_note(&data);
+    if let Some(n) = &records {
+        let _ = writeln!(md, "{n}\n");
+    }
     let _ = write!(
         html,
         "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>Suite {}</title><style>\
@@ -1964,6 +2025,9 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
         data.done,
         data.runs.len()
     );
+    if let Some(n) = &records {
+        let _ = write!(html, "<p class=\"note\">{}</p>", esc(n));
+    }
     for e in &exps {
         let env = data
             .runs

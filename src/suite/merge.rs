@@ -33,21 +33,22 @@ pub fn merge(sources: &[&Path], out: &Path) -> Result<Vec<Entry>> {
         }
     }
     let plan = plan.expect("at least one source");
+    let fps = super::plan::fingerprints(&plan.runs);
     runner::check_writable(out)?;
     let dest_runs = runs_dir(out);
     std::fs::create_dir_all(&dest_runs)?;
     for run in &plan.runs {
         let dest = dest_runs.join(&run.id);
-        let already = state_on_disk(out, run).0 == State::Done;
+        let already = state_on_disk(out, run, &fps).0 == State::Done;
         for s in sources {
-            if state_on_disk(s, run).0 != State::Done {
+            if state_on_disk(s, run, &fps).0 != State::Done {
                 continue;
             }
             let src = runs_dir(s).join(&run.id);
             if src == dest {
                 continue;
             }
-            if already || state_on_disk(out, run).0 == State::Done {
+            if already || state_on_disk(out, run, &fps).0 == State::Done {
                 for f in super::job::outputs(&run.job) {
                     let a = std::fs::read(src.join(f))?;
                     let b = std::fs::read(dest.join(f))?;
@@ -92,7 +93,7 @@ pub fn merge(sources: &[&Path], out: &Path) -> Result<Vec<Entry>> {
         .runs
         .iter()
         .map(|r| {
-            let (state, wall, error) = state_on_disk(out, r);
+            let (state, wall, error) = state_on_disk(out, r, &fps);
             Entry {
                 id: r.id.clone(),
                 kind: r.kind().to_string(),

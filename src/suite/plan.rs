@@ -6,7 +6,7 @@
 //! [`job::trains_in_society`]) is trained once per n and seed, or, with `train.baselines =
 //! "space"`, once per seed on the character space and evaluated in every society.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 
 use serde::{Deserialize, Serialize};
 
@@ -138,10 +138,69 @@ impl Run {
         }
     }
 
-    /// A fingerprint of [`Self::canonical`] (FNV-1a, 64 bits, hex).
+    /// A fingerprint of [`Self::canonical`] (FNV-1a, 64 bits, hex): the run's own
+    /// configuration. What decides whether a run is finished is its chained fingerprint, this
+    /// one joined with its inputs' ([`fingerprints`]).
     pub fn fingerprint(&self) -> String {
         fnv1a(self.canonical().as_bytes())
     }
+}
+
+/// Every run's fingerprint chained with its inputs': a run without dependencies (a training
+/// run) has its own [`Run::fingerprint`]; a run that depends on others (the checkpoint it
+/// evaluates, the policy it infers with) hashes its own fingerprint with the chained
+/// fingerprints of its dependencies. A changed training key therefore changes every run
+/// downstream of it, and those runs count as not finished until they run again. A dependency
+/// that is not in `runs` counts by its id alone.
+pub fn fingerprints(runs: &[Run]) -> BTreeMap<String, String> {
+    let by_id: BTreeMap<&str, &Run> = runs.iter().map(|r| (r.id.as_str(), r)).collect();
+    let mut out: BTreeMap<String, String> = BTreeMap::new();
+    fn visit(
+        run: &Run,
+        by_id: &BTreeMap<&str, &Run>,
+        out: &mut BTreeMap<String, String>,
+        path: &mut Vec<String>,
+    ) -> String {
+        if let Some(f) = out.get(&run.id) {
+            return f.clone();
+        }
+        let own = run.fingerprint();
+        let f = if run.deps.is_empty() {
+            own
+        } else {
+            let mut text = own;
+            for d in &run.deps {
+                // The expansion has no cycles; one here would be a bug, not a user error.
+                assert!(!path.contains(d), "dependency cycle through {d}");
+                let fd = match by_id.get(d.as_str()) {
+                    Some(dep) => {
+                        path.push(run.id.clone());
+                        let f = visit(dep, by_id, out, path);
+                        path.pop();
+                        f
+                    }
+                    None => String::new(),
+                };
+                text.push_str(&format!("|{d}={fd}"));
+            }
+            fnv1a(text.as_bytes())
+        };
+        out.insert(run.id.clone(), f.clone());
+        f
+    }
+    for r in runs {
+        visit(r, &by_id, &mut out, &mut Vec::new());
+    }
+    out
+}
+
+/// The chained fingerprints of `run`'s dependencies, by id: what `done.json` records as the
+/// run's inputs.
+pub fn inputs_of(run: &Run, fingerprints: &BTreeMap<String, String>) -> BTreeMap<String, String> {
+    run.deps
+        .iter()
+        .map(|d| (d.clone(), fingerprints.get(d).cloned().unwrap_or_default()))
+        .collect()
 }
 
 pub fn fnv1a(bytes: &[u8]) -> String {

@@ -62,6 +62,11 @@ pub struct Done {
     /// finished then (`wall_s` is this last stretch's time).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub resumed_at: Option<u64>,
+    /// The chained fingerprints of the runs this one was made from (the training run whose
+    /// checkpoint it evaluates, ...), by id; empty for a run without dependencies. A record
+    /// written before eftb kept them has none ([`Records::legacy`]).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub inputs: BTreeMap<String, String>,
 }
 
 /// `runs/<id>/error.json`.
@@ -109,13 +114,32 @@ pub fn runs_dir(out: &Path) -> PathBuf {
     out.join("runs")
 }
 
-/// The state of `run` as the folder says.
-pub fn state_on_disk(out: &Path, run: &Run) -> (State, Option<f64>, Option<String>) {
+/// The chained fingerprint of `run` in `fingerprints` ([`plan::fingerprints`]).
+fn chained<'a>(run: &Run, fingerprints: &'a BTreeMap<String, String>) -> &'a str {
+    fingerprints
+        .get(&run.id)
+        .map(String::as_str)
+        .expect("every run of the plan has a fingerprint")
+}
+
+fn read_done(out: &Path, id: &str) -> Option<Done> {
+    let t = std::fs::read_to_string(runs_dir(out).join(id).join("done.json")).ok()?;
+    serde_json::from_str::<Done>(&t).ok()
+}
+
+/// The state of `run` as the folder says: finished when `done.json` has the run's chained
+/// fingerprint (its configuration and its inputs', `fingerprints` from
+/// [`plan::fingerprints`]) and every output is there.
+pub fn state_on_disk(
+    out: &Path,
+    run: &Run,
+    fingerprints: &BTreeMap<String, String>,
+) -> (State, Option<f64>, Option<String>) {
     let d = runs_dir(out).join(&run.id);
     if let Ok(t) = std::fs::read_to_string(d.join("done.json")) {
         if let Ok(done) = serde_json::from_str::<Done>(&t) {
             let complete = job::outputs(&run.job).iter().all(|f| d.join(f).is_file());
-            if done.fingerprint == run.fingerprint() && complete {
+            if done.fingerprint == chained(run, fingerprints) && complete {
                 return (State::Done, Some(done.wall_s), None);
             }
         }
@@ -128,22 +152,78 @@ pub fn state_on_disk(out: &Path, run: &Run) -> (State, Option<f64>, Option<Strin
     (State::Pending, None, None)
 }
 
-/// The runs whose configuration differs between two plans (changed, added or removed).
+/// What the records of a folder's finished runs say beside the plan ([`check_records`]).
+#[derive(Clone, Debug, Default)]
+pub struct Records {
+    /// Runs with a `done.json` of another configuration or other inputs than the plan's: they
+    /// run again at the next `eftb suite run`.
+    pub outdated: Vec<String>,
+    /// Runs with dependencies whose `done.json` predates the recording of inputs (eftb before
+    /// chained fingerprints): their own configuration matches the plan, their inputs cannot be
+    /// checked. `eftb suite run` runs them again.
+    pub legacy: Vec<String>,
+    /// `run: input` pairs where a run's record names an input fingerprint that the input's own
+    /// record no longer has: a result made from another checkpoint than the one in the folder.
+    pub disagree: Vec<String>,
+}
+
+/// Read every run's `done.json` under `out` against the plan `runs`.
+pub fn check_records(out: &Path, runs: &[Run]) -> Records {
+    let fps = plan::fingerprints(runs);
+    let mut rec = Records::default();
+    for run in runs {
+        let Some(done) = read_done(out, &run.id) else {
+            continue;
+        };
+        if done.fingerprint == chained(run, &fps) {
+            continue;
+        }
+        let d = runs_dir(out).join(&run.id);
+        let complete = job::outputs(&run.job).iter().all(|f| d.join(f).is_file());
+        if done.inputs.is_empty()
+            && !run.deps.is_empty()
+            && done.fingerprint == run.fingerprint()
+            && complete
+        {
+            rec.legacy.push(run.id.clone());
+            continue;
+        }
+        rec.outdated.push(run.id.clone());
+        for (dep, f) in &done.inputs {
+            let now = read_done(out, dep).map(|d| d.fingerprint);
+            if now.as_deref().is_some_and(|n| n != f) {
+                rec.disagree.push(format!(
+                    "{} (made from {dep} at {f}; {dep} is now {})",
+                    run.id,
+                    now.unwrap_or_default()
+                ));
+            }
+        }
+    }
+    rec
+}
+
+/// The runs whose configuration, or an input's, differs between two plans: changed, added or
+/// removed first, then those whose own configuration is the same but an input (a training run
+/// they evaluate) changed.
 pub fn plan_diff(old: &[Run], new: &[Run]) -> Vec<String> {
-    let o: BTreeMap<&str, String> = old
-        .iter()
-        .map(|r| (r.id.as_str(), r.fingerprint()))
-        .collect();
-    let n: BTreeMap<&str, String> = new
+    let o = plan::fingerprints(old);
+    let n = plan::fingerprints(new);
+    let own_old: BTreeMap<&str, String> = old
         .iter()
         .map(|r| (r.id.as_str(), r.fingerprint()))
         .collect();
     let mut out = Vec::new();
-    for (id, f) in &n {
-        match o.get(id) {
-            Some(g) if g == f => {}
-            Some(_) => out.push(format!("{id} (changed)")),
-            None => out.push(format!("{id} (added)")),
+    let mut downstream = Vec::new();
+    for r in new {
+        let id = r.id.as_str();
+        match (o.get(id), own_old.get(id)) {
+            (Some(g), _) if *g == n[id] => {}
+            (Some(_), Some(own)) if *own == r.fingerprint() => {
+                downstream.push(format!("{id} (input changed)"))
+            }
+            (Some(_), _) => out.push(format!("{id} (changed)")),
+            (None, _) => out.push(format!("{id} (added)")),
         }
     }
     for id in o.keys() {
@@ -151,6 +231,7 @@ pub fn plan_diff(old: &[Run], new: &[Run]) -> Vec<String> {
             out.push(format!("{id} (removed)"));
         }
     }
+    out.extend(downstream);
     out
 }
 
@@ -285,8 +366,9 @@ pub fn run_suite_with(
             );
         }
     }
+    let fps = plan::fingerprints(&all);
     if opts.dry_run {
-        print_dry_run(out, &runs);
+        print_dry_run(out, &runs, &fps);
         return Ok(Outcome::default());
     }
     check_writable(out)?;
@@ -310,11 +392,12 @@ pub fn run_suite_with(
         },
     )?;
     let states: Vec<(State, Option<f64>, Option<String>)> =
-        runs.iter().map(|r| state_on_disk(out, r)).collect();
-    // Under --force, a finished run whose configuration changed is moved aside, not deleted.
+        runs.iter().map(|r| state_on_disk(out, r, &fps)).collect();
+    // Under --force, a finished run whose configuration or inputs changed is moved aside, not
+    // deleted.
     for r in &runs {
         let d = rdir.join(&r.id);
-        if d.join("done.json").exists() && state_on_disk(out, r).0 != State::Done {
+        if d.join("done.json").exists() && state_on_disk(out, r, &fps).0 != State::Done {
             let stale = out.join("stale");
             std::fs::create_dir_all(&stale)?;
             let dest = stale.join(format!("{}-{}", r.id, std::process::id()));
@@ -456,7 +539,7 @@ pub fn run_suite_with(
                 let Some(i) = picked else { break };
                 let run = &runs[i];
                 let t0 = Instant::now();
-                let result = execute_one(out, run, exec);
+                let result = execute_one(out, run, &fps, exec);
                 let wall = t0.elapsed().as_secs_f64();
                 let mut s = shared.lock().expect("lock");
                 s.running -= 1;
@@ -520,9 +603,14 @@ pub fn partial_dir(out: &Path, run: &Run) -> PathBuf {
 /// run's fingerprint, or when it has no `run.json` at all: a run trained with `eftb train
 /// --checkpoint-every` and copied there by hand, which `--resume` checks against the run's
 /// flags, refusing any difference. A state of another configuration is discarded.
-fn execute_one(out: &Path, run: &Run, exec: &Executor) -> Result<()> {
+fn execute_one(
+    out: &Path,
+    run: &Run,
+    fps: &BTreeMap<String, String>,
+    exec: &Executor,
+) -> Result<()> {
     let rdir = runs_dir(out);
-    let fingerprint = run.fingerprint();
+    let fingerprint = chained(run, fps).to_string();
     let stage = if run.checkpoint_every().is_some() {
         let dir = partial_dir(out, run);
         let record = std::fs::read_to_string(dir.join("run.json"))
@@ -590,6 +678,7 @@ fn execute_one(out: &Path, run: &Run, exec: &Executor) -> Result<()> {
                 commit,
                 wall_s: t0.elapsed().as_secs_f64(),
                 resumed_at,
+                inputs: plan::inputs_of(run, fps),
             },
         )?,
         Err(e) => write_json(
@@ -611,7 +700,7 @@ fn execute_one(out: &Path, run: &Run, exec: &Executor) -> Result<()> {
     result
 }
 
-fn print_dry_run(out: &Path, runs: &[Run]) {
+fn print_dry_run(out: &Path, runs: &[Run], fps: &BTreeMap<String, String>) {
     println!(
         "{:<52} {:>6} {:>8} {:>12}  deps",
         "run", "kind", "state", "frames"
@@ -619,7 +708,7 @@ fn print_dry_run(out: &Path, runs: &[Run]) {
     let mut by_kind: BTreeMap<&str, (usize, u64)> = BTreeMap::new();
     let mut todo = (0usize, 0u64);
     for r in runs {
-        let (s, _, _) = state_on_disk(out, r);
+        let (s, _, _) = state_on_disk(out, r, fps);
         println!(
             "{:<52} {:>6} {:>8} {:>12}  {}",
             r.id,
