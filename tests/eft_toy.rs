@@ -8,7 +8,7 @@ use eftb::eft::think::{ExactImagination, Method, Society, Thinkers};
 use eftb_api::toy::LineWorld;
 use eftb_api::Env;
 use eftb_baselines::td3::{Td3, Td3Config, Td3Policy};
-use eftb_baselines::{CharacterModel, CharacterSpace, Policy, Scratch};
+use eftb_baselines::{CharacterModel, CharacterSpace, DiscreteScore, Policy, Scratch};
 
 fn space() -> CharacterSpace {
     CharacterSpace::new_box(vec![0.2, 0.0], vec![1.0, 2.0]).unwrap()
@@ -81,7 +81,14 @@ fn inference_recovers_held_out_characters() {
         assert_eq!(r.trace.len(), 500);
         let centre = [0.6, 1.0];
         let mut lik = p
-            .likelihood(1, &traj, cfg.sigma, cfg.discrete_weight)
+            .likelihood(
+                1,
+                &traj,
+                cfg.sigma,
+                DiscreteScore::Penalty {
+                    weight: cfg.discrete_weight,
+                },
+            )
             .unwrap();
         let at_truth = lik.eval(c, &mut [0.0; 2]);
         // The optimiser finds at least as good a fit as the truth.
@@ -110,7 +117,9 @@ fn inference_recovers_held_out_characters() {
 fn inference_gradient_matches_finite_differences() {
     let p = policy();
     let traj = observe(&[0.5, 0.8], 100, 0.0, 9);
-    let mut lik = p.likelihood(1, &traj, 0.4, 0.0).unwrap();
+    let mut lik = p
+        .likelihood(1, &traj, 0.4, DiscreteScore::Penalty { weight: 0.0 })
+        .unwrap();
     let c = [0.45, 1.1];
     let mut g = [0.0; 2];
     lik.eval(&c, &mut g);

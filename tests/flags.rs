@@ -277,6 +277,9 @@ steps = 5
             ("infer", "likelihood") => ok(&["--likelihood", "eiv", "--noise", "0.05"]),
             ("eval", "likelihood") => ok(&["--likelihood", "eiv", "--noise", "0.05"]),
             ("infer", "discrete_weight") => ok(&["--discrete-weight", "0"]),
+            ("infer", "discrete_likelihood") | ("eval", "discrete_likelihood") => {
+                ok(&["--discrete-likelihood", "categorical"])
+            }
             ("infer", "restarts") | ("eval", "restarts") => ok(&["--restarts", "2"]),
             ("infer", "converge_l1") => ok(&["--converge-l1", "0.01"]),
             // A union searched (two starts, one per box) beyond the training space.

@@ -31,6 +31,7 @@
 pub mod adam;
 pub mod character;
 pub mod config;
+pub mod discrete_score;
 mod gemm;
 pub mod learner;
 pub mod maddpg;
@@ -49,6 +50,7 @@ pub mod td3;
 
 pub use adam::Adam;
 pub use character::{CharacterSpace, CharacterSpaceError};
+pub use discrete_score::DiscreteScore;
 pub use learner::{Budget, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext};
 pub use nn::{Activation, Mlp, MlpCache};
 pub use policy::{CharacterModel, Likelihood, Policy, Scratch, Trajectory};

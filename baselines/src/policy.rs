@@ -10,6 +10,7 @@ use eftb_api::Action;
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
 
+use crate::discrete_score::DiscreteScore;
 use crate::nn::MlpCache;
 
 /// Reusable buffers for acting (one per thread; a policy itself is shared read-only).
@@ -189,13 +190,13 @@ pub trait CharacterModel: Sync {
 
     /// The likelihood of `traj` as agent `agent`'s behaviour. `sigma` is the std of the
     /// Gaussian likelihood of the continuous part (in the policy's own action scale) and
-    /// `discrete_weight` the weight of the discrete part's penalty.
+    /// `discrete` how the discrete part is scored.
     fn likelihood<'a>(
         &'a self,
         agent: usize,
         traj: &'a Trajectory,
         sigma: f32,
-        discrete_weight: f32,
+        discrete: DiscreteScore,
     ) -> Result<Box<dyn Likelihood + 'a>, String>;
 
     /// The errors-in-variables likelihood of `traj` for observations seen through Gaussian noise
@@ -214,10 +215,10 @@ pub trait CharacterModel: Sync {
         agent: usize,
         traj: &'a Trajectory,
         sigma: f32,
-        discrete_weight: f32,
+        discrete: DiscreteScore,
         obs_noise: f32,
     ) -> Result<Box<dyn Likelihood + 'a>, String> {
-        let _ = (agent, traj, sigma, discrete_weight, obs_noise);
+        let _ = (agent, traj, sigma, discrete, obs_noise);
         Err("this policy does not give the Jacobian of its actions with respect to the observation (d mu / d o), which the errors-in-variables likelihood needs; use the default likelihood".into())
     }
 }

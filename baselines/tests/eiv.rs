@@ -1,11 +1,13 @@
 //! The errors-in-variables character likelihood of the TD3 actor: its gradient with respect to
 //! the character against central differences (smooth and ReLU actors, several characters and
-//! noise levels), and bit-for-bit the plain likelihood at noise 0.
+//! noise levels), and bit-for-bit the plain likelihood at noise 0; the categorical score of the
+//! discrete part ([`DiscreteScore::Categorical`]) against central differences too.
 
 use eftb_api::{Action, BoxSpace, DiscreteSpace};
 use eftb_baselines::nn::{Activation, Mlp, MlpCache};
 use eftb_baselines::policy::{CharacterModel, Likelihood, Trajectory};
 use eftb_baselines::td3::{Exploration, Td3Policy, TeamActor};
+use eftb_baselines::DiscreteScore;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -48,6 +50,11 @@ fn fixture(hidden: Activation, seed: u64, t: usize) -> (Td3Policy, Trajectory) {
     (policy, traj)
 }
 
+/// The paper's discrete penalty with weight `w`.
+fn pen(w: f32) -> DiscreteScore {
+    DiscreteScore::Penalty { weight: w }
+}
+
 /// Which ReLU units are on at character `c` over the whole trajectory (a central difference
 /// across a kink is not a derivative: the Jacobian of a ReLU network jumps there).
 fn pattern(p: &Td3Policy, traj: &Trajectory, c: &[f32]) -> Vec<bool> {
@@ -84,7 +91,7 @@ fn eiv_gradient_matches_finite_differences() {
         for s in [0.01f32, 0.1, 0.3, 1.0] {
             // The discrete penalty is piecewise linear in the proto-action: weight 0 here (its
             // gradient is the plain likelihood's, checked elsewhere).
-            let mut lik = p.likelihood_eiv(1, &traj, 0.4, 0.0, s).unwrap();
+            let mut lik = p.likelihood_eiv(1, &traj, 0.4, pen(0.0), s).unwrap();
             for c in [[0.2f32, 0.5, 0.8], [0.9, 0.1, 0.4], [0.5, 0.5, 0.5]] {
                 let mut g = [0.0; K];
                 lik.eval(&c, &mut g);
@@ -121,14 +128,67 @@ fn eiv_gradient_matches_finite_differences() {
     );
 }
 
+/// The categorical score of the discrete part is smooth in the proto-action: with it the
+/// likelihood's gradient matches central differences, plain and errors-in-variables, at several
+/// temperatures, where the penalty's is piecewise constant.
+#[test]
+fn categorical_gradient_matches_finite_differences() {
+    let mut checked = 0;
+    for seed in [5u64, 6] {
+        let (p, traj) = fixture(Activation::Tanh, seed, 20);
+        for sigma in [0.1f32, 0.4] {
+            let cat = DiscreteScore::Categorical { sigma, weight: 1.0 };
+            for noise in [0.0f32, 0.1] {
+                let mut lik = p.likelihood_eiv(1, &traj, sigma, cat, noise).unwrap();
+                for c in [[0.2f32, 0.5, 0.8], [0.9, 0.1, 0.4]] {
+                    let mut g = [0.0; K];
+                    lik.eval(&c, &mut g);
+                    let mut tmp = [0.0; K];
+                    for i in 0..K {
+                        let eps = 1e-3f32;
+                        let (mut a, mut b) = (c, c);
+                        a[i] += eps;
+                        b[i] -= eps;
+                        let fd = (lik.eval(&a, &mut tmp) as f64 - lik.eval(&b, &mut tmp) as f64)
+                            / (2.0 * eps as f64);
+                        let got = g[i] as f64;
+                        assert!(
+                            (fd - got).abs() < 2e-3 + 1e-2 * fd.abs(),
+                            "seed {seed} sigma {sigma} noise {noise} c {c:?} component {i}: fd {fd} vs {got}"
+                        );
+                        checked += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert_eq!(checked, 2 * 2 * 2 * 2 * K);
+    // The discrete term is there: the categorical changes the objective from the penalty's.
+    let (p, traj) = fixture(Activation::Tanh, 5, 20);
+    let mut a = p.likelihood(1, &traj, 0.4, pen(1.0)).unwrap();
+    let mut b = p
+        .likelihood(
+            1,
+            &traj,
+            0.4,
+            DiscreteScore::Categorical {
+                sigma: 0.4,
+                weight: 1.0,
+            },
+        )
+        .unwrap();
+    let c = [0.3f32, 0.3, 0.3];
+    assert_ne!(a.eval(&c, &mut [0.0; K]), b.eval(&c, &mut [0.0; K]));
+}
+
 /// The variance term matters: with noise the EIV gradient differs from the one that keeps the
 /// variance fixed at its current value (the part of d q / d c is not negligible here).
 #[test]
 fn eiv_moves_the_objective_and_its_gradient() {
     let (p, traj) = fixture(Activation::Tanh, 4, 30);
     let c = [0.3f32, 0.7, 0.2];
-    let mut plain = p.likelihood(1, &traj, 0.4, 1.0).unwrap();
-    let mut eiv = p.likelihood_eiv(1, &traj, 0.4, 1.0, 0.2).unwrap();
+    let mut plain = p.likelihood(1, &traj, 0.4, pen(1.0)).unwrap();
+    let mut eiv = p.likelihood_eiv(1, &traj, 0.4, pen(1.0), 0.2).unwrap();
     let (mut g0, mut g1) = ([0.0; K], [0.0; K]);
     let (f0, f1) = (plain.eval(&c, &mut g0), eiv.eval(&c, &mut g1));
     assert!(f1.is_finite() && f0 != f1, "{f0} vs {f1}");
@@ -139,8 +199,8 @@ fn eiv_moves_the_objective_and_its_gradient() {
 fn eiv_at_zero_noise_is_the_plain_likelihood_bit_for_bit() {
     for (hidden, seed) in [(Activation::Relu, 5u64), (Activation::Tanh, 6)] {
         let (p, traj) = fixture(hidden, seed, 40);
-        let mut plain = p.likelihood(1, &traj, 0.4, 1.0).unwrap();
-        let mut eiv = p.likelihood_eiv(1, &traj, 0.4, 1.0, 0.0).unwrap();
+        let mut plain = p.likelihood(1, &traj, 0.4, pen(1.0)).unwrap();
+        let mut eiv = p.likelihood_eiv(1, &traj, 0.4, pen(1.0), 0.0).unwrap();
         for c in [[0.2f32, 0.5, 0.8], [0.9, 0.1, 0.4], [0.0, 1.0, 0.3]] {
             let (mut g0, mut g1) = ([0.0; K], [0.0; K]);
             let f0 = plain.eval(&c, &mut g0);
@@ -155,7 +215,10 @@ fn eiv_at_zero_noise_is_the_plain_likelihood_bit_for_bit() {
 fn eiv_refuses_a_bad_noise_and_a_model_without_a_jacobian() {
     let (p, traj) = fixture(Activation::Relu, 7, 3);
     for bad in [-0.1f32, f32::NAN, f32::INFINITY] {
-        let err = p.likelihood_eiv(1, &traj, 0.4, 1.0, bad).err().unwrap();
+        let err = p
+            .likelihood_eiv(1, &traj, 0.4, pen(1.0), bad)
+            .err()
+            .unwrap();
         assert!(err.contains("finite std >= 0"), "{err}");
     }
     /// A character model that only scores actions.
@@ -169,13 +232,13 @@ fn eiv_refuses_a_bad_noise_and_a_model_without_a_jacobian() {
             _: usize,
             _: &'a Trajectory,
             _: f32,
-            _: f32,
+            _: DiscreteScore,
         ) -> Result<Box<dyn Likelihood + 'a>, String> {
             Err("unused".into())
         }
     }
     let err = NoJacobian
-        .likelihood_eiv(1, &traj, 0.4, 1.0, 0.1)
+        .likelihood_eiv(1, &traj, 0.4, pen(1.0), 0.1)
         .err()
         .unwrap();
     assert!(err.contains("Jacobian") && err.contains("default"), "{err}");

@@ -15,7 +15,7 @@ use eftb_baselines::runner::{run_episode, PolicyAgent, Society as Groups};
 use eftb_baselines::Policy;
 
 use crate::eft::checkpoint::FREE_PARAMS;
-use crate::eft::infer::{InferConfig, LikelihoodKind};
+use crate::eft::infer::{DiscreteKind, InferConfig, LikelihoodKind};
 use crate::eft::kinematic::KinematicImagination;
 use crate::eft::think::{EvalSeeds, ExactImagination, Imagination, Method, Society, Thinkers};
 use crate::eft::Checkpoint;
@@ -72,6 +72,10 @@ pub struct Args {
     /// with --noise as the observation noise; as `eftb infer --likelihood`).
     #[arg(long, default_value = "default")]
     pub likelihood: String,
+    /// How inference scores the discrete part of the actions (proposed): `auto`, `penalty` or
+    /// `categorical`, as `eftb infer --discrete-likelihood`.
+    #[arg(long, default_value = "auto")]
+    pub discrete_likelihood: String,
     /// The mental simulator D: exact (fork the world and step it) or kinematic (the authors'
     /// one-step approximation; driving scenarios only).
     #[arg(long, default_value = "exact")]
@@ -204,6 +208,8 @@ pub fn run(args: Args) -> Result<()> {
         restarts: args.restarts.max(1) as usize,
         likelihood: LikelihoodKind::parse(&args.likelihood)
             .map_err(|e| anyhow::anyhow!("--likelihood {e}"))?,
+        discrete: DiscreteKind::parse(&args.discrete_likelihood)
+            .map_err(|e| anyhow::anyhow!("--discrete-likelihood {e}"))?,
         obs_noise: args.noise,
         ..InferConfig::default()
     };

@@ -14,7 +14,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::eft::checkpoint::FREE_PARAMS;
-use crate::eft::infer::{infer_character, l1, InferConfig, LikelihoodKind, Trajectory};
+use crate::eft::infer::{
+    infer_character, l1, DiscreteKind, InferConfig, LikelihoodKind, Trajectory,
+};
 use crate::eft::Checkpoint;
 use crate::io::write_csv_atomic;
 use crate::{registry, seed};
@@ -56,6 +58,13 @@ pub struct Args {
     /// `s` the --noise of this run; equal to `default` at --noise 0).
     #[arg(long, default_value = "default")]
     pub likelihood: String,
+    /// How the discrete part of the actions is scored: `penalty` (the paper's: |x* - abar|
+    /// outside the observed bin, flat inside it), `categorical` (the log-probability of the
+    /// observed value when the proto-action has Gaussian noise of std --sigma: an ordered probit
+    /// over the bins of g), or `auto` (the penalty beside a continuous part, the categorical on
+    /// a purely discrete action, where the penalty cannot identify a character and is refused).
+    #[arg(long, default_value = "auto")]
+    pub discrete_likelihood: String,
     /// Std of the Gaussian likelihood (actor space).
     #[arg(long, default_value_t = 0.4)]
     pub sigma: f32,
@@ -219,6 +228,8 @@ pub fn run(args: Args) -> Result<()> {
         lr: args.lr,
         sigma: args.sigma,
         discrete_weight: args.discrete_weight,
+        discrete: DiscreteKind::parse(&args.discrete_likelihood)
+            .map_err(|e| anyhow::anyhow!("--discrete-likelihood {e}"))?,
         restarts: args.restarts as usize,
         seed: seed::derive(args.seed, 2),
         likelihood: LikelihoodKind::parse(&args.likelihood)
@@ -226,11 +237,15 @@ pub fn run(args: Args) -> Result<()> {
         obs_noise: args.noise,
     };
     cfg.validate().map_err(anyhow::Error::msg)?;
+    // Refuse before the rollout what cannot score this agent's actions.
+    let empty = Trajectory::for_agent(&env.spec().agents[agent]);
+    let discrete = cfg
+        .discrete_score(&empty)
+        .map_err(|e| anyhow::anyhow!("--discrete-likelihood {}: {e}", cfg.discrete.name()))?;
     if cfg.likelihood == LikelihoodKind::Eiv {
-        // Refuse before the rollout a policy that cannot give d mu / d o.
-        let empty = Trajectory::for_agent(&env.spec().agents[agent]);
+        // ... and a policy that cannot give d mu / d o.
         model
-            .likelihood_eiv(agent, &empty, cfg.sigma, cfg.discrete_weight, cfg.obs_noise)
+            .likelihood_eiv(agent, &empty, cfg.sigma, discrete, cfg.obs_noise)
             .map_err(|e| {
                 anyhow::anyhow!(
                     "--likelihood eiv: {} (`{}` policy): {e}",

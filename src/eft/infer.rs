@@ -25,7 +25,7 @@ use std::collections::BTreeMap;
 
 use eftb_api::{Action, Env};
 pub use eftb_baselines::policy::Trajectory;
-use eftb_baselines::{Adam, CharacterModel, CharacterSpace};
+use eftb_baselines::{Adam, CharacterModel, CharacterSpace, DiscreteScore};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -117,6 +117,48 @@ impl LikelihoodKind {
     }
 }
 
+/// How the discrete part of an action is scored (`--discrete-likelihood`; see
+/// [`eftb_baselines::discrete_score`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DiscreteKind {
+    /// The paper's penalty where the action has a continuous part, the categorical where the
+    /// action is purely discrete (where the penalty cannot identify a character).
+    #[default]
+    Auto,
+    /// The paper's penalty `w |x* - abar|` outside the observed bin (Appendix F).
+    Penalty,
+    /// The ordered-probit categorical: `w ln P(a^d | abar)` with the proto-action's noise std
+    /// `sigma`, the continuous part's `s`.
+    Categorical,
+}
+
+impl DiscreteKind {
+    /// The names `--discrete-likelihood` and the suite keys take.
+    pub const NAMES: &'static [&'static str] = &["auto", "penalty", "categorical"];
+
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Self::Auto),
+            "penalty" => Ok(Self::Penalty),
+            "categorical" => Ok(Self::Categorical),
+            other => Err(format!("`{other}`: allowed {}", Self::NAMES.join(", "))),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Penalty => "penalty",
+            Self::Categorical => "categorical",
+        }
+    }
+
+    fn is_auto(&self) -> bool {
+        *self == Self::Auto
+    }
+}
+
 fn is_zero(v: &f32) -> bool {
     *v == 0.0
 }
@@ -130,8 +172,11 @@ pub struct InferConfig {
     pub lr: f32,
     /// Std `s` of the Gaussian likelihood of the continuous part (actor space).
     pub sigma: f32,
-    /// Weight of the discrete penalty.
+    /// Weight of the discrete term (the penalty, or the categorical's log-probability).
     pub discrete_weight: f32,
+    /// How the discrete part is scored (not written when `auto`).
+    #[serde(skip_serializing_if = "DiscreteKind::is_auto")]
+    pub discrete: DiscreteKind,
     /// Starts: the space's own ([`CharacterSpace::starts`]: the centre of the box, of each box
     /// of a union), then `restarts - 1` more drawn from the space. The best final fit wins.
     pub restarts: usize,
@@ -153,6 +198,7 @@ impl Default for InferConfig {
             lr: 1e-2,
             sigma: 0.4,
             discrete_weight: 1.0,
+            discrete: DiscreteKind::Auto,
             restarts: 1,
             seed: 0,
             likelihood: LikelihoodKind::Default,
@@ -166,6 +212,33 @@ impl InferConfig {
     /// `restarts - 1` random ones.
     pub fn starts(&self, space: &CharacterSpace) -> usize {
         space.starts().len() + self.restarts.saturating_sub(1)
+    }
+
+    /// The score of the discrete part of `traj`'s actions, refusing a choice that cannot
+    /// identify a character: the penalty on a purely discrete action (flat inside the observed
+    /// bins, its maximum a region), or no score at all (`discrete_weight = 0`) on one.
+    pub fn discrete_score(&self, traj: &Trajectory) -> Result<DiscreteScore, String> {
+        let purely_discrete = traj.has_discrete && traj.cont_dim == 0;
+        let kind = match self.discrete {
+            DiscreteKind::Auto if purely_discrete => DiscreteKind::Categorical,
+            DiscreteKind::Auto => DiscreteKind::Penalty,
+            k => k,
+        };
+        if purely_discrete && kind == DiscreteKind::Penalty {
+            return Err("discrete likelihood `penalty` on a purely discrete action: the penalty is 0 wherever the policy reproduces the observed values, so it has no gradient there and its maximum is a region of characters, not one; use `categorical` (or `auto`)".into());
+        }
+        if purely_discrete && self.discrete_weight == 0.0 {
+            return Err("discrete_weight = 0 on a purely discrete action: nothing of the behaviour is scored; allowed > 0".into());
+        }
+        Ok(match kind {
+            DiscreteKind::Categorical => DiscreteScore::Categorical {
+                sigma: self.sigma,
+                weight: self.discrete_weight,
+            },
+            _ => DiscreteScore::Penalty {
+                weight: self.discrete_weight,
+            },
+        })
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -237,20 +310,15 @@ pub fn infer_character(
     }
     space.validate(Some(k)).map_err(|e| e.to_string())?;
     check_trajectory(agent, traj)?;
+    let discrete = config.discrete_score(traj)?;
     let mut lik = match config.likelihood {
-        LikelihoodKind::Default => {
-            model.likelihood(agent, traj, config.sigma, config.discrete_weight)?
-        }
+        LikelihoodKind::Default => model.likelihood(agent, traj, config.sigma, discrete)?,
         LikelihoodKind::Eiv => model
-            .likelihood_eiv(
-                agent,
-                traj,
-                config.sigma,
-                config.discrete_weight,
-                config.obs_noise,
-            )
+            .likelihood_eiv(agent, traj, config.sigma, discrete, config.obs_noise)
             .map_err(|e| format!("likelihood `eiv`: {e}"))?,
     };
+    // Whether the objective moved with the character anywhere it was evaluated.
+    let mut moved = false;
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let fixed = space.starts();
     let mut best: Option<InferResult> = None;
@@ -266,6 +334,7 @@ pub fn infer_character(
         for it in 0..config.iterations {
             let obj = lik.eval(&c, &mut grad);
             check_objective(agent, start, it + 1, obj, &grad)?;
+            moved |= grad.iter().any(|g| *g != 0.0);
             // Adam descends: give it the negated gradient of the objective.
             for g in grad.iter_mut() {
                 *g = -*g;
@@ -294,6 +363,11 @@ pub fn infer_character(
                 start,
             });
         }
+    }
+    if !moved {
+        return Err(format!(
+            "inference of agent {agent}: the likelihood's gradient with respect to the character was 0 at every iteration of every start, so the result would be the start point; the policy's actions do not depend on the character on this trajectory"
+        ));
     }
     Ok(best.expect("at least one start"))
 }

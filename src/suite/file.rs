@@ -158,6 +158,10 @@ pub struct Eval {
     pub imagination: Spanned<String>,
     #[serde(default = "default_thinkers")]
     pub thinkers: Spanned<String>,
+    /// How `proposed`'s inference scores discrete actions (`eftb eval --discrete-likelihood`):
+    /// `auto` (default), `penalty` or `categorical`.
+    #[serde(default)]
+    pub discrete_likelihood: Option<Spanned<String>>,
     /// Backend parameters of the evaluated societies, over the experiment's `params` (e.g.
     /// `agents = 21` where the policies trained as one learning vehicle among humans). Training
     /// and inference keep the experiment's.
@@ -185,6 +189,10 @@ pub struct Infer {
     /// variables, with each run's noise level as the observation noise).
     #[serde(default)]
     pub likelihood: Option<Spanned<String>>,
+    /// How discrete actions are scored (`eftb infer --discrete-likelihood`): `auto` (default),
+    /// `penalty` or `categorical`.
+    #[serde(default)]
+    pub discrete_likelihood: Option<Spanned<String>>,
     /// The report's convergence criterion: an inference has converged at the first iteration
     /// with L1 <= this (default 5e-4, the paper's; `eftb report --converge-l1` overrides it).
     /// Read by the report only: it changes no run.
@@ -612,6 +620,10 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
             noise_levels(cx, &ev.noise, "eval.noise")?;
             job::check_imagination(ev.imagination.get_ref(), e.env.get_ref(), &parsed)
                 .map_err(|d| cx.err(ev.imagination.span(), "eval.imagination", d))?;
+            if let Some(l) = &ev.discrete_likelihood {
+                crate::eft::infer::DiscreteKind::parse(l.get_ref())
+                    .map_err(|er| cx.err(l.span(), "eval.discrete_likelihood", er))?;
+            }
             if !["one", "all"].contains(&ev.thinkers.get_ref().as_str()) {
                 return Err(cx.err(ev.thinkers.span(), "eval.thinkers", "allowed: one, all"));
             }
@@ -678,6 +690,10 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
         if let Some(l) = &inf.likelihood {
             crate::eft::infer::LikelihoodKind::parse(l.get_ref())
                 .map_err(|er| cx.err(l.span(), "infer.likelihood", er))?;
+        }
+        if let Some(l) = &inf.discrete_likelihood {
+            crate::eft::infer::DiscreteKind::parse(l.get_ref())
+                .map_err(|er| cx.err(l.span(), "infer.discrete_likelihood", er))?;
         }
         if let Some(c) = &inf.converge_l1 {
             let v = *c.get_ref();

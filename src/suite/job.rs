@@ -184,6 +184,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             policy,
             baseline,
             society,
+            discrete_likelihood,
         } => {
             let eft = runs_eft_society(method);
             // `without:<learner>`: the focal agent acts with that learner's policy.
@@ -232,6 +233,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
                 noise: *noise as f32,
                 imagination: imagination.clone(),
                 likelihood: "default".into(),
+                discrete_likelihood: discrete_likelihood.clone().unwrap_or_else(|| "auto".into()),
                 without_checkpoint,
             })
         }
@@ -244,6 +246,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             policy,
             space,
             likelihood,
+            discrete_likelihood,
             ..
         } => cli::infer::run(cli::infer::Args {
             checkpoint: ck(policy),
@@ -266,6 +269,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             restarts: 1,
             space: space.clone(),
             likelihood: likelihood.clone().unwrap_or_else(|| "default".into()),
+            discrete_likelihood: discrete_likelihood.clone().unwrap_or_else(|| "auto".into()),
             converge_l1: crate::report::CONVERGE_L1,
         }),
         Job::Diversity {

@@ -53,6 +53,9 @@ pub enum Job {
         /// character space (`train.baselines = "space"`); `None`: its own training society.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         society: Option<u64>,
+        /// `eval.discrete_likelihood` for `proposed`; `None`: `auto`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        discrete_likelihood: Option<String>,
     },
     Infer {
         character: Vec<f64>,
@@ -69,6 +72,9 @@ pub enum Job {
         /// The likelihood (`infer.likelihood`); `None`: the default.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         likelihood: Option<String>,
+        /// `infer.discrete_likelihood`; `None`: `auto`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        discrete_likelihood: Option<String>,
     },
     /// `eftb diversity` on the EFT policy (`[experiment.diversity]`).
     Diversity {
@@ -362,6 +368,11 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                                 policy,
                                 baseline,
                                 society: (on_space && !is_eft).then_some(n),
+                                discrete_likelihood: ev
+                                    .discrete_likelihood
+                                    .as_ref()
+                                    .map(|l| l.get_ref().clone())
+                                    .filter(|l| infers && l != "auto"),
                             };
                             let mut run = base(seed, id, job, deps, seeds * (ep + observe));
                             run.params = e.eval_param_list();
@@ -394,6 +405,11 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                                     .as_ref()
                                     .map(|l| l.get_ref().clone())
                                     .filter(|l| l != "default"),
+                                discrete_likelihood: inf
+                                    .discrete_likelihood
+                                    .as_ref()
+                                    .map(|l| l.get_ref().clone())
+                                    .filter(|l| l != "auto"),
                             };
                             runs.push(base(seed, id, job, vec![eft_id(seed)], t));
                         }

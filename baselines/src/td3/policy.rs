@@ -6,6 +6,7 @@ use rand::RngCore;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use crate::discrete_score::DiscreteScore;
 use crate::nn::{Mlp, MlpCache};
 use crate::nn_jacobian::JacobianCache;
 use crate::policy::{CharacterModel, Likelihood, Policy, Scratch, Trajectory};
@@ -269,14 +270,11 @@ impl CharacterModel for Td3Policy {
         agent: usize,
         traj: &'a Trajectory,
         sigma: f32,
-        discrete_weight: f32,
+        discrete: DiscreteScore,
     ) -> Result<Box<dyn Likelihood + 'a>, String> {
-        Ok(Box::new(self.actor_likelihood(
-            agent,
-            traj,
-            sigma,
-            discrete_weight,
-        )?))
+        Ok(Box::new(
+            self.actor_likelihood(agent, traj, sigma, discrete)?,
+        ))
     }
 
     fn likelihood_eiv<'a>(
@@ -284,11 +282,11 @@ impl CharacterModel for Td3Policy {
         agent: usize,
         traj: &'a Trajectory,
         sigma: f32,
-        discrete_weight: f32,
+        discrete: DiscreteScore,
         obs_noise: f32,
     ) -> Result<Box<dyn Likelihood + 'a>, String> {
         Ok(Box::new(
-            self.actor_likelihood(agent, traj, sigma, discrete_weight)?
+            self.actor_likelihood(agent, traj, sigma, discrete)?
                 .with_obs_noise(obs_noise)?,
         ))
     }
@@ -302,7 +300,7 @@ impl Td3Policy {
         agent: usize,
         traj: &'a Trajectory,
         sigma: f32,
-        discrete_weight: f32,
+        discrete: DiscreteScore,
     ) -> Result<ActorLikelihood<'a>, String> {
         if agent >= self.team_of.len() {
             return Err(format!(
@@ -310,15 +308,16 @@ impl Td3Policy {
                 self.team_of.len()
             ));
         }
-        ActorLikelihood::new(self.actor_of(agent), agent, traj, sigma, discrete_weight)
+        ActorLikelihood::new(self.actor_of(agent), agent, traj, sigma, discrete)
     }
 }
 
 /// The inference objective of one agent's trajectory under a TD3 actor:
 /// `(1/T) sum_t [ sum_j ln N(a^c_{t,j}; mu_j(o_t; c), s^2) - pen_t(c) ]`, where `mu` is the
-/// actor's continuous output (actor space `[-1, 1]`), `s` a fixed std, and the discrete penalty
-/// `pen_t = w |x*_t - abar_t(o_t; c)|` counts only when `g(abar_t) != a^d_t` (`abar` the
-/// proto-action, `x*` the centre of the observed value's bin). The whole trajectory is one batch
+/// actor's continuous output (actor space `[-1, 1]`), `s` a fixed std, and the discrete term is
+/// the [`DiscreteScore`] of the observed value at the proto-action `abar_t(o_t; c)`: the paper's
+/// penalty `pen_t = w |x*_t - abar_t|`, counted only when `g(abar_t) != a^d_t` (`x*` the centre
+/// of the observed value's bin), or the categorical `w ln P(a^d_t | abar_t)`. The whole trajectory is one batch
 /// through the actor; the gradient with respect to `c` is the sum of the actor's input gradients.
 ///
 /// With an observation noise `s > 0` ([`ActorLikelihood::with_obs_noise`], the
@@ -336,7 +335,7 @@ pub struct ActorLikelihood<'a> {
     /// The observed continuous actions in actor space.
     cont: Vec<f32>,
     sigma: f32,
-    discrete_weight: f32,
+    discrete: DiscreteScore,
     x: Vec<f32>,
     dout: Vec<f32>,
     dx: Vec<f32>,
@@ -356,8 +355,9 @@ impl<'a> ActorLikelihood<'a> {
         agent: usize,
         traj: &'a Trajectory,
         sigma: f32,
-        discrete_weight: f32,
+        discrete: DiscreteScore,
     ) -> Result<Self, String> {
+        discrete.validate()?;
         if actor.char_dim == 0 {
             return Err("the policy has no character input (a plain TD3 checkpoint); inference needs a multi-character policy".into());
         }
@@ -394,12 +394,26 @@ impl<'a> ActorLikelihood<'a> {
                 traj.cont_dim, cd
             ));
         }
+        if let Some(d) = &actor.discrete {
+            if let Some((t, v)) = traj
+                .disc
+                .iter()
+                .enumerate()
+                .find(|(_, v)| **v < d.start || **v >= d.start + d.n as i32)
+            {
+                return Err(format!(
+                    "the observed discrete action at step {t} is {v}, outside the policy's {}..{}",
+                    d.start,
+                    d.start + d.n as i32 - 1
+                ));
+            }
+        }
         Ok(Self {
             actor,
             traj,
             cont,
             sigma,
-            discrete_weight,
+            discrete,
             x,
             dout: vec![0.0; t * actor.act_dim()],
             dx: vec![0.0; t * row],
@@ -467,15 +481,10 @@ impl Likelihood for ActorLikelihood<'_> {
                 }
             }
             if let Some(disc) = &p.discrete {
-                let xbar = out[r * ad + cd];
-                let target = self.traj.disc[r];
-                if post_process(xbar, disc) != target {
-                    let centre = proto_bin_centre(target, disc);
-                    obj -= (self.discrete_weight * (centre - xbar).abs()) as f64;
-                    self.dout[r * ad + cd] = self.discrete_weight * (centre - xbar).signum() / tf;
-                } else {
-                    self.dout[r * ad + cd] = 0.0;
-                }
+                let k = (self.traj.disc[r] - disc.start) as usize;
+                let (v, d) = self.discrete.score(out[r * ad + cd], k, disc.n as usize);
+                obj += v;
+                self.dout[r * ad + cd] = d / tf;
             }
         }
         if eiv {

@@ -585,6 +585,12 @@ mod tests {
     }
 
     #[test]
+    fn discrete_line_world_conforms() {
+        let mut env = LineWorld::discrete(3, 30);
+        check_all(&mut env, 11);
+    }
+
+    #[test]
     fn masked_line_world_conforms_and_masked_choices_are_tried() {
         let mut env = LineWorld::with_boost_mask(3, 30);
         check_all(&mut env, 11);

@@ -6,6 +6,11 @@
 //! doubles the move and costs the fixed term `-0.05`. Components: `progress` (the reduction of
 //! the distance to the goal, times 10) and `effort` (`-v^2`). The default character is `[1, 0.1]`.
 //!
+//! [`LineWorld::discrete`] is the same world with a purely discrete action: one of
+//! [`DISCRETE_VELOCITIES`] (`{-1, -0.5, 0, 0.5, 1}`, value `k` for velocity `(k - 2) / 2`), no
+//! boost. Its characters still decide the speed (progress against effort); it is the small task
+//! on which inference from discrete actions is tested.
+//!
 //! [`LineWorld::with_boost_mask`] is the same world with an action mask: the boost is masked
 //! (refused with [`EnvError::MaskedAction`]) for an agent within [`BOOST_MASK_RADIUS`] of its
 //! goal. It shows the mask part of the contract; `toy/line` itself masks nothing.
@@ -41,7 +46,12 @@ pub struct LineWorld {
     /// The last step's commanded velocity and boost per agent (behaviour measures).
     last: Vec<(f32, bool)>,
     boost_mask: bool,
+    /// Actions are one of [`DISCRETE_VELOCITIES`] ([`LineWorld::discrete`]).
+    discrete_velocity: bool,
 }
+
+/// The velocities of [`LineWorld::discrete`]'s five action values, in order.
+pub const DISCRETE_VELOCITIES: [f32; 5] = [-1.0, -0.5, 0.0, 0.5, 1.0];
 
 /// The names of `toy/line`'s behaviour measures, in order (see the [module docs](self)).
 pub const LINE_MEASURES: [&str; 3] = ["velocity", "boost", "distance"];
@@ -77,7 +87,20 @@ impl LineWorld {
             fixed: vec![0.0; n],
             last: vec![(0.0, false); n],
             boost_mask: false,
+            discrete_velocity: false,
         }
+    }
+
+    /// The same world with a purely discrete action (see the [module docs](self)).
+    pub fn discrete(n: usize, max_steps: usize) -> Self {
+        let mut w = Self::new(n, max_steps);
+        for a in &mut w.spec.agents {
+            a.action = ActionSpace::discrete(DiscreteSpace::new(DISCRETE_VELOCITIES.len() as u32));
+        }
+        w.spec.fixed_reward = None;
+        w.spec.params.push(("actions".into(), "discrete".into()));
+        w.discrete_velocity = true;
+        w
     }
 
     /// The same world, with the boost masked near the goal (see the [module docs](self)).
@@ -144,8 +167,11 @@ impl Env for LineWorld {
         self.check_mask(actions)?;
         let st = self.state.as_mut().expect("checked");
         for (i, a) in actions.iter().enumerate() {
-            let v = a.continuous[0];
-            let boost = a.discrete == Some(1);
+            let (v, boost) = if self.discrete_velocity {
+                (DISCRETE_VELOCITIES[a.discrete.unwrap_or(2) as usize], false)
+            } else {
+                (a.continuous[0], a.discrete == Some(1))
+            };
             let before = (st.goal[i] - st.x[i]).abs();
             st.x[i] = (st.x[i] + 0.1 * v * if boost { 2.0 } else { 1.0 }).clamp(-1.0, 1.0);
             let after = (st.goal[i] - st.x[i]).abs();
@@ -195,7 +221,11 @@ impl Env for LineWorld {
     }
 
     fn null_action(&self, _agent: usize) -> Action {
-        Action::new(vec![0.0], Some(0))
+        if self.discrete_velocity {
+            Action::discrete(2)
+        } else {
+            Action::new(vec![0.0], Some(0))
+        }
     }
 
     fn fork(&self) -> Box<dyn Env> {
