@@ -685,7 +685,11 @@ impl Outcome {
             .zip(&self.swap[c][c])
             .map(|(c, r)| c - r)
             .collect();
-        Some((stats::ci95(&h), stats::mean(&ceil)))
+        // The ceiling bounds the return: headroom is at least 0.
+        Some((
+            stats::t_interval_within(&h, 0.95, 0.0, f64::INFINITY),
+            stats::mean(&ceil),
+        ))
     }
 
     /// The headline figures.

@@ -480,6 +480,57 @@ pub fn load(dir: &Path) -> Result<Data> {
     Ok(data)
 }
 
+/// The methods of experiment `e` whose scores equal another method's bit for bit in every run
+/// (the same n and training seed, `proposed` at noise 0; each evaluation society's return),
+/// grouped, in the table's order. Groups of two or more only.
+pub fn identical_methods(scores: &[Score], e: &str) -> Vec<Vec<String>> {
+    type Runs = BTreeMap<(u64, u64), Vec<u64>>;
+    let mut by_method: Vec<(String, Runs)> = Vec::new();
+    for s in scores
+        .iter()
+        .filter(|s| s.experiment == e && (s.method != "proposed" || s.noise == 0.0))
+    {
+        let bits = s.per_seed.iter().map(|v| v.to_bits()).collect();
+        match by_method.iter_mut().find(|(m, _)| *m == s.method) {
+            Some((_, runs)) => {
+                runs.insert((s.n, s.seed), bits);
+            }
+            None => by_method.push((s.method.clone(), BTreeMap::from([((s.n, s.seed), bits)]))),
+        }
+    }
+    let mut groups: Vec<(Runs, Vec<String>)> = Vec::new();
+    for (m, runs) in by_method {
+        match groups.iter_mut().find(|(r, _)| *r == runs) {
+            Some((_, g)) => g.push(m),
+            None => groups.push((runs, vec![m])),
+        }
+    }
+    groups
+        .into_iter()
+        .filter(|(_, g)| g.len() > 1)
+        .map(|(_, g)| g)
+        .collect()
+}
+
+/// A curve point's mean and interval as text: `mean ± half` when the interval is symmetric,
+/// `mean [lo, hi]` where a bound cut it.
+fn pt_text(p: &Pt, n: usize) -> String {
+    let (below, above) = (p.y - p.lo, p.hi - p.y);
+    if below.is_finite()
+        && above.is_finite()
+        && (below - above).abs() > 1e-12 * above.abs().max(1.0)
+    {
+        format!(
+            "{} [{}, {}]",
+            svg::fmt_num(p.y),
+            svg::fmt_num(p.lo),
+            svg::fmt_num(p.hi)
+        )
+    } else {
+        stats::mean_pm(p.y, above, n, svg::fmt_num)
+    }
+}
+
 /// What the header says of runs left out as outdated and of runs whose inputs could not be
 /// checked, if any.
 fn records_note(data: &Data) -> Option<String> {
@@ -924,15 +975,23 @@ pub fn aggregates(data: &Data, experiment: &str) -> Vec<Aggregate> {
     let (ref_ns, ref_m) = matrix(&scores, &reference);
     ordered(scores.iter().map(|s| s.method.clone()))
         .into_iter()
-        .enumerate()
-        .filter_map(|(i, m)| {
+        .filter_map(|m| {
             let (ns, mat) = matrix(&scores, &m);
             if mat.is_empty() {
                 return None;
             }
-            let seed = stats_seed(experiment, i as u64);
+            // Seeded by the data, not the method's position: identical scores, identical
+            // intervals.
+            let rows: Vec<&[f64]> = mat.iter().map(Vec::as_slice).collect();
+            let seed = stats::data_seed(SEED, &rows);
             let improvement = (m != reference && ns == ref_ns && !ref_m.is_empty()).then(|| {
-                stats::probability_of_improvement_interval(&mat, &ref_m, 0.95, REPS, seed ^ 3)
+                let both: Vec<&[f64]> = rows
+                    .iter()
+                    .copied()
+                    .chain(ref_m.iter().map(Vec::as_slice))
+                    .collect();
+                let seed = stats::data_seed(SEED ^ 3, &both);
+                stats::probability_of_improvement_interval(&mat, &ref_m, 0.95, REPS, seed)
             });
             Some(Aggregate {
                 experiment: experiment.to_string(),
@@ -951,11 +1010,6 @@ pub fn aggregates(data: &Data, experiment: &str) -> Vec<Aggregate> {
             })
         })
         .collect()
-}
-
-fn stats_seed(experiment: &str, i: u64) -> u64 {
-    let h = crate::suite::plan::fnv1a(experiment.as_bytes());
-    crate::seed::derive(SEED ^ u64::from_str_radix(&h, 16).unwrap_or(0), i)
 }
 
 /// One point of a curve: `(episode or iteration, the point, how many runs it averages)`.
@@ -1043,7 +1097,7 @@ pub fn l1_curves(data: &Data, experiment: &str) -> L1Curves {
         let mut i = 0;
         while i < len {
             let xs: Vec<f64> = group.iter().map(|t| t.l1[i].1).collect();
-            let s = stats::ci95(&xs);
+            let s = stats::t_interval_within(&xs, 0.95, 0.0, f64::INFINITY);
             pts.push((
                 group[0].l1[i].0,
                 Pt {
@@ -1082,10 +1136,18 @@ pub struct Reach {
     pub runs: usize,
     /// The criterion of `reached` and `first`.
     pub threshold: f64,
+    /// Runs whose L1 passed the criterion at some iteration (it may have risen again).
     pub reached: usize,
+    /// The share of runs that passed, with its Wilson interval.
+    pub reached_share: Option<stats::Proportion>,
+    /// Runs whose final L1 meets the criterion.
+    pub ended_below: usize,
+    pub ended_share: Option<stats::Proportion>,
+    /// The first iteration that passed, over the runs that did (at least 1).
     pub first: Option<stats::Summary>,
-    /// Runs that reached L1 < [`REACH_L1`] (ours).
+    /// Runs that passed L1 < [`REACH_L1`] (ours) at some iteration, and that ended below it.
     pub ours_reached: usize,
+    pub ours_ended_below: usize,
     pub ours_first: Option<stats::Summary>,
     /// Mean over the group's true characters of the box centre's L1.
     pub centre_l1: Option<f64>,
@@ -1129,17 +1191,32 @@ pub fn reach(data: &Data, experiment: &str) -> Vec<Reach> {
                     .filter_map(|t| t.l1.iter().find(|l| hit(l.1)).map(|l| l.0 as f64))
                     .collect()
             };
+            let ended_at = |hit: &dyn Fn(f64) -> bool| -> usize {
+                group
+                    .iter()
+                    .filter(|t| t.l1.last().is_some_and(|l| hit(l.1)))
+                    .count()
+            };
             let firsts = firsts_at(&|l| l <= threshold);
             let ours = firsts_at(&|l| l < REACH_L1);
+            let ended_below = ended_at(&|l| l <= threshold);
+            // An iteration count is at least 1.
+            let first = |xs: &[f64]| {
+                (!xs.is_empty()).then(|| stats::t_interval_within(xs, 0.95, 1.0, f64::INFINITY))
+            };
             Reach {
                 steps,
                 noise,
                 runs: group.len(),
                 threshold,
                 reached: firsts.len(),
-                first: (!firsts.is_empty()).then(|| stats::ci95(&firsts)),
+                reached_share: stats::wilson(firsts.len(), group.len(), 0.95),
+                ended_below,
+                ended_share: stats::wilson(ended_below, group.len(), 0.95),
+                first: first(&firsts),
                 ours_reached: ours.len(),
-                ours_first: (!ours.is_empty()).then(|| stats::ci95(&ours)),
+                ours_ended_below: ended_at(&|l| l < REACH_L1),
+                ours_first: first(&ours),
                 centre_l1: mean_where_all(&group, |t| t.centre_l1()),
                 uniform_l1: mean_where_all(&group, |t| t.uniform_l1()),
             }
@@ -1220,14 +1297,18 @@ pub fn noise_study(data: &Data, experiment: &str) -> Vec<NoiseRow> {
                     )
                 })
                 .collect();
+            // An accuracy is at most 100 %.
+            let accuracy = |xs: &[f64]| {
+                (!xs.is_empty())
+                    .then(|| stats::t_interval_within(xs, 0.95, f64::NEG_INFINITY, 100.0))
+            };
             NoiseRow {
                 noise,
-                accuracy: (!acc.is_empty()).then(|| stats::ci95(&acc)),
+                accuracy: accuracy(&acc),
                 reward: (!rew.is_empty()).then(|| stats::ci95(&rew)),
                 centre_accuracy: mean_where_all(&used, |t| t.centre_accuracy()),
                 uniform_accuracy: mean_where_all(&used, |t| t.uniform_accuracy()),
-                seed_accuracy: (!seed_accuracies.is_empty())
-                    .then(|| stats::ci95(&seed_accuracies.iter().map(|s| s.1).collect::<Vec<_>>())),
+                seed_accuracy: accuracy(&seed_accuracies.iter().map(|s| s.1).collect::<Vec<_>>()),
                 seed_accuracies,
             }
         })
@@ -1880,6 +1961,12 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
             "ours_first_iteration_ci95_high",
             "chance_centre_l1",
             "chance_uniform_l1",
+            "reached_share_ci95_low",
+            "reached_share_ci95_high",
+            "ended_below",
+            "ended_below_share_ci95_low",
+            "ended_below_share_ci95_high",
+            "ours_ended_below",
         ]),
         reach_data.iter().flat_map(|(e, rows)| {
             rows.iter().map(move |r| {
@@ -1900,6 +1987,12 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
                     r.ours_first.map_or(String::new(), |s| f(s.high())),
                     r.centre_l1.map_or(String::new(), f),
                     r.uniform_l1.map_or(String::new(), f),
+                    r.reached_share.map_or(String::new(), |p| f(p.low)),
+                    r.reached_share.map_or(String::new(), |p| f(p.high)),
+                    r.ended_below.to_string(),
+                    r.ended_share.map_or(String::new(), |p| f(p.low)),
+                    r.ended_share.map_or(String::new(), |p| f(p.high)),
+                    r.ours_ended_below.to_string(),
                 ]
             })
         }),
@@ -2083,6 +2176,17 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
             }
             md.push('\n');
             html.push_str("</table>");
+            for group in identical_methods(&data.scores, e) {
+                let note = format!(
+                    "Identical: {} returned bit-identical scores in every run (every n and \
+                     training seed): on this task the thinking agent's actions did not depend on \
+                     what these methods give it (an inferred, predicted or true character), so \
+                     their comparison says nothing of the methods.",
+                    group.join(" = ")
+                );
+                let _ = writeln!(md, "{note}\n");
+                let _ = write!(html, "<p class=\"note\">{}</p>", esc(&note));
+            }
             paired_section(
                 &mut md,
                 &mut html,
@@ -2269,20 +2373,24 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
                 .1;
             let thr = converge_l1(&data, e);
             let intro = format!(
-                "Character inference: final L1 (`infer_l1.csv`); the runs that reached the \
-                 convergence criterion L1 <= {thr} (the paper's is 5e-4, tex line 312) and \
-                 ours, L1 < {REACH_L1}, with the first iteration that did; chance baselines in \
-                 L1 on the same true characters: the box centre's L1 and a uniform guess's \
-                 expected L1 (exact) (`infer_reach.csv`):"
+                "Character inference: final L1 (`infer_l1.csv`, mean and 95% t interval, cut at \
+                 0); of the runs, those whose L1 passed the convergence criterion L1 <= {thr} \
+                 (the paper's is 5e-4, tex line 312) at some iteration (with the 95% Wilson \
+                 interval of the share) and those that ended below it (a run may pass and rise \
+                 again), with the first iteration that passed; the same for ours, L1 < \
+                 {REACH_L1}; chance baselines in L1 on the same true characters: the box \
+                 centre's L1 and a uniform guess's expected L1 (exact) (`infer_reach.csv`):"
             );
             let head = [
                 "T".to_string(),
                 "noise".into(),
-                "final L1 (mean ± 95%)".into(),
+                "final L1 (mean, 95%)".into(),
                 "runs".into(),
-                format!("reached L1 <= {thr}"),
-                "first iteration (mean ± 95%)".into(),
-                format!("ours: reached L1 < {REACH_L1}"),
+                format!("passed L1 <= {thr} (share, 95%)"),
+                format!("ended L1 <= {thr}"),
+                "first iteration that passed (mean, 95%)".into(),
+                format!("ours: passed L1 < {REACH_L1}"),
+                "ours: ended below".into(),
                 "ours: first iteration".into(),
                 "L1 of the box centre".into(),
                 "L1 of a uniform guess".into(),
@@ -2295,14 +2403,22 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
                         s.map_or("–".to_string(), |s| s.mean_pm(svg::fmt_num))
                     };
                     let opt = |v: Option<f64>| v.map_or("–".to_string(), svg::fmt_num);
+                    let share = |k: usize, p: Option<stats::Proportion>| match p {
+                        Some(p) => {
+                            format!("{k}/{n} ({}–{})", svg::fmt_num(p.low), svg::fmt_num(p.high))
+                        }
+                        None => format!("{k}/{n}"),
+                    };
                     rows.push(vec![
                         t.to_string(),
                         x.to_string(),
-                        stats::mean_pm(p.y, p.hi - p.y, *n, svg::fmt_num),
+                        pt_text(p, *n),
                         n.to_string(),
-                        format!("{}/{n}", r.map_or(0, |r| r.reached)),
+                        share(r.map_or(0, |r| r.reached), r.and_then(|r| r.reached_share)),
+                        format!("{}/{n}", r.map_or(0, |r| r.ended_below)),
                         ms(r.and_then(|r| r.first)),
                         format!("{}/{n}", r.map_or(0, |r| r.ours_reached)),
+                        format!("{}/{n}", r.map_or(0, |r| r.ours_ended_below)),
                         ms(r.and_then(|r| r.ours_first)),
                         opt(r.and_then(|r| r.centre_l1)),
                         opt(r.and_then(|r| r.uniform_l1)),
@@ -2498,6 +2614,46 @@ mod tests {
         );
     }
 
+    /// Identical scores give identical bootstrap intervals, whatever the method's position.
+    #[test]
+    fn identical_data_give_identical_intervals() {
+        let mut scores = Vec::new();
+        for seed in 0..4 {
+            let x = seed as f64;
+            scores.push(score("without", seed, vec![x, 2.0 * x]));
+            scores.push(score("proposed", seed, vec![x * x, 1.0 - x]));
+            scores.push(score("fce", seed, vec![x * x, 1.0 - x]));
+        }
+        let d = data(scores);
+        let a = aggregates(&d, "e");
+        let (p, f) = (&a[1], &a[2]);
+        assert_eq!((p.method.as_str(), f.method.as_str()), ("proposed", "fce"));
+        assert_eq!(p.iqm, f.iqm);
+        assert_eq!(p.mean, f.mean);
+        assert_eq!(p.improvement, f.improvement);
+    }
+
+    /// Methods that are silently the same method are found: equal in every run, not in one.
+    #[test]
+    fn bit_identical_methods_are_grouped() {
+        let d = data(vec![
+            score("without", 0, vec![1.0, 2.0]),
+            score("proposed", 0, vec![3.0, 4.0]),
+            score("fce", 0, vec![3.0, 4.0]),
+            score("oracle", 0, vec![3.0, 4.0]),
+            score("without", 1, vec![1.0, 2.0]),
+            score("proposed", 1, vec![5.0, 6.0]),
+            score("fce", 1, vec![5.0, 6.0]),
+            score("oracle", 1, vec![5.0, 6.0 + 1e-12]),
+        ]);
+        assert_eq!(
+            identical_methods(&d.scores, "e"),
+            vec![vec!["proposed".to_string(), "fce".to_string()]]
+        );
+        // `without` equals nobody: the same scores at both seeds are not another method's.
+        assert!(identical_methods(&d.scores[..1], "e").is_empty());
+    }
+
     #[test]
     fn one_training_seed_makes_the_society_the_unit() {
         let d = data(vec![
@@ -2689,5 +2845,16 @@ mod tests {
         );
         d.converge_l1.insert("e".into(), 0.1);
         assert_eq!(reach(&d, "e")[0].reached, 2);
+        // A run that passed below and rose again is counted as passed, not as ended below.
+        d.converge_l1.clear();
+        d.traces
+            .push(trace(vec![(0, 0.3), (12, 0.041), (20, 1e-4), (500, 0.203)]));
+        let r = &reach(&d, "e")[0];
+        assert_eq!((r.runs, r.reached, r.ended_below), (3, 2, 1));
+        assert_eq!((r.ours_reached, r.ours_ended_below), (3, 2));
+        let share = r.ended_share.unwrap();
+        assert!(share.low > 0.0 && share.high < 1.0 && share.point() == 1.0 / 3.0);
+        // The first iteration's interval never goes below 1.
+        assert!(r.ours_first.unwrap().low() >= 1.0);
     }
 }
