@@ -180,6 +180,13 @@ pub fn run(args: Args) -> Result<()> {
         bail!("--noise {}: must be a finite value >= 0", args.noise);
     }
     let steps = args.steps.map_or(horizon, |s| s as usize);
+    if steps > horizon {
+        eprintln!(
+            "warning: --steps {steps}: the episodes of {} end at {horizon} steps; each evaluation episode has at most {horizon}",
+            args.env
+        );
+    }
+    let steps = steps.min(horizon);
     let without_policy: Option<Box<dyn Policy>> = match &args.without_checkpoint {
         Some(p) if method == Some(Method::Without) => {
             let w = Checkpoint::load(p)?;
@@ -309,12 +316,26 @@ pub fn run(args: Args) -> Result<()> {
         "method",
         "return",
         "default_return",
+        "note",
     ]
     .iter()
     .map(|s| s.to_string())
     .collect();
     let name = args.method.name();
+    // Where every evaluation seed gave the same episode (a backend whose episodes the seed does
+    // not reach: no noise, a fixed placement), the seeds are not independent samples: say so in
+    // the CSV and on the terminal instead of printing a zero-width interval.
+    let same_episode = one_episode(&results);
+    let note = if same_episode {
+        format!(
+            "all {} evaluation seeds gave this same episode: the seed does not reach it",
+            results.len()
+        )
+    } else {
+        String::new()
+    };
     let focal_of = |i: usize| method.is_some() && is_thinker(args.thinkers, i);
+    let note_ref = note.as_str();
     let rows = results.iter().enumerate().flat_map(|(s, rows)| {
         rows.iter().map(move |&(i, g, thinking, ret, dret)| {
             let m = if thinking || (method == Some(Method::Without) && is_thinker(args.thinkers, i))
@@ -330,6 +351,7 @@ pub fn run(args: Args) -> Result<()> {
                 m.to_string(),
                 ret.to_string(),
                 dret.to_string(),
+                note_ref.to_string(),
             ]
         })
     });
@@ -364,12 +386,31 @@ pub fn run(args: Args) -> Result<()> {
         args.thinkers,
         imagination.name()
     );
+    let summary = |xs: &[f64]| {
+        if same_episode {
+            format!(
+                "{:.4} (the {} seeds gave one and the same episode: no interval)",
+                xs[0],
+                xs.len()
+            )
+        } else {
+            stats::ci95(xs).to_string()
+        }
+    };
     if method.is_some() {
-        println!("  return of the {name} agent(s): {}", stats::ci95(&focal));
+        println!("  return of the {name} agent(s): {}", summary(&focal));
     } else {
-        println!("  return of agent 0:            {}", stats::ci95(&focal));
+        println!("  return of agent 0:            {}", summary(&focal));
     }
-    println!("  return of all agents:        {}", stats::ci95(&all));
+    println!("  return of all agents:        {}", summary(&all));
+    if same_episode {
+        eprintln!(
+            "warning: {note} ({}: no noise reaches its episodes through --seed); the {} rows are one sample, not {}",
+            args.env,
+            results.len(),
+            results.len()
+        );
+    }
     // The backend's episode metrics, mean over seeds (e.g. `won`: the win rate).
     if let Some(first) = metrics.first() {
         for (k, (name, _)) in first.iter().enumerate() {
@@ -378,6 +419,30 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Whether two or more evaluation seeds all gave the same returns, bit for bit, for every agent.
+fn one_episode(results: &[SeedRows]) -> bool {
+    results.len() > 1
+        && results.iter().all(|rows| {
+            rows.len() == results[0].len()
+                && rows
+                    .iter()
+                    .zip(&results[0])
+                    .all(|(a, b)| a.3.to_bits() == b.3.to_bits())
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    /// Seeds that change nothing are caught; one seed, or one differing return, is not.
+    #[test]
+    fn seeds_that_gave_one_episode() {
+        let row = |r: f32| vec![(0, 0, true, r, r), (1, 0, false, 2.0, 2.0)];
+        assert!(super::one_episode(&[row(1.5), row(1.5), row(1.5)]));
+        assert!(!super::one_episode(&[row(1.5)]));
+        assert!(!super::one_episode(&[row(1.5), row(1.5), row(1.25)]));
+    }
 }
 
 fn is_thinker(t: Thinkers, i: usize) -> bool {
