@@ -19,6 +19,16 @@ pub enum FixedPolicy {
     Zero,
 }
 
+impl FixedPolicy {
+    /// The name the command line takes (`random`, `zero`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Random => "random",
+            Self::Zero => "zero",
+        }
+    }
+}
+
 impl FromStr for FixedPolicy {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {

@@ -84,6 +84,14 @@ pub fn mean_pm(mean: f64, half_width: f64, n: usize, num: impl Fn(f64) -> String
 
 impl std::fmt::Display for Summary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.n >= 2 && self.std == 0.0 {
+            // A zero-width interval would claim certainty: the samples just did not vary.
+            return write!(
+                f,
+                "{:.4} (all {} values equal: no interval)",
+                self.mean, self.n
+            );
+        }
         let text = self.mean_pm(|v| format!("{v:.4}"));
         if self.half_width.is_finite() {
             write!(f, "{text} ({:.0}% CI, n = {})", self.level * 100.0, self.n)

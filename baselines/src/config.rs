@@ -133,7 +133,12 @@ pub fn apply_overrides(
     for o in overrides {
         let o = o.trim();
         let pairs: Vec<(String, Value)> = if let Some(path) = o.strip_prefix('@') {
-            let text = read_file(path).map_err(|e| bad(algo, "--config", e, o))?;
+            let text = read_file(path).map_err(|e| LearnerError::ConfigFile {
+                algo: algo.into(),
+                flag: "--config".into(),
+                path: path.into(),
+                reason: e,
+            })?;
             json_pairs(algo, &text)?
         } else if o.starts_with('{') {
             json_pairs(algo, o)?
@@ -148,20 +153,64 @@ pub fn apply_overrides(
             vec![(k.to_string(), parse_like(algo, k, like, v)?)]
         };
         for (k, v) in pairs {
-            if default.get(&k).is_none() {
+            let Some(like) = default.get(&k) else {
                 return Err(bad(
                     algo,
                     &k,
                     format!("one of the keys {}", keys()),
                     &v.to_string(),
                 ));
-            }
+            };
+            // A JSON value is read as its key's kind of value, so a wrong one names the key.
+            let v = json_like(algo, &k, like, v)?;
             if let Value::Object(m) = &mut out {
                 m.insert(k, v);
             }
         }
     }
     Ok(out)
+}
+
+/// A value of a JSON override checked against its key's default `like`: scalars (and lists of
+/// scalars) are read as [`parse_like`] reads `KEY=VALUE`, so `{"actor_lr": "fast"}` is refused
+/// naming `actor_lr`.
+fn json_like(algo: &str, key: &str, like: &Value, v: Value) -> Result<Value, LearnerError> {
+    let text = |v: &Value| match v {
+        Value::String(s) => Some(s.clone()),
+        Value::Number(n) => Some(n.to_string()),
+        Value::Bool(b) => Some(b.to_string()),
+        Value::Null => Some("null".into()),
+        _ => None,
+    };
+    match (&v, like) {
+        // A string where a string belongs; an object is checked when the config is read.
+        (_, Value::String(_)) | (Value::Object(_), _) => Ok(v),
+        (Value::Array(items), Value::Array(_)) => {
+            let parts: Option<Vec<String>> = items.iter().map(text).collect();
+            match parts {
+                Some(p) => parse_like(algo, key, like, &p.join(",")),
+                None => Ok(v),
+            }
+        }
+        (Value::Array(_), _) => Err(bad(algo, key, kind_of(like), &v.to_string())),
+        _ => match text(&v) {
+            Some(t) => parse_like(algo, key, like, &t),
+            None => Ok(v),
+        },
+    }
+}
+
+/// What kind of value `like` is, in words.
+fn kind_of(like: &Value) -> &'static str {
+    match like {
+        Value::Bool(_) => "true or false",
+        Value::Number(n) if n.is_f64() => "a finite number",
+        Value::Number(_) => "an integer",
+        Value::Array(_) => "a list",
+        Value::Null => "a number or null",
+        Value::String(_) => "a string",
+        Value::Object(_) => "a JSON object",
+    }
 }
 
 fn json_pairs(algo: &str, text: &str) -> Result<Vec<(String, Value)>, LearnerError> {

@@ -23,6 +23,13 @@ pub enum LearnerError {
         allowed: String,
         value: String,
     },
+    #[error("{algo} config {flag} {path}: cannot read it: {reason}")]
+    ConfigFile {
+        algo: String,
+        flag: String,
+        path: String,
+        reason: String,
+    },
     #[error("environment `{env}` cannot be learned by {algo}: {reason}")]
     Unsupported {
         algo: String,

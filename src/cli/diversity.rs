@@ -83,7 +83,7 @@ pub fn run(args: Args) -> Result<()> {
     std::fs::rename(&stage, &out)
         .with_context(|| format!("--out {}: moving the results into place", out.display()))?;
     let _ = std::fs::remove_dir_all(&old);
-    println!("  written to {}", out.display());
+    println!("  written to {}", super::final_path(&out).display());
     Ok(())
 }
 

@@ -11,6 +11,38 @@ pub struct Args {
     pub filter: Option<String>,
 }
 
+/// What a learner or method can rely on: action masks, the global state, forking, restorable
+/// state (probed: the state after a reset set back), and the optional capabilities.
+pub fn capabilities(env: &mut dyn eftb_api::Env) -> Vec<String> {
+    let yes = |b: bool| if b { "yes" } else { "no" };
+    let mut v = vec![
+        format!("action masks {}", yes(env.has_action_masks())),
+        match env.spec().global_state_dim {
+            Some(d) => format!("global state: the backend's own ({d} values)"),
+            None => format!(
+                "global state: the agents' observations concatenated ({} values)",
+                env.spec().state_dim()
+            ),
+        },
+        "forking yes (every backend)".to_string(),
+    ];
+    let restorable = env.reset(0).is_ok() && {
+        let s = env.state();
+        env.set_state(&s).is_ok()
+    };
+    v.push(format!("restorable state {}", yes(restorable)));
+    let optional = env.capabilities();
+    for (name, what) in [
+        ("render", "rendering"),
+        ("trace", "per-step trace"),
+        ("kinematic", "kinematic imagination"),
+        ("behaviour", "behaviour measures"),
+    ] {
+        v.push(format!("{what} {}", yes(optional.contains(&name))));
+    }
+    v
+}
+
 pub fn run(args: Args) -> Result<()> {
     let all = registry::scenarios();
     let shown: Vec<_> = all
@@ -63,6 +95,9 @@ pub fn run(args: Args) -> Result<()> {
                 );
             }
             Err(e) => println!("  (cannot build with defaults: {e})"),
+        }
+        if let Ok(mut env) = sc.build(&Params::new()) {
+            println!("  capabilities: {}", capabilities(env.as_mut()).join("; "));
         }
         if !sc.params.is_empty() {
             println!("  parameters:");

@@ -66,7 +66,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=super::limits::RESTARTS))]
     pub restarts: u64,
     /// Observation noise std during the observation episode (proposed).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub noise: f32,
     /// The likelihood inference ascends (proposed): `default` or `eiv` (errors in variables,
     /// with --noise as the observation noise; as `eftb infer --likelihood`).
@@ -178,6 +178,13 @@ pub fn run(args: Args) -> Result<()> {
     }
     if !(args.noise.is_finite() && args.noise >= 0.0) {
         bail!("--noise {}: must be a finite value >= 0", args.noise);
+    }
+    if args.noise > 0.0 && args.method != EvalMethod::Think(Method::Proposed) {
+        bail!(
+            "--noise {}: observation noise acts only on what `proposed` infers from; --method {} does not observe, so it would change nothing (drop --noise, or use --method proposed)",
+            args.noise,
+            args.method.name()
+        );
     }
     let steps = args.steps.map_or(horizon, |s| s as usize);
     if steps > horizon {
@@ -378,12 +385,13 @@ pub fn run(args: Args) -> Result<()> {
         })
         .collect();
     println!(
-        "{} | algo {} | method {name} | groups {} | {} seeds x {steps} steps | thinkers {:?} | D {}",
+        "{} | algo {} | method {name} | groups {} | {} seeds x {steps} steps | thinkers {} | D {}",
         ck.env.id,
         ck.algo,
-        args.groups.map_or("from the checkpoint".into(), |g| g.to_string()),
+        args.groups
+            .map_or("from the checkpoint".into(), |g| g.to_string()),
         args.seeds,
-        args.thinkers,
+        args.thinkers.name(),
         imagination.name()
     );
     let summary = |xs: &[f64]| {
@@ -415,7 +423,21 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(first) = metrics.first() {
         for (k, (name, _)) in first.iter().enumerate() {
             let xs: Vec<f64> = metrics.iter().map(|m| m[k].1).collect();
-            println!("  episode metric {name}: {}", stats::ci95(&xs));
+            let wins = xs.iter().filter(|&&v| v == 1.0).count();
+            let outcome = ["won", "win", "success"].iter().any(|w| name.contains(w));
+            if outcome && xs.iter().all(|&v| v == 0.0 || v == 1.0) && !same_episode {
+                // A 0/1 outcome (a win): its share with the Wilson interval, inside [0, 1].
+                let p = stats::wilson(wins, xs.len(), 0.95).expect("at least one seed");
+                println!(
+                    "  episode metric {name}: {wins}/{} = {:.4} [{:.4}, {:.4}] (95% Wilson)",
+                    xs.len(),
+                    p.point(),
+                    p.low,
+                    p.high
+                );
+            } else {
+                println!("  episode metric {name}: {}", summary(&xs));
+            }
         }
     }
     Ok(())

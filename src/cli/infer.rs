@@ -40,7 +40,7 @@ pub struct Args {
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::ITERATIONS))]
     pub iterations: u64,
     /// Std of Gaussian noise added to every observed observation value.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub noise: f32,
     #[arg(long)]
     pub seed: u64,
@@ -212,6 +212,24 @@ pub fn run(args: Args) -> Result<()> {
             .with_context(|| format!("--space (K = {k})"))?,
         None => space.clone(),
     };
+    let truth32: Vec<f32> = truth.iter().map(|&v| v as f32).collect();
+    if !search.contains(&truth32) {
+        bail!(
+            "--character {}: outside the space inference searches ({}), so it can never be found; give a --space that holds it",
+            args.character,
+            if args.space.is_some() {
+                "--space"
+            } else {
+                "the checkpoint's character space; --space widens it"
+            }
+        );
+    }
+    if !space.contains(&truth32) {
+        eprintln!(
+            "warning: --character {}: outside the checkpoint's character space; the policy never trained on it (an out-of-distribution inference)",
+            args.character
+        );
+    }
     let agent = args.agent.unwrap_or(1.min(env.n_agents() - 1));
     if agent >= env.n_agents() {
         bail!(

@@ -94,6 +94,46 @@ pub mod limits {
     pub const GROUPS: u64 = 1_000;
     /// `rollout`: returns kept in memory, episodes x agents (8 bytes each, 0.8 GB).
     pub const ROLLOUT_RETURNS: u64 = 100_000_000;
+
+    /// A count that must be 1 or more (`render --every`, `suite run --jobs`), refused in those
+    /// words rather than as "not in 1..18446744073709551615".
+    pub fn at_least_one(s: &str) -> Result<u64, String> {
+        match s.trim().parse::<u64>() {
+            Ok(0) => Err("0: allowed 1 or more".into()),
+            Ok(v) => Ok(v),
+            Err(_) => Err(format!("`{s}` is not a whole number: allowed 1 or more")),
+        }
+    }
+}
+
+/// `n` and its noun, singular for 1: `1 run`, `2 runs`.
+pub fn count(n: usize, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
+/// A path as a user finds it after the command: a suite builds each run in
+/// `runs/.staging-<id>-<pid>/` (or `runs/.partial-<id>/`) and renames it to `runs/<id>/` when
+/// it has finished, so progress lines name the final folder, not the staging one.
+pub fn final_path(p: &std::path::Path) -> std::path::PathBuf {
+    p.components()
+        .map(|c| {
+            let s = c.as_os_str().to_string_lossy();
+            if let Some(rest) = s.strip_prefix(".staging-") {
+                match rest.rsplit_once('-') {
+                    Some((id, pid)) if pid.chars().all(|ch| ch.is_ascii_digit()) => id.to_string(),
+                    _ => s.into_owned(),
+                }
+            } else if let Some(id) = s.strip_prefix(".partial-") {
+                id.to_string()
+            } else {
+                s.into_owned()
+            }
+        })
+        .collect()
 }
 
 static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);

@@ -27,7 +27,7 @@ pub struct Args {
     #[arg(long, default_value = "random")]
     pub policy: FixedPolicy,
     /// Draw every N-th step (frame files and animation).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 1, value_parser = super::limits::at_least_one)]
     pub every: u64,
     /// Seconds each frame shows in the animation.
     #[arg(long, default_value_t = 0.1)]

@@ -93,9 +93,9 @@ pub fn run(args: Args) -> Result<()> {
 
     let mean_steps = results.iter().map(|r| r.steps as f64).sum::<f64>() / results.len() as f64;
     println!(
-        "{} | policy {:?} | {} episodes | seed {} | mean length {:.1} steps",
+        "{} | policy {} | {} episodes | seed {} | mean length {:.1} steps",
         spec.id,
-        args.policy,
+        args.policy.name(),
         results.len(),
         args.seed,
         mean_steps

@@ -29,7 +29,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Parallel runs (default: the number of cores).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = super::limits::at_least_one)]
     pub jobs: Option<u64>,
     /// Run only shard i of N (0-based): whole (experiment, training seed) families, dealt
     /// round-robin.
@@ -82,11 +82,11 @@ fn run_cmd(a: RunArgs) -> Result<()> {
         return Ok(());
     }
     println!(
-        "suite {} | {} runs done ({} already finished, {} run now), {} failed, {} blocked | manifest {}",
+        "suite {} | {} done ({} already finished, {} now), {} failed, {} blocked | manifest {}",
         s.name(),
-        o.done,
+        super::count(o.done, "run"),
         o.skipped,
-        o.ran,
+        super::count(o.ran, "run"),
         o.failed,
         o.blocked,
         a.out.join("manifest.csv").display()
@@ -97,8 +97,8 @@ fn run_cmd(a: RunArgs) -> Result<()> {
     }
     if o.failed + o.blocked > 0 {
         bail!(
-            "{} runs failed and {} were blocked by them (errors in {}); run the same command again to retry them",
-            o.failed,
+            "{} failed and {} were blocked by them (errors in {}); run the same command again to retry them",
+            super::count(o.failed, "run"),
             o.blocked,
             a.out.join("manifest.csv").display()
         );

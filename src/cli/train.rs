@@ -128,7 +128,7 @@ pub fn plan(args: &Args, spec: &EnvSpec, declared: Option<serde_json::Value>) ->
         }
     }
     let read = |p: &str| {
-        let text = std::fs::read_to_string(p).map_err(|e| format!("reading {p}: {e}"))?;
+        let text = std::fs::read_to_string(p).map_err(|e| e.to_string())?;
         if p.ends_with(".toml") {
             crate::presets::toml_to_json(&text, p).map_err(|e| e.to_string())
         } else {
@@ -576,7 +576,7 @@ pub fn run(mut args: Args) -> Result<()> {
         learner.updates(),
         last.len(),
         last.iter().sum::<f32>() / last.len().max(1) as f32,
-        ck_path.display()
+        super::final_path(&ck_path).display()
     );
     Ok(())
 }

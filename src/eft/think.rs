@@ -111,6 +111,16 @@ pub enum Thinkers {
     All,
 }
 
+impl Thinkers {
+    /// The name the command line and suites take (`one`, `all`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::One => "one",
+            Self::All => "all",
+        }
+    }
+}
+
 /// One evaluation of a society: true characters, who thinks, and how.
 pub struct Society<'a> {
     /// The multi-character policy every agent acts with.

@@ -726,11 +726,11 @@ fn print_dry_run(out: &Path, runs: &[Run], fps: &BTreeMap<String, String>) {
         }
     }
     for (k, (n, c)) in by_kind {
-        println!("{k}: {n} runs, {c} frames");
+        println!("{k}: {}, {c} frames", crate::cli::count(n, "run"));
     }
     println!(
-        "{} runs, {} to run ({} frames; cost is environment steps: training episodes x steps, evaluation seeds x (episode + observation) steps, inference trajectory steps)",
-        runs.len(),
+        "{}, {} to run ({} frames; cost is environment steps: training episodes x steps, evaluation seeds x (episode + observation) steps, inference trajectory steps)",
+        crate::cli::count(runs.len(), "run"),
         todo.0,
         todo.1
     );

@@ -316,6 +316,13 @@ pub trait Env: Send {
         out.fill(true);
     }
 
+    /// Whether [`Env::action_mask`] can refuse choices (SMAX's unit actions, the masked
+    /// `toy/line`): what a learner that honours masks relies on, and what `eftb envs` lists.
+    /// Default: `false` (everything is always allowed).
+    fn has_action_masks(&self) -> bool {
+        false
+    }
+
     /// Named per-episode metrics a backend reports about the episode so far (for example
     /// `collisions` or `won`), in a stable order. The default reports none.
     fn episode_metrics(&self) -> Vec<(String, f64)> {

@@ -232,6 +232,10 @@ impl Env for LineWorld {
         Box::new(self.clone())
     }
 
+    fn has_action_masks(&self) -> bool {
+        self.boost_mask
+    }
+
     fn action_mask(&self, agent: usize, out: &mut [bool]) {
         out.fill(true);
         if let (true, Some(st)) = (self.boost_mask, &self.state) {

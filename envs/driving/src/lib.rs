@@ -226,6 +226,41 @@ fn list<T: std::fmt::Display>(v: &[T]) -> String {
         .join(",")
 }
 
+/// An error of the scenario file `file` (text `text`): the file, the line, the key and, for a
+/// key that is also a `--param`, its allowed values.
+fn in_file(file: &str, text: &str, base: &ScenarioConfig, e: EnvError) -> EnvError {
+    let EnvError::InvalidParameter { allowed, .. } = &e else {
+        return e;
+    };
+    // The TOML error's text starts "TOML parse error at line L, column C" and quotes the line.
+    let line = allowed
+        .split("at line ")
+        .nth(1)
+        .and_then(|r| r.split(',').next())
+        .and_then(|n| n.trim().parse::<usize>().ok());
+    let key = line
+        .and_then(|l| text.lines().nth(l.saturating_sub(1)))
+        .and_then(|l| l.split_once('='))
+        .map(|(k, _)| k.trim().to_string());
+    let reason = allowed.lines().last().unwrap_or(allowed).trim().to_string();
+    let range = key.as_deref().and_then(|k| {
+        param_specs(base)
+            .into_iter()
+            .find(|s| s.name == k)
+            .map(|s| format!("; allowed: {}", s.allowed))
+    });
+    EnvError::InvalidParameter {
+        name: "file".into(),
+        value: file.into(),
+        allowed: match (line, key) {
+            (Some(l), Some(k)) => {
+                format!("line {l}, key `{k}`: {reason}{}", range.unwrap_or_default())
+            }
+            _ => allowed.clone(),
+        },
+    }
+}
+
 /// The allowed values of `--param v_star`, as `eftb envs` prints them and its errors say.
 const V_STAR_RANGE: &str = "m/s in [0.01, speed_limit], or one comma-separated value per agent";
 
@@ -285,7 +320,7 @@ pub fn build(name: &str, params: &Params) -> Result<DrivingEnv, EnvError> {
             value: file.clone(),
             allowed: format!("a readable scenario TOML file ({e})"),
         })?;
-        ScenarioConfig::from_toml(&text)?
+        ScenarioConfig::from_toml(&text).map_err(|e| in_file(&file, &text, &base, e))?
     };
     let given = |k: &str| params.contains_key(k);
     if given("lanes") {

@@ -409,6 +409,10 @@ impl Env for PyEnv {
         self.steps
     }
 
+    fn has_action_masks(&self) -> bool {
+        self.has_masks
+    }
+
     /// SMAX's available actions (the adapter's masks); everything elsewhere.
     fn action_mask(&self, agent: usize, out: &mut [bool]) {
         if self.has_masks {
