@@ -194,3 +194,36 @@ fn a_nan_stops_training_naming_the_update_and_keeps_the_last_good_checkpoint() {
     eval(&ck, "mpe/simple_spread", &[], &d.join("eval.csv"));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// The budget asked is the budget trained (issue 24): MAPPO collects 32 episodes a batch, but
+/// `--episodes 2` trains 2 and `--episodes 40` 40 (a last, smaller batch); the rows of a batch
+/// before its update have empty loss cells (`updates = 0`).
+#[test]
+fn budgets_are_trained_as_asked() {
+    for (episodes, rows) in [("2", 2usize), ("40", 40)] {
+        let d = dir(&format!("budget{episodes}"));
+        ok(&train(
+            "mappo",
+            "mpe/simple_spread",
+            &["--episodes", episodes],
+            &d,
+            "1",
+        ));
+        let text = std::fs::read_to_string(d.join("train.csv")).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let body: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+        assert_eq!(body.len(), rows, "--episodes {episodes}");
+        let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+        let (upd, loss, ent) = (col("updates"), col("critic_loss"), col("entropy"));
+        for r in &body {
+            assert_eq!(r.len(), header.len());
+            if r[upd] == "0" {
+                assert!(r[loss].is_empty() && r[ent].is_empty(), "{r:?}");
+            } else {
+                assert!(!r[loss].is_empty(), "{r:?}");
+            }
+        }
+        assert_ne!(body.last().unwrap()[upd], "0", "the last batch is updated");
+    }
+}

@@ -79,7 +79,7 @@ pub struct TrainContext {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeRecord {
     pub episode: usize,
-    /// Environment steps (of all agents together: frames) taken so far, all episodes.
+    /// Joint environment steps (frames: one step of the society counts once) taken so far, all episodes.
     pub env_steps: usize,
     /// Mean over agents of the return under each agent's training character.
     pub mean_return: f32,
@@ -139,6 +139,14 @@ pub trait Learner: Send {
     /// Names of [`EpisodeRecord::extra`], in order (extra `train.csv` columns).
     fn extra_columns(&self) -> Vec<String> {
         Vec::new()
+    }
+
+    /// At most how many episodes the next [`Learner::train_iteration`] may finish: what is left
+    /// of the budget ([`train`] calls it before every iteration). A learner that collects a
+    /// batch of episodes per iteration (MAPPO's parallel rollouts) cuts its last batch to it,
+    /// so a run stops at the budget asked. Default: ignored (one episode per iteration).
+    fn limit_next_iteration(&mut self, episodes: usize) {
+        let _ = episodes;
     }
 
     /// One training iteration on `env`; returns the episodes it finished.
@@ -211,6 +219,22 @@ impl Budget {
     pub fn done(&self, episodes: usize, frames: usize) -> bool {
         self.episodes.is_some_and(|e| episodes >= e) || self.frames.is_some_and(|f| frames >= f)
     }
+
+    /// How many more episodes fit the budget after `episodes` and `frames`: the episodes left,
+    /// or for a frame budget the frames left in episodes of at most `horizon` steps (rounded
+    /// up: the last episode may end past the budget, as any episode-at-a-time learner's does).
+    pub fn episodes_left(&self, episodes: usize, frames: usize, horizon: usize) -> usize {
+        let by_episodes = self.episodes.map(|e| e.saturating_sub(episodes));
+        let by_frames = self
+            .frames
+            .map(|f| f.saturating_sub(frames).div_ceil(horizon.max(1)));
+        match (by_episodes, by_frames) {
+            (Some(a), Some(b)) => a.min(b),
+            (Some(a), None) | (None, Some(a)) => a,
+            (None, None) => usize::MAX,
+        }
+        .max(1)
+    }
 }
 
 /// What the progress callback tells the loop.
@@ -240,6 +264,11 @@ pub fn train(
         });
     }
     while !budget.done(learner.episodes(), learner.env_steps()) {
+        learner.limit_next_iteration(budget.episodes_left(
+            learner.episodes(),
+            learner.env_steps(),
+            ctx.max_steps.min(env.spec().max_steps),
+        ));
         let records = learner.train_iteration(env, ctx)?;
         if records.is_empty() {
             return Err(LearnerError::Unsupported {

@@ -33,7 +33,7 @@ pub struct Args {
     /// Training episodes (default 100 unless --frames is given).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::EPISODES))]
     pub episodes: Option<u64>,
-    /// Training frames: environment steps of all agents together. Training stops at the end of
+    /// Training frames: joint environment steps (one step of the whole society counts once, whatever the number of agents). Training stops at the end of
     /// the episode (or batch of episodes) that reaches it.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::FRAMES))]
     pub frames: Option<u64>,

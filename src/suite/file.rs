@@ -111,7 +111,7 @@ pub struct Train {
     /// Training episodes (default 100 unless `frames` is given).
     #[serde(default)]
     pub episodes: Option<Spanned<u64>>,
-    /// Training frames (environment steps of all agents together); training stops at the end
+    /// Training frames (joint environment steps: one step of the whole society counts once); training stops at the end
     /// of the episode that reaches it.
     #[serde(default)]
     pub frames: Option<Spanned<u64>>,

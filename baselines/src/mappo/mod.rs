@@ -69,6 +69,9 @@ pub struct Mappo {
     envs: Vec<Box<dyn Env>>,
     rng: ChaCha8Rng,
     episodes: usize,
+    /// At most this many episodes in the next batch (the rest of the budget;
+    /// [`Learner::limit_next_iteration`]).
+    batch_limit: usize,
     env_steps: usize,
     updates: usize,
 }
@@ -171,6 +174,7 @@ impl Mappo {
             envs: Vec::new(),
             rng: ChaCha8Rng::seed_from_u64(crate::seed_for(seed, 0x99)),
             episodes: 0,
+            batch_limit: usize::MAX,
             env_steps: 0,
             updates: 0,
             config,
@@ -190,7 +194,8 @@ impl Mappo {
         }
         let (policy, members, centralised) = (&self.policy, &self.members, self.centralised);
         let first = self.episodes as u64;
-        self.envs
+        let batch = self.config.n_envs.min(self.batch_limit);
+        self.envs[..batch]
             .par_iter_mut()
             .enumerate()
             .map(|(k, e)| {
@@ -314,6 +319,10 @@ impl Learner for Mappo {
         EXTRA.iter().map(|s| s.to_string()).collect()
     }
 
+    fn limit_next_iteration(&mut self, episodes: usize) {
+        self.batch_limit = episodes.max(1);
+    }
+
     fn train_iteration(
         &mut self,
         env: &mut dyn Env,
@@ -339,11 +348,15 @@ impl Learner for Mappo {
             .flat_map(|a| a.log_std.iter().copied())
             .collect();
         let ls = (!log_std.is_empty()).then(|| log_std.iter().sum::<f32>() / log_std.len() as f32);
-        let n_rec = records.len();
-        for (j, r) in records.iter_mut().enumerate() {
+        // The batch's update happens once, after its last episode: only that row carries the
+        // losses and statistics; the other rows' cells stay empty (`updates = 0`).
+        for r in records.iter_mut() {
+            r.extra = EXTRA.iter().map(|n| (n.to_string(), None)).collect();
+        }
+        if let Some(r) = records.last_mut() {
             r.actor_loss = mean(total.actor_loss);
             r.critic_loss = mean(total.critic_loss);
-            r.updates = if j + 1 == n_rec { total.n } else { 0 };
+            r.updates = total.n;
             r.extra = EXTRA
                 .iter()
                 .zip([

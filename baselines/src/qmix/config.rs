@@ -52,7 +52,7 @@ pub struct QmixConfig {
     pub gamma: Option<f32>,
     pub epsilon_start: f32,
     pub epsilon_finish: f32,
-    /// Frames (environment steps of all agents together) over which epsilon falls linearly.
+    /// Frames (joint environment steps) over which epsilon falls linearly.
     pub epsilon_anneal_frames: usize,
     pub batch_size: usize,
     pub batch_unit: BatchUnit,
