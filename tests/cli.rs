@@ -16,6 +16,90 @@ fn envs_lists_scenarios_with_spaces_and_params() {
     assert!(out.contains("max_steps"));
 }
 
+/// `eftb envs ID` names what a learner or method can rely on.
+#[test]
+fn envs_lists_capabilities() {
+    let (ok, out, _) = eftb(&["envs", "driving/ring-eftm"]);
+    assert!(ok);
+    for c in [
+        "action masks no",
+        "global state: the backend's own",
+        "restorable state yes",
+        "rendering yes",
+        "kinematic imagination yes",
+    ] {
+        assert!(out.contains(c), "{c} in {out}");
+    }
+    let (_, out, _) = eftb(&["envs", "mpe/simple_spread"]);
+    assert!(out.contains("global state: the agents' observations concatenated (54 values)"));
+    assert!(out.contains("rendering no"), "{out}");
+}
+
+/// A state a user can write (issue 24): `rollout --save-state STEP:FILE` writes the first
+/// episode's state after STEP steps, equal to the state reached by hand, and `replay` starts
+/// from it; a step past the episode is refused naming the flag and the allowed range.
+#[test]
+fn rollout_saves_a_state_replay_starts_from() {
+    use eftb_api::Env;
+    let d = tmp("save_state");
+    std::fs::create_dir_all(&d).unwrap();
+    let file = d.join("s3.json");
+    let arg = format!("3:{}", file.display());
+    let (ok, out, err) = eftb(&[
+        "rollout",
+        "--env",
+        "toy/line",
+        "--policy",
+        "zero",
+        "--episodes",
+        "2",
+        "--seed",
+        "5",
+        "--save-state",
+        &arg,
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("state after step 3 of episode 0"), "{out}");
+    let saved: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    let mut env = eftb_api::toy::LineWorld::new(2, 25);
+    env.reset(eftb_api::seed::derive(5, 0)).unwrap();
+    for _ in 0..3 {
+        let a: Vec<_> = (0..2).map(|i| env.null_action(i)).collect();
+        env.step(&a).unwrap();
+    }
+    assert_eq!(saved, env.state());
+    let acts = d.join("a.csv");
+    std::fs::write(&acts, "step,agent,discrete,a0\n0,0,0,0.5\n0,1,1,-0.5\n").unwrap();
+    let traj = d.join("t.csv");
+    let (ok, _, err) = eftb(&[
+        "replay",
+        "--env",
+        "toy/line",
+        "--init",
+        file.to_str().unwrap(),
+        "--actions",
+        acts.to_str().unwrap(),
+        "--out",
+        traj.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let bad = format!("99:{}", d.join("x.json").display());
+    let (ok, _, err) = eftb(&[
+        "rollout",
+        "--env",
+        "toy/line",
+        "--episodes",
+        "1",
+        "--save-state",
+        &bad,
+    ]);
+    assert!(
+        !ok && err.contains("--save-state 99") && err.contains("allowed 0..=25"),
+        "{err}"
+    );
+}
+
 #[test]
 fn rollout_writes_rows_per_episode_and_agent() {
     let p = tmp("r.csv");

@@ -241,6 +241,9 @@ steps = 5
             ("rollout", "seed") | ("render", "seed") | ("eval", "seed") => ok(&["--seed", "7"]),
             ("rollout", "character") => ok(&["--character", "1,-0.2"]),
             ("rollout", "out") => ok(&["--out", &self.p("rollout.csv")]),
+            ("rollout", "save_state") => {
+                ok(&["--save-state", &format!("2:{}", self.p("state.json"))])
+            }
             // --trace is for driving worlds: on toy/line it is a clear refusal.
             ("rollout", "trace") => Some((s(&["--trace", &self.p("trace.csv")]), false)),
             ("render", "env") => ok(&["--env", "driving/ring-single"]),

@@ -36,6 +36,71 @@ pub struct Args {
     /// step,vehicle,kind,lane,position,speed,accel,lane_change,safety_intervention,collision.
     #[arg(long, value_name = "FILE.csv")]
     pub trace: Option<PathBuf>,
+    /// Write the backend's state (its `state()` JSON, what `eftb replay --init` reads) of the
+    /// first episode after STEP steps (0: right after the reset) to FILE. Repeatable.
+    #[arg(long, value_name = "STEP:FILE", value_parser = parse_save_state)]
+    pub save_state: Vec<(usize, PathBuf)>,
+}
+
+/// `STEP:FILE` of `--save-state`.
+fn parse_save_state(s: &str) -> Result<(usize, PathBuf), String> {
+    let (step, file) = s
+        .split_once(':')
+        .ok_or_else(|| format!("`{s}`: write STEP:FILE, e.g. 10:state.json"))?;
+    let step = step
+        .trim()
+        .parse::<usize>()
+        .map_err(|_| format!("`{s}`: STEP `{step}` is not a whole number >= 0"))?;
+    if file.is_empty() {
+        return Err(format!("`{s}`: FILE is empty"));
+    }
+    Ok((step, PathBuf::from(file)))
+}
+
+/// Write the states `--save-state` asks for: the first episode (seed `seed::derive(seed, 0)`,
+/// as the rollout ran it) replayed, its state written at each asked step.
+fn save_states(
+    env_id: &str,
+    params: &eftb_api::Params,
+    cfg: &RolloutConfig,
+    asked: &[(usize, PathBuf)],
+) -> Result<()> {
+    let mut env = registry::make(env_id, params)?;
+    let mut states: Vec<Option<serde_json::Value>> = vec![None; asked.len()];
+    let mut step = 0usize;
+    let last = asked.iter().map(|a| a.0).max().unwrap_or(0);
+    let (steps, _) = crate::rollout::run_episode_capped(
+        env.as_mut(),
+        cfg.policy,
+        eftb_api::seed::derive(cfg.seed, 0),
+        cfg.character.as_deref(),
+        last.max(1),
+        &mut |e| {
+            for (k, (at, _)) in asked.iter().enumerate() {
+                if *at == step {
+                    states[k] = Some(e.state());
+                }
+            }
+            step += 1;
+            Ok(())
+        },
+    )?;
+    for ((at, file), state) in asked.iter().zip(states) {
+        let Some(state) = state else {
+            anyhow::bail!(
+                "--save-state {at}:{}: the first episode ended after {steps} steps; allowed 0..={steps}",
+                file.display()
+            );
+        };
+        let text = serde_json::to_string_pretty(&state)?;
+        crate::io::write_atomic(file, |w| Ok(w.write_all(text.as_bytes())?))
+            .with_context(|| format!("--save-state: writing {}", file.display()))?;
+        println!(
+            "state after step {at} of episode 0 written to {}",
+            file.display()
+        );
+    }
+    Ok(())
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -64,6 +129,10 @@ pub fn run(args: Args) -> Result<()> {
     let results = rollout(&args.env, &params, &cfg, &|| pb.inc(1))
         .with_context(|| format!("rolling out {}", args.env))?;
     pb.finish_and_clear();
+
+    if !args.save_state.is_empty() {
+        save_states(&args.env, &params, &cfg, &args.save_state)?;
+    }
 
     if let Some(path) = &args.trace {
         let seeds: Vec<u64> = results.iter().map(|r| r.seed).collect();
