@@ -235,6 +235,7 @@ fn eval_policy(ck: PathBuf, out: PathBuf) -> eval::Args {
         noise: 0.0,
         imagination: "exact".into(),
         likelihood: "default".into(),
+        discrete_likelihood: "auto".into(),
         without_checkpoint: None,
     }
 }

@@ -455,6 +455,10 @@ fn one_episode(results: &[SeedRows]) -> bool {
         })
 }
 
+fn is_thinker(t: Thinkers, i: usize) -> bool {
+    t == Thinkers::All || i == 0
+}
+
 #[cfg(test)]
 mod tests {
     /// Seeds that change nothing are caught; one seed, or one differing return, is not.
@@ -465,8 +469,4 @@ mod tests {
         assert!(!super::one_episode(&[row(1.5)]));
         assert!(!super::one_episode(&[row(1.5), row(1.5), row(1.25)]));
     }
-}
-
-fn is_thinker(t: Thinkers, i: usize) -> bool {
-    t == Thinkers::All || i == 0
 }

@@ -212,8 +212,7 @@ pub fn run(args: Args) -> Result<()> {
             .with_context(|| format!("--space (K = {k})"))?,
         None => space.clone(),
     };
-    let truth32: Vec<f32> = truth.iter().map(|&v| v as f32).collect();
-    if !search.contains(&truth32) {
+    if !search.contains(&truth) {
         bail!(
             "--character {}: outside the space inference searches ({}), so it can never be found; give a --space that holds it",
             args.character,
@@ -224,7 +223,7 @@ pub fn run(args: Args) -> Result<()> {
             }
         );
     }
-    if !space.contains(&truth32) {
+    if !space.contains(&truth) {
         eprintln!(
             "warning: --character {}: outside the checkpoint's character space; the policy never trained on it (an out-of-distribution inference)",
             args.character
