@@ -126,7 +126,7 @@ fn every_backend_round_trips_for_both_td3_learners() {
             let csv = round_trip(env, &params, algo, steps);
             let n_agents = csv.lines().count() - 1;
             assert!(n_agents >= 2 * 2, "{env} {algo}: {csv}");
-            assert!(csv.starts_with("seed,agent,group,method,return,default_return\n"));
+            assert!(csv.starts_with("seed,agent,group,method,return,default_return,note\n"));
         }
     }
 }

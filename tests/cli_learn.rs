@@ -207,7 +207,7 @@ fn train_infer_eval_end_to_end() {
     };
     let one = run_eval("1", "eval1.csv");
     let two = run_eval("2", "eval2.csv");
-    assert!(one.starts_with("seed,agent,group,method,return,default_return\n"));
+    assert!(one.starts_with("seed,agent,group,method,return,default_return,note\n"));
     assert_eq!(one.lines().count(), 1 + 4 * 2);
     assert!(one.contains(",proposed,") && one.contains(",policy,"));
     assert_eq!(one, two, "results differ between 1 and 2 threads");

@@ -273,12 +273,15 @@ steps = 5
                 "--episodes",
                 "2",
             ]),
-            ("infer", "noise") | ("eval", "noise") => ok(&["--noise", "0.05"]),
+            ("infer", "noise") => ok(&["--noise", "0.05"]),
+            // The base eval runs --method fce, which does not observe: --noise is refused there
+            // (it would change nothing); `proposed` with noise runs in tests/suite.rs.
+            ("eval", "noise") => Some((s(&["--noise", "0.05"]), false)),
             ("infer", "agent") => ok(&["--agent", "0"]),
             ("infer", "lr") => ok(&["--lr", "0.05"]),
             ("infer", "sigma") => ok(&["--sigma", "0.3"]),
             ("infer", "likelihood") => ok(&["--likelihood", "eiv", "--noise", "0.05"]),
-            ("eval", "likelihood") => ok(&["--likelihood", "eiv", "--noise", "0.05"]),
+            ("eval", "likelihood") => ok(&["--likelihood", "eiv"]),
             ("infer", "discrete_weight") => ok(&["--discrete-weight", "0"]),
             ("infer", "discrete_likelihood") | ("eval", "discrete_likelihood") => {
                 ok(&["--discrete-likelihood", "categorical"])

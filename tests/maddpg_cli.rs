@@ -129,7 +129,10 @@ fn maddpg_on_simple_spread_is_bit_identical_on_1_and_2_threads_and_evaluates() {
         &[],
         &a.join("eval.csv"),
     );
-    assert_eq!(lines[0], "seed,agent,group,method,return,default_return");
+    assert_eq!(
+        lines[0],
+        "seed,agent,group,method,return,default_return,note"
+    );
     assert_eq!(lines.len(), 1 + 3 * 3);
     assert!(lines[1..].iter().all(|l| l.contains(",policy,")));
 }

@@ -152,6 +152,11 @@ fn gradient_accumulates_across_calls() {
     let mut g1 = vec![0.0; net.n_params()];
     net.forward(&x, 1, &mut c);
     net.backward(&mut c, &[1.0, 0.5], Some(&mut g1), None);
+    // A zero gradient would make the doubling below trivially true.
+    assert!(
+        g1.iter().filter(|v| v.abs() > 1e-6).count() > net.n_params() / 2,
+        "the first gradient is mostly zero: {g1:?}"
+    );
     let mut g2 = g1.clone();
     net.forward(&x, 1, &mut c);
     net.backward(&mut c, &[1.0, 0.5], Some(&mut g2), None);

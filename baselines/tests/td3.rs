@@ -149,9 +149,11 @@ fn multi_character_learns(cfg: Td3Config) {
     assert!(eager > lazy, "eager {eager} vs lazy {lazy}");
 }
 
+/// The same seed gives the same weights; the test can fail: updates happened, the weights moved
+/// from their initial values, and another seed gives other weights.
 #[test]
 fn training_is_deterministic_from_the_seed() {
-    let run = || {
+    let run = |seed: u64| {
         let mut env = LineWorld::new(2, 10);
         let space = CharacterSpace::new_box(vec![0.2, 0.0], vec![1.0, 2.0]).unwrap();
         let cfg = Td3Config {
@@ -160,13 +162,19 @@ fn training_is_deterministic_from_the_seed() {
             relabel: 0.5,
             ..Td3Config::default()
         };
-        let mut td3 = Td3::new(env.spec(), space, cfg, 7).unwrap();
+        let mut td3 = Td3::new(env.spec(), space, cfg, seed).unwrap();
+        let initial = td3.policy.teams[0].actor.params.clone();
+        let mut updates = 0;
         for ep in 0..6 {
-            td3.train_episode(&mut env, ep, 10).unwrap();
+            updates += td3.train_episode(&mut env, ep, 10).unwrap().updates;
         }
-        td3.policy.teams[0].actor.params.clone()
+        (initial, td3.policy.teams[0].actor.params.clone(), updates)
     };
-    assert_eq!(run(), run());
+    let (initial, a, updates) = run(7);
+    assert!(updates > 0, "no update in 60 steps");
+    assert_ne!(initial, a, "the actor's weights did not move");
+    assert_eq!(a, run(7).1, "the same seed, the same weights");
+    assert_ne!(a, run(8).1, "another seed, other weights");
 }
 
 #[test]

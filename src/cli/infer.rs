@@ -213,13 +213,15 @@ pub fn run(args: Args) -> Result<()> {
         None => space.clone(),
     };
     if !search.contains(&truth) {
-        bail!(
-            "--character {}: outside the space inference searches ({}), so it can never be found; give a --space that holds it",
+        // Allowed (the out-of-distribution study infers characters in the gap of a union from
+        // the union), but the estimate can only be the nearest point of the searched space.
+        eprintln!(
+            "warning: --character {}: outside the space inference searches ({}); the estimate can at best be its nearest point there (a --space that holds it widens the search)",
             args.character,
             if args.space.is_some() {
                 "--space"
             } else {
-                "the checkpoint's character space; --space widens it"
+                "the checkpoint's character space"
             }
         );
     }
