@@ -3,14 +3,13 @@
 //! backend, including MPE (infinite observation bounds) and the two-team MPE scenarios (one
 //! network per team). Version-1 checkpoints from before the learner registry still load.
 
+mod common;
+
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
 fn eftb(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_eftb"))
-        .args(args)
-        .output()
-        .expect("eftb runs")
+    common::run(args, None, None)
 }
 
 fn tmp_dir(name: &str) -> PathBuf {

@@ -1,14 +1,10 @@
 //! `eftb train`, `eftb infer`, `eftb eval` end to end on `toy/line`: files and columns, a clear
 //! error for a mismatched environment, identical results on 1 and 2 threads.
 
-use std::process::Command;
+mod common;
 
 fn eftb(args: &[&str], threads: &str) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_eftb"))
-        .args(args)
-        .env("RAYON_NUM_THREADS", threads)
-        .output()
-        .expect("eftb runs")
+    common::run(args, Some(threads), None)
 }
 
 #[test]

@@ -2,9 +2,10 @@
 //! `per_character.csv`, the swap-regret diagonal against the per-character return, oracle − fce
 //! against `eftb eval`, the same bits on one and two threads, and refused inputs.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::OnceLock;
 
 /// A path `name` inside this test binary's own temporary folder.
@@ -15,11 +16,7 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 fn eftb(args: &[&str], threads: &str) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_eftb"))
-        .args(args)
-        .env("RAYON_NUM_THREADS", threads)
-        .output()
-        .expect("eftb runs")
+    common::run(args, Some(threads), None)
 }
 
 fn ok(args: &[&str]) -> String {

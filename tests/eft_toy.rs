@@ -559,3 +559,38 @@ fn eiv_through_inference_is_the_default_at_noise_0_and_differs_under_noise() {
         );
     }
 }
+
+/// A trajectory that says nothing of the character (a likelihood flat everywhere) is marked
+/// `flat`, with the start point as its estimate, never passed off as an inference.
+#[test]
+fn a_flat_likelihood_is_marked_not_passed_off() {
+    struct Flat;
+    struct Zero;
+    impl eftb_baselines::Likelihood for Zero {
+        fn eval(&mut self, _: &[f32], grad: &mut [f32]) -> f32 {
+            grad.fill(0.0);
+            -1.0
+        }
+    }
+    impl CharacterModel for Flat {
+        fn character_dim(&self) -> usize {
+            2
+        }
+        fn likelihood<'a>(
+            &'a self,
+            _: usize,
+            _: &'a eftb_baselines::Trajectory,
+            _: f32,
+            _: DiscreteScore,
+        ) -> Result<Box<dyn eftb_baselines::Likelihood + 'a>, String> {
+            Ok(Box::new(Zero))
+        }
+    }
+    let traj = observe(&[0.5, 0.8], 20, 0.0, 4);
+    let r = infer_character(&Flat, 1, &traj, &space(), &InferConfig::default(), || {}).unwrap();
+    assert!(r.flat);
+    assert_eq!(r.character, space().starts()[0]);
+    // A real policy's likelihood moves.
+    let r = infer_character(policy(), 1, &traj, &space(), &InferConfig::default(), || {}).unwrap();
+    assert!(!r.flat);
+}

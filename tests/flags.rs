@@ -5,16 +5,15 @@
 //! meant to be refused), never panic (clap's definition/access mismatches panic at run time,
 //! which is how `rollout --character` once broke unnoticed).
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use clap::CommandFactory;
 
 fn eftb(args: &[String]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_eftb"))
-        .args(args)
-        .output()
-        .expect("eftb runs")
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    common::run(&args, None, None)
 }
 
 fn s(v: &[&str]) -> Vec<String> {

@@ -3,15 +3,13 @@
 //! threads, and the errors (unknown `--config` key, an exploding loss keeping the last good
 //! checkpoint).
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 fn eftb(args: &[&str], threads: &str) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_eftb"))
-        .args(args)
-        .env("RAYON_NUM_THREADS", threads)
-        .output()
-        .expect("eftb runs")
+    common::run(args, Some(threads), None)
 }
 
 fn ok(out: &Output) -> String {

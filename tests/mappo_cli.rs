@@ -3,15 +3,12 @@
 //! actions, a 3-group society); the NaN guard keeps the last good checkpoint; the same run on
 //! 1 and 2 threads writes the same files.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 fn eftb(args: &[&str], threads: &str) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_eftb"))
-        .args(args)
-        .env("RAYON_NUM_THREADS", threads)
-        .output()
-        .expect("eftb runs")
+    common::run(args, Some(threads), None)
 }
 
 fn dir(name: &str) -> PathBuf {

@@ -3,8 +3,10 @@
 //! threads; `--config @configs/eftm-td3.toml` and `--config preset=eftm-td3` give the same
 //! run; maddpg and qmix accept `replay=prioritized`.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 fn eftb(args: &[&str], threads: &str) -> Output {
     eftb_in(Path::new(env!("CARGO_MANIFEST_DIR")), args, threads)
@@ -12,12 +14,7 @@ fn eftb(args: &[&str], threads: &str) -> Output {
 
 /// `eftb args` run in `cwd`.
 fn eftb_in(cwd: &Path, args: &[&str], threads: &str) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_eftb"))
-        .args(args)
-        .current_dir(cwd)
-        .env("RAYON_NUM_THREADS", threads)
-        .output()
-        .expect("eftb runs")
+    common::run(args, Some(threads), Some(cwd))
 }
 
 fn ok(args: &[&str], threads: &str) -> Output {

@@ -3,15 +3,13 @@
 //! society); identical files on 1 and 2 threads; a NaN TD loss stops with an error and keeps
 //! the last good checkpoint; a grid on a discrete environment is refused.
 
+mod common;
+
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 fn eftb(args: &[&str], threads: &str) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_eftb"))
-        .args(args)
-        .env("RAYON_NUM_THREADS", threads)
-        .output()
-        .expect("eftb runs")
+    common::run(args, Some(threads), None)
 }
 
 fn ok(out: &Output) {

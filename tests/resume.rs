@@ -3,15 +3,14 @@
 //! the training state); a folder of another environment, algorithm or configuration is refused
 //! naming the flag, and a corrupted state file is refused before anything is written.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 fn eftb(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_eftb"))
-        .args(args)
-        .output()
-        .expect("eftb runs")
+    common::run(args, None, None)
 }
 
 fn ok(args: &[&str]) -> Output {

@@ -1,16 +1,16 @@
 //! `smax/<map>` through the binary (with the `python` feature): `eftb envs` lists the maps with
 //! their parameters; `eftb rollout --policy random` respects SMAX's masks; QMIX and MAPPO train a few episodes on smax/2s3z with finite losses, the
 //! win metric in `train.csv`, and `eftb eval --method policy` reports the win rate.
+
 #![cfg(feature = "python")]
 
+mod common;
+
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
 fn eftb(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_eftb"))
-        .args(args)
-        .output()
-        .expect("eftb runs")
+    common::run(args, None, None)
 }
 
 fn ok(out: &Output) -> String {

@@ -247,11 +247,11 @@ pub fn run(args: Args) -> Result<()> {
             args.groups.map_or("checkpoint".into(), |g| g.to_string())
         ),
     );
-    let results: Vec<Result<(SeedRows, Metrics)>> = (0..args.seeds)
+    let results: Vec<Result<(SeedRows, Metrics, usize)>> = (0..args.seeds)
         .into_par_iter()
         .map_init(
             || template.lock().unwrap_or_else(|e| e.into_inner()).fork(),
-            |env, s| -> Result<(SeedRows, Metrics)> {
+            |env, s| -> Result<(SeedRows, Metrics, usize)> {
                 let seeds = EvalSeeds::of(args.seed, s);
                 let (characters, group) = match (args.groups, &space) {
                     (Some(g), Some(space)) => {
@@ -266,7 +266,7 @@ pub fn run(args: Args) -> Result<()> {
                     },
                 };
                 debug_assert!(characters.iter().all(|c| c.len() == k));
-                let (returns, default_returns, thinking) = match method {
+                let (returns, default_returns, thinking, flat) = match method {
                     None => {
                         let mut agent = PolicyAgent::new(policy.as_ref());
                         let out = run_episode(
@@ -277,7 +277,7 @@ pub fn run(args: Args) -> Result<()> {
                             &mut agent,
                         )
                         .with_context(|| format!("seed {s}"))?;
-                        (out.returns, out.default_returns, vec![false; n_agents])
+                        (out.returns, out.default_returns, vec![false; n_agents], 0)
                     }
                     Some(m) => {
                         let soc = Society {
@@ -298,7 +298,7 @@ pub fn run(args: Args) -> Result<()> {
                         let r = soc
                             .evaluate(env.as_mut(), seeds, steps)
                             .with_context(|| format!("seed {s}"))?;
-                        (r.returns, r.default_returns, r.thinking)
+                        (r.returns, r.default_returns, r.thinking, r.flat.len())
                     }
                 };
                 pb.inc(1);
@@ -306,16 +306,21 @@ pub fn run(args: Args) -> Result<()> {
                     .map(|i| (i, group[i], thinking[i], returns[i], default_returns[i]))
                     .collect();
                 // The evaluated episode's metrics (e.g. SMAX's `won`), from the env it ran on.
-                Ok((rows, env.episode_metrics()))
+                Ok((rows, env.episode_metrics(), flat))
             },
         )
         .collect();
     pb.finish_and_clear();
-    let (results, metrics): (Vec<SeedRows>, Vec<Metrics>) = results
-        .into_iter()
-        .collect::<Result<Vec<_>>>()?
-        .into_iter()
-        .unzip();
+    let mut results_ = Vec::new();
+    let mut metrics = Vec::new();
+    let mut flat = 0;
+    for r in results {
+        let (rows, m, f) = r?;
+        results_.push(rows);
+        metrics.push(m);
+        flat += f;
+    }
+    let results = results_;
     let header: Vec<String> = [
         "seed",
         "agent",
@@ -411,6 +416,12 @@ pub fn run(args: Args) -> Result<()> {
         println!("  return of agent 0:            {}", summary(&focal));
     }
     println!("  return of all agents:        {}", summary(&all));
+    if flat > 0 {
+        eprintln!(
+            "warning: {flat} of the inferences (over {} seeds) had a flat likelihood: the observed agent's actions did not depend on the character (saturated actions, discrete values inside their bins), so the thinker assumed the start point of inference for it",
+            args.seeds
+        );
+    }
     if same_episode {
         eprintln!(
             "warning: {note} ({}: no noise reaches its episodes through --seed); the {} rows are one sample, not {}",

@@ -291,6 +291,11 @@ pub fn run(args: Args) -> Result<()> {
     let r = infer_character(model, agent, &traj, &search, &cfg, || pb.inc(1))
         .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
+    if r.flat {
+        bail!(
+            "inference of agent {agent}: the likelihood's gradient with respect to the character was 0 at every iteration of every start, so the result would be the start point: the policy's actions on this trajectory do not depend on the character (saturated actions, every discrete value inside its bin); nothing was inferred"
+        );
+    }
     let mut header = vec!["iteration".to_string()];
     header.extend((1..=k).map(|i| format!("c_{i}")));
     header.push("l1".into());

@@ -288,6 +288,13 @@ pub struct InferResult {
     pub trace: Vec<InferStep>,
     /// Which start won.
     pub start: usize,
+    /// The likelihood's gradient with respect to the character was exactly 0 at every
+    /// iteration of every start (every observed action saturated, the discrete part inside its
+    /// bins): the trajectory says nothing of the character and `character` is the start point.
+    /// `eftb infer` refuses such a result; a society's `proposed` keeps the start point and
+    /// counts it ([`crate::eft::think::SocietyResult::flat`]).
+    #[serde(default)]
+    pub flat: bool,
 }
 
 /// Infer the character behind `traj`, agent `agent`'s observed behaviour (Algorithm 2).
@@ -361,15 +368,13 @@ pub fn infer_character(
                 loglik: final_obj,
                 trace,
                 start,
+                flat: false,
             });
         }
     }
-    if !moved {
-        return Err(format!(
-            "inference of agent {agent}: the likelihood's gradient with respect to the character was 0 at every iteration of every start, so the result would be the start point; the policy's actions do not depend on the character on this trajectory"
-        ));
-    }
-    Ok(best.expect("at least one start"))
+    let mut best = best.expect("at least one start");
+    best.flat = !moved;
+    Ok(best)
 }
 
 /// A non-finite observed value (an environment fault, or noise on one) would make every

@@ -143,6 +143,9 @@ pub struct Society<'a> {
     pub without_policy: Option<&'a dyn Policy>,
 }
 
+/// The characters inferred for each observed agent, by agent.
+pub type Inferred = BTreeMap<usize, Vec<f32>>;
+
 /// What an evaluated episode produced.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SocietyResult {
@@ -156,6 +159,10 @@ pub struct SocietyResult {
     pub assumed: BTreeMap<usize, Vec<f32>>,
     /// Agents never seen in the observation episode (given my own character instead).
     pub unseen: usize,
+    /// Agents whose observed trajectory gave a flat likelihood (`proposed`: the gradient with
+    /// respect to the character 0 everywhere, e.g. every action saturated), so the thinkers
+    /// assumed the start point of inference for them ([`super::infer::InferResult::flat`]).
+    pub flat: Vec<usize>,
 }
 
 impl<'a> Society<'a> {
@@ -173,8 +180,20 @@ impl<'a> Society<'a> {
         &self,
         env: &mut dyn Env,
         seed: u64,
-        mut on_iteration: impl FnMut(),
+        on_iteration: impl FnMut(),
     ) -> Result<BTreeMap<usize, Vec<f32>>, EnvError> {
+        self.infer_characters_and_flat(env, seed, on_iteration)
+            .map(|(c, _)| c)
+    }
+
+    /// [`Society::infer_characters`], with the agents whose likelihood was flat (their
+    /// character is the start point of inference; [`super::infer::InferResult::flat`]).
+    pub fn infer_characters_and_flat(
+        &self,
+        env: &mut dyn Env,
+        seed: u64,
+        mut on_iteration: impl FnMut(),
+    ) -> Result<(Inferred, Vec<usize>), EnvError> {
         let model = self.policy.character_model().ok_or_else(|| {
             EnvError::state("inference", "the policy is not character-conditioned")
         })?;
@@ -199,6 +218,7 @@ impl<'a> Society<'a> {
             }
         }
         let mut out = BTreeMap::new();
+        let mut flat = Vec::new();
         for (j, traj) in pooled {
             let cfg = InferConfig {
                 seed: crate::seed::derive(self.infer.seed, j as u64),
@@ -206,9 +226,12 @@ impl<'a> Society<'a> {
             };
             let r = infer_character(model, j, &traj, self.space, &cfg, &mut on_iteration)
                 .map_err(|e| EnvError::state("inference", e))?;
+            if r.flat {
+                flat.push(j);
+            }
             out.insert(j, r.character);
         }
-        Ok(out)
+        Ok((out, flat))
     }
 
     /// One evaluated episode (reset with `seed`) of at most `max_steps` steps.
@@ -239,6 +262,7 @@ impl<'a> Society<'a> {
             returns: out.returns,
             default_returns: out.default_returns,
             thinking,
+            flat: Vec::new(),
             assumed: inferred.cloned().unwrap_or_default(),
         })
     }
@@ -281,12 +305,15 @@ impl Society<'_> {
         seeds: EvalSeeds,
         steps: usize,
     ) -> Result<SocietyResult, EnvError> {
-        let inferred = if self.method == Method::Proposed {
-            Some(self.infer_characters(env, seeds.observe, || {})?)
+        let (inferred, flat) = if self.method == Method::Proposed {
+            let (c, flat) = self.infer_characters_and_flat(env, seeds.observe, || {})?;
+            (Some(c), flat)
         } else {
-            None
+            (None, Vec::new())
         };
-        self.run_episode(env, seeds.episode, steps, inferred.as_ref())
+        let mut r = self.run_episode(env, seeds.episode, steps, inferred.as_ref())?;
+        r.flat = flat;
+        Ok(r)
     }
 }
 
