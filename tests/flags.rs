@@ -381,6 +381,9 @@ fn every_flag_of_every_command_runs_without_panicking() {
                     args.drain(i..i + 2);
                 }
             }
+            let flag = extra
+                .first()
+                .map_or(String::new(), |a| a.trim_start_matches('-').to_string());
             args.extend(extra);
             let out = eftb(&args);
             runs += 1;
@@ -388,7 +391,13 @@ fn every_flag_of_every_command_runs_without_panicking() {
             assert!(!err.contains("panicked"), "eftb {args:?} panicked: {err}");
             match (out.status.code(), must_pass) {
                 (Some(0), true) => {}
-                (Some(2), false) => assert!(err.contains("error"), "{args:?}: {err}"),
+                // A refusal names the flag it refuses (`--relabel`, or its key `relabel`).
+                (Some(2), false) => {
+                    assert!(
+                        err.contains("error") && err.contains(&flag),
+                        "{args:?}: the refusal does not name {flag}: {err}"
+                    )
+                }
                 (c, _) => {
                     panic!("eftb {args:?} exited with {c:?} (expected success: {must_pass}): {err}")
                 }
