@@ -128,16 +128,18 @@ fn rust_ids() -> Vec<String> {
     eftb::registry::scenarios()
         .into_iter()
         .map(|s| s.id)
-        .filter(|id| !id.starts_with("pz/") && !id.starts_with("highway/"))
+        // The Rust backends: every id the Python bridge does not own (pz/, highway/, sumo/,
+        // smax/), whatever prefixes it gains.
+        .filter(|id| !eftb_python::is_python_id(id))
         .collect()
 }
 
 #[test]
 fn fuzz_scenario_parameters() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let mut n = 0;
+    let (mut n, mut accepted, mut refused) = (0, 0, 0);
     for sc in eftb::registry::scenarios() {
-        if sc.id.starts_with("pz/") || sc.id.starts_with("highway/") {
+        if eftb_python::is_python_id(&sc.id) {
             continue;
         }
         let keys: Vec<String> = sc.params.iter().map(|p| p.name.clone()).collect();
@@ -156,20 +158,31 @@ fn fuzz_scenario_parameters() {
             if let Ok(p) = built {
                 // Bounded sizes only: refuse absurd agent counts rather than allocate.
                 let r = no_panic(&format!("{} build", sc.id), &shown, || sc.build(&p));
-                if let Err(e) = r {
-                    assert!(!e.to_string().is_empty());
+                match r {
+                    Err(e) => {
+                        assert!(!e.to_string().is_empty());
+                        refused += 1;
+                    }
+                    Ok(_) => accepted += 1,
                 }
+            } else {
+                refused += 1;
             }
             n += 1;
         }
     }
-    eprintln!("fuzz: --param: {n} cases, 0 panics");
+    // The fuzzer reaches both sides: some inputs build, some are refused.
+    assert!(
+        accepted > 0 && refused > 0,
+        "{accepted} accepted, {refused} refused of {n}"
+    );
+    eprintln!("fuzz: --param: {n} cases ({accepted} built, {refused} refused), 0 panics");
 }
 
 #[test]
 fn fuzz_set_state_and_steps() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
-    let (mut n_state, mut n_step) = (0, 0);
+    let (mut n_state, mut n_step, mut n_accepted) = (0, 0, 0);
     for id in rust_ids() {
         let mut env = eftb::registry::make(&id, &Params::new()).unwrap();
         env.reset(3).unwrap();
@@ -191,7 +204,16 @@ fn fuzz_set_state_and_steps() {
                     "{id}: a refused set_state changed the state"
                 );
             } else {
-                // An accepted state must be usable.
+                // An accepted state round-trips and is usable.
+                n_accepted += 1;
+                let s1 = env.state();
+                env.set_state(&s1)
+                    .unwrap_or_else(|e| panic!("{id}: its own state refused: {e}"));
+                assert_eq!(
+                    env.state(),
+                    s1,
+                    "{id}: an accepted state does not round-trip"
+                );
                 let acts: Vec<Action> = (0..env.n_agents()).map(|i| env.null_action(i)).collect();
                 let _ = no_panic(&format!("{id} step after set_state"), &shown, || {
                     env.step(&acts)
@@ -251,7 +273,11 @@ fn fuzz_set_state_and_steps() {
             n_step += 1;
         }
     }
-    eprintln!("fuzz: set_state JSON: {n_state} cases; joint actions: {n_step} cases; 0 panics");
+    // Some mutated states are accepted (and so were checked to round-trip and step).
+    assert!(n_accepted > 0, "no mutated state was accepted of {n_state}");
+    eprintln!(
+        "fuzz: set_state JSON: {n_state} cases ({n_accepted} accepted); joint actions: {n_step} cases; 0 panics"
+    );
 }
 
 #[test]
@@ -262,7 +288,7 @@ fn fuzz_replay_actions_csv() {
     let path = dir.join("a.csv");
     let env = eftb::registry::make("mpe/simple_spread", &Params::new()).unwrap();
     let valid = "step,agent,discrete\n0,0,1\n0,1,2\n0,agent_2,0\n1,0,4\n1,1,3\n1,2,0\n";
-    let mut n = 0;
+    let (mut n, mut read) = (0, 0);
     for _ in 0..CASES {
         let mut text: Vec<String> = valid.lines().map(String::from).collect();
         for _ in 0..rng.gen_range(1..4) {
@@ -287,13 +313,16 @@ fn fuzz_replay_actions_csv() {
         }
         let body = text.join("\n");
         std::fs::write(&path, &body).unwrap();
-        let _ = no_panic("read_actions", &body, || {
+        let r = no_panic("read_actions", &body, || {
             eftb::replay::read_actions(&path, env.spec())
         });
+        read += usize::from(r.is_ok());
         n += 1;
     }
     let _ = std::fs::remove_dir_all(dir);
-    eprintln!("fuzz: replay actions CSV: {n} cases, 0 panics");
+    // Both sides are reached: some files are read, some refused.
+    assert!(read > 0 && read < n, "{read} of {n} action files read");
+    eprintln!("fuzz: replay actions CSV: {n} cases ({read} read), 0 panics");
 }
 
 #[test]
