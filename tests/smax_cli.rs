@@ -121,7 +121,29 @@ fn qmix_and_mappo_train_on_2s3z_and_eval_reports_the_win_rate() {
                 "--out",
                 out.to_str().unwrap(),
             ]));
-            assert!(text.contains("episode metric won:"), "{text}");
+            // The win rate: k of the 2 seeds, its share and a Wilson interval inside [0, 1]
+            // (or, if both seeds gave one episode, that value without an interval).
+            let line = text
+                .lines()
+                .find(|l| l.contains("episode metric won:"))
+                .unwrap_or_else(|| panic!("no win rate in {text}"));
+            if line.contains("Wilson") {
+                let rest = line.split("won:").nth(1).unwrap().trim();
+                let (kn, tail) = rest.split_once(" = ").unwrap();
+                let (k, n) = kn.split_once('/').unwrap();
+                let (k, n): (usize, usize) = (k.parse().unwrap(), n.parse().unwrap());
+                assert!(n == 2 && k <= n, "{line}");
+                let nums: Vec<f64> = tail
+                    .replace(['[', ']', ','], " ")
+                    .split_whitespace()
+                    .filter_map(|t| t.parse().ok())
+                    .collect();
+                let (p, lo, hi) = (nums[0], nums[1], nums[2]);
+                assert!((p - k as f64 / n as f64).abs() < 1e-9, "{line}");
+                assert!(0.0 <= lo && lo <= p && p <= hi && hi <= 1.0, "{line}");
+            } else {
+                assert!(line.contains("no interval"), "{line}");
+            }
             let eval = std::fs::read_to_string(out).unwrap();
             assert_eq!(eval.lines().count(), 1 + 2 * 5, "{eval}");
         }

@@ -39,7 +39,13 @@ fn matrix(rng: &mut ChaCha8Rng, runs: usize, tasks: usize, shift: f64) -> Vec<Ve
 #[test]
 fn statistics_match_scipy_rliable_and_marl_eval() {
     let Some(py) = python() else {
-        eprintln!("SKIPPED: no .venv/bin/python (run scripts/setup-python.sh)");
+        // With the python feature (CI's second pass, after scripts/setup-python.sh) the
+        // reference must run: a missing venv fails. Without it nothing may need Python.
+        assert!(
+            !cfg!(feature = "python"),
+            "no .venv/bin/python: run scripts/setup-python.sh (the python feature's tests need it)"
+        );
+        eprintln!("SKIPPED: no .venv/bin/python (run scripts/setup-python.sh; required with --features python)");
         return;
     };
     let mut rng = ChaCha8Rng::seed_from_u64(11);
