@@ -41,10 +41,9 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
     let Some(py) = python() else {
         // With the python feature (CI's second pass, after scripts/setup-python.sh) the
         // reference must run: a missing venv fails. Without it nothing may need Python.
-        assert!(
-            !cfg!(feature = "python"),
-            "no .venv/bin/python: run scripts/setup-python.sh (the python feature's tests need it)"
-        );
+        if cfg!(feature = "python") {
+            panic!("no .venv/bin/python: run scripts/setup-python.sh (the python feature's tests need it)");
+        }
         eprintln!("SKIPPED: no .venv/bin/python (run scripts/setup-python.sh; required with --features python)");
         return;
     };
