@@ -1,11 +1,13 @@
 //! Benchmark suites: TOML files of experiments ([`file`](mod@file)), their expansion into runs
 //! ([`plan`]), the adapter to the `eftb` commands ([`job`]), the resumable parallel runner
-//! ([`runner`]) and the joining of shard folders ([`merge`]).
+//! ([`runner`]), the records a folder keeps of its runs ([`records`]) and the joining of shard
+//! folders ([`merge`]).
 
 pub mod file;
 pub mod job;
 pub mod merge;
 pub mod plan;
+pub mod records;
 pub mod runner;
 
 pub use file::{Suite, SuiteError};

@@ -2,8 +2,9 @@
 //! `DIR/runs/<run-id>/` in one rename once it has finished (or failed), so a `kill -9` at any
 //! moment loses no finished run and never leaves a partial folder that counts as finished.
 //!
-//! The state of a run is read from the file system: `runs/<id>/done.json` with the run's
-//! fingerprint means finished, `runs/<id>/error.json` failed, anything else pending.
+//! The state of a run is read from the file system ([`super::records`]): `runs/<id>/done.json`
+//! with the run's chained fingerprint means finished, `runs/<id>/error.json` failed, anything else
+//! pending.
 //! `DIR/manifest.json` and `DIR/manifest.csv` list every run and its state; they are rewritten
 //! after every change and rebuilt from the folders at each start.
 
@@ -18,6 +19,11 @@ use serde::{Deserialize, Serialize};
 use super::file::Suite;
 use super::job;
 use super::plan::{self, Run};
+use super::records::chained;
+pub use super::records::{
+    check_records, load_plan, plan_diff, runs_dir, state_on_disk, Done, Failure, PlanFile, Records,
+    RunRecord, State,
+};
 use crate::io::{write_atomic, write_csv_atomic};
 
 #[derive(Clone, Debug)]
@@ -28,64 +34,6 @@ pub struct Options {
     pub force: bool,
     /// Hide the progress bar and the per-run lines.
     pub quiet: bool,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum State {
-    Pending,
-    Done,
-    Failed,
-    /// A dependency failed; the run was not started.
-    Blocked,
-}
-
-impl State {
-    pub fn name(self) -> &'static str {
-        match self {
-            State::Pending => "pending",
-            State::Done => "done",
-            State::Failed => "failed",
-            State::Blocked => "blocked",
-        }
-    }
-}
-
-/// `runs/<id>/done.json`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Done {
-    pub id: String,
-    pub fingerprint: String,
-    pub commit: String,
-    pub wall_s: f64,
-    /// A training run continued from the state an interrupted suite left: the episodes it had
-    /// finished then (`wall_s` is this last stretch's time).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub resumed_at: Option<u64>,
-    /// The chained fingerprints of the runs this one was made from (the training run whose
-    /// checkpoint it evaluates, ...), by id; empty for a run without dependencies. A record
-    /// written before eftb kept them has none ([`Records::legacy`]).
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    pub inputs: BTreeMap<String, String>,
-}
-
-/// `runs/<id>/error.json`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Failure {
-    pub id: String,
-    pub fingerprint: String,
-    pub commit: String,
-    pub error: String,
-}
-
-/// `runs/<id>/run.json`: the resolved configuration.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct RunRecord {
-    pub run: Run,
-    pub fingerprint: String,
-    pub commit: String,
-    /// The `eftb` command line equivalent of the run's job.
-    pub outputs: Vec<String>,
 }
 
 /// One manifest row.
@@ -100,139 +48,6 @@ pub struct Entry {
     pub cost: u64,
     pub wall_s: Option<f64>,
     pub error: Option<String>,
-}
-
-/// `DIR/plan.json`: the runs of the whole suite (all shards) and the suite file's fingerprint.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct PlanFile {
-    pub suite: String,
-    pub suite_file: String,
-    pub runs: Vec<Run>,
-}
-
-pub fn runs_dir(out: &Path) -> PathBuf {
-    out.join("runs")
-}
-
-/// The chained fingerprint of `run` in `fingerprints` ([`plan::fingerprints`]).
-fn chained<'a>(run: &Run, fingerprints: &'a BTreeMap<String, String>) -> &'a str {
-    fingerprints
-        .get(&run.id)
-        .map(String::as_str)
-        .expect("every run of the plan has a fingerprint")
-}
-
-fn read_done(out: &Path, id: &str) -> Option<Done> {
-    let t = std::fs::read_to_string(runs_dir(out).join(id).join("done.json")).ok()?;
-    serde_json::from_str::<Done>(&t).ok()
-}
-
-/// The state of `run` as the folder says: finished when `done.json` has the run's chained
-/// fingerprint (its configuration and its inputs', `fingerprints` from
-/// [`plan::fingerprints`]) and every output is there.
-pub fn state_on_disk(
-    out: &Path,
-    run: &Run,
-    fingerprints: &BTreeMap<String, String>,
-) -> (State, Option<f64>, Option<String>) {
-    let d = runs_dir(out).join(&run.id);
-    if let Ok(t) = std::fs::read_to_string(d.join("done.json")) {
-        if let Ok(done) = serde_json::from_str::<Done>(&t) {
-            let complete = job::outputs(&run.job).iter().all(|f| d.join(f).is_file());
-            if done.fingerprint == chained(run, fingerprints) && complete {
-                return (State::Done, Some(done.wall_s), None);
-            }
-        }
-    }
-    if let Ok(t) = std::fs::read_to_string(d.join("error.json")) {
-        if let Ok(f) = serde_json::from_str::<Failure>(&t) {
-            return (State::Failed, None, Some(f.error));
-        }
-    }
-    (State::Pending, None, None)
-}
-
-/// What the records of a folder's finished runs say beside the plan ([`check_records`]).
-#[derive(Clone, Debug, Default)]
-pub struct Records {
-    /// Runs with a `done.json` of another configuration or other inputs than the plan's: they
-    /// run again at the next `eftb suite run`.
-    pub outdated: Vec<String>,
-    /// Runs with dependencies whose `done.json` predates the recording of inputs (eftb before
-    /// chained fingerprints): their own configuration matches the plan, their inputs cannot be
-    /// checked. `eftb suite run` runs them again.
-    pub legacy: Vec<String>,
-    /// `run: input` pairs where a run's record names an input fingerprint that the input's own
-    /// record no longer has: a result made from another checkpoint than the one in the folder.
-    pub disagree: Vec<String>,
-}
-
-/// Read every run's `done.json` under `out` against the plan `runs`.
-pub fn check_records(out: &Path, runs: &[Run]) -> Records {
-    let fps = plan::fingerprints(runs);
-    let mut rec = Records::default();
-    for run in runs {
-        let Some(done) = read_done(out, &run.id) else {
-            continue;
-        };
-        if done.fingerprint == chained(run, &fps) {
-            continue;
-        }
-        let d = runs_dir(out).join(&run.id);
-        let complete = job::outputs(&run.job).iter().all(|f| d.join(f).is_file());
-        if done.inputs.is_empty()
-            && !run.deps.is_empty()
-            && done.fingerprint == run.fingerprint()
-            && complete
-        {
-            rec.legacy.push(run.id.clone());
-            continue;
-        }
-        rec.outdated.push(run.id.clone());
-        for (dep, f) in &done.inputs {
-            let now = read_done(out, dep).map(|d| d.fingerprint);
-            if now.as_deref().is_some_and(|n| n != f) {
-                rec.disagree.push(format!(
-                    "{} (made from {dep} at {f}; {dep} is now {})",
-                    run.id,
-                    now.unwrap_or_default()
-                ));
-            }
-        }
-    }
-    rec
-}
-
-/// The runs whose configuration, or an input's, differs between two plans: changed, added or
-/// removed first, then those whose own configuration is the same but an input (a training run
-/// they evaluate) changed.
-pub fn plan_diff(old: &[Run], new: &[Run]) -> Vec<String> {
-    let o = plan::fingerprints(old);
-    let n = plan::fingerprints(new);
-    let own_old: BTreeMap<&str, String> = old
-        .iter()
-        .map(|r| (r.id.as_str(), r.fingerprint()))
-        .collect();
-    let mut out = Vec::new();
-    let mut downstream = Vec::new();
-    for r in new {
-        let id = r.id.as_str();
-        match (o.get(id), own_old.get(id)) {
-            (Some(g), _) if *g == n[id] => {}
-            (Some(_), Some(own)) if *own == r.fingerprint() => {
-                downstream.push(format!("{id} (input changed)"))
-            }
-            (Some(_), _) => out.push(format!("{id} (changed)")),
-            (None, _) => out.push(format!("{id} (added)")),
-        }
-    }
-    for id in o.keys() {
-        if !n.contains_key(id) {
-            out.push(format!("{id} (removed)"));
-        }
-    }
-    out.extend(downstream);
-    out
 }
 
 fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<()> {
@@ -307,18 +122,6 @@ pub fn check_writable(out: &Path) -> Result<()> {
         .with_context(|| format!("output folder {}: not writable", out.display()))?;
     let _ = std::fs::remove_file(&probe);
     Ok(())
-}
-
-/// Load a folder's plan, if it has one.
-pub fn load_plan(out: &Path) -> Result<Option<PlanFile>> {
-    let p = out.join("plan.json");
-    if !p.exists() {
-        return Ok(None);
-    }
-    let t = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
-    Ok(Some(serde_json::from_str(&t).with_context(|| {
-        format!("{}: not a suite plan", p.display())
-    })?))
 }
 
 /// Whether any run folder exists under `out` (a started suite).
