@@ -189,16 +189,13 @@ pub fn wilson(k: usize, n: usize, level: f64) -> Option<Proportion> {
 /// A seed for a bootstrap drawn from the data it resamples (every value's bits, in order),
 /// so identical data give identical intervals whichever method or position they belong to.
 pub fn data_seed(base: u64, rows: &[&[f64]]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325 ^ base;
+    let mut h = crate::seed::FNV_OFFSET ^ base;
     for r in rows {
         for v in r.iter() {
-            for b in v.to_bits().to_le_bytes() {
-                h ^= b as u64;
-                h = h.wrapping_mul(0x0000_0100_0000_01b3);
-            }
+            h = crate::seed::fnv1a_extend(h, &v.to_bits().to_le_bytes());
         }
-        h ^= 0xff;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        // A row separator, so [a][b] and [a, b] differ.
+        h = crate::seed::fnv1a_extend(h, &[0xff]);
     }
     h
 }

@@ -682,3 +682,117 @@ fn absurd_counts_are_refused_naming_the_flag_and_range() {
     }
     assert!(!std::path::Path::new(out).join("checkpoint.json").exists());
 }
+
+/// Bad inputs of issue 24 are refused naming what is wrong (the flag, the key, the file and
+/// line) and the allowed values; an out-of-space character is warned about.
+#[test]
+fn bad_inputs_name_the_field_and_the_allowed_values() {
+    let d = tmp("bad_inputs");
+    std::fs::create_dir_all(&d).unwrap();
+    let ck_dir = d.join("ck");
+    let ck_dir = ck_dir.to_str().unwrap();
+    let refused = |args: &[&str], want: &[&str]| {
+        let (ok, _, err) = eftb(args);
+        assert!(!ok, "{args:?} was accepted");
+        for w in want {
+            assert!(err.contains(w), "{args:?}: `{w}` not in {err}");
+        }
+    };
+    let train = [
+        "train",
+        "--env",
+        "toy/line",
+        "--algo",
+        "eft",
+        "--episodes",
+        "2",
+        "--seed",
+        "0",
+    ];
+    let with = |extra: &[&'static str]| -> Vec<&str> {
+        let mut v: Vec<&str> = train.to_vec();
+        v.extend_from_slice(&["--out", ck_dir]);
+        v.extend_from_slice(extra);
+        v
+    };
+    refused(
+        &with(&["--config", r#"{"actor_lr": "fast"}"#]),
+        &["`actor_lr` = fast", "allowed a finite number"],
+    );
+    refused(
+        &with(&["--config", "@/nonexistent/missing.json"]),
+        &["--config /nonexistent/missing.json: cannot read it"],
+    );
+    let scenario = d.join("s.toml");
+    std::fs::write(&scenario, "lanes = 3\nagents = \"three\"\n").unwrap();
+    let file = format!("file={}", scenario.display());
+    refused(
+        &[
+            "rollout",
+            "--env",
+            "driving/ring",
+            "--param",
+            &file,
+            "--episodes",
+            "1",
+        ],
+        &[
+            "line 2, key `agents`",
+            "allowed: integer in 1..=1000",
+            "s.toml",
+        ],
+    );
+    refused(
+        &[
+            "render",
+            "--env",
+            "driving/ring",
+            "--every",
+            "0",
+            "--out",
+            ck_dir,
+        ],
+        &["--every", "0: allowed 1 or more"],
+    );
+    // A checkpoint to infer with: --noise -1 is refused by our check, not a bare usage line.
+    let (ok, _, err) = eftb(&with(&[
+        "--config",
+        "learning_starts=8",
+        "--config",
+        "batch_size=4",
+    ]));
+    assert!(ok, "{err}");
+    let ck = format!("{ck_dir}/checkpoint.json");
+    let out = d.join("i.csv");
+    let infer = |extra: &[&str]| -> (bool, String, String) {
+        let mut v = vec![
+            "infer",
+            "--checkpoint",
+            &ck,
+            "--env",
+            "toy/line",
+            "--steps",
+            "5",
+            "--iterations",
+            "2",
+            "--seed",
+            "0",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        v.extend_from_slice(extra);
+        eftb(&v)
+    };
+    let (ok, _, err) = infer(&["--character", "0.5,0.5", "--noise", "-1"]);
+    assert!(
+        !ok && err.contains("--noise -1: must be a finite value >= 0"),
+        "{err}"
+    );
+    // Outside the checkpoint's [0, 1]^2 space: inferred, with a warning naming the flag.
+    let (ok, _, err) = infer(&["--character", "1.5,0.5"]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("warning: --character 1.5,0.5: outside the space inference searches"),
+        "{err}"
+    );
+}

@@ -122,12 +122,12 @@ pub fn final_path(p: &std::path::Path) -> std::path::PathBuf {
     p.components()
         .map(|c| {
             let s = c.as_os_str().to_string_lossy();
-            if let Some(rest) = s.strip_prefix(".staging-") {
+            if let Some(rest) = s.strip_prefix(crate::suite::records::STAGING_PREFIX) {
                 match rest.rsplit_once('-') {
                     Some((id, pid)) if pid.chars().all(|ch| ch.is_ascii_digit()) => id.to_string(),
                     _ => s.into_owned(),
                 }
-            } else if let Some(id) = s.strip_prefix(".partial-") {
+            } else if let Some(id) = s.strip_prefix(crate::suite::records::PARTIAL_PREFIX) {
                 id.to_string()
             } else {
                 s.into_owned()
@@ -184,4 +184,31 @@ pub fn parse_character(s: &str) -> Result<Vec<f32>, String> {
             }
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    /// Progress lines name the folder a run ends in, not where it was built.
+    #[test]
+    fn final_paths_and_counts() {
+        let p = super::final_path(Path::new(
+            "out/runs/.staging-eftm.eval.without-td3.n1.s0-4711/eval.csv",
+        ));
+        assert_eq!(
+            p,
+            Path::new("out/runs/eftm.eval.without-td3.n1.s0/eval.csv")
+        );
+        let p = super::final_path(Path::new(
+            "out/runs/.partial-e.train.eft.s2/checkpoint.json",
+        ));
+        assert_eq!(p, Path::new("out/runs/e.train.eft.s2/checkpoint.json"));
+        // A name that only looks like one stays as it is.
+        let p = super::final_path(Path::new("a/.staging-x-notapid/f"));
+        assert_eq!(p, Path::new("a/.staging-x-notapid/f"));
+        assert_eq!(super::count(1, "run"), "1 run");
+        assert_eq!(super::count(0, "run"), "0 runs");
+        assert_eq!(super::count(3, "run"), "3 runs");
+    }
 }

@@ -64,7 +64,7 @@ pub fn merge(sources: &[&Path], out: &Path) -> Result<Vec<Entry>> {
                 continue;
             }
             // Copy into a staging folder, then rename into place.
-            let stage = dest_runs.join(format!(".staging-{}-{}", run.id, std::process::id()));
+            let stage = super::records::staging_dir(&dest_runs, &run.id);
             let _ = std::fs::remove_dir_all(&stage);
             copy_dir(&src, &stage)?;
             if dest.exists() {

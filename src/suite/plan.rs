@@ -210,11 +210,7 @@ pub fn inputs_of(run: &Run, fingerprints: &BTreeMap<String, String>) -> BTreeMap
 }
 
 pub fn fnv1a(bytes: &[u8]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= *b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
+    let h = crate::seed::fnv1a_extend(crate::seed::FNV_OFFSET, bytes);
     format!("{h:016x}")
 }
 

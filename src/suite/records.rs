@@ -79,6 +79,18 @@ pub struct PlanFile {
     pub runs: Vec<Run>,
 }
 
+/// The prefix of the folder a run is built in before it is renamed to `runs/<id>/`
+/// (`.staging-<id>-<pid>`; [`staging_dir`]).
+pub const STAGING_PREFIX: &str = ".staging-";
+/// The prefix of the folder a checkpointing training run is built in (`.partial-<id>`), which
+/// survives an interruption.
+pub const PARTIAL_PREFIX: &str = ".partial-";
+
+/// `runs/.staging-<id>-<pid>`: where this process builds run `id`.
+pub fn staging_dir(runs: &Path, id: &str) -> PathBuf {
+    runs.join(format!("{STAGING_PREFIX}{id}-{}", std::process::id()))
+}
+
 pub fn runs_dir(out: &Path) -> PathBuf {
     out.join("runs")
 }

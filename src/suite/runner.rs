@@ -179,7 +179,10 @@ pub fn run_suite_with(
     std::fs::create_dir_all(&rdir).with_context(|| format!("creating {}", rdir.display()))?;
     // Leftovers of runs killed mid-way never count: remove their staging folders.
     for e in std::fs::read_dir(&rdir)?.flatten() {
-        if e.file_name().to_string_lossy().starts_with(".staging-") {
+        if e.file_name()
+            .to_string_lossy()
+            .starts_with(super::records::STAGING_PREFIX)
+        {
             let _ = std::fs::remove_dir_all(e.path());
         }
     }
@@ -396,7 +399,7 @@ struct Shared {
 /// survives an interruption (the start of a suite removes only `.staging-*` folders), and the
 /// next start continues the run from the training state in it.
 pub fn partial_dir(out: &Path, run: &Run) -> PathBuf {
-    runs_dir(out).join(format!(".partial-{}", run.id))
+    runs_dir(out).join(format!("{}{}", super::records::PARTIAL_PREFIX, run.id))
 }
 
 /// Run one job in a staging folder and move the folder into place, finished or failed.
@@ -428,7 +431,7 @@ fn execute_one(
         }
         dir
     } else {
-        let dir = rdir.join(format!(".staging-{}-{}", run.id, std::process::id()));
+        let dir = super::records::staging_dir(&rdir, &run.id);
         let _ = std::fs::remove_dir_all(&dir);
         dir
     };
