@@ -9,7 +9,8 @@
 
 use serde_json::{json, Map, Value};
 
-use super::{main_scores, Data};
+use super::scores::main_scores;
+use super::Data;
 
 pub fn to_json(data: &Data) -> Value {
     let exps: Vec<String> = super::ordered(data.runs.iter().map(|r| r.experiment.clone()));
