@@ -45,14 +45,16 @@ if sys.argv[1:] == ["--imports"]:  # scripts/setup-python.sh checks that everyth
 req = json.load(sys.stdin)
 out = {}
 
-a, b = np.array(req["a"]), np.array(req["b"])
-lo, hi = scipy.stats.t.interval(0.95, len(a) - 1, loc=a.mean(), scale=scipy.stats.sem(a))
-out["t_interval"] = [lo, hi]
-w = scipy.stats.ttest_ind(a, b, equal_var=False)
-out["welch"] = {"t": float(w.statistic), "p": float(w.pvalue), "df": float(w.df)}
-r = scipy.stats.ttest_rel(a, b[: len(a)])
-out["paired"] = {"t": float(r.statistic), "p": float(r.pvalue)}
-out["holm"] = multipletests(req["p"], method="holm")[1].tolist()
+# The t interval, the tests and Holm (absent from a request on aggregates only).
+if "a" in req:
+    a, b = np.array(req["a"]), np.array(req["b"])
+    lo, hi = scipy.stats.t.interval(0.95, len(a) - 1, loc=a.mean(), scale=scipy.stats.sem(a))
+    out["t_interval"] = [lo, hi]
+    w = scipy.stats.ttest_ind(a, b, equal_var=False)
+    out["welch"] = {"t": float(w.statistic), "p": float(w.pvalue), "df": float(w.df)}
+    r = scipy.stats.ttest_rel(a, b[: len(a)])
+    out["paired"] = {"t": float(r.statistic), "p": float(r.pvalue)}
+    out["holm"] = multipletests(req["p"], method="holm")[1].tolist()
 
 x, y = np.array(req["x"]), np.array(req["y"])  # runs x tasks
 out["iqm"] = float(metrics.aggregate_iqm(x))

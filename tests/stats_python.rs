@@ -6,6 +6,8 @@
 //! Needs the venv of `scripts/setup-python.sh` (which installs `requirements-stats.txt`); it is
 //! skipped, saying so, when `.venv/bin/python` is absent. CI creates the venv, so there it runs.
 
+mod common;
+
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
@@ -20,6 +22,46 @@ fn python() -> Option<PathBuf> {
     let venv = std::env::var_os("VIRTUAL_ENV").map_or(root.join(".venv"), PathBuf::from);
     let py = venv.join("bin/python");
     py.is_file().then_some(py)
+}
+
+/// The request's answer from `scripts/check_stats.py`.
+fn check_stats(py: &std::path::Path, req: &serde_json::Value) -> serde_json::Value {
+    let mut child = Command::new(py)
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/scripts/check_stats.py"
+        ))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python starts");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(req.to_string().as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "check_stats.py failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// The venv's python; without it, fail under the python feature (CI's second pass, after
+/// scripts/setup-python.sh), else skip saying so.
+fn python_or_skip() -> Option<PathBuf> {
+    let py = python();
+    if py.is_none() {
+        if cfg!(feature = "python") {
+            panic!("no .venv/bin/python: run scripts/setup-python.sh (the python feature's tests need it)");
+        }
+        eprintln!("SKIPPED: no .venv/bin/python (run scripts/setup-python.sh; required with --features python)");
+    }
+    py
 }
 
 fn close(a: f64, b: f64, tol: f64, what: &str) {
@@ -38,13 +80,7 @@ fn matrix(rng: &mut ChaCha8Rng, runs: usize, tasks: usize, shift: f64) -> Vec<Ve
 
 #[test]
 fn statistics_match_scipy_rliable_and_marl_eval() {
-    let Some(py) = python() else {
-        // With the python feature (CI's second pass, after scripts/setup-python.sh) the
-        // reference must run: a missing venv fails. Without it nothing may need Python.
-        if cfg!(feature = "python") {
-            panic!("no .venv/bin/python: run scripts/setup-python.sh (the python feature's tests need it)");
-        }
-        eprintln!("SKIPPED: no .venv/bin/python (run scripts/setup-python.sh; required with --features python)");
+    let Some(py) = python_or_skip() else {
         return;
     };
     let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -116,29 +152,7 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
         "a": a, "b": b, "p": p, "x": x, "y": y, "taus": taus, "reps": reps,
         "marl_eval": marl, "marl_eval_env": "driving", "wilcoxon": wil, "uniform_abs": uniform_abs,
     });
-    let mut child = Command::new(&py)
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/scripts/check_stats.py"
-        ))
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("python starts");
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(req.to_string().as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "check_stats.py failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = check_stats(&py, &req);
     let g = |v: &serde_json::Value| v.as_f64().unwrap();
 
     let s = stats::ci95(&a);
@@ -245,6 +259,95 @@ fn statistics_match_scipy_rliable_and_marl_eval() {
                     &format!("marl-eval matrix {m} seed {seed} n {n}"),
                 );
             }
+        }
+    }
+}
+
+/// The report's `aggregate.csv` and `profiles.csv` of a real suite folder against rliable on
+/// the same scores (`tests/common/report_suite.rs`; the scores themselves are recomputed from
+/// the runs' files in `tests/report_outputs.rs`).
+#[test]
+fn report_aggregates_match_rliable() {
+    let Some(py) = python_or_skip() else {
+        return;
+    };
+    let (_, rep) = common::report_suite::folder();
+    let scores = common::report_suite::rows(&rep.join("scores.csv"));
+    let matrix = |m: &str| -> Vec<Vec<f64>> {
+        (0..3)
+            .map(|seed| {
+                ["1", "2"]
+                    .iter()
+                    .map(|n| {
+                        let r = scores
+                            .iter()
+                            .find(|r| {
+                                r["method"] == m
+                                    && r["n"] == *n
+                                    && r["seed"] == seed.to_string()
+                                    && (m != "proposed" || r["noise"] == "0")
+                            })
+                            .unwrap();
+                        r["focal_return"].parse().unwrap()
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    let aggregates = common::report_suite::rows(&rep.join("aggregate.csv"));
+    let profiles = common::report_suite::rows(&rep.join("profiles.csv"));
+    let reference = matrix("without");
+    let num =
+        |r: &std::collections::BTreeMap<String, String>, k: &str| -> f64 { r[k].parse().unwrap() };
+    // One method: each check_stats.py call imports rliable and marl-eval (seconds).
+    for m in ["proposed"] {
+        let x = matrix(m);
+        let agg = aggregates.iter().find(|r| r["method"] == m).unwrap();
+        let taus: Vec<f64> = profiles
+            .iter()
+            .filter(|r| r["method"] == m)
+            .map(|r| num(r, "tau"))
+            .collect();
+        let req = serde_json::json!({ "x": x, "y": reference, "taus": taus, "reps": 5000 });
+        let r = check_stats(&py, &req);
+        let g = |v: &serde_json::Value| v.as_f64().unwrap();
+        close(num(agg, "iqm"), g(&r["iqm"]), 1e-9, &format!("{m} IQM"));
+        close(num(agg, "mean"), g(&r["mean"]), 1e-9, &format!("{m} mean"));
+        close(
+            num(agg, "p_improvement"),
+            g(&r["poi"]),
+            1e-9,
+            &format!("{m} P(X > Y)"),
+        );
+        for (k, key) in [
+            ("iqm", "iqm_ci"),
+            ("mean", "mean_ci"),
+            ("p_improvement", "poi_ci"),
+        ] {
+            // Both are Monte-Carlo estimates over 3 runs per task (few distinct resamples):
+            // within a tenth of rliable's interval width.
+            let (lo, hi) = (g(&r[key][0]), g(&r[key][1]));
+            let tol = 0.1 * (hi - lo).max(1e-9);
+            close(
+                num(agg, &format!("{k}_low")),
+                lo,
+                tol,
+                &format!("{m} {key} low"),
+            );
+            close(
+                num(agg, &format!("{k}_high")),
+                hi,
+                tol,
+                &format!("{m} {key} high"),
+            );
+        }
+        let ours: Vec<f64> = profiles
+            .iter()
+            .filter(|r| r["method"] == m)
+            .map(|r| num(r, "fraction_above"))
+            .collect();
+        for (o, h) in ours.iter().zip(r["profile"].as_array().unwrap()) {
+            close(*o, g(h), 1e-12, &format!("{m} performance profile"));
         }
     }
 }
