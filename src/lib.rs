@@ -5,6 +5,7 @@ pub mod cli;
 pub mod diversity;
 pub mod eft;
 pub mod io;
+pub mod jobs;
 pub mod presets;
 pub mod registry;
 pub mod replay;

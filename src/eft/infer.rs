@@ -31,6 +31,14 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
+/// The paper's convergence criterion (tex line 312): L1 <= 5e-4. The default of
+/// `infer.converge_l1` and `eftb report --converge-l1`.
+pub const CONVERGE_L1: f64 = 5e-4;
+
+/// Our own, looser criterion (L1 < 0.05), reported beside the paper's and labelled as ours
+/// (`ours_*` columns of `infer_reach.csv`). It was the only criterion before.
+pub const REACH_L1: f64 = 0.05;
+
 /// Collects `(o_j, a_j)` of the agents one agent sees, with optional Gaussian noise of std
 /// `noise` on each observed value (the paper's trajectory-noise study).
 pub struct Observer {

@@ -192,13 +192,7 @@ pub fn l1_curves(data: &Data, experiment: &str) -> L1Curves {
     out
 }
 
-/// The paper's convergence criterion (tex line 312): L1 <= 5e-4. The default of
-/// `infer.converge_l1` and `eftb report --converge-l1`.
-pub const CONVERGE_L1: f64 = 5e-4;
-
-/// Our own, looser criterion (L1 < 0.05), reported beside the paper's and labelled as ours
-/// (`ours_*` columns of `infer_reach.csv`). It was the only criterion before.
-pub const REACH_L1: f64 = 0.05;
+pub use crate::eft::infer::{CONVERGE_L1, REACH_L1};
 
 /// Per (T, noise): how many inference runs reached L1 <= the experiment's criterion
 /// ([`Data::converge_l1`], default [`CONVERGE_L1`]) and, beside it, ours ([`REACH_L1`]), with

@@ -7,7 +7,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use super::diversity::DiversityRow;
 use crate::stats;
 use crate::suite::plan::{Job, Run};
 use crate::suite::runner::{check_records, load_plan, runs_dir, state_on_disk, State};
@@ -121,7 +120,7 @@ pub struct Data {
     pub dirs: Vec<PathBuf>,
 }
 
-pub(super) fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
+fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
     let mut r =
         csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
     let header: Vec<String> = r.headers()?.iter().map(str::to_string).collect();
@@ -132,14 +131,14 @@ pub(super) fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
     Ok((header, rows))
 }
 
-pub(super) fn col(header: &[String], name: &str, path: &Path) -> Result<usize> {
+fn col(header: &[String], name: &str, path: &Path) -> Result<usize> {
     header
         .iter()
         .position(|h| h == name)
         .with_context(|| format!("{}: no column `{name}`", path.display()))
 }
 
-pub(super) fn num(s: &str, path: &Path) -> Result<f64> {
+fn num(s: &str, path: &Path) -> Result<f64> {
     s.parse::<f64>()
         .with_context(|| format!("{}: `{s}` is not a number", path.display()))
 }
@@ -194,7 +193,7 @@ pub fn load(dir: &Path) -> Result<Data> {
             Job::Train { algo, .. } => data.curves.push(load_curve(&rd, run, algo)?),
             Job::Eval { .. } => data.scores.push(load_score(&rd, run, &by_id)?),
             Job::Infer { .. } => data.traces.push(load_trace(&rd, run, &by_id)?),
-            Job::Diversity { .. } => data.diversity.push(super::diversity::load_run(&rd, run)?),
+            Job::Diversity { .. } => data.diversity.push(load_diversity(&rd, run)?),
         }
     }
     Ok(data)
@@ -409,10 +408,80 @@ pub fn load_many(dirs: &[&Path]) -> Result<Data> {
 }
 
 /// A number cell that may be empty (`NaN`).
-pub(super) fn num_or_nan(s: &str, path: &Path) -> Result<f64> {
+fn num_or_nan(s: &str, path: &Path) -> Result<f64> {
     if s.is_empty() {
         Ok(f64::NAN)
     } else {
         num(s, path)
     }
+}
+
+/// One `eftb diversity` run's headline figures (`[experiment.diversity]`).
+#[derive(Clone, Debug)]
+pub struct DiversityRow {
+    pub experiment: String,
+    pub seed: u64,
+    pub run: String,
+    /// `(quantity, eta^2)` in `eta2.csv`'s order (`NaN` where the quantity is constant).
+    pub eta2: Vec<(String, f64)>,
+    /// The swap-regret rows whose own character is best by more than the interval, of those
+    /// with a verdict.
+    pub own_best: (usize, usize),
+    /// Mean headroom over the mean ceiling, over the characters (`None` without a ceiling).
+    pub headroom_share: Option<f64>,
+    /// `(n, oracle − fce mean)`.
+    pub oracle_fce: Vec<(u64, f64)>,
+}
+
+/// The headline figures of a finished `eftb diversity` run in `rd`.
+fn load_diversity(rd: &Path, run: &Run) -> Result<DiversityRow> {
+    let p = rd.join("eta2.csv");
+    let (h, rows) = read_csv(&p)?;
+    let (cq, ce) = (col(&h, "quantity", &p)?, col(&h, "eta2", &p)?);
+    let eta2 = rows
+        .iter()
+        .map(|r| Ok((r[cq].clone(), num_or_nan(&r[ce], &p)?)))
+        .collect::<Result<_>>()?;
+    let p = rd.join("swap_regret.csv");
+    let (h, rows) = read_csv(&p)?;
+    let co = col(&h, "own_best", &p)?;
+    let verdicts: Vec<&str> = rows
+        .iter()
+        .map(|r| r[co].as_str())
+        .filter(|v| !v.is_empty())
+        .collect();
+    let own_best = (
+        verdicts.iter().filter(|v| **v == "true").count(),
+        verdicts.len(),
+    );
+    let p = rd.join("headroom.csv");
+    let (h, rows) = read_csv(&p)?;
+    let (chm, ccm) = (col(&h, "headroom_mean", &p)?, col(&h, "ceiling_mean", &p)?);
+    let mut sums = Some((0.0, 0.0));
+    for r in &rows {
+        let (hm, cm) = (num_or_nan(&r[chm], &p)?, num_or_nan(&r[ccm], &p)?);
+        sums = sums
+            .filter(|_| hm.is_finite() && cm.is_finite())
+            .map(|(a, b)| (a + hm, b + cm));
+    }
+    let headroom_share = sums.filter(|_| !rows.is_empty()).map(|(a, b)| a / b);
+    let p = rd.join("oracle_fce.csv");
+    let oracle_fce = if p.is_file() {
+        let (h, rows) = read_csv(&p)?;
+        let (cn, cd) = (col(&h, "n", &p)?, col(&h, "diff_mean", &p)?);
+        rows.iter()
+            .map(|r| Ok((num(&r[cn], &p)? as u64, num_or_nan(&r[cd], &p)?)))
+            .collect::<Result<_>>()?
+    } else {
+        Vec::new()
+    };
+    Ok(DiversityRow {
+        experiment: run.experiment.clone(),
+        seed: run.seed,
+        run: run.id.clone(),
+        eta2,
+        own_best,
+        headroom_share,
+        oracle_fce,
+    })
 }

@@ -36,12 +36,11 @@ use anyhow::{Context, Result};
 
 pub use aggregate::{aggregates, matrix, Aggregate};
 pub use curves::{curves, CurvePoint, Curves};
-pub use diversity::DiversityRow;
 pub use inference::{
     accuracy_of, converge_l1, expected_abs_uniform, l1_curves, reach, L1Curves, Reach, CONVERGE_L1,
     REACH_L1,
 };
-pub use load::{box_of, boxes_of, load, load_many, Curve, Data, Score, Trace};
+pub use load::{box_of, boxes_of, load, load_many, Curve, Data, DiversityRow, Score, Trace};
 pub use noise::{noise_study, NoiseRow};
 pub use paired::{paired, PairedCell, Unit};
 pub use scores::identical_methods;

@@ -91,7 +91,7 @@ impl PairedCell {
 pub fn paired(data: &Data, experiment: &str) -> Vec<PairedCell> {
     let scores = main_scores(data, experiment);
     let reference = data.reference.get(experiment).cloned().unwrap_or_default();
-    if !crate::suite::job::runs_eft_society(&reference) {
+    if !crate::suite::methods::runs_eft_society(&reference) {
         return Vec::new();
     }
     let methods = ordered(scores.iter().map(|s| s.method.clone()));
@@ -104,7 +104,7 @@ pub fn paired(data: &Data, experiment: &str) -> Vec<PairedCell> {
     let mut cells = Vec::new();
     for m in methods
         .iter()
-        .filter(|m| **m != reference && crate::suite::job::runs_eft_society(m))
+        .filter(|m| **m != reference && crate::suite::methods::runs_eft_society(m))
     {
         for &n in &ns {
             // Per training seed: (the method's returns, the reference's), society by society.

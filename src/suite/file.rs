@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use toml::Spanned;
 
-use super::job;
+use super::methods::{self, table_json};
 
 /// A bad suite file: where and what.
 #[derive(Debug, thiserror::Error)]
@@ -268,11 +268,6 @@ pub fn scalar_text(v: &toml::Value) -> Option<String> {
     }
 }
 
-/// A TOML table as JSON (for `--space` / `--config`).
-pub fn table_json(t: &toml::Table) -> serde_json::Value {
-    serde_json::to_value(t).unwrap_or(serde_json::Value::Null)
-}
-
 fn is_name(s: &str) -> bool {
     !s.is_empty()
         && s.chars()
@@ -492,19 +487,22 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
             file: cx.file.clone(),
             line: line_of(cx.text, e.name.span().start),
             key: "learners".into(),
-            detail: format!("give at least one; allowed: {}", job::learners().join(", ")),
+            detail: format!(
+                "give at least one; allowed: {}",
+                methods::learners().join(", ")
+            ),
         });
     }
     let mut learners = std::collections::BTreeSet::new();
     for l in &e.learners {
-        job::check_learner(l.get_ref(), &spec).map_err(|d| cx.err(l.span(), "learners", d))?;
+        methods::check_learner(l.get_ref(), &spec).map_err(|d| cx.err(l.span(), "learners", d))?;
         if !learners.insert(l.get_ref().clone()) {
             return Err(cx.err(l.span(), "learners", "listed twice"));
         }
     }
     for m in &e.methods {
-        if let Some(l) = job::without_learner(m.get_ref()) {
-            if l == job::EFT_LEARNER || !learners.contains(l) {
+        if let Some(l) = methods::without_learner(m.get_ref()) {
+            if l == methods::EFT_LEARNER || !learners.contains(l) {
                 return Err(cx.err(
                     m.span(),
                     "methods",
@@ -513,14 +511,14 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
                         m.get_ref(),
                         learners
                             .iter()
-                            .filter(|x| *x != job::EFT_LEARNER)
+                            .filter(|x| *x != methods::EFT_LEARNER)
                             .cloned()
                             .collect::<Vec<_>>()
                             .join(", ")
                     ),
                 ));
             }
-        } else if !job::EFT_METHODS.contains(&m.get_ref().as_str()) {
+        } else if !methods::EFT_METHODS.contains(&m.get_ref().as_str()) {
             return Err(cx.err(
                 m.span(),
                 "methods",
@@ -528,23 +526,23 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
                     "unknown method `{}`; allowed: {}, or {}<learner> (the focal agent acts \
                      with another learner's policy, not thinking ahead)",
                     m.get_ref(),
-                    job::EFT_METHODS.join(", "),
-                    job::WITHOUT_PREFIX
+                    methods::EFT_METHODS.join(", "),
+                    methods::WITHOUT_PREFIX
                 ),
             ));
         }
-        if !learners.contains(job::EFT_LEARNER) {
+        if !learners.contains(methods::EFT_LEARNER) {
             return Err(cx.err(
                 m.span(),
                 "methods",
                 format!(
                     "EFT methods run the `{}` policy: add it to `learners`",
-                    job::EFT_LEARNER
+                    methods::EFT_LEARNER
                 ),
             ));
         }
     }
-    let evaluates = !e.methods.is_empty() || learners.iter().any(|l| l != job::EFT_LEARNER);
+    let evaluates = !e.methods.is_empty() || learners.iter().any(|l| l != methods::EFT_LEARNER);
     for g in e.groups.get_ref() {
         if *g == 0 || *g as usize > n_agents {
             return Err(cx.err(
@@ -598,7 +596,7 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
                 ),
             ));
         }
-        job::check_config(learner, table.get_ref())
+        methods::check_config(learner, table.get_ref())
             .map_err(|d| cx.err(table.span(), &format!("train.config.{learner}"), d))?;
     }
     match (&e.eval, evaluates) {
@@ -618,7 +616,7 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
             positive(cx, &ev.iterations, "eval.iterations")?;
             positive(cx, &ev.restarts, "eval.restarts")?;
             noise_levels(cx, &ev.noise, "eval.noise")?;
-            job::check_imagination(ev.imagination.get_ref(), e.env.get_ref(), &parsed)
+            methods::check_imagination(ev.imagination.get_ref(), e.env.get_ref(), &parsed)
                 .map_err(|d| cx.err(ev.imagination.span(), "eval.imagination", d))?;
             if let Some(l) = &ev.discrete_likelihood {
                 crate::eft::infer::DiscreteKind::parse(l.get_ref())
@@ -648,13 +646,13 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
         _ => {}
     }
     if let Some(inf) = &e.infer {
-        if !learners.contains(job::EFT_LEARNER) {
+        if !learners.contains(methods::EFT_LEARNER) {
             return Err(cx.err(
                 inf.iterations.span(),
                 "infer",
                 format!(
                     "inference runs the `{}` policy: add it to `learners`",
-                    job::EFT_LEARNER
+                    methods::EFT_LEARNER
                 ),
             ));
         }
@@ -721,13 +719,13 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
         }
     }
     if let Some(d) = &e.diversity {
-        if !learners.contains(job::EFT_LEARNER) {
+        if !learners.contains(methods::EFT_LEARNER) {
             return Err(cx.err(
                 d.placements.span(),
                 "diversity",
                 format!(
                     "diversity studies the `{}` policy: add it to `learners`",
-                    job::EFT_LEARNER
+                    methods::EFT_LEARNER
                 ),
             ));
         }
@@ -787,7 +785,7 @@ pub fn method_names(e: &Experiment) -> Vec<String> {
         e.learners
             .iter()
             .map(|l| l.get_ref().clone())
-            .filter(|l| l != job::EFT_LEARNER),
+            .filter(|l| l != methods::EFT_LEARNER),
     );
     out
 }

@@ -1,133 +1,14 @@
-//! The one adapter between suite runs and the `eftb train|eval|infer` commands: it builds their
-//! `Args` and calls them in-process. When those commands change their flags, only this file
-//! changes.
+//! The one adapter between suite runs and the runs of [`crate::jobs`] (what `eftb
+//! train|eval|infer|diversity` run): it builds their `Args` and calls them in-process. When
+//! those change their flags, only this file changes.
 
 use std::path::Path;
 
 use anyhow::Result;
-use eftb_api::{EnvSpec, Params};
-use eftb_baselines::registry;
 
+use super::methods::{runs_eft_society, without_learner};
 use super::plan::{Job, Run};
-use crate::cli;
-
-/// The multi-character policy's learner name.
-pub const EFT_LEARNER: &str = "eft";
-
-/// `eftb train`'s default number of episodes when neither episodes nor frames are given.
-pub const DEFAULT_EPISODES: u64 = 100;
-
-/// The EFT methods `eftb eval --method` takes.
-pub const EFT_METHODS: &[&str] = &["proposed", "fce", "without", "oracle"];
-
-/// The prefix of the paper's "without EFT" comparison with another learner as the focal agent:
-/// `without:td3` evaluates `eftb eval --method without --without-checkpoint <td3's run>`, the
-/// focal agent acting with plain TD3's policy among the EFT-policy society.
-pub const WITHOUT_PREFIX: &str = "without:";
-
-/// The learner of a `without:<learner>` method, if `method` is one.
-pub fn without_learner(method: &str) -> Option<&str> {
-    method.strip_prefix(WITHOUT_PREFIX)
-}
-
-/// Whether `method` runs with the EFT policy's society (an EFT method or `without:<learner>`).
-pub fn runs_eft_society(method: &str) -> bool {
-    EFT_METHODS.contains(&method) || without_learner(method).is_some()
-}
-
-/// The part of a run id that names the method (`without:td3` -> `without-td3`).
-pub fn method_id(method: &str) -> String {
-    method.replace(':', "-")
-}
-
-/// The learners `eftb train --algo` takes (the registry, `eftb algos`).
-pub fn learners() -> Vec<&'static str> {
-    registry::algos().iter().map(|e| e.name).collect()
-}
-
-/// Whether `algo` can train on `spec` (a short reason when not).
-pub fn check_learner(algo: &str, spec: &EnvSpec) -> Result<(), String> {
-    let entry = registry::find(algo).map_err(|_| {
-        format!(
-            "unknown learner `{algo}`; allowed: {}",
-            learners().join(", ")
-        )
-    })?;
-    entry.check_env(spec).map_err(|e| e.to_string())
-}
-
-/// The key of a learner's configuration table that names a preset (`preset = "eftm-td3"`, as
-/// `eftb train --config preset=NAME`): its keys come first, the table's other keys override them.
-pub const PRESET_KEY: &str = "preset";
-
-/// A learner's configuration table as the one JSON object `eftb train --config` reads, with a
-/// `preset` key replaced by the preset's keys (the table's own keys win).
-pub fn config_json(algo: &str, table: &toml::Table) -> Result<String, String> {
-    let mut table = table.clone();
-    let Some(name) = table.remove(PRESET_KEY) else {
-        return Ok(super::file::table_json(&table).to_string());
-    };
-    let name = name.as_str().ok_or_else(|| {
-        format!("{PRESET_KEY}: a preset's name as a string (see `eftb algos`), not {name}")
-    })?;
-    let expanded = crate::presets::expand(name, algo).map_err(|e| e.to_string())?;
-    let mut obj: serde_json::Map<String, serde_json::Value> =
-        serde_json::from_str(&expanded).map_err(|e| format!("preset {name}: {e}"))?;
-    if let serde_json::Value::Object(own) = super::file::table_json(&table) {
-        obj.extend(own);
-    }
-    Ok(serde_json::Value::Object(obj).to_string())
-}
-
-/// Whether a learner's configuration table is valid for it: known keys, values in range.
-pub fn check_config(algo: &str, table: &toml::Table) -> Result<(), String> {
-    let entry = registry::find(algo).map_err(|e| e.to_string())?;
-    let json = config_json(algo, table)?;
-    let no_files = |p: &str| Err(format!("{p}: files are not read from suite files"));
-    let cfg = eftb_baselines::config::apply_overrides(
-        entry.name,
-        &(entry.default_config)(),
-        &[json],
-        &no_files,
-    )
-    .map_err(|e| e.to_string())?;
-    (entry.check_config)(&cfg)
-        .map(|_| ())
-        .map_err(|e| e.to_string())
-}
-
-/// Whether `imagination` is available on the environment.
-pub fn check_imagination(imagination: &str, env: &str, params: &Params) -> Result<(), String> {
-    match imagination {
-        "exact" => Ok(()),
-        "kinematic" => crate::eft::kinematic::KinematicImagination::for_driving(env, params)
-            .map(|_| ())
-            .map_err(|e| format!("kinematic needs a driving scenario: {e}")),
-        other => Err(format!("`{other}`: allowed exact, kinematic")),
-    }
-}
-
-/// Whether a learner trains in the evaluation's society (once per n and seed, `--groups n`):
-/// every learner that does not take the character as an input (BASELINES.md).
-pub fn trains_in_society(algo: &str) -> bool {
-    registry::find(algo).is_ok_and(|e| !e.character_conditioned)
-}
-
-/// Whether evaluating a baseline needs the EFT policy: no, `eftb eval --method policy` runs the
-/// baseline's policy for every agent in the society it was trained in.
-pub fn baseline_eval_needs_policy() -> bool {
-    false
-}
-
-/// The files a finished run of this kind leaves in its folder.
-pub fn outputs(job: &Job) -> &'static [&'static str] {
-    match job {
-        Job::Train { .. } => &["checkpoint.json", "train.csv"],
-        Job::Eval { .. } => &["eval.csv"],
-        Job::Infer { .. } => &["infer.csv"],
-        Job::Diversity { .. } => &["eta2.csv", "swap_regret.csv", "headroom.csv", "summary.md"],
-    }
-}
+use crate::jobs;
 
 fn params(run: &Run) -> Vec<String> {
     run.params.iter().map(|(k, v)| format!("{k}={v}")).collect()
@@ -136,7 +17,7 @@ fn params(run: &Run) -> Vec<String> {
 /// Run `run` with its outputs in `dir`; the checkpoints it needs are in `runs/<dep>/`.
 pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
     // The suite draws one bar over all runs; the commands' own bars would overwrite it.
-    cli::set_quiet(true);
+    jobs::set_quiet(true);
     let ck = |id: &str| runs.join(id).join("checkpoint.json");
     match &run.job {
         Job::Train {
@@ -148,7 +29,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             config,
             groups,
             checkpoint_every,
-        } => cli::train::run(cli::train::Args {
+        } => jobs::train::run(jobs::train::Args {
             env: Some(run.env.clone()),
             params: params(run),
             algo: Some(algo.clone()),
@@ -212,11 +93,11 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
                 // trained on the character space, the society of this evaluation.
                 (ck(b), "policy", *society)
             };
-            cli::eval::run(cli::eval::Args {
+            jobs::eval::run(jobs::eval::Args {
                 checkpoint,
                 env: run.env.clone(),
                 params: params(run),
-                method: cli::eval::EvalMethod::parse(m).map_err(anyhow::Error::msg)?,
+                method: jobs::eval::EvalMethod::parse(m).map_err(anyhow::Error::msg)?,
                 groups,
                 seeds: *seeds,
                 out: dir.join("eval.csv"),
@@ -248,7 +129,7 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             likelihood,
             discrete_likelihood,
             ..
-        } => cli::infer::run(cli::infer::Args {
+        } => jobs::infer::run(jobs::infer::Args {
             checkpoint: ck(policy),
             env: run.env.clone(),
             params: params(run),
@@ -270,14 +151,14 @@ pub fn execute(run: &Run, dir: &Path, runs: &Path) -> Result<()> {
             space: space.clone(),
             likelihood: likelihood.clone().unwrap_or_else(|| "default".into()),
             discrete_likelihood: discrete_likelihood.clone().unwrap_or_else(|| "auto".into()),
-            converge_l1: crate::report::CONVERGE_L1,
+            converge_l1: crate::eft::infer::CONVERGE_L1,
         }),
         Job::Diversity {
             characters,
             placements,
             steps,
             policy,
-        } => cli::diversity::run_in(cli::diversity::Args {
+        } => jobs::diversity::run_in(jobs::diversity::Args {
             checkpoint: ck(policy),
             env: run.env.clone(),
             params: params(run),

@@ -49,7 +49,7 @@ pub fn merge(sources: &[&Path], out: &Path) -> Result<Vec<Entry>> {
                 continue;
             }
             if already || state_on_disk(out, run, &fps).0 == State::Done {
-                for f in super::job::outputs(&run.job) {
+                for f in super::plan::outputs(&run.job) {
                     let a = std::fs::read(src.join(f))?;
                     let b = std::fs::read(dest.join(f))?;
                     if a != b {

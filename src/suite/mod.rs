@@ -6,6 +6,7 @@
 pub mod file;
 pub mod job;
 pub mod merge;
+pub mod methods;
 pub mod plan;
 pub mod records;
 pub mod runner;

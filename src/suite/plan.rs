@@ -3,15 +3,15 @@
 //!
 //! The society rules (`BASELINES.md`): the EFT policy is trained once per training seed and
 //! evaluated in every society n; a baseline that trains in a society (see
-//! [`job::trains_in_society`]) is trained once per n and seed, or, with `train.baselines =
+//! [`methods::trains_in_society`]) is trained once per n and seed, or, with `train.baselines =
 //! "space"`, once per seed on the character space and evaluated in every society.
 
 use std::collections::{BTreeMap, BTreeSet};
 
 use serde::{Deserialize, Serialize};
 
-use super::file::{method_names, table_json, Experiment, Suite};
-use super::job;
+use super::file::{method_names, Experiment, Suite};
+use super::methods::{self, table_json};
 
 /// What a run does.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -264,29 +264,31 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
         let checkpoint_every = e.train.checkpoint_every.as_ref().map(|v| *v.get_ref());
         let train_cost = match (episodes, frames) {
             (_, Some(f)) => f,
-            (ep, None) => ep.unwrap_or(job::DEFAULT_EPISODES) * train_steps.unwrap_or(hz).min(hz),
+            (ep, None) => {
+                ep.unwrap_or(methods::DEFAULT_EPISODES) * train_steps.unwrap_or(hz).min(hz)
+            }
         };
         let learners: Vec<String> = e.learners.iter().map(|l| l.get_ref().clone()).collect();
         let train_id = |algo: &str, n: Option<u64>, seed: u64| match n {
             Some(n) => format!("{exp}.train.{algo}.n{n}.s{seed}"),
             None => format!("{exp}.train.{algo}.s{seed}"),
         };
-        let eft_id = |seed: u64| train_id(job::EFT_LEARNER, None, seed);
+        let eft_id = |seed: u64| train_id(methods::EFT_LEARNER, None, seed);
         let on_space = e.train.baselines_on_space();
-        let in_society = |algo: &str| job::trains_in_society(algo) && !on_space;
-        let has_eft = learners.iter().any(|l| l == job::EFT_LEARNER);
+        let in_society = |algo: &str| methods::trains_in_society(algo) && !on_space;
+        let has_eft = learners.iter().any(|l| l == methods::EFT_LEARNER);
         for &seed in e.seeds.get_ref() {
             for algo in &learners {
                 let config = e
                     .train
                     .config
                     .get(algo)
-                    // Checked when the file was read (`job::check_config`).
+                    // Checked when the file was read (`methods::check_config`).
                     .map(|t| {
-                        job::config_json(algo, t.get_ref())
+                        methods::config_json(algo, t.get_ref())
                             .unwrap_or_else(|_| table_json(t.get_ref()).to_string())
                     });
-                let per_society = algo != job::EFT_LEARNER && in_society(algo);
+                let per_society = algo != methods::EFT_LEARNER && in_society(algo);
                 let societies: Vec<Option<u64>> = if per_society {
                     groups.iter().map(|&n| Some(n)).collect()
                 } else {
@@ -313,10 +315,10 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
             for &seed in e.seeds.get_ref() {
                 for &n in &groups {
                     for method in method_names(e) {
-                        let is_eft = job::runs_eft_society(&method);
+                        let is_eft = methods::runs_eft_society(&method);
                         // The learner whose training run the method needs: a baseline's own,
                         // or the focal agent's of `without:<learner>`.
-                        let learner = job::without_learner(&method)
+                        let learner = methods::without_learner(&method)
                             .map(str::to_string)
                             .or_else(|| (!is_eft).then(|| method.clone()));
                         // Observation noise only changes what `proposed` infers from.
@@ -328,7 +330,7 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                         let infers = method == "proposed";
                         for noise in noises {
                             let mut deps = Vec::new();
-                            let policy = (is_eft || job::baseline_eval_needs_policy())
+                            let policy = (is_eft || methods::baseline_eval_needs_policy())
                                 .then(|| eft_id(seed))
                                 .filter(|_| has_eft);
                             deps.extend(policy.clone());
@@ -339,7 +341,7 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                             let id = if infers {
                                 format!("{exp}.eval.{method}.n{n}.x{}.s{seed}", num_id(noise))
                             } else {
-                                format!("{exp}.eval.{}.n{n}.s{seed}", job::method_id(&method))
+                                format!("{exp}.eval.{}.n{n}.s{seed}", methods::method_id(&method))
                             };
                             let seeds = *ev.seeds.get_ref();
                             let observe = if infers {
@@ -475,4 +477,14 @@ pub fn shard(runs: &[Run], i: usize, n: usize) -> Vec<Run> {
         })
         .cloned()
         .collect()
+}
+
+/// The files a finished run of this kind leaves in its folder.
+pub fn outputs(job: &Job) -> &'static [&'static str] {
+    match job {
+        Job::Train { .. } => &["checkpoint.json", "train.csv"],
+        Job::Eval { .. } => &["eval.csv"],
+        Job::Infer { .. } => &["infer.csv"],
+        Job::Diversity { .. } => &["eta2.csv", "swap_regret.csv", "headroom.csv", "summary.md"],
+    }
 }

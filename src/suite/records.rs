@@ -10,7 +10,6 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
-use super::job;
 use super::plan::{self, Run};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -79,12 +78,11 @@ pub struct PlanFile {
     pub runs: Vec<Run>,
 }
 
-/// The prefix of the folder a run is built in before it is renamed to `runs/<id>/`
-/// (`.staging-<id>-<pid>`; [`staging_dir`]).
-pub const STAGING_PREFIX: &str = ".staging-";
-/// The prefix of the folder a checkpointing training run is built in (`.partial-<id>`), which
-/// survives an interruption.
-pub const PARTIAL_PREFIX: &str = ".partial-";
+/// The prefixes of the folder a run is built in before it is renamed to `runs/<id>/`
+/// (`.staging-<id>-<pid>`; [`staging_dir`]) and of the folder a checkpointing training run is
+/// built in (`.partial-<id>`), which survives an interruption; defined beside the progress
+/// lines that hide them.
+pub use crate::jobs::{PARTIAL_PREFIX, STAGING_PREFIX};
 
 /// `runs/.staging-<id>-<pid>`: where this process builds run `id`.
 pub fn staging_dir(runs: &Path, id: &str) -> PathBuf {
@@ -119,7 +117,9 @@ pub fn state_on_disk(
     let d = runs_dir(out).join(&run.id);
     if let Ok(t) = std::fs::read_to_string(d.join("done.json")) {
         if let Ok(done) = serde_json::from_str::<Done>(&t) {
-            let complete = job::outputs(&run.job).iter().all(|f| d.join(f).is_file());
+            let complete = super::plan::outputs(&run.job)
+                .iter()
+                .all(|f| d.join(f).is_file());
             if done.fingerprint == chained(run, fingerprints) && complete {
                 return (State::Done, Some(done.wall_s), None);
             }
@@ -160,7 +160,9 @@ pub fn check_records(out: &Path, runs: &[Run]) -> Records {
             continue;
         }
         let d = runs_dir(out).join(&run.id);
-        let complete = job::outputs(&run.job).iter().all(|f| d.join(f).is_file());
+        let complete = super::plan::outputs(&run.job)
+            .iter()
+            .all(|f| d.join(f).is_file());
         if done.inputs.is_empty()
             && !run.deps.is_empty()
             && done.fingerprint == run.fingerprint()

@@ -447,7 +447,7 @@ fn execute_one(
             run: run.clone(),
             fingerprint: fingerprint.clone(),
             commit: commit.clone(),
-            outputs: job::outputs(&run.job)
+            outputs: super::plan::outputs(&run.job)
                 .iter()
                 .map(|s| s.to_string())
                 .collect(),
@@ -465,7 +465,7 @@ fn execute_one(
                 Err(anyhow::anyhow!("panicked: {what}"))
             });
     let result = result.and_then(|()| {
-        for f in job::outputs(&run.job) {
+        for f in super::plan::outputs(&run.job) {
             if !stage.join(f).is_file() {
                 bail!("the run finished without writing {f}");
             }
@@ -532,11 +532,11 @@ fn print_dry_run(out: &Path, runs: &[Run], fps: &BTreeMap<String, String>) {
         }
     }
     for (k, (n, c)) in by_kind {
-        println!("{k}: {}, {c} frames", crate::cli::count(n, "run"));
+        println!("{k}: {}, {c} frames", crate::jobs::count(n, "run"));
     }
     println!(
         "{}, {} to run ({} frames; cost is environment steps: training episodes x steps, evaluation seeds x (episode + observation) steps, inference trajectory steps)",
-        crate::cli::count(runs.len(), "run"),
+        crate::jobs::count(runs.len(), "run"),
         todo.0,
         todo.1
     );

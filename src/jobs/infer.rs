@@ -84,7 +84,7 @@ pub struct Args {
     pub space: Option<String>,
     /// Convergence criterion of the printed summary: the first iteration with L1 at or below
     /// this (default 5e-4, the paper's, tex line 312; changes no result).
-    #[arg(long, default_value_t = crate::report::CONVERGE_L1)]
+    #[arg(long, default_value_t = crate::eft::infer::CONVERGE_L1)]
     pub converge_l1: f64,
 }
 
@@ -327,7 +327,7 @@ pub fn run(args: Args) -> Result<()> {
         first_below(args.converge_l1),
         r.trace
             .iter()
-            .find(|s| f64::from(l1(&s.character, &truth)) < crate::report::REACH_L1)
+            .find(|s| f64::from(l1(&s.character, &truth)) < crate::eft::infer::REACH_L1)
             .map_or("never".to_string(), |s| s.iteration.to_string()),
         match cfg.likelihood {
             LikelihoodKind::Default => String::new(),
