@@ -130,15 +130,107 @@ pub fn run(args: Args) -> Result<()> {
     let params = parse_params(&args.params)?;
     let env = registry::make(&args.env, &params)?;
     let policy = ck.policy_for(env.spec(), FREE_PARAMS)?;
-    let default_chars: Vec<Vec<f32>> = env
+    let method = check_method(&args, &ck, env.as_ref(), policy.as_ref())?;
+    let horizon = env.spec().max_steps;
+    let steps = args.steps.map_or(horizon, |s| s as usize);
+    if steps > horizon {
+        eprintln!(
+            "warning: --steps {steps}: the episodes of {} end at {horizon} steps; each evaluation episode has at most {horizon}",
+            args.env
+        );
+    }
+    let steps = steps.min(horizon);
+    let without_policy: Option<Box<dyn Policy>> = match &args.without_checkpoint {
+        Some(p) if method == Some(Method::Without) => {
+            let w = Checkpoint::load(p)?;
+            Some(
+                w.policy_for(env.spec(), FREE_PARAMS)
+                    .with_context(|| format!("--without-checkpoint {}", p.display()))?,
+            )
+        }
+        Some(_) => bail!("--without-checkpoint is only used with --method without"),
+        None => None,
+    };
+    let kinematic;
+    let imagination: &dyn Imagination = match args.imagination.as_str() {
+        "exact" => &ExactImagination,
+        "kinematic" => {
+            kinematic = KinematicImagination::for_env(env.as_ref())
+                .map_err(|e| anyhow::anyhow!("--imagination kinematic: {e}"))?;
+            &kinematic
+        }
+        other => bail!("--imagination {other}: allowed exact, kinematic"),
+    };
+    let infer = InferConfig {
+        iterations: args.iterations as usize,
+        restarts: args.restarts.max(1) as usize,
+        likelihood: LikelihoodKind::parse(&args.likelihood)
+            .map_err(|e| anyhow::anyhow!("--likelihood {e}"))?,
+        discrete: DiscreteKind::parse(&args.discrete_likelihood)
+            .map_err(|e| anyhow::anyhow!("--discrete-likelihood {e}"))?,
+        obs_noise: args.noise,
+        ..InferConfig::default()
+    };
+    infer.validate().map_err(anyhow::Error::msg)?;
+    // The society of the `policy` method when --groups is not given: the checkpoint's own
+    // (training) society, else each agent's default character.
+    let trained = ck.training_characters();
+    let n_agents = env.n_agents();
+    if args.groups.is_none() && ck.env.n_agents != n_agents && trained.is_some() {
+        bail!(
+            "{} was trained in a society of {} agents and {} has {n_agents}: give --groups n to draw the characters of this one",
+            args.checkpoint.display(),
+            ck.env.n_agents,
+            args.env
+        );
+    }
+    let default_characters = env
         .spec()
         .agents
         .iter()
         .map(|a| a.default_character.clone())
         .collect();
+    let space = ck.character_space.clone();
+    let seeds = Seeds {
+        args: &args,
+        ck: &ck,
+        policy: policy.as_ref(),
+        method,
+        imagination,
+        space: space.as_ref(),
+        infer,
+        without_policy: without_policy.as_deref(),
+        trained,
+        default_characters,
+        steps,
+        n_agents,
+        k: env.spec().n_components(),
+    };
+    // One environment, forked for each worker (seeds run in parallel).
+    let (results, metrics, flat) = seeds.run_all(env)?;
+    let same_episode = one_episode(&results);
+    write_rows(&args, method, &results, same_episode)?;
+    print_summary(
+        &args,
+        &ck,
+        method,
+        steps,
+        imagination,
+        (&results, &metrics, flat),
+        same_episode,
+    );
+    Ok(())
+}
+
+/// The checks of `args` against the checkpoint, the environment and the policy, in the order a
+/// user meets them; the thinking method, if any (`None` for `--method policy`).
+fn check_method(
+    args: &Args,
+    ck: &Checkpoint,
+    env: &dyn eftb_api::Env,
+    policy: &dyn Policy,
+) -> Result<Option<Method>> {
     let n_agents = env.n_agents();
-    let horizon = env.spec().max_steps;
-    let k = env.spec().n_components();
     if let Some(g) = args.groups {
         if g as usize > n_agents {
             bail!(
@@ -169,8 +261,7 @@ pub fn run(args: Args) -> Result<()> {
             ck.algo
         );
     }
-    let space = ck.character_space.clone();
-    if args.groups.is_some() && space.is_none() {
+    if args.groups.is_some() && ck.character_space.is_none() {
         bail!(
             "--groups: {} records no character space to draw the groups from (train with --space or --groups)",
             args.checkpoint.display()
@@ -186,141 +277,136 @@ pub fn run(args: Args) -> Result<()> {
             args.method.name()
         );
     }
-    let steps = args.steps.map_or(horizon, |s| s as usize);
-    if steps > horizon {
-        eprintln!(
-            "warning: --steps {steps}: the episodes of {} end at {horizon} steps; each evaluation episode has at most {horizon}",
-            args.env
+    Ok(method)
+}
+
+/// Everything one evaluation seed needs.
+struct Seeds<'a> {
+    args: &'a Args,
+    ck: &'a Checkpoint,
+    policy: &'a dyn Policy,
+    method: Option<Method>,
+    imagination: &'a dyn Imagination,
+    space: Option<&'a eftb_baselines::CharacterSpace>,
+    infer: InferConfig,
+    without_policy: Option<&'a dyn Policy>,
+    /// The checkpoint's training characters, if it records them.
+    trained: Option<Vec<Vec<f32>>>,
+    default_characters: Vec<Vec<f32>>,
+    steps: usize,
+    n_agents: usize,
+    /// Reward components (a character's length).
+    k: usize,
+}
+
+/// One seed's rows, its episode metrics, and its inferences with a flat likelihood.
+type SeedOut = (SeedRows, Metrics, usize);
+
+impl Seeds<'_> {
+    /// Every evaluation seed, in parallel on forks of `env`: the rows and metrics by seed, and
+    /// the number of flat inferences.
+    fn run_all(&self, env: Box<dyn eftb_api::Env>) -> Result<(Vec<SeedRows>, Vec<Metrics>, usize)> {
+        let args = self.args;
+        let template = std::sync::Mutex::new(env);
+        let pb = super::progress(
+            args.seeds,
+            &format!(
+                "eval {} n={}",
+                args.method.name(),
+                args.groups.map_or("checkpoint".into(), |g| g.to_string())
+            ),
         );
-    }
-    let steps = steps.min(horizon);
-    let without_policy: Option<Box<dyn Policy>> = match &args.without_checkpoint {
-        Some(p) if method == Some(Method::Without) => {
-            let w = Checkpoint::load(p)?;
-            Some(
-                w.policy_for(env.spec(), FREE_PARAMS)
-                    .with_context(|| format!("--without-checkpoint {}", p.display()))?,
+        let results: Vec<Result<SeedOut>> = (0..args.seeds)
+            .into_par_iter()
+            .map_init(
+                || template.lock().unwrap_or_else(|e| e.into_inner()).fork(),
+                |env, s| {
+                    let out = self.one(env.as_mut(), s);
+                    pb.inc(1);
+                    out
+                },
             )
+            .collect();
+        pb.finish_and_clear();
+        let (mut rows, mut metrics, mut flat) = (Vec::new(), Vec::new(), 0);
+        for r in results {
+            let (r, m, f) = r?;
+            rows.push(r);
+            metrics.push(m);
+            flat += f;
         }
-        Some(_) => bail!("--without-checkpoint is only used with --method without"),
-        None => None,
-    };
-    let kinematic;
-    let imagination: &dyn Imagination = match args.imagination.as_str() {
-        "exact" => &ExactImagination,
-        "kinematic" => {
-            kinematic = KinematicImagination::for_env(env.as_ref())
-                .map_err(|e| anyhow::anyhow!("--imagination kinematic: {e}"))?;
-            &kinematic
-        }
-        other => bail!("--imagination {other}: allowed exact, kinematic"),
-    };
-    // One environment, forked for each worker (seeds run in parallel).
-    let template = std::sync::Mutex::new(env);
-    let infer = InferConfig {
-        iterations: args.iterations as usize,
-        restarts: args.restarts.max(1) as usize,
-        likelihood: LikelihoodKind::parse(&args.likelihood)
-            .map_err(|e| anyhow::anyhow!("--likelihood {e}"))?,
-        discrete: DiscreteKind::parse(&args.discrete_likelihood)
-            .map_err(|e| anyhow::anyhow!("--discrete-likelihood {e}"))?,
-        obs_noise: args.noise,
-        ..InferConfig::default()
-    };
-    infer.validate().map_err(anyhow::Error::msg)?;
-    // The society of the `policy` method when --groups is not given: the checkpoint's own
-    // (training) society, else each agent's default character.
-    let trained = ck.training_characters();
-    if args.groups.is_none() && ck.env.n_agents != n_agents && trained.is_some() {
-        bail!(
-            "{} was trained in a society of {} agents and {} has {n_agents}: give --groups n to draw the characters of this one",
-            args.checkpoint.display(),
-            ck.env.n_agents,
-            args.env
-        );
+        Ok((rows, metrics, flat))
     }
-    let pb = super::progress(
-        args.seeds,
-        &format!(
-            "eval {} n={}",
-            args.method.name(),
-            args.groups.map_or("checkpoint".into(), |g| g.to_string())
-        ),
-    );
-    let results: Vec<Result<(SeedRows, Metrics, usize)>> = (0..args.seeds)
-        .into_par_iter()
-        .map_init(
-            || template.lock().unwrap_or_else(|e| e.into_inner()).fork(),
-            |env, s| -> Result<(SeedRows, Metrics, usize)> {
-                let seeds = EvalSeeds::of(args.seed, s);
-                let (characters, group) = match (args.groups, &space) {
-                    (Some(g), Some(space)) => {
-                        let mut rng = ChaCha8Rng::seed_from_u64(seeds.society);
-                        let soc = Groups::draw(n_agents, g as usize, space, &mut rng);
-                        (soc.characters(), soc.group_of)
-                    }
-                    _ => match (&ck.society, &trained) {
-                        (Some(soc), _) => (soc.characters(), soc.group_of.clone()),
-                        (None, Some(c)) => (c.clone(), vec![0; n_agents]),
-                        (None, None) => (default_chars.clone(), vec![0; n_agents]),
-                    },
-                };
-                debug_assert!(characters.iter().all(|c| c.len() == k));
-                let (returns, default_returns, thinking, flat) = match method {
-                    None => {
-                        let mut agent = PolicyAgent::new(policy.as_ref());
-                        let out = run_episode(
-                            env.as_mut(),
-                            seeds.episode,
-                            steps,
-                            &characters,
-                            &mut agent,
-                        )
-                        .with_context(|| format!("seed {s}"))?;
-                        (out.returns, out.default_returns, vec![false; n_agents], 0)
-                    }
-                    Some(m) => {
-                        let soc = Society {
-                            policy: policy.as_ref(),
-                            characters,
-                            thinkers: args.thinkers,
-                            method: m,
-                            imagination,
-                            space: space.as_ref().expect("checked: --groups needs a space"),
-                            infer: InferConfig {
-                                seed: seeds.infer,
-                                ..infer.clone()
-                            },
-                            observe_steps: args.observe_steps as usize,
-                            noise: args.noise,
-                            without_policy: without_policy.as_deref(),
-                        };
-                        let r = soc
-                            .evaluate(env.as_mut(), seeds, steps)
-                            .with_context(|| format!("seed {s}"))?;
-                        (r.returns, r.default_returns, r.thinking, r.flat.len())
-                    }
-                };
-                pb.inc(1);
-                let rows = (0..n_agents)
-                    .map(|i| (i, group[i], thinking[i], returns[i], default_returns[i]))
-                    .collect();
-                // The evaluated episode's metrics (e.g. SMAX's `won`), from the env it ran on.
-                Ok((rows, env.episode_metrics(), flat))
+
+    /// The society of evaluation seed `seeds`: each agent's character and group.
+    fn society(&self, seeds: &EvalSeeds) -> (Vec<Vec<f32>>, Vec<usize>) {
+        let n_agents = self.n_agents;
+        match (self.args.groups, self.space) {
+            (Some(g), Some(space)) => {
+                let mut rng = ChaCha8Rng::seed_from_u64(seeds.society);
+                let soc = Groups::draw(n_agents, g as usize, space, &mut rng);
+                (soc.characters(), soc.group_of)
+            }
+            _ => match (&self.ck.society, &self.trained) {
+                (Some(soc), _) => (soc.characters(), soc.group_of.clone()),
+                (None, Some(c)) => (c.clone(), vec![0; n_agents]),
+                (None, None) => (self.default_characters.clone(), vec![0; n_agents]),
             },
-        )
-        .collect();
-    pb.finish_and_clear();
-    let mut results_ = Vec::new();
-    let mut metrics = Vec::new();
-    let mut flat = 0;
-    for r in results {
-        let (rows, m, f) = r?;
-        results_.push(rows);
-        metrics.push(m);
-        flat += f;
+        }
     }
-    let results = results_;
+
+    /// Evaluation seed `s` on `env`.
+    fn one(&self, env: &mut dyn eftb_api::Env, s: u64) -> Result<SeedOut> {
+        let seeds = EvalSeeds::of(self.args.seed, s);
+        let (characters, group) = self.society(&seeds);
+        debug_assert!(characters.iter().all(|c| c.len() == self.k));
+        let n_agents = self.n_agents;
+        let (returns, default_returns, thinking, flat) = match self.method {
+            None => {
+                let mut agent = PolicyAgent::new(self.policy);
+                let out = run_episode(env, seeds.episode, self.steps, &characters, &mut agent)
+                    .with_context(|| format!("seed {s}"))?;
+                (out.returns, out.default_returns, vec![false; n_agents], 0)
+            }
+            Some(m) => {
+                let soc = Society {
+                    policy: self.policy,
+                    characters,
+                    thinkers: self.args.thinkers,
+                    method: m,
+                    imagination: self.imagination,
+                    space: self.space.expect("checked: --groups needs a space"),
+                    infer: InferConfig {
+                        seed: seeds.infer,
+                        ..self.infer.clone()
+                    },
+                    observe_steps: self.args.observe_steps as usize,
+                    noise: self.args.noise,
+                    without_policy: self.without_policy,
+                };
+                let r = soc
+                    .evaluate(env, seeds, self.steps)
+                    .with_context(|| format!("seed {s}"))?;
+                (r.returns, r.default_returns, r.thinking, r.flat.len())
+            }
+        };
+        let rows = (0..n_agents)
+            .map(|i| (i, group[i], thinking[i], returns[i], default_returns[i]))
+            .collect();
+        // The evaluated episode's metrics (e.g. SMAX's `won`), from the env it ran on.
+        Ok((rows, env.episode_metrics(), flat))
+    }
+}
+
+/// `eval.csv`: one row per seed and agent. Where every evaluation seed gave the same episode
+/// (a backend whose episodes the seed does not reach: no noise, a fixed placement), the seeds
+/// are not independent samples: the `note` column says so.
+fn write_rows(
+    args: &Args,
+    method: Option<Method>,
+    results: &[SeedRows],
+    same_episode: bool,
+) -> Result<()> {
     let header: Vec<String> = [
         "seed",
         "agent",
@@ -334,19 +420,7 @@ pub fn run(args: Args) -> Result<()> {
     .map(|s| s.to_string())
     .collect();
     let name = args.method.name();
-    // Where every evaluation seed gave the same episode (a backend whose episodes the seed does
-    // not reach: no noise, a fixed placement), the seeds are not independent samples: say so in
-    // the CSV and on the terminal instead of printing a zero-width interval.
-    let same_episode = one_episode(&results);
-    let note = if same_episode {
-        format!(
-            "all {} evaluation seeds gave this same episode: the seed does not reach it",
-            results.len()
-        )
-    } else {
-        String::new()
-    };
-    let focal_of = |i: usize| method.is_some() && is_thinker(args.thinkers, i);
+    let note = same_episode_note(results, same_episode);
     let note_ref = note.as_str();
     let rows = results.iter().enumerate().flat_map(|(s, rows)| {
         rows.iter().map(move |&(i, g, thinking, ret, dret)| {
@@ -367,7 +441,34 @@ pub fn run(args: Args) -> Result<()> {
             ]
         })
     });
-    write_csv_atomic(&args.out, &header, rows)?;
+    write_csv_atomic(&args.out, &header, rows)
+}
+
+/// The `note` of every row when all seeds gave one episode, else empty.
+fn same_episode_note(results: &[SeedRows], same_episode: bool) -> String {
+    if same_episode {
+        format!(
+            "all {} evaluation seeds gave this same episode: the seed does not reach it",
+            results.len()
+        )
+    } else {
+        String::new()
+    }
+}
+
+/// The terminal summary: the focal and all agents' returns with their intervals, the warnings,
+/// and the backend's episode metrics (a 0/1 outcome with its Wilson interval).
+fn print_summary(
+    args: &Args,
+    ck: &Checkpoint,
+    method: Option<Method>,
+    steps: usize,
+    imagination: &dyn Imagination,
+    (results, metrics, flat): (&[SeedRows], &[Metrics], usize),
+    same_episode: bool,
+) {
+    let name = args.method.name();
+    let focal_of = |i: usize| method.is_some() && is_thinker(args.thinkers, i);
     let all: Vec<f64> = results
         .iter()
         .map(|rows| stats::mean(&rows.iter().map(|r| r.3 as f64).collect::<Vec<_>>()))
@@ -424,34 +525,39 @@ pub fn run(args: Args) -> Result<()> {
     }
     if same_episode {
         eprintln!(
-            "warning: {note} ({}: no noise reaches its episodes through --seed); the {} rows are one sample, not {}",
+            "warning: {} ({}: no noise reaches its episodes through --seed); the {} rows are one sample, not {}",
+            same_episode_note(results, true),
             args.env,
             results.len(),
             results.len()
         );
     }
-    // The backend's episode metrics, mean over seeds (e.g. `won`: the win rate).
-    if let Some(first) = metrics.first() {
-        for (k, (name, _)) in first.iter().enumerate() {
-            let xs: Vec<f64> = metrics.iter().map(|m| m[k].1).collect();
-            let wins = xs.iter().filter(|&&v| v == 1.0).count();
-            let outcome = ["won", "win", "success"].iter().any(|w| name.contains(w));
-            if outcome && xs.iter().all(|&v| v == 0.0 || v == 1.0) && !same_episode {
-                // A 0/1 outcome (a win): its share with the Wilson interval, inside [0, 1].
-                let p = stats::wilson(wins, xs.len(), 0.95).expect("at least one seed");
-                println!(
-                    "  episode metric {name}: {wins}/{} = {:.4} [{:.4}, {:.4}] (95% Wilson)",
-                    xs.len(),
-                    p.point(),
-                    p.low,
-                    p.high
-                );
-            } else {
-                println!("  episode metric {name}: {}", summary(&xs));
-            }
+    print_metrics(metrics, same_episode, &summary);
+}
+
+/// The backend's episode metrics, mean over seeds (e.g. `won`: the win rate).
+fn print_metrics(metrics: &[Metrics], same_episode: bool, summary: &dyn Fn(&[f64]) -> String) {
+    let Some(first) = metrics.first() else {
+        return;
+    };
+    for (k, (name, _)) in first.iter().enumerate() {
+        let xs: Vec<f64> = metrics.iter().map(|m| m[k].1).collect();
+        let wins = xs.iter().filter(|&&v| v == 1.0).count();
+        let outcome = ["won", "win", "success"].iter().any(|w| name.contains(w));
+        if outcome && xs.iter().all(|&v| v == 0.0 || v == 1.0) && !same_episode {
+            // A 0/1 outcome (a win): its share with the Wilson interval, inside [0, 1].
+            let p = stats::wilson(wins, xs.len(), 0.95).expect("at least one seed");
+            println!(
+                "  episode metric {name}: {wins}/{} = {:.4} [{:.4}, {:.4}] (95% Wilson)",
+                xs.len(),
+                p.point(),
+                p.low,
+                p.high
+            );
+        } else {
+            println!("  episode metric {name}: {}", summary(&xs));
         }
     }
-    Ok(())
 }
 
 /// Whether two or more evaluation seeds all gave the same returns, bit for bit, for every agent.

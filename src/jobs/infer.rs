@@ -15,7 +15,7 @@ use rand_distr::{Distribution, Normal};
 
 use crate::eft::checkpoint::FREE_PARAMS;
 use crate::eft::infer::{
-    infer_character, l1, DiscreteKind, InferConfig, LikelihoodKind, Trajectory,
+    infer_character, l1, DiscreteKind, InferConfig, InferResult, LikelihoodKind, Trajectory,
 };
 use crate::eft::Checkpoint;
 use crate::io::write_csv_atomic;
@@ -206,31 +206,7 @@ pub fn run(args: Args) -> Result<()> {
         )
     })?;
     let k = ck.env.reward_components.len();
-    let truth = parse_character(&args.character, k, "--character")?;
-    let search = match &args.space {
-        Some(s) => CharacterSpace::from_json(&super::train::json_arg(s, "--space")?, k)
-            .with_context(|| format!("--space (K = {k})"))?,
-        None => space.clone(),
-    };
-    if !search.contains(&truth) {
-        // Allowed (the out-of-distribution study infers characters in the gap of a union from
-        // the union), but the estimate can only be the nearest point of the searched space.
-        eprintln!(
-            "warning: --character {}: outside the space inference searches ({}); the estimate can at best be its nearest point there (a --space that holds it widens the search)",
-            args.character,
-            if args.space.is_some() {
-                "--space"
-            } else {
-                "the checkpoint's character space"
-            }
-        );
-    }
-    if !space.contains(&truth) {
-        eprintln!(
-            "warning: --character {}: outside the checkpoint's character space; the policy never trained on it (an out-of-distribution inference)",
-            args.character
-        );
-    }
+    let (truth, search) = truth_and_search(&args, &space, k)?;
     let agent = args.agent.unwrap_or(1.min(env.n_agents() - 1));
     if agent >= env.n_agents() {
         bail!(
@@ -242,20 +218,7 @@ pub fn run(args: Args) -> Result<()> {
     if !(args.noise.is_finite() && args.noise >= 0.0) {
         bail!("--noise {}: must be a finite value >= 0", args.noise);
     }
-    let cfg = InferConfig {
-        iterations: args.iterations as usize,
-        lr: args.lr,
-        sigma: args.sigma,
-        discrete_weight: args.discrete_weight,
-        discrete: DiscreteKind::parse(&args.discrete_likelihood)
-            .map_err(|e| anyhow::anyhow!("--discrete-likelihood {e}"))?,
-        restarts: args.restarts as usize,
-        seed: seed::derive(args.seed, 2),
-        likelihood: LikelihoodKind::parse(&args.likelihood)
-            .map_err(|e| anyhow::anyhow!("--likelihood {e}"))?,
-        obs_noise: args.noise,
-    };
-    cfg.validate().map_err(anyhow::Error::msg)?;
+    let cfg = config(&args)?;
     // Refuse before the rollout what cannot score this agent's actions.
     let empty = Trajectory::for_agent(&env.spec().agents[agent]);
     let discrete = cfg
@@ -296,6 +259,69 @@ pub fn run(args: Args) -> Result<()> {
             "inference of agent {agent}: the likelihood's gradient with respect to the character was 0 at every iteration of every start, so the result would be the start point: the policy's actions on this trajectory do not depend on the character (saturated actions, every discrete value inside its bin); nothing was inferred"
         );
     }
+    write_trace(&args, &r, &truth, k)?;
+    print_result(&args, &ck, &r, &truth, traj.len(), cfg.likelihood);
+    Ok(())
+}
+
+/// The true character of `--character` (K = `k` values) and the space inference searches
+/// (`--space`, else the checkpoint's `space`), with a warning where the truth lies outside
+/// either.
+fn truth_and_search(
+    args: &Args,
+    space: &CharacterSpace,
+    k: usize,
+) -> Result<(Vec<f32>, CharacterSpace)> {
+    let truth = parse_character(&args.character, k, "--character")?;
+    let search = match &args.space {
+        Some(s) => CharacterSpace::from_json(&super::train::json_arg(s, "--space")?, k)
+            .with_context(|| format!("--space (K = {k})"))?,
+        None => space.clone(),
+    };
+    if !search.contains(&truth) {
+        // Allowed (the out-of-distribution study infers characters in the gap of a union from
+        // the union), but the estimate can only be the nearest point of the searched space.
+        eprintln!(
+            "warning: --character {}: outside the space inference searches ({}); the estimate can at best be its nearest point there (a --space that holds it widens the search)",
+            args.character,
+            if args.space.is_some() {
+                "--space"
+            } else {
+                "the checkpoint's character space"
+            }
+        );
+    }
+    if !space.contains(&truth) {
+        eprintln!(
+            "warning: --character {}: outside the checkpoint's character space; the policy never trained on it (an out-of-distribution inference)",
+            args.character
+        );
+    }
+    Ok((truth, search))
+}
+
+/// The inference configuration of the flags, validated.
+fn config(args: &Args) -> Result<InferConfig> {
+    let cfg = InferConfig {
+        iterations: args.iterations as usize,
+        lr: args.lr,
+        sigma: args.sigma,
+        discrete_weight: args.discrete_weight,
+        discrete: DiscreteKind::parse(&args.discrete_likelihood)
+            .map_err(|e| anyhow::anyhow!("--discrete-likelihood {e}"))?,
+        restarts: args.restarts as usize,
+        seed: seed::derive(args.seed, 2),
+        likelihood: LikelihoodKind::parse(&args.likelihood)
+            .map_err(|e| anyhow::anyhow!("--likelihood {e}"))?,
+        obs_noise: args.noise,
+    };
+    cfg.validate().map_err(anyhow::Error::msg)?;
+    Ok(cfg)
+}
+
+/// `infer.csv`: one row per iteration, the estimate, its L1 to the truth and the
+/// log-likelihood.
+fn write_trace(args: &Args, r: &InferResult, truth: &[f32], k: usize) -> Result<()> {
     let mut header = vec!["iteration".to_string()];
     header.extend((1..=k).map(|i| format!("c_{i}")));
     header.push("l1".into());
@@ -303,15 +329,27 @@ pub fn run(args: Args) -> Result<()> {
     let rows = r.trace.iter().map(|s| {
         let mut row = vec![s.iteration.to_string()];
         row.extend(s.character.iter().map(|v| v.to_string()));
-        row.push(l1(&s.character, &truth).to_string());
+        row.push(l1(&s.character, truth).to_string());
         row.push(s.loglik.to_string());
         row
     });
-    write_csv_atomic(&args.out, &header, rows)?;
+    write_csv_atomic(&args.out, &header, rows)
+}
+
+/// The line an inference prints: truth, estimate, L1, log-likelihood, and the first iteration
+/// that met the convergence criterion and ours.
+fn print_result(
+    args: &Args,
+    ck: &Checkpoint,
+    r: &InferResult,
+    truth: &[f32],
+    steps: usize,
+    likelihood: LikelihoodKind,
+) {
     let first_below = |x: f64| {
         r.trace
             .iter()
-            .find(|s| f64::from(l1(&s.character, &truth)) <= x)
+            .find(|s| f64::from(l1(&s.character, truth)) <= x)
             .map_or("never".to_string(), |s| s.iteration.to_string())
     };
     println!(
@@ -319,20 +357,19 @@ pub fn run(args: Args) -> Result<()> {
         ck.env.id,
         truth,
         r.character,
-        l1(&r.character, &truth),
+        l1(&r.character, truth),
         r.loglik,
-        traj.len(),
+        steps,
         args.noise,
         args.converge_l1,
         first_below(args.converge_l1),
         r.trace
             .iter()
-            .find(|s| f64::from(l1(&s.character, &truth)) < crate::eft::infer::REACH_L1)
+            .find(|s| f64::from(l1(&s.character, truth)) < crate::eft::infer::REACH_L1)
             .map_or("never".to_string(), |s| s.iteration.to_string()),
-        match cfg.likelihood {
+        match likelihood {
             LikelihoodKind::Default => String::new(),
             other => format!(" | likelihood {}", other.name()),
         }
     );
-    Ok(())
 }

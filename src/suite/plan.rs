@@ -10,7 +10,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use serde::{Deserialize, Serialize};
 
-use super::file::{method_names, Experiment, Suite};
+use super::file::{method_names, Eval, Experiment, Suite};
 use super::methods::{self, table_json};
 
 /// What a run does.
@@ -238,21 +238,85 @@ fn horizon(e: &Experiment) -> u64 {
 pub fn expand(suite: &Suite) -> Vec<Run> {
     let mut runs = Vec::new();
     for e in &suite.file.experiments {
-        let e = e.get_ref();
-        let exp = e.name.get_ref().clone();
-        let hz = horizon(e);
-        let base = |seed: u64, id: String, job: Job, deps: Vec<String>, cost: u64| Run {
+        let x = Expansion::of(suite, e.get_ref());
+        x.train_runs(&mut runs);
+        x.eval_runs(&mut runs);
+        x.infer_runs(&mut runs);
+        x.diversity_runs(&mut runs);
+    }
+    // Deduplicate by id (identical specs collapse; the expansion never makes two different
+    // runs with one id, which the test below checks).
+    let mut seen = BTreeSet::new();
+    runs.retain(|r| seen.insert(r.id.clone()));
+    runs
+}
+
+/// One experiment's expansion: what its runs share.
+struct Expansion<'a> {
+    suite: &'a Suite,
+    e: &'a Experiment,
+    exp: String,
+    /// The environment's horizon.
+    hz: u64,
+    groups: Vec<u64>,
+    learners: Vec<String>,
+    /// Baselines train on the character space (`train.baselines = "space"`), not per society.
+    on_space: bool,
+    has_eft: bool,
+}
+
+impl<'a> Expansion<'a> {
+    fn of(suite: &'a Suite, e: &'a Experiment) -> Self {
+        let learners: Vec<String> = e.learners.iter().map(|l| l.get_ref().clone()).collect();
+        Expansion {
+            suite,
+            e,
+            exp: e.name.get_ref().clone(),
+            hz: horizon(e),
+            groups: e.groups.get_ref().clone(),
+            has_eft: learners.iter().any(|l| l == methods::EFT_LEARNER),
+            learners,
+            on_space: e.train.baselines_on_space(),
+        }
+    }
+
+    /// A run of this experiment.
+    fn base(&self, seed: u64, id: String, job: Job, deps: Vec<String>, cost: u64) -> Run {
+        Run {
             id,
-            suite: suite.name().to_string(),
-            experiment: exp.clone(),
-            env: e.env.get_ref().clone(),
-            params: e.param_list(),
+            suite: self.suite.name().to_string(),
+            experiment: self.exp.clone(),
+            env: self.e.env.get_ref().clone(),
+            params: self.e.param_list(),
             seed,
             job,
             deps,
             cost,
-        };
-        let groups: Vec<u64> = e.groups.get_ref().clone();
+        }
+    }
+
+    /// The id of `algo`'s training run (per society `n` where it trains in one).
+    fn train_id(&self, algo: &str, n: Option<u64>, seed: u64) -> String {
+        let exp = &self.exp;
+        match n {
+            Some(n) => format!("{exp}.train.{algo}.n{n}.s{seed}"),
+            None => format!("{exp}.train.{algo}.s{seed}"),
+        }
+    }
+
+    /// The id of the EFT policy's training run.
+    fn eft_id(&self, seed: u64) -> String {
+        self.train_id(methods::EFT_LEARNER, None, seed)
+    }
+
+    /// Whether `algo` trains once per society.
+    fn in_society(&self, algo: &str) -> bool {
+        methods::trains_in_society(algo) && !self.on_space
+    }
+
+    /// The training runs: every learner per seed, a society-trained baseline per n too.
+    fn train_runs(&self, runs: &mut Vec<Run>) {
+        let (e, hz) = (self.e, self.hz);
         let space = e
             .train
             .space
@@ -268,17 +332,8 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                 ep.unwrap_or(methods::DEFAULT_EPISODES) * train_steps.unwrap_or(hz).min(hz)
             }
         };
-        let learners: Vec<String> = e.learners.iter().map(|l| l.get_ref().clone()).collect();
-        let train_id = |algo: &str, n: Option<u64>, seed: u64| match n {
-            Some(n) => format!("{exp}.train.{algo}.n{n}.s{seed}"),
-            None => format!("{exp}.train.{algo}.s{seed}"),
-        };
-        let eft_id = |seed: u64| train_id(methods::EFT_LEARNER, None, seed);
-        let on_space = e.train.baselines_on_space();
-        let in_society = |algo: &str| methods::trains_in_society(algo) && !on_space;
-        let has_eft = learners.iter().any(|l| l == methods::EFT_LEARNER);
         for &seed in e.seeds.get_ref() {
-            for algo in &learners {
+            for algo in &self.learners {
                 let config = e
                     .train
                     .config
@@ -288,9 +343,9 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                         methods::config_json(algo, t.get_ref())
                             .unwrap_or_else(|_| table_json(t.get_ref()).to_string())
                     });
-                let per_society = algo != methods::EFT_LEARNER && in_society(algo);
+                let per_society = algo != methods::EFT_LEARNER && self.in_society(algo);
                 let societies: Vec<Option<u64>> = if per_society {
-                    groups.iter().map(|&n| Some(n)).collect()
+                    self.groups.iter().map(|&n| Some(n)).collect()
                 } else {
                     vec![None]
                 };
@@ -305,141 +360,158 @@ pub fn expand(suite: &Suite) -> Vec<Run> {
                         groups: n,
                         checkpoint_every,
                     };
-                    runs.push(base(seed, train_id(algo, n, seed), job, vec![], train_cost));
+                    let id = self.train_id(algo, n, seed);
+                    runs.push(self.base(seed, id, job, vec![], train_cost));
                 }
-            }
-        }
-        if let Some(ev) = &e.eval {
-            let steps = ev.steps.as_ref().map(|s| *s.get_ref());
-            let ep = steps.unwrap_or(hz).min(hz);
-            for &seed in e.seeds.get_ref() {
-                for &n in &groups {
-                    for method in method_names(e) {
-                        let is_eft = methods::runs_eft_society(&method);
-                        // The learner whose training run the method needs: a baseline's own,
-                        // or the focal agent's of `without:<learner>`.
-                        let learner = methods::without_learner(&method)
-                            .map(str::to_string)
-                            .or_else(|| (!is_eft).then(|| method.clone()));
-                        // Observation noise only changes what `proposed` infers from.
-                        let noises: Vec<f64> = if method == "proposed" {
-                            ev.noise.get_ref().clone()
-                        } else {
-                            vec![0.0]
-                        };
-                        let infers = method == "proposed";
-                        for noise in noises {
-                            let mut deps = Vec::new();
-                            let policy = (is_eft || methods::baseline_eval_needs_policy())
-                                .then(|| eft_id(seed))
-                                .filter(|_| has_eft);
-                            deps.extend(policy.clone());
-                            let baseline = learner
-                                .as_deref()
-                                .map(|l| train_id(l, in_society(l).then_some(n), seed));
-                            deps.extend(baseline.clone());
-                            let id = if infers {
-                                format!("{exp}.eval.{method}.n{n}.x{}.s{seed}", num_id(noise))
-                            } else {
-                                format!("{exp}.eval.{}.n{n}.s{seed}", methods::method_id(&method))
-                            };
-                            let seeds = *ev.seeds.get_ref();
-                            let observe = if infers {
-                                *ev.observe_steps.get_ref()
-                            } else {
-                                0
-                            };
-                            // Inference settings only matter to `proposed`: 0 elsewhere, so
-                            // that changing them does not change the other runs.
-                            let only = |v: u64| if infers { v } else { 0 };
-                            let job = Job::Eval {
-                                method: method.clone(),
-                                groups: n,
-                                seeds,
-                                steps,
-                                observe_steps: only(*ev.observe_steps.get_ref()),
-                                iterations: only(*ev.iterations.get_ref()),
-                                restarts: only(*ev.restarts.get_ref()),
-                                noise,
-                                imagination: ev.imagination.get_ref().clone(),
-                                thinkers: ev.thinkers.get_ref().clone(),
-                                policy,
-                                baseline,
-                                society: (on_space && !is_eft).then_some(n),
-                                discrete_likelihood: ev
-                                    .discrete_likelihood
-                                    .as_ref()
-                                    .map(|l| l.get_ref().clone())
-                                    .filter(|l| infers && l != "auto"),
-                            };
-                            let mut run = base(seed, id, job, deps, seeds * (ep + observe));
-                            run.params = e.eval_param_list();
-                            runs.push(run);
-                        }
-                    }
-                }
-            }
-        }
-        if let Some(inf) = &e.infer {
-            for &seed in e.seeds.get_ref() {
-                for (ci, c) in inf.characters.get_ref().iter().enumerate() {
-                    for &t in inf.steps.get_ref() {
-                        for &noise in inf.noise.get_ref() {
-                            let id = format!("{exp}.infer.c{ci}.t{t}.x{}.s{seed}", num_id(noise));
-                            let job = Job::Infer {
-                                character: c.clone(),
-                                character_index: ci,
-                                steps: t,
-                                iterations: *inf.iterations.get_ref(),
-                                noise,
-                                agent: inf.agent.as_ref().map(|a| *a.get_ref()),
-                                policy: eft_id(seed),
-                                space: inf
-                                    .space
-                                    .as_ref()
-                                    .map(|s| table_json(s.get_ref()).to_string()),
-                                likelihood: inf
-                                    .likelihood
-                                    .as_ref()
-                                    .map(|l| l.get_ref().clone())
-                                    .filter(|l| l != "default"),
-                                discrete_likelihood: inf
-                                    .discrete_likelihood
-                                    .as_ref()
-                                    .map(|l| l.get_ref().clone())
-                                    .filter(|l| l != "auto"),
-                            };
-                            runs.push(base(seed, id, job, vec![eft_id(seed)], t));
-                        }
-                    }
-                }
-            }
-        }
-        if let Some(d) = &e.diversity {
-            let steps = d.steps.as_ref().map(|s| *s.get_ref());
-            let placements = *d.placements.get_ref();
-            // About 81 + 4 episodes per placement (9 characters), for the estimate.
-            let cost = placements * steps.unwrap_or(hz).min(hz) * 85;
-            for &seed in e.seeds.get_ref() {
-                let job = Job::Diversity {
-                    characters: d.characters.get_ref().text(),
-                    placements,
-                    steps,
-                    policy: eft_id(seed),
-                };
-                let id = format!("{exp}.diversity.s{seed}");
-                // In the evaluated societies (`eval.params`), as the eval runs.
-                let mut run = base(seed, id, job, vec![eft_id(seed)], cost);
-                run.params = e.eval_param_list();
-                runs.push(run);
             }
         }
     }
-    // Deduplicate by id (identical specs collapse; the expansion never makes two different
-    // runs with one id, which the test below checks).
-    let mut seen = BTreeSet::new();
-    runs.retain(|r| seen.insert(r.id.clone()));
-    runs
+
+    /// The evaluation runs: per seed, n and method (`proposed` per noise level too).
+    fn eval_runs(&self, runs: &mut Vec<Run>) {
+        let Some(ev) = &self.e.eval else {
+            return;
+        };
+        for &seed in self.e.seeds.get_ref() {
+            for &n in &self.groups {
+                for method in method_names(self.e) {
+                    // Observation noise only changes what `proposed` infers from.
+                    let noises: Vec<f64> = if method == "proposed" {
+                        ev.noise.get_ref().clone()
+                    } else {
+                        vec![0.0]
+                    };
+                    for noise in noises {
+                        runs.push(self.eval_run(ev, seed, n, &method, noise));
+                    }
+                }
+            }
+        }
+    }
+
+    /// One evaluation run.
+    fn eval_run(&self, ev: &Eval, seed: u64, n: u64, method: &str, noise: f64) -> Run {
+        let (exp, hz) = (&self.exp, self.hz);
+        let steps = ev.steps.as_ref().map(|s| *s.get_ref());
+        let ep = steps.unwrap_or(hz).min(hz);
+        let is_eft = methods::runs_eft_society(method);
+        // The learner whose training run the method needs: a baseline's own, or the focal
+        // agent's of `without:<learner>`.
+        let learner = methods::without_learner(method)
+            .map(str::to_string)
+            .or_else(|| (!is_eft).then(|| method.to_string()));
+        let infers = method == "proposed";
+        let mut deps = Vec::new();
+        let policy = (is_eft || methods::baseline_eval_needs_policy())
+            .then(|| self.eft_id(seed))
+            .filter(|_| self.has_eft);
+        deps.extend(policy.clone());
+        let baseline = learner
+            .as_deref()
+            .map(|l| self.train_id(l, self.in_society(l).then_some(n), seed));
+        deps.extend(baseline.clone());
+        let id = if infers {
+            format!("{exp}.eval.{method}.n{n}.x{}.s{seed}", num_id(noise))
+        } else {
+            format!("{exp}.eval.{}.n{n}.s{seed}", methods::method_id(method))
+        };
+        let seeds = *ev.seeds.get_ref();
+        let observe = if infers {
+            *ev.observe_steps.get_ref()
+        } else {
+            0
+        };
+        // Inference settings only matter to `proposed`: 0 elsewhere, so that changing them
+        // does not change the other runs.
+        let only = |v: u64| if infers { v } else { 0 };
+        let job = Job::Eval {
+            method: method.to_string(),
+            groups: n,
+            seeds,
+            steps,
+            observe_steps: only(*ev.observe_steps.get_ref()),
+            iterations: only(*ev.iterations.get_ref()),
+            restarts: only(*ev.restarts.get_ref()),
+            noise,
+            imagination: ev.imagination.get_ref().clone(),
+            thinkers: ev.thinkers.get_ref().clone(),
+            policy,
+            baseline,
+            society: (self.on_space && !is_eft).then_some(n),
+            discrete_likelihood: ev
+                .discrete_likelihood
+                .as_ref()
+                .map(|l| l.get_ref().clone())
+                .filter(|l| infers && l != "auto"),
+        };
+        let mut run = self.base(seed, id, job, deps, seeds * (ep + observe));
+        run.params = self.e.eval_param_list();
+        run
+    }
+
+    /// The inference runs: per seed, character, T and noise level.
+    fn infer_runs(&self, runs: &mut Vec<Run>) {
+        let Some(inf) = &self.e.infer else {
+            return;
+        };
+        let exp = &self.exp;
+        for &seed in self.e.seeds.get_ref() {
+            for (ci, c) in inf.characters.get_ref().iter().enumerate() {
+                for &t in inf.steps.get_ref() {
+                    for &noise in inf.noise.get_ref() {
+                        let id = format!("{exp}.infer.c{ci}.t{t}.x{}.s{seed}", num_id(noise));
+                        let job = Job::Infer {
+                            character: c.clone(),
+                            character_index: ci,
+                            steps: t,
+                            iterations: *inf.iterations.get_ref(),
+                            noise,
+                            agent: inf.agent.as_ref().map(|a| *a.get_ref()),
+                            policy: self.eft_id(seed),
+                            space: inf
+                                .space
+                                .as_ref()
+                                .map(|s| table_json(s.get_ref()).to_string()),
+                            likelihood: inf
+                                .likelihood
+                                .as_ref()
+                                .map(|l| l.get_ref().clone())
+                                .filter(|l| l != "default"),
+                            discrete_likelihood: inf
+                                .discrete_likelihood
+                                .as_ref()
+                                .map(|l| l.get_ref().clone())
+                                .filter(|l| l != "auto"),
+                        };
+                        runs.push(self.base(seed, id, job, vec![self.eft_id(seed)], t));
+                    }
+                }
+            }
+        }
+    }
+
+    /// The diversity runs: one per seed, in the evaluated societies (`eval.params`).
+    fn diversity_runs(&self, runs: &mut Vec<Run>) {
+        let Some(d) = &self.e.diversity else {
+            return;
+        };
+        let steps = d.steps.as_ref().map(|s| *s.get_ref());
+        let placements = *d.placements.get_ref();
+        // About 81 + 4 episodes per placement (9 characters), for the estimate.
+        let cost = placements * steps.unwrap_or(self.hz).min(self.hz) * 85;
+        for &seed in self.e.seeds.get_ref() {
+            let job = Job::Diversity {
+                characters: d.characters.get_ref().text(),
+                placements,
+                steps,
+                policy: self.eft_id(seed),
+            };
+            let id = format!("{}.diversity.s{seed}", self.exp);
+            let mut run = self.base(seed, id, job, vec![self.eft_id(seed)], cost);
+            run.params = self.e.eval_param_list();
+            runs.push(run);
+        }
+    }
 }
 
 /// Parse `i/N` (0-based shard i of N).

@@ -154,9 +154,48 @@ pub fn run_suite_with(
         Some((i, n)) => plan::shard(&all, i, n),
         None => all.clone(),
     };
-    // A changed suite under a started folder: refuse, naming the runs, unless --force.
+    check_unchanged(suite, out, &all, opts)?;
+    let fps = plan::fingerprints(&all);
+    if opts.dry_run {
+        print_dry_run(out, &runs, &fps);
+        return Ok(Outcome::default());
+    }
+    prepare_folder(suite, out, &all)?;
+    let states: Vec<(State, Option<f64>, Option<String>)> =
+        runs.iter().map(|r| state_on_disk(out, r, &fps)).collect();
+    move_stale(out, &runs, &fps)?;
+    let mut outcome = Outcome::default();
+    let entries: Vec<Entry> = runs
+        .iter()
+        .zip(&states)
+        .map(|(r, (s, w, e))| {
+            let s = if *s == State::Done {
+                outcome.skipped += 1;
+                State::Done
+            } else {
+                State::Pending
+            };
+            entry(r, s, *w, e.clone())
+        })
+        .collect();
+    write_manifest(out, &entries)?;
+    let entries = run_all(out, &runs, &fps, entries, opts, exec)?;
+    for e in &entries {
+        match e.state {
+            State::Done => outcome.done += 1,
+            State::Failed => outcome.failed += 1,
+            State::Blocked => outcome.blocked += 1,
+            State::Pending => {}
+        }
+    }
+    outcome.ran = outcome.done - outcome.skipped;
+    Ok(outcome)
+}
+
+/// A changed suite under a started folder: refused, naming the runs, unless `--force`.
+fn check_unchanged(suite: &Suite, out: &Path, all: &[Run], opts: &Options) -> Result<()> {
     if let Some(old) = load_plan(out)? {
-        let diff = plan_diff(&old.runs, &all);
+        let diff = plan_diff(&old.runs, all);
         if !diff.is_empty() && has_runs(out) && !opts.force {
             let shown: Vec<&str> = diff.iter().take(20).map(String::as_str).collect();
             bail!(
@@ -169,15 +208,15 @@ pub fn run_suite_with(
             );
         }
     }
-    let fps = plan::fingerprints(&all);
-    if opts.dry_run {
-        print_dry_run(out, &runs, &fps);
-        return Ok(Outcome::default());
-    }
+    Ok(())
+}
+
+/// The output folder made ready: writable, `runs/` without the staging folders of runs killed
+/// mid-way (they never count), `suite.toml` and `plan.json` written.
+fn prepare_folder(suite: &Suite, out: &Path, all: &[Run]) -> Result<()> {
     check_writable(out)?;
     let rdir = runs_dir(out);
     std::fs::create_dir_all(&rdir).with_context(|| format!("creating {}", rdir.display()))?;
-    // Leftovers of runs killed mid-way never count: remove their staging folders.
     for e in std::fs::read_dir(&rdir)?.flatten() {
         if e.file_name()
             .to_string_lossy()
@@ -194,16 +233,18 @@ pub fn run_suite_with(
         &PlanFile {
             suite: suite.name().to_string(),
             suite_file: suite.path.display().to_string(),
-            runs: all.clone(),
+            runs: all.to_vec(),
         },
-    )?;
-    let states: Vec<(State, Option<f64>, Option<String>)> =
-        runs.iter().map(|r| state_on_disk(out, r, &fps)).collect();
-    // Under --force, a finished run whose configuration or inputs changed is moved aside, not
-    // deleted.
-    for r in &runs {
+    )
+}
+
+/// Under `--force`, a finished run whose configuration or inputs changed is moved aside to
+/// `stale/`, not deleted.
+fn move_stale(out: &Path, runs: &[Run], fps: &BTreeMap<String, String>) -> Result<()> {
+    let rdir = runs_dir(out);
+    for r in runs {
         let d = rdir.join(&r.id);
-        if d.join("done.json").exists() && state_on_disk(out, r, &fps).0 != State::Done {
+        if d.join("done.json").exists() && state_on_disk(out, r, fps).0 != State::Done {
             let stale = out.join("stale");
             std::fs::create_dir_all(&stale)?;
             let dest = stale.join(format!("{}-{}", r.id, std::process::id()));
@@ -211,32 +252,15 @@ pub fn run_suite_with(
                 .with_context(|| format!("moving the outdated {} aside", d.display()))?;
         }
     }
-    let mut outcome = Outcome::default();
-    let entries: Vec<Entry> = runs
-        .iter()
-        .zip(&states)
-        .map(|(r, (s, w, e))| {
-            let s = if *s == State::Done {
-                outcome.skipped += 1;
-                State::Done
-            } else {
-                State::Pending
-            };
-            entry(r, s, *w, e.clone())
-        })
-        .collect();
-    write_manifest(out, &entries)?;
-    let total_cost: u64 = runs.iter().map(|r| r.cost.max(1)).sum();
-    let done_cost: u64 = runs
-        .iter()
-        .zip(&entries)
-        .filter(|(_, e)| e.state == State::Done)
-        .map(|(r, _)| r.cost.max(1))
-        .sum();
-    let pb = if opts.quiet {
+    Ok(())
+}
+
+/// The suite's bar over the frames of all runs (hidden with `quiet`), at `done` of `total`.
+fn progress_bar(quiet: bool, total: u64, done: u64) -> indicatif::ProgressBar {
+    let pb = if quiet {
         indicatif::ProgressBar::hidden()
     } else {
-        let pb = indicatif::ProgressBar::new(total_cost);
+        let pb = indicatif::ProgressBar::new(total);
         pb.set_style(
             indicatif::ProgressStyle::with_template(
                 "{msg} [{bar:40}] {percent}% of the frames (ETA {eta})",
@@ -246,7 +270,28 @@ pub fn run_suite_with(
         );
         pb
     };
-    pb.set_position(done_cost);
+    pb.set_position(done);
+    pb
+}
+
+/// Run every pending run of `runs` on `opts.jobs` workers, each when its dependencies have
+/// finished (blocked when one failed), the manifest rewritten after each; the final entries.
+fn run_all(
+    out: &Path,
+    runs: &[Run],
+    fps: &BTreeMap<String, String>,
+    entries: Vec<Entry>,
+    opts: &Options,
+    exec: &Executor,
+) -> Result<Vec<Entry>> {
+    let total_cost: u64 = runs.iter().map(|r| r.cost.max(1)).sum();
+    let done_cost: u64 = runs
+        .iter()
+        .zip(&entries)
+        .filter(|(_, e)| e.state == State::Done)
+        .map(|(r, _)| r.cost.max(1))
+        .sum();
+    let pb = progress_bar(opts.quiet, total_cost, done_cost);
     // A line per finished run: above the bar on a terminal, on stdout otherwise.
     let quiet = opts.quiet;
     let say = |pb: &indicatif::ProgressBar, line: String| match (quiet, pb.is_hidden()) {
@@ -266,72 +311,15 @@ pub fn run_suite_with(
         .enumerate()
         .map(|(i, r)| (r.id.as_str(), i))
         .collect();
-    let msg = |s: &Shared| {
-        let done = s.entries.iter().filter(|e| e.state == State::Done).count();
-        let failed = s
-            .entries
-            .iter()
-            .filter(|e| matches!(e.state, State::Failed | State::Blocked))
-            .count();
-        format!("runs {done}/{n_runs} done, {failed} failed")
-    };
-    pb.set_message(msg(&shared.lock().expect("lock")));
+    pb.set_message(shared.lock().expect("lock").message());
     let manifest_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
     std::thread::scope(|scope| {
         for _ in 0..opts.jobs.max(1) {
             scope.spawn(|| loop {
-                // Take the first queued run whose dependencies are settled.
                 let picked = {
                     let mut s = shared.lock().expect("lock");
                     loop {
-                        let mut pick = None;
-                        let mut k = 0;
-                        while k < s.queue.len() {
-                            let i = s.queue[k];
-                            let deps: Vec<State> = runs[i]
-                                .deps
-                                .iter()
-                                .map(|d| {
-                                    index
-                                        .get(d.as_str())
-                                        .map_or(State::Done, |&j| s.entries[j].state)
-                                })
-                                .collect();
-                            if s.entries[i].state == State::Done {
-                                s.queue.remove(k);
-                                continue;
-                            }
-                            if deps
-                                .iter()
-                                .any(|d| matches!(d, State::Failed | State::Blocked))
-                            {
-                                s.queue.remove(k);
-                                let bad: Vec<String> = runs[i]
-                                    .deps
-                                    .iter()
-                                    .filter(|d| {
-                                        index.get(d.as_str()).is_some_and(|&j| {
-                                            matches!(
-                                                s.entries[j].state,
-                                                State::Failed | State::Blocked
-                                            )
-                                        })
-                                    })
-                                    .cloned()
-                                    .collect();
-                                s.entries[i].state = State::Blocked;
-                                s.entries[i].error =
-                                    Some(format!("dependency failed: {}", bad.join(", ")));
-                                continue;
-                            }
-                            if deps.iter().all(|d| *d == State::Done) {
-                                pick = Some(i);
-                                s.queue.remove(k);
-                                break;
-                            }
-                            k += 1;
-                        }
-                        if let Some(i) = pick {
+                        if let Some(i) = s.take_ready(runs, &index) {
                             s.running += 1;
                             break Some(i);
                         }
@@ -345,7 +333,7 @@ pub fn run_suite_with(
                 let Some(i) = picked else { break };
                 let run = &runs[i];
                 let t0 = Instant::now();
-                let result = execute_one(out, run, &fps, exec);
+                let result = execute_one(out, run, fps, exec);
                 let wall = t0.elapsed().as_secs_f64();
                 let mut s = shared.lock().expect("lock");
                 s.running -= 1;
@@ -363,7 +351,7 @@ pub fn run_suite_with(
                     }
                 }
                 pb.inc(run.cost.max(1));
-                pb.set_message(msg(&s));
+                pb.set_message(s.message());
                 if let Err(e) = write_manifest(out, &s.entries) {
                     *manifest_error.lock().expect("lock") = Some(e);
                 }
@@ -377,22 +365,79 @@ pub fn run_suite_with(
     }
     let s = shared.into_inner().expect("lock");
     write_manifest(out, &s.entries)?;
-    for e in &s.entries {
-        match e.state {
-            State::Done => outcome.done += 1,
-            State::Failed => outcome.failed += 1,
-            State::Blocked => outcome.blocked += 1,
-            State::Pending => {}
-        }
-    }
-    outcome.ran = outcome.done - outcome.skipped;
-    Ok(outcome)
+    Ok(s.entries)
 }
 
+/// The workers' shared state: every run's entry, the queue of runs not yet taken, how many
+/// are running.
 struct Shared {
     entries: Vec<Entry>,
     queue: VecDeque<usize>,
     running: usize,
+}
+
+impl Shared {
+    /// The bar's message: runs done and failed.
+    fn message(&self) -> String {
+        let n_runs = self.entries.len();
+        let done = self
+            .entries
+            .iter()
+            .filter(|e| e.state == State::Done)
+            .count();
+        let failed = self
+            .entries
+            .iter()
+            .filter(|e| matches!(e.state, State::Failed | State::Blocked))
+            .count();
+        format!("runs {done}/{n_runs} done, {failed} failed")
+    }
+
+    /// Take the first queued run whose dependencies have all finished; on the way, drop the
+    /// finished runs from the queue and mark blocked (and drop) those with a failed or blocked
+    /// dependency.
+    fn take_ready(&mut self, runs: &[Run], index: &BTreeMap<&str, usize>) -> Option<usize> {
+        let failed = |s: State| matches!(s, State::Failed | State::Blocked);
+        let mut k = 0;
+        while k < self.queue.len() {
+            let i = self.queue[k];
+            let deps: Vec<State> = runs[i]
+                .deps
+                .iter()
+                .map(|d| {
+                    index
+                        .get(d.as_str())
+                        .map_or(State::Done, |&j| self.entries[j].state)
+                })
+                .collect();
+            if self.entries[i].state == State::Done {
+                self.queue.remove(k);
+                continue;
+            }
+            if deps.iter().any(|d| failed(*d)) {
+                self.queue.remove(k);
+                let bad: Vec<String> = runs[i]
+                    .deps
+                    .iter()
+                    .filter(|d| {
+                        index
+                            .get(d.as_str())
+                            .is_some_and(|&j| failed(self.entries[j].state))
+                    })
+                    .cloned()
+                    .collect();
+                self.entries[i].state = State::Blocked;
+                self.entries[i].error = Some(format!("dependency failed: {}", bad.join(", ")));
+                continue;
+            }
+            if deps.iter().all(|d| *d == State::Done) {
+                self.queue.remove(k);
+                return Some(i);
+            }
+            k += 1;
+        }
+        None
+    }
 }
 
 /// The folder a training run that checkpoints (`train.checkpoint_every`) is built in: it

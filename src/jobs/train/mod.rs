@@ -19,6 +19,9 @@ use crate::io::{write_atomic, write_csv_atomic};
 use crate::train_state::{self, RunRecord};
 use crate::{registry as envs, seed};
 
+mod resume;
+use resume::{check_resolved, merge_recorded};
+
 #[derive(clap::Args)]
 pub struct Args {
     /// Environment id (see `eftb envs`). Required unless --resume gives it.
@@ -245,151 +248,6 @@ fn need<'a, T>(v: &'a Option<T>, flag: &str) -> Result<&'a T> {
         .with_context(|| format!("{flag} is required (or --resume DIR)"))
 }
 
-/// Fill the flags not given from the run recorded in `dir`, and refuse flags that disagree with
-/// it, naming the flag and both values. What needs the environment (parameters, steps, space,
-/// configuration) is checked by [`check_resolved`].
-fn merge_recorded(args: &mut Args, dir: &std::path::Path, rec: &RunRecord) -> Result<()> {
-    let differs = |flag: &str, given: String, recorded: String| {
-        anyhow::anyhow!(
-            "--resume {}: {flag} {given} on the command line, but the run there has {recorded}",
-            dir.display()
-        )
-    };
-    macro_rules! same {
-        ($field:ident, $flag:literal, $rec:expr) => {
-            match &args.$field {
-                Some(v) if *v != $rec => {
-                    return Err(differs($flag, format!("{v}"), format!("{}", $rec)))
-                }
-                _ => args.$field = Some($rec),
-            }
-        };
-    }
-    same!(env, "--env", rec.env.clone());
-    same!(algo, "--algo", rec.algo.clone());
-    same!(seed, "--seed", rec.seed);
-    match (args.groups, rec.groups) {
-        (Some(g), r) if Some(g) != r => {
-            let r = r.map_or("no --groups".to_string(), |r| r.to_string());
-            return Err(differs("--groups", g.to_string(), r));
-        }
-        _ => args.groups = rec.groups,
-    }
-    match &args.out {
-        Some(o) if !same_dir(o, dir) => {
-            bail!(
-                "--resume {}: --out {} names another folder; a resumed run continues in its own folder",
-                dir.display(),
-                o.display()
-            )
-        }
-        _ => args.out = Some(dir.to_path_buf()),
-    }
-    // Recorded parameters first: a given KEY=VALUE replaces the recorded one, and the
-    // environment check names it when it changes the scenario.
-    let key = |p: &String| p.split_once('=').map(|(k, _)| k.trim().to_string());
-    let given: Vec<Option<String>> = args.params.iter().map(key).collect();
-    let mut params: Vec<String> = rec
-        .params
-        .iter()
-        .filter(|p| !given.contains(&key(p)))
-        .cloned()
-        .collect();
-    params.append(&mut args.params);
-    args.params = params;
-    // The recorded configuration first, then the given overrides: a given value that differs
-    // from the recorded one is named by `check_resolved`.
-    let mut config = vec![rec.config.to_string()];
-    config.append(&mut args.config);
-    args.config = config;
-    if args.steps.is_none() {
-        args.steps = Some(rec.steps);
-    }
-    if args.space.is_none() {
-        args.space = rec.space.clone();
-    }
-    if args.episodes.is_none() && args.frames.is_none() {
-        args.episodes = rec.episodes;
-        args.frames = rec.frames;
-    }
-    if args.checkpoint_every.is_none() {
-        args.checkpoint_every = Some(rec.checkpoint_every);
-    }
-    Ok(())
-}
-
-fn same_dir(a: &std::path::Path, b: &std::path::Path) -> bool {
-    match (a.canonicalize(), b.canonicalize()) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => a == b,
-    }
-}
-
-/// After the environment and plan are resolved: the same scenario, steps, character space and
-/// configuration as the recorded run, each difference named.
-fn check_resolved(
-    dir: &std::path::Path,
-    header: &train_state::Header,
-    spec: &EnvSpec,
-    record: &RunRecord,
-) -> Result<()> {
-    let rec = &header.run;
-    let at = || format!("--resume {}", dir.display());
-    header.env.check(spec, &[]).map_err(|e| {
-        anyhow::anyhow!(
-            "{}: the command line's --env/--param give another environment than the run there: {e}",
-            at()
-        )
-    })?;
-    if record.steps != rec.steps {
-        bail!(
-            "{}: --steps {} on the command line, but the run there has {}",
-            at(),
-            record.steps,
-            rec.steps
-        );
-    }
-    let k = spec.n_components();
-    let space = |t: &Option<String>| -> Result<Option<CharacterSpace>> {
-        t.as_deref()
-            .map(|t| CharacterSpace::from_json(t, k).map_err(anyhow::Error::from))
-            .transpose()
-    };
-    if space(&record.space)? != space(&rec.space)? {
-        bail!(
-            "{}: --space {} on the command line, but the run there has {}",
-            at(),
-            record.space.as_deref().unwrap_or("(none)"),
-            rec.space.as_deref().unwrap_or("(none)")
-        );
-    }
-    if record.config != rec.config {
-        let (a, b) = (&record.config, &rec.config);
-        let keys: Vec<String> = match (a, b) {
-            (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
-                let mut k: Vec<String> = x.keys().chain(y.keys()).cloned().collect();
-                k.sort();
-                k.dedup();
-                k.into_iter().filter(|k| x.get(k) != y.get(k)).collect()
-            }
-            _ => vec![],
-        };
-        let show = |v: &serde_json::Value| {
-            keys.iter()
-                .map(|k| format!("{k}={}", v.get(k).unwrap_or(&serde_json::Value::Null)))
-                .collect::<Vec<_>>()
-                .join(" ")
-        };
-        bail!(
-            "{}: --config {} on the command line, but the run there has {}",
-            at(),
-            show(a),
-            show(b)
-        );
-    }
-    Ok(())
-}
-
 pub fn run(mut args: Args) -> Result<()> {
     let resumed = match args.resume.clone() {
         Some(dir) => {
@@ -459,29 +317,86 @@ pub fn run(mut args: Args) -> Result<()> {
         );
     }
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let ck_path = out.join("checkpoint.json");
-    let csv_path = out.join("train.csv");
-    let fingerprint = EnvFingerprint::of(&spec);
-    let save = |l: &dyn Learner, head: Option<&Vec<String>>, rows: &[Vec<String>]| -> Result<()> {
+    let saver = Saver {
+        ck_path: out.join("checkpoint.json"),
+        csv_path: out.join("train.csv"),
+        out,
+        fingerprint: EnvFingerprint::of(&spec),
+        record,
+        spec: &spec,
+        plan: &plan,
+        seed,
+        checkpoint_every,
+    };
+    let ctx = TrainContext {
+        seed,
+        max_steps: steps,
+        characters: plan.characters.clone(),
+    };
+    let lengths = train_loop(
+        learner.as_mut(),
+        env.as_mut(),
+        &ctx,
+        budget,
+        &saver,
+        &mut head,
+        &mut rows,
+    )?;
+    saver.save(learner.as_ref(), head.as_ref(), &rows)?;
+    print_done(
+        learner.as_ref(),
+        &spec,
+        plan.entry.name,
+        &rows,
+        &lengths,
+        &saver.ck_path,
+    );
+    Ok(())
+}
+
+/// Where and how a training run writes its files: `train.csv`, `checkpoint.json` and, with
+/// `--checkpoint-every`, the resumable training state.
+struct Saver<'a> {
+    out: std::path::PathBuf,
+    ck_path: std::path::PathBuf,
+    csv_path: std::path::PathBuf,
+    fingerprint: EnvFingerprint,
+    record: RunRecord,
+    spec: &'a EnvSpec,
+    plan: &'a Plan,
+    seed: u64,
+    checkpoint_every: u64,
+}
+
+impl Saver<'_> {
+    /// Write the rows so far, the training state (when resumable and checkpointing) and the
+    /// checkpoint of `l`.
+    fn save(
+        &self,
+        l: &dyn Learner,
+        head: Option<&Vec<String>>,
+        rows: &[Vec<String>],
+    ) -> Result<()> {
         if let Some(h) = head {
-            write_csv_atomic(&csv_path, h, rows.iter())?;
+            write_csv_atomic(&self.csv_path, h, rows.iter())?;
         }
-        if checkpoint_every > 0 && l.resumable() {
+        if self.checkpoint_every > 0 && l.resumable() {
             let header = train_state::Header {
                 format: "eftb-train-state".into(),
                 version: 1,
-                run: record.clone(),
-                env: fingerprint.clone(),
+                run: self.record.clone(),
+                env: self.fingerprint.clone(),
                 csv_header: head.cloned().unwrap_or_default(),
                 rows: rows.to_vec(),
             };
-            train_state::write(&out, &header, l)?;
+            train_state::write(&self.out, &header, l)?;
         }
+        let plan = self.plan;
         let ck = Checkpoint::of_learner(
             l,
-            &spec,
+            self.spec,
             plan.config.clone(),
-            seed,
+            self.seed,
             plan.characters.clone(),
             plan.space.clone(),
             plan.society.clone(),
@@ -495,13 +410,21 @@ pub fn run(mut args: Args) -> Result<()> {
             )
         })?;
         let text = ck.to_json();
-        write_atomic(&ck_path, |w| Ok(w.write_all(text.as_bytes())?))
-    };
-    let ctx = TrainContext {
-        seed,
-        max_steps: steps,
-        characters: plan.characters.clone(),
-    };
+        write_atomic(&self.ck_path, |w| Ok(w.write_all(text.as_bytes())?))
+    }
+}
+
+/// Train to the budget, appending a row per episode to `rows` (after those of a resumed run)
+/// and saving every `--checkpoint-every` episodes; the steps of every episode.
+fn train_loop(
+    learner: &mut dyn Learner,
+    env: &mut dyn eftb_api::Env,
+    ctx: &TrainContext,
+    budget: Budget,
+    saver: &Saver,
+    head: &mut Option<Vec<String>>,
+    rows: &mut Vec<Vec<String>>,
+) -> Result<Vec<usize>> {
     let total = budget
         .episodes
         .map_or(budget.frames.unwrap_or(0) as u64, |e| e as u64);
@@ -515,7 +438,7 @@ pub fn run(mut args: Args) -> Result<()> {
     );
     let mut last_steps = 0;
     let mut lengths: Vec<usize> = Vec::new();
-    for r in &rows {
+    for r in rows.iter() {
         let at: usize = r.get(1).and_then(|v| v.parse().ok()).unwrap_or(last_steps);
         lengths.push(at - last_steps.min(at));
         last_steps = at;
@@ -525,7 +448,8 @@ pub fn run(mut args: Args) -> Result<()> {
     } else {
         pb.set_position(last_steps as u64);
     }
-    let result = learner::train(learner.as_mut(), env.as_mut(), &ctx, budget, &mut |l, r| {
+    let every = saver.checkpoint_every;
+    let result = learner::train(learner, env, ctx, budget, &mut |l, r| {
         let h = head.get_or_insert_with(|| header(l, r));
         rows.push(row(r));
         lengths.push(r.env_steps - last_steps);
@@ -536,22 +460,38 @@ pub fn run(mut args: Args) -> Result<()> {
         } else {
             pb.set_position(r.env_steps as u64);
         }
-        if checkpoint_every > 0 && (r.episode + 1) % checkpoint_every as usize == 0 {
-            save(l, Some(h), &rows)
+        if every > 0 && (r.episode + 1) % every as usize == 0 {
+            saver
+                .save(l, Some(h), rows)
                 .map_err(|e| eftb_baselines::LearnerError::Checkpoint(format!("{e:#}")))?;
         }
         Ok(Progress::Continue)
     });
     pb.finish_and_clear();
     if let Err(e) = result {
-        let kept = if ck_path.exists() {
-            format!("; the last good checkpoint is {}", ck_path.display())
+        let kept = if saver.ck_path.exists() {
+            format!("; the last good checkpoint is {}", saver.ck_path.display())
         } else {
             String::new()
         };
-        bail!("training {} on {}: {e}{kept}", plan.entry.name, spec.id);
+        bail!(
+            "training {} on {}: {e}{kept}",
+            saver.plan.entry.name,
+            saver.spec.id
+        );
     }
-    save(learner.as_ref(), head.as_ref(), &rows)?;
+    Ok(lengths)
+}
+
+/// The line a finished training run prints.
+fn print_done(
+    learner: &dyn Learner,
+    spec: &EnvSpec,
+    algo: &str,
+    rows: &[Vec<String>],
+    lengths: &[usize],
+    ck_path: &std::path::Path,
+) {
     let last: Vec<f32> = rows
         .iter()
         .rev()
@@ -570,13 +510,12 @@ pub fn run(mut args: Args) -> Result<()> {
     println!(
         "{} | algo {} | {} episodes x {ran} ({} frames) | {} updates | mean return of the last {} episodes {:.3} | wrote {}",
         spec.id,
-        plan.entry.name,
+        algo,
         learner.episodes(),
         learner.env_steps(),
         learner.updates(),
         last.len(),
         last.iter().sum::<f32>() / last.len().max(1) as f32,
-        super::final_path(&ck_path).display()
+        super::final_path(ck_path).display()
     );
-    Ok(())
 }
