@@ -127,11 +127,22 @@ def test_characters_and_components():
 
 
 def test_hybrid_actions_pair_and_dict():
-    v = eftb.VecEnv("driving/ring", 2, horizon=5, warmup_steps=0)
-    v.reset()
-    n = v.n_agents
-    cont = np.zeros((2, n, 1), np.float32)
-    disc = np.zeros((2, n), np.int64)
-    a = v.step((cont, disc))
-    b = v.step({"continuous": cont, "discrete": disc})
-    assert a[0].shape == b[0].shape == (2, n, 14)
+    # The two spellings of a hybrid action are one action: two copies from the same seed, one
+    # stepped with the pair and one with the dict, give the same outputs, step after step.
+    a_env = eftb.VecEnv("driving/ring", 2, seed=3, horizon=10, warmup_steps=0)
+    b_env = eftb.VecEnv("driving/ring", 2, seed=3, horizon=10, warmup_steps=0)
+    np.testing.assert_array_equal(a_env.reset(), b_env.reset())
+    n = a_env.n_agents
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        cont = rng.uniform(-1.0, 1.0, (2, n, 1)).astype(np.float32)
+        disc = rng.integers(-1, 2, (2, n)).astype(np.int64)
+        a = a_env.step((cont, disc))
+        b = b_env.step({"continuous": cont, "discrete": disc})
+        assert a[0].shape == (2, n, 14)
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(x, y)
+    # ... and a different action gives a different step.
+    c = a_env.step((np.ones((2, n, 1), np.float32), np.zeros((2, n), np.int64)))
+    d = b_env.step((-np.ones((2, n, 1), np.float32), np.zeros((2, n), np.int64)))
+    assert not np.array_equal(c[0], d[0])

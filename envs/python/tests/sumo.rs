@@ -108,6 +108,8 @@ fn observation_and_rewards_follow_sumos_vehicle_states() {
     let mut obs = vec![0f32; OBS_DIM];
     let mut want = vec![0f32; OBS_DIM];
     let (mut changed, mut refused) = (0, 0);
+    // Steps whose speed is the commanded one, and all agent steps.
+    let (mut followed, mut agent_steps) = (0usize, 0usize);
     while !env.is_finished() {
         let before: Vec<_> = env.vehicle_states().to_vec();
         let actions: Vec<Action> = (0..env.n_agents()).map(|_| act(&mut rng)).collect();
@@ -122,6 +124,17 @@ fn observation_and_rewards_follow_sumos_vehicle_states() {
                 "agent {i}: {} > commanded {cmd}",
                 ego.speed
             );
+            // ... and the cap lowers it at most to what the vehicle can brake to in one step
+            // (its emergencyDecel is -a_min), never below a stop.
+            let floor = cmd.min(old.speed + cfg.a_min * cfg.dt).max(0.0);
+            assert!(
+                ego.speed >= floor - 1e-6,
+                "agent {i}: {} from {} (commanded {cmd}, floor {floor})",
+                ego.speed,
+                old.speed
+            );
+            followed += usize::from((ego.speed - cmd).abs() < 1e-6);
+            agent_steps += 1;
             let others = env
                 .vehicle_states()
                 .iter()
@@ -168,6 +181,11 @@ fn observation_and_rewards_follow_sumos_vehicle_states() {
     assert!(
         changed > 20 && refused > 20,
         "changed {changed}, refused {refused}"
+    );
+    // Speeds follow the command on most steps: the cap is the exception.
+    assert!(
+        followed * 2 > agent_steps,
+        "the commanded speed on {followed} of {agent_steps} agent steps"
     );
     let m = env.episode_metrics();
     assert_eq!(m[1], ("lane_changes".to_string(), changed as f64));
