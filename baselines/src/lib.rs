@@ -22,7 +22,8 @@
 //!   (`--config KEY=VALUE` over an algorithm's defaults) and [`registry`] (name -> learner).
 //!
 //! * [`pair`]: the two-core fork-join a TD3 update and the environment step beside it run on
-//!   (the idle side spins between joins instead of sleeping).
+//!   (the idle side spins between joins instead of sleeping); its own crate, `eftb-pair`, which
+//!   the Python bindings use too.
 //!
 //! Everything is deterministic from its seed (on any number of rayon threads) and uses no thread
 //! pool of its own: rayon's global pool, and [`pair`]'s one partner thread, started at its first
@@ -38,7 +39,8 @@ pub mod maddpg;
 pub mod mappo;
 pub mod nn;
 pub mod nn_jacobian;
-pub mod pair;
+/// The two-core fork-join of the `eftb-pair` crate, under its old path.
+pub use eftb_pair as pair;
 pub mod per;
 pub mod policy;
 pub mod qmix;

@@ -9,7 +9,7 @@
 //! A step checks every copy's actions first and steps nothing if any is wrong (the error names
 //! the copy, the agent and the field); then it steps every copy with the GIL released: on the
 //! calling thread (one thread), in two halves on the calling thread and a spinning partner
-//! (exactly two threads, `eftb_baselines::pair`), or on rayon's pool (more). A copy whose every
+//! (exactly two threads, `eftb_pair`), or on rayon's pool (more). A copy whose every
 //! agent is done is reset at once (auto-reset): `done[e]` is set, the returned observation is the
 //! new episode's first, and the last one of the finished episode is kept for
 //! `final_observations`. Copy `e`'s `k`-th episode starts from a seed derived only
@@ -24,7 +24,7 @@ use pyo3::types::PyTuple;
 use rayon::prelude::*;
 
 use crate::errors;
-use eftb_baselines::pair;
+use eftb_pair as pair;
 
 /// The seed of copy `copy`'s `episode`-th episode under the base `seed`: the harness's seed
 /// derivation (`eftb_api::seed::derive`), first over the copy, then over the episode.

@@ -18,6 +18,8 @@
 //! count a user sets holds. Whichever thread runs a half runs the same code on the same data, so
 //! results never depend on who took it.
 
+#![warn(missing_docs)]
+
 use std::cell::UnsafeCell;
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicPtr, Ordering};
