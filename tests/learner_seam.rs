@@ -14,7 +14,7 @@ use eftb_api::{Action, Env, EnvError, EnvSpec};
 use eftb_baselines::registry::{self, AlgoEntry, Supports};
 use eftb_baselines::runner::{run_episode, EpisodeAgent, StepView};
 use eftb_baselines::{
-    EpisodeRecord, Learner, LearnerError, LearnerSetup, Policy, Scratch, TrainContext,
+    Counters, EpisodeRecord, Learner, LearnerError, LearnerSetup, Policy, Scratch, TrainContext,
 };
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -129,14 +129,12 @@ impl Learner for Es {
     fn policy(&self) -> Box<dyn Policy> {
         Box::new(self.best.clone())
     }
-    fn episodes(&self) -> usize {
-        self.episodes
-    }
-    fn env_steps(&self) -> usize {
-        self.env_steps
-    }
-    fn updates(&self) -> usize {
-        self.episodes
+    fn counters(&self) -> Counters {
+        Counters {
+            episodes: self.episodes,
+            env_steps: self.env_steps,
+            updates: self.episodes,
+        }
     }
 }
 
@@ -189,6 +187,7 @@ fn entry() -> AlgoEntry {
                 .map_err(|e| LearnerError::Checkpoint(e.to_string()))?;
             Ok(Box::new(p))
         },
+        upgrade_v1: None,
     }
 }
 

@@ -1,13 +1,16 @@
 //! The [`Learner`] trait: what every algorithm provides to the harness, and [`train`], the one
-//! training loop over it (budget, progress, per-episode records, the NaN guard).
+//! training loop over it (budget, progress, per-episode records, the NaN guard); [`AlgoEntry`],
+//! what a learner registers (its name, configuration schema, constructor and policy loader),
+//! which [`crate::registry`] lists.
 //!
 //! A learner trains in *iterations*: an off-policy learner runs one episode (updating as it
 //! goes), an on-policy learner collects a batch of rollouts and then updates. Each iteration
 //! returns one [`EpisodeRecord`] per finished episode; episode `e` is always reset with
 //! `seed::derive(ctx.seed, e)`, so a run is a function of its seed.
 
-use eftb_api::{Env, EnvError, EnvSpec};
+use eftb_api::{ActionSpace, Env, EnvError, EnvSpec};
 use serde::{Deserialize, Serialize};
+use serde_json::Value;
 
 use crate::character::{CharacterSpace, CharacterSpaceError};
 use crate::policy::Policy;
@@ -197,14 +200,170 @@ pub trait Learner: Send {
         })
     }
 
+    /// Episodes finished, environment steps taken and gradient updates made so far.
+    fn counters(&self) -> Counters;
+
     /// Episodes finished so far.
-    fn episodes(&self) -> usize;
+    fn episodes(&self) -> usize {
+        self.counters().episodes
+    }
 
     /// Environment steps taken so far.
-    fn env_steps(&self) -> usize;
+    fn env_steps(&self) -> usize {
+        self.counters().env_steps
+    }
 
     /// Gradient updates so far.
-    fn updates(&self) -> usize;
+    fn updates(&self) -> usize {
+        self.counters().updates
+    }
+}
+
+/// How far a learner has come: what [`Learner::counters`] reports (and the getters read).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Episodes finished.
+    pub episodes: usize,
+    /// Environment steps (frames) taken, all episodes.
+    pub env_steps: usize,
+    /// Gradient updates made.
+    pub updates: usize,
+}
+
+/// Which action spaces a learner can act on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Supports {
+    /// Continuous-only action spaces.
+    pub continuous: bool,
+    /// Discrete-only action spaces.
+    pub discrete: bool,
+    /// Hybrid action spaces (a continuous and a discrete part).
+    pub hybrid: bool,
+}
+
+impl Supports {
+    /// Every kind of action space.
+    pub const ALL: Supports = Supports {
+        continuous: true,
+        discrete: true,
+        hybrid: true,
+    };
+
+    /// Whether `space` is one of the supported kinds.
+    pub fn accepts(&self, space: &ActionSpace) -> bool {
+        match (space.continuous.is_some(), space.discrete.is_some()) {
+            (true, true) => self.hybrid,
+            (true, false) => self.continuous,
+            (false, true) => self.discrete,
+            (false, false) => false,
+        }
+    }
+
+    /// The supported kinds, comma-separated (`continuous, discrete, hybrid`).
+    pub fn describe(&self) -> String {
+        let mut v = Vec::new();
+        if self.continuous {
+            v.push("continuous");
+        }
+        if self.discrete {
+            v.push("discrete");
+        }
+        if self.hybrid {
+            v.push("hybrid");
+        }
+        v.join(", ")
+    }
+}
+
+/// Builds a fresh learner for an environment.
+pub type NewLearner = fn(&EnvSpec, &LearnerSetup) -> Result<Box<dyn Learner>, LearnerError>;
+
+/// Loads a policy back from a checkpoint's `policy` field.
+pub type LoadPolicy = fn(&Value) -> Result<Box<dyn Policy>, LearnerError>;
+
+/// A learner's own parts of a version-1 checkpoint file (from before the learner registry),
+/// converted to the current layout.
+#[derive(Clone, Debug, PartialEq)]
+pub struct V1Parts {
+    /// The resolved configuration (what a current checkpoint's `config` holds).
+    pub config: Value,
+    /// The policy, as the entry's [`AlgoEntry::load_policy`] reads it.
+    pub policy: Value,
+    /// The rest of the learner, as its [`Learner::state_json`] writes it.
+    pub learner: Value,
+}
+
+/// Converts the learner's parts of a version-1 checkpoint file (`file`, the whole file as JSON)
+/// whose environment had `n_agents` agents.
+pub type UpgradeV1 = fn(file: &Value, n_agents: usize) -> Result<V1Parts, LearnerError>;
+
+/// One registered learner.
+#[derive(Clone)]
+pub struct AlgoEntry {
+    /// The registered name (`eftb train --algo NAME`).
+    pub name: &'static str,
+    /// One line for `eftb algos`.
+    pub summary: &'static str,
+    /// The action spaces it can act on.
+    pub supports: Supports,
+    /// Whether its policy takes a character (and so supports inference and future thinking).
+    pub character_conditioned: bool,
+    /// `off-policy` or `on-policy`.
+    pub family: &'static str,
+    /// Whether its critic (or mixer) is centralised (reads the global state).
+    pub centralised: bool,
+    /// The default configuration as JSON (an object of the config struct's fields).
+    pub default_config: fn() -> Value,
+    /// Help texts of the configuration keys.
+    pub config_help: fn() -> Vec<(&'static str, &'static str)>,
+    /// Check a full configuration (defaults with overrides): deserialise and validate it, and
+    /// return its resolved form (what the checkpoint records).
+    pub check_config: fn(&Value) -> Result<Value, LearnerError>,
+    /// A fresh learner for an environment.
+    pub new: NewLearner,
+    /// A policy back from a checkpoint's `policy` field.
+    pub load_policy: LoadPolicy,
+    /// The learner's parts of a version-1 checkpoint file, converted to the current layout
+    /// (`None`: the learner never wrote version 1; only TD3 and EFT did).
+    pub upgrade_v1: Option<UpgradeV1>,
+}
+
+impl std::fmt::Debug for AlgoEntry {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("AlgoEntry")
+            .field("name", &self.name)
+            .finish()
+    }
+}
+
+impl AlgoEntry {
+    /// The hyperparameters with their defaults and help.
+    pub fn fields(&self) -> Vec<crate::config::ConfigField> {
+        crate::config::fields(&(self.default_config)(), &(self.config_help)())
+    }
+
+    /// Refuse an environment whose action spaces this learner cannot handle, naming the agent.
+    pub fn check_env(&self, spec: &EnvSpec) -> Result<(), LearnerError> {
+        for a in &spec.agents {
+            if !self.supports.accepts(&a.action) {
+                let has = match a.action.describe() {
+                    d if d.is_empty() => "no continuous and no discrete action part".to_string(),
+                    d => format!("a {d} action space"),
+                };
+                return Err(LearnerError::Unsupported {
+                    algo: self.name.into(),
+                    env: spec.id.clone(),
+                    reason: format!(
+                        "agent `{}` has {has}; {} supports {}",
+                        a.name,
+                        self.name,
+                        self.supports.describe()
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 /// A training budget: stop after this many episodes or frames (environment steps of all agents

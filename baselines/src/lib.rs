@@ -17,9 +17,11 @@
 //!   rollouts from environment copies stepped in parallel with rayon.
 //! * [`qmix`]: QMIX, VDN and IQL (value decomposition; continuous parts on a grid).
 //! * The seam every learner plugs into: [`policy`] (the [`Policy`] a learner gives back, and the
-//!   [`CharacterModel`] inference needs), [`learner`] (the [`Learner`] trait and the one training
-//!   loop), [`runner`] (the one episode loop, characters and societies), [`config`]
-//!   (`--config KEY=VALUE` over an algorithm's defaults) and [`registry`] (name -> learner).
+//!   [`CharacterModel`] inference needs), [`learner`] (the [`Learner`] trait, the one training
+//!   loop and the [`AlgoEntry`] a learner registers), [`team`] (the `[o, id]` input, the action
+//!   layout and the one-network-per-team policy every learner builds on), [`runner`] (the one
+//!   episode loop, characters and societies), [`config`] (`--config KEY=VALUE` over an
+//!   algorithm's defaults) and [`registry`] (the list: name -> learner).
 //!
 //! * [`pair`]: the two-core fork-join a TD3 update and the environment step beside it run on
 //!   (the idle side spins between joins instead of sleeping); its own crate, `eftb-pair`, which
@@ -49,14 +51,17 @@ pub mod replay;
 pub mod runner;
 pub mod state;
 pub mod td3;
+pub mod team;
 
 pub use adam::Adam;
 pub use character::{CharacterSpace, CharacterSpaceError};
 pub use discrete_score::DiscreteScore;
-pub use learner::{Budget, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext};
+pub use learner::{
+    AlgoEntry, Budget, Counters, EpisodeRecord, Learner, LearnerError, LearnerSetup, Supports,
+    TrainContext,
+};
 pub use nn::{Activation, Mlp, MlpCache};
 pub use policy::{CharacterModel, Likelihood, Policy, Scratch, Trajectory};
-pub use registry::{AlgoEntry, Supports};
 pub use replay::ReplayBuffer;
 pub use runner::{run_episode, Characters, EpisodeAgent, EpisodeOutcome, Society};
 pub use td3::{post_process, post_process_w, Td3, Td3Config, Td3Policy, TeamActor};

@@ -7,6 +7,7 @@ use eftb_api::{Action, BoxSpace, DiscreteSpace};
 use eftb_baselines::nn::{Activation, Mlp, MlpCache};
 use eftb_baselines::policy::{CharacterModel, Likelihood, Trajectory};
 use eftb_baselines::td3::{Exploration, Td3Policy, TeamActor};
+use eftb_baselines::team::{ActionLayout, InputLayout, Teams};
 use eftb_baselines::DiscreteScore;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -20,16 +21,22 @@ fn fixture(hidden: Activation, seed: u64, t: usize) -> (Td3Policy, Trajectory) {
     let actor = Mlp::new(&[OBS + K, 12, 10, 3], hidden, Activation::Tanh, seed);
     let team = TeamActor {
         actor,
-        obs_dim: OBS,
+        input: InputLayout {
+            obs_dim: OBS,
+            id_dim: 0,
+        },
         char_dim: K,
-        id_dim: 0,
-        continuous: Some(BoxSpace::new(vec![-2.0, -1.0], vec![2.0, 1.0])),
-        discrete: Some(DiscreteSpace::symmetric(1)),
+        action: ActionLayout {
+            continuous: Some(BoxSpace::new(vec![-2.0, -1.0], vec![2.0, 1.0])),
+            discrete: Some(DiscreteSpace::symmetric(1)),
+        },
     };
     let policy = Td3Policy {
         algo: "eft".into(),
-        teams: vec![team],
-        team_of: vec![0, 0],
+        teams: Teams {
+            teams: vec![team],
+            team_of: vec![0, 0],
+        },
         exploration: Exploration {
             continuous: 0.1,
             proto: 0.6,

@@ -148,10 +148,14 @@ fn samples_follow_the_product_distribution() {
     let actor = PpoActor {
         actor: Mlp::new(&[1, 6], Activation::Relu, Activation::Identity, 1),
         log_std: vec![-0.5],
-        obs_dim: 1,
-        id_dim: 0,
-        continuous: Some(eftb_api::BoxSpace::uniform(1, -1.0, 1.0)),
-        discrete: Some(eftb_api::DiscreteSpace::new(5)),
+        input: eftb_baselines::team::InputLayout {
+            obs_dim: 1,
+            id_dim: 0,
+        },
+        action: eftb_baselines::team::ActionLayout {
+            continuous: Some(eftb_api::BoxSpace::uniform(1, -1.0, 1.0)),
+            discrete: Some(eftb_api::DiscreteSpace::new(5)),
+        },
     };
     let out = [0.2f32, 1.0, 0.0, -0.5, 2.0, 0.3];
     let mask = [true, true, false, true, true];

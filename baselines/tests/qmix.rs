@@ -548,9 +548,11 @@ fn a_non_finite_td_loss_stops_training_naming_it() {
 #[test]
 fn greedy_and_random_choices_skip_masked_actions() {
     let grid = eftb_baselines::qmix::ActionGrid {
-        continuous: None,
+        action: eftb_baselines::team::ActionLayout {
+            continuous: None,
+            discrete: Some(DiscreteSpace::new(3)),
+        },
         levels: 0,
-        discrete: Some(DiscreteSpace::new(3)),
     };
     let mask = [true, false, true];
     assert_eq!(greedy(&[1.0, 9.0, 3.0], &grid, &mask), 2);

@@ -11,9 +11,8 @@ use std::path::Path;
 
 use eftb_api::{ActionSpace, BoxSpace, EnvSpec};
 use eftb_baselines::nn::Mlp;
-use eftb_baselines::registry::{self, AlgoEntry};
+use eftb_baselines::registry::{self, AlgoEntry, V1Parts};
 use eftb_baselines::runner::{Characters, Society};
-use eftb_baselines::td3::{Exploration, Td3Config, Td3Policy, TeamActor};
 use eftb_baselines::{CharacterSpace, Learner, Policy};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -78,19 +77,18 @@ pub enum CheckpointError {
     Invalid(String),
 }
 
-/// The version-1 layout (TD3 / EFT only), converted on load.
+/// The version-1 layout (TD3 / EFT only), converted on load: the fields every learner's file
+/// has; the learner's own (configuration, policy, critics) its registry entry converts
+/// ([`AlgoEntry::upgrade_v1`]).
 #[derive(Deserialize)]
 struct V1 {
     algo: String,
     commit: String,
     env: V1Env,
     character_space: CharacterSpace,
-    config: Td3Config,
     seed: u64,
     episodes: usize,
     env_steps: usize,
-    policy: V1Policy,
-    critics: Vec<Mlp>,
 }
 
 #[derive(Deserialize)]
@@ -105,17 +103,19 @@ struct V1Env {
     fixed_reward: Option<String>,
 }
 
-#[derive(Deserialize)]
-struct V1Policy {
-    actor: Mlp,
-    obs_dim: usize,
-    char_dim: usize,
-    continuous: Option<BoxSpace>,
-    discrete: Option<eftb_api::DiscreteSpace>,
-}
-
 impl V1 {
-    fn upgrade(self) -> Checkpoint {
+    /// Read a version-1 file; the error is the detail of a [`CheckpointError::Format`].
+    fn upgrade_file(v: &Value) -> Result<Checkpoint, String> {
+        let v1: V1 = serde_json::from_value(v.clone()).map_err(|e| e.to_string())?;
+        let upgrade = registry::find(&v1.algo)
+            .map_err(|e| e.to_string())?
+            .upgrade_v1
+            .ok_or_else(|| format!("algorithm `{}` never wrote version 1", v1.algo))?;
+        let parts = upgrade(v, v1.env.n_agents).map_err(|e| e.to_string())?;
+        Ok(v1.upgrade(parts))
+    }
+
+    fn upgrade(self, parts: V1Parts) -> Checkpoint {
         let e = self.env;
         let agents = (0..e.n_agents)
             .map(|_| AgentShape {
@@ -125,22 +125,6 @@ impl V1 {
                 action: e.action.clone(),
             })
             .collect();
-        let policy = Td3Policy {
-            algo: self.algo.clone(),
-            teams: vec![TeamActor {
-                actor: self.policy.actor,
-                obs_dim: self.policy.obs_dim,
-                char_dim: self.policy.char_dim,
-                id_dim: 0,
-                continuous: self.policy.continuous,
-                discrete: self.policy.discrete,
-            }],
-            team_of: vec![0; e.n_agents],
-            exploration: Exploration {
-                continuous: self.config.explore_noise,
-                proto: self.config.proto_noise,
-            },
-        };
         Checkpoint {
             format: FORMAT.into(),
             version: VERSION,
@@ -155,7 +139,7 @@ impl V1 {
                 reward_components: e.reward_components,
                 fixed_reward: e.fixed_reward,
             },
-            config: eftb_baselines::config::to_value(&self.config),
+            config: parts.config,
             seed: self.seed,
             episodes: self.episodes,
             env_steps: self.env_steps,
@@ -164,8 +148,8 @@ impl V1 {
             },
             character_space: Some(self.character_space),
             society: None,
-            policy: policy.to_json(),
-            learner: serde_json::json!({ "critics": self.critics }),
+            policy: parts.policy,
+            learner: parts.learner,
         }
     }
 }
@@ -232,9 +216,7 @@ impl Checkpoint {
         }
         let found = v.get("version").and_then(|x| x.as_u64()).unwrap_or(0) as u32;
         let ck = match found {
-            1 => serde_json::from_value::<V1>(v)
-                .map_err(|e| format(format!("version 1: {e}")))?
-                .upgrade(),
+            1 => V1::upgrade_file(&v).map_err(|e| format(format!("version 1: {e}")))?,
             VERSION => serde_json::from_value(v).map_err(|e| format(e.to_string()))?,
             _ => {
                 return Err(CheckpointError::Version {
@@ -383,20 +365,33 @@ mod tests {
     use super::*;
     use eftb_api::toy::LineWorld;
     use eftb_api::Env;
-    use eftb_baselines::Td3;
+    use eftb_baselines::LearnerSetup;
+
+    /// An untrained `eft` learner for `env` from its registry entry (seed 3, characters from
+    /// `space`), its defaults with `agent_id`; and its resolved configuration.
+    fn eft(env: &LineWorld, space: &CharacterSpace, agent_id: bool) -> (Box<dyn Learner>, Value) {
+        let entry = registry::find("eft").unwrap();
+        let mut config = (entry.default_config)();
+        config["agent_id"] = agent_id.into();
+        let config = (entry.check_config)(&config).unwrap();
+        let setup = LearnerSetup {
+            config: config.clone(),
+            seed: 3,
+            characters: Characters::Space {
+                space: space.clone(),
+            },
+            space: Some(space.clone()),
+        };
+        ((entry.new)(env.spec(), &setup).unwrap(), config)
+    }
 
     fn ckpt(env: &LineWorld) -> Checkpoint {
         let space = CharacterSpace::new_box(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap();
-        let td3 = Td3::new(env.spec(), space.clone(), Td3Config::default(), 3).unwrap();
-        Checkpoint::of_learner(
-            &td3,
-            env.spec(),
-            eftb_baselines::config::to_value(&td3.config),
-            3,
-            td3.characters.clone(),
-            Some(space),
-            None,
-        )
+        let (eft, config) = eft(env, &space, false);
+        let characters = Characters::Space {
+            space: space.clone(),
+        };
+        Checkpoint::of_learner(&*eft, env.spec(), config, 3, characters, Some(space), None)
     }
 
     #[test]
@@ -450,12 +445,8 @@ mod tests {
             p.act(1, &o, &c, None, &mut s)
         );
         let space = CharacterSpace::new_box(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap();
-        let cfg = Td3Config {
-            agent_id: true,
-            ..Td3Config::default()
-        };
-        let td3 = Td3::new(env.spec(), space, cfg, 3).unwrap();
-        assert!(td3.policy().for_society(&[0, 1, 1]).is_none());
+        let (with_ids, _) = eft(&env, &space, true);
+        assert!(with_ids.policy().for_society(&[0, 1, 1]).is_none());
     }
 
     #[test]

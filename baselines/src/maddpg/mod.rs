@@ -37,13 +37,14 @@ use serde_json::Value;
 
 use crate::adam::Adam;
 use crate::learner::{
-    team_layout, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext,
+    team_layout, AlgoEntry, Counters, EpisodeRecord, Learner, LearnerError, LearnerSetup, Supports,
+    TrainContext,
 };
 use crate::nn::{Activation, Mlp, MlpCache};
 use crate::per::{Prioritized, ReplayKind};
 use crate::policy::Policy;
-use crate::registry::{AlgoEntry, Supports};
 use crate::runner::{run_episode, Characters, EpisodeAgent, StepView, TransitionView};
+use crate::team::{ActionLayout, InputLayout, Teams};
 
 /// One unit's critic, target networks, optimisers and caches (its actor lives in the policy).
 struct Unit {
@@ -147,9 +148,7 @@ pub struct Maddpg {
     pub characters: Characters,
     gamma: f32,
     rng: ChaCha8Rng,
-    updates: usize,
-    env_steps: usize,
-    episodes: usize,
+    count: Counters,
     sums: Sums,
     work: Work,
 }
@@ -236,10 +235,9 @@ impl Maddpg {
             lay.total_act += cd + nc;
             lay.total_mask += nc;
         }
-        let mut unit_of = vec![0; n];
         let mut actors = Vec::new();
         let mut units = Vec::new();
-        for (u, members) in groups.into_iter().enumerate() {
+        for (u, members) in groups.iter().enumerate() {
             let a = &spec.agents[members[0]];
             let (od, ad) = (a.observation.dim(), lay.act_dim[members[0]]);
             // Unit 0 keeps the run's seed; later units get their own streams.
@@ -262,11 +260,8 @@ impl Maddpg {
             qsizes.push(1);
             let critic = Mlp::new(&qsizes, Activation::Relu, Activation::Identity, us ^ 0xC1);
             let (na, nq) = (actor.n_params(), critic.n_params());
-            for &i in &members {
-                unit_of[i] = u;
-            }
             units.push(Unit {
-                agents: members,
+                agents: members.clone(),
                 actor_target: actor.clone(),
                 critic_target: critic.clone(),
                 critic,
@@ -280,10 +275,11 @@ impl Maddpg {
             });
             actors.push(UnitActor {
                 actor,
-                obs_dim: od,
-                id_dim,
-                continuous: a.action.continuous.clone(),
-                discrete: a.action.discrete,
+                input: InputLayout {
+                    obs_dim: od,
+                    id_dim,
+                },
+                action: ActionLayout::of(&a.action),
             });
         }
         let widths = Widths {
@@ -306,8 +302,7 @@ impl Maddpg {
         Ok(Self {
             policy: MaddpgPolicy {
                 algo: algo.into(),
-                units: actors,
-                unit_of,
+                units: Teams::new(actors, &groups, n),
                 explore_noise: config.explore_noise,
             },
             centralised,
@@ -319,9 +314,7 @@ impl Maddpg {
             characters,
             gamma: config.gamma.unwrap_or(spec.gamma),
             rng: ChaCha8Rng::seed_from_u64(seed),
-            updates: 0,
-            env_steps: 0,
-            episodes: 0,
+            count: Counters::default(),
             sums: Sums::default(),
             work: Work::default(),
             config,
@@ -355,11 +348,11 @@ impl Maddpg {
         let chars = self.characters.draw(env.spec(), &mut self.rng);
         self.sums = Sums::default();
         let out = run_episode(env, seed, max_steps, &chars, self)?;
-        let ep = self.episodes;
-        self.episodes += 1;
+        let ep = self.count.episodes;
+        self.count.episodes += 1;
         let s = &self.sums;
         let mean = |v: f64| (s.n > 0).then(|| (v / s.n as f64) as f32);
-        let mut rec = EpisodeRecord::from_outcome(ep, self.env_steps, &out);
+        let mut rec = EpisodeRecord::from_outcome(ep, self.count.env_steps, &out);
         rec.critic_loss = mean(s.critic);
         rec.actor_loss = mean(s.actor);
         rec.updates = s.n;
@@ -424,7 +417,7 @@ impl EpisodeAgent for Maddpg {
     }
 
     fn transition(&mut self, view: &TransitionView) -> Result<(), EnvError> {
-        self.env_steps += 1;
+        self.count.env_steps += 1;
         let own = self.centralised && self.layout.own_state;
         let lay = &self.layout;
         let wk = &mut self.work;
@@ -466,10 +459,10 @@ impl EpisodeAgent for Maddpg {
             per.insert(row);
         }
         if self.buffer.len() >= self.config.learning_starts
-            && self.env_steps % self.config.update_every == 0
+            && self.count.env_steps % self.config.update_every == 0
         {
             let s = self.update();
-            self.updates += 1;
+            self.count.updates += 1;
             let t = &mut self.sums;
             t.n += 1;
             t.critic += s.critic as f64;
@@ -509,7 +502,7 @@ impl Learner for Maddpg {
         env: &mut dyn Env,
         ctx: &TrainContext,
     ) -> Result<Vec<EpisodeRecord>, LearnerError> {
-        let seed = eftb_api::seed::derive(ctx.seed, self.episodes as u64);
+        let seed = eftb_api::seed::derive(ctx.seed, self.count.episodes as u64);
         Ok(vec![self.train_episode(env, seed, ctx.max_steps)?])
     }
 
@@ -522,16 +515,8 @@ impl Learner for Maddpg {
         serde_json::json!({ "critics": critics })
     }
 
-    fn episodes(&self) -> usize {
-        self.episodes
-    }
-
-    fn env_steps(&self) -> usize {
-        self.env_steps
-    }
-
-    fn updates(&self) -> usize {
-        self.updates
+    fn counters(&self) -> Counters {
+        self.count
     }
 }
 
@@ -560,19 +545,13 @@ fn new_learner(
 fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
     let p: MaddpgPolicy = serde_json::from_value(v.clone())
         .map_err(|e| LearnerError::Checkpoint(format!("MADDPG policy: {e}")))?;
-    for (u, a) in p.units.iter().enumerate() {
-        crate::learner::check_network(
-            &format!("actor of unit {u}"),
-            &a.actor,
-            a.input_dim(),
-            a.act_dim(),
-        )?;
-    }
-    if p.unit_of.iter().any(|&u| u >= p.units.len()) {
-        return Err(LearnerError::Checkpoint(
-            "MADDPG policy: an agent's unit is out of range".into(),
-        ));
-    }
+    p.units.check(
+        "MADDPG policy: ",
+        "actor",
+        "unit",
+        |a| (&a.actor, a.input_dim(), a.act_dim()),
+        |_, _| Ok(()),
+    )?;
     Ok(Box::new(p))
 }
 
@@ -601,6 +580,7 @@ fn entry(centralised: bool) -> AlgoEntry {
             |s, setup| new_learner(s, setup, false)
         },
         load_policy,
+        upgrade_v1: None,
     }
 }
 

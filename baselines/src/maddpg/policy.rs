@@ -8,13 +8,14 @@
 //! The *action vector* the critics read is `[u, onehot]`: `u` the continuous part in `[-1, 1]`,
 //! `onehot` the discrete choice (`n` values).
 
-use eftb_api::{Action, BoxSpace, DiscreteSpace};
+use eftb_api::Action;
 use rand::{Rng, RngCore};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::nn::Mlp;
 use crate::policy::{Policy, Scratch};
+use crate::team::{ActionLayout, InputLayout, Teams};
 
 /// A standard Gumbel draw `-ln(-ln(U + eps) + eps)` (EPyMARL's `sample_gumbel`, eps = 1e-20).
 pub fn gumbel(rng: &mut (impl RngCore + ?Sized)) -> f32 {
@@ -88,22 +89,25 @@ pub fn gumbel_softmax_backward(soft: &[f32], t: f32, dhard: &[f32], dlogits: &mu
 /// One unit's actor (a team's, or one agent's) and its action space. Inputs are `[o, id]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct UnitActor {
+    /// The actor network, `[o, id] -> z` (the raw outputs).
     pub actor: Mlp,
-    pub obs_dim: usize,
-    /// One-hot agent-id inputs (the number of agents, or 0).
-    pub id_dim: usize,
-    pub continuous: Option<BoxSpace>,
-    pub discrete: Option<DiscreteSpace>,
+    /// The `[o, id]` input.
+    #[serde(flatten)]
+    pub input: InputLayout,
+    /// The unit's action space.
+    #[serde(flatten)]
+    pub action: ActionLayout,
 }
 
 impl UnitActor {
+    /// Continuous action dimensions.
     pub fn cont_dim(&self) -> usize {
-        self.continuous.as_ref().map_or(0, BoxSpace::dim)
+        self.action.cont_dim()
     }
 
     /// Number of discrete choices (0 without a discrete part).
     pub fn n_choices(&self) -> usize {
-        self.discrete.map_or(0, |d| d.n as usize)
+        self.action.n_choices()
     }
 
     /// Width of the action vector `[u, onehot]` (also the actor's output width).
@@ -111,18 +115,14 @@ impl UnitActor {
         self.cont_dim() + self.n_choices()
     }
 
+    /// Width of `[o, id]`.
     pub fn input_dim(&self) -> usize {
-        self.obs_dim + self.id_dim
+        self.input.input_dim()
     }
 
     /// Append `[o, id]` to `out`.
     pub fn input(&self, obs: &[f32], agent: usize, out: &mut Vec<f32>) {
-        out.extend_from_slice(obs);
-        if self.id_dim > 0 {
-            let at = out.len();
-            out.resize(at + self.id_dim, 0.0);
-            eftb_api::one_hot(agent, self.id_dim, &mut out[at..]);
-        }
+        self.input.input(obs, agent, out);
     }
 
     /// The deterministic action vector of raw outputs `z`: `tanh` on the continuous part, the
@@ -133,7 +133,7 @@ impl UnitActor {
         for j in 0..cd {
             out[j] = z[j].tanh();
         }
-        if self.discrete.is_some() {
+        if self.action.discrete.is_some() {
             let hard = &mut out[cd..];
             hard.fill(0.0);
             hard[argmax_masked(&z[cd..], mask)] = 1.0;
@@ -155,7 +155,7 @@ impl UnitActor {
             let e: f32 = StandardNormal.sample(&mut *rng);
             out[j] = (z[j].tanh() + noise * e).clamp(-1.0, 1.0);
         }
-        if self.discrete.is_some() {
+        if self.action.discrete.is_some() {
             // Gumbel-max: the arg-max of the perturbed logits is a sample of softmax(z).
             let hard = &mut out[cd..];
             for (h, &l) in hard.iter_mut().zip(&z[cd..]) {
@@ -169,16 +169,9 @@ impl UnitActor {
 
     /// The environment's action for an action vector `[u, onehot]`.
     pub fn to_action(&self, v: &[f32]) -> Action {
-        let cont = match &self.continuous {
-            Some(b) => (0..b.dim())
-                .map(|i| {
-                    let u = v[i].clamp(-1.0, 1.0);
-                    (b.low[i] + (u + 1.0) * 0.5 * (b.high[i] - b.low[i])).clamp(b.low[i], b.high[i])
-                })
-                .collect(),
-            None => Vec::new(),
-        };
+        let cont = self.action.scale_continuous(v);
         let disc = self
+            .action
             .discrete
             .map(|d| d.value_at(argmax_masked(&v[self.cont_dim()..], None)));
         Action::new(cont, disc)
@@ -190,16 +183,54 @@ impl UnitActor {
 pub struct MaddpgPolicy {
     /// `maddpg` or `iddpg`.
     pub algo: String,
-    pub units: Vec<UnitActor>,
-    /// Each agent's unit (index into `units`).
-    pub unit_of: Vec<usize>,
+    /// The actors and each agent's unit (in JSON `units` and `unit_of`).
+    #[serde(flatten, with = "as_units")]
+    pub units: Teams<UnitActor>,
     /// Exploration noise std on the continuous part.
     pub explore_noise: f32,
 }
 
 impl MaddpgPolicy {
+    /// The actor of agent `agent`'s unit.
     pub fn actor_of(&self, agent: usize) -> &UnitActor {
-        &self.units[self.unit_of[agent]]
+        self.units.actor_of(agent)
+    }
+}
+
+/// MADDPG's checkpoints name a policy's teams `units` and `unit_of` (a unit is a team or, without
+/// parameter sharing, one agent).
+mod as_units {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use super::UnitActor;
+    use crate::team::Teams;
+
+    #[derive(Serialize)]
+    struct Out<'a> {
+        units: &'a [UnitActor],
+        unit_of: &'a [usize],
+    }
+
+    #[derive(Deserialize)]
+    struct In {
+        units: Vec<UnitActor>,
+        unit_of: Vec<usize>,
+    }
+
+    pub fn serialize<S: Serializer>(t: &Teams<UnitActor>, s: S) -> Result<S::Ok, S::Error> {
+        Out {
+            units: &t.teams,
+            unit_of: &t.team_of,
+        }
+        .serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Teams<UnitActor>, D::Error> {
+        let In { units, unit_of } = In::deserialize(d)?;
+        Ok(Teams {
+            teams: units,
+            team_of: unit_of,
+        })
     }
 }
 
@@ -209,11 +240,11 @@ impl Policy for MaddpgPolicy {
     }
 
     fn n_agents(&self) -> usize {
-        self.unit_of.len()
+        self.units.n_agents()
     }
 
     fn obs_dim(&self, agent: usize) -> usize {
-        self.actor_of(agent).obs_dim
+        self.actor_of(agent).input.obs_dim
     }
 
     fn act(

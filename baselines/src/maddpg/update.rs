@@ -15,6 +15,7 @@ use super::{Layout, Maddpg};
 use crate::maddpg::buffer::JointBuffer;
 use crate::maddpg::policy::{gumbel, gumbel_softmax_backward, gumbel_softmax_forward};
 use crate::nn::clip_grad_norm;
+use crate::team::push_id;
 
 /// What one update measured (means over units).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -43,13 +44,7 @@ fn critic_input(
     out: &mut Vec<f32>,
 ) -> usize {
     let start = out.len();
-    let id = |out: &mut Vec<f32>| {
-        if id_dim > 0 {
-            let at = out.len();
-            out.resize(at + id_dim, 0.0);
-            eftb_api::one_hot(i, id_dim, &mut out[at..]);
-        }
-    };
+    let id = |out: &mut Vec<f32>| push_id(i, id_dim, out);
     let own = &joint_act[lay.act_off[i]..lay.act_off[i] + lay.act_dim[i]];
     if centralised {
         out.extend_from_slice(if next {
@@ -86,7 +81,7 @@ impl Maddpg {
             gamma,
             rng,
             work: wk,
-            env_steps,
+            count,
             ..
         } = self;
         let (bs, ta, cent) = (cfg.batch_size, lay.total_act, *centralised);
@@ -98,7 +93,7 @@ impl Maddpg {
                 }
             }
             Some(p) => {
-                p.sample(bs, buf.len(), *env_steps, rng, &mut wk.idx, &mut wk.iw);
+                p.sample(bs, buf.len(), count.env_steps, rng, &mut wk.idx, &mut wk.iw);
                 wk.td_sum.clear();
                 wk.td_sum.resize(bs, 0.0);
                 wk.td_n.clear();
@@ -139,7 +134,7 @@ impl Maddpg {
         let nu = units.len() as f32;
         let mut st = UpdateStats::default();
         for (u, unit) in units.iter_mut().enumerate() {
-            let id_dim = policy.units[u].id_dim;
+            let id_dim = policy.units[u].input.id_dim;
             let na = unit.agents.len();
             let rows = bs * na;
             wk.w.clear();

@@ -7,37 +7,41 @@
 //! edges; the environment receives `clamp(u, -1, 1)` mapped onto the box. The log-probability is
 //! that of the unclamped `u` (as Yu et al.'s MPE runner, which clips in the environment).
 
-use eftb_api::{Action, BoxSpace, DiscreteSpace};
+use eftb_api::Action;
 use rand::{Rng, RngCore};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::nn::Mlp;
 use crate::policy::{Policy, Scratch};
+use crate::team::{ActionLayout, InputLayout, Teams};
 
 const LN_2PI: f32 = 1.837_877_1;
 
 /// One team's actor and its action spaces. Inputs are `[o, id]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PpoActor {
+    /// The actor network, `[o, id] ->` the Gaussian means, then the logits.
     pub actor: Mlp,
     /// Log-std of each continuous dimension (empty without a continuous part).
     pub log_std: Vec<f32>,
-    pub obs_dim: usize,
-    /// One-hot agent-id inputs (the number of agents, or 0).
-    pub id_dim: usize,
-    pub continuous: Option<BoxSpace>,
-    pub discrete: Option<DiscreteSpace>,
+    /// The `[o, id]` input.
+    #[serde(flatten)]
+    pub input: InputLayout,
+    /// The team's action space.
+    #[serde(flatten)]
+    pub action: ActionLayout,
 }
 
 impl PpoActor {
+    /// Continuous action dimensions.
     pub fn cont_dim(&self) -> usize {
-        self.continuous.as_ref().map_or(0, BoxSpace::dim)
+        self.action.cont_dim()
     }
 
     /// Discrete choices (0 without a discrete part).
     pub fn n_choices(&self) -> usize {
-        self.discrete.map_or(0, |d| d.n as usize)
+        self.action.n_choices()
     }
 
     /// Actor outputs: the Gaussian means, then the logits.
@@ -45,37 +49,20 @@ impl PpoActor {
         self.cont_dim() + self.n_choices()
     }
 
+    /// Width of `[o, id]`.
     pub fn input_dim(&self) -> usize {
-        self.obs_dim + self.id_dim
+        self.input.input_dim()
     }
 
     /// Append `[o, id]` to `out`.
     pub fn input(&self, obs: &[f32], agent: usize, out: &mut Vec<f32>) {
-        out.extend_from_slice(obs);
-        if self.id_dim > 0 {
-            let at = out.len();
-            out.resize(at + self.id_dim, 0.0);
-            eftb_api::one_hot(agent, self.id_dim, &mut out[at..]);
-        }
+        self.input.input(obs, agent, out);
     }
 
     /// The environment's action for a Gaussian draw `u` (normalised space) and choice index `k`.
     pub fn to_action(&self, u: &[f32], k: Option<usize>) -> Action {
-        let cont = match &self.continuous {
-            Some(b) => (0..b.dim())
-                .map(|i| {
-                    if b.low[i].is_finite() && b.high[i].is_finite() {
-                        let c = u[i].clamp(-1.0, 1.0);
-                        (b.low[i] + (c + 1.0) * 0.5 * (b.high[i] - b.low[i]))
-                            .clamp(b.low[i], b.high[i])
-                    } else {
-                        u[i]
-                    }
-                })
-                .collect(),
-            None => Vec::new(),
-        };
-        let disc = match (&self.discrete, k) {
+        let cont = self.action.scale_continuous(u);
+        let disc = match (&self.action.discrete, k) {
             (Some(d), Some(k)) => Some(d.value_at(k)),
             _ => None,
         };
@@ -243,14 +230,15 @@ pub fn backprop(
 pub struct MappoPolicy {
     /// `mappo` or `ippo`.
     pub algo: String,
-    pub teams: Vec<PpoActor>,
-    /// Each agent's team (index into `teams`).
-    pub team_of: Vec<usize>,
+    /// The actors and each agent's team.
+    #[serde(flatten)]
+    pub teams: Teams<PpoActor>,
 }
 
 impl MappoPolicy {
+    /// The actor of agent `agent`'s team.
     pub fn actor_of(&self, agent: usize) -> &PpoActor {
-        &self.teams[self.team_of[agent]]
+        self.teams.actor_of(agent)
     }
 }
 
@@ -260,11 +248,11 @@ impl Policy for MappoPolicy {
     }
 
     fn n_agents(&self) -> usize {
-        self.team_of.len()
+        self.teams.n_agents()
     }
 
     fn obs_dim(&self, agent: usize) -> usize {
-        self.actor_of(agent).obs_dim
+        self.actor_of(agent).input.obs_dim
     }
 
     /// Without `explore`: the Gaussian's mean and the arg-max choice; with it, a draw.

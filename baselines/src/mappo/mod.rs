@@ -46,12 +46,13 @@ use serde_json::Value;
 
 use crate::adam::Adam;
 use crate::learner::{
-    team_layout, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext,
+    team_layout, AlgoEntry, Counters, EpisodeRecord, Learner, LearnerError, LearnerSetup, Supports,
+    TrainContext,
 };
 use crate::nn::{Activation, Mlp, MlpCache};
 use crate::policy::Policy;
-use crate::registry::{AlgoEntry, Supports};
 use crate::runner::{run_episode, Characters, EpisodeOutcome};
+use crate::team::{ActionLayout, InputLayout, Teams};
 use update::{update_team, TeamOpt};
 
 /// One batch of episodes: each episode's outcome and every agent's trajectory.
@@ -68,12 +69,10 @@ pub struct Mappo {
     pub characters: Characters,
     envs: Vec<Box<dyn Env>>,
     rng: ChaCha8Rng,
-    episodes: usize,
+    count: Counters,
     /// At most this many episodes in the next batch (the rest of the budget;
     /// [`Learner::limit_next_iteration`]).
     batch_limit: usize,
-    env_steps: usize,
-    updates: usize,
 }
 
 const EXTRA: [&str; 6] = [
@@ -98,7 +97,6 @@ impl Mappo {
         config.validate(algo)?;
         let layout = team_layout(spec, algo)?;
         let id_dim = if config.agent_id { spec.n_agents() } else { 0 };
-        let mut team_of = vec![0; spec.n_agents()];
         let (mut actors, mut teams, mut members) = (Vec::new(), Vec::new(), Vec::new());
         for (t, (_, agents)) in layout.iter().enumerate() {
             let a = &spec.agents[agents[0]];
@@ -148,24 +146,21 @@ impl Mappo {
                 cache_a: MlpCache::default(),
                 cache_c: MlpCache::default(),
             });
-            for &i in agents {
-                team_of[i] = t;
-            }
             members.push(agents.clone());
             actors.push(PpoActor {
                 actor,
                 log_std: vec![config.log_std_init; cd],
-                obs_dim,
-                id_dim,
-                continuous,
-                discrete,
+                input: InputLayout { obs_dim, id_dim },
+                action: ActionLayout {
+                    continuous,
+                    discrete,
+                },
             });
         }
         Ok(Self {
             policy: MappoPolicy {
                 algo: algo.into(),
-                teams: actors,
-                team_of,
+                teams: Teams::new(actors, &members, spec.n_agents()),
             },
             teams,
             members,
@@ -173,10 +168,8 @@ impl Mappo {
             characters,
             envs: Vec::new(),
             rng: ChaCha8Rng::seed_from_u64(crate::seed_for(seed, 0x99)),
-            episodes: 0,
+            count: Counters::default(),
             batch_limit: usize::MAX,
-            env_steps: 0,
-            updates: 0,
             config,
         })
     }
@@ -186,14 +179,14 @@ impl Mappo {
         &self.teams[t].critic
     }
 
-    /// Collect `n_envs` episodes in parallel, starting at episode `self.episodes` (which it
+    /// Collect `n_envs` episodes in parallel, starting at episode `self.count.episodes` (which it
     /// does not advance: [`Learner::train_iteration`] does).
     pub fn collect(&mut self, env: &dyn Env, ctx: &TrainContext) -> Result<Rollouts, EnvError> {
         if self.envs.len() != self.config.n_envs {
             self.envs = (0..self.config.n_envs).map(|_| env.fork()).collect();
         }
         let (policy, members, centralised) = (&self.policy, &self.members, self.centralised);
-        let first = self.episodes as u64;
+        let first = self.count.episodes as u64;
         let batch = self.config.n_envs.min(self.batch_limit);
         self.envs[..batch]
             .par_iter_mut()
@@ -282,17 +275,17 @@ impl Mappo {
                 &self.config,
                 &mut self.rng,
                 split,
-                self.updates,
+                self.count.updates,
                 self.config.fault_nan_at_update,
             )
             .map_err(|f| LearnerError::NonFinite {
                 algo: self.policy.algo.clone(),
                 what: format!("{} of team {t}", f.what),
                 value: f.value,
-                episode: self.episodes.saturating_sub(1),
-                env_step: self.env_steps,
+                episode: self.count.episodes.saturating_sub(1),
+                env_step: self.count.env_steps,
             })?;
-            self.updates += stats.n;
+            self.count.updates += stats.n;
             for (a, b) in [
                 (&mut total.actor_loss, stats.actor_loss),
                 (&mut total.critic_loss, stats.critic_loss),
@@ -331,13 +324,13 @@ impl Learner for Mappo {
         let rollouts = self.collect(&*env, ctx)?;
         let mut records = Vec::with_capacity(rollouts.len());
         for (out, _) in &rollouts {
-            self.env_steps += out.steps;
+            self.count.env_steps += out.steps;
             records.push(EpisodeRecord::from_outcome(
-                self.episodes,
-                self.env_steps,
+                self.count.episodes,
+                self.count.env_steps,
                 out,
             ));
-            self.episodes += 1;
+            self.count.episodes += 1;
         }
         let total = self.update(&rollouts)?;
         let mean = |s: f64| (total.n > 0).then(|| (s / total.n as f64) as f32);
@@ -383,16 +376,8 @@ impl Learner for Mappo {
         serde_json::json!({ "critics": critics, "value_norm": norms })
     }
 
-    fn episodes(&self) -> usize {
-        self.episodes
-    }
-
-    fn env_steps(&self) -> usize {
-        self.env_steps
-    }
-
-    fn updates(&self) -> usize {
-        self.updates
+    fn counters(&self) -> Counters {
+        self.count
     }
 }
 
@@ -429,26 +414,22 @@ fn new_learner(
 fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
     let p: MappoPolicy = serde_json::from_value(v.clone())
         .map_err(|e| LearnerError::Checkpoint(format!("MAPPO policy: {e}")))?;
-    for (t, a) in p.teams.iter().enumerate() {
-        crate::learner::check_network(
-            &format!("actor of team {t}"),
-            &a.actor,
-            a.input_dim(),
-            a.out_dim(),
-        )?;
-        if a.log_std.len() != a.cont_dim() || a.log_std.iter().any(|v| !v.is_finite()) {
-            return Err(LearnerError::Checkpoint(format!(
-                "actor of team {t}: log_std needs {} finite values, found {:?}",
-                a.cont_dim(),
-                a.log_std
-            )));
-        }
-    }
-    if p.team_of.iter().any(|&t| t >= p.teams.len()) {
-        return Err(LearnerError::Checkpoint(
-            "MAPPO policy: an agent's team is out of range".into(),
-        ));
-    }
+    p.teams.check(
+        "MAPPO policy: ",
+        "actor",
+        "team",
+        |a| (&a.actor, a.input_dim(), a.out_dim()),
+        |t, a| {
+            if a.log_std.len() != a.cont_dim() || a.log_std.iter().any(|v| !v.is_finite()) {
+                return Err(LearnerError::Checkpoint(format!(
+                    "actor of team {t}: log_std needs {} finite values, found {:?}",
+                    a.cont_dim(),
+                    a.log_std
+                )));
+            }
+            Ok(())
+        },
+    )?;
     Ok(Box::new(p))
 }
 
@@ -466,6 +447,7 @@ pub fn entry_mappo() -> AlgoEntry {
         check_config: |v| check_config(v, true),
         new: |s, setup| new_learner(s, setup, true),
         load_policy,
+        upgrade_v1: None,
     }
 }
 
@@ -483,5 +465,6 @@ pub fn entry_ippo() -> AlgoEntry {
         check_config: |v| check_config(v, false),
         new: |s, setup| new_learner(s, setup, false),
         load_policy,
+        upgrade_v1: None,
     }
 }

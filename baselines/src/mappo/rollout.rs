@@ -68,7 +68,7 @@ impl<'a> Collector<'a> {
         rng: ChaCha8Rng,
     ) -> Self {
         Self {
-            traj: vec![AgentTraj::default(); policy.team_of.len()],
+            traj: vec![AgentTraj::default(); policy.teams.n_agents()],
             policy,
             centralised,
             rng,
@@ -81,13 +81,9 @@ impl<'a> Collector<'a> {
     }
 
     fn critic_input(&self, i: usize, obs: &[f32], state: &[f32], out: &mut Vec<f32>) {
-        out.extend_from_slice(if self.centralised { state } else { obs });
-        let a = self.policy.actor_of(i);
-        if a.id_dim > 0 {
-            let at = out.len();
-            out.resize(at + a.id_dim, 0.0);
-            eftb_api::one_hot(i, a.id_dim, &mut out[at..]);
-        }
+        // `[s, id]` or `[o, id]`: the actor's id inputs after the critic's own.
+        let x = if self.centralised { state } else { obs };
+        self.policy.actor_of(i).input.input(x, i, out);
     }
 }
 

@@ -43,13 +43,14 @@ use serde_json::Value;
 
 use crate::adam::Adam;
 use crate::learner::{
-    team_layout, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext,
+    team_layout, AlgoEntry, Counters, EpisodeRecord, Learner, LearnerError, LearnerSetup,
+    NewLearner, Supports, TrainContext,
 };
 use crate::nn::{Activation, Mlp, MlpCache};
 use crate::per::ReplayKind;
 use crate::policy::Policy;
-use crate::registry::{AlgoEntry, Supports};
 use crate::runner::{run_episode, Characters, EpisodeAgent, StepView, TransitionView};
+use crate::team::{ActionLayout, InputLayout, Teams};
 
 /// Buffers of one update (reused).
 #[derive(Default)]
@@ -116,9 +117,7 @@ pub struct Qmix {
     pub characters: Characters,
     gamma: f32,
     rng: ChaCha8Rng,
-    updates: usize,
-    env_steps: usize,
-    episodes: usize,
+    count: Counters,
     /// Each agent's action index of the current step.
     chosen: Vec<usize>,
     mask: Vec<bool>,
@@ -158,7 +157,6 @@ impl Qmix {
         } else {
             0
         };
-        let mut team_of = vec![0; spec.n_agents()];
         let mut qs = Vec::new();
         let mut teams = Vec::new();
         let mut buffer_bytes = 0usize;
@@ -183,9 +181,11 @@ impl Qmix {
                 0
             };
             let grid = ActionGrid {
-                continuous,
+                action: ActionLayout {
+                    continuous,
+                    discrete: a.action.discrete,
+                },
                 levels,
-                discrete: a.action.discrete,
             };
             let n_actions = grid.n_actions();
             if n_actions > config.max_actions {
@@ -197,13 +197,15 @@ impl Qmix {
                         config.max_actions,
                         a.name,
                         levels,
-                        grid.continuous.as_ref().map_or(0, |b| b.dim()),
+                        grid.action.cont_dim(),
                         grid.n_disc()
                     ),
                     value: levels.to_string(),
                 });
             }
-            if n_actions == 0 || (grid.continuous.is_none() && grid.discrete.is_none()) {
+            if n_actions == 0
+                || (grid.action.continuous.is_none() && grid.action.discrete.is_none())
+            {
                 return Err(LearnerError::Unsupported {
                     algo: algo.into(),
                     env: spec.id.clone(),
@@ -261,13 +263,9 @@ impl Qmix {
                 scratch: UpdateScratch::default(),
                 act_cache: MlpCache::default(),
             });
-            for &i in members {
-                team_of[i] = t;
-            }
             qs.push(TeamQ {
                 net,
-                obs_dim,
-                id_dim,
+                input: InputLayout { obs_dim, id_dim },
                 grid,
             });
         }
@@ -280,17 +278,14 @@ impl Qmix {
         Ok(Self {
             policy: QmixPolicy {
                 algo: algo.into(),
-                teams: qs,
-                team_of,
+                teams: Teams::new(qs, layout.iter().map(|(_, m)| m), spec.n_agents()),
                 epsilon: config.epsilon_finish,
             },
             teams,
             characters,
             gamma: config.gamma.unwrap_or(spec.gamma),
             rng: ChaCha8Rng::seed_from_u64(seed),
-            updates: 0,
-            env_steps: 0,
-            episodes: 0,
+            count: Counters::default(),
             chosen: vec![0; spec.n_agents()],
             mask: Vec::new(),
             x: Vec::new(),
@@ -301,7 +296,7 @@ impl Qmix {
 
     /// Epsilon now (after the frames taken so far).
     pub fn epsilon(&self) -> f32 {
-        self.config.epsilon(self.env_steps)
+        self.config.epsilon(self.count.env_steps)
     }
 
     /// Team `t`'s mixer.
@@ -328,12 +323,12 @@ impl Qmix {
                 &mut self.policy.teams[t],
                 &self.config,
                 self.gamma,
-                self.updates + 1,
-                self.env_steps,
+                self.count.updates + 1,
+                self.count.env_steps,
                 &mut self.rng,
             );
             if let Some(s) = stats {
-                self.updates += 1;
+                self.count.updates += 1;
                 out.push(s);
             }
         }
@@ -361,11 +356,11 @@ impl Qmix {
         let out = run_episode(env, seed, max_steps, &chars, self)?;
         // An episode cut short by the agent's own stop would still be in `current`.
         self.finish_episode();
-        let ep = self.episodes;
-        self.episodes += 1;
+        let ep = self.count.episodes;
+        self.count.episodes += 1;
         let s = &self.sums;
         let mean = |v: f64| (s.n > 0).then(|| (v / s.n as f64) as f32);
-        let mut rec = EpisodeRecord::from_outcome(ep, self.env_steps, &out);
+        let mut rec = EpisodeRecord::from_outcome(ep, self.count.env_steps, &out);
         rec.critic_loss = mean(s.loss);
         rec.updates = s.n;
         rec.extra = vec![
@@ -395,7 +390,7 @@ impl EpisodeAgent for Qmix {
     /// Epsilon-greedy over the allowed actions: each team's network on all its active agents
     /// in one batch, then per agent (in agent order) one uniform draw against epsilon.
     fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
-        let eps = self.config.epsilon(self.env_steps);
+        let eps = self.config.epsilon(self.count.env_steps);
         for (t, team) in self.teams.iter_mut().enumerate() {
             let q = &self.policy.teams[t];
             let na = q.grid.n_actions();
@@ -411,7 +406,7 @@ impl EpisodeAgent for Qmix {
                     continue;
                 }
                 self.mask.clear();
-                if let Some(d) = q.grid.discrete {
+                if let Some(d) = q.grid.action.discrete {
                     self.mask.resize(d.n as usize, true);
                     view.env.action_mask(i, &mut self.mask);
                 }
@@ -428,7 +423,7 @@ impl EpisodeAgent for Qmix {
     }
 
     fn transition(&mut self, view: &TransitionView) -> Result<(), EnvError> {
-        self.env_steps += 1;
+        self.count.env_steps += 1;
         for (t, team) in self.teams.iter_mut().enumerate() {
             let q = &self.policy.teams[t];
             let ep = &mut team.current;
@@ -444,7 +439,7 @@ impl EpisodeAgent for Qmix {
                 ep.rewards.push(view.rewards[i]);
                 ep.active.push(view.active[i]);
                 ep.boot.push(view.active[i] && !view.terminated(i));
-                if let Some(d) = q.grid.discrete {
+                if let Some(d) = q.grid.action.discrete {
                     let at = ep.next_mask.len();
                     ep.next_mask.resize(at + d.n as usize, true);
                     view.env.action_mask(i, &mut ep.next_mask[at..]);
@@ -457,7 +452,7 @@ impl EpisodeAgent for Qmix {
             self.finish_episode();
         }
         let every = self.config.update_interval;
-        if (every > 0 && self.env_steps % every == 0) || (every == 0 && view.last) {
+        if (every > 0 && self.count.env_steps % every == 0) || (every == 0 && view.last) {
             self.update_all();
         }
         Ok(())
@@ -478,7 +473,7 @@ impl Learner for Qmix {
         env: &mut dyn Env,
         ctx: &TrainContext,
     ) -> Result<Vec<EpisodeRecord>, LearnerError> {
-        let seed = eftb_api::seed::derive(ctx.seed, self.episodes as u64);
+        let seed = eftb_api::seed::derive(ctx.seed, self.count.episodes as u64);
         Ok(vec![self.train_episode(env, seed, ctx.max_steps)?])
     }
 
@@ -491,16 +486,8 @@ impl Learner for Qmix {
         serde_json::json!({ "mixers": mixers })
     }
 
-    fn episodes(&self) -> usize {
-        self.episodes
-    }
-
-    fn env_steps(&self) -> usize {
-        self.env_steps
-    }
-
-    fn updates(&self) -> usize {
-        self.updates
+    fn counters(&self) -> Counters {
+        self.count
     }
 }
 
@@ -539,7 +526,7 @@ fn entry(
     summary: &'static str,
     default_config: fn() -> Value,
     check: fn(&Value) -> Result<Value, LearnerError>,
-    new: crate::registry::NewLearner,
+    new: NewLearner,
 ) -> AlgoEntry {
     AlgoEntry {
         name: mixer.algo(),
@@ -553,6 +540,7 @@ fn entry(
         check_config: check,
         new,
         load_policy,
+        upgrade_v1: None,
     }
 }
 

@@ -2,12 +2,14 @@
 //! of joint actions ([`ActionGrid`]: the discrete choices times a quantisation grid on the
 //! continuous part), epsilon-greedy when exploring.
 
-use eftb_api::{Action, BoxSpace, DiscreteSpace};
+use eftb_api::Action;
 use rand::{Rng, RngCore};
 use serde::{Deserialize, Serialize};
 
+use crate::learner::LearnerError;
 use crate::nn::Mlp;
 use crate::policy::{Policy, Scratch};
+use crate::team::{ActionLayout, InputLayout, Teams};
 
 /// The finite action set of one agent: `levels` evenly spaced values per continuous dimension
 /// (both bounds included; one level is the box's centre) times the discrete choices. Action
@@ -15,19 +17,22 @@ use crate::policy::{Policy, Scratch};
 /// `start + k`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ActionGrid {
-    pub continuous: Option<BoxSpace>,
+    /// The agent's action space.
+    #[serde(flatten)]
+    pub action: ActionLayout,
     /// Levels per continuous dimension (0 when there is no continuous part).
     pub levels: usize,
-    pub discrete: Option<DiscreteSpace>,
 }
 
 impl ActionGrid {
+    /// Discrete choices (1 without a discrete part: the one "no choice").
     pub fn n_disc(&self) -> usize {
-        self.discrete.map_or(1, |d| d.n as usize)
+        self.action.discrete.map_or(1, |d| d.n as usize)
     }
 
+    /// Grid points of the continuous part (1 without one).
     pub fn n_grid(&self) -> usize {
-        match &self.continuous {
+        match &self.action.continuous {
             Some(b) => self.levels.saturating_pow(b.dim() as u32),
             None => 1,
         }
@@ -47,7 +52,7 @@ impl ActionGrid {
     pub fn action(&self, a: usize) -> Action {
         let nd = self.n_disc();
         let (mut g, k) = (a / nd, a % nd);
-        let cont = match &self.continuous {
+        let cont = match &self.action.continuous {
             Some(b) => (0..b.dim())
                 .map(|j| {
                     let l = g % self.levels;
@@ -61,7 +66,7 @@ impl ActionGrid {
                 .collect(),
             None => Vec::new(),
         };
-        Action::new(cont, self.discrete.map(|d| d.start + k as i32))
+        Action::new(cont, self.action.discrete.map(|d| d.start + k as i32))
     }
 }
 
@@ -102,26 +107,24 @@ pub fn random_action(grid: &ActionGrid, mask: &[bool], rng: &mut dyn RngCore) ->
 /// One team's Q network `Q(o, id) -> R^{n_actions}` and its action grid.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TeamQ {
+    /// The Q network, `[o, id] ->` one value per action of the grid.
     pub net: Mlp,
-    pub obs_dim: usize,
-    /// One-hot agent-id inputs (the number of agents, or 0).
-    pub id_dim: usize,
+    /// The `[o, id]` input.
+    #[serde(flatten)]
+    pub input: InputLayout,
+    /// The finite action set the network scores.
     pub grid: ActionGrid,
 }
 
 impl TeamQ {
+    /// Width of `[o, id]`.
     pub fn input_dim(&self) -> usize {
-        self.obs_dim + self.id_dim
+        self.input.input_dim()
     }
 
     /// Append the network input `[o, one_hot(agent)]` to `out`.
     pub fn input(&self, obs: &[f32], agent: usize, out: &mut Vec<f32>) {
-        out.extend_from_slice(obs);
-        if self.id_dim > 0 {
-            let at = out.len();
-            out.resize(at + self.id_dim, 0.0);
-            eftb_api::one_hot(agent, self.id_dim, &mut out[at..]);
-        }
+        self.input.input(obs, agent, out);
     }
 }
 
@@ -130,40 +133,37 @@ impl TeamQ {
 pub struct QmixPolicy {
     /// `qmix`, `vdn` or `iql`.
     pub algo: String,
-    pub teams: Vec<TeamQ>,
-    /// Each agent's team (index into `teams`).
-    pub team_of: Vec<usize>,
+    /// The Q networks and each agent's team.
+    #[serde(flatten)]
+    pub teams: Teams<TeamQ>,
     /// Epsilon of [`Policy::act`] with exploration.
     pub epsilon: f32,
 }
 
 impl QmixPolicy {
+    /// The Q network of agent `agent`'s team.
     pub fn team_q(&self, agent: usize) -> &TeamQ {
-        &self.teams[self.team_of[agent]]
+        self.teams.actor_of(agent)
     }
 
     /// Check shapes after loading.
     pub fn validate(&self) -> Result<(), String> {
-        for (t, q) in self.teams.iter().enumerate() {
-            q.net
-                .validate()
-                .map_err(|e| format!("Q network of team {t}: {e}"))?;
-            let n = q.grid.n_actions();
-            if q.net.input_dim() != q.input_dim() || q.net.output_dim() != n {
-                return Err(format!(
-                    "Q network of team {t} is {} -> {} but the policy needs {} -> {n}",
-                    q.net.input_dim(),
-                    q.net.output_dim(),
-                    q.input_dim()
-                ));
-            }
-            if q.grid.continuous.is_some() && q.grid.levels == 0 {
-                return Err(format!("team {t}: a grid with zero levels"));
-            }
-        }
-        if self.team_of.iter().any(|&t| t >= self.teams.len()) {
-            return Err("an agent's team is out of range".into());
-        }
+        self.teams
+            .check(
+                "",
+                "Q network",
+                "team",
+                |q| (&q.net, q.input_dim(), q.grid.n_actions()),
+                |t, q| {
+                    if q.grid.action.continuous.is_some() && q.grid.levels == 0 {
+                        return Err(LearnerError::Checkpoint(format!(
+                            "team {t}: a grid with zero levels"
+                        )));
+                    }
+                    Ok(())
+                },
+            )
+            .map_err(|e| e.to_string())?;
         if !(0.0..=1.0).contains(&self.epsilon) {
             return Err(format!("epsilon {} outside [0, 1]", self.epsilon));
         }
@@ -177,11 +177,11 @@ impl Policy for QmixPolicy {
     }
 
     fn n_agents(&self) -> usize {
-        self.team_of.len()
+        self.teams.n_agents()
     }
 
     fn obs_dim(&self, agent: usize) -> usize {
-        self.team_q(agent).obs_dim
+        self.team_q(agent).input.obs_dim
     }
 
     /// The arg-max action over all actions (see [`Policy::act_masked`] for masked choices), or

@@ -51,7 +51,7 @@ pub(super) fn update(
             .sample(config.batch_unit, config.batch_size, rng, &mut s.idx);
     }
     let m = team.agents.len();
-    let (od, na) = (qnet.obs_dim, qnet.grid.n_actions());
+    let (od, na) = (qnet.input.obs_dim, qnet.grid.n_actions());
     let nd = qnet.grid.n_disc();
     let sd = team.mixer.state_dim();
     let bs = s.idx.len();

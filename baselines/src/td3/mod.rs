@@ -20,13 +20,16 @@
 //! stored before it. The order is fixed by this definition, not by the threads: one thread
 //! runs the same sequence and gets the same bits.
 //!
-//! Registered twice: `eft` (character input) and `td3` (none). `update.rs` holds the update math.
+//! Registered twice: `eft` (character input) and `td3` (none), by `entry.rs` (which also reads
+//! version-1 checkpoints). `update.rs` holds the update math.
 
 mod config;
+mod entry;
 mod policy;
 mod update;
 
 pub use config::Td3Config;
+pub use entry::{entry_eft, entry_td3, upgrade_v1};
 pub use policy::{
     post_process, post_process_w, proto_bin_centre, ActorLikelihood, Exploration, Td3Policy,
     TeamActor,
@@ -40,16 +43,14 @@ use serde_json::Value;
 
 use crate::adam::Adam;
 use crate::character::CharacterSpace;
-use crate::learner::{
-    team_layout, EpisodeRecord, Learner, LearnerError, LearnerSetup, TrainContext,
-};
+use crate::learner::{team_layout, Counters, EpisodeRecord, Learner, LearnerError, TrainContext};
 use crate::nn::{Activation, Mlp, MlpCache};
 use crate::per::{Prioritized, ReplayKind};
 use crate::policy::Policy;
-use crate::registry::{AlgoEntry, Supports};
 use crate::replay::{Batch, ReplayBuffer};
 use crate::runner::{run_episode, Characters, EpisodeAgent, StepView, TransitionView};
 use crate::state::{StateError, StateReader, StateWriter};
+use crate::team::{ActionLayout, InputLayout, Teams};
 
 /// One team's critics, targets, optimisers, replay buffer and scratch.
 struct Team {
@@ -86,9 +87,7 @@ pub struct Td3 {
     pub space: Option<CharacterSpace>,
     gamma: f32,
     rng: ChaCha8Rng,
-    updates: usize,
-    env_steps: usize,
-    episodes: usize,
+    count: Counters,
     // per-episode scratch for the rollout
     raws: Vec<f32>,
     x: Vec<f32>,
@@ -170,7 +169,6 @@ impl Td3 {
             config.buffer_size,
             per_transition,
         )?;
-        let mut team_of = vec![0; spec.n_agents()];
         let mut actors = Vec::new();
         let mut teams = Vec::new();
         for (t, (_, members)) in layout.iter().enumerate() {
@@ -236,24 +234,21 @@ impl Td3 {
                 dbuf: [Vec::new(), Vec::new()],
                 work: update::Work::default(),
             });
-            for &i in members {
-                team_of[i] = t;
-            }
             actors.push(TeamActor {
                 actor,
-                obs_dim,
+                input: InputLayout { obs_dim, id_dim },
                 char_dim,
-                id_dim,
-                continuous,
-                discrete,
+                action: ActionLayout {
+                    continuous,
+                    discrete,
+                },
             });
         }
         let gamma = config.gamma.unwrap_or(spec.gamma);
         Ok(Self {
             policy: Td3Policy {
                 algo: algo.into(),
-                teams: actors,
-                team_of,
+                teams: Teams::new(actors, layout.iter().map(|(_, m)| m), spec.n_agents()),
                 exploration: Exploration {
                     continuous: config.explore_noise,
                     proto: config.proto_noise,
@@ -264,27 +259,13 @@ impl Td3 {
             space,
             gamma,
             rng: ChaCha8Rng::seed_from_u64(seed),
-            updates: 0,
-            env_steps: 0,
-            episodes: 0,
+            count: Counters::default(),
             raws: Vec::new(),
             x: Vec::new(),
             losses: LossSums::default(),
             pending: Vec::new(),
             config,
         })
-    }
-
-    pub fn updates(&self) -> usize {
-        self.updates
-    }
-
-    pub fn env_steps(&self) -> usize {
-        self.env_steps
-    }
-
-    pub fn episodes(&self) -> usize {
-        self.episodes
     }
 
     /// The twin critics of team `t` (for inspection and checkpoints).
@@ -326,11 +307,11 @@ impl Td3 {
             &self.config,
             self.space.as_ref(),
             self.gamma,
-            self.updates + 1,
-            self.env_steps,
+            self.count.updates + 1,
+            self.count.env_steps,
             &mut self.rng,
         );
-        self.updates += 1;
+        self.count.updates += 1;
         (c, a)
     }
 
@@ -366,11 +347,11 @@ impl Td3 {
         let chars = self.characters.draw(env.spec(), &mut self.rng);
         self.losses = LossSums::default();
         let out = run_episode(env, seed, max_steps, &chars, self)?;
-        let ep = self.episodes;
-        self.episodes += 1;
+        let ep = self.count.episodes;
+        self.count.episodes += 1;
         let l = &self.losses;
         let mean = |s: f64, n: usize| (n > 0).then(|| (s / n as f64) as f32);
-        let mut rec = EpisodeRecord::from_outcome(ep, self.env_steps, &out);
+        let mut rec = EpisodeRecord::from_outcome(ep, self.count.env_steps, &out);
         rec.critic_loss = mean(l.critic, l.critic_n);
         rec.actor_loss = mean(l.actor, l.actor_n);
         rec.updates = l.updates;
@@ -413,7 +394,7 @@ impl EpisodeAgent for Td3 {
         }
         // Exploration, in agent order: uniform actions while a team fills its buffer, then
         // Gaussian noise on the actor's output (its std times the decay schedule's scale).
-        let scale = self.config.explore_scale(self.env_steps);
+        let scale = self.config.explore_scale(self.count.env_steps);
         for i in 0..n {
             let actor = self.policy.actor_of(i);
             let (ad, cd) = (actor.act_dim(), actor.cont_dim());
@@ -426,7 +407,7 @@ impl EpisodeAgent for Td3 {
             }
             for (j, v) in raw.iter_mut().enumerate() {
                 if j >= cd && self.config.proto_epsilon_greedy {
-                    if let Some(d) = actor.discrete.as_ref() {
+                    if let Some(d) = actor.action.discrete.as_ref() {
                         if self.rng.gen::<f32>() < scale {
                             let k = self.rng.gen_range(0..d.n) as i32;
                             *v = proto_bin_centre(d.start + k, d);
@@ -454,7 +435,7 @@ impl EpisodeAgent for Td3 {
     }
 
     fn transition(&mut self, view: &TransitionView) -> Result<(), EnvError> {
-        self.env_steps += 1;
+        self.count.env_steps += 1;
         let mut at = 0;
         let mut row = Vec::new();
         let mut next_row = Vec::new();
@@ -462,8 +443,8 @@ impl EpisodeAgent for Td3 {
             let actor = self.policy.actor_of(i);
             let ad = actor.act_dim();
             if view.active[i] {
-                let team = &mut self.teams[self.policy.team_of[i]];
-                let (obs, next): (&[f32], &[f32]) = if actor.id_dim > 0 {
+                let team = &mut self.teams[self.policy.teams.team_of[i]];
+                let (obs, next): (&[f32], &[f32]) = if actor.input.id_dim > 0 {
                     row.clear();
                     next_row.clear();
                     actor.input(&view.obs[i], &[], i, &mut row);
@@ -525,7 +506,7 @@ impl Learner for Td3 {
         env: &mut dyn Env,
         ctx: &TrainContext,
     ) -> Result<Vec<EpisodeRecord>, LearnerError> {
-        let seed = eftb_api::seed::derive(ctx.seed, self.episodes as u64);
+        let seed = eftb_api::seed::derive(ctx.seed, self.count.episodes as u64);
         Ok(vec![self.train_episode(env, seed, ctx.max_steps)?])
     }
 
@@ -543,9 +524,9 @@ impl Learner for Td3 {
     }
 
     fn save_state(&self, w: &mut StateWriter) -> std::io::Result<()> {
-        w.usize(self.episodes)?;
-        w.usize(self.env_steps)?;
-        w.usize(self.updates)?;
+        w.usize(self.count.episodes)?;
+        w.usize(self.count.env_steps)?;
+        w.usize(self.count.updates)?;
         w.rng(&self.rng)?;
         w.usize(self.teams.len())?;
         for (t, team) in self.teams.iter().enumerate() {
@@ -568,9 +549,9 @@ impl Learner for Td3 {
     }
 
     fn load_state(&mut self, r: &mut StateReader) -> Result<(), StateError> {
-        self.episodes = r.usize("episodes")?;
-        self.env_steps = r.usize("env_steps")?;
-        self.updates = r.usize("updates")?;
+        self.count.episodes = r.usize("episodes")?;
+        self.count.env_steps = r.usize("env_steps")?;
+        self.count.updates = r.usize("updates")?;
         self.rng = r.rng("random stream")?;
         r.expect_usize("teams", self.teams.len())?;
         for (t, team) in self.teams.iter_mut().enumerate() {
@@ -596,16 +577,8 @@ impl Learner for Td3 {
         Ok(())
     }
 
-    fn episodes(&self) -> usize {
-        self.episodes
-    }
-
-    fn env_steps(&self) -> usize {
-        self.env_steps
-    }
-
-    fn updates(&self) -> usize {
-        self.updates
+    fn counters(&self) -> Counters {
+        self.count
     }
 }
 
@@ -620,102 +593,4 @@ pub fn evaluate_policy(
 ) -> Result<Vec<f32>, EnvError> {
     let mut agent = crate::runner::PolicyAgent::new(policy);
     Ok(run_episode(env, seed, max_steps, characters, &mut agent)?.returns)
-}
-
-fn check_config(v: &Value, character_input: bool) -> Result<Value, LearnerError> {
-    let algo = if character_input { "eft" } else { "td3" };
-    let mut c: Td3Config = crate::config::parse(algo, v)?;
-    c.character_input = character_input;
-    c.validate().map_err(|e| match e {
-        LearnerError::Config {
-            field,
-            allowed,
-            value,
-            ..
-        } => LearnerError::Config {
-            algo: algo.into(),
-            field,
-            allowed,
-            value,
-        },
-        other => other,
-    })?;
-    Ok(crate::config::to_value(&c))
-}
-
-fn new_learner(
-    spec: &EnvSpec,
-    setup: &LearnerSetup,
-    character_input: bool,
-) -> Result<Box<dyn Learner>, LearnerError> {
-    let algo = if character_input { "eft" } else { "td3" };
-    let mut config: Td3Config = crate::config::parse(algo, &setup.config)?;
-    config.character_input = character_input;
-    Ok(Box::new(Td3::build(
-        spec,
-        setup.characters.clone(),
-        setup.space.clone(),
-        config,
-        setup.seed,
-    )?))
-}
-
-fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
-    let p: Td3Policy = serde_json::from_value(v.clone())
-        .map_err(|e| LearnerError::Checkpoint(format!("TD3 policy: {e}")))?;
-    for (t, a) in p.teams.iter().enumerate() {
-        crate::learner::check_network(
-            &format!("actor of team {t}"),
-            &a.actor,
-            a.input_dim(),
-            a.act_dim(),
-        )?;
-    }
-    if p.team_of.iter().any(|&t| t >= p.teams.len()) {
-        return Err(LearnerError::Checkpoint(
-            "TD3 policy: an agent's team is out of range".into(),
-        ));
-    }
-    Ok(Box::new(p))
-}
-
-fn default_config(character_input: bool) -> Value {
-    crate::config::to_value(&Td3Config {
-        character_input,
-        ..Td3Config::default()
-    })
-}
-
-/// `eft`: the multi-character TD3 policy (the character is an input).
-pub fn entry_eft() -> AlgoEntry {
-    AlgoEntry {
-        name: "eft",
-        summary: "multi-character TD3 (Algorithm 1): the character is a policy input; infer/eval think ahead with it",
-        supports: Supports::ALL,
-        character_conditioned: true,
-        family: "off-policy",
-        centralised: false,
-        default_config: || default_config(true),
-        config_help: config::help,
-        check_config: |v| check_config(v, true),
-        new: |s, setup| new_learner(s, setup, true),
-        load_policy,
-    }
-}
-
-/// `td3`: plain TD3, the paper's "without EFT" learner.
-pub fn entry_td3() -> AlgoEntry {
-    AlgoEntry {
-        name: "td3",
-        summary: "plain TD3 (the paper's \"without EFT\" learner): no character input",
-        supports: Supports::ALL,
-        character_conditioned: false,
-        family: "off-policy",
-        centralised: false,
-        default_config: || default_config(false),
-        config_help: config::help,
-        check_config: |v| check_config(v, false),
-        new: |s, setup| new_learner(s, setup, false),
-        load_policy,
-    }
 }

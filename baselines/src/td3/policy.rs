@@ -1,7 +1,7 @@
 //! The TD3 policy `pi(a | o; c)`: one deterministic actor per team, the post-processor `g` for
 //! the discrete part, and the character likelihood that inference ascends (Algorithm 2).
 
-use eftb_api::{Action, BoxSpace, DiscreteSpace};
+use eftb_api::{Action, DiscreteSpace};
 use rand::RngCore;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
@@ -10,6 +10,7 @@ use crate::discrete_score::DiscreteScore;
 use crate::nn::{Mlp, MlpCache};
 use crate::nn_jacobian::JacobianCache;
 use crate::policy::{CharacterModel, Likelihood, Policy, Scratch, Trajectory};
+use crate::team::{ActionLayout, InputLayout, Teams};
 
 /// The paper's post-processor `g(x, W) = clamp(floor((2W+1)/(2W) (x + W/(2W+1))), -W, W)` for a
 /// proto-action `x in [-W, W]` (Appendix D, with the implied lower clamp). `W = 0` maps to 0.
@@ -39,44 +40,42 @@ pub fn proto_bin_centre(v: i32, d: &DiscreteSpace) -> f32 {
 }
 
 /// One team's actor and how its outputs map onto the team's action space. Inputs are
-/// `[o, id, c]`: the observation, the one-hot agent id (`id_dim` values, 0 without
+/// `[o, id, c]`: the observation and the one-hot agent id ([`InputLayout`]; `id_dim` 0 without
 /// parameter-sharing ids) and the character (`char_dim` values, 0 for plain TD3).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TeamActor {
+    /// The actor network, `[o, id, c] -> [-1, 1]^act_dim`.
     pub actor: Mlp,
-    pub obs_dim: usize,
+    /// The `[o, id]` part of the input.
+    #[serde(flatten)]
+    pub input: InputLayout,
     /// Character inputs (`K`, or 0 for plain TD3).
     pub char_dim: usize,
-    /// One-hot agent-id inputs (the number of agents, or 0).
-    #[serde(default)]
-    pub id_dim: usize,
-    pub continuous: Option<BoxSpace>,
-    pub discrete: Option<DiscreteSpace>,
+    /// The team's action space.
+    #[serde(flatten)]
+    pub action: ActionLayout,
 }
 
 impl TeamActor {
     /// Actor outputs: continuous dims plus one proto-action when there is a discrete part.
     pub fn act_dim(&self) -> usize {
-        self.cont_dim() + usize::from(self.discrete.is_some())
+        self.cont_dim() + usize::from(self.action.discrete.is_some())
     }
 
+    /// Continuous action dimensions.
     pub fn cont_dim(&self) -> usize {
-        self.continuous.as_ref().map_or(0, BoxSpace::dim)
+        self.action.cont_dim()
     }
 
+    /// Width of `[o, id, c]`.
     pub fn input_dim(&self) -> usize {
-        self.obs_dim + self.char_dim + self.id_dim
+        self.input.input_dim() + self.char_dim
     }
 
     /// Append `[o, id, c]` to `out` (the id is dropped when the actor has no id input, the
     /// character when it has no character input).
     pub fn input(&self, obs: &[f32], character: &[f32], agent: usize, out: &mut Vec<f32>) {
-        out.extend_from_slice(obs);
-        if self.id_dim > 0 {
-            let at = out.len();
-            out.resize(at + self.id_dim, 0.0);
-            eftb_api::one_hot(agent, self.id_dim, &mut out[at..]);
-        }
+        self.input.input(obs, agent, out);
         if self.char_dim > 0 {
             out.extend_from_slice(&character[..self.char_dim]);
         }
@@ -84,7 +83,7 @@ impl TeamActor {
 
     /// Offset of the character in the input (after the observation and the id).
     pub fn char_offset(&self) -> usize {
-        self.obs_dim + self.id_dim
+        self.input.input_dim()
     }
 
     /// Actor-space output (`[-1, 1]^act_dim`) for one observation and character.
@@ -98,17 +97,9 @@ impl TeamActor {
 
     /// Map an actor-space vector onto the environment's action.
     pub fn to_action(&self, raw: &[f32]) -> Action {
-        let cont = match &self.continuous {
-            Some(b) => (0..b.dim())
-                .map(|i| {
-                    let u = raw[i].clamp(-1.0, 1.0);
-                    let v = b.low[i] + (u + 1.0) * 0.5 * (b.high[i] - b.low[i]);
-                    v.clamp(b.low[i], b.high[i])
-                })
-                .collect(),
-            None => Vec::new(),
-        };
+        let cont = self.action.scale_continuous(raw);
         let disc = self
+            .action
             .discrete
             .as_ref()
             .map(|d| post_process(raw[self.cont_dim()], d));
@@ -117,7 +108,7 @@ impl TeamActor {
 
     /// Map an environment's continuous action back to actor space (`[-1, 1]`).
     pub fn normalise_continuous(&self, a: &[f32], out: &mut [f32]) {
-        if let Some(b) = &self.continuous {
+        if let Some(b) = &self.action.continuous {
             for i in 0..b.dim() {
                 let w = b.high[i] - b.low[i];
                 out[i] = if w > 0.0 {
@@ -152,16 +143,17 @@ pub struct Exploration {
 pub struct Td3Policy {
     /// `eft` (character input) or `td3`.
     pub algo: String,
-    pub teams: Vec<TeamActor>,
-    /// Each agent's team (index into `teams`).
-    pub team_of: Vec<usize>,
+    /// The actors and each agent's team.
+    #[serde(flatten)]
+    pub teams: Teams<TeamActor>,
+    /// Exploration noise of [`Policy::act`] with exploration.
     pub exploration: Exploration,
 }
 
 impl Td3Policy {
     /// The actor of agent `agent`'s team.
     pub fn actor_of(&self, agent: usize) -> &TeamActor {
-        &self.teams[self.team_of[agent]]
+        self.teams.actor_of(agent)
     }
 }
 
@@ -171,11 +163,11 @@ impl Policy for Td3Policy {
     }
 
     fn n_agents(&self) -> usize {
-        self.team_of.len()
+        self.teams.n_agents()
     }
 
     fn obs_dim(&self, agent: usize) -> usize {
-        self.actor_of(agent).obs_dim
+        self.actor_of(agent).input.obs_dim
     }
 
     fn character_dim(&self) -> usize {
@@ -220,7 +212,7 @@ impl Policy for Td3Policy {
         let t = self.actor_of(agent);
         t.raw(obs, character, agent, scratch);
         let mut a = t.to_action(&scratch.output);
-        if let (Some(d), Some(v)) = (&t.discrete, a.discrete) {
+        if let (Some(d), Some(v)) = (&t.action.discrete, a.discrete) {
             let k = (v - d.start) as usize;
             if mask.get(k) == Some(&false) {
                 let x = scratch.output[t.cont_dim()];
@@ -245,14 +237,14 @@ impl Policy for Td3Policy {
     /// Without agent-id inputs an actor's action depends only on its team, the observation and
     /// the character, so any number of agents of the trained teams can use it.
     fn for_society(&self, trained_agent_of: &[usize]) -> Option<Box<dyn Policy>> {
-        if self.teams.iter().any(|t| t.id_dim > 0)
-            || trained_agent_of.iter().any(|&a| a >= self.team_of.len())
-        {
+        if self.teams.iter().any(|t| t.input.id_dim > 0) {
             return None;
         }
-        let mut p = self.clone();
-        p.team_of = trained_agent_of.iter().map(|&a| self.team_of[a]).collect();
-        Some(Box::new(p))
+        let teams = self.teams.for_society(trained_agent_of)?;
+        Some(Box::new(Td3Policy {
+            teams,
+            ..self.clone()
+        }))
     }
 
     fn to_json(&self) -> serde_json::Value {
@@ -302,10 +294,10 @@ impl Td3Policy {
         sigma: f32,
         discrete: DiscreteScore,
     ) -> Result<ActorLikelihood<'a>, String> {
-        if agent >= self.team_of.len() {
+        if agent >= self.teams.n_agents() {
             return Err(format!(
                 "agent {agent}: the policy acts for agents 0..{}",
-                self.team_of.len()
+                self.teams.n_agents()
             ));
         }
         ActorLikelihood::new(self.actor_of(agent), agent, traj, sigma, discrete)
@@ -361,24 +353,23 @@ impl<'a> ActorLikelihood<'a> {
         if actor.char_dim == 0 {
             return Err("the policy has no character input (a plain TD3 checkpoint); inference needs a multi-character policy".into());
         }
-        if traj.obs_dim != actor.obs_dim {
+        let od = actor.input.obs_dim;
+        if traj.obs_dim != od {
             return Err(format!(
-                "trajectory observations have {} values, the policy reads {}",
-                traj.obs_dim, actor.obs_dim
+                "trajectory observations have {} values, the policy reads {od}",
+                traj.obs_dim
             ));
         }
         let t = traj.len();
         let row = actor.input_dim();
-        let (od, k) = (actor.obs_dim, actor.char_dim);
-        let mut x = vec![0.0; t * row];
+        let mut x = Vec::with_capacity(t * row);
         for r in 0..t {
-            x[r * row..r * row + od].copy_from_slice(&traj.obs[r * od..(r + 1) * od]);
-            if actor.id_dim > 0 {
-                let at = r * row + od;
-                eftb_api::one_hot(agent, actor.id_dim, &mut x[at..at + actor.id_dim]);
-            }
+            // `[o, id]`, and zeros where the character goes (`eval` writes it).
+            actor
+                .input
+                .input(&traj.obs[r * od..(r + 1) * od], agent, &mut x);
+            x.resize((r + 1) * row, 0.0);
         }
-        debug_assert_eq!(row, od + actor.id_dim + k);
         let cd = actor.cont_dim();
         let mut cont = vec![0.0; t * cd];
         if traj.cont_dim == cd {
@@ -394,7 +385,7 @@ impl<'a> ActorLikelihood<'a> {
                 traj.cont_dim, cd
             ));
         }
-        if let Some(d) = &actor.discrete {
+        if let Some(d) = &actor.action.discrete {
             if let Some((t, v)) = traj
                 .disc
                 .iter()
@@ -453,8 +444,13 @@ impl Likelihood for ActorLikelihood<'_> {
         p.actor.forward(&self.x, t, &mut self.cache);
         let eiv = self.obs_noise > 0.0 && cd > 0;
         if eiv {
-            p.actor
-                .jacobian_sq_norms(&self.cache, 0..cd, 0..p.obs_dim, &mut self.jac, &mut self.q);
+            p.actor.jacobian_sq_norms(
+                &self.cache,
+                0..cd,
+                0..p.input.obs_dim,
+                &mut self.jac,
+                &mut self.q,
+            );
         }
         let out = self.cache.output();
         let s2 = self.sigma * self.sigma;
@@ -480,7 +476,7 @@ impl Likelihood for ActorLikelihood<'_> {
                     self.dout[r * ad + j] = d / s2 / tf;
                 }
             }
-            if let Some(disc) = &p.discrete {
+            if let Some(disc) = &p.action.discrete {
                 let k = (self.traj.disc[r] - disc.start) as usize;
                 let (v, d) = self.discrete.score(out[r * ad + cd], k, disc.n as usize);
                 obj += v;
