@@ -236,3 +236,10 @@ pub fn to_value<C: Serialize>(c: &C) -> Value {
         other => other,
     }
 }
+
+impl crate::learner::AlgoEntry {
+    /// The hyperparameters with their defaults and help.
+    pub fn fields(&self) -> Vec<ConfigField> {
+        fields(&(self.default_config)(), &(self.config_help)())
+    }
+}

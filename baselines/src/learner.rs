@@ -337,11 +337,6 @@ impl std::fmt::Debug for AlgoEntry {
 }
 
 impl AlgoEntry {
-    /// The hyperparameters with their defaults and help.
-    pub fn fields(&self) -> Vec<crate::config::ConfigField> {
-        crate::config::fields(&(self.default_config)(), &(self.config_help)())
-    }
-
     /// Refuse an environment whose action spaces this learner cannot handle, naming the agent.
     pub fn check_env(&self, spec: &EnvSpec) -> Result<(), LearnerError> {
         for a in &spec.agents {
