@@ -365,11 +365,12 @@ fn a_minibatch_larger_than_the_rollout_is_refused() {
 fn non_finite_losses_and_log_std_stop_with_the_update_named() {
     let mut env = LineWorld::new(2, 10);
     let spec = env.spec().clone();
-    // Injected: update 7's actor loss is NaN (iteration 1 runs updates 1-5 with 5 epochs x 1).
+    // Injected: update 6's actor loss is NaN (iteration 1 runs updates 1-5 with 5 epochs x 1
+    // minibatch; update 6 is the first of iteration 2).
     let cfg = MappoConfig {
         n_envs: 2,
         epochs: 5,
-        fault_nan_at_update: Some(7),
+        fault_nan_at_update: Some(6),
         ..MappoConfig::default()
     };
     let mut l = Mappo::build(&spec, Characters::Default, cfg, true, 0).unwrap();
@@ -378,17 +379,17 @@ fn non_finite_losses_and_log_std_stop_with_the_update_named() {
     match l.train_iteration(&mut env, &ctx(0, 10)) {
         Err(LearnerError::NonFinite { what, value, .. }) => {
             assert!(
-                what.starts_with("actor_loss in update 7 (epoch 1, minibatch 0)"),
+                what.starts_with("actor_loss in update 6 (epoch 0, minibatch 0)"),
                 "{what}"
             );
             assert!(value.is_nan());
         }
         other => panic!("expected a NaN error, got {other:?}"),
     }
-    // The failing step is not applied: the policy stays finite and loadable.
+    // The failing step is not applied: the policy is the one before it, finite and loadable.
     let after = l.policy().to_json();
+    assert_eq!(after, good, "the policy of the last good update");
     assert!((registry::find("mappo").unwrap().load_policy)(&after).is_ok());
-    assert_ne!(good, serde_json::Value::Null);
     // An exploding learning rate drives the log-std (or the parameters) to infinity: an error,
     // not a panic, and it names what broke.
     let cfg = MappoConfig {

@@ -1,6 +1,6 @@
 //! QMIX, VDN and IQL: the two-step game of Rashid et al. (2018, Fig. 1) as a small backend
 //! (QMIX finds 8, VDN settles for 7), action masks, the mixer's monotonicity and its gradients
-//! by finite differences, learning on mpe/simple_spread, determinism across thread counts and
+//! by finite differences, learning on mpe/simple_spread, determinism from the seed and
 //! clear errors on bad input.
 
 use eftb_api::{Action, ActionSpace, AgentSpec, AgentStatus, BoxSpace, DiscreteSpace, Env};
@@ -419,23 +419,22 @@ fn qmix_learns_simple_spread_beyond_random_and_its_untrained_self() {
     );
 }
 
+/// QMIX's update runs on one thread (no rayon in it): what must hold is that the seed alone
+/// decides the run, and that another seed gives another run.
 #[test]
-fn same_run_on_1_and_2_threads() {
-    let run = |threads: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| {
-                let (l, recs) = train_spread(spread_config(), 40, 5);
-                (recs, l.policy.to_json().to_string())
-            })
+fn the_seed_alone_decides_the_run() {
+    let run = |seed: u64| {
+        let (l, recs) = train_spread(spread_config(), 40, seed);
+        (recs, l.policy.to_json().to_string())
     };
-    let (r1, p1) = run(1);
-    let (r2, p2) = run(2);
+    let (r1, p1) = run(5);
+    let (r2, p2) = run(5);
     assert!(r1.iter().any(|r| r.updates > 0));
     assert_eq!(r1, r2);
     assert_eq!(p1, p2);
+    let (r3, p3) = run(6);
+    assert_ne!(p1, p3, "another seed, other weights");
+    assert_ne!(r1, r3, "another seed, other episodes");
 }
 
 // ---------------------------------------------------------------- bad input
