@@ -342,3 +342,106 @@ fn frames_budget_and_groups_society() {
     assert_eq!(groups, ["0", "0", "1", "1", "0", "0", "1", "1"]);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// Every learner of the registry, trained briefly in process and written as a checkpoint,
+/// loads back into a policy that acts exactly as the one in memory: the same deterministic
+/// action, the same exploring action from the same generator, on observations of real
+/// episodes, for every agent.
+#[test]
+fn every_learners_loaded_checkpoint_acts_like_the_policy_in_memory() {
+    use eftb_baselines::learner::{self, Budget, Progress, TrainContext};
+    use eftb_baselines::{registry, Characters, LearnerSetup, Scratch};
+    use rand::SeedableRng;
+
+    let envs: Vec<(&str, Box<dyn eftb_api::Env>)> = ["mpe/simple_spread", "toy/line"]
+        .into_iter()
+        .map(|id| (id, eftb::registry::make(id, &Default::default()).unwrap()))
+        .collect();
+    let mut checked = Vec::new();
+    for entry in registry::algos() {
+        let Some((id, env)) = envs.iter().find(|(_, e)| entry.check_env(e.spec()).is_ok()) else {
+            panic!("{}: neither toy/line nor mpe/simple_spread", entry.name);
+        };
+        let mut env = env.fork();
+        let spec = env.spec().clone();
+        let space = entry.character_conditioned.then(|| {
+            let k = spec.n_components();
+            eftb_baselines::CharacterSpace::new_box(vec![0.0; k], vec![1.0; k]).unwrap()
+        });
+        let setup = LearnerSetup {
+            config: (entry.default_config)(),
+            seed: 3,
+            characters: Characters::Default,
+            space: space.clone(),
+        };
+        let mut l = (entry.new)(&spec, &setup).unwrap();
+        let ctx = TrainContext {
+            seed: 3,
+            max_steps: 25,
+            characters: Characters::Default,
+        };
+        let budget = Budget {
+            episodes: Some(6),
+            frames: None,
+        };
+        learner::train(l.as_mut(), env.as_mut(), &ctx, budget, &mut |_, _| {
+            Ok(Progress::Continue)
+        })
+        .unwrap();
+        let ck = eftb::checkpoint::Checkpoint::of_learner(
+            l.as_ref(),
+            &spec,
+            setup.config.clone(),
+            3,
+            Characters::Default,
+            space,
+            None,
+        );
+        let text = ck.to_json();
+        let loaded = eftb::checkpoint::Checkpoint::from_json(&text, "memory")
+            .unwrap()
+            .load_policy()
+            .unwrap();
+        let mine = l.policy();
+        // Observations of an episode under random actions.
+        env.reset(9).unwrap();
+        let mut obs = vec![0f32; spec.agents[0].observation.dim()];
+        let (mut s1, mut s2) = (Scratch::default(), Scratch::default());
+        for step in 0..20 {
+            let mut actions = Vec::new();
+            for i in 0..env.n_agents() {
+                obs.resize(spec.agents[i].observation.dim(), 0.0);
+                env.observe(i, &mut obs);
+                let c = vec![0.5f32; mine.character_dim()];
+                let a = mine.act(i, &obs, &c, None, &mut s1);
+                assert_eq!(
+                    a,
+                    loaded.act(i, &obs, &c, None, &mut s2),
+                    "{} on {id}: agent {i} step {step}",
+                    entry.name
+                );
+                let (mut r1, mut r2) = (
+                    rand_chacha::ChaCha8Rng::seed_from_u64(step),
+                    rand_chacha::ChaCha8Rng::seed_from_u64(step),
+                );
+                let x = mine.act(i, &obs, &c, Some(&mut r1), &mut s1);
+                assert_eq!(
+                    x,
+                    loaded.act(i, &obs, &c, Some(&mut r2), &mut s2),
+                    "{} on {id}: exploring, agent {i} step {step}",
+                    entry.name
+                );
+                actions.push(x);
+            }
+            env.step(&actions).unwrap();
+            if env.is_finished() {
+                env.reset(10 + step).unwrap();
+            }
+        }
+        checked.push(entry.name);
+    }
+    assert!(checked.len() >= 9, "{checked:?}");
+    for must in ["maddpg", "mappo", "qmix", "td3", "eft"] {
+        assert!(checked.contains(&must), "{checked:?}");
+    }
+}
