@@ -115,7 +115,7 @@ fn pack_b(b: &[f32], k: usize, n: usize, rsb: usize, csb: usize, out: &mut Vec<f
     let (mut kb, mut nb) = (0, 0);
     #[cfg(target_arch = "x86_64")]
     {
-        if rsb == 1 && std::is_x86_feature_detected!("avx") {
+        if rsb == 1 && simd() && std::is_x86_feature_detected!("avx") {
             (kb, nb) = (k / 8 * 8, n / 8 * 8);
             // SAFETY: the assert bounds every read (`p < kb <= k`, `j < nb <= n`); writes are
             // inside `out`, `k x n`.
@@ -166,6 +166,35 @@ impl Mats {
     }
 }
 
+/// Whether the SIMD kernels may be used where the CPU has them: always, except in this
+/// module's tests that force the portable scalar kernels on this thread ([`force_scalar`]).
+#[inline(always)]
+fn simd() -> bool {
+    #[cfg(test)]
+    {
+        !FORCE_SCALAR.with(|f| f.get())
+    }
+    #[cfg(not(test))]
+    {
+        true
+    }
+}
+
+#[cfg(test)]
+thread_local! {
+    static FORCE_SCALAR: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Run `f` with the scalar kernels (and the scalar packing) on this thread, as on a CPU
+/// without AVX2 and FMA.
+#[cfg(test)]
+fn force_scalar<T>(f: impl FnOnce() -> T) -> T {
+    FORCE_SCALAR.with(|x| x.set(true));
+    let out = f();
+    FORCE_SCALAR.with(|x| x.set(false));
+    out
+}
+
 /// The widest kernel this CPU runs; every one computes the same bits.
 ///
 /// # Safety
@@ -173,7 +202,7 @@ impl Mats {
 unsafe fn dispatch(m: usize, k: usize, n: usize, x: Mats) {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        if simd() && std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
             return if x.csb == 1 {
                 avx2::kernel(m, k, n, x)
             } else {
@@ -459,6 +488,19 @@ mod tests {
 
     #[test]
     fn every_shape_and_layout_gives_the_definitions_bits() {
+        every_shape_and_layout();
+    }
+
+    /// The portable kernels (a CPU without AVX2 and FMA, e.g. ARM) against the same
+    /// definition: the same bits as the SIMD kernels, which the test above holds to it.
+    #[test]
+    fn the_scalar_kernels_give_the_definitions_bits_too() {
+        super::force_scalar(every_shape_and_layout);
+        super::force_scalar(packing_copies_b_exactly);
+        assert!(super::simd(), "forcing ends with the closure");
+    }
+
+    fn every_shape_and_layout() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let dims = [1usize, 2, 3, 5, 8, 15, 16, 17, 19, 21, 33, 64, 130];
         let mut cases = 0;
