@@ -10,6 +10,7 @@ pub mod methods;
 pub mod plan;
 pub mod records;
 pub mod runner;
+mod validate;
 
 pub use file::{Suite, SuiteError};
 pub use plan::{Job, Run};
