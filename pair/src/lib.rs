@@ -164,7 +164,10 @@ where
         f: UnsafeCell::new(Some(b)),
         result: UnsafeCell::new(None),
     };
-    let h = &job.header as *const Header as *mut Header;
+    // A pointer to the whole job (its header is its first field, `repr(C)`), so that the
+    // thread that runs it may read the closure and write the result through it: a pointer
+    // made from `&job.header` would only cover the header (Miri's Stacked Borrows rejects it).
+    let h = &job as *const Job<B, RB> as *const Header as *mut Header;
     if s.slot
         .compare_exchange(std::ptr::null_mut(), h, Ordering::SeqCst, Ordering::Relaxed)
         .is_err()
