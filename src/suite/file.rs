@@ -1,14 +1,14 @@
-//! Suite files (TOML): the schema, and validation (in `validate.rs`) that names the file, line,
-//! key and what is allowed before anything runs. `suites/README.md` documents the format.
+//! Suite files (TOML): the schema. Reading and validation, which name the file, line, key and
+//! what is allowed before anything runs, are in `read.rs` (`Suite::load`, `Suite::parse`) and `validate.rs`.
+//! `suites/README.md` documents the format.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::Deserialize;
 use toml::Spanned;
 
 use super::methods;
-use super::validate::{validate, Ctx};
 
 /// A bad suite file: where and what.
 #[derive(Debug, thiserror::Error)]
@@ -277,34 +277,6 @@ fn scalar_params(t: Option<&Spanned<toml::Table>>) -> Vec<(String, String)> {
             .collect()
     })
     .unwrap_or_default()
-}
-
-impl Suite {
-    /// Read and validate `path`; every error names the file, the line and the key.
-    pub fn load(path: &Path) -> Result<Suite, SuiteError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| SuiteError::Read(path.to_path_buf(), e))?;
-        Self::parse(path, &text)
-    }
-
-    pub fn parse(path: &Path, text: &str) -> Result<Suite, SuiteError> {
-        let fname = path.display().to_string();
-        let file: SuiteFile = toml::from_str(text).map_err(|e| SuiteError::Parse {
-            file: fname.clone(),
-            detail: e.to_string().trim_end().to_string(),
-        })?;
-        let cx = Ctx { file: fname, text };
-        validate(&cx, &file)?;
-        Ok(Suite {
-            path: path.to_path_buf(),
-            text: text.to_string(),
-            file,
-        })
-    }
-
-    pub fn name(&self) -> &str {
-        self.file.name.get_ref()
-    }
 }
 
 /// The values of `train.baselines`.

@@ -8,6 +8,7 @@ pub mod job;
 pub mod merge;
 pub mod methods;
 pub mod plan;
+mod read;
 pub mod records;
 pub mod runner;
 mod validate;
