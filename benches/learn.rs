@@ -15,23 +15,21 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn driving_like_spec() -> EnvSpec {
-    let agent = AgentSpec {
-        name: "veh_0".into(),
-        team: "vehicle".into(),
-        observation: BoxSpace::uniform(14, -1.0, 1.0),
-        action: ActionSpace::hybrid(BoxSpace::uniform(1, -3.0, 3.0), DiscreteSpace::symmetric(1)),
-        default_character: vec![1.0, 1.0, 1.0],
-    };
-    EnvSpec {
-        id: "bench/driving_like".into(),
-        agents: vec![agent; 21],
-        reward_components: vec!["r1".into(), "r2".into(), "r3".into()],
-        fixed_reward: Some("r_fail".into()),
-        max_steps: 3000,
-        gamma: 0.99,
-        params: vec![],
-        global_state_dim: None,
-    }
+    let agent = AgentSpec::new(
+        "veh_0",
+        "vehicle",
+        BoxSpace::uniform(14, -1.0, 1.0),
+        ActionSpace::hybrid(BoxSpace::uniform(1, -3.0, 3.0), DiscreteSpace::symmetric(1)),
+        vec![1.0, 1.0, 1.0],
+    );
+    EnvSpec::new(
+        "bench/driving_like",
+        vec![agent; 21],
+        ["r1", "r2", "r3"],
+        3000,
+        0.99,
+    )
+    .with_fixed_reward("r_fail")
 }
 
 fn space() -> CharacterSpace {

@@ -269,24 +269,23 @@ const SPEED: [f32; 2] = [1.0, 0.5];
 impl Chase {
     fn new(horizon: usize) -> Self {
         use eftb_api::{ActionSpace, AgentSpec, BoxSpace};
-        let agent = |name: &str| AgentSpec {
-            name: name.into(),
-            team: name.into(),
-            observation: BoxSpace::uniform(1, -100.0, 100.0),
-            action: ActionSpace::continuous(BoxSpace::uniform(1, -1.0, 1.0)),
-            default_character: vec![1.0],
+        let agent = |name: &str| {
+            AgentSpec::new(
+                name,
+                name,
+                BoxSpace::uniform(1, -100.0, 100.0),
+                ActionSpace::continuous(BoxSpace::uniform(1, -1.0, 1.0)),
+                vec![1.0],
+            )
         };
         Self {
-            spec: eftb_api::EnvSpec {
-                id: "test/chase".into(),
-                agents: vec![agent("chaser"), agent("runner")],
-                reward_components: vec!["gap".into()],
-                fixed_reward: None,
-                max_steps: horizon,
-                gamma: 0.99,
-                params: Vec::new(),
-                global_state_dim: None,
-            },
+            spec: eftb_api::EnvSpec::new(
+                "test/chase",
+                vec![agent("chaser"), agent("runner")],
+                ["gap"],
+                horizon,
+                0.99,
+            ),
             x: [0.0, 0.4],
             step: 0,
             comps: [0.0; 2],

@@ -2,7 +2,7 @@
 //! actions), determinism, and the errors for what they cannot learn.
 
 use eftb_api::toy::LineWorld;
-use eftb_api::{Action, ActionSpace, AgentSpec, BoxSpace, Env, EnvSpec};
+use eftb_api::{Action, ActionSpace, BoxSpace, Env, EnvSpec};
 use eftb_baselines::maddpg::{
     gumbel, gumbel_softmax_backward, gumbel_softmax_forward, Maddpg, MaddpgConfig,
 };
@@ -226,10 +226,7 @@ fn parameter_sharing_gives_one_unit_per_team_or_per_agent() {
 
 fn spec_with(action: ActionSpace) -> EnvSpec {
     let mut spec = LineWorld::new(2, 10).spec().clone();
-    spec.agents[1] = AgentSpec {
-        action,
-        ..spec.agents[1].clone()
-    };
+    spec.agents[1].action = action;
     spec
 }
 

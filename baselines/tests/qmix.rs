@@ -31,24 +31,24 @@ struct TwoStep {
 
 impl TwoStep {
     fn new(masked: bool) -> Self {
-        let agent = |k: usize| AgentSpec {
-            name: format!("agent_{k}"),
-            team: "agent".into(),
-            observation: BoxSpace::uniform(3, 0.0, 1.0),
-            action: ActionSpace::discrete(DiscreteSpace::new(2)),
-            default_character: vec![1.0],
+        let agent = |k: usize| {
+            AgentSpec::new(
+                format!("agent_{k}"),
+                "agent",
+                BoxSpace::uniform(3, 0.0, 1.0),
+                ActionSpace::discrete(DiscreteSpace::new(2)),
+                vec![1.0],
+            )
         };
         Self {
-            spec: EnvSpec {
-                id: "test/two_step".into(),
-                agents: vec![agent(0), agent(1)],
-                reward_components: vec!["payoff".into()],
-                fixed_reward: None,
-                max_steps: 2,
-                gamma: 0.99,
-                params: Vec::new(),
-                global_state_dim: Some(3),
-            },
+            spec: EnvSpec::new(
+                "test/two_step",
+                vec![agent(0), agent(1)],
+                ["payoff"],
+                2,
+                0.99,
+            )
+            .with_global_state_dim(3),
             masked,
             state: 0,
             steps: 0,

@@ -779,24 +779,23 @@ mod tests {
 
     impl Staggered {
         fn new() -> Self {
-            let agent = |name: &str| AgentSpec {
-                name: name.into(),
-                team: "a".into(),
-                observation: BoxSpace::uniform(1, 0.0, 10.0),
-                action: ActionSpace::discrete(DiscreteSpace::new(2)),
-                default_character: vec![1.0],
+            let agent = |name: &str| {
+                AgentSpec::new(
+                    name,
+                    "a",
+                    BoxSpace::uniform(1, 0.0, 10.0),
+                    ActionSpace::discrete(DiscreteSpace::new(2)),
+                    vec![1.0],
+                )
             };
             Self {
-                spec: EnvSpec {
-                    id: "test/staggered".into(),
-                    agents: vec![agent("a0"), agent("a1")],
-                    reward_components: vec!["r".into()],
-                    fixed_reward: None,
-                    max_steps: 4,
-                    gamma: 0.9,
-                    params: vec![],
-                    global_state_dim: None,
-                },
+                spec: EnvSpec::new(
+                    "test/staggered",
+                    vec![agent("a0"), agent("a1")],
+                    ["r"],
+                    4,
+                    0.9,
+                ),
                 t: 0,
                 comps: [0.0; 2],
             }

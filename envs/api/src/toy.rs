@@ -60,28 +60,23 @@ impl LineWorld {
     pub fn new(n: usize, max_steps: usize) -> Self {
         assert!(n >= 1);
         let agents = (0..n)
-            .map(|i| AgentSpec {
-                name: format!("agent_{i}"),
-                team: "agent".into(),
-                observation: BoxSpace::uniform(n + 1, -2.0, 2.0),
-                action: ActionSpace::hybrid(BoxSpace::uniform(1, -1.0, 1.0), DiscreteSpace::new(2)),
-                default_character: vec![1.0, 0.1],
+            .map(|i| {
+                AgentSpec::new(
+                    format!("agent_{i}"),
+                    "agent",
+                    BoxSpace::uniform(n + 1, -2.0, 2.0),
+                    ActionSpace::hybrid(BoxSpace::uniform(1, -1.0, 1.0), DiscreteSpace::new(2)),
+                    vec![1.0, 0.1],
+                )
             })
             .collect();
         Self {
-            spec: EnvSpec {
-                id: "toy/line".into(),
-                agents,
-                reward_components: vec!["progress".into(), "effort".into()],
-                fixed_reward: Some("boost_cost".into()),
-                max_steps,
-                gamma: 0.95,
-                params: vec![
+            spec: EnvSpec::new("toy/line", agents, ["progress", "effort"], max_steps, 0.95)
+                .with_fixed_reward("boost_cost")
+                .with_params(vec![
                     ("n".into(), n.to_string()),
                     ("max_steps".into(), max_steps.to_string()),
-                ],
-                global_state_dim: None,
-            },
+                ]),
             state: None,
             components: vec![0.0; 2 * n],
             fixed: vec![0.0; n],

@@ -183,27 +183,29 @@ impl DrivingEnv {
         }
         let (a_lo, a_hi) = cfg.agent_accel_bounds();
         let agents = (0..cfg.agents)
-            .map(|i| AgentSpec {
-                name: format!("veh_{i}"),
-                team: "agent".into(),
-                observation: obs_space(),
-                action: ActionSpace::hybrid(
-                    BoxSpace::uniform(1, a_lo as f32, a_hi as f32),
-                    DiscreteSpace::symmetric(1),
-                ),
-                default_character: cfg.default_character.clone(),
+            .map(|i| {
+                AgentSpec::new(
+                    format!("veh_{i}"),
+                    "agent",
+                    obs_space(),
+                    ActionSpace::hybrid(
+                        BoxSpace::uniform(1, a_lo as f32, a_hi as f32),
+                        DiscreteSpace::symmetric(1),
+                    ),
+                    cfg.default_character.clone(),
+                )
             })
             .collect();
-        let spec = EnvSpec {
-            id: format!("driving/{}", cfg.name),
+        let spec = EnvSpec::new(
+            format!("driving/{}", cfg.name),
             agents,
-            reward_components: cfg.component_names(),
-            fixed_reward: Some("r_fail".into()),
-            max_steps: cfg.horizon,
-            gamma: cfg.gamma,
-            params,
-            global_state_dim: Some(GLOBAL_PER_VEHICLE * cfg.n_vehicles()),
-        };
+            cfg.component_names(),
+            cfg.horizon,
+            cfg.gamma,
+        )
+        .with_fixed_reward("r_fail")
+        .with_params(params)
+        .with_global_state_dim(GLOBAL_PER_VEHICLE * cfg.n_vehicles());
         let n = cfg.agents;
         Ok(Self {
             spec: Arc::new(spec),

@@ -67,27 +67,28 @@ fn read_spec(
                 start: disc_start.unwrap_or(0),
             }),
         };
-        agents.push(AgentSpec {
-            team: get(&a, "team")?.extract()?,
-            observation: BoxSpace::new(obs_low, obs_high),
-            action,
-            default_character: get(&a, "default_character")?.extract()?,
+        let team: String = get(&a, "team")?.extract()?;
+        let default_character: Vec<f32> = get(&a, "default_character")?.extract()?;
+        agents.push(AgentSpec::new(
             name,
-        });
+            team,
+            BoxSpace::new(obs_low, obs_high),
+            action,
+            default_character,
+        ));
         nulls.push(Action::new(null_cont, null_disc));
     }
     let mut params: Vec<(String, String)> = get(&d, "params")?.extract()?;
     params.extend(extra_params);
-    let spec = EnvSpec {
-        id: id.to_string(),
-        agents,
-        reward_components: get(&d, "components")?.extract()?,
-        fixed_reward: get(&d, "fixed")?.extract()?,
-        max_steps: get(&d, "max_steps")?.extract()?,
-        gamma: gamma as f32,
-        params,
-        global_state_dim: get(&d, "state_dim")?.extract()?,
-    };
+    let components: Vec<String> = get(&d, "components")?.extract()?;
+    let fixed: Option<String> = get(&d, "fixed")?.extract()?;
+    let max_steps: usize = get(&d, "max_steps")?.extract()?;
+    let state_dim: Option<usize> = get(&d, "state_dim")?.extract()?;
+    let mut spec =
+        EnvSpec::new(id, agents, components, max_steps, gamma as f32).with_params(params);
+    // The two optional fields as the adapter gives them (`None` when it has neither).
+    spec.fixed_reward = fixed;
+    spec.global_state_dim = state_dim;
     let metrics: Option<Vec<String>> = match d.get_item("metrics")? {
         Some(v) => v.extract()?,
         None => None,

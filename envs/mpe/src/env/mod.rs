@@ -205,13 +205,13 @@ impl MpeEnv {
                     Kind::Tag if adversary => vec![1.0, 0.0],
                     Kind::Tag => vec![1.0, 1.0],
                 };
-                AgentSpec {
+                AgentSpec::new(
                     name,
-                    team: team.to_string(),
-                    observation: BoxSpace::unbounded(obs_dim),
-                    action: action.clone(),
+                    team,
+                    BoxSpace::unbounded(obs_dim),
+                    action.clone(),
                     default_character,
-                }
+                )
             })
             .collect();
         let mut params = Vec::new();
@@ -232,21 +232,14 @@ impl MpeEnv {
             "continuous_actions".into(),
             cfg.continuous_actions.to_string(),
         ));
-        let spec = EnvSpec {
-            id: cfg.kind.id().into(),
-            agents: agent_specs,
-            reward_components: cfg
-                .kind
-                .components()
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
-            fixed_reward: None,
-            max_steps: cfg.max_cycles,
-            gamma: GAMMA,
-            params,
-            global_state_dim: None,
-        };
+        let spec = EnvSpec::new(
+            cfg.kind.id(),
+            agent_specs,
+            cfg.kind.components(),
+            cfg.max_cycles,
+            GAMMA,
+        )
+        .with_params(params);
         let ne = layout.n_entities();
         Self {
             spec,
