@@ -1,13 +1,25 @@
 //! [`PyEnv`]: a Python environment (through one of `bridge.py`'s adapters) as an [`Env`].
+//!
+//! This module holds the environment and the parts it is built from ([`Handles`], [`Extras`]);
+//! the `make` module (`make::build`) reads an adapter into those parts and calls
+//! [`PyEnv::from_parts`]. The arrow points one way, `make -> backend`: nothing here imports
+//! from `make`.
 
 use eftb_api::{Action, AgentStatus, Env, EnvError, EnvSpec};
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyList, PyModule, PyTuple};
 
-use crate::make::Extras;
 use crate::runtime::{backend_err, format_err};
 use crate::transfer::{check_len, fill_f32, fill_f64, read_obs};
+
+/// What `describe()` says beyond the spec: the null actions and the optional extras (SMAX's):
+/// whether the results carry action masks, and the episode metrics' names.
+pub(crate) struct Extras {
+    pub nulls: Vec<Action>,
+    pub masks: bool,
+    pub metrics: Vec<String>,
+}
 
 /// Python objects of a live environment.
 pub(crate) struct Handles {

@@ -1,6 +1,10 @@
 //! Building a bridge environment: splitting the bridge's own parameters from the environment's,
 //! checking the documented ones ([`crate::documented`]), constructing the Python adapter and
 //! reading its agents and spaces into an [`EnvSpec`].
+//!
+//! The arrow between the two halves of the bridge points one way: this module builds a
+//! [`PyEnv`] from the parts [`crate::backend`] defines ([`Handles`], [`Extras`]), and
+//! `backend` imports nothing from here.
 
 use eftb_api::{
     Action, ActionSpace, AgentSpec, BoxSpace, DiscreteSpace, EnvError, EnvSpec, Params,
@@ -8,7 +12,7 @@ use eftb_api::{
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyModule};
 
-use crate::backend::{Handles, PyEnv};
+use crate::backend::{Extras, Handles, PyEnv};
 use crate::id::{parse_id, PyEnvId};
 use crate::runtime::{backend_err, bridge, smax_module};
 use crate::transfer::to_py;
@@ -25,14 +29,6 @@ const DEFAULT_GAMMA_SMAX: f64 = 0.99;
 fn get<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
     d.get_item(key)?
         .ok_or_else(|| pyo3::exceptions::PyKeyError::new_err(key.to_string()))
-}
-
-/// What `describe()` says beyond the spec: the null actions and the optional extras (SMAX's):
-/// whether the results carry action masks, and the episode metrics' names.
-pub(crate) struct Extras {
-    pub nulls: Vec<Action>,
-    pub masks: bool,
-    pub metrics: Vec<String>,
 }
 
 fn read_spec(
