@@ -1,6 +1,10 @@
 //! Building a bridge environment: splitting the bridge's own parameters from the environment's,
 //! checking the documented ones ([`crate::documented`]), constructing the Python adapter and
 //! reading its agents and spaces into an [`EnvSpec`].
+//!
+//! The arrow between the two halves of the bridge points one way: this module builds a
+//! [`PyEnv`] from the parts [`crate::backend`] defines ([`Handles`], [`Extras`]), and
+//! `backend` imports nothing from here.
 
 use eftb_api::{
     Action, ActionSpace, AgentSpec, BoxSpace, DiscreteSpace, EnvError, EnvSpec, Params,
@@ -8,7 +12,7 @@ use eftb_api::{
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyModule};
 
-use crate::backend::{Handles, PyEnv};
+use crate::backend::{Extras, Handles, PyEnv};
 use crate::id::{parse_id, PyEnvId};
 use crate::runtime::{backend_err, bridge, smax_module};
 use crate::transfer::to_py;
@@ -25,14 +29,6 @@ const DEFAULT_GAMMA_SMAX: f64 = 0.99;
 fn get<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
     d.get_item(key)?
         .ok_or_else(|| pyo3::exceptions::PyKeyError::new_err(key.to_string()))
-}
-
-/// What `describe()` says beyond the spec: the null actions and the optional extras (SMAX's):
-/// whether the results carry action masks, and the episode metrics' names.
-pub(crate) struct Extras {
-    pub nulls: Vec<Action>,
-    pub masks: bool,
-    pub metrics: Vec<String>,
 }
 
 fn read_spec(
@@ -67,27 +63,28 @@ fn read_spec(
                 start: disc_start.unwrap_or(0),
             }),
         };
-        agents.push(AgentSpec {
-            team: get(&a, "team")?.extract()?,
-            observation: BoxSpace::new(obs_low, obs_high),
-            action,
-            default_character: get(&a, "default_character")?.extract()?,
+        let team: String = get(&a, "team")?.extract()?;
+        let default_character: Vec<f32> = get(&a, "default_character")?.extract()?;
+        agents.push(AgentSpec::new(
             name,
-        });
+            team,
+            BoxSpace::new(obs_low, obs_high),
+            action,
+            default_character,
+        ));
         nulls.push(Action::new(null_cont, null_disc));
     }
     let mut params: Vec<(String, String)> = get(&d, "params")?.extract()?;
     params.extend(extra_params);
-    let spec = EnvSpec {
-        id: id.to_string(),
-        agents,
-        reward_components: get(&d, "components")?.extract()?,
-        fixed_reward: get(&d, "fixed")?.extract()?,
-        max_steps: get(&d, "max_steps")?.extract()?,
-        gamma: gamma as f32,
-        params,
-        global_state_dim: get(&d, "state_dim")?.extract()?,
-    };
+    let components: Vec<String> = get(&d, "components")?.extract()?;
+    let fixed: Option<String> = get(&d, "fixed")?.extract()?;
+    let max_steps: usize = get(&d, "max_steps")?.extract()?;
+    let state_dim: Option<usize> = get(&d, "state_dim")?.extract()?;
+    let mut spec =
+        EnvSpec::new(id, agents, components, max_steps, gamma as f32).with_params(params);
+    // The two optional fields as the adapter gives them (`None` when it has neither).
+    spec.fixed_reward = fixed;
+    spec.global_state_dim = state_dim;
     let metrics: Option<Vec<String>> = match d.get_item("metrics")? {
         Some(v) => v.extract()?,
         None => None,
