@@ -1,6 +1,8 @@
 //! MADDPG and IDDPG: the Gumbel-softmax head's gradient, learning on `toy/line` (hybrid
 //! actions), determinism, and the errors for what they cannot learn.
 
+mod common;
+
 use eftb_api::toy::LineWorld;
 use eftb_api::{Action, ActionSpace, BoxSpace, Env, EnvSpec};
 use eftb_baselines::maddpg::{
@@ -110,8 +112,20 @@ fn learns(centralised: bool, episodes: u64) {
 }
 
 fn learns_with(cfg: MaddpgConfig, centralised: bool, episodes: u64) {
+    for seed in 0..3 {
+        learns_from(cfg.clone(), centralised, episodes, seed);
+    }
+}
+
+/// The share of the gap from random actions to the scripted policy a trained policy must close.
+const GAP: f32 = 0.6;
+
+/// `episodes` of training from `seed`: the trained policy closes [`GAP`] of the gap from random
+/// actions to the scripted policy (`common::scripted_return`, same episodes, character
+/// `[1, 0.1]`) and beats the untrained one.
+fn learns_from(cfg: MaddpgConfig, centralised: bool, episodes: u64, seed: u64) {
     let mut env = LineWorld::new(2, 25);
-    let mut l = Maddpg::new(env.spec(), Characters::Default, cfg, 0, centralised).unwrap();
+    let mut l = Maddpg::new(env.spec(), Characters::Default, cfg, seed, centralised).unwrap();
     let untrained = eval(&l.policy, &mut env);
     let random = random_return(&mut env);
     for ep in 0..episodes {
@@ -120,9 +134,10 @@ fn learns_with(cfg: MaddpgConfig, centralised: bool, episodes: u64) {
         assert!(r.extra.iter().all(|(_, v)| v.map_or(true, f32::is_finite)));
     }
     let trained = eval(&l.policy, &mut env);
+    let scripted = common::scripted_return(&mut env, &vec![vec![vec![1.0, 0.1]; 2]; 20], 25);
     assert!(
-        trained > untrained + 1.0 && trained > random + 1.0,
-        "trained {trained}, untrained {untrained}, random {random}"
+        common::closes_gap(trained, random, scripted, GAP) && trained > untrained + 1.0,
+        "seed {seed}: trained {trained}, untrained {untrained}, random {random}, scripted {scripted}"
     );
 }
 

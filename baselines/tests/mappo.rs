@@ -2,6 +2,8 @@
 //! closed forms and finite differences, learning on `toy/line` (hybrid actions) against random
 //! and the untrained policy, bit-identical runs on 1 and 2 threads, and bad input.
 
+mod common;
+
 use eftb_api::toy::LineWorld;
 use eftb_api::{Action, Env};
 use eftb_baselines::mappo::{backprop, entropy, gae, log_prob, Mappo, MappoConfig, PpoActor};
@@ -220,12 +222,21 @@ fn eval(policy: &dyn Policy, env: &mut dyn Env, k: u64) -> f32 {
     total / k as f32
 }
 
+/// The share of the gap from random actions to the scripted policy a trained policy must close.
+const GAP: f32 = 0.8;
+
+/// MAPPO and IPPO, three training seeds each: the trained policy closes [`GAP`] of the gap from
+/// random actions to the scripted policy (`common::scripted_return`, the same 20 episodes and
+/// characters) and beats the untrained one.
 #[test]
 fn learns_toy_line_beyond_random_and_untrained() {
-    for centralised in [true, false] {
+    for (centralised, seed) in [true, false]
+        .into_iter()
+        .flat_map(|c| [3u64, 4, 5].map(|s| (c, s)))
+    {
         let mut env = LineWorld::new(2, 40);
         let spec = env.spec().clone();
-        let mut l = Mappo::build(&spec, Characters::Default, small(8), centralised, 3).unwrap();
+        let mut l = Mappo::build(&spec, Characters::Default, small(8), centralised, seed).unwrap();
         let untrained = eval(&l.policy, &mut env, 20);
         let chars: Vec<Vec<f32>> = spec
             .agents
@@ -254,16 +265,14 @@ fn learns_toy_line_beyond_random_and_untrained() {
         }
         random /= 20.0;
         for _ in 0..40 {
-            l.train_iteration(&mut env, &ctx(3, 40)).unwrap();
+            l.train_iteration(&mut env, &ctx(seed, 40)).unwrap();
         }
         let trained = eval(&l.policy, &mut env, 20);
-        eprintln!(
-            "centralised {centralised}: random {random}, untrained {untrained}, trained {trained}"
-        );
-        // The best return is about 10 x the initial distance to the goal (~7 per agent here).
+        let scripted = common::scripted_return(&mut env, &vec![chars.clone(); 20], 40);
         assert!(
-            trained > random + 2.0 && trained > untrained + 2.0,
-            "centralised {centralised}: trained {trained}, random {random}, untrained {untrained}"
+            common::closes_gap(trained, random, scripted, GAP) && trained > untrained + 2.0,
+            "centralised {centralised} seed {seed}: trained {trained}, random {random}, \
+             untrained {untrained}, scripted {scripted}"
         );
     }
 }

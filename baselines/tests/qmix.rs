@@ -402,21 +402,76 @@ fn train_spread(config: QmixConfig, episodes: usize, seed: u64) -> (Qmix, Vec<Ep
     (learner, recs)
 }
 
+/// A scripted simple_spread team that knows the task: agent `i` covers landmark `i`, steering
+/// (discrete moves) toward where the landmark is relative to where its velocity carries it
+/// half a second on, and holding still within 0.05 of it. Its mean per-agent return over the
+/// evaluation episodes.
+fn scripted_return(n: u64) -> f32 {
+    let mut env = spread();
+    let chars: Vec<Vec<f32>> = vec![env.spec().agents[0].default_character.clone(); 3];
+    let mut tot = 0.0;
+    for k in 0..n {
+        let mut agent = ActWith(
+            |view: &eftb_baselines::runner::StepView, acts: &mut [Action]| {
+                for (i, a) in acts.iter_mut().enumerate() {
+                    if !view.active[i] {
+                        continue;
+                    }
+                    // [vel (2), pos (2), landmark - pos (3 x 2), ...]
+                    let o = &view.obs[i];
+                    let dx = o[4 + 2 * i] - 0.5 * o[0];
+                    let dy = o[5 + 2 * i] - 0.5 * o[1];
+                    *a = Action::discrete(if dx.abs().max(dy.abs()) < 0.05 {
+                        0
+                    } else if dx.abs() >= dy.abs() {
+                        if dx < 0.0 {
+                            1
+                        } else {
+                            2
+                        }
+                    } else if dy < 0.0 {
+                        3
+                    } else {
+                        4
+                    });
+                }
+                Ok(())
+            },
+        );
+        tot += run_episode(&mut env, 1_000_000 + k, 25, &chars, &mut agent)
+            .unwrap()
+            .mean_return();
+    }
+    tot / n as f32
+}
+
+/// The share of the gap from random actions to the scripted team a trained QMIX must close.
+const GAP: f32 = 0.2;
+
+/// Three training seeds: each trained QMIX closes [`GAP`] of the gap from random actions to
+/// the scripted team ([`scripted_return`], the same episodes) and beats its untrained self.
+/// At this CI budget (300 episodes, 7,500 frames) QMIX closes 0.39, 0.39 and 0.23 of it
+/// (seeds 0, 1, 2; random -27.2, scripted -13.2 per agent).
 #[test]
 fn qmix_learns_simple_spread_beyond_random_and_its_untrained_self() {
-    let untrained = Qmix::build(spread().spec(), Characters::Default, spread_config(), 0).unwrap();
-    let before = eval(&untrained.policy, 20);
-    let (learner, _) = train_spread(spread_config(), 300, 0);
-    let after = eval(&learner.policy, 20);
     let random = random_return(20);
-    eprintln!(
-        "simple_spread per-agent return: untrained {before}, random {random}, trained {after}"
-    );
-    assert!(after > random + 2.0, "trained {after} vs random {random}");
-    assert!(
-        after > before + 2.0,
-        "trained {after} vs untrained {before}"
-    );
+    let scripted = scripted_return(20);
+    for seed in 0..3 {
+        let untrained =
+            Qmix::build(spread().spec(), Characters::Default, spread_config(), seed).unwrap();
+        let before = eval(&untrained.policy, 20);
+        let (learner, _) = train_spread(spread_config(), 300, seed);
+        let after = eval(&learner.policy, 20);
+        assert!(
+            after - random >= GAP * (scripted - random),
+            "seed {seed}: trained {after}, random {random}, scripted {scripted}"
+        );
+        // (An untrained seed may already beat random by chance: seed 1 starts at -23.4.)
+        assert!(
+            after > before,
+            "seed {seed}: trained {after} vs untrained {before}"
+        );
+    }
 }
 
 /// QMIX's update runs on one thread (no rayon in it): what must hold is that the seed alone

@@ -1,5 +1,7 @@
 //! Multi-character TD3 learns on `toy/line`; the post-processor matches the paper's g.
 
+mod common;
+
 use eftb_api::toy::LineWorld;
 use eftb_api::{Action, DiscreteSpace, Env};
 use eftb_baselines::per::ReplayKind;
@@ -67,6 +69,9 @@ fn bad_config_names_the_field() {
     assert!(e.to_string().contains("expected 2"), "{e}");
 }
 
+/// The share of the gap from random actions to the scripted policy a trained policy must close.
+const GAP: f32 = 0.8;
+
 fn random_return(env: &mut LineWorld, chars: &[Vec<Vec<f32>>]) -> f32 {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut total = 0.0;
@@ -105,12 +110,19 @@ fn multi_character_td3_with_prioritized_replay_learns_too() {
     });
 }
 
-/// 160 episodes of `cfg` on `toy/line`: the trained policy beats the untrained one and random
-/// actions by a margin, and uses its character.
+/// 160 episodes of `cfg` on `toy/line`, for three training seeds: each trained policy closes
+/// most of the gap from random actions to the scripted policy (`common::scripted_return`, on
+/// the same episodes and characters), beats the untrained one, and uses its character.
 fn multi_character_learns(cfg: Td3Config) {
+    for seed in 0..3 {
+        multi_character_learns_from(cfg.clone(), seed);
+    }
+}
+
+fn multi_character_learns_from(cfg: Td3Config, seed: u64) {
     let mut env = LineWorld::new(2, 25);
     let space = CharacterSpace::new_box(vec![0.2, 0.0], vec![1.0, 2.0]).unwrap();
-    let mut td3 = Td3::new(env.spec(), space.clone(), cfg, 0).unwrap();
+    let mut td3 = Td3::new(env.spec(), space.clone(), cfg, seed).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(999);
     let chars: Vec<Vec<Vec<f32>>> = (0..20)
         .map(|_| (0..2).map(|_| space.sample_vec(&mut rng)).collect())
@@ -133,9 +145,10 @@ fn multi_character_learns(cfg: Td3Config) {
         assert!(st.critic_loss.is_some_and(f32::is_finite) || st.updates == 0);
     }
     let trained = eval(&td3, &mut env);
+    let scripted = common::scripted_return(&mut env, &chars, 25);
     assert!(
-        trained > untrained + 1.0 && trained > random + 1.0,
-        "trained {trained}, untrained {untrained}, random {random}"
+        common::closes_gap(trained, random, scripted, GAP) && trained > untrained + 1.0,
+        "seed {seed}: trained {trained}, untrained {untrained}, random {random}, scripted {scripted}"
     );
     // The learned policy uses its character: a large effort weight makes it move more gently.
     let mut cache = Default::default();

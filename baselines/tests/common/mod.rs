@@ -1,0 +1,51 @@
+//! What the learning tests measure a trained policy against on `toy/line`: a scripted policy
+//! that knows the task (each agent drives toward its goal at the speed that is best for its
+//! character in one step, `c_1 / (2 c_2)` capped at 1, stops on the goal, never boosts), over
+//! the same episodes and characters as the evaluation.
+#![allow(dead_code)]
+
+use eftb_api::toy::LineWorld;
+use eftb_api::{Action, Env};
+
+/// The scripted policy's velocity for an agent `d = goal - x` from its goal with character
+/// `c` (`[progress weight, effort weight]`): a step at speed `s` earns `c_1 s - c_2 s^2`
+/// (progress `10 * 0.1 s` against effort `s^2`), best at `s = c_1 / (2 c_2)`; capped at 1, and
+/// at `10 |d|` so that it stops on the goal (`0.1 v` per step).
+pub fn scripted_velocity(d: f32, c: &[f32]) -> f32 {
+    let best = if c[1] > 0.0 { c[0] / (2.0 * c[1]) } else { 1.0 };
+    let s = best.min(1.0).min(10.0 * d.abs()).max(0.0);
+    s * d.signum()
+}
+
+/// The scripted policy's mean return per agent over episodes reset from `10_000 + k` for
+/// each `k`-th entry of `chars` (that episode's characters, one per agent), `steps` long,
+/// rewards weighted as `reward_with` does.
+pub fn scripted_return(env: &mut LineWorld, chars: &[Vec<Vec<f32>>], steps: usize) -> f32 {
+    let n = env.n_agents();
+    let mut obs = vec![0f32; env.spec().agents[0].observation.dim()];
+    let mut total = 0.0;
+    for (k, ch) in chars.iter().enumerate() {
+        env.reset(10_000 + k as u64).unwrap();
+        for _ in 0..steps {
+            if env.is_finished() {
+                break;
+            }
+            let acts: Vec<Action> = (0..n)
+                .map(|i| {
+                    env.observe(i, &mut obs);
+                    Action::new(vec![scripted_velocity(obs[0], &ch[i])], Some(0))
+                })
+                .collect();
+            env.step(&acts).unwrap();
+            for (i, c) in ch.iter().enumerate() {
+                total += env.reward_with(i, c) / n as f32;
+            }
+        }
+    }
+    total / chars.len() as f32
+}
+
+/// Whether `trained` closes at least `fraction` of the gap from `random` to `scripted`.
+pub fn closes_gap(trained: f32, random: f32, scripted: f32, fraction: f32) -> bool {
+    trained - random >= fraction * (scripted - random)
+}
