@@ -1,5 +1,7 @@
 //! EFT-Bench: the harness (registry of environments, rollouts, replay, statistics, CLI).
 
+#![warn(missing_docs)]
+
 pub mod checkpoint;
 pub mod cli;
 pub mod diversity;

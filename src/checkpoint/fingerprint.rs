@@ -20,9 +20,13 @@ pub const POPULATION_PARAMS: &[&str] = &["agents", "idm_humans", "lc_humans"];
 /// One agent's shapes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AgentShape {
+    /// As the environment spells it (`agent_0`, `veh_3`); empty in a checkpoint upgraded from version 1.
     pub name: String,
+    /// Team or kind (`agent`, `adversary`, ...); empty in a checkpoint upgraded from version 1.
     pub team: String,
+    /// Its observation box (dimension and bounds).
     pub observation: BoxSpace,
+    /// Its action space (continuous box or discrete choices).
     pub action: ActionSpace,
 }
 
@@ -31,15 +35,22 @@ pub struct AgentShape {
 pub struct EnvFingerprint {
     /// `backend/scenario`.
     pub id: String,
+    /// The part of `id` before the `/` (`mpe`, `driving`, ...).
     pub backend: String,
+    /// The environment's resolved parameters (`name`, `value`); [`EnvFingerprint::check`] lets the free ones differ.
     pub params: Vec<(String, String)>,
+    /// Number of agents; equals `agents.len()` in a valid checkpoint.
     pub n_agents: usize,
+    /// Every agent's shapes, in agent order.
     pub agents: Vec<AgentShape>,
+    /// Names of the K reward components, in order (K is the character's length).
     pub reward_components: Vec<String>,
+    /// The fixed reward term's name (e.g. `r_fail`), `None` when it is always zero.
     pub fixed_reward: Option<String>,
 }
 
 impl EnvFingerprint {
+    /// Record `spec` as it is now.
     pub fn of(spec: &EnvSpec) -> Self {
         Self {
             id: spec.id.clone(),

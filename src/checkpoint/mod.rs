@@ -21,6 +21,7 @@ mod fingerprint;
 
 /// The file's format tag and current version.
 pub const FORMAT: &str = "eftb-checkpoint";
+/// The version this build writes; it reads this one and 1 (upgraded in memory).
 pub const VERSION: u32 = 2;
 
 pub use fingerprint::{AgentShape, EnvFingerprint, FREE_PARAMS, POPULATION_PARAMS};
@@ -30,18 +31,26 @@ pub fn build_commit() -> &'static str {
     option_env!("EFTB_GIT_COMMIT").unwrap_or("unknown")
 }
 
+/// A learner's checkpoint file (`eftb train --out`), version [`VERSION`], as JSON.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Checkpoint {
+    /// Always [`FORMAT`]: a file without it is not a checkpoint.
     pub format: String,
+    /// [`VERSION`] once loaded (a version-1 file is upgraded when read).
     pub version: u32,
     /// The learner's registered name (`eftb algos`).
     pub algo: String,
+    /// The commit of the binary that trained it ([`build_commit`]; `unknown` when not built from git).
     pub commit: String,
+    /// The environment it was trained on; loading against another is a [`CheckpointError::Mismatch`].
     pub env: EnvFingerprint,
     /// The learner's resolved configuration.
     pub config: Value,
+    /// The training seed.
     pub seed: u64,
+    /// Training episodes completed.
     pub episodes: usize,
+    /// Environment steps taken in training (joint steps of the whole society).
     pub env_steps: usize,
     /// Where the agents' characters came from during training.
     pub characters: Characters,
@@ -56,23 +65,48 @@ pub struct Checkpoint {
     pub learner: Value,
 }
 
+/// Why a checkpoint cannot be read, or does not fit the environment it is loaded against.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
+    /// The file could not be read.
     #[error("reading checkpoint {path}: {detail}")]
-    Io { path: String, detail: String },
+    Io {
+        /// The path as given.
+        path: String,
+        /// The I/O error's message.
+        detail: String,
+    },
+    /// Not a checkpoint of this format (or a version-1 file that cannot be upgraded).
     #[error("checkpoint {path} is not an EFT-Bench checkpoint: {detail}")]
-    Format { path: String, detail: String },
+    Format {
+        /// The path as given.
+        path: String,
+        /// What is wrong: not JSON, no `format` tag, or a field that does not fit the schema.
+        detail: String,
+    },
+    /// A version this build does not read (neither 1 nor [`VERSION`]).
     #[error("checkpoint {path} has version {found}; this build reads versions 1 and {VERSION}")]
-    Version { path: String, found: u32 },
+    Version {
+        /// The path as given.
+        path: String,
+        /// The file's `version` (0 when it has none).
+        found: u32,
+    },
     #[error(
         "checkpoint does not fit environment `{env}`: {field} differs (checkpoint: {checkpoint}; environment: {actual})"
     )]
+    /// The file is for another environment: the first field of [`EnvFingerprint`] that differs.
     Mismatch {
+        /// The environment's id as it is now (`backend/scenario`).
         env: String,
+        /// What differs, in words (e.g. `number of agents`).
         field: String,
+        /// The checkpoint's value, as text.
         checkpoint: String,
+        /// The environment's value, as text.
         actual: String,
     },
+    /// The file parses but contradicts itself (agent records, character space, society, a null weight), or its learner is not registered.
     #[error("checkpoint is inconsistent: {0}")]
     Invalid(String),
 }
@@ -199,6 +233,7 @@ impl Checkpoint {
         }
     }
 
+    /// Compact JSON of the whole file (what `eftb train` writes).
     pub fn to_json(&self) -> String {
         serde_json::to_string(self).expect("checkpoint serialises")
     }
@@ -229,6 +264,7 @@ impl Checkpoint {
         Ok(ck)
     }
 
+    /// Read `path` and [`Checkpoint::from_json`] it.
     pub fn load(path: &Path) -> Result<Self, CheckpointError> {
         let p = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| CheckpointError::Io {

@@ -4,12 +4,14 @@
 use anyhow::{bail, Result};
 use eftb_baselines::registry;
 
+/// `eftb algos [FILTER]`.
 #[derive(clap::Args)]
 pub struct Args {
     /// Only learners whose name contains this.
     pub filter: Option<String>,
 }
 
+/// Print the registered learners (name, action spaces, hyperparameters), filtered.
 pub fn run(args: Args) -> Result<()> {
     let all = registry::algos();
     let shown: Vec<_> = all

@@ -5,6 +5,7 @@ use eftb_api::{describe_box, Params};
 
 use crate::registry;
 
+/// `eftb envs [FILTER]`.
 #[derive(clap::Args)]
 pub struct Args {
     /// Show only scenarios whose id contains this text.
@@ -43,6 +44,7 @@ pub fn capabilities(env: &mut dyn eftb_api::Env) -> Vec<String> {
     v
 }
 
+/// Print the scenarios (spaces, reward components, parameters), filtered.
 pub fn run(args: Args) -> Result<()> {
     let all = registry::scenarios();
     let shown: Vec<_> = all

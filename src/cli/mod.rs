@@ -27,10 +27,12 @@ use clap::{Parser, Subcommand};
     about = "EFT-Bench: multi-agent RL among heterogeneous characters"
 )]
 pub struct Cli {
+    /// The subcommand given.
     #[command(subcommand)]
     pub command: Command,
 }
 
+/// The subcommands of `eftb`, one module each.
 #[derive(Subcommand)]
 pub enum Command {
     /// List backends and scenarios with their spaces, reward components and parameters.

@@ -9,6 +9,7 @@ use eftb_api::{parse_params, EnvError, SvgAnimation};
 
 use crate::rollout::FixedPolicy;
 
+/// `eftb render`: one episode of a scenario drawn as SVG frames and an animation.
 #[derive(clap::Args)]
 pub struct Args {
     /// Environment id; it must offer pictures (the driving scenarios do: driving/ring,
@@ -18,6 +19,7 @@ pub struct Args {
     /// Backend parameter KEY=VALUE (repeatable).
     #[arg(long = "param", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     pub params: Vec<String>,
+    /// Episode seed: the reset and the policy's random actions.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Steps to simulate after reset.
@@ -37,6 +39,7 @@ pub struct Args {
     pub out: PathBuf,
 }
 
+/// Roll out one episode and write every `--every`-th frame and the animation under `--out`.
 pub fn run(args: Args) -> Result<()> {
     if !(args.frame_seconds.is_finite() && args.frame_seconds > 0.0) {
         bail!(

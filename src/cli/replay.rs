@@ -8,6 +8,7 @@ use eftb_api::parse_params;
 use crate::registry;
 use crate::replay::{read_actions, read_state, replay, write_trajectory};
 
+/// `eftb replay`: an actions CSV applied from an initial state JSON.
 #[derive(clap::Args)]
 pub struct Args {
     /// Environment id (see `eftb envs`).
@@ -27,6 +28,7 @@ pub struct Args {
     pub out: PathBuf,
 }
 
+/// Replay the actions and write every observation and reward.
 pub fn run(args: Args) -> Result<()> {
     let params = parse_params(&args.params)?;
     let mut env = registry::make(&args.env, &params)?;

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
 
+/// `eftb report DIR...`: the report of one or more suite folders.
 #[derive(clap::Args)]
 pub struct Args {
     /// A suite output folder (from `eftb suite run`); several (e.g. one per training seed) are
@@ -22,6 +23,7 @@ pub struct Args {
     pub converge_l1: Option<f64>,
 }
 
+/// Write the report (Markdown, HTML, CSV tables) of the folders.
 pub fn run(a: Args) -> Result<()> {
     let marl = match a.format.as_deref() {
         None => false,

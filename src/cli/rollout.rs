@@ -9,6 +9,7 @@ use crate::io::write_csv_atomic;
 use crate::rollout::{rollout, FixedPolicy, RolloutConfig};
 use crate::{registry, stats};
 
+/// `eftb rollout`: a fixed policy on one scenario, episodes in parallel.
 #[derive(clap::Args)]
 pub struct Args {
     /// Environment id (see `eftb envs`).
@@ -23,6 +24,7 @@ pub struct Args {
     /// Number of episodes (at least 1).
     #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=super::limits::EPISODES))]
     pub episodes: u64,
+    /// Base seed: episode e runs from a seed derived from it and e, so any thread count gives the same returns.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Character c1,c2,... for every agent (default: each agent's default character, which
@@ -103,6 +105,7 @@ fn save_states(
     Ok(())
 }
 
+/// Roll out, print each agent's mean return with a 95% interval, optionally write the CSV.
 pub fn run(args: Args) -> Result<()> {
     let params = parse_params(&args.params)?;
     let env = registry::make(&args.env, &params)?;

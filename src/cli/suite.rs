@@ -7,12 +7,15 @@ use anyhow::{bail, Result};
 
 use crate::suite::{self, plan, Options, Suite};
 
+/// `eftb suite run|merge`.
 #[derive(clap::Args)]
 pub struct Args {
+    /// Which of the two.
     #[command(subcommand)]
     pub command: Command,
 }
 
+/// The suite subcommands.
 #[derive(clap::Subcommand)]
 pub enum Command {
     /// Run a suite file into DIR (skips finished runs, retries failed ones), then write the report.
@@ -21,6 +24,7 @@ pub enum Command {
     Merge(MergeArgs),
 }
 
+/// `eftb suite run FILE --out DIR`.
 #[derive(clap::Args)]
 pub struct RunArgs {
     /// The suite file (TOML).
@@ -47,6 +51,7 @@ pub struct RunArgs {
     pub no_report: bool,
 }
 
+/// `eftb suite merge DIR... --out DIR`.
 #[derive(clap::Args)]
 pub struct MergeArgs {
     /// Shard folders of one suite.
@@ -57,6 +62,7 @@ pub struct MergeArgs {
     pub out: PathBuf,
 }
 
+/// Run (then the report, unless sharded or `--no-report`) or merge (then the report, when every run finished); failed or blocked runs make `run` an error.
 pub fn run(args: Args) -> Result<()> {
     match args.command {
         Command::Run(a) => run_cmd(a),

@@ -13,15 +13,27 @@ use super::methods;
 /// A bad suite file: where and what.
 #[derive(Debug, thiserror::Error)]
 pub enum SuiteError {
+    /// The TOML does not parse or does not fit the schema (an unknown key, a wrong type).
     #[error("{file}: {detail}")]
-    Parse { file: String, detail: String },
-    #[error("{file}:{line}: `{key}`: {detail}")]
-    Value {
+    Parse {
+        /// The suite file's path as given.
         file: String,
-        line: usize,
-        key: String,
+        /// The TOML deserializer's message, trailing whitespace trimmed.
         detail: String,
     },
+    /// A value parses but is not allowed (validation): the message names what is.
+    #[error("{file}:{line}: `{key}`: {detail}")]
+    Value {
+        /// The suite file's path as given.
+        file: String,
+        /// 1-based line of the offending value (from its TOML span).
+        line: usize,
+        /// The key as the message names it, e.g. `seeds`, `eval.params`, `experiment.name`.
+        key: String,
+        /// What is wrong and what is allowed.
+        detail: String,
+    },
+    /// The file could not be read.
     #[error("reading suite file {0}: {1}")]
     Read(PathBuf, std::io::Error),
 }
@@ -30,9 +42,12 @@ pub enum SuiteError {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SuiteFile {
+    /// The suite's name: lower-case letters, digits, `_` and `-`; recorded in the plan and records.
     pub name: Spanned<String>,
+    /// Free text, not used by any run (empty when absent).
     #[serde(default)]
     pub description: String,
+    /// The `[[experiment]]` tables, in file order.
     #[serde(rename = "experiment")]
     pub experiments: Vec<Spanned<Experiment>>,
 }
@@ -42,7 +57,9 @@ pub struct SuiteFile {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Experiment {
+    /// Unique within the suite (same characters as the suite name): run ids start with it, `<exp>.train.eft.s<seed>`.
     pub name: Spanned<String>,
+    /// Registered environment name, e.g. `mpe/spread` (`eftb envs`).
     pub env: Spanned<String>,
     /// Backend parameters, `KEY = VALUE`.
     #[serde(default)]
@@ -61,9 +78,12 @@ pub struct Experiment {
     /// The method significance tests compare against (default `without` when evaluated).
     #[serde(default)]
     pub reference: Option<Spanned<String>>,
+    /// `[experiment.train]`: how each policy trains.
     pub train: Train,
+    /// `[experiment.eval]`: needed when `groups` is non-empty; None evaluates nothing.
     #[serde(default)]
     pub eval: Option<Eval>,
+    /// `[experiment.infer]`: character-inference traces; None runs none.
     #[serde(default)]
     pub infer: Option<Infer>,
     /// `eftb diversity` on the `eft` policy of every training seed; its η², swap-regret
@@ -91,7 +111,9 @@ pub struct Diversity {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(untagged)]
 pub enum DiversityCharacters {
+    /// A selection `eftb diversity --characters` names: `corners+centre` or `grid:N`.
     Named(String),
+    /// Explicit characters, one list of K components each.
     List(Vec<Vec<f64>>),
 }
 
@@ -105,6 +127,7 @@ impl DiversityCharacters {
     }
 }
 
+/// `[experiment.train]`: the training budget, character space and learners' hyperparameters.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Train {
@@ -138,24 +161,31 @@ pub struct Train {
     pub config: BTreeMap<String, Spanned<toml::Table>>,
 }
 
+/// `[experiment.eval]`: the evaluated societies and the settings of method `proposed`'s inference.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Eval {
     /// Evaluation societies (seeds) per run.
     pub seeds: Spanned<u64>,
+    /// Steps per evaluated episode (default: the environment's horizon).
     #[serde(default)]
     pub steps: Option<Spanned<u64>>,
+    /// Steps of the observation episode inference reads (method `proposed`; default 1000).
     #[serde(default = "default_observe")]
     pub observe_steps: Spanned<u64>,
+    /// Inference gradient iterations (method `proposed`; default 500).
     #[serde(default = "default_iterations")]
     pub iterations: Spanned<u64>,
+    /// Inference starts (method `proposed`; default 1): each box centre, then random ones.
     #[serde(default = "default_one")]
     pub restarts: Spanned<u64>,
     /// Observation-noise levels of the observation episode (method `proposed` only).
     #[serde(default = "default_noise")]
     pub noise: Spanned<Vec<f64>>,
+    /// The mental simulator D: `exact` (default) or `kinematic` (driving).
     #[serde(default = "default_imagination")]
     pub imagination: Spanned<String>,
+    /// Who thinks ahead: `one` (default, agent 0) or `all`.
     #[serde(default = "default_thinkers")]
     pub thinkers: Spanned<String>,
     /// How `proposed`'s inference scores discrete actions (`eftb eval --discrete-likelihood`):
@@ -169,6 +199,7 @@ pub struct Eval {
     pub params: Option<Spanned<toml::Table>>,
 }
 
+/// `[experiment.infer]`: inference traces of one observed agent's character.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Infer {
@@ -176,7 +207,9 @@ pub struct Infer {
     pub characters: Spanned<Vec<Vec<f64>>>,
     /// Trajectory lengths T.
     pub steps: Spanned<Vec<u64>>,
+    /// Gradient iterations L per inference run.
     pub iterations: Spanned<u64>,
+    /// Observation-noise levels (default `[0.0]`).
     #[serde(default = "default_noise")]
     pub noise: Spanned<Vec<f64>>,
     /// The observed agent (default: agent 1, or 0 on a one-agent environment).
@@ -231,8 +264,11 @@ fn default_thinkers() -> Spanned<String> {
 /// A parsed and validated suite: the file's text (for the plan's fingerprint) and its content.
 #[derive(Clone, Debug)]
 pub struct Suite {
+    /// Where it was read from.
     pub path: PathBuf,
+    /// The file's full text, hashed into the plan's fingerprint.
     pub text: String,
+    /// The parsed content, already validated.
     pub file: SuiteFile,
 }
 

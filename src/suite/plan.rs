@@ -17,10 +17,15 @@ use super::methods::{self, table_json};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
 pub enum Job {
+    /// `eftb train` of one learner: `<exp>.train.<algo>[.n<n>].s<seed>`.
     Train {
+        /// Learner name (`eftb algos`), `eft` for the EFT policy.
         algo: String,
+        /// `train.episodes`; `None`: the default (100) unless `frames` is given.
         episodes: Option<u64>,
+        /// `train.frames`: joint environment steps; with it training ends at the episode that reaches it.
         frames: Option<u64>,
+        /// `train.steps` per episode; `None`: the environment's horizon.
         steps: Option<u64>,
         /// Character space as JSON text.
         space: Option<String>,
@@ -33,17 +38,27 @@ pub enum Job {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         checkpoint_every: Option<u64>,
     },
+    /// `eftb eval` of one method in one society n: `<exp>.eval.<method>.n<n>[.x<noise>].s<seed>`.
     Eval {
         /// An EFT method (`proposed`, ...) or a baseline learner's name.
         method: String,
+        /// The society's diversity level n (character groups).
         groups: u64,
+        /// Evaluation societies (`eval.seeds`), one episode each.
         seeds: u64,
+        /// Steps per evaluated episode; `None`: the horizon.
         steps: Option<u64>,
+        /// Steps of the observation episode; 0 unless the method is `proposed`.
         observe_steps: u64,
+        /// Inference iterations; 0 unless the method is `proposed`.
         iterations: u64,
+        /// Inference starts; 0 unless the method is `proposed`.
         restarts: u64,
+        /// Observation-noise level (one of `eval.noise` for `proposed`, else 0).
         noise: f64,
+        /// `eval.imagination`: `exact` or `kinematic`.
         imagination: String,
+        /// `eval.thinkers`: `one` or `all`.
         thinkers: String,
         /// Run id of the EFT policy's training run (the society's policy).
         policy: Option<String>,
@@ -57,14 +72,21 @@ pub enum Job {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         discrete_likelihood: Option<String>,
     },
+    /// `eftb infer` of one true character: `<exp>.infer.c<i>.t<T>.x<noise>.s<seed>`.
     Infer {
+        /// The observed agent's true character (K components).
         character: Vec<f64>,
         /// Index of the character in the suite's list.
         character_index: usize,
+        /// Trajectory length T (one of `infer.steps`).
         steps: u64,
+        /// Gradient iterations L (`infer.iterations`).
         iterations: u64,
+        /// Observation-noise level (one of `infer.noise`).
         noise: f64,
+        /// `infer.agent`; `None`: agent 1, or 0 on a one-agent environment.
         agent: Option<u64>,
+        /// Run id of the EFT policy's training run the inference differentiates.
         policy: String,
         /// The space searched, as JSON text (`infer.space`); `None`: the training space.
         #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -80,7 +102,9 @@ pub enum Job {
     Diversity {
         /// `--characters` as text (a name, or a JSON list).
         characters: String,
+        /// `diversity.placements`: mixed societies per character.
         placements: u64,
+        /// Steps per episode; `None`: the environment's horizon.
         steps: Option<u64>,
         /// Run id of the EFT policy's training run.
         policy: String,
@@ -90,13 +114,19 @@ pub enum Job {
 /// One run of a suite.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Run {
+    /// Unique in the suite, `<exp>.<kind>...s<seed>`; the run's folder is `DIR/runs/<id>/`.
     pub id: String,
+    /// The suite's name.
     pub suite: String,
+    /// The experiment's name.
     pub experiment: String,
+    /// Registered environment name.
     pub env: String,
+    /// Backend parameters `KEY=VALUE`, sorted by key (evaluation runs: `eval.params` over `params`).
     pub params: Vec<(String, String)>,
     /// The training seed this run belongs to.
     pub seed: u64,
+    /// What the run does, with its settings.
     pub job: Job,
     /// Runs that must finish first.
     pub deps: Vec<String>,
@@ -105,6 +135,7 @@ pub struct Run {
 }
 
 impl Run {
+    /// `train`, `eval`, `infer` or `diversity`: the tag `job` serialises with.
     pub fn kind(&self) -> &'static str {
         match self.job {
             Job::Train { .. } => "train",
@@ -209,6 +240,7 @@ pub fn inputs_of(run: &Run, fingerprints: &BTreeMap<String, String>) -> BTreeMap
         .collect()
 }
 
+/// FNV-1a (64 bits) of `bytes` as 16 lower-case hex digits.
 pub fn fnv1a(bytes: &[u8]) -> String {
     let h = crate::seed::fnv1a_extend(crate::seed::FNV_OFFSET, bytes);
     format!("{h:016x}")

@@ -14,6 +14,7 @@ impl Suite {
         Self::parse(path, &text)
     }
 
+    /// [`Suite::load`] of text already read; `path` only names the file in errors and is kept in [`Suite::path`].
     pub fn parse(path: &Path, text: &str) -> Result<Suite, SuiteError> {
         let fname = path.display().to_string();
         let file: SuiteFile = toml::from_str(text).map_err(|e| SuiteError::Parse {
@@ -29,6 +30,7 @@ impl Suite {
         })
     }
 
+    /// The suite's `name`.
     pub fn name(&self) -> &str {
         self.file.name.get_ref()
     }

@@ -12,17 +12,22 @@ use serde::{Deserialize, Serialize};
 
 use super::plan::{self, Run};
 
+/// Where a run stands, as its folder's records say ([`state_on_disk`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum State {
+    /// Not finished: no `done.json` with the run's chained fingerprint and all outputs, and no `error.json`.
     Pending,
+    /// `done.json` has the run's chained fingerprint and every output file is there.
     Done,
+    /// `error.json` is there: the run ran and failed.
     Failed,
     /// A dependency failed; the run was not started.
     Blocked,
 }
 
 impl State {
+    /// The lower-case name the plan and the progress lines print (`pending`, `done`, ...).
     pub fn name(self) -> &'static str {
         match self {
             State::Pending => "pending",
@@ -36,9 +41,13 @@ impl State {
 /// `runs/<id>/done.json`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Done {
+    /// The run's id (its folder's name).
     pub id: String,
+    /// The run's chained fingerprint ([`plan::fingerprints`]) when it finished.
     pub fingerprint: String,
+    /// The commit of the binary that ran it.
     pub commit: String,
+    /// Wall-clock seconds the run took.
     pub wall_s: f64,
     /// A training run continued from the state an interrupted suite left: the episodes it had
     /// finished then (`wall_s` is this last stretch's time).
@@ -54,27 +63,37 @@ pub struct Done {
 /// `runs/<id>/error.json`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Failure {
+    /// The run's id (its folder's name).
     pub id: String,
+    /// The run's chained fingerprint ([`plan::fingerprints`]) when it failed.
     pub fingerprint: String,
+    /// The commit of the binary that ran it.
     pub commit: String,
+    /// The error with its causes (`{:#}`).
     pub error: String,
 }
 
 /// `runs/<id>/run.json`: the resolved configuration.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RunRecord {
+    /// The run as planned.
     pub run: Run,
+    /// The run's chained fingerprint ([`plan::fingerprints`]).
     pub fingerprint: String,
+    /// The commit of the binary that ran it.
     pub commit: String,
-    /// The `eftb` command line equivalent of the run's job.
+    /// The files the run leaves in its folder ([`plan::outputs`]), e.g. `checkpoint.json`.
     pub outputs: Vec<String>,
 }
 
-/// `DIR/plan.json`: the runs of the whole suite (all shards) and the suite file's fingerprint.
+/// `DIR/plan.json`: the runs of the whole suite (all shards) and the suite file's path.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PlanFile {
+    /// The suite's name.
     pub suite: String,
+    /// The suite file's path as given to `eftb suite run`.
     pub suite_file: String,
+    /// Every run of every shard, in expansion order.
     pub runs: Vec<Run>,
 }
 
@@ -89,6 +108,7 @@ pub fn staging_dir(runs: &Path, id: &str) -> PathBuf {
     runs.join(format!("{STAGING_PREFIX}{id}-{}", std::process::id()))
 }
 
+/// `DIR/runs/`: one folder per run, named by its id.
 pub fn runs_dir(out: &Path) -> PathBuf {
     out.join("runs")
 }

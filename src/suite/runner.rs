@@ -26,11 +26,16 @@ pub use super::records::{
 };
 use crate::io::{write_atomic, write_csv_atomic};
 
+/// How `eftb suite run` runs a suite (its flags).
 #[derive(Clone, Debug)]
 pub struct Options {
+    /// Worker threads running runs at once (`-j`).
     pub jobs: usize,
+    /// `--shard i/N`: only shard i (0-based) of N, whole (experiment, seed) families; `None`: every run.
     pub shard: Option<(usize, usize)>,
+    /// List the runs with their state and cost instead of running them.
     pub dry_run: bool,
+    /// Run a suite that differs from the folder's plan, moving outdated finished runs to `DIR/stale/`.
     pub force: bool,
     /// Hide the progress bar and the per-run lines.
     pub quiet: bool,
@@ -39,14 +44,23 @@ pub struct Options {
 /// One manifest row.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Entry {
+    /// The run's id (`manifest.csv` column `id`).
     pub id: String,
+    /// `train`, `eval`, `infer` or `diversity`.
     pub kind: String,
+    /// The experiment the run belongs to.
     pub experiment: String,
+    /// The training seed the run belongs to.
     pub seed: u64,
+    /// Its state now; the CSV writes its lower-case name.
     pub state: State,
+    /// Ids of the runs it waits on; the CSV joins them with spaces.
     pub deps: Vec<String>,
+    /// Estimated cost in environment steps.
     pub cost: u64,
+    /// Wall-clock seconds of the finished run (CSV: 3 decimals); `None` (empty) until done.
     pub wall_s: Option<f64>,
+    /// The failure's message for a failed or blocked run, else `None` (empty).
     pub error: Option<String>,
 }
 
@@ -105,11 +119,15 @@ fn entry(run: &Run, state: State, wall_s: Option<f64>, error: Option<String>) ->
 /// What a suite run ended with.
 #[derive(Clone, Debug, Default)]
 pub struct Outcome {
+    /// Runs finished at the end, skipped ones included.
     pub done: usize,
+    /// Runs that failed.
     pub failed: usize,
+    /// Runs not started because a dependency failed.
     pub blocked: usize,
     /// Runs that were already finished at the start.
     pub skipped: usize,
+    /// Runs finished in this invocation (`done - skipped`).
     pub ran: usize,
 }
 
