@@ -59,11 +59,17 @@ pub fn matrix(scores: &[Score], method: &str) -> (Vec<u64>, stats::ScoreMatrix) 
 /// One aggregate row (`aggregate.csv`).
 #[derive(Clone, Debug)]
 pub struct Aggregate {
+    /// The experiment's name.
     pub experiment: String,
+    /// The method aggregated (`aggregate.csv` column `method`).
     pub method: String,
+    /// Interquartile mean of the focal returns over runs x tasks, with its stratified-bootstrap 95% interval.
     pub iqm: stats::Estimate,
+    /// Mean of the same matrix, with its stratified-bootstrap 95% interval.
     pub mean: stats::Estimate,
+    /// Training seeds every n level has (the matrix's rows).
     pub runs: usize,
+    /// n levels (the matrix's columns).
     pub tasks: usize,
     /// P(method > reference) with its interval; `None` for the reference itself.
     pub improvement: Option<stats::Estimate>,

@@ -18,7 +18,9 @@ pub enum Block {
     List(Vec<String>),
     /// A table: its header cells and its rows.
     Table {
+        /// The header cells.
         head: Vec<String>,
+        /// The body rows, each as long as `head`.
         rows: Vec<Vec<String>>,
     },
     /// SVG plots: inline in the HTML; the Markdown points to the HTML.
@@ -29,7 +31,9 @@ pub enum Block {
 /// go together after the blocks.
 #[derive(Clone, Debug, Default)]
 pub struct Page {
+    /// The blocks in reading order.
     pub blocks: Vec<Block>,
+    /// SVG plots, placed after all the blocks.
     pub plots: Vec<String>,
 }
 

@@ -199,8 +199,11 @@ pub use crate::eft::infer::{CONVERGE_L1, REACH_L1};
 /// the mean first iteration that did (the paper's iterations-against-T study), and the chance
 /// baselines in L1 (the box centre's L1 and a uniform guess's expected L1, exact).
 pub struct Reach {
+    /// Trajectory length T of the group.
     pub steps: u64,
+    /// Observation-noise level of the group.
     pub noise: f64,
+    /// Inference runs in the group.
     pub runs: usize,
     /// The criterion of `reached` and `first`.
     pub threshold: f64,
@@ -210,12 +213,15 @@ pub struct Reach {
     pub reached_share: Option<stats::Proportion>,
     /// Runs whose final L1 meets the criterion.
     pub ended_below: usize,
+    /// `ended_below` as a share of the runs, with its Wilson 95% interval.
     pub ended_share: Option<stats::Proportion>,
     /// The first iteration that passed, over the runs that did (at least 1).
     pub first: Option<stats::Summary>,
     /// Runs that passed L1 < [`REACH_L1`] (ours) at some iteration, and that ended below it.
     pub ours_reached: usize,
+    /// Runs whose final L1 is below [`REACH_L1`].
     pub ours_ended_below: usize,
+    /// The first iteration with L1 < [`REACH_L1`], over the runs that reached it.
     pub ours_first: Option<stats::Summary>,
     /// Mean over the group's true characters of the box centre's L1.
     pub centre_l1: Option<f64>,

@@ -14,11 +14,17 @@ use crate::suite::runner::{check_records, load_plan, runs_dir, state_on_disk, St
 /// One evaluation run's score.
 #[derive(Clone, Debug)]
 pub struct Score {
+    /// The experiment the run belongs to.
     pub experiment: String,
+    /// Its environment id.
     pub env: String,
+    /// The evaluated method: an EFT method (`proposed`, ...) or a baseline learner.
     pub method: String,
+    /// The society's diversity level n.
     pub n: u64,
+    /// Observation-noise level (non-zero only for `proposed`).
     pub noise: f64,
+    /// The training seed (the unit of the paired tests).
     pub seed: u64,
     /// Mean return of the thinking agent(s) over the evaluation seeds.
     pub focal: f64,
@@ -26,6 +32,7 @@ pub struct Score {
     pub all: f64,
     /// The thinking agent's return per evaluation seed.
     pub per_seed: Vec<f64>,
+    /// The evaluation run's id.
     pub run: String,
     /// Frames the evaluated policy was trained for.
     pub frames: u64,
@@ -34,8 +41,11 @@ pub struct Score {
 /// One training run's curve.
 #[derive(Clone, Debug)]
 pub struct Curve {
+    /// The experiment the run belongs to.
     pub experiment: String,
+    /// The learner trained (`eft`, `td3`, ...).
     pub learner: String,
+    /// The training seed.
     pub seed: u64,
     /// `(episode, frames, mean_return)`.
     pub rows: Vec<(u64, u64, f64)>,
@@ -44,10 +54,15 @@ pub struct Curve {
 /// One inference run's trace.
 #[derive(Clone, Debug)]
 pub struct Trace {
+    /// The experiment the run belongs to.
     pub experiment: String,
+    /// Trajectory length T.
     pub steps: u64,
+    /// Observation-noise level.
     pub noise: f64,
+    /// The training seed.
     pub seed: u64,
+    /// Index of the true character in the suite's `infer.characters`.
     pub character: usize,
     /// The true character.
     pub truth: Vec<f64>,
@@ -99,17 +114,24 @@ fn bounds_of(v: &serde_json::Value) -> Option<(Vec<f64>, Vec<f64>)> {
 /// Everything read from a suite folder.
 #[derive(Clone, Debug, Default)]
 pub struct Data {
+    /// The suite's name from `plan.json`.
     pub suite: String,
+    /// Every run of the plan, finished or not.
     pub runs: Vec<Run>,
+    /// Runs read: finished ones, plus legacy records.
     pub done: usize,
     /// Finished runs whose record predates the recording of inputs
     /// ([`crate::suite::runner::Records::legacy`]); counted in `done`.
     pub legacy: usize,
     /// Runs with a record of another configuration or other inputs than the plan's, left out.
     pub outdated: usize,
+    /// One per finished evaluation run.
     pub scores: Vec<Score>,
+    /// One per finished training run.
     pub curves: Vec<Curve>,
+    /// One per finished inference run.
     pub traces: Vec<Trace>,
+    /// One per finished diversity run.
     pub diversity: Vec<DiversityRow>,
     /// Experiment -> reference method.
     pub reference: BTreeMap<String, String>,
@@ -419,8 +441,11 @@ fn num_or_nan(s: &str, path: &Path) -> Result<f64> {
 /// One `eftb diversity` run's headline figures (`[experiment.diversity]`).
 #[derive(Clone, Debug)]
 pub struct DiversityRow {
+    /// The experiment the run belongs to.
     pub experiment: String,
+    /// The training seed whose `eft` policy was measured.
     pub seed: u64,
+    /// The diversity run's id.
     pub run: String,
     /// `(quantity, eta^2)` in `eta2.csv`'s order (`NaN` where the quantity is constant).
     pub eta2: Vec<(String, f64)>,

@@ -12,6 +12,7 @@ use serde_json::{json, Map, Value};
 use super::scores::main_scores;
 use super::Data;
 
+/// The main scores of every experiment in marl-eval's JSON layout (`marl_eval.json`): backend -> `<exp>_n<n>` -> method -> `run_<seed>`.
 pub fn to_json(data: &Data) -> Value {
     let exps: Vec<String> = super::ordered(data.runs.iter().map(|r| r.experiment.clone()));
     to_json_experiments(data, &exps)

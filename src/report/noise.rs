@@ -17,8 +17,11 @@ use crate::stats;
 /// Inference accuracy ([`Trace::accuracy`], at the largest T) and the proposed method's return
 /// against the noise level.
 pub struct NoiseRow {
+    /// The observation-noise level of the row.
     pub noise: f64,
+    /// Inference accuracy (%, at the largest T) over the traces, with its 95% t interval capped at 100.
     pub accuracy: Option<stats::Summary>,
+    /// The `proposed` method's focal return (each seed's mean over the n levels), mean and 95% t interval.
     pub reward: Option<stats::Summary>,
     /// Chance baseline on the same traces: always answering the box centre
     /// ([`Trace::centre_accuracy`], mean over the traces).

@@ -42,8 +42,11 @@ impl Unit {
 /// `without:<learner>` against an EFT-method reference).
 #[derive(Clone, Debug)]
 pub struct PairedCell {
+    /// The experiment's name.
     pub experiment: String,
+    /// The method compared with the reference.
     pub method: String,
+    /// The society's diversity level n.
     pub n: u64,
     /// What one difference is: a training seed (the mean over its societies) where the cell
     /// has several, else an evaluation society.
@@ -56,6 +59,7 @@ pub struct PairedCell {
     pub summary: stats::Summary,
     /// Paired t-test over the units (`df = units - 1`).
     pub test: Option<stats::Welch>,
+    /// Holm's adjustment of the t-test p-values across the table (`None` without a test).
     pub p_holm: Option<f64>,
     /// Wilcoxon signed-rank test of the units' differences.
     pub wilcoxon: Option<stats::Wilcoxon>,

@@ -17,7 +17,9 @@ use crate::stats;
 /// One method's profile: `(tau, fraction of runs above tau)` over the grid.
 #[derive(Clone, Debug)]
 pub struct Profile {
+    /// The method profiled.
     pub method: String,
+    /// 41 points `(tau, fraction)`, tau evenly from the experiment's lowest to its highest focal score.
     pub points: Vec<(f64, f64)>,
 }
 

@@ -10,6 +10,7 @@ const MR: f64 = 150.0;
 const MT: f64 = 30.0;
 const MB: f64 = 44.0;
 
+/// Series colours (matplotlib's tab10, reordered): series i takes entry `i % len`.
 pub const PALETTE: &[&str] = &[
     "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
     "#bcbd22", "#17becf",
@@ -26,14 +27,21 @@ pub fn esc(s: &str) -> String {
 /// A point with an optional interval.
 #[derive(Clone, Copy, Debug)]
 pub struct Pt {
+    /// Position on the x axis, in data units.
     pub x: f64,
+    /// Value, in data units.
     pub y: f64,
+    /// Low end of the interval; NaN (not finite) draws no band or error bar.
     pub lo: f64,
+    /// High end of the interval; NaN (not finite) draws no band or error bar.
     pub hi: f64,
 }
 
+/// One named line of a chart, its colour from [`PALETTE`] by position.
 pub struct Series {
+    /// Legend label.
     pub name: String,
+    /// The points, in drawing order.
     pub points: Vec<Pt>,
 }
 
@@ -99,6 +107,7 @@ impl Scale {
     }
 }
 
+/// A tick or cell label with about 3 significant digits: `–` for NaN, `∞`, `12k` from 1e5 up.
 pub fn fmt_num(v: f64) -> String {
     let a = v.abs();
     if v.is_nan() {

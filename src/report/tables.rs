@@ -18,16 +18,24 @@ use crate::stats;
 /// One cell of a method x n table.
 #[derive(Clone, Debug)]
 pub struct Cell {
+    /// The experiment's name.
     pub experiment: String,
+    /// The method of the row.
     pub method: String,
+    /// The society's diversity level n of the column.
     pub n: u64,
+    /// Focal returns over the training seeds: mean, spread and 95% t interval.
     pub summary: stats::Summary,
+    /// Welch's t-test against the reference at the same n; `None` for the reference or too few runs.
     pub welch: Option<stats::Welch>,
+    /// Holm's adjustment of `welch`'s p across the table's tests.
     pub p_holm: Option<f64>,
+    /// Highest mean at this n (ties all best): bold in the table.
     pub best: bool,
 }
 
 impl Cell {
+    /// Holm-adjusted p below 0.05: marked † in the table.
     pub fn significant(&self) -> bool {
         self.p_holm.is_some_and(|p| p < 0.05)
     }
