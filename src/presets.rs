@@ -31,16 +31,32 @@ pub const PRESETS: &[Preset] = &[Preset {
 /// Why a preset or a TOML configuration cannot be used.
 #[derive(Debug, Error)]
 pub enum PresetError {
+    /// No preset of that name.
     #[error("--config preset={name}: no such preset; known: {known}")]
-    Unknown { name: String, known: String },
+    Unknown {
+        /// The name asked for.
+        name: String,
+        /// Every preset's name, comma-separated.
+        known: String,
+    },
+    /// The preset exists but is not for this learner.
     #[error("--config preset={name}: for {algos}, not {algo}")]
     WrongAlgo {
+        /// The preset's name.
         name: String,
+        /// The learner being configured.
         algo: String,
+        /// The learners the preset is for, comma-separated.
         algos: String,
     },
+    /// The text does not parse as a TOML table.
     #[error("{what}: not a TOML table of KEY = VALUE ({detail})")]
-    Toml { what: String, detail: String },
+    Toml {
+        /// What the text is (a preset, or `@FILE.toml`), as the caller names it.
+        what: String,
+        /// The TOML parser's (or the JSON conversion's) message.
+        detail: String,
+    },
 }
 
 /// The presets for learner `algo`.

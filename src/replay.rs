@@ -29,13 +29,21 @@ use crate::io::write_csv_atomic;
 /// What one agent observed and received at one step.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrajectoryRow {
+    /// 0 for the initial observation; t after the t-th joint action (`step` column).
     pub step: usize,
+    /// The agent's index.
     pub agent: usize,
+    /// The default-character reward (the original environment's); 0 at step 0.
     pub reward: f32,
+    /// The fixed reward term (e.g. `r_fail`; 0 where the environment has none); 0 at step 0.
     pub fixed: f32,
+    /// The agent's episode ended (the environment's terminal condition).
     pub terminated: bool,
+    /// The agent's episode was cut off (the horizon).
     pub truncated: bool,
+    /// The K reward components in the environment's order (`r_<component>` columns); zeros at step 0.
     pub components: Vec<f32>,
+    /// What the agent observes now (`o0, o1, ...`; its own dimension).
     pub observation: Vec<f32>,
 }
 

@@ -58,17 +58,24 @@ pub fn random_action<R: Rng>(space: &ActionSpace, rng: &mut R) -> Action {
 /// One finished episode: its index and seed, steps taken, and each agent's return.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EpisodeResult {
+    /// Index from 0 (the `episode` column of `eftb rollout --out`).
     pub episode: usize,
+    /// Its reset seed, `seed::derive(base seed, episode)`.
     pub seed: u64,
+    /// Joint steps taken: until the environment finished or the step cap.
     pub steps: usize,
+    /// Each agent's undiscounted return under the character rolled out, in agent order.
     pub returns: Vec<f64>,
 }
 
 /// What to roll out.
 #[derive(Clone, Debug)]
 pub struct RolloutConfig {
+    /// The fixed policy every agent acts with.
     pub policy: FixedPolicy,
+    /// Episodes to roll out, in parallel.
     pub episodes: usize,
+    /// Base seed: episode e runs from `seed::derive(seed, e)`.
     pub seed: u64,
     /// One character for every agent; `None` uses each agent's default character (the original
     /// environment's reward).

@@ -31,30 +31,44 @@ const VERSION: u64 = 1;
 /// the flags given again against.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
+    /// `--env` as given.
     pub env: String,
     /// `--param` as given (KEY=VALUE).
     pub params: Vec<String>,
+    /// `--algo`.
     pub algo: String,
+    /// `--seed`: the training seed; episode e resets with `seed::derive(seed, e)`.
     pub seed: u64,
+    /// `--episodes`; `None` when not given.
     pub episodes: Option<u64>,
+    /// `--frames`; `None` when not given.
     pub frames: Option<u64>,
     /// Steps per episode as resolved (the flag, or the environment's default).
     pub steps: u64,
     /// The character space given with `--space`, as JSON (the text, not an `@FILE` name).
     pub space: Option<String>,
+    /// `--groups n`: the n-group society a baseline trains in; `None` for the character space.
     pub groups: Option<u64>,
     /// The learner's resolved configuration (`--config` and `--relabel` over the defaults).
     pub config: Value,
+    /// `--checkpoint-every N`: episodes between two state files.
     pub checkpoint_every: u64,
 }
 
+/// The JSON header of `train_state.bin`, after the magic and the file version.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Header {
+    /// `eftb-train-state`.
     pub format: String,
+    /// The header's layout version (1).
     pub version: u64,
+    /// The run's resolved command line, checked against the flags given with `--resume`.
     pub run: RunRecord,
+    /// The environment the learner ran on; `--resume` refuses any difference, parameters included.
     pub env: EnvFingerprint,
+    /// `train.csv`'s header cells.
     pub csv_header: Vec<String>,
+    /// `train.csv`'s rows so far, one per finished episode (a resumed run continues from them).
     pub rows: Vec<Vec<String>>,
 }
 
@@ -76,7 +90,9 @@ pub fn write(dir: &Path, header: &Header, learner: &dyn Learner) -> Result<()> {
 
 /// A verified state file, its header read; [`Opened::load_into`] reads the learner's part.
 pub struct Opened {
+    /// The state file (`DIR/train_state.bin`).
     pub path: PathBuf,
+    /// Its header, already parsed.
     pub header: Header,
     file: BufReader<File>,
     left: u64,
