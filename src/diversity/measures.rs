@@ -10,6 +10,7 @@ use crate::stats;
 pub struct Eta2Row {
     /// A measure's name, or `return`.
     pub quantity: String,
+    /// The one-way ANOVA over the characters (groups) and placements (samples): eta^2, F and p.
     pub anova: stats::Anova,
 }
 
@@ -17,6 +18,7 @@ pub struct Eta2Row {
 /// other fed character's.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SwapRow {
+    /// The true character's index in the studied characters.
     pub index: usize,
     /// Mean return fed each character (the row of the matrix).
     pub means: Vec<f64>,

@@ -77,8 +77,11 @@ pub enum DiversityError {
     /// A bad count.
     #[error("{flag} {value}: allowed {allowed}")]
     Range {
+        /// The flag, e.g. `--placements`.
         flag: &'static str,
+        /// The value given, as text.
         value: String,
+        /// What is allowed, e.g. `at least 1` or `1..=<horizon>`.
         allowed: String,
     },
     /// The environment failed.
@@ -104,22 +107,30 @@ pub struct Config {
 /// oracle and fce returns of agent 0 in `n`-group societies, one per placement.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OracleFce {
+    /// The society's number of character groups n.
     pub groups: usize,
+    /// agent 0's return with method `oracle` (it thinks ahead with the others' true characters), one per placement.
     pub oracle: Vec<f64>,
+    /// agent 0's return with method `fce` in the same societies, one per placement.
     pub fce: Vec<f64>,
 }
 
 /// Everything a run measured; the tables are functions of it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Outcome {
+    /// The environment id.
     pub env: String,
     /// The reward components' names (the characters' components).
     pub components: Vec<String>,
     /// The backend's behaviour measures (empty without the capability).
     pub measure_names: Vec<String>,
+    /// The characters studied, in `Config` order (the swap matrix's rows and columns).
     pub characters: Vec<Vec<f32>>,
+    /// Mixed societies per character.
     pub placements: usize,
+    /// Steps per episode.
     pub steps: usize,
+    /// Base seed of the societies.
     pub seed: u64,
     /// `[true][fed][placement]`: the focal agent's return under the true character.
     pub swap: Vec<Vec<Vec<f64>>>,
@@ -128,6 +139,7 @@ pub struct Outcome {
     pub measures: Vec<Vec<Vec<f64>>>,
     /// `[character][placement]`: the episode's reward ceiling, where the backend has one.
     pub ceilings: Vec<Vec<Option<f64>>>,
+    /// One per n of `Config::fce_groups` that ran.
     pub oracle_fce: Vec<OracleFce>,
     /// The oracle − fce societies not run, with why.
     pub skipped: Vec<(usize, String)>,

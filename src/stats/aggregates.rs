@@ -52,8 +52,11 @@ fn percentile_interval(mut stats: Vec<f64>, level: f64) -> (f64, f64) {
 /// A point estimate with a stratified bootstrap interval.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Estimate {
+    /// The statistic of the scores themselves.
     pub point: f64,
+    /// Low end of the percentile interval; NaN without scores or resamples.
     pub low: f64,
+    /// High end of the percentile interval; NaN without scores or resamples.
     pub high: f64,
 }
 

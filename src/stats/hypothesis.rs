@@ -10,7 +10,9 @@ use super::{mean, std_dev};
 /// Welch's unequal-variance t-test of `a` against `b`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Welch {
+    /// The t statistic, `(mean(a) - mean(b)) / se`; positive when `a` is higher (paired: of the mean difference).
     pub t: f64,
+    /// Degrees of freedom: Welch-Satterthwaite (fractional), or `k - 1` for the paired test.
     pub df: f64,
     /// Two-sided p-value.
     pub p: f64,
@@ -92,6 +94,7 @@ pub struct Wilcoxon {
     pub n: usize,
     /// Zero differences, dropped before ranking (`zero_method="wilcox"`).
     pub zeros: usize,
+    /// Which null distribution gave `p`: exact, permutation or normal.
     pub method: WilcoxonMethod,
 }
 

@@ -12,12 +12,15 @@ use super::{mean, std_dev};
 /// Mean and a two-sided confidence interval.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Summary {
+    /// Sample size (values given).
     pub n: usize,
+    /// Sample mean; NaN for n = 0.
     pub mean: f64,
     /// Sample standard deviation (n - 1 in the denominator); 0 for n < 2.
     pub std: f64,
     /// Half-width of the interval (`mean +- half_width`); infinite for n < 2.
     pub half_width: f64,
+    /// Confidence level in (0, 1), e.g. 0.95.
     pub level: f64,
     /// The values the quantity can take (an accuracy at most 100, an L1 at least 0): the
     /// interval is `mean +- half_width` intersected with it ([`t_interval_within`]).
@@ -139,13 +142,18 @@ pub fn t_interval_within(xs: &[f64], level: f64, lo: f64, hi: f64) -> Summary {
 /// zero width at `k = 0` or `k = n` (unlike the normal approximation), defined for any `n >= 1`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Proportion {
+    /// Successes.
     pub k: usize,
+    /// Trials, at least 1.
     pub n: usize,
+    /// Low end of the Wilson interval, in [0, 1].
     pub low: f64,
+    /// High end of the Wilson interval, in [0, 1].
     pub high: f64,
 }
 
 impl Proportion {
+    /// `k / n`.
     pub fn point(&self) -> f64 {
         self.k as f64 / self.n as f64
     }
