@@ -42,15 +42,19 @@ pub const REACH_L1: f64 = 0.05;
 /// Collects `(o_j, a_j)` of the agents one agent sees, with optional Gaussian noise of std
 /// `noise` on each observed value (the paper's trajectory-noise study).
 pub struct Observer {
+    /// The observing agent.
     pub me: usize,
+    /// Std of the Gaussian noise added to each observed value; 0 records exactly.
     pub noise: f32,
     rng: ChaCha8Rng,
+    /// By observed agent: its observations and actions, in step order (agents it never saw have none).
     pub trajectories: BTreeMap<usize, Trajectory>,
     visible: Vec<usize>,
     buf: Vec<f32>,
 }
 
 impl Observer {
+    /// An observer for agent `me`; `seed` drives the noise.
     pub fn new(me: usize, noise: f32, seed: u64) -> Self {
         Self {
             me,
@@ -145,6 +149,7 @@ impl DiscreteKind {
     /// The names `--discrete-likelihood` and the suite keys take.
     pub const NAMES: &'static [&'static str] = &["auto", "penalty", "categorical"];
 
+    /// One of [`DiscreteKind::NAMES`]; anything else is an error naming the allowed ones.
     pub fn parse(s: &str) -> Result<Self, String> {
         match s {
             "auto" => Ok(Self::Auto),
@@ -154,6 +159,7 @@ impl DiscreteKind {
         }
     }
 
+    /// The name as [`DiscreteKind::parse`] takes it.
     pub fn name(self) -> &'static str {
         match self {
             Self::Auto => "auto",
@@ -176,7 +182,9 @@ fn is_zero(v: &f32) -> bool {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct InferConfig {
+    /// Gradient iterations L per start (default 500, Fig. 3).
     pub iterations: usize,
+    /// Adam's learning rate (default 1e-2, the authors' code).
     pub lr: f32,
     /// Std `s` of the Gaussian likelihood of the continuous part (actor space).
     pub sigma: f32,
@@ -188,6 +196,7 @@ pub struct InferConfig {
     /// Starts: the space's own ([`CharacterSpace::starts`]: the centre of the box, of each box
     /// of a union), then `restarts - 1` more drawn from the space. The best final fit wins.
     pub restarts: usize,
+    /// Seeds the random starts after the space's own.
     pub seed: u64,
     /// The likelihood ascended (not written when it is the default, so older configurations
     /// serialise as before).
@@ -249,6 +258,7 @@ impl InferConfig {
         })
     }
 
+    /// Check the settings: iterations and restarts >= 1, lr and sigma > 0, weights and noise finite >= 0.
     pub fn validate(&self) -> Result<(), String> {
         if self.iterations == 0 {
             return Err("iterations: must be >= 1".into());
@@ -281,16 +291,21 @@ impl InferConfig {
 /// One iteration of the trace: the character after the step, and the objective before it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct InferStep {
+    /// 1-based: row i follows the i-th Adam step.
     pub iteration: usize,
+    /// The character after the step, projected onto the space.
     pub character: Vec<f32>,
     /// Mean per step of `sum_j ln N(a_j; mu_j, s^2) - discrete penalty` at this row's
     /// character (after the iteration's step), so the last row equals the result's `loglik`.
     pub loglik: f32,
 }
 
+/// What inference found: the best start's final fit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct InferResult {
+    /// The inferred character (the winning start's last iterate).
     pub character: Vec<f32>,
+    /// The objective at `character`, the mean per step log-likelihood as in [`InferStep::loglik`].
     pub loglik: f32,
     /// The trace of the winning start.
     pub trace: Vec<InferStep>,

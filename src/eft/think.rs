@@ -29,13 +29,18 @@ pub use eftb_baselines::runner::group_characters;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
+    /// Infer each visible agent's character from an observation episode (Algorithm 2), then think ahead with it.
     Proposed,
+    /// False consensus effect: assume every other agent shares my character.
     Fce,
+    /// No thinking ahead: the plain policy on my own observation (the baseline).
     Without,
+    /// Think ahead with the others' true characters (an upper bound).
     Oracle,
 }
 
 impl Method {
+    /// The name suites and `--method` take.
     pub fn name(self) -> &'static str {
         match self {
             Method::Proposed => "proposed",
@@ -45,6 +50,7 @@ impl Method {
         }
     }
 
+    /// Inverse of [`Method::name`]; anything else is an error listing the four.
     pub fn parse(s: &str) -> Result<Self, String> {
         match s {
             "proposed" => Ok(Method::Proposed),
@@ -70,6 +76,7 @@ pub trait Imagination: Sync {
         out: &mut [f32],
     ) -> Result<(), EnvError>;
 
+    /// Its name as `--imagination` takes it (`exact`, `kinematic`).
     fn name(&self) -> &'static str;
 }
 
@@ -127,11 +134,15 @@ pub struct Society<'a> {
     pub policy: &'a dyn Policy,
     /// True character of every agent.
     pub characters: Vec<Vec<f32>>,
+    /// Who thinks ahead.
     pub thinkers: Thinkers,
+    /// Which characters the thinkers assign to the others.
     pub method: Method,
+    /// The mental simulator D the thinkers use.
     pub imagination: &'a dyn Imagination,
     /// Where inferred characters are projected (the training space).
     pub space: &'a CharacterSpace,
+    /// Inference settings of `proposed` (unused by the other methods).
     pub infer: InferConfig,
     /// Steps of the observation episode that feeds inference (`proposed` only).
     pub observe_steps: usize,

@@ -12,6 +12,7 @@ use crate::eft::checkpoint::FREE_PARAMS;
 use crate::eft::Checkpoint;
 use crate::registry;
 
+/// `eftb diversity`: how much the character shapes behaviour and return, for one checkpoint.
 #[derive(clap::Args)]
 pub struct Args {
     /// A character-conditioned checkpoint (e.g. `eftb train --algo eft`).

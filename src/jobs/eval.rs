@@ -22,10 +22,13 @@ use crate::eft::Checkpoint;
 use crate::io::write_csv_atomic;
 use crate::{registry, stats};
 
+/// `eftb eval`: a checkpoint evaluated in societies of character groups, one method.
 #[derive(clap::Args)]
 pub struct Args {
+    /// A checkpoint from `eftb train` (`checkpoint.json`).
     #[arg(long)]
     pub checkpoint: PathBuf,
+    /// Environment id (see `eftb envs`); it must fit the checkpoint.
     #[arg(long)]
     pub env: String,
     /// Backend parameter KEY=VALUE (repeatable).
@@ -44,6 +47,7 @@ pub struct Args {
     /// Number of seeds (independent societies).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::SEEDS))]
     pub seeds: u64,
+    /// Output CSV: one row per seed and agent (seed,agent,group,method,return,default_return,note).
     #[arg(long)]
     pub out: PathBuf,
     /// Base seed.
@@ -90,11 +94,14 @@ pub struct Args {
 /// What `--method` names: a way of thinking ahead, or the checkpoint's policy alone.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum EvalMethod {
+    /// A thinking method (`proposed`, `fce`, `without`, `oracle`) for the thinkers.
     Think(Method),
+    /// Every agent acts with the checkpoint's policy, whatever its learner.
     Policy,
 }
 
 impl EvalMethod {
+    /// The thinking methods' names, or `policy`; anything else is an error listing them.
     pub fn parse(s: &str) -> Result<Self, String> {
         if s == "policy" {
             return Ok(Self::Policy);
@@ -104,6 +111,7 @@ impl EvalMethod {
             .map_err(|_| format!("method `{s}`: allowed proposed, fce, without, oracle, policy"))
     }
 
+    /// The name `--method` takes, and the CSV's `method` column.
     pub fn name(self) -> &'static str {
         match self {
             Self::Think(m) => m.name(),
@@ -125,6 +133,7 @@ pub type SeedRows = Vec<(usize, usize, bool, f32, f32)>;
 /// One seed's episode metrics (`Env::episode_metrics` at the end of the evaluated episode).
 type Metrics = Vec<(String, f64)>;
 
+/// Run `eftb eval`: evaluate every seed's society and write the CSV.
 pub fn run(args: Args) -> Result<()> {
     let ck = Checkpoint::load(&args.checkpoint)?;
     let params = parse_params(&args.params)?;

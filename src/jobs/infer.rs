@@ -21,10 +21,13 @@ use crate::eft::Checkpoint;
 use crate::io::write_csv_atomic;
 use crate::{registry, seed};
 
+/// `eftb infer`: one agent's character inferred from its observed trajectory, with the trace.
 #[derive(clap::Args)]
 pub struct Args {
+    /// A character-conditioned checkpoint (e.g. `eftb train --algo eft`).
     #[arg(long)]
     pub checkpoint: PathBuf,
+    /// Environment id (see `eftb envs`); it must fit the checkpoint.
     #[arg(long)]
     pub env: String,
     /// Backend parameter KEY=VALUE (repeatable).
@@ -42,8 +45,10 @@ pub struct Args {
     /// Std of Gaussian noise added to every observed observation value.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub noise: f32,
+    /// Base seed: the observed episodes and the inference's random starts derive from it.
     #[arg(long)]
     pub seed: u64,
+    /// Output CSV: the trace, one row per iteration (iteration,c_1..c_K,l1,loglik).
     #[arg(long)]
     pub out: PathBuf,
     /// Which agent is observed (the others draw characters from the checkpoint's space).
@@ -181,6 +186,7 @@ pub fn collect_trajectory(
     Ok(rec.traj)
 }
 
+/// Run `eftb infer`: collect the trajectory, infer, write the trace and print the result.
 pub fn run(args: Args) -> Result<()> {
     if !(args.converge_l1.is_finite() && args.converge_l1 > 0.0) {
         bail!(

@@ -22,6 +22,7 @@ use crate::{registry as envs, seed};
 mod resume;
 use resume::{check_resolved, merge_recorded};
 
+/// `eftb train`: a learner trained on one environment, written to `--out` as `checkpoint.json` and `train.csv`.
 #[derive(clap::Args)]
 pub struct Args {
     /// Environment id (see `eftb envs`). Required unless --resume gives it.
@@ -105,10 +106,15 @@ pub fn society_seed(s: u64) -> u64 {
 
 /// Everything `train` resolved before running (also what a suite needs).
 pub struct Plan {
+    /// The learner's registry entry (`--algo`).
     pub entry: AlgoEntry,
+    /// Its resolved configuration: defaults, then presets, `@FILE`s and `--config` keys in order, checked.
     pub config: serde_json::Value,
+    /// Where the agents' characters come from: the `--groups` society, the space, or the defaults.
     pub characters: Characters,
+    /// The character space: `--space`, else the environment's own, else `[0, 1]^K`; `None` for a learner without a character input given neither `--space` nor `--groups`.
     pub space: Option<CharacterSpace>,
+    /// The n-group society drawn for `--groups n` (from `society_seed(seed)`); `None` without it.
     pub society: Option<Society>,
 }
 
@@ -248,6 +254,7 @@ fn need<'a, T>(v: &'a Option<T>, flag: &str) -> Result<&'a T> {
         .with_context(|| format!("{flag} is required (or --resume DIR)"))
 }
 
+/// Run `eftb train` (or continue one with `--resume DIR`) and write the checkpoint, `train.csv` and, with `--checkpoint-every`, the training state.
 pub fn run(mut args: Args) -> Result<()> {
     let resumed = match args.resume.clone() {
         Some(dir) => {
