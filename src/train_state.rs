@@ -47,7 +47,7 @@ pub struct RunRecord {
     pub steps: u64,
     /// The character space given with `--space`, as JSON (the text, not an `@FILE` name).
     pub space: Option<String>,
-    /// `--groups n`: the n-group society a baseline trains in; `None` for the character space.
+    /// `--groups n`: the n-group society trained in; `None`: characters from the space (or the defaults).
     pub groups: Option<u64>,
     /// The learner's resolved configuration (`--config` and `--relabel` over the defaults).
     pub config: Value,

@@ -31,7 +31,7 @@ pub fn build_commit() -> &'static str {
     option_env!("EFTB_GIT_COMMIT").unwrap_or("unknown")
 }
 
-/// A learner's checkpoint file (`eftb train --out`), version [`VERSION`], as JSON.
+/// A learner's checkpoint, `DIR/checkpoint.json` of `eftb train --out DIR` (JSON, version [`VERSION`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Checkpoint {
     /// Always [`FORMAT`]: a file without it is not a checkpoint.

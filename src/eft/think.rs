@@ -35,7 +35,7 @@ pub enum Method {
     Fce,
     /// No thinking ahead: the plain policy on my own observation (the baseline).
     Without,
-    /// Think ahead with the others' true characters (an upper bound).
+    /// Think ahead with the others' true characters (inference without error).
     Oracle,
 }
 

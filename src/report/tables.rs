@@ -26,7 +26,7 @@ pub struct Cell {
     pub n: u64,
     /// Focal returns over the training seeds: mean, spread and 95% t interval.
     pub summary: stats::Summary,
-    /// Welch's t-test against the reference at the same n; `None` for the reference or too few runs.
+    /// Welch's t-test against the reference at the same n; `None` for the reference, under two runs a side, or no variance.
     pub welch: Option<stats::Welch>,
     /// Holm's adjustment of `welch`'s p across the table's tests.
     pub p_holm: Option<f64>,

@@ -44,7 +44,7 @@ pub enum SuiteError {
 pub struct SuiteFile {
     /// The suite's name: lower-case letters, digits, `_` and `-`; recorded in the plan and records.
     pub name: Spanned<String>,
-    /// Free text, not used by any run (empty when absent).
+    /// Free text for readers; no run or report reads it (empty when absent).
     #[serde(default)]
     pub description: String,
     /// The `[[experiment]]` tables, in file order.
@@ -59,7 +59,7 @@ pub struct SuiteFile {
 pub struct Experiment {
     /// Unique within the suite (same characters as the suite name): run ids start with it, `<exp>.train.eft.s<seed>`.
     pub name: Spanned<String>,
-    /// Registered environment name, e.g. `mpe/spread` (`eftb envs`).
+    /// Registered environment name, e.g. `mpe/simple_spread` (`eftb envs`).
     pub env: Spanned<String>,
     /// Backend parameters, `KEY = VALUE`.
     #[serde(default)]

@@ -27,7 +27,7 @@ pub enum State {
 }
 
 impl State {
-    /// The lower-case name the plan and the progress lines print (`pending`, `done`, ...).
+    /// The lower-case name `manifest.csv` and the dry run print (`pending`, `done`, ...).
     pub fn name(self) -> &'static str {
         match self {
             State::Pending => "pending",

@@ -29,7 +29,7 @@ use crate::io::{write_atomic, write_csv_atomic};
 /// How `eftb suite run` runs a suite (its flags).
 #[derive(Clone, Debug)]
 pub struct Options {
-    /// Worker threads running runs at once (`-j`).
+    /// Worker threads running runs at once (`--jobs`).
     pub jobs: usize,
     /// `--shard i/N`: only shard i (0-based) of N, whole (experiment, seed) families; `None`: every run.
     pub shard: Option<(usize, usize)>,
