@@ -1,7 +1,7 @@
 """Python half of the `sumo/...` backends (embedded in the Rust crate, loaded as `eftb_sumo`).
 
 One `SumoSim` is one SUMO process driven through TraCI (the pure-Python `traci`, one socket
-connection per simulation, each with its own label). The Rust side (`sumo.rs`) owns the POMDP:
+connection per simulation, each with its own label). The Rust side (`sumo/`) owns the POMDP:
 it decides each agent's next speed and lane-change request, calls `step`, and builds the
 observations and rewards from the vehicle states `step` returns, with the driving crate's code.
 
