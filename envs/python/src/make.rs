@@ -16,7 +16,7 @@ use crate::backend::{Extras, Handles, PyEnv};
 use crate::id::{parse_id, PyEnvId};
 use crate::runtime::{backend_err, bridge, smax_module};
 use crate::transfer::to_py;
-use crate::value::parse_value;
+use crate::value::{parse_value, PyValue};
 
 /// Parameters the bridge itself reads (every other key goes to the environment). A dot cannot
 /// occur in a Python keyword argument, so these never collide with a constructor's.
@@ -111,14 +111,22 @@ fn invalid(name: &str, value: &str, allowed: &str) -> EnvError {
     }
 }
 
-/// Build a bridge environment. `Err(UnknownEnv)` when `id` has no bridge prefix.
-pub(crate) fn build(id: &str, params: &Params) -> Result<PyEnv, EnvError> {
-    let parsed = parse_id(id).ok_or_else(|| EnvError::UnknownEnv {
-        name: id.into(),
-        known: "ids starting with pz/ or highway/".into(),
-    })??;
-    crate::documented::check(id, params)?;
-    // Split the bridge's own parameters from the environment's.
+/// The `--param` values split: the bridge's own (`bridge.*`, checked) and the environment's.
+struct Split {
+    /// `bridge.max_steps` (PettingZoo only; `None`: the adapter's default episode length).
+    max_steps: Option<usize>,
+    /// `bridge.gamma` in `[0, 1]`, or the family's default discount.
+    gamma: f64,
+    /// The environment's keys, values as Python literals ([`parse_value`]).
+    env_params: Vec<(String, PyValue)>,
+    /// The bridge's keys as resolved, appended to the spec's `params`: `bridge.gamma` always,
+    /// `bridge.max_steps` when given.
+    extra: Vec<(String, String)>,
+}
+
+/// Split `params` for the environment `parsed`, refusing a bad or misplaced `bridge.*` value
+/// (in the order given) and any other `bridge.` key.
+fn split_params(parsed: &PyEnvId, params: &Params) -> Result<Split, EnvError> {
     let mut max_steps = None;
     let mut gamma = None;
     let mut env_params = Vec::new();
@@ -172,6 +180,22 @@ pub(crate) fn build(id: &str, params: &Params) -> Result<PyEnv, EnvError> {
     if let Some(m) = max_steps {
         extra.push(("bridge.max_steps".into(), m.to_string()));
     }
+    Ok(Split {
+        max_steps,
+        gamma,
+        env_params,
+        extra,
+    })
+}
+
+/// Build a bridge environment. `Err(UnknownEnv)` when `id` has no bridge prefix.
+pub(crate) fn build(id: &str, params: &Params) -> Result<PyEnv, EnvError> {
+    let parsed = parse_id(id).ok_or_else(|| EnvError::UnknownEnv {
+        name: id.into(),
+        known: "ids starting with pz/ or highway/".into(),
+    })??;
+    crate::documented::check(id, params)?;
+    let split = split_params(&parsed, params)?;
     let module = bridge(id)?;
     let smax = match &parsed {
         PyEnvId::Smax { .. } => Some(smax_module(id)?),
@@ -179,65 +203,88 @@ pub(crate) fn build(id: &str, params: &Params) -> Result<PyEnv, EnvError> {
     };
     Python::attach(|py| {
         let m = module.bind(py);
-        let made = (|| -> PyResult<Bound<'_, PyAny>> {
-            let kwargs = PyDict::new(py);
-            for (k, v) in &env_params {
-                kwargs.set_item(k, to_py(py, v)?)?;
-            }
-            // Through the bridge's `build`: one adapter built at a time (first imports race).
-            let build = m.getattr("build")?;
-            match &parsed {
-                PyEnvId::Pz { module, ctor } => {
-                    build.call1((m.getattr("PzAdapter")?, id, module, ctor, kwargs, max_steps))
-                }
-                PyEnvId::Highway { gym_id } => {
-                    build.call1((m.getattr("HighwayAdapter")?, id, gym_id, kwargs))
-                }
-                PyEnvId::Smax { map } => build.call1((
-                    smax.as_ref()
-                        .expect("loaded above for smax ids")
-                        .bind(py)
-                        .getattr("SmaxAdapter")?,
-                    id,
-                    map,
-                    kwargs,
-                )),
-            }
-        })();
-        let adapter = match made {
-            Ok(a) => a,
-            Err(e) => {
-                let unknown = m.getattr("UnknownKwarg").ok();
-                if let Some(cls) = unknown.filter(|c| e.is_instance(py, c)) {
-                    let _ = cls;
-                    let v = e.value(py);
-                    let name: String = v
-                        .getattr("name")
-                        .and_then(|n| n.extract())
-                        .unwrap_or_default();
-                    let mut allowed: Vec<String> = v
-                        .getattr("allowed")
-                        .and_then(|n| n.extract())
-                        .unwrap_or_default();
-                    allowed.extend(BRIDGE_PARAMS.iter().map(|s| s.to_string()));
-                    return Err(EnvError::UnknownParameter {
-                        name,
-                        allowed: allowed.join(", "),
-                    });
-                }
-                if let Some(s) = &smax {
-                    if let Some(err) = smax_error(py, id, s.bind(py), &e) {
-                        return Err(err);
-                    }
-                }
-                return Err(backend_err(py, &format!("building {id}"), &e));
-            }
-        };
-        let (spec, extras) = read_spec(py, id, &adapter, gamma, extra)
+        let smax = smax.as_ref().map(|s| s.bind(py));
+        let adapter = construct(py, m, smax, &parsed, id, &split)
+            .map_err(|e| construction_error(py, m, smax, id, &e))?;
+        let (spec, extras) = read_spec(py, id, &adapter, split.gamma, split.extra)
             .map_err(|e| backend_err(py, &format!("reading the spaces of {id}"), &e))?;
         let handles = Handles::new(adapter).map_err(|e| backend_err(py, "bridge buffers", &e))?;
         Ok(PyEnv::from_parts(spec, handles, extras))
     })
+}
+
+/// The Python adapter of `parsed` (`PzAdapter`, `HighwayAdapter` or, from the SMAX module
+/// `smax`, `SmaxAdapter`), built through the bridge module `m`'s `build` with the environment's
+/// keyword arguments.
+fn construct<'py>(
+    py: Python<'py>,
+    m: &Bound<'py, PyModule>,
+    smax: Option<&Bound<'py, PyModule>>,
+    parsed: &PyEnvId,
+    id: &str,
+    split: &Split,
+) -> PyResult<Bound<'py, PyAny>> {
+    let kwargs = PyDict::new(py);
+    for (k, v) in &split.env_params {
+        kwargs.set_item(k, to_py(py, v)?)?;
+    }
+    // Through the bridge's `build`: one adapter built at a time (first imports race).
+    let build = m.getattr("build")?;
+    match parsed {
+        PyEnvId::Pz { module, ctor } => build.call1((
+            m.getattr("PzAdapter")?,
+            id,
+            module,
+            ctor,
+            kwargs,
+            split.max_steps,
+        )),
+        PyEnvId::Highway { gym_id } => {
+            build.call1((m.getattr("HighwayAdapter")?, id, gym_id, kwargs))
+        }
+        PyEnvId::Smax { map } => build.call1((
+            smax.expect("loaded above for smax ids")
+                .getattr("SmaxAdapter")?,
+            id,
+            map,
+            kwargs,
+        )),
+    }
+}
+
+/// The error of a failed [`construct`]: a keyword the constructor does not take as
+/// `UnknownParameter` (with the keys it takes and the bridge's), SMAX's own failures
+/// ([`smax_error`]), anything else as a backend error with the traceback.
+fn construction_error(
+    py: Python<'_>,
+    m: &Bound<'_, PyModule>,
+    smax: Option<&Bound<'_, PyModule>>,
+    id: &str,
+    e: &PyErr,
+) -> EnvError {
+    let unknown = m.getattr("UnknownKwarg").ok();
+    if unknown.is_some_and(|c| e.is_instance(py, &c)) {
+        let v = e.value(py);
+        let name: String = v
+            .getattr("name")
+            .and_then(|n| n.extract())
+            .unwrap_or_default();
+        let mut allowed: Vec<String> = v
+            .getattr("allowed")
+            .and_then(|n| n.extract())
+            .unwrap_or_default();
+        allowed.extend(BRIDGE_PARAMS.iter().map(|s| s.to_string()));
+        return EnvError::UnknownParameter {
+            name,
+            allowed: allowed.join(", "),
+        };
+    }
+    if let Some(s) = smax {
+        if let Some(err) = smax_error(py, id, s, e) {
+            return err;
+        }
+    }
+    backend_err(py, &format!("building {id}"), e)
 }
 
 /// The SMAX adapter's own failures as clear errors: an unknown map (with the known ones), and
