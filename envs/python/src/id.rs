@@ -12,7 +12,7 @@ use eftb_api::EnvError;
 pub const PZ_PREFIX: &str = "pz/";
 /// The highway-env prefix.
 pub const HIGHWAY_PREFIX: &str = "highway/";
-/// The SUMO prefix (`sumo/ring`, `sumo/ring-humans`, `sumo/ring-single`; see `sumo.rs`).
+/// The SUMO prefix (`sumo/ring`, `sumo/ring-humans`, `sumo/ring-single`; see the `sumo` module).
 pub const SUMO_PREFIX: &str = "sumo/";
 /// The SMAX (JaxMARL) prefix.
 pub const SMAX_PREFIX: &str = "smax/";
@@ -23,11 +23,24 @@ pub const DEFAULT_PZ_CTOR: &str = "parallel_env";
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum PyEnvId {
     /// A PettingZoo ParallelEnv: `module.ctor(**params)`.
-    Pz { module: String, ctor: String },
+    Pz {
+        /// The dotted module path, every part a Python identifier (`mpe2.simple_spread_v3`).
+        module: String,
+        /// The callable in it: after `:` in the id, else [`DEFAULT_PZ_CTOR`].
+        ctor: String,
+    },
     /// A highway-env environment registered with gymnasium under `gym_id`.
-    Highway { gym_id: String },
+    Highway {
+        /// Everything after `highway/` (ASCII letters, digits and `-_./:`), e.g.
+        /// `highway-fast-v0`.
+        gym_id: String,
+    },
     /// JaxMARL's SMAX on the SMAC map `map` (allies against SMAX's heuristic enemy).
-    Smax { map: String },
+    Smax {
+        /// Everything after `smax/` (letters, digits, `_`), e.g. `2s3z`; not checked against
+        /// SMAX's maps until the adapter is built.
+        map: String,
+    },
 }
 
 /// Whether `id` is one of the bridge's (starts with `pz/`, `highway/`, `sumo/` or `smax/`).

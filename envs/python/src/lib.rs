@@ -8,6 +8,8 @@
 //! Without the feature only the pure-Rust parts are built (id parsing, `--param` values,
 //! venv discovery), so the workspace builds and tests with no Python at all.
 
+#![warn(missing_docs)]
+
 pub mod documented;
 pub mod id;
 pub mod value;

@@ -4,11 +4,17 @@
 /// A parameter value on its way to Python.
 #[derive(Clone, Debug, PartialEq)]
 pub enum PyValue {
+    /// `none`, `None` or `null`: Python's `None`.
     None,
+    /// `true`/`True` or `false`/`False`.
     Bool(bool),
+    /// Anything `i64` parses (`3`, `-4`); larger integers are read as floats.
     Int(i64),
+    /// Digits, signs, `.` and exponents only (`0.5`, `1e-3`); `inf` and `nan` stay strings.
     Float(f64),
+    /// A quoted value without its quotes, or any other text as it stands (trimmed).
     Str(String),
+    /// `[a, b, ...]`: the items split at top-level commas, each parsed the same way.
     List(Vec<PyValue>),
 }
 

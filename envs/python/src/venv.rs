@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 /// A located virtual environment.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Venv {
+    /// The venv's folder (the one holding `pyvenv.cfg`): `$VIRTUAL_ENV` as given, or the
+    /// `.venv` found.
     pub root: PathBuf,
     /// `lib/pythonX.Y/site-packages` folders, in name order.
     pub site_packages: Vec<PathBuf>,
