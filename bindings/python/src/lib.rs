@@ -12,6 +12,8 @@
 //! (all subclasses of `eftb.EnvError`, and of `ValueError` / `KeyError` / `RuntimeError` where
 //! that is what Python code expects), with the agent's name in the message.
 
+#![warn(missing_docs)]
+
 mod core;
 mod errors;
 mod vec;
