@@ -35,6 +35,7 @@ pub struct SvgAnimation {
 }
 
 impl SvgAnimation {
+    /// An empty animation: no header, no background, no frames.
     pub fn new() -> Self {
         Self::default()
     }
@@ -57,10 +58,12 @@ impl SvgAnimation {
         self.frames.push(body);
     }
 
+    /// The number of frames pushed so far.
     pub fn len(&self) -> usize {
         self.frames.len()
     }
 
+    /// Whether no frame has been pushed yet.
     pub fn is_empty(&self) -> bool {
         self.frames.is_empty()
     }

@@ -20,10 +20,12 @@ pub type AgentSnapshot = (Vec<f32>, Vec<f32>, f32, bool, bool);
 pub struct CheckRng(u64);
 
 impl CheckRng {
+    /// A generator whose stream is fixed by `seed` (the same seed, the same draws).
     pub fn new(seed: u64) -> Self {
         Self(seed ^ 0x5DEE_CE66_D1CE_5EED)
     }
 
+    /// The next 64 bits (SplitMix64: a Weyl step, then the SplitMix finaliser).
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;

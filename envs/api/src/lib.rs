@@ -105,6 +105,8 @@
 //! * a changed **serialized form**: a spec or action whose JSON differs for the same value, or
 //!   JSON written by an earlier version that no longer loads.
 
+#![warn(missing_docs)]
+
 pub mod capability;
 pub mod conformance;
 pub mod error;
@@ -123,11 +125,16 @@ use serde::{Deserialize, Serialize};
 /// One agent's action: the continuous part (empty when the space has none) and the discrete part.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Action {
+    /// One value per dimension of the space's box, each finite and within its bounds; empty
+    /// when the space has no box.
     pub continuous: Vec<f32>,
+    /// A value in `{start..start+n-1}` of the space's [`DiscreteSpace`]; `None` exactly when
+    /// the space has no discrete part.
     pub discrete: Option<i32>,
 }
 
 impl Action {
+    /// A hybrid action (both parts given; pass `vec![]` or `None` for a part the space lacks).
     pub fn new(continuous: Vec<f32>, discrete: Option<i32>) -> Self {
         Self {
             continuous,
@@ -135,6 +142,7 @@ impl Action {
         }
     }
 
+    /// An action for a space with only a box (no discrete part).
     pub fn continuous(continuous: Vec<f32>) -> Self {
         Self {
             continuous,
@@ -142,6 +150,7 @@ impl Action {
         }
     }
 
+    /// An action for a space with only a discrete part (empty continuous vector).
     pub fn discrete(d: i32) -> Self {
         Self {
             continuous: Vec::new(),
@@ -164,7 +173,10 @@ pub struct AgentSpec {
     pub name: String,
     /// Team or kind (`agent`, `adversary`, `good`, ...); agents of one team share a policy shape.
     pub team: String,
+    /// What [`Env::observe`] writes for this agent: its length is the observation size, and
+    /// its bounds are often infinite.
     pub observation: BoxSpace,
+    /// What [`Env::step`] accepts from this agent: a finite box, a discrete range, or both.
     pub action: ActionSpace,
     /// `c` such that `c . components + fixed` is the original environment's reward.
     pub default_character: Vec<f32>,
@@ -223,6 +235,8 @@ pub struct AgentSpec {
 pub struct EnvSpec {
     /// `backend/scenario`, e.g. `mpe/simple_spread`, `driving/ring`.
     pub id: String,
+    /// One entry per agent, in index order (`0..n_agents()`); every agent has the same `K`
+    /// reward components.
     pub agents: Vec<AgentSpec>,
     /// Names of the `K` reward components, in order.
     pub reward_components: Vec<String>,
@@ -302,6 +316,7 @@ impl EnvSpec {
         self
     }
 
+    /// `N`, the number of agents (the length of [`EnvSpec::agents`]).
     pub fn n_agents(&self) -> usize {
         self.agents.len()
     }
@@ -352,6 +367,7 @@ pub struct AgentStatus {
 }
 
 impl AgentStatus {
+    /// Terminated or truncated: the agent takes no further part, and its actions are ignored.
     pub fn done(&self) -> bool {
         self.terminated || self.truncated
     }
@@ -378,8 +394,9 @@ pub struct Collect<'a> {
     pub fixed: &'a mut [f32],
     /// `[N]`: every agent's reward under its character ([`reward`]).
     pub rewards: &'a mut [f32],
-    /// `[N]`: every agent's [`AgentStatus`].
+    /// `[N]`: every agent's [`AgentStatus::terminated`].
     pub terminated: &'a mut [bool],
+    /// `[N]`: every agent's [`AgentStatus::truncated`].
     pub truncated: &'a mut [bool],
 }
 
@@ -554,6 +571,7 @@ pub trait Env: Send {
         Ok(())
     }
 
+    /// `N`, the number of agents in [`Env::spec`] (fixed for the environment's life).
     fn n_agents(&self) -> usize {
         self.spec().agents.len()
     }
@@ -643,8 +661,11 @@ pub type MakeFn = fn(&Params) -> Result<Box<dyn Env>, EnvError>;
 pub struct Scenario {
     /// `backend/scenario`, e.g. `mpe/simple_spread`.
     pub id: String,
+    /// One line for `eftb envs`: what the scenario is and where it comes from.
     pub description: String,
+    /// Every parameter [`Scenario::build`] accepts; any other key is refused.
     pub params: Vec<ParamSpec>,
+    /// The constructor, called with parameters already checked against `params`.
     pub make: MakeFn,
 }
 

@@ -39,13 +39,19 @@ pub fn parse_params<S: AsRef<str>>(pairs: &[S]) -> Result<Params, EnvError> {
 /// What one parameter of a scenario is: its name, default, allowed values and meaning.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ParamSpec {
+    /// The key as written in `--param KEY=VALUE` (case-sensitive).
     pub name: String,
+    /// The value used when the key is not given, as text (parsed like a user's value).
     pub default: String,
+    /// What values are accepted, in words (`integer in 1..=10`); quoted in the error for a bad
+    /// value.
     pub allowed: String,
+    /// What the parameter changes, one line for `eftb envs`.
     pub description: String,
 }
 
 impl ParamSpec {
+    /// A parameter; `default` is written with its `Display` form.
     pub fn new(name: &str, default: impl Display, allowed: &str, description: &str) -> Self {
         Self {
             name: name.into(),

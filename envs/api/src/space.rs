@@ -40,6 +40,7 @@ impl BoxSpace {
         Self::uniform(dim, f32::NEG_INFINITY, f32::INFINITY)
     }
 
+    /// The number of values (the length of `low` and of `high`).
     pub fn dim(&self) -> usize {
         self.low.len()
     }
@@ -93,7 +94,9 @@ impl BoxSpace {
 /// `start = -W`. MPE's five movement choices are `DiscreteSpace::new(5)` (0..=4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct DiscreteSpace {
+    /// How many choices (at least 1).
     pub n: u32,
+    /// The smallest choice; the largest is `start + n - 1`.
     pub start: i32,
 }
 
@@ -117,14 +120,17 @@ impl DiscreteSpace {
         (self.n % 2 == 1 && self.start == -((self.n / 2) as i32)).then_some(self.n / 2)
     }
 
+    /// The smallest choice (`start`).
     pub fn min(&self) -> i32 {
         self.start
     }
 
+    /// The largest choice (`start + n - 1`, inclusive).
     pub fn max(&self) -> i32 {
         self.start + self.n as i32 - 1
     }
 
+    /// Whether `v` is one of the choices (`min() <= v <= max()`).
     pub fn contains(&self, v: i32) -> bool {
         v >= self.min() && v <= self.max()
     }
@@ -143,11 +149,16 @@ impl DiscreteSpace {
 /// A hybrid action space: a continuous box, a discrete part, or both (paper Sec. 3.1).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ActionSpace {
+    /// The box an action's continuous vector must lie in (always finite); `None` when the
+    /// action has no continuous part and its vector must be empty.
     pub continuous: Option<BoxSpace>,
+    /// The range an action's discrete value must lie in; `None` when the action must carry no
+    /// discrete value.
     pub discrete: Option<DiscreteSpace>,
 }
 
 impl ActionSpace {
+    /// Only a continuous box (MPE with `continuous_actions`).
     pub fn continuous(b: BoxSpace) -> Self {
         Self {
             continuous: Some(b),
@@ -155,6 +166,7 @@ impl ActionSpace {
         }
     }
 
+    /// Only a discrete part (MPE's five movement choices, SMAX's unit actions).
     pub fn discrete(d: DiscreteSpace) -> Self {
         Self {
             continuous: None,
@@ -162,6 +174,7 @@ impl ActionSpace {
         }
     }
 
+    /// Both parts, the paper's `{a^c, a^d}` (the driving world's acceleration and lane change).
     pub fn hybrid(b: BoxSpace, d: DiscreteSpace) -> Self {
         Self {
             continuous: Some(b),

@@ -57,6 +57,8 @@ pub const DISCRETE_VELOCITIES: [f32; 5] = [-1.0, -0.5, 0.0, 0.5, 1.0];
 pub const LINE_MEASURES: [&str; 3] = ["velocity", "boost", "distance"];
 
 impl LineWorld {
+    /// `n` agents (at least one), truncated after `max_steps` steps; hybrid actions (a
+    /// velocity in `[-1, 1]` and a boost in `{0, 1}`), observations of length `n + 1`.
     pub fn new(n: usize, max_steps: usize) -> Self {
         assert!(n >= 1);
         let agents = (0..n)

@@ -78,6 +78,7 @@ impl Default for RewardConfig {
 pub struct IdmConfig {
     /// Each human's desired speed `v0` is drawn uniformly in `[v0_min, v0_max]` per episode (m/s).
     pub v0_min: f64,
+    /// Upper end of the desired-speed range (m/s); at least `v0_min`.
     pub v0_max: f64,
     /// When not empty, the IDM humans' `v0` is drawn uniformly from these values instead (the
     /// authors' config draws from `np.arange(3.0, 4.0, 0.2)`).
@@ -148,6 +149,7 @@ impl Default for MobilConfig {
 pub struct ScenarioConfig {
     /// Scenario name (the id is `driving/<name>`).
     pub name: String,
+    /// One line for `eftb envs`; empty when the file gives none.
     pub description: String,
     /// Number of lanes `L`; lane 0 is the outermost (rightmost), lane `L-1` the innermost.
     pub lanes: usize,
@@ -165,12 +167,15 @@ pub struct ScenarioConfig {
     /// Steps simulated inside `reset` before the episode starts, agents driven by IDM with their
     /// own `v*` as desired speed and no lane changes.
     pub warmup_steps: usize,
-    /// Vehicle length and width (m).
+    /// Vehicle length along the road (m), the same for every vehicle.
     pub vehicle_length: f64,
+    /// Vehicle width across the road (m): the collider box's other side.
     pub vehicle_width: f64,
-    /// Policy-driven vehicles (the contract's agents), IDM humans and lane-changing humans.
+    /// Policy-driven vehicles, the contract's agents (vehicle indices `0..agents`).
     pub agents: usize,
+    /// Humans driven by IDM only, never changing lane (indices after the agents).
     pub idm_humans: usize,
+    /// Humans driven by IDM that change lane by MOBIL (indices after the IDM humans).
     pub lc_humans: usize,
     /// Every agent's target speed `v*` (m/s), unless `target_speeds` lists one per agent.
     pub target_speed: f64,
@@ -179,11 +184,13 @@ pub struct ScenarioConfig {
     /// Acceleration bounds `[a_min, a_max]` (m/s^2), for agents and humans alike; `-a_min` is also
     /// the braking capability the safety layer assumes of every vehicle.
     pub a_min: f64,
+    /// Upper acceleration bound (m/s^2), for agents and humans alike.
     pub a_max: f64,
     /// The agents' own acceleration bounds (their action space), when they differ from
     /// `[a_min, a_max]`: the authors' experiment bounds the learning vehicle at +-1 m/s^2 while
     /// the humans keep their car-following limits. `None`: `a_min` / `a_max`.
     pub agent_a_min: Option<f64>,
+    /// The agents' own upper acceleration bound (m/s^2); `None`: `a_max`.
     pub agent_a_max: Option<f64>,
     /// The ranges `[low, high]` of `c1`, `c2`, `c3` that the scenario's training draws from, or
     /// empty (no declared space: the harness's default). In the `eftm` form the space is the
@@ -198,6 +205,7 @@ pub struct ScenarioConfig {
     /// Duration of a lane change's lateral move (s); `0` moves in one step. A lane-change command
     /// while a lane change is under way is ignored (not refused, no `r_fail`).
     pub lane_change_time: f64,
+    /// How vehicles are placed at reset (default `random`).
     pub placement: Placement,
     /// Smallest bumper-to-bumper gap at placement (m).
     pub min_spacing: f64,
@@ -216,8 +224,11 @@ pub struct ScenarioConfig {
     pub default_character: Vec<f32>,
     /// Discount the paper's learners use.
     pub gamma: f32,
+    /// The reward terms' constants (TOML table `[reward]`).
     pub reward: RewardConfig,
+    /// The humans' car-following model (TOML table `[idm]`); agents use it during warm-up.
     pub idm: IdmConfig,
+    /// The lane-changing humans' lane-change rule (TOML table `[mobil]`).
     pub mobil: MobilConfig,
 }
 

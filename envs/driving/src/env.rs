@@ -221,6 +221,7 @@ impl DrivingEnv {
         })
     }
 
+    /// The resolved scenario (the built-in or file scenario with `--param` overrides applied).
     pub fn config(&self) -> &ScenarioConfig {
         &self.cfg
     }

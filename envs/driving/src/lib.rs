@@ -165,6 +165,8 @@
 //! * The safety layer assumes every vehicle can brake by `-a_min` per second and never brakes a
 //!   vehicle harder than that.
 
+#![warn(missing_docs)]
+
 mod capabilities;
 pub mod config;
 pub mod env;

@@ -6,15 +6,22 @@ use crate::config::IdmConfig;
 /// IDM parameters of one driver (desired speed `v0` plus the shared constants).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Idm {
+    /// Desired speed (m/s): a human's draw from the scenario's range, an agent's `v*` in warm-up.
     pub v0: f64,
+    /// Safe time headway `T` (s).
     pub time_headway: f64,
+    /// Maximum acceleration `a` (m/s^2).
     pub accel: f64,
+    /// Comfortable deceleration `b` (m/s^2, positive).
     pub decel: f64,
+    /// Acceleration exponent `delta` (FLOW's default 4).
     pub delta: f64,
+    /// Jam distance `s0`, the gap kept at standstill (m).
     pub s0: f64,
 }
 
 impl Idm {
+    /// A driver with desired speed `v0` (m/s) and the scenario's shared IDM constants.
     pub fn new(v0: f64, c: &IdmConfig) -> Self {
         Self {
             v0,

@@ -39,20 +39,30 @@ pub const OBS_DIM: usize = 14;
 /// gap to the ego (m) and its speed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Neighbour {
+    /// The id paired with its state in the search's input (a vehicle index in the world).
     pub id: usize,
+    /// Bumper-to-bumper distance along the ring (m): centre-to-centre minus one vehicle
+    /// length, so negative when the boxes overlap.
     pub gap: f64,
+    /// Its speed (m/s).
     pub speed: f64,
 }
 
 /// Slot order of [`Neighbours`]: left, same, right lane.
 pub const LEFT: usize = 0;
+/// Slot of the ego's own lane (see [`LEFT`]).
 pub const SAME: usize = 1;
+/// Slot of the lane to the right, one lane outwards (see [`LEFT`]).
 pub const RIGHT: usize = 2;
 
 /// The nearest leader and follower in the left, same and right lanes (`None`: none there).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Neighbours {
+    /// The nearest vehicle ahead per slot ([`LEFT`], [`SAME`], [`RIGHT`]); `None` when the lane
+    /// is missing, empty, or its nearest is beyond the sensing range.
     pub leader: [Option<Neighbour>; 3],
+    /// The nearest vehicle behind per slot; `None` as for `leader`. On a lane with one other
+    /// vehicle, it is both leader and follower.
     pub follower: [Option<Neighbour>; 3],
     /// Whether the left / same / right lane exists.
     pub lane_exists: [bool; 3],

@@ -161,6 +161,7 @@ impl Physics {
         self.handles.len()
     }
 
+    /// Whether there are no bodies (never in a valid scenario, which has at least one agent).
     pub fn is_empty(&self) -> bool {
         self.handles.is_empty()
     }

@@ -20,8 +20,11 @@ pub struct VehicleState {
 /// The road as the observation sees it.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RoadView {
+    /// Number of lanes `L`; lane indices are `0..L`, 0 the outermost.
     pub lanes: usize,
+    /// Ring length (m), the same for every lane; positions wrap into `[0, length)`.
     pub length: f64,
+    /// Vehicle length (m): subtracted from centre-to-centre distances to give bumper gaps.
     pub vehicle_length: f64,
     /// `v_max`, the speed normaliser.
     pub speed_limit: f64,

@@ -191,6 +191,7 @@ pub struct Animation {
 }
 
 impl Animation {
+    /// An animation with no frames yet.
     pub fn new() -> Self {
         Self::default()
     }
@@ -200,10 +201,12 @@ impl Animation {
         push_frame(&mut self.anim, world, step);
     }
 
+    /// The number of frames pushed so far.
     pub fn len(&self) -> usize {
         self.anim.len()
     }
 
+    /// Whether no frame has been pushed yet.
     pub fn is_empty(&self) -> bool {
         self.anim.is_empty()
     }

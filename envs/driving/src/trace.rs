@@ -13,17 +13,23 @@ pub const TRACE_HEADER: &str =
 pub struct TraceRow {
     /// Steps taken in the episode when the row was written (0: right after reset).
     pub step: usize,
+    /// Vehicle index: agents first, then IDM humans, then lane-changing humans.
     pub vehicle: usize,
+    /// Written as `agent`, `idm` or `lc`.
     pub kind: VehicleKind,
+    /// Lane index (0 = outermost); during a lane change already the target lane.
     pub lane: usize,
     /// Arc length along the ring (m).
     pub position: f64,
+    /// Speed after the last step (m/s), written with 4 decimals.
     pub speed: f64,
     /// Acceleration applied on the last step (m/s^2).
     pub accel: f64,
     /// Lane change started on the last step (-1, 0, 1).
     pub lane_change: i32,
+    /// Whether the safety layer capped the speed on the last step (written `0` / `1`).
     pub safety_intervention: bool,
+    /// Whether the vehicle touched another on the last step (written `0` / `1`).
     pub collision: bool,
 }
 
@@ -85,6 +91,7 @@ impl<W: Write> TraceWriter<W> {
         Ok(Self { out })
     }
 
+    /// One row as a CSV line (see [`write_row`]).
     pub fn write_row(&mut self, r: &TraceRow) -> io::Result<()> {
         write_row(&mut self.out, r)
     }
@@ -94,6 +101,7 @@ impl<W: Write> TraceWriter<W> {
         write_world(&mut self.out, world, step)
     }
 
+    /// Flush and hand back the writer (a buffered file's write errors surface here).
     pub fn finish(mut self) -> io::Result<W> {
         self.out.flush()?;
         Ok(self.out)

@@ -41,6 +41,8 @@
 //! far enough apart that their term underflows to zero, and `log1p(y)` for `y < 2^-54`, where
 //! it is `y`.
 
+#![warn(missing_docs)]
+
 pub mod env;
 pub mod rng;
 pub mod world;

@@ -37,20 +37,32 @@ const LOG1P_IDENTITY: f64 = 1.0 / 18_014_398_509_481_984.0; // 2^-54
 /// Fixed properties of one agent.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AgentProps {
+    /// Radius in mpe2's world units (spread and adversary 0.15; tag 0.075 for adversaries,
+    /// 0.05 for good agents); two entities touch when their distance is below the sum of radii.
     pub size: f64,
     /// Multiplies the action into a force (`accel`, or 5.0).
     pub sensitivity: f64,
+    /// Speed clip after each step, in world units per unit time (tag: 1.0 for adversaries, 1.3
+    /// for good agents); `None` for no clip (spread, adversary).
     pub max_speed: Option<f64>,
+    /// Whether it takes part in contact forces (false for every simple_adversary agent).
     pub collide: bool,
+    /// Whether it is on the adversary team (simple_adversary's `adversary_0`, simple_tag's
+    /// predators); adversaries come first in the agent order.
     pub adversary: bool,
 }
 
 /// The world's fixed layout: agents, landmarks and the precomputed contact pairs.
 #[derive(Clone, Debug)]
 pub struct Layout {
+    /// Every agent's properties, in mpe2's agent order (entities `0..n_agents()`).
     pub agents: Vec<AgentProps>,
+    /// Landmarks, the entities after the agents (spread and adversary: `N`; tag: its
+    /// obstacles, possibly 0). They never move.
     pub n_landmarks: usize,
+    /// Radius of every landmark in world units (spread 0.05, adversary 0.08, tag obstacles 0.2).
     pub landmark_size: f64,
+    /// Whether landmarks push agents by contact (only simple_tag's obstacles do).
     pub landmark_collide: bool,
     /// Entity pairs `(a, b, s_a + s_b, (s_a + s_b + FAR)^2)` with `a < b` that exert contact
     /// forces, in mpe2's order.
@@ -58,6 +70,8 @@ pub struct Layout {
 }
 
 impl Layout {
+    /// The layout with its contact pairs precomputed: every `(a, b)`, `a < b`, where both
+    /// collide and `a` is an agent, in mpe2's double-loop order.
     pub fn new(
         agents: Vec<AgentProps>,
         n_landmarks: usize,
@@ -98,10 +112,12 @@ impl Layout {
         }
     }
 
+    /// The number of agents (the first entities).
     pub fn n_agents(&self) -> usize {
         self.agents.len()
     }
 
+    /// Agents plus landmarks: the length of the `pos` slice [`step`] takes.
     pub fn n_entities(&self) -> usize {
         self.agents.len() + self.n_landmarks
     }

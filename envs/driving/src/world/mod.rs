@@ -44,7 +44,10 @@ pub use vehicle::{kind_of, Command, Vehicle, VehicleKind};
 /// The serialisable part of the world ([`World::snapshot`]); the rest is derived from it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WorldSnapshot {
+    /// Every vehicle, by index (agents, then IDM humans, then lane-changing humans).
     pub vehicles: Vec<Vehicle>,
+    /// The world's random stream where it stands now (the humans' IDM noise draws to come), so
+    /// a restored world continues the same episode.
     pub rng: ChaCha8Rng,
 }
 
@@ -151,10 +154,12 @@ impl World {
         }
     }
 
+    /// The scenario this world was built from.
     pub fn config(&self) -> &ScenarioConfig {
         &self.cfg
     }
 
+    /// Every vehicle, by index (agents first, then IDM humans, then lane-changing humans).
     pub fn vehicles(&self) -> &[Vehicle] {
         &self.vehicles
     }

@@ -34,6 +34,7 @@ impl VehicleKind {
 /// One vehicle's full state.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Vehicle {
+    /// Who drives it; fixed by its index ([`kind_of`]).
     pub kind: VehicleKind,
     /// Lane index; during a lane change already the target lane.
     pub lane: usize,
@@ -64,6 +65,7 @@ pub struct Vehicle {
 }
 
 impl Vehicle {
+    /// The `(lane, position, speed)` the observation and the kinematic `D` read.
     pub fn state(&self) -> VehicleState {
         VehicleState {
             lane: self.lane,
@@ -76,7 +78,11 @@ impl Vehicle {
 /// What the policy asks of one agent's vehicle for one step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Command {
+    /// Commanded acceleration (m/s^2), clipped to the agents' bounds; the safety layer may
+    /// then cap the speed it leads to.
     pub accel: f64,
+    /// Lane change requested: -1 (right), 0, +1 (left); ignored during a lane change, refused
+    /// (with `r_fail`) when infeasible.
     pub lane_change: i32,
 }
 

@@ -50,6 +50,7 @@ impl Kind {
 /// The resolved parameters of one MPE scenario (mpe2's constructor arguments).
 #[derive(Clone, Debug, PartialEq)]
 pub struct MpeConfig {
+    /// The scenario; it decides which of the other fields are read.
     pub kind: Kind,
     /// Spread: agents = landmarks = `N`. Adversary: good agents = landmarks = `N`.
     pub n: usize,
@@ -61,7 +62,9 @@ pub struct MpeConfig {
     pub num_obstacles: usize,
     /// Spread only: weight of the local (collision) reward.
     pub local_ratio: f64,
+    /// Steps until every agent is truncated (mpe2's default 25); at least 1.
     pub max_cycles: usize,
+    /// `Box(0, 1)^5` actions (mpe2's `continuous_actions=True`) instead of `Discrete(5)`.
     pub continuous_actions: bool,
 }
 
@@ -83,6 +86,7 @@ impl MpeConfig {
         }
     }
 
+    /// The same config with [`MpeConfig::continuous_actions`] set to `yes`.
     pub fn continuous(mut self, yes: bool) -> Self {
         self.continuous_actions = yes;
         self
@@ -257,6 +261,7 @@ impl MpeEnv {
         }
     }
 
+    /// The configuration this environment was built from (after parameter resolution).
     pub fn config(&self) -> &MpeConfig {
         &self.cfg
     }

@@ -29,13 +29,20 @@ use super::{Kind, MpeEnv};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorldState {
+    /// The scenario id (`mpe/simple_tag`); always written, optional on reading, and refused
+    /// when it names another scenario.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scenario: Option<String>,
+    /// Steps taken, at most `max_cycles` (at `max_cycles` the episode is over).
     pub step: usize,
+    /// One entry per agent, in the spec's order; the count must match.
     pub agents: Vec<AgentState>,
+    /// One entry per landmark (or obstacle); the count must match.
     pub landmarks: Vec<LandmarkState>,
+    /// simple_adversary: the goal landmark's index, required; `None` (absent) for the others.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal: Option<usize>,
+    /// The episode metric's running count (colliding agent pairs or tags); 0 when absent.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub contacts: u64,
 }
@@ -48,9 +55,12 @@ fn is_zero(x: &u64) -> bool {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AgentState {
+    /// The agent's name (`adversary_0`); optional on reading, must match the spec when given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub name: Option<String>,
+    /// Position `[x, y]` in world units (finite).
     pub pos: [f64; 2],
+    /// Velocity `[vx, vy]` in world units per unit time (finite; mpe2 integrates with `dt = 0.1`).
     pub vel: [f64; 2],
 }
 
@@ -58,6 +68,7 @@ pub struct AgentState {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LandmarkState {
+    /// Position `[x, y]` in world units (finite; fixed for the episode).
     pub pos: [f64; 2],
 }
 
