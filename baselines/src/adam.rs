@@ -18,11 +18,17 @@ pub const TINY_GRAD: f32 = 1e-15;
 /// See [`TINY_GRAD`].
 pub const TINY_MOMENT: f32 = 1e-30;
 
+/// Adam's state for one flat parameter vector: the rates, the step count and both moment vectors
+/// (each as long as the parameters).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Adam {
+    /// Step size (the learner's `actor_lr`, `critic_lr` or `lr`).
     pub lr: f32,
+    /// Decay of the first moment (0.9).
     pub beta1: f32,
+    /// Decay of the second moment (0.999).
     pub beta2: f32,
+    /// Added to `sqrt(v)` in the denominator (1e-8; MAPPO sets its `adam_eps`).
     pub eps: f32,
     t: u64,
     m: Vec<f32>,

@@ -12,7 +12,9 @@ use serde::{Deserialize, Serialize};
 /// An axis-aligned box `[low, high]` in `R^K`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CharBox {
+    /// Lower corner, one value per reward component (`K` long, like `high`).
     pub low: Vec<f32>,
+    /// Upper corner; `high[k] >= low[k]` (equal gives a degenerate, point-like dimension).
     pub high: Vec<f32>,
 }
 
@@ -55,37 +57,75 @@ impl CharBox {
 /// Why a character space description is unusable.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum CharacterSpaceError {
+    /// A union without boxes or a finite set without points.
     #[error("character space `{field}` is empty")]
-    Empty { field: &'static str },
+    Empty {
+        /// The part that is empty (`boxes`, `points`).
+        field: &'static str,
+    },
+    /// A bound or point whose length is not the `K` reward components.
     #[error("character space `{field}`: expected {expected} values (K), got {got}")]
     Dim {
+        /// The offending part (`box`, `boxes` or `points`).
         field: &'static str,
+        /// `K`, the environment's reward components.
         expected: usize,
+        /// The length given.
         got: usize,
     },
+    /// A box with `low > high` in one dimension.
     #[error("character space `{field}`[{index}]: low {low} > high {high}")]
     Inverted {
+        /// The offending part (`box` or `boxes`).
         field: &'static str,
+        /// The dimension (0-based).
         index: usize,
+        /// Its lower bound.
         low: f32,
+        /// Its upper bound.
         high: f32,
     },
+    /// A NaN or infinite bound or point.
     #[error("character space `{field}` has a non-finite value")]
-    NonFinite { field: &'static str },
+    NonFinite {
+        /// The offending part (`box`, `boxes` or `points`).
+        field: &'static str,
+    },
+    /// Text that is not a space (JSON) or a character (`c1,c2,...`).
     #[error("character {what}: {detail}")]
-    Parse { what: String, detail: String },
+    Parse {
+        /// What was parsed, e.g. ``space JSON`` or `` `--character` = `1,x` ``.
+        what: String,
+        /// The parser's message.
+        detail: String,
+    },
 }
 
 /// A set of characters to sample from and project onto.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum CharacterSpace {
-    Box { low: Vec<f32>, high: Vec<f32> },
-    Union { boxes: Vec<CharBox> },
-    Finite { points: Vec<Vec<f32>> },
+    /// One axis-aligned box, sampled uniformly.
+    Box {
+        /// Lower corner (`K` values).
+        low: Vec<f32>,
+        /// Upper corner (`K` values, each `>=` its `low`).
+        high: Vec<f32>,
+    },
+    /// A union of boxes (the OOD study's `[0, 0.6] U [0.8, 1]`), a box drawn by volume.
+    Union {
+        /// The boxes, at least one; they may overlap.
+        boxes: Vec<CharBox>,
+    },
+    /// Finitely many characters, each drawn with equal probability.
+    Finite {
+        /// The characters, at least one, each `K` values.
+        points: Vec<Vec<f32>>,
+    },
 }
 
 impl CharacterSpace {
+    /// A checked box space: `low` and `high` of one length, finite, `low <= high`.
     pub fn new_box(low: Vec<f32>, high: Vec<f32>) -> Result<Self, CharacterSpaceError> {
         let s = CharacterSpace::Box { low, high };
         s.validate(None)?;
@@ -205,12 +245,14 @@ impl CharacterSpace {
         }
     }
 
+    /// One draw of [`CharacterSpace::sample`] into a new vector of length [`CharacterSpace::dim`].
     pub fn sample_vec(&self, rng: &mut impl Rng) -> Vec<f32> {
         let mut c = vec![0.0; self.dim()];
         self.sample(rng, &mut c);
         c
     }
 
+    /// Whether `c` lies in the space (bounds inclusive; a finite set needs an exact match).
     pub fn contains(&self, c: &[f32]) -> bool {
         match self {
             CharacterSpace::Box { low, high } => c

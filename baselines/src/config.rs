@@ -15,9 +15,11 @@ use crate::learner::LearnerError;
 /// One hyperparameter as `eftb algos` lists it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ConfigField {
+    /// The configuration key (`--config KEY=VALUE`).
     pub key: String,
     /// The default, as `--config KEY=VALUE` would write it.
     pub default: String,
+    /// One line of help from the algorithm's table; empty when it gives none.
     pub help: String,
 }
 

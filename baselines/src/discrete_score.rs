@@ -22,10 +22,18 @@
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum DiscreteScore {
     /// The paper's penalty, weight `weight` (0: the discrete part is not scored).
-    Penalty { weight: f32 },
+    Penalty {
+        /// `w >= 0`, times `|x* - abar|` when the proto-action's value is not the observed one.
+        weight: f32,
+    },
     /// The ordered-probit categorical with std `sigma` on the proto-action, its log-probability
     /// times `weight` (1: the likelihood itself).
-    Categorical { sigma: f32, weight: f32 },
+    Categorical {
+        /// Std of the ordered-probit noise on the proto-action, `> 0` (its temperature).
+        sigma: f32,
+        /// Multiplier of the log-probability.
+        weight: f32,
+    },
 }
 
 impl DiscreteScore {

@@ -19,38 +19,61 @@ use crate::runner::{Characters, EpisodeOutcome};
 /// Everything that can go wrong building or training a learner; each names what and why.
 #[derive(Debug, thiserror::Error)]
 pub enum LearnerError {
+    /// A configuration value out of range, of the wrong type, or an unknown key.
     #[error("{algo} config `{field}` = {value}: allowed {allowed}")]
     Config {
+        /// The algorithm's registry name.
         algo: String,
+        /// The configuration key.
         field: String,
+        /// What the key accepts (a range, a list of keys or values).
         allowed: String,
+        /// The value given, as text.
         value: String,
     },
+    /// `--config @FILE` naming a file that cannot be read.
     #[error("{algo} config {flag} {path}: cannot read it: {reason}")]
     ConfigFile {
+        /// The algorithm's registry name.
         algo: String,
+        /// The flag that named the file (`--config`).
         flag: String,
+        /// The path as given.
         path: String,
+        /// The I/O error.
         reason: String,
     },
+    /// An environment the learner cannot handle (e.g. an unbounded action box, no agents).
     #[error("environment `{env}` cannot be learned by {algo}: {reason}")]
     Unsupported {
+        /// The algorithm's registry name.
         algo: String,
+        /// The environment's id.
         env: String,
+        /// What in the environment's spec is not supported.
         reason: String,
     },
+    /// A loss or statistic of an episode record went NaN or infinite; training stops.
     #[error("{algo}: {what} is not finite ({value}) at episode {episode}, env step {env_step}")]
     NonFinite {
+        /// The algorithm's registry name.
         algo: String,
+        /// The quantity (a `train.csv` column, or where in the update).
         what: String,
+        /// Its value.
         value: f32,
+        /// The episode (0-based) whose record carried it.
         episode: usize,
+        /// Frames taken when it was recorded.
         env_step: usize,
     },
+    /// An unusable character space or character.
     #[error("character space: {0}")]
     Character(#[from] CharacterSpaceError),
+    /// A checkpoint or policy that cannot be read or does not fit; the text says what.
     #[error("{0}")]
     Checkpoint(String),
+    /// An error of the environment while training.
     #[error(transparent)]
     Env(#[from] EnvError),
 }
@@ -59,8 +82,11 @@ pub enum LearnerError {
 /// run's seed and where the agents' characters come from during training.
 #[derive(Clone, Debug)]
 pub struct LearnerSetup {
+    /// The full configuration as JSON (defaults with the overrides applied).
     pub config: serde_json::Value,
+    /// The run's seed; networks, replay sampling and exploration all derive from it.
     pub seed: u64,
+    /// The training characters (fixed per agent, or drawn from a space each episode).
     pub characters: Characters,
     /// The character space a character-conditioned learner trains over (for relabelling and
     /// inference); `None` for learners that do not take a character.
@@ -81,6 +107,7 @@ pub struct TrainContext {
 /// One finished training episode (one row of `train.csv`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeRecord {
+    /// 0-based index of this episode in the run.
     pub episode: usize,
     /// Joint environment steps (frames: one step of the society counts once) taken so far, all episodes.
     pub env_steps: usize,
@@ -365,11 +392,14 @@ impl AlgoEntry {
 /// together), whichever comes first.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Budget {
+    /// Stop after this many episodes (`None`: no episode limit).
     pub episodes: Option<usize>,
+    /// Stop once this many frames have been taken (`None`: no frame limit).
     pub frames: Option<usize>,
 }
 
 impl Budget {
+    /// Whether `episodes` episodes and `frames` frames reach either limit.
     pub fn done(&self, episodes: usize, frames: usize) -> bool {
         self.episodes.is_some_and(|e| episodes >= e) || self.frames.is_some_and(|f| frames >= f)
     }
@@ -394,7 +424,9 @@ impl Budget {
 /// What the progress callback tells the loop.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Progress {
+    /// Keep training.
     Continue,
+    /// End training after this record, before the budget is spent.
     Stop,
 }
 

@@ -31,6 +31,8 @@
 //! pool of its own: rayon's global pool, and [`pair`]'s one partner thread, started at its first
 //! join.
 
+#![warn(missing_docs)]
+
 pub mod adam;
 pub mod character;
 pub mod config;

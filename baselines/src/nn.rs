@@ -15,8 +15,11 @@ use crate::gemm::{gemm, Add};
 /// Elementwise activation after a linear layer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Activation {
+    /// `y = x` (linear output layers).
     Identity,
+    /// `y = max(x, 0)` (hidden layers).
     Relu,
+    /// `y = tanh(x)`, in `(-1, 1)` (TD3's actor output).
     Tanh,
 }
 
@@ -61,8 +64,11 @@ impl Activation {
 /// layer but the last and `output` after the last.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Mlp {
+    /// Layer widths, input first: `sizes[0]` inputs, `sizes[L]` outputs, at least two entries, all positive.
     pub sizes: Vec<usize>,
+    /// Activation after every layer but the last.
     pub hidden: Activation,
+    /// Activation after the last layer (`Identity` for critics and Q networks, `Tanh` for TD3's actor).
     pub output: Activation,
     /// All parameters, layer by layer: `W_l` (row-major, `out x in`) then `b_l`.
     pub params: Vec<f32>,
@@ -86,6 +92,7 @@ impl MlpCache {
         self.acts.last().map_or(&[], |v| v.as_slice())
     }
 
+    /// Rows of the last forward pass (0 before any).
     pub fn batch(&self) -> usize {
         self.batch
     }
@@ -125,18 +132,22 @@ impl Mlp {
         }
     }
 
+    /// Width of one input row (`sizes[0]`).
     pub fn input_dim(&self) -> usize {
         self.sizes[0]
     }
 
+    /// Width of one output row (the last of `sizes`).
     pub fn output_dim(&self) -> usize {
         *self.sizes.last().expect("non-empty")
     }
 
+    /// Length of [`Mlp::params`] (every weight and bias).
     pub fn n_params(&self) -> usize {
         self.params.len()
     }
 
+    /// Linear layers (`sizes.len() - 1`).
     pub fn n_layers(&self) -> usize {
         self.sizes.len() - 1
     }

@@ -16,8 +16,11 @@ use crate::nn::MlpCache;
 /// Reusable buffers for acting (one per thread; a policy itself is shared read-only).
 #[derive(Clone, Debug, Default)]
 pub struct Scratch {
+    /// Activations of the last forward pass.
     pub cache: MlpCache,
+    /// One input row as the policy builds it (`[o, id]`, and the character where it takes one).
     pub input: Vec<f32>,
+    /// The policy's raw output row before it becomes an action.
     pub output: Vec<f32>,
 }
 
@@ -108,6 +111,7 @@ pub trait Policy: Send + Sync {
 /// environment's own units (a policy maps them to its own action space when it scores them).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Trajectory {
+    /// Width of one observation row.
     pub obs_dim: usize,
     /// Width of the continuous part of each action (0 when the space has none).
     pub cont_dim: usize,
@@ -122,6 +126,8 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// An empty trajectory for observations of `obs_dim` values and actions of `cont_dim`
+    /// continuous values plus a discrete choice when `has_discrete`.
     pub fn new(obs_dim: usize, cont_dim: usize, has_discrete: bool) -> Self {
         Self {
             obs_dim,
@@ -140,10 +146,12 @@ impl Trajectory {
         )
     }
 
+    /// Steps recorded (`obs.len() / obs_dim`; 0 when `obs_dim` is 0).
     pub fn len(&self) -> usize {
         self.obs.len().checked_div(self.obs_dim).unwrap_or(0)
     }
 
+    /// Whether no step is recorded.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }

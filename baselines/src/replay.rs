@@ -14,10 +14,15 @@ use crate::state::{StateError, StateReader, StateWriter};
 /// `K = 0` for plain TD3).
 #[derive(Clone, Debug, Default)]
 pub struct Batch {
+    /// Rows in this batch (the configured `batch_size`).
     pub size: usize,
+    /// `size x (obs_dim + K)`: the observation and the character.
     pub obs: Vec<f32>,
+    /// `size x act_dim` actions in actor space `[-1, 1]` (continuous part, then proto-action).
     pub action: Vec<f32>,
+    /// `size` rewards `c . components + fixed`, with each row's (possibly relabelled) character.
     pub reward: Vec<f32>,
+    /// `size x (obs_dim + K)`: the next observation with the same character as `obs`.
     pub next_obs: Vec<f32>,
     /// `1 - terminated` (truncation is not termination: it still bootstraps).
     pub not_done: Vec<f32>,
@@ -66,6 +71,8 @@ fn column<T>(elems: usize) -> Vec<T> {
 }
 
 impl ReplayBuffer {
+    /// An empty ring of `capacity` transitions (must be positive) with observations of `obs_dim`,
+    /// actions of `act_dim` and `k` reward components; the whole ring is allocated up front.
     pub fn new(capacity: usize, obs_dim: usize, act_dim: usize, k: usize) -> Self {
         assert!(capacity > 0, "replay capacity must be positive");
         Self {
@@ -109,14 +116,17 @@ impl ReplayBuffer {
         4 * Self::row_len(obs_dim, act_dim, k)
     }
 
+    /// Transitions stored (at most the capacity).
     pub fn len(&self) -> usize {
         self.len
     }
 
+    /// Whether nothing is stored yet.
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
 
+    /// Reward components `K` per transition (0 for plain TD3).
     pub fn components_dim(&self) -> usize {
         self.k
     }

@@ -20,9 +20,15 @@ pub enum Characters {
     /// Each agent's default character (the original environment's reward).
     Default,
     /// Every agent draws its own character from the space at the start of each episode.
-    Space { space: CharacterSpace },
+    Space {
+        /// The space every agent draws from.
+        space: CharacterSpace,
+    },
     /// Fixed characters, one per agent (a society).
-    Fixed { characters: Vec<Vec<f32>> },
+    Fixed {
+        /// One character per agent, in agent order, each `K` values.
+        characters: Vec<Vec<f32>>,
+    },
 }
 
 impl Characters {
@@ -96,6 +102,7 @@ pub fn group_characters(
 
 /// What the agent sees before a step.
 pub struct StepView<'a> {
+    /// The environment before the step (for action masks).
     pub env: &'a dyn Env,
     /// Steps taken in this episode so far.
     pub step: usize,
@@ -105,6 +112,7 @@ pub struct StepView<'a> {
     pub state: &'a [f32],
     /// Which agents still act (not terminated or truncated).
     pub active: &'a [bool],
+    /// Each agent's character for this episode, in agent order.
     pub characters: &'a [Vec<f32>],
 }
 
@@ -114,14 +122,19 @@ pub struct TransitionView<'a> {
     pub env: &'a dyn Env,
     /// Steps taken in this episode, this one included.
     pub step: usize,
+    /// Every agent's observation before the step.
     pub obs: &'a [Vec<f32>],
+    /// The actions taken on this step, one per agent.
     pub actions: &'a [Action],
+    /// Every agent's observation after the step.
     pub next_obs: &'a [Vec<f32>],
     /// Global state before and after (empty unless requested).
     pub state: &'a [f32],
+    /// The global state after the step (empty unless requested).
     pub next_state: &'a [f32],
     /// Which agents acted on this step.
     pub active: &'a [bool],
+    /// Each agent's character for this episode.
     pub characters: &'a [Vec<f32>],
     /// Each agent's reward under its own character on this step (0 for agents that did not act).
     pub rewards: &'a [f32],
@@ -183,7 +196,9 @@ pub trait EpisodeAgent {
 /// What one episode produced.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EpisodeOutcome {
+    /// The seed the environment was reset with.
     pub seed: u64,
+    /// Steps taken (at most the episode's `max_steps`).
     pub steps: usize,
     /// Each agent's return under its own character (the sum over the steps it acted).
     pub returns: Vec<f32>,
@@ -407,12 +422,15 @@ where
 /// Deterministic actions of `policy` for every active agent, each with its own character,
 /// among the choices the environment's action mask allows ([`crate::Policy::act_masked`]).
 pub struct PolicyAgent<'a> {
+    /// The policy that acts (deterministically, without exploration).
     pub policy: &'a dyn crate::policy::Policy,
+    /// Its reusable acting buffers.
     pub scratch: crate::policy::Scratch,
     mask: Vec<bool>,
 }
 
 impl<'a> PolicyAgent<'a> {
+    /// An agent acting with `policy`, its buffers empty.
     pub fn new(policy: &'a dyn crate::policy::Policy) -> Self {
         Self {
             policy,

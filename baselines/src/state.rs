@@ -16,12 +16,20 @@ use rand_chacha::ChaCha8Rng;
 /// Why a state file cannot be read back; names the field or what was wrong.
 #[derive(Debug, thiserror::Error)]
 pub enum StateError {
+    /// Reading the file failed (including an early end).
     #[error("{0}")]
     Io(#[from] io::Error),
+    /// The checksum, the length or a value is wrong; the text names what.
     #[error("the training state is corrupted: {0}")]
     Corrupt(String),
+    /// A well-formed field whose shape is not what this learner expects.
     #[error("the training state does not fit this run: `{field}` {detail}")]
-    Shape { field: String, detail: String },
+    Shape {
+        /// The field's name.
+        field: String,
+        /// How it differs, e.g. `has 64 values, this run needs 128`.
+        detail: String,
+    },
 }
 
 const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
@@ -43,6 +51,7 @@ pub struct StateWriter<'a> {
 }
 
 impl<'a> StateWriter<'a> {
+    /// A writer onto `w`, its checksum at the FNV-1a offset basis.
     pub fn new(w: &'a mut dyn Write) -> Self {
         Self {
             w,
@@ -51,15 +60,18 @@ impl<'a> StateWriter<'a> {
         }
     }
 
+    /// Raw bytes, added to the checksum.
     pub fn bytes(&mut self, b: &[u8]) -> io::Result<()> {
         self.hash = fnv(self.hash, b);
         self.w.write_all(b)
     }
 
+    /// A `u64`, 8 bytes little-endian.
     pub fn u64(&mut self, v: u64) -> io::Result<()> {
         self.bytes(&v.to_le_bytes())
     }
 
+    /// A `usize`, written as a `u64`.
     pub fn usize(&mut self, v: usize) -> io::Result<()> {
         self.u64(v as u64)
     }
@@ -227,12 +239,14 @@ impl<'a> StateReader<'a> {
         self.take(field, out)
     }
 
+    /// A `u64` (8 bytes little-endian); `field` names it in errors.
     pub fn u64(&mut self, field: &str) -> Result<u64, StateError> {
         let mut b = [0u8; 8];
         self.take(field, &mut b)?;
         Ok(u64::from_le_bytes(b))
     }
 
+    /// A `usize` written as a `u64`; refused as corrupt when it does not fit this platform.
     pub fn usize(&mut self, field: &str) -> Result<usize, StateError> {
         let v = self.u64(field)?;
         usize::try_from(v).map_err(|_| StateError::Corrupt(format!("`{field}` = {v}")))
@@ -249,6 +263,7 @@ impl<'a> StateReader<'a> {
         Ok(n)
     }
 
+    /// A length-prefixed byte string, its length checked against the bytes left.
     pub fn blob(&mut self, field: &str) -> Result<Vec<u8>, StateError> {
         let n = self.len(field, 1)?;
         let mut v = vec![0u8; n];
@@ -321,6 +336,7 @@ impl<'a> StateReader<'a> {
         Ok(())
     }
 
+    /// Exactly `expect` booleans (one byte each, 0 or 1) into `out`, cleared first.
     pub fn bools_into(
         &mut self,
         field: &str,
@@ -380,6 +396,7 @@ impl<'a> StateReader<'a> {
         }
     }
 
+    /// A ChaCha8 generator: its 32-byte seed, stream and word position.
     pub fn rng(&mut self, field: &str) -> Result<ChaCha8Rng, StateError> {
         use rand::SeedableRng;
         let mut seed = [0u8; 32];

@@ -7,9 +7,11 @@
 pub struct JointStep<'a> {
     /// The backend's own global state before and after (empty when it is the observations).
     pub state: &'a [f32],
+    /// The backend's own global state after the step (empty like `state`).
     pub next_state: &'a [f32],
     /// Every agent's observation, concatenated in agent order.
     pub obs: &'a [f32],
+    /// Every agent's observation after the step, concatenated in agent order.
     pub next_obs: &'a [f32],
     /// Every agent's action vector `[u, onehot]` (zeros for agents that did not act).
     pub act: &'a [f32],
@@ -24,19 +26,27 @@ pub struct JointStep<'a> {
     /// Every agent's discrete-action mask now and after, concatenated (empty without discrete
     /// parts).
     pub mask: &'a [bool],
+    /// The masks after the step, laid out like `mask`.
     pub next_mask: &'a [bool],
 }
 
 /// Widths of one row's parts.
 #[derive(Clone, Copy, Debug)]
 pub struct Widths {
+    /// Agents in the environment (one reward and three flags per agent per row).
     pub agents: usize,
+    /// Values of the stored global state; 0 when it is the observations (or for `iddpg`).
     pub state: usize,
+    /// Values of the joint observation (every agent's, concatenated).
     pub obs: usize,
+    /// Values of the joint action vector (each agent's continuous part plus one-hot choice).
     pub act: usize,
+    /// Values of the joint discrete-action mask (the agents' choice counts summed).
     pub mask: usize,
 }
 
+/// A ring of at most `capacity` joint transitions, column per part; the columns grow as rows
+/// arrive and the oldest row is overwritten once full.
 pub struct JointBuffer {
     capacity: usize,
     w: Widths,
@@ -72,6 +82,8 @@ impl JointBuffer {
         4 * (2 * w.state + 2 * w.obs + w.act + w.agents) + 3 * w.agents + 2 * w.mask
     }
 
+    /// An empty ring for `capacity` rows (must be positive) of widths `w`; nothing is allocated up
+    /// front.
     pub fn new(capacity: usize, w: Widths) -> Self {
         assert!(capacity > 0, "replay capacity must be positive");
         Self {
@@ -93,10 +105,12 @@ impl JointBuffer {
         }
     }
 
+    /// Rows stored (at most the capacity).
     pub fn len(&self) -> usize {
         self.len
     }
 
+    /// Whether nothing is stored yet.
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
@@ -142,6 +156,7 @@ impl JointBuffer {
         Self::row(&self.obs, i, self.w.obs)
     }
 
+    /// The joint observation after the step of row `i`.
     pub fn next_obs(&self, i: usize) -> &[f32] {
         Self::row(&self.next_obs, i, self.w.obs)
     }
@@ -155,6 +170,7 @@ impl JointBuffer {
         }
     }
 
+    /// The global state after the step of row `i` (the next observations without a state of its own).
     pub fn next_state(&self, i: usize) -> &[f32] {
         if self.w.state == 0 {
             self.next_obs(i)
@@ -168,26 +184,32 @@ impl JointBuffer {
         Self::row(&self.act, i, self.w.act)
     }
 
+    /// The joint discrete-action mask row `i` acted under (empty without discrete parts).
     pub fn mask(&self, i: usize) -> &[bool] {
         Self::row(&self.mask, i, self.w.mask)
     }
 
+    /// The joint mask after the step of row `i`, for the target action.
     pub fn next_mask(&self, i: usize) -> &[bool] {
         Self::row(&self.next_mask, i, self.w.mask)
     }
 
+    /// Agent `agent`'s reward in row `i`, under its training character.
     pub fn reward(&self, i: usize, agent: usize) -> f32 {
         self.reward[i * self.w.agents + agent]
     }
 
+    /// Whether the task terminated `agent` on row `i`'s step (no bootstrap).
     pub fn terminal(&self, i: usize, agent: usize) -> bool {
         self.terminal[i * self.w.agents + agent]
     }
 
+    /// Whether `agent` acted on row `i`'s step (its row counts in the losses).
     pub fn active(&self, i: usize, agent: usize) -> bool {
         self.active[i * self.w.agents + agent]
     }
 
+    /// Whether `agent` acts after row `i`'s step (else its slot of the target joint action is zero).
     pub fn next_active(&self, i: usize, agent: usize) -> bool {
         self.next_active[i * self.w.agents + agent]
     }

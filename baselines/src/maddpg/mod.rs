@@ -136,7 +136,9 @@ struct Work {
 
 /// The learner (`maddpg` with centralised critics, `iddpg` with independent ones).
 pub struct Maddpg {
+    /// The configuration the learner was built with (validated).
     pub config: MaddpgConfig,
+    /// The actors being trained, one per unit; what checkpoints save and `eval` runs.
     pub policy: MaddpgPolicy,
     centralised: bool,
     units: Vec<Unit>,

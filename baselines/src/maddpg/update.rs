@@ -20,11 +20,18 @@ use crate::team::push_id;
 /// What one update measured (means over units).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct UpdateStats {
+    /// Critic loss: mean squared TD error over the rows of agents that acted (importance-weighted
+    /// under prioritized replay).
     pub critic: f32,
+    /// Actor loss: `-Q_i(s, a_1..pi_i(o_i)..a_N)`, averaged over the rows of agents that acted.
     pub actor: f32,
+    /// The regulariser's term: `reg` times the mean squared pre-activation of the actor's output.
     pub reg: f32,
+    /// Mean `Q_i(s, a)` of the replayed actions, before the critic's step.
     pub q: f32,
+    /// Critics' gradient norm before clipping.
     pub critic_norm: f32,
+    /// Actors' gradient norm before clipping.
     pub actor_norm: f32,
 }
 

@@ -16,9 +16,13 @@ use crate::learner::LearnerError;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct MappoConfig {
+    /// Hidden layer widths of actor and critic, ReLU (64, 64).
     pub hidden: Vec<usize>,
+    /// Adam step size of the actor and its log-std (7e-4).
     pub actor_lr: f32,
+    /// Adam step size of the critic (7e-4).
     pub critic_lr: f32,
+    /// Adam's `eps` for all three optimisers (1e-5, Yu et al.'s `opti_eps`).
     pub adam_eps: f32,
     /// Episodes collected in parallel per iteration (one environment copy each).
     pub n_envs: usize,
@@ -36,10 +40,15 @@ pub struct MappoConfig {
     pub huber_delta: Option<f32>,
     /// Running mean/std normalisation of the value targets (Yu et al.'s ValueNorm).
     pub value_norm: bool,
+    /// Weight of the entropy bonus in the actor's loss (0.01).
     pub entropy_coef: f32,
+    /// Weight of the value loss (1).
     pub value_coef: f32,
+    /// Discount (0.99; unlike the off-policy learners, not taken from the environment).
     pub gamma: f32,
+    /// GAE's `lambda` (0.95).
     pub gae_lambda: f32,
+    /// Gradient-norm clip of each network, applied separately to actor and critic (10).
     pub max_grad_norm: f32,
     /// One-hot agent id as an extra actor and critic input.
     pub agent_id: bool,

@@ -60,12 +60,15 @@ pub type Rollouts = Vec<(EpisodeOutcome, Vec<AgentTraj>)>;
 
 /// The learner: the policy, and per team a critic, optimisers and a value normaliser.
 pub struct Mappo {
+    /// The configuration the learner was built with (validated).
     pub config: MappoConfig,
+    /// The stochastic actors being trained, one per team; what checkpoints save and `eval` runs.
     pub policy: MappoPolicy,
     teams: Vec<TeamOpt>,
     members: Vec<Vec<usize>>,
     /// MAPPO (global-state critic) or IPPO (local critic).
     pub centralised: bool,
+    /// Where the agents' characters (their rewards) come from during training.
     pub characters: Characters,
     envs: Vec<Box<dyn Env>>,
     rng: ChaCha8Rng,

@@ -27,7 +27,9 @@ pub struct AgentTraj {
     pub k: Vec<usize>,
     /// `T x n_choices` action masks (empty without a discrete part).
     pub mask: Vec<bool>,
+    /// `T` log-probabilities of the taken actions under the policy that acted.
     pub logp: Vec<f32>,
+    /// `T` rewards, each under the agent's own training character.
     pub rewards: Vec<f32>,
     /// The critic input after the last step (the bootstrap of a truncated trajectory).
     pub last_critic_in: Vec<f32>,
@@ -36,10 +38,12 @@ pub struct AgentTraj {
 }
 
 impl AgentTraj {
+    /// Steps recorded (`T`).
     pub fn len(&self) -> usize {
         self.rewards.len()
     }
 
+    /// Whether the agent has not acted yet.
     pub fn is_empty(&self) -> bool {
         self.rewards.is_empty()
     }
@@ -47,10 +51,13 @@ impl AgentTraj {
 
 /// The rollout side of one environment copy.
 pub struct Collector<'a> {
+    /// The policy acting in this copy (stochastically).
     pub policy: &'a MappoPolicy,
     /// MAPPO reads the global state; IPPO the local observation.
     pub centralised: bool,
+    /// This copy's own stream for action sampling.
     pub rng: ChaCha8Rng,
+    /// One trajectory per agent, in agent order.
     pub traj: Vec<AgentTraj>,
     /// For each team, its members.
     pub members: &'a [Vec<usize>],
@@ -61,6 +68,7 @@ pub struct Collector<'a> {
 }
 
 impl<'a> Collector<'a> {
+    /// A collector for `policy` with empty trajectories.
     pub fn new(
         policy: &'a MappoPolicy,
         members: &'a [Vec<usize>],

@@ -15,6 +15,7 @@ use crate::nn::{clip_grad_norm, Mlp, MlpCache};
 /// averages with `beta = 0.99999` and a debiasing term); the critic predicts normalised values.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ValueNorm {
+    /// False (`value_norm = false`): the statistics stay `(0, 1)` and nothing is normalised.
     pub enabled: bool,
     mean: f64,
     mean_sq: f64,
@@ -24,6 +25,7 @@ pub struct ValueNorm {
 impl ValueNorm {
     const BETA: f64 = 0.99999;
 
+    /// A normaliser with no targets seen yet.
     pub fn new(enabled: bool) -> Self {
         Self {
             enabled,
@@ -33,6 +35,7 @@ impl ValueNorm {
         }
     }
 
+    /// Fold in one batch of value targets (no-op when disabled or empty).
     pub fn update(&mut self, xs: &[f32]) {
         if !self.enabled || xs.is_empty() {
             return;
@@ -57,11 +60,13 @@ impl ValueNorm {
         (mean as f32, var.sqrt() as f32)
     }
 
+    /// A value target in the critic's space: `(x - mean) / std`.
     pub fn normalise(&self, x: f32) -> f32 {
         let (m, s) = self.stats();
         (x - m) / s
     }
 
+    /// A critic output back in return units: `x * std + mean`.
     pub fn denormalise(&self, x: f32) -> f32 {
         let (m, s) = self.stats();
         x * s + m
@@ -71,15 +76,23 @@ impl ValueNorm {
 /// One team's batch of agent steps, flattened (rows in rollout, agent, step order).
 #[derive(Clone, Debug, Default)]
 pub struct TeamBatch {
+    /// Rows (agent steps) in the batch.
     pub n: usize,
+    /// `n x actor input` rows (`[o, id]`).
     pub actor_in: Vec<f32>,
+    /// `n x critic input` rows (`[s, id]` for MAPPO, `[o, id]` for IPPO).
     pub critic_in: Vec<f32>,
+    /// `n x cont_dim` Gaussian draws (normalised space; empty without a continuous part).
     pub u: Vec<f32>,
+    /// `n` choice indices (empty without a discrete part).
     pub k: Vec<usize>,
+    /// `n x n_choices` action masks (empty without a discrete part).
     pub mask: Vec<bool>,
+    /// `n` log-probabilities of the taken actions at collection time (the ratio's denominator).
     pub logp: Vec<f32>,
     /// Critic outputs at collection time (normalised space).
     pub v_old: Vec<f32>,
+    /// `n` GAE advantages (normalised in place by the update when `adv_norm`).
     pub adv: Vec<f32>,
     /// Value targets (not normalised).
     pub ret: Vec<f32>,
@@ -88,32 +101,49 @@ pub struct TeamBatch {
 /// The optimisation state of one team besides its actor.
 #[derive(Clone, Debug)]
 pub struct TeamOpt {
+    /// The team's value network (outputs in [`ValueNorm`]'s normalised space).
     pub critic: Mlp,
+    /// Adam over the actor's network parameters.
     pub actor_opt: Adam,
+    /// Adam over the Gaussian's state-independent log-std (one per continuous dimension).
     pub log_std_opt: Adam,
+    /// Adam over the critic's parameters.
     pub critic_opt: Adam,
+    /// Running statistics of the team's value targets.
     pub vnorm: ValueNorm,
+    /// The actor's activations of the current minibatch.
     pub cache_a: MlpCache,
+    /// The critic's activations of the current minibatch (and of batch building).
     pub cache_c: MlpCache,
 }
 
 /// Means over one team's minibatch updates.
 #[derive(Clone, Debug, Default)]
 pub struct Stats {
+    /// Sum of the clipped surrogate losses (entropy bonus excluded).
     pub actor_loss: f64,
+    /// Sum of the value losses (`value_coef` included).
     pub critic_loss: f64,
+    /// Sum of the minibatch mean entropies.
     pub entropy: f64,
+    /// Sum of the minibatch mean KL estimates `(r - 1) - ln r`.
     pub approx_kl: f64,
+    /// Sum of the fractions of rows whose ratio left `[1 - clip, 1 + clip]`.
     pub clip_fraction: f64,
+    /// Sum of the actor's gradient norms before clipping.
     pub actor_grad_norm: f64,
+    /// Sum of the critic's gradient norms before clipping.
     pub critic_grad_norm: f64,
+    /// Minibatch updates summed (divide by it for the means).
     pub n: usize,
 }
 
 /// Which quantity of which minibatch update went non-finite.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Fault {
+    /// The quantity and where, e.g. `actor_loss in update 7 (epoch 2, minibatch 0)`.
     pub what: String,
+    /// The offending value (NaN or infinite).
     pub value: f32,
 }
 

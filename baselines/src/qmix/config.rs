@@ -19,6 +19,7 @@ pub enum MixerKind {
 }
 
 impl MixerKind {
+    /// The algorithm name this mixer is registered under.
     pub fn algo(self) -> &'static str {
         match self {
             MixerKind::Qmix => "qmix",
@@ -47,26 +48,34 @@ pub struct QmixConfig {
     pub mixer: MixerKind,
     /// Hidden layers of the per-agent Q network (EPyMARL: fc 64 -> fc 64 without RNN).
     pub hidden: Vec<usize>,
+    /// Adam step size of the agent network and mixer (5e-4; IQL 3e-4).
     pub lr: f32,
     /// Discount; `None` takes the environment's `spec().gamma`.
     pub gamma: Option<f32>,
+    /// Exploration epsilon at frame 0 (1.0).
     pub epsilon_start: f32,
+    /// Epsilon after `epsilon_anneal_frames`, and the saved policy's epsilon (0.05).
     pub epsilon_finish: f32,
     /// Frames (joint environment steps) over which epsilon falls linearly.
     pub epsilon_anneal_frames: usize,
+    /// Episodes or transitions (by `batch_unit`) per update (32).
     pub batch_size: usize,
+    /// Whether `batch_size` counts whole episodes (EPyMARL) or single transitions.
     pub batch_unit: BatchUnit,
     /// Replay capacity in episodes, and in joint transitions (whichever binds first).
     pub buffer_episodes: usize,
+    /// Replay capacity in joint transitions (checked against memory before training).
     pub buffer_transitions: usize,
     /// Frames between updates; 0: one update at the end of every episode (EPyMARL's episode
     /// runner).
     pub update_interval: usize,
     /// Hard target update every this many gradient updates.
     pub target_update_interval: usize,
+    /// Next-step action by the online network's arg-max, valued by the target network (van Hasselt).
     pub double_q: bool,
     /// Standardise rewards by a running mean and variance of the sampled rewards.
     pub standardise_rewards: bool,
+    /// One gradient-norm clip over agent network and mixer together (10).
     pub grad_norm_clip: f32,
     /// One-hot agent id appended to the observation (parameter sharing within a team).
     pub agent_id: bool,

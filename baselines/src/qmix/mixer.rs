@@ -21,20 +21,26 @@ use crate::nn::{Activation, Mlp, MlpCache};
 /// The four hypernetworks of a QMIX mixer.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct HyperNets {
+    /// `s -> H -> m E`: the first layer's weights (their absolute values).
     pub hyper_w1: Mlp,
+    /// `s -> E`: the first layer's bias.
     pub hyper_b1: Mlp,
+    /// `s -> H -> E`: the final layer's weights (their absolute values).
     pub hyper_wf: Mlp,
+    /// `s -> E -> 1`: the state-value offset `V(s)`.
     pub v: Mlp,
 }
 
 /// A team's mixer: QMIX (hypernetworks), VDN (sum) or none (IQL).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Mixer {
+    /// QMIX, VDN or none (IQL).
     pub kind: MixerKind,
     /// Agents mixed (the team's size).
     pub n_agents: usize,
     /// Mixing embedding `E` (QMIX only).
     pub embed: usize,
+    /// The hypernetworks (`Some` for QMIX only).
     pub nets: Option<HyperNets>,
 }
 
@@ -123,6 +129,7 @@ impl Mixer {
         }
     }
 
+    /// The networks in parameter order, mutably (for the optimiser steps).
     pub fn mlps_mut(&mut self) -> Vec<&mut Mlp> {
         match &mut self.nets {
             Some(n) => vec![&mut n.hyper_w1, &mut n.hyper_b1, &mut n.hyper_wf, &mut n.v],
@@ -130,6 +137,7 @@ impl Mixer {
         }
     }
 
+    /// Parameters over all hypernetworks (0 for VDN and IQL).
     pub fn n_params(&self) -> usize {
         self.mlps().iter().map(|m| m.n_params()).sum()
     }

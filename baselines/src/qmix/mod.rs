@@ -111,9 +111,12 @@ struct Sums {
 
 /// The learner (`qmix`, `vdn` or `iql` by [`QmixConfig::mixer`]).
 pub struct Qmix {
+    /// The configuration the learner was built with (validated).
     pub config: QmixConfig,
+    /// The agent Q networks being trained, one per team; what checkpoints save and `eval` runs.
     pub policy: QmixPolicy,
     teams: Vec<Team>,
+    /// Where the agents' characters (their rewards) come from during training.
     pub characters: Characters,
     gamma: f32,
     rng: ChaCha8Rng,

@@ -50,6 +50,7 @@ pub struct Episode {
 }
 
 impl Episode {
+    /// Empty the episode, keeping its allocations.
     pub fn clear(&mut self) {
         self.len = 0;
         self.obs.clear();
@@ -70,8 +71,11 @@ impl Episode {
 /// Running mean and variance (EPyMARL's `RunningMeanStd`, the parallel update of Chan et al.).
 #[derive(Clone, Debug)]
 pub struct RunningMeanStd {
+    /// Mean of the values seen (0 at first).
     pub mean: f64,
+    /// Population variance of the values seen (1 at first).
     pub var: f64,
+    /// Values seen, starting at `1e-4` (EPyMARL's epsilon) so the first update is well defined.
     pub count: f64,
 }
 
@@ -86,6 +90,7 @@ impl Default for RunningMeanStd {
 }
 
 impl RunningMeanStd {
+    /// Fold in a batch of values (no-op when empty).
     pub fn update(&mut self, x: &[f32]) {
         if x.is_empty() {
             return;
@@ -111,8 +116,11 @@ impl RunningMeanStd {
 /// A FIFO of finished episodes bounded in episodes and in transitions.
 #[derive(Clone, Debug, Default)]
 pub struct EpisodeBuffer {
+    /// The stored episodes, oldest first.
     pub episodes: VecDeque<Episode>,
+    /// Capacity in episodes.
     pub max_episodes: usize,
+    /// Capacity in transitions (steps over all stored episodes).
     pub max_transitions: usize,
     transitions: usize,
     /// `prefix[e]`: transitions in the episodes before `e` (rebuilt after each push).
@@ -122,6 +130,7 @@ pub struct EpisodeBuffer {
 }
 
 impl EpisodeBuffer {
+    /// An empty uniform-replay FIFO with these capacities.
     pub fn new(max_episodes: usize, max_transitions: usize) -> Self {
         Self {
             max_episodes,
@@ -161,10 +170,12 @@ impl EpisodeBuffer {
         self.per.is_some()
     }
 
+    /// Episodes stored.
     pub fn n_episodes(&self) -> usize {
         self.episodes.len()
     }
 
+    /// Transitions (steps) over all stored episodes.
     pub fn n_transitions(&self) -> usize {
         self.transitions
     }

@@ -9,20 +9,29 @@ use crate::per::{PerSettings, ReplayKind};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct Td3Config {
+    /// Hidden layer widths of the actor and of both critics (Appendix C: 64, 64).
     pub hidden: Vec<usize>,
+    /// Adam step size of the actor (5e-4).
     pub actor_lr: f32,
+    /// Adam step size of each critic (5e-4).
     pub critic_lr: f32,
     /// Discount; `None` takes the environment's `spec().gamma`.
     pub gamma: Option<f32>,
+    /// Polyak rate of the soft target updates, `target <- tau * online + (1 - tau) * target` (1e-3).
     pub tau: f32,
+    /// Critic updates per actor and target update (2, Fujimoto et al.).
     pub policy_delay: usize,
+    /// Std of the target-policy smoothing noise, in actor space `[-1, 1]` (0.2).
     pub target_noise: f32,
+    /// The smoothing noise is clipped to `[-clip, clip]` (0.5).
     pub target_noise_clip: f32,
     /// Exploration noise std on the continuous part (actor space `[-1, 1]`).
     pub explore_noise: f32,
     /// Exploration noise std on the proto-action.
     pub proto_noise: f32,
+    /// Transitions per minibatch (128).
     pub batch_size: usize,
+    /// Replay capacity in transitions, per team (4e6; checked against memory before allocating).
     pub buffer_size: usize,
     /// Transitions collected with uniformly random actions before the policy acts.
     pub random_transitions: usize,

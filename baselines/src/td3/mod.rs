@@ -78,7 +78,9 @@ struct Team {
 
 /// The learner: the policy, and per team twin critics, targets, optimisers and a replay buffer.
 pub struct Td3 {
+    /// The configuration the learner was built with (checked by [`Td3Config::validate`]).
     pub config: Td3Config,
+    /// The actors being trained, one per team; what checkpoints save and `eval` runs.
     pub policy: Td3Policy,
     teams: Vec<Team>,
     /// Where the agents' characters come from during training.

@@ -342,6 +342,9 @@ pub struct ActorLikelihood<'a> {
 }
 
 impl<'a> ActorLikelihood<'a> {
+    /// The objective of agent `agent`'s `traj` under `actor` with action std `sigma` (actor space)
+    /// and the discrete term `discrete`; refused when the actor takes no character or the
+    /// trajectory's widths do not match the actor's.
     pub fn new(
         actor: &'a TeamActor,
         agent: usize,
