@@ -36,7 +36,7 @@ pub use policy::{greedy, random_action, ActionGrid, QmixPolicy, TeamQ};
 pub use replay::{Episode, EpisodeBuffer, RunningMeanStd};
 pub use update::UpdateStats;
 
-use eftb_api::{Action, Env, EnvError, EnvSpec};
+use eftb_api::{Action, AgentSpec, Env, EnvError, EnvSpec};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::Value;
@@ -128,6 +128,114 @@ pub struct Qmix {
     sums: Sums,
 }
 
+/// Refuse `levels` where no agent has a continuous action part to quantise.
+fn check_levels(spec: &EnvSpec, config: &QmixConfig, algo: &str) -> Result<(), LearnerError> {
+    let any_continuous = spec.agents.iter().any(|a| a.action.continuous.is_some());
+    if let (Some(l), false) = (config.levels, any_continuous) {
+        return Err(LearnerError::Config {
+            algo: algo.into(),
+            field: "levels".into(),
+            allowed: format!(
+                "none: `{}` has no continuous action part to quantise",
+                spec.id
+            ),
+            value: l.to_string(),
+        });
+    }
+    Ok(())
+}
+
+/// The action grid of a team whose first member is `a`: refused when its continuous box is
+/// unbounded, when the grid has more than `max_actions` actions, or when it is empty.
+fn team_grid(
+    spec: &EnvSpec,
+    a: &AgentSpec,
+    config: &QmixConfig,
+    algo: &str,
+) -> Result<ActionGrid, LearnerError> {
+    let continuous = a.action.continuous.clone();
+    if let Some(b) = &continuous {
+        if !b.is_bounded() {
+            return Err(LearnerError::Unsupported {
+                algo: algo.into(),
+                env: spec.id.clone(),
+                reason: format!(
+                    "agent `{}`: an unbounded continuous action box cannot be quantised",
+                    a.name
+                ),
+            });
+        }
+    }
+    let levels = if continuous.is_some() {
+        config.levels.unwrap_or(DEFAULT_LEVELS)
+    } else {
+        0
+    };
+    let grid = ActionGrid {
+        action: ActionLayout {
+            continuous,
+            discrete: a.action.discrete,
+        },
+        levels,
+    };
+    let n_actions = grid.n_actions();
+    if n_actions > config.max_actions {
+        return Err(LearnerError::Config {
+            algo: algo.into(),
+            field: "levels".into(),
+            allowed: format!(
+                "a grid of at most max_actions = {} joint actions (agent `{}`: {} levels ^ {} dims x {} choices)",
+                config.max_actions,
+                a.name,
+                levels,
+                grid.action.cont_dim(),
+                grid.n_disc()
+            ),
+            value: levels.to_string(),
+        });
+    }
+    if n_actions == 0 || (grid.action.continuous.is_none() && grid.action.discrete.is_none()) {
+        return Err(LearnerError::Unsupported {
+            algo: algo.into(),
+            env: spec.id.clone(),
+            reason: format!("agent `{}` has an empty action space", a.name),
+        });
+    }
+    Ok(grid)
+}
+
+/// A team's learning state (target network, mixers, optimisers, empty replay) beside its
+/// agent network `net`.
+fn new_team(members: &[usize], net: &Mlp, mixer: Mixer, config: &QmixConfig) -> Team {
+    Team {
+        agents: members.to_vec(),
+        target_net: net.clone(),
+        target_mixer: mixer.clone(),
+        opt_q: Adam::new(net.n_params(), config.lr),
+        opt_mix: mixer
+            .mlps()
+            .iter()
+            .map(|m| Adam::new(m.n_params(), config.lr))
+            .collect(),
+        mixer,
+        buffer: match config.replay {
+            ReplayKind::Uniform => {
+                EpisodeBuffer::new(config.buffer_episodes, config.buffer_transitions)
+            }
+            ReplayKind::Prioritized => EpisodeBuffer::prioritized(
+                config.buffer_episodes,
+                config.buffer_transitions,
+                config.batch_unit,
+                config.per(),
+            ),
+        },
+        current: Episode::default(),
+        rms: RunningMeanStd::default(),
+        scratch: UpdateScratch::default(),
+        act_cache: MlpCache::default(),
+    }
+}
+
 impl Qmix {
     /// A learner for `spec` with characters from `characters`.
     pub fn build(
@@ -142,18 +250,7 @@ impl Qmix {
             space.validate(Some(spec.n_components()))?;
         }
         let layout = team_layout(spec, algo)?;
-        let any_continuous = spec.agents.iter().any(|a| a.action.continuous.is_some());
-        if let (Some(l), false) = (config.levels, any_continuous) {
-            return Err(LearnerError::Config {
-                algo: algo.into(),
-                field: "levels".into(),
-                allowed: format!(
-                    "none: `{}` has no continuous action part to quantise",
-                    spec.id
-                ),
-                value: l.to_string(),
-            });
-        }
+        check_levels(spec, &config, algo)?;
         let id_dim = if config.agent_id { spec.n_agents() } else { 0 };
         let sd = if config.mixer == MixerKind::Qmix {
             spec.state_dim()
@@ -165,56 +262,7 @@ impl Qmix {
         let mut buffer_bytes = 0usize;
         for (t, (_, members)) in layout.iter().enumerate() {
             let a = &spec.agents[members[0]];
-            let continuous = a.action.continuous.clone();
-            if let Some(b) = &continuous {
-                if !b.is_bounded() {
-                    return Err(LearnerError::Unsupported {
-                        algo: algo.into(),
-                        env: spec.id.clone(),
-                        reason: format!(
-                            "agent `{}`: an unbounded continuous action box cannot be quantised",
-                            a.name
-                        ),
-                    });
-                }
-            }
-            let levels = if continuous.is_some() {
-                config.levels.unwrap_or(DEFAULT_LEVELS)
-            } else {
-                0
-            };
-            let grid = ActionGrid {
-                action: ActionLayout {
-                    continuous,
-                    discrete: a.action.discrete,
-                },
-                levels,
-            };
-            let n_actions = grid.n_actions();
-            if n_actions > config.max_actions {
-                return Err(LearnerError::Config {
-                    algo: algo.into(),
-                    field: "levels".into(),
-                    allowed: format!(
-                        "a grid of at most max_actions = {} joint actions (agent `{}`: {} levels ^ {} dims x {} choices)",
-                        config.max_actions,
-                        a.name,
-                        levels,
-                        grid.action.cont_dim(),
-                        grid.n_disc()
-                    ),
-                    value: levels.to_string(),
-                });
-            }
-            if n_actions == 0
-                || (grid.action.continuous.is_none() && grid.action.discrete.is_none())
-            {
-                return Err(LearnerError::Unsupported {
-                    algo: algo.into(),
-                    env: spec.id.clone(),
-                    reason: format!("agent `{}` has an empty action space", a.name),
-                });
-            }
+            let grid = team_grid(spec, a, &config, algo)?;
             let ts = if t == 0 {
                 seed
             } else {
@@ -223,7 +271,7 @@ impl Qmix {
             let obs_dim = a.observation.dim();
             let mut sizes = vec![obs_dim + id_dim];
             sizes.extend_from_slice(&config.hidden);
-            sizes.push(n_actions);
+            sizes.push(grid.n_actions());
             // Per joint transition: each member's observation, action, reward, flags and
             // next mask, and the state when the mixer reads it.
             let m = members.len();
@@ -239,33 +287,7 @@ impl Qmix {
                 config.hypernet_embed,
                 ts ^ 0x313C,
             );
-            teams.push(Team {
-                agents: members.clone(),
-                target_net: net.clone(),
-                target_mixer: mixer.clone(),
-                opt_q: Adam::new(net.n_params(), config.lr),
-                opt_mix: mixer
-                    .mlps()
-                    .iter()
-                    .map(|m| Adam::new(m.n_params(), config.lr))
-                    .collect(),
-                mixer,
-                buffer: match config.replay {
-                    ReplayKind::Uniform => {
-                        EpisodeBuffer::new(config.buffer_episodes, config.buffer_transitions)
-                    }
-                    ReplayKind::Prioritized => EpisodeBuffer::prioritized(
-                        config.buffer_episodes,
-                        config.buffer_transitions,
-                        config.batch_unit,
-                        config.per(),
-                    ),
-                },
-                current: Episode::default(),
-                rms: RunningMeanStd::default(),
-                scratch: UpdateScratch::default(),
-                act_cache: MlpCache::default(),
-            });
+            teams.push(new_team(members, &net, mixer, &config));
             qs.push(TeamQ {
                 net,
                 input: InputLayout { obs_dim, id_dim },
