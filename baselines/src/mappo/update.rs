@@ -155,6 +155,196 @@ fn huber(e: f32, delta: Option<f32>) -> (f32, f32) {
     }
 }
 
+/// Targets in the critic's normalised space (after folding `batch.ret` into the value
+/// normaliser), and the batch's advantages normalised in place (`adv_norm`, more than one row).
+fn prepare(team: &mut TeamOpt, batch: &mut TeamBatch, cfg: &MappoConfig) -> Vec<f32> {
+    let n = batch.n;
+    team.vnorm.update(&batch.ret);
+    let targets: Vec<f32> = batch.ret.iter().map(|&r| team.vnorm.normalise(r)).collect();
+    if cfg.adv_norm && n > 1 {
+        let m = batch.adv.iter().sum::<f32>() / n as f32;
+        let var = batch.adv.iter().map(|a| (a - m) * (a - m)).sum::<f32>() / (n - 1) as f32;
+        let s = var.sqrt() + 1e-5;
+        for a in batch.adv.iter_mut() {
+            *a = (*a - m) / s;
+        }
+    }
+    targets
+}
+
+/// What one minibatch's actor step measured: the surrogate loss, the sums of entropy and of
+/// the KL estimate over its rows, the rows clipped and the gradient norm before clipping.
+struct ActorStep {
+    surr: f32,
+    ent: f64,
+    kl: f64,
+    clipped: usize,
+    grad_norm: f32,
+}
+
+/// One minibatch's actor step: the clipped surrogate minus the entropy bonus over `rows`
+/// (inputs `xa`), backward, norm clip and Adam on the network and the log-std (`grad_a` holds
+/// both: network first). `fault` makes the loss NaN; `name` says where a fault happened.
+#[allow(clippy::too_many_arguments)]
+fn actor_step(
+    team: &mut TeamOpt,
+    actor: &mut PpoActor,
+    batch: &TeamBatch,
+    cfg: &MappoConfig,
+    rows: &[usize],
+    xa: &[f32],
+    grad_a: &mut [f32],
+    probs: &mut Vec<f32>,
+    fault: bool,
+    name: &dyn Fn(&str) -> String,
+) -> Result<ActorStep, Fault> {
+    let mb = rows.len();
+    let bf = mb as f32;
+    let (cd, nc, od) = (actor.cont_dim(), actor.n_choices(), actor.out_dim());
+    let na = actor.actor.n_params();
+    let out = actor.actor.forward(xa, mb, &mut team.cache_a).to_vec();
+    let mut d_out = vec![0.0f32; mb * od];
+    grad_a.fill(0.0);
+    let (mut surr, mut ent, mut kl, mut clipped) = (0.0f64, 0.0f64, 0.0f64, 0usize);
+    for (b, &r) in rows.iter().enumerate() {
+        let row = &out[b * od..(b + 1) * od];
+        let mask = &batch.mask[r * nc..(r + 1) * nc];
+        let u = &batch.u[r * cd..(r + 1) * cd];
+        let k = (nc > 0).then(|| batch.k[r]);
+        let lp = log_prob(row, &actor.log_std, mask, u, k);
+        let ratio = (lp - batch.logp[r]).exp();
+        let a = batch.adv[r];
+        let s1 = ratio * a;
+        let s2 = ratio.clamp(1.0 - cfg.clip, 1.0 + cfg.clip) * a;
+        surr -= s1.min(s2) as f64;
+        // d(-min(s1, s2))/d logp: -ratio A on the unclipped branch, 0 on the clipped one.
+        let dlp = if s1 <= s2 { -s1 } else { 0.0 };
+        let dls = &mut grad_a[na..];
+        let (_, h) = backprop(
+            row,
+            &actor.log_std,
+            mask,
+            u,
+            k,
+            dlp / bf,
+            -cfg.entropy_coef / bf,
+            &mut d_out[b * od..(b + 1) * od],
+            dls,
+            probs,
+        );
+        ent += h as f64;
+        kl += ((ratio - 1.0) - (lp - batch.logp[r])) as f64;
+        clipped += usize::from((ratio - 1.0).abs() > cfg.clip);
+    }
+    let mut surr = (surr / mb as f64) as f32;
+    if fault {
+        surr = f32::NAN;
+    }
+    if !surr.is_finite() {
+        return Err(Fault {
+            what: name("actor_loss"),
+            value: surr,
+        });
+    }
+    actor
+        .actor
+        .backward(&mut team.cache_a, &d_out, Some(&mut grad_a[..na]), None);
+    let gn_a = clip_grad_norm(grad_a, cfg.max_grad_norm);
+    if !gn_a.is_finite() {
+        return Err(Fault {
+            what: name("actor gradient norm"),
+            value: gn_a,
+        });
+    }
+    team.actor_opt.step(&mut actor.actor.params, &grad_a[..na]);
+    team.log_std_opt.step(&mut actor.log_std, &grad_a[na..]);
+    if let Some(v) = actor.log_std.iter().find(|v| !v.is_finite()) {
+        return Err(Fault {
+            what: name("log_std"),
+            value: *v,
+        });
+    }
+    if let Some(v) = actor.actor.params.iter().find(|v| !v.is_finite()) {
+        return Err(Fault {
+            what: name("actor parameters"),
+            value: *v,
+        });
+    }
+    Ok(ActorStep {
+        surr,
+        ent,
+        kl,
+        clipped,
+        grad_norm: gn_a,
+    })
+}
+
+/// One minibatch's critic step: the (clipped) Huber loss of the values of `rows` (inputs `xc`)
+/// toward the normalised `targets`, backward, norm clip and Adam. Returns the loss
+/// (`value_coef` included) and the gradient norm before clipping; `name` says where a fault
+/// happened.
+#[allow(clippy::too_many_arguments)]
+fn critic_step(
+    team: &mut TeamOpt,
+    batch: &TeamBatch,
+    cfg: &MappoConfig,
+    targets: &[f32],
+    rows: &[usize],
+    xc: &[f32],
+    grad_c: &mut [f32],
+    name: &dyn Fn(&str) -> String,
+) -> Result<(f32, f32), Fault> {
+    let mb = rows.len();
+    let bf = mb as f32;
+    let v = team.critic.forward(xc, mb, &mut team.cache_c).to_vec();
+    let mut dv = vec![0.0f32; mb];
+    let mut vloss = 0.0f64;
+    for (b, &r) in rows.iter().enumerate() {
+        let (l, g) = huber(targets[r] - v[b], cfg.huber_delta);
+        let (l, g) = match cfg.value_clip {
+            Some(c) => {
+                let moved = v[b] - batch.v_old[r];
+                let vc = batch.v_old[r] + moved.clamp(-c, c);
+                let (lc, gc) = huber(targets[r] - vc, cfg.huber_delta);
+                // max(original, clipped); the clipped branch has no gradient once clipped.
+                if lc > l {
+                    (lc, if moved.abs() < c { gc } else { 0.0 })
+                } else {
+                    (l, g)
+                }
+            }
+            None => (l, g),
+        };
+        vloss += l as f64;
+        dv[b] = -cfg.value_coef * g / bf;
+    }
+    let vloss = (cfg.value_coef as f64 * vloss / mb as f64) as f32;
+    if !vloss.is_finite() {
+        return Err(Fault {
+            what: name("critic_loss"),
+            value: vloss,
+        });
+    }
+    grad_c.fill(0.0);
+    team.critic
+        .backward(&mut team.cache_c, &dv, Some(grad_c), None);
+    let gn_c = clip_grad_norm(grad_c, cfg.max_grad_norm);
+    if !gn_c.is_finite() {
+        return Err(Fault {
+            what: name("critic gradient norm"),
+            value: gn_c,
+        });
+    }
+    team.critic_opt.step(&mut team.critic.params, grad_c);
+    if let Some(v) = team.critic.params.iter().find(|v| !v.is_finite()) {
+        return Err(Fault {
+            what: name("critic parameters"),
+            value: *v,
+        });
+    }
+    Ok((vloss, gn_c))
+}
+
 /// All minibatch updates of one team on `batch`, `count` minibatches of `mb` rows per epoch
 /// ([`MappoConfig::split`]). `first_update` numbers the updates (for error
 /// messages); `fault_at` makes that update's actor loss NaN (the tests' fault injection).
@@ -171,23 +361,9 @@ pub fn update_team(
 ) -> Result<Stats, Fault> {
     let n = batch.n;
     // Targets in the critic's normalised space; advantages normalised over the batch.
-    team.vnorm.update(&batch.ret);
-    let targets: Vec<f32> = batch.ret.iter().map(|&r| team.vnorm.normalise(r)).collect();
-    if cfg.adv_norm && n > 1 {
-        let m = batch.adv.iter().sum::<f32>() / n as f32;
-        let var = batch.adv.iter().map(|a| (a - m) * (a - m)).sum::<f32>() / (n - 1) as f32;
-        let s = var.sqrt() + 1e-5;
-        for a in batch.adv.iter_mut() {
-            *a = (*a - m) / s;
-        }
-    }
-    let (ain, cin, cd, nc, od) = (
-        actor.input_dim(),
-        team.critic.input_dim(),
-        actor.cont_dim(),
-        actor.n_choices(),
-        actor.out_dim(),
-    );
+    let targets = prepare(team, batch, cfg);
+    let batch = &*batch;
+    let (ain, cin, cd) = (actor.input_dim(), team.critic.input_dim(), actor.cont_dim());
     let na = actor.actor.n_params();
     let mut order: Vec<usize> = (0..n).collect();
     let mut stats = Stats::default();
@@ -201,7 +377,6 @@ pub fn update_team(
         for m in 0..count {
             update += 1;
             let rows = &order[m * mb..(m + 1) * mb];
-            let bf = mb as f32;
             xa.clear();
             xc.clear();
             for &r in rows {
@@ -212,129 +387,30 @@ pub fn update_team(
                 |what: &str| format!("{what} in update {update} (epoch {epoch}, minibatch {m})");
 
             // ---- actor: clipped surrogate minus the entropy bonus ----
-            let out = actor.actor.forward(&xa, mb, &mut team.cache_a).to_vec();
-            let mut d_out = vec![0.0f32; mb * od];
-            grad_a.fill(0.0);
-            let (mut surr, mut ent, mut kl, mut clipped) = (0.0f64, 0.0f64, 0.0f64, 0usize);
-            for (b, &r) in rows.iter().enumerate() {
-                let row = &out[b * od..(b + 1) * od];
-                let mask = &batch.mask[r * nc..(r + 1) * nc];
-                let u = &batch.u[r * cd..(r + 1) * cd];
-                let k = (nc > 0).then(|| batch.k[r]);
-                let lp = log_prob(row, &actor.log_std, mask, u, k);
-                let ratio = (lp - batch.logp[r]).exp();
-                let a = batch.adv[r];
-                let s1 = ratio * a;
-                let s2 = ratio.clamp(1.0 - cfg.clip, 1.0 + cfg.clip) * a;
-                surr -= s1.min(s2) as f64;
-                // d(-min(s1, s2))/d logp: -ratio A on the unclipped branch, 0 on the clipped one.
-                let dlp = if s1 <= s2 { -s1 } else { 0.0 };
-                let dls = &mut grad_a[na..];
-                let (_, h) = backprop(
-                    row,
-                    &actor.log_std,
-                    mask,
-                    u,
-                    k,
-                    dlp / bf,
-                    -cfg.entropy_coef / bf,
-                    &mut d_out[b * od..(b + 1) * od],
-                    dls,
-                    &mut probs,
-                );
-                ent += h as f64;
-                kl += ((ratio - 1.0) - (lp - batch.logp[r])) as f64;
-                clipped += usize::from((ratio - 1.0).abs() > cfg.clip);
-            }
-            let mut surr = (surr / mb as f64) as f32;
-            if fault_at == Some(update) {
-                surr = f32::NAN;
-            }
-            if !surr.is_finite() {
-                return Err(Fault {
-                    what: name("actor_loss"),
-                    value: surr,
-                });
-            }
-            actor
-                .actor
-                .backward(&mut team.cache_a, &d_out, Some(&mut grad_a[..na]), None);
-            let gn_a = clip_grad_norm(&mut grad_a, cfg.max_grad_norm);
-            if !gn_a.is_finite() {
-                return Err(Fault {
-                    what: name("actor gradient norm"),
-                    value: gn_a,
-                });
-            }
-            team.actor_opt.step(&mut actor.actor.params, &grad_a[..na]);
-            team.log_std_opt.step(&mut actor.log_std, &grad_a[na..]);
-            if let Some(v) = actor.log_std.iter().find(|v| !v.is_finite()) {
-                return Err(Fault {
-                    what: name("log_std"),
-                    value: *v,
-                });
-            }
-            if let Some(v) = actor.actor.params.iter().find(|v| !v.is_finite()) {
-                return Err(Fault {
-                    what: name("actor parameters"),
-                    value: *v,
-                });
-            }
+            let fault = fault_at == Some(update);
+            let a = actor_step(
+                team,
+                actor,
+                batch,
+                cfg,
+                rows,
+                &xa,
+                &mut grad_a,
+                &mut probs,
+                fault,
+                &name,
+            )?;
 
             // ---- critic: (clipped) Huber loss toward the normalised targets ----
-            let v = team.critic.forward(&xc, mb, &mut team.cache_c).to_vec();
-            let mut dv = vec![0.0f32; mb];
-            let mut vloss = 0.0f64;
-            for (b, &r) in rows.iter().enumerate() {
-                let (l, g) = huber(targets[r] - v[b], cfg.huber_delta);
-                let (l, g) = match cfg.value_clip {
-                    Some(c) => {
-                        let moved = v[b] - batch.v_old[r];
-                        let vc = batch.v_old[r] + moved.clamp(-c, c);
-                        let (lc, gc) = huber(targets[r] - vc, cfg.huber_delta);
-                        // max(original, clipped); the clipped branch has no gradient once clipped.
-                        if lc > l {
-                            (lc, if moved.abs() < c { gc } else { 0.0 })
-                        } else {
-                            (l, g)
-                        }
-                    }
-                    None => (l, g),
-                };
-                vloss += l as f64;
-                dv[b] = -cfg.value_coef * g / bf;
-            }
-            let vloss = (cfg.value_coef as f64 * vloss / mb as f64) as f32;
-            if !vloss.is_finite() {
-                return Err(Fault {
-                    what: name("critic_loss"),
-                    value: vloss,
-                });
-            }
-            grad_c.fill(0.0);
-            team.critic
-                .backward(&mut team.cache_c, &dv, Some(&mut grad_c), None);
-            let gn_c = clip_grad_norm(&mut grad_c, cfg.max_grad_norm);
-            if !gn_c.is_finite() {
-                return Err(Fault {
-                    what: name("critic gradient norm"),
-                    value: gn_c,
-                });
-            }
-            team.critic_opt.step(&mut team.critic.params, &grad_c);
-            if let Some(v) = team.critic.params.iter().find(|v| !v.is_finite()) {
-                return Err(Fault {
-                    what: name("critic parameters"),
-                    value: *v,
-                });
-            }
+            let (vloss, gn_c) =
+                critic_step(team, batch, cfg, &targets, rows, &xc, &mut grad_c, &name)?;
 
-            stats.actor_loss += surr as f64;
+            stats.actor_loss += a.surr as f64;
             stats.critic_loss += vloss as f64;
-            stats.entropy += ent / mb as f64;
-            stats.approx_kl += kl / mb as f64;
-            stats.clip_fraction += clipped as f64 / mb as f64;
-            stats.actor_grad_norm += gn_a as f64;
+            stats.entropy += a.ent / mb as f64;
+            stats.approx_kl += a.kl / mb as f64;
+            stats.clip_fraction += a.clipped as f64 / mb as f64;
+            stats.actor_grad_norm += a.grad_norm as f64;
             stats.critic_grad_norm += gn_c as f64;
             stats.n += 1;
         }

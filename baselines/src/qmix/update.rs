@@ -8,8 +8,9 @@ use rand_chacha::ChaCha8Rng;
 
 use super::config::{MixerKind, QmixConfig};
 use super::policy::{greedy, TeamQ};
-use super::Team;
-use crate::nn::clip_grad_norm;
+use super::replay::{EpisodeBuffer, RunningMeanStd};
+use super::{Team, UpdateScratch};
+use crate::nn::{clip_grad_norm, Mlp};
 
 /// What one update measured.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -51,66 +52,11 @@ pub(super) fn update(
             .sample(config.batch_unit, config.batch_size, rng, &mut s.idx);
     }
     let m = team.agents.len();
-    let (od, na) = (qnet.input.obs_dim, qnet.grid.n_actions());
-    let nd = qnet.grid.n_disc();
-    let sd = team.mixer.state_dim();
+    let na = qnet.grid.n_actions();
     let bs = s.idx.len();
     let rows = bs * m;
-
-    // ---- gather the batch: inputs [o, id] at t and t + 1, states, actions, rewards, flags
-    s.x.clear();
-    s.xn.clear();
-    s.st.clear();
-    s.stn.clear();
-    s.act.clear();
-    s.rew.clear();
-    s.active.clear();
-    s.boot.clear();
-    s.mask.clear();
-    for &(e, t) in &s.idx {
-        let ep = &team.buffer.episodes[e];
-        for (i, &agent) in team.agents.iter().enumerate() {
-            qnet.input(
-                &ep.obs[(t * m + i) * od..(t * m + i + 1) * od],
-                agent,
-                &mut s.x,
-            );
-            let n = (t + 1) * m + i;
-            qnet.input(&ep.obs[n * od..(n + 1) * od], agent, &mut s.xn);
-            let k = t * m + i;
-            s.act.push(ep.actions[k] as usize);
-            s.rew.push(ep.rewards[k]);
-            s.active.push(ep.active[k]);
-            s.boot.push(ep.boot[k]);
-            if ep.next_mask.is_empty() {
-                s.mask.extend(std::iter::repeat(true).take(nd));
-            } else {
-                s.mask
-                    .extend_from_slice(&ep.next_mask[k * nd..(k + 1) * nd]);
-            }
-        }
-        if sd > 0 {
-            s.st.extend_from_slice(&ep.state[t * sd..(t + 1) * sd]);
-            s.stn
-                .extend_from_slice(&ep.state[(t + 1) * sd..(t + 2) * sd]);
-        }
-    }
-
-    // ---- next utilities: the target network's value of the online arg-max (double Q) or its
-    // own max, over the allowed actions; 0 for agents that do not bootstrap
-    let qn_target = team.target_net.forward(&s.xn, rows, &mut s.cache_t);
-    let qn_online = if config.double_q {
-        qnet.net.forward(&s.xn, rows, &mut s.cache_n)
-    } else {
-        qn_target
-    };
-    s.next_u.clear();
-    for r in 0..rows {
-        let mask = &s.mask[r * nd..(r + 1) * nd];
-        let a = greedy(&qn_online[r * na..(r + 1) * na], &qnet.grid, mask);
-        let v = qn_target[r * na + a];
-        s.next_u.push(if s.boot[r] { v } else { 0.0 });
-    }
+    gather(s, &team.buffer, &team.agents, qnet, team.mixer.state_dim());
+    next_utilities(s, &team.target_net, qnet, config.double_q, rows);
 
     // ---- utilities of the taken actions (0 for agents that did not act)
     let qa = qnet.net.forward(&s.x, rows, &mut s.cache);
@@ -133,78 +79,11 @@ pub(super) fn update(
     s.grad.clear();
     s.grad.resize(nq + team.mixer.n_params(), 0.0);
     let (loss, q_taken) = if config.mixer == MixerKind::None {
-        // IQL: one TD error per acting agent on its own reward.
-        s.target.clear();
-        s.target
-            .extend((0..rows).filter(|&r| s.active[r]).map(|r| s.rew[r]));
-        if config.standardise_rewards {
-            team.rms.update(&s.target);
-        }
-        let n = s.target.len().max(1) as f32;
-        let (mut loss, mut qsum) = (0.0f64, 0.0f64);
-        for r in (0..rows).filter(|&r| s.active[r]) {
-            let rew = if config.standardise_rewards {
-                team.rms.standardise(s.rew[r])
-            } else {
-                s.rew[r]
-            };
-            let td = s.chosen[r] - (rew + gamma * s.next_u[r]);
-            qsum += s.chosen[r] as f64;
-            if prioritized {
-                let b = r / m;
-                s.td_sum[b] += td.abs();
-                s.td_n[b] += 1.0;
-                loss += (s.iw[b] * td * td) as f64;
-                s.dq[r] = 2.0 * s.iw[b] * td / n;
-            } else {
-                loss += (td * td) as f64;
-                s.dq[r] = 2.0 * td / n;
-            }
-        }
-        ((loss / n as f64) as f32, (qsum / n as f64) as f32)
+        independent_td(s, &mut team.rms, config, gamma, prioritized, m)
     } else {
-        // QMIX / VDN: the team reward is the sum of its agents' rewards (EPyMARL's common
-        // reward, "sum" scalarisation); Q_tot of the taken actions against
-        // R + gamma * Q_tot'(next utilities, s').
-        s.target.clear();
-        s.target
-            .extend((0..bs).map(|b| s.rew[b * m..(b + 1) * m].iter().sum::<f32>()));
-        if config.standardise_rewards {
-            team.rms.update(&s.target);
-            for v in s.target.iter_mut() {
-                *v = team.rms.standardise(*v);
-            }
-        }
-        team.mixer
-            .forward(&s.chosen, &s.st, bs, &mut s.mcache, &mut s.qtot);
-        team.target_mixer
-            .forward(&s.next_u, &s.stn, bs, &mut s.mcache_t, &mut s.qtot_next);
-        s.dtot.clear();
-        let (mut loss, mut qsum) = (0.0f64, 0.0f64);
-        for b in 0..bs {
-            let boot = s.boot[b * m..(b + 1) * m].iter().any(|&x| x);
-            let y = s.target[b] + if boot { gamma * s.qtot_next[b] } else { 0.0 };
-            let td = s.qtot[b] - y;
-            qsum += s.qtot[b] as f64;
-            if prioritized {
-                s.td_sum[b] = td.abs();
-                s.td_n[b] = 1.0;
-                loss += (s.iw[b] * td * td) as f64;
-                s.dtot.push(2.0 * s.iw[b] * td / bs as f32);
-            } else {
-                loss += (td * td) as f64;
-                s.dtot.push(2.0 * td / bs as f32);
-            }
-        }
-        team.mixer
-            .backward(&mut s.mcache, &s.dtot, &mut s.grad[nq..], &mut s.dq);
-        for r in 0..rows {
-            if !s.active[r] {
-                s.dq[r] = 0.0;
-            }
-        }
-        ((loss / bs as f64) as f32, (qsum / bs as f64) as f32)
+        mixed_td(team, config, gamma, prioritized, nq)
     };
+    let s = &mut team.scratch;
 
     if prioritized {
         for (v, &k) in s.td_sum.iter_mut().zip(&s.td_n) {
@@ -244,4 +123,179 @@ pub(super) fn update(
         q_taken,
         grad_norm,
     })
+}
+
+/// Gather the batch into `s`: the inputs `[o, id]` at `t` and `t + 1` of every sampled
+/// transition's agents, the states (when the mixer reads `sd > 0` values), actions, rewards,
+/// flags and next-step masks (all allowed where the episode stored none).
+fn gather(
+    s: &mut UpdateScratch,
+    buffer: &EpisodeBuffer,
+    agents: &[usize],
+    qnet: &TeamQ,
+    sd: usize,
+) {
+    let m = agents.len();
+    let od = qnet.input.obs_dim;
+    let nd = qnet.grid.n_disc();
+    s.x.clear();
+    s.xn.clear();
+    s.st.clear();
+    s.stn.clear();
+    s.act.clear();
+    s.rew.clear();
+    s.active.clear();
+    s.boot.clear();
+    s.mask.clear();
+    for &(e, t) in &s.idx {
+        let ep = &buffer.episodes[e];
+        for (i, &agent) in agents.iter().enumerate() {
+            qnet.input(
+                &ep.obs[(t * m + i) * od..(t * m + i + 1) * od],
+                agent,
+                &mut s.x,
+            );
+            let n = (t + 1) * m + i;
+            qnet.input(&ep.obs[n * od..(n + 1) * od], agent, &mut s.xn);
+            let k = t * m + i;
+            s.act.push(ep.actions[k] as usize);
+            s.rew.push(ep.rewards[k]);
+            s.active.push(ep.active[k]);
+            s.boot.push(ep.boot[k]);
+            if ep.next_mask.is_empty() {
+                s.mask.extend(std::iter::repeat(true).take(nd));
+            } else {
+                s.mask
+                    .extend_from_slice(&ep.next_mask[k * nd..(k + 1) * nd]);
+            }
+        }
+        if sd > 0 {
+            s.st.extend_from_slice(&ep.state[t * sd..(t + 1) * sd]);
+            s.stn
+                .extend_from_slice(&ep.state[(t + 1) * sd..(t + 2) * sd]);
+        }
+    }
+}
+
+/// The next utilities into `s.next_u`: the target network's value of the online arg-max
+/// (`double_q`) or of its own, over the allowed actions; 0 for agents that do not bootstrap.
+fn next_utilities(
+    s: &mut UpdateScratch,
+    target_net: &Mlp,
+    qnet: &TeamQ,
+    double_q: bool,
+    rows: usize,
+) {
+    let (na, nd) = (qnet.grid.n_actions(), qnet.grid.n_disc());
+    let qn_target = target_net.forward(&s.xn, rows, &mut s.cache_t);
+    let qn_online = if double_q {
+        qnet.net.forward(&s.xn, rows, &mut s.cache_n)
+    } else {
+        qn_target
+    };
+    s.next_u.clear();
+    for r in 0..rows {
+        let mask = &s.mask[r * nd..(r + 1) * nd];
+        let a = greedy(&qn_online[r * na..(r + 1) * na], &qnet.grid, mask);
+        let v = qn_target[r * na + a];
+        s.next_u.push(if s.boot[r] { v } else { 0.0 });
+    }
+}
+
+/// IQL's TD errors: one per acting agent on its own (optionally standardised) reward, their
+/// loss gradients into `s.dq` (rows of `m` agents per batch row); returns the mean squared TD
+/// error and the mean chosen utility.
+fn independent_td(
+    s: &mut UpdateScratch,
+    rms: &mut RunningMeanStd,
+    config: &QmixConfig,
+    gamma: f32,
+    prioritized: bool,
+    m: usize,
+) -> (f32, f32) {
+    let rows = s.rew.len();
+    s.target.clear();
+    s.target
+        .extend((0..rows).filter(|&r| s.active[r]).map(|r| s.rew[r]));
+    if config.standardise_rewards {
+        rms.update(&s.target);
+    }
+    let n = s.target.len().max(1) as f32;
+    let (mut loss, mut qsum) = (0.0f64, 0.0f64);
+    for r in (0..rows).filter(|&r| s.active[r]) {
+        let rew = if config.standardise_rewards {
+            rms.standardise(s.rew[r])
+        } else {
+            s.rew[r]
+        };
+        let td = s.chosen[r] - (rew + gamma * s.next_u[r]);
+        qsum += s.chosen[r] as f64;
+        if prioritized {
+            let b = r / m;
+            s.td_sum[b] += td.abs();
+            s.td_n[b] += 1.0;
+            loss += (s.iw[b] * td * td) as f64;
+            s.dq[r] = 2.0 * s.iw[b] * td / n;
+        } else {
+            loss += (td * td) as f64;
+            s.dq[r] = 2.0 * td / n;
+        }
+    }
+    ((loss / n as f64) as f32, (qsum / n as f64) as f32)
+}
+
+/// QMIX / VDN's TD errors: the team reward is the sum of its agents' rewards (EPyMARL's common
+/// reward, "sum" scalarisation); `Q_tot` of the taken actions against
+/// `R + gamma * Q_tot'(next utilities, s')`, backward through the mixer (its gradient into
+/// `grad[nq..]`, the chosen utilities' into `dq`, zero for agents that did not act); returns the
+/// mean squared TD error and the mean `Q_tot`.
+fn mixed_td(
+    team: &mut Team,
+    config: &QmixConfig,
+    gamma: f32,
+    prioritized: bool,
+    nq: usize,
+) -> (f32, f32) {
+    let s = &mut team.scratch;
+    let m = team.agents.len();
+    let bs = s.idx.len();
+    let rows = bs * m;
+    s.target.clear();
+    s.target
+        .extend((0..bs).map(|b| s.rew[b * m..(b + 1) * m].iter().sum::<f32>()));
+    if config.standardise_rewards {
+        team.rms.update(&s.target);
+        for v in s.target.iter_mut() {
+            *v = team.rms.standardise(*v);
+        }
+    }
+    team.mixer
+        .forward(&s.chosen, &s.st, bs, &mut s.mcache, &mut s.qtot);
+    team.target_mixer
+        .forward(&s.next_u, &s.stn, bs, &mut s.mcache_t, &mut s.qtot_next);
+    s.dtot.clear();
+    let (mut loss, mut qsum) = (0.0f64, 0.0f64);
+    for b in 0..bs {
+        let boot = s.boot[b * m..(b + 1) * m].iter().any(|&x| x);
+        let y = s.target[b] + if boot { gamma * s.qtot_next[b] } else { 0.0 };
+        let td = s.qtot[b] - y;
+        qsum += s.qtot[b] as f64;
+        if prioritized {
+            s.td_sum[b] = td.abs();
+            s.td_n[b] = 1.0;
+            loss += (s.iw[b] * td * td) as f64;
+            s.dtot.push(2.0 * s.iw[b] * td / bs as f32);
+        } else {
+            loss += (td * td) as f64;
+            s.dtot.push(2.0 * td / bs as f32);
+        }
+    }
+    team.mixer
+        .backward(&mut s.mcache, &s.dtot, &mut s.grad[nq..], &mut s.dq);
+    for r in 0..rows {
+        if !s.active[r] {
+            s.dq[r] = 0.0;
+        }
+    }
+    ((loss / bs as f64) as f32, (qsum / bs as f64) as f32)
 }

@@ -19,6 +19,7 @@ use crate::adam::Adam;
 use crate::character::CharacterSpace;
 use crate::nn::{mse_loss, weighted_mse_loss, Mlp, MlpCache};
 use crate::pair::join_if_parallel;
+use crate::replay::Batch;
 
 /// Update `team` (whose actor is `actor`) from one minibatch; `index` is this update's number
 /// (1-based) for the policy delay, `env_steps` the steps so far (prioritized replay's `beta`
@@ -41,13 +42,13 @@ pub(super) fn update(
 ) -> (f32, Option<f32>) {
     let bs = config.batch_size;
     let ad = actor.output_dim();
+    sample(team, config, space, env_steps, rng);
     let Team {
         actor_target,
         critics,
         critic_targets,
         actor_opt,
         critic_opts,
-        buffer,
         per,
         batch,
         cache_a,
@@ -59,83 +60,24 @@ pub(super) fn update(
         work,
         ..
     } = team;
-    match per {
-        None => buffer.sample(
-            bs,
-            rng,
-            config.character_input,
-            config.relabel,
-            space,
-            None,
-            batch,
-        ),
-        Some(p) => {
-            p.sample(
-                bs,
-                buffer.len(),
-                env_steps,
-                rng,
-                &mut work.slots,
-                &mut work.weights,
-            );
-            buffer.sample_slots(
-                &work.slots,
-                rng,
-                config.character_input,
-                config.relabel,
-                space,
-                None,
-                batch,
-            );
-        }
-    }
-    let weights = per.is_some().then_some(&work.weights[..]);
     let row = actor.input_dim();
     let qin = row + ad;
     let batch = &*batch;
-
-    // ---- targets: y = r + gamma * not_done * min_k Q'_k(o', pi'(o') + clipped noise)
-    // The smoothing noise first, in the order the rows use it; then the target actor on the
-    // two halves of the batch side by side (each output row depends on its input row only,
-    // and halves of at least two rows take the same matrix-product path as the whole).
-    work.noise.clear();
-    for _ in 0..bs * ad {
-        let n: f32 = StandardNormal.sample(rng);
-        work.noise.push(
-            (n * config.target_noise).clamp(-config.target_noise_clip, config.target_noise_clip),
-        );
-    }
-    let h = if bs >= 4 { bs / 2 } else { bs };
-    let (lo, hi) = batch.next_obs.split_at(h * row);
-    let cache_half = &mut work.cache_half;
-    let (a_lo, a_hi) = join_if_parallel(
-        || actor_target.forward(lo, h, cache_a),
-        || (bs > h).then(|| actor_target.forward(hi, bs - h, cache_half)),
+    let h = targets(
+        actor_target,
+        critic_targets,
+        cache_a,
+        cache_q,
+        xbuf,
+        work,
+        batch,
+        config,
+        gamma,
+        row,
+        ad,
+        rng,
     );
-    xbuf.clear();
-    for r in 0..bs {
-        xbuf.extend_from_slice(&batch.next_obs[r * row..(r + 1) * row]);
-        let a = if r < h {
-            &a_lo[r * ad..(r + 1) * ad]
-        } else {
-            let a_hi = a_hi.expect("second half");
-            &a_hi[(r - h) * ad..(r - h + 1) * ad]
-        };
-        let noise = &work.noise[r * ad..(r + 1) * ad];
-        for (v, n) in a.iter().zip(noise) {
-            xbuf.push((v + n).clamp(-1.0, 1.0));
-        }
-    }
-    {
-        let [ct1, ct2] = &*critic_targets;
-        let [c1, c2] = &mut *cache_q;
-        let x = &*xbuf;
-        let (qt1, qt2) = join_if_parallel(|| ct1.forward(x, bs, c1), || ct2.forward(x, bs, c2));
-        work.target.clear();
-        work.target.extend(
-            (0..bs).map(|r| batch.reward[r] + gamma * batch.not_done[r] * qt1[r].min(qt2[r])),
-        );
-    }
+    let weights = per.is_some().then_some(&work.weights[..]);
 
     // ---- critics (the first one followed by the delayed policy step), side by side
     xbuf.clear();
@@ -188,6 +130,116 @@ pub(super) fn update(
     closs += l1;
     closs += l2;
     (closs / 2.0, aloss)
+}
+
+/// Draw the minibatch into `team.batch`: uniformly, or by priority into `team.work.slots`
+/// with their importance weights in `team.work.weights`.
+fn sample(
+    team: &mut Team,
+    config: &Td3Config,
+    space: Option<&CharacterSpace>,
+    env_steps: usize,
+    rng: &mut ChaCha8Rng,
+) {
+    let bs = config.batch_size;
+    let Team {
+        buffer,
+        per,
+        batch,
+        work,
+        ..
+    } = team;
+    match per {
+        None => buffer.sample(
+            bs,
+            rng,
+            config.character_input,
+            config.relabel,
+            space,
+            None,
+            batch,
+        ),
+        Some(p) => {
+            p.sample(
+                bs,
+                buffer.len(),
+                env_steps,
+                rng,
+                &mut work.slots,
+                &mut work.weights,
+            );
+            buffer.sample_slots(
+                &work.slots,
+                rng,
+                config.character_input,
+                config.relabel,
+                space,
+                None,
+                batch,
+            );
+        }
+    }
+}
+
+/// The TD targets `y = r + gamma * not_done * min_k Q'_k(o', pi'(o') + clipped noise)` into
+/// `work.target` (`row` the actor's input width, `ad` its output width); returns the size of
+/// the batch's first half.
+///
+/// The smoothing noise is drawn first, in the order the rows use it; then the target actor
+/// runs on the two halves of the batch side by side (each output row depends on its input row
+/// only, and halves of at least two rows take the same matrix-product path as the whole).
+#[allow(clippy::too_many_arguments)]
+fn targets(
+    actor_target: &Mlp,
+    critic_targets: &[Mlp; 2],
+    cache_a: &mut MlpCache,
+    cache_q: &mut [MlpCache; 2],
+    xbuf: &mut Vec<f32>,
+    work: &mut Work,
+    batch: &Batch,
+    config: &Td3Config,
+    gamma: f32,
+    row: usize,
+    ad: usize,
+    rng: &mut ChaCha8Rng,
+) -> usize {
+    let bs = config.batch_size;
+    work.noise.clear();
+    for _ in 0..bs * ad {
+        let n: f32 = StandardNormal.sample(rng);
+        work.noise.push(
+            (n * config.target_noise).clamp(-config.target_noise_clip, config.target_noise_clip),
+        );
+    }
+    let h = if bs >= 4 { bs / 2 } else { bs };
+    let (lo, hi) = batch.next_obs.split_at(h * row);
+    let cache_half = &mut work.cache_half;
+    let (a_lo, a_hi) = join_if_parallel(
+        || actor_target.forward(lo, h, cache_a),
+        || (bs > h).then(|| actor_target.forward(hi, bs - h, cache_half)),
+    );
+    xbuf.clear();
+    for r in 0..bs {
+        xbuf.extend_from_slice(&batch.next_obs[r * row..(r + 1) * row]);
+        let a = if r < h {
+            &a_lo[r * ad..(r + 1) * ad]
+        } else {
+            let a_hi = a_hi.expect("second half");
+            &a_hi[(r - h) * ad..(r - h + 1) * ad]
+        };
+        let noise = &work.noise[r * ad..(r + 1) * ad];
+        for (v, n) in a.iter().zip(noise) {
+            xbuf.push((v + n).clamp(-1.0, 1.0));
+        }
+    }
+    let [ct1, ct2] = critic_targets;
+    let [c1, c2] = cache_q;
+    let x = &*xbuf;
+    let (qt1, qt2) = join_if_parallel(|| ct1.forward(x, bs, c1), || ct2.forward(x, bs, c2));
+    work.target.clear();
+    work.target
+        .extend((0..bs).map(|r| batch.reward[r] + gamma * batch.not_done[r] * qt1[r].min(qt2[r])));
+    h
 }
 
 /// Reusable buffers of the update beyond the ones every team had.
