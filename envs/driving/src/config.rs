@@ -406,6 +406,18 @@ impl ScenarioConfig {
 
     /// Check every field; the error names the field and the allowed range.
     pub fn validate(&self) -> Result<(), EnvError> {
+        self.check_road_and_vehicles()?;
+        self.check_target_speed_values()?;
+        self.check_ranges_and_spacing()?;
+        self.check_character_and_gamma()?;
+        self.check_model_constants()?;
+        self.check_room()?;
+        Ok(())
+    }
+
+    /// The road (lanes, length, lane width, speed limit), the step and episode lengths, the
+    /// vehicle size, the agents' target speeds and the acceleration bounds.
+    fn check_road_and_vehicles(&self) -> Result<(), EnvError> {
         if !(1..=16).contains(&self.lanes) {
             return Err(bad("lanes", self.lanes, "an integer in 1..=16"));
         }
@@ -451,6 +463,12 @@ impl ScenarioConfig {
         if let Some(a) = self.agent_a_max {
             finite_in("agent_a_max", a, 0.01, 50.0)?;
         }
+        Ok(())
+    }
+
+    /// `target_speed_values` against the reward form: empty for `paper`; for `eftm` 1 to 16
+    /// distinct values in `(0, speed_limit]`.
+    fn check_target_speed_values(&self) -> Result<(), EnvError> {
         match self.reward_form {
             RewardForm::Paper => {
                 if !self.target_speed_values.is_empty() {
@@ -489,6 +507,12 @@ impl ScenarioConfig {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// The humans' `v0` lists, the `eftm` `R3` scale, `character_ranges`, the lane-change time,
+    /// the spacing and initial speed, the safety gap and the sensing range.
+    fn check_ranges_and_spacing(&self) -> Result<(), EnvError> {
         for (name, list) in [
             ("idm.v0_values", &self.idm.v0_values),
             ("idm.lc_v0_values", &self.idm.lc_v0_values),
@@ -530,6 +554,11 @@ impl ScenarioConfig {
         if let Some(r) = self.sensing_range {
             finite_in("sensing_range", r, 0.0, 1e9)?;
         }
+        Ok(())
+    }
+
+    /// `default_character` (one finite weight per reward component) and `gamma` in `(0, 1]`.
+    fn check_character_and_gamma(&self) -> Result<(), EnvError> {
         let k = self.n_components();
         if self.default_character.len() != k
             || self.default_character.iter().any(|c| !c.is_finite())
@@ -546,6 +575,11 @@ impl ScenarioConfig {
         if !(self.gamma > 0.0 && self.gamma <= 1.0) {
             return Err(bad("gamma", self.gamma, "a number in (0, 1]"));
         }
+        Ok(())
+    }
+
+    /// The constants of the reward terms, IDM and MOBIL.
+    fn check_model_constants(&self) -> Result<(), EnvError> {
         let r = &self.reward;
         finite_in("reward.t_star", r.t_star, 0.0, 100.0)?;
         finite_in("reward.a", r.a, 1e-6, 100.0)?;
@@ -567,7 +601,11 @@ impl ScenarioConfig {
         finite_in("mobil.threshold", m.threshold, 0.0, 100.0)?;
         finite_in("mobil.b_safe", m.b_safe, 0.0, 100.0)?;
         finite_in("mobil.cooldown", m.cooldown, 0.0, 1000.0)?;
-        // Room: every lane's share of the vehicles must fit with min_spacing between them.
+        Ok(())
+    }
+
+    /// Room on the ring: every lane's share of the vehicles fits with `min_spacing` between them.
+    fn check_room(&self) -> Result<(), EnvError> {
         let per_lane = self.n_vehicles().div_ceil(self.lanes);
         let need = per_lane as f64 * (self.vehicle_length + self.min_spacing);
         if need > self.length {

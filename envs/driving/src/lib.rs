@@ -313,17 +313,44 @@ pub fn build(name: &str, params: &Params) -> Result<DrivingEnv, EnvError> {
     let base = builtin(name)?;
     let specs = param_specs(&base);
     let mut r = ParamReader::new(params, &specs)?;
+    let mut cfg = starting_config(&mut r, &base)?;
+    apply_size_overrides(&mut cfg, &mut r, params)?;
+    apply_driver_overrides(&mut cfg, &mut r, params)?;
+    apply_character_overrides(&mut cfg, &mut r, params)?;
+    cfg.name = base.name.clone();
+    check_v_star(&cfg, &mut r, params)?;
+    cfg.validate()?;
+    DrivingEnv::new(cfg, resolved_params(&specs, params))
+}
+
+/// The scenario the overrides start from: the built-in `base`, or the TOML file of
+/// `--param file=PATH` (its errors name the file, the line and the key).
+fn starting_config(
+    r: &mut ParamReader<'_>,
+    base: &ScenarioConfig,
+) -> Result<ScenarioConfig, EnvError> {
     let file = r.string("file")?;
-    let mut cfg = if file.is_empty() {
-        base.clone()
+    if file.is_empty() {
+        Ok(base.clone())
     } else {
         let text = std::fs::read_to_string(&file).map_err(|e| EnvError::InvalidParameter {
             name: "file".into(),
             value: file.clone(),
             allowed: format!("a readable scenario TOML file ({e})"),
         })?;
-        ScenarioConfig::from_toml(&text).map_err(|e| in_file(&file, &text, &base, e))?
-    };
+        ScenarioConfig::from_toml(&text).map_err(|e| in_file(&file, &text, base, e))
+    }
+}
+
+/// The `--param` overrides of the road (`lanes`, `length`, `speed_limit`), the step and
+/// episode (`dt`, `horizon`, `warmup_steps`), the vehicle counts and `v_star` (one value for
+/// every agent, or one per agent). A new `agents` count drops the file's per-agent
+/// `target_speeds` unless `v_star` gives new ones.
+fn apply_size_overrides(
+    cfg: &mut ScenarioConfig,
+    r: &mut ParamReader<'_>,
+    params: &Params,
+) -> Result<(), EnvError> {
     let given = |k: &str| params.contains_key(k);
     if given("lanes") {
         cfg.lanes = r.usize("lanes", 1, 16)?;
@@ -364,6 +391,18 @@ pub fn build(name: &str, params: &Params) -> Result<DrivingEnv, EnvError> {
             cfg.target_speeds = v;
         }
     }
+    Ok(())
+}
+
+/// The `--param` overrides of how vehicles start and drive: `placement`, `initial_speed`,
+/// `lane_change_time`, the safety layer (`safety`, `safety_gap`), `sensing_range` (`none` or
+/// metres) and the humans' `idm_noise`.
+fn apply_driver_overrides(
+    cfg: &mut ScenarioConfig,
+    r: &mut ParamReader<'_>,
+    params: &Params,
+) -> Result<(), EnvError> {
+    let given = |k: &str| params.contains_key(k);
     if given("placement") {
         cfg.placement = match r.string("placement")?.as_str() {
             "random" => Placement::Random,
@@ -400,6 +439,18 @@ pub fn build(name: &str, params: &Params) -> Result<DrivingEnv, EnvError> {
     if given("idm_noise") {
         cfg.idm.noise = r.float("idm_noise", 0.0, 100.0)?;
     }
+    Ok(())
+}
+
+/// The `--param` overrides of the character: `v_star_values` (the `eftm` form only: 1 to 16
+/// distinct `v*` in `(0, speed_limit]`; without `default_character` the default keeps its
+/// largest `R1` weight, now on the last value) and `default_character`.
+fn apply_character_overrides(
+    cfg: &mut ScenarioConfig,
+    r: &mut ParamReader<'_>,
+    params: &Params,
+) -> Result<(), EnvError> {
+    let given = |k: &str| params.contains_key(k);
     if given("v_star_values") {
         let raw = r.string("v_star_values")?;
         if cfg.reward_form != config::RewardForm::Eftm {
@@ -446,8 +497,18 @@ pub fn build(name: &str, params: &Params) -> Result<DrivingEnv, EnvError> {
             .map(|c| c as f32)
             .collect();
     }
-    cfg.name = base.name.clone();
-    if given("v_star") {
+    Ok(())
+}
+
+/// When `--param v_star` is given, its values checked against the final speed limit and
+/// agent count (one value, or one per agent, each in `[0.01, speed_limit]`); the error names
+/// `v_star`, not the file's `target_speed(s)`.
+fn check_v_star(
+    cfg: &ScenarioConfig,
+    r: &mut ParamReader<'_>,
+    params: &Params,
+) -> Result<(), EnvError> {
+    if params.contains_key("v_star") {
         // The scenario file calls it target_speed(s); the user wrote v_star: name that, with
         // the range against the final speed limit.
         let raw = r.string("v_star")?;
@@ -471,7 +532,12 @@ pub fn build(name: &str, params: &Params) -> Result<DrivingEnv, EnvError> {
             });
         }
     }
-    cfg.validate()?;
+    Ok(())
+}
+
+/// Every `--param` key with the value it resolved to (the user's, else the scenario's
+/// default), in [`param_specs`] order: what the spec and checkpoint fingerprints record.
+fn resolved_params(specs: &[ParamSpec], params: &Params) -> Vec<(String, String)> {
     let mut resolved: Vec<(String, String)> = specs
         .iter()
         .map(|s| {
@@ -487,7 +553,7 @@ pub fn build(name: &str, params: &Params) -> Result<DrivingEnv, EnvError> {
     // Empty keys are left out, so the fingerprints of checkpoints written before they existed
     // still match.
     resolved.retain(|(k, v)| !((k == "file" || k == "v_star_values") && v.is_empty()));
-    DrivingEnv::new(cfg, resolved)
+    resolved
 }
 
 fn make_ring(p: &Params) -> Result<Box<dyn Env>, EnvError> {

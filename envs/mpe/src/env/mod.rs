@@ -133,109 +133,11 @@ impl MpeEnv {
             needs && cfg.max_cycles >= 1,
             "MpeConfig needs at least one agent of each kind and max_cycles >= 1: {cfg:?}"
         );
-        let (agents, n_landmarks, landmark_size, landmark_collide, names) = match cfg.kind {
-            Kind::Spread => {
-                let a = AgentProps {
-                    size: 0.15,
-                    sensitivity: world::DEFAULT_SENSITIVITY,
-                    max_speed: None,
-                    collide: true,
-                    adversary: false,
-                };
-                let names: Vec<(String, &str)> = (0..cfg.n)
-                    .map(|i| (format!("agent_{i}"), "agent"))
-                    .collect();
-                (vec![a; cfg.n], cfg.n, 0.05, false, names)
-            }
-            Kind::Adversary => {
-                let props = |adversary| AgentProps {
-                    size: 0.15,
-                    sensitivity: world::DEFAULT_SENSITIVITY,
-                    max_speed: None,
-                    collide: false,
-                    adversary,
-                };
-                let mut agents = vec![props(true)];
-                agents.extend(std::iter::repeat_n(props(false), cfg.n));
-                let mut names = vec![("adversary_0".to_string(), "adversary")];
-                names.extend((0..cfg.n).map(|i| (format!("agent_{i}"), "good")));
-                (agents, cfg.n, 0.08, false, names)
-            }
-            Kind::Tag => {
-                let props = |adversary: bool| AgentProps {
-                    size: if adversary { 0.075 } else { 0.05 },
-                    sensitivity: if adversary { 3.0 } else { 4.0 },
-                    max_speed: Some(if adversary { 1.0 } else { 1.3 }),
-                    collide: true,
-                    adversary,
-                };
-                let mut agents = vec![props(true); cfg.num_adversaries];
-                agents.extend(std::iter::repeat_n(props(false), cfg.num_good));
-                let mut names: Vec<(String, &str)> = (0..cfg.num_adversaries)
-                    .map(|i| (format!("adversary_{i}"), "adversary"))
-                    .collect();
-                names.extend((0..cfg.num_good).map(|i| (format!("agent_{i}"), "good")));
-                (agents, cfg.num_obstacles, 0.2, true, names)
-            }
-        };
+        let (agents, n_landmarks, landmark_size, landmark_collide, names) = scenario_agents(&cfg);
         let n_adversaries = agents.iter().filter(|a| a.adversary).count();
         let layout = Layout::new(agents, n_landmarks, landmark_size, landmark_collide);
         let na = layout.n_agents();
-        let n_good = na - n_adversaries;
-
-        let action = if cfg.continuous_actions {
-            ActionSpace::continuous(BoxSpace::uniform(ACTION_DIM, 0.0, 1.0))
-        } else {
-            ActionSpace::discrete(DiscreteSpace::new(ACTION_DIM as u32))
-        };
-        let lr = cfg.local_ratio as f32;
-        let agent_specs = names
-            .into_iter()
-            .enumerate()
-            .map(|(i, (name, team))| {
-                let adversary = layout.agents[i].adversary;
-                let obs_dim = match cfg.kind {
-                    Kind::Spread => 4 + 2 * n_landmarks + 4 * (na - 1),
-                    Kind::Adversary if adversary => 2 * n_landmarks + 2 * (na - 1),
-                    Kind::Adversary => 2 + 2 * n_landmarks + 2 * (na - 1),
-                    Kind::Tag => {
-                        4 + 2 * n_landmarks + 2 * (na - 1) + 2 * (n_good - usize::from(!adversary))
-                    }
-                };
-                let default_character = match cfg.kind {
-                    Kind::Spread => vec![1.0 - lr, lr],
-                    Kind::Adversary if adversary => vec![0.0, -1.0],
-                    Kind::Adversary => vec![1.0, 1.0],
-                    Kind::Tag if adversary => vec![1.0, 0.0],
-                    Kind::Tag => vec![1.0, 1.0],
-                };
-                AgentSpec::new(
-                    name,
-                    team,
-                    BoxSpace::unbounded(obs_dim),
-                    action.clone(),
-                    default_character,
-                )
-            })
-            .collect();
-        let mut params = Vec::new();
-        match cfg.kind {
-            Kind::Spread => {
-                params.push(("N".into(), cfg.n.to_string()));
-                params.push(("local_ratio".into(), cfg.local_ratio.to_string()));
-            }
-            Kind::Adversary => params.push(("N".into(), cfg.n.to_string())),
-            Kind::Tag => {
-                params.push(("num_good".into(), cfg.num_good.to_string()));
-                params.push(("num_adversaries".into(), cfg.num_adversaries.to_string()));
-                params.push(("num_obstacles".into(), cfg.num_obstacles.to_string()));
-            }
-        }
-        params.push(("max_cycles".into(), cfg.max_cycles.to_string()));
-        params.push((
-            "continuous_actions".into(),
-            cfg.continuous_actions.to_string(),
-        ));
+        let agent_specs = agent_specs(&cfg, &layout, n_adversaries, names);
         let spec = EnvSpec::new(
             cfg.kind.id(),
             agent_specs,
@@ -243,7 +145,7 @@ impl MpeEnv {
             cfg.max_cycles,
             GAMMA,
         )
-        .with_params(params);
+        .with_params(resolved_params(&cfg));
         let ne = layout.n_entities();
         Self {
             spec,
@@ -327,6 +229,138 @@ impl MpeEnv {
             self.pos[na + j] = [rng.uniform(-r, r), rng.uniform(-r, r)];
         }
     }
+}
+/// What [`scenario_agents`] returns: every agent's properties, the number of landmarks, their
+/// radius, whether they collide, and every agent's `(name, team)`.
+type ScenarioAgents = (
+    Vec<AgentProps>,
+    usize,
+    f64,
+    bool,
+    Vec<(String, &'static str)>,
+);
+
+/// mpe2's `make_world` of the scenario: the agents (adversaries first) with their size,
+/// sensitivity, speed limit and collision flag, the landmarks (or obstacles), and the names.
+fn scenario_agents(cfg: &MpeConfig) -> ScenarioAgents {
+    match cfg.kind {
+        Kind::Spread => {
+            let a = AgentProps {
+                size: 0.15,
+                sensitivity: world::DEFAULT_SENSITIVITY,
+                max_speed: None,
+                collide: true,
+                adversary: false,
+            };
+            let names: Vec<(String, &str)> = (0..cfg.n)
+                .map(|i| (format!("agent_{i}"), "agent"))
+                .collect();
+            (vec![a; cfg.n], cfg.n, 0.05, false, names)
+        }
+        Kind::Adversary => {
+            let props = |adversary| AgentProps {
+                size: 0.15,
+                sensitivity: world::DEFAULT_SENSITIVITY,
+                max_speed: None,
+                collide: false,
+                adversary,
+            };
+            let mut agents = vec![props(true)];
+            agents.extend(std::iter::repeat_n(props(false), cfg.n));
+            let mut names = vec![("adversary_0".to_string(), "adversary")];
+            names.extend((0..cfg.n).map(|i| (format!("agent_{i}"), "good")));
+            (agents, cfg.n, 0.08, false, names)
+        }
+        Kind::Tag => {
+            let props = |adversary: bool| AgentProps {
+                size: if adversary { 0.075 } else { 0.05 },
+                sensitivity: if adversary { 3.0 } else { 4.0 },
+                max_speed: Some(if adversary { 1.0 } else { 1.3 }),
+                collide: true,
+                adversary,
+            };
+            let mut agents = vec![props(true); cfg.num_adversaries];
+            agents.extend(std::iter::repeat_n(props(false), cfg.num_good));
+            let mut names: Vec<(String, &str)> = (0..cfg.num_adversaries)
+                .map(|i| (format!("adversary_{i}"), "adversary"))
+                .collect();
+            names.extend((0..cfg.num_good).map(|i| (format!("agent_{i}"), "good")));
+            (agents, cfg.num_obstacles, 0.2, true, names)
+        }
+    }
+}
+
+/// Every agent's [`AgentSpec`]: its observation length (mpe2's `observation` of the
+/// scenario), the action space of the config, and the default character that reproduces
+/// mpe2's reward.
+fn agent_specs(
+    cfg: &MpeConfig,
+    layout: &Layout,
+    n_adversaries: usize,
+    names: Vec<(String, &'static str)>,
+) -> Vec<AgentSpec> {
+    let n_landmarks = layout.n_landmarks;
+    let na = layout.n_agents();
+    let n_good = na - n_adversaries;
+    let action = if cfg.continuous_actions {
+        ActionSpace::continuous(BoxSpace::uniform(ACTION_DIM, 0.0, 1.0))
+    } else {
+        ActionSpace::discrete(DiscreteSpace::new(ACTION_DIM as u32))
+    };
+    let lr = cfg.local_ratio as f32;
+    names
+        .into_iter()
+        .enumerate()
+        .map(|(i, (name, team))| {
+            let adversary = layout.agents[i].adversary;
+            let obs_dim = match cfg.kind {
+                Kind::Spread => 4 + 2 * n_landmarks + 4 * (na - 1),
+                Kind::Adversary if adversary => 2 * n_landmarks + 2 * (na - 1),
+                Kind::Adversary => 2 + 2 * n_landmarks + 2 * (na - 1),
+                Kind::Tag => {
+                    4 + 2 * n_landmarks + 2 * (na - 1) + 2 * (n_good - usize::from(!adversary))
+                }
+            };
+            let default_character = match cfg.kind {
+                Kind::Spread => vec![1.0 - lr, lr],
+                Kind::Adversary if adversary => vec![0.0, -1.0],
+                Kind::Adversary => vec![1.0, 1.0],
+                Kind::Tag if adversary => vec![1.0, 0.0],
+                Kind::Tag => vec![1.0, 1.0],
+            };
+            AgentSpec::new(
+                name,
+                team,
+                BoxSpace::unbounded(obs_dim),
+                action.clone(),
+                default_character,
+            )
+        })
+        .collect()
+}
+
+/// The resolved parameters the spec lists (`EnvSpec::params`): the scenario's own, then
+/// `max_cycles` and `continuous_actions`, each as `eftb envs` names it.
+fn resolved_params(cfg: &MpeConfig) -> Vec<(String, String)> {
+    let mut params = Vec::new();
+    match cfg.kind {
+        Kind::Spread => {
+            params.push(("N".into(), cfg.n.to_string()));
+            params.push(("local_ratio".into(), cfg.local_ratio.to_string()));
+        }
+        Kind::Adversary => params.push(("N".into(), cfg.n.to_string())),
+        Kind::Tag => {
+            params.push(("num_good".into(), cfg.num_good.to_string()));
+            params.push(("num_adversaries".into(), cfg.num_adversaries.to_string()));
+            params.push(("num_obstacles".into(), cfg.num_obstacles.to_string()));
+        }
+    }
+    params.push(("max_cycles".into(), cfg.max_cycles.to_string()));
+    params.push((
+        "continuous_actions".into(),
+        cfg.continuous_actions.to_string(),
+    ));
+    params
 }
 
 /// Write `to - from` into `out[0..2]`, as f32.
