@@ -593,3 +593,94 @@ fn a_flat_likelihood_is_marked_not_passed_off() {
     let r = infer_character(policy(), 1, &traj, &space(), &InferConfig::default(), || {}).unwrap();
     assert!(!r.flat);
 }
+
+/// [`ChasePolicy`] with a one-value hidden state that counts the agent's real steps; it logs
+/// every state it is handed, by agent.
+struct CountingChase {
+    seen: std::sync::Mutex<Vec<(usize, f32)>>,
+}
+
+impl Policy for CountingChase {
+    fn algo(&self) -> &str {
+        "counting-chase"
+    }
+    fn n_agents(&self) -> usize {
+        2
+    }
+    fn obs_dim(&self, _agent: usize) -> usize {
+        1
+    }
+    fn hidden_dim(&self, _agent: usize) -> usize {
+        1
+    }
+    fn act(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        character: &[f32],
+        explore: Option<&mut dyn rand::RngCore>,
+        scratch: &mut Scratch,
+    ) -> eftb_api::Action {
+        self.act_with_hidden(agent, obs, character, &mut [0.0], explore, scratch)
+    }
+    fn act_with_hidden(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        character: &[f32],
+        hidden: &mut [f32],
+        _explore: Option<&mut dyn rand::RngCore>,
+        scratch: &mut Scratch,
+    ) -> eftb_api::Action {
+        self.seen.lock().unwrap().push((agent, hidden[0]));
+        hidden[0] += 1.0;
+        ChasePolicy.act(agent, obs, character, None, scratch)
+    }
+    fn to_json(&self) -> serde_json::Value {
+        serde_json::Value::Null
+    }
+}
+
+#[test]
+fn future_thinking_imagines_from_a_fork_of_the_hidden_state() {
+    // `fce`: the thinker (agent 0) assumes its own character [1] for agent 1, whose true one is
+    // [0.5], so agent 1's action is predicted (from a fork) and agent 0 acts on the imagined
+    // observation (from a fork). Only the real steps advance the states: every state a call
+    // is handed on step t is t, twice a step for each agent (the real call, the imagined one).
+    let sp = CharacterSpace::new_box(vec![0.0], vec![2.0]).unwrap();
+    let policy = CountingChase {
+        seen: Default::default(),
+    };
+    let horizon = 6;
+    let soc = Society {
+        policy: &policy,
+        characters: vec![vec![1.0], vec![0.5]],
+        thinkers: Thinkers::One,
+        method: Method::Fce,
+        imagination: &ExactImagination,
+        space: &sp,
+        infer: InferConfig::default(),
+        observe_steps: 0,
+        noise: 0.0,
+        without_policy: None,
+    };
+    let plain = soc
+        .run_episode(&mut Chase::new(horizon), 0, horizon, None)
+        .unwrap();
+    let seen = policy.seen.lock().unwrap();
+    let expect: Vec<f32> = (0..horizon).flat_map(|t| [t as f32; 2]).collect();
+    for a in 0..2 {
+        let states: Vec<f32> = seen.iter().filter(|s| s.0 == a).map(|s| s.1).collect();
+        assert_eq!(states, expect, "agent {a}");
+    }
+    drop(seen);
+    // The memoryless chase policy thinks the same way: the hidden state changed nothing else.
+    let memoryless = Society {
+        policy: &ChasePolicy,
+        ..soc
+    };
+    let same = memoryless
+        .run_episode(&mut Chase::new(horizon), 0, horizon, None)
+        .unwrap();
+    assert_eq!(plain.returns, same.returns);
+}

@@ -63,7 +63,7 @@ pub use learner::{
     TrainContext,
 };
 pub use nn::{Activation, Mlp, MlpCache};
-pub use policy::{CharacterModel, Likelihood, Policy, Scratch, Trajectory};
+pub use policy::{CharacterModel, Likelihood, Memory, Policy, Scratch, Trajectory};
 pub use replay::ReplayBuffer;
 pub use runner::{run_episode, Characters, EpisodeAgent, EpisodeOutcome, Society};
 pub use td3::{post_process, post_process_w, Td3, Td3Config, Td3Policy, TeamActor};

@@ -53,6 +53,59 @@ pub trait Policy: Send + Sync {
         scratch: &mut Scratch,
     ) -> Action;
 
+    /// Length of agent `agent`'s hidden state: 0 for a memoryless policy (the default). A
+    /// recurrent policy acts on a hidden state that whoever runs the episode carries between
+    /// steps in a [`Memory`]: zero at the agent's episode start, handed to
+    /// [`Policy::act_with_hidden`] each step and updated by it in place. The state is never part
+    /// of the policy (nor of its checkpoint): the policy stays shared and read-only.
+    fn hidden_dim(&self, agent: usize) -> usize {
+        let _ = agent;
+        0
+    }
+
+    /// Whether any agent's action depends on a hidden state ([`Policy::hidden_dim`] > 0).
+    fn is_recurrent(&self) -> bool {
+        (0..self.n_agents()).any(|i| self.hidden_dim(i) > 0)
+    }
+
+    /// The action of agent `agent` from its hidden state `hidden` (length
+    /// [`Policy::hidden_dim`]; all zeros at the agent's episode start), which the call advances
+    /// to the state after this step. A memoryless policy ignores the empty `hidden` and acts as
+    /// [`Policy::act`] (the default). A recurrent policy's [`Policy::act`] is the first step of
+    /// an episode (a zero state, discarded after).
+    fn act_with_hidden(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        character: &[f32],
+        hidden: &mut [f32],
+        explore: Option<&mut dyn RngCore>,
+        scratch: &mut Scratch,
+    ) -> Action {
+        let _ = hidden;
+        self.act(agent, obs, character, explore, scratch)
+    }
+
+    /// [`Policy::act_masked`] from a hidden state, which the call advances (see
+    /// [`Policy::act_with_hidden`]). The default calls [`Policy::act_masked`] when there is no
+    /// state (a memoryless policy), else [`Policy::act_with_hidden`] without exploration,
+    /// ignoring the mask as the default [`Policy::act_masked`] does.
+    fn act_masked_with_hidden(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        character: &[f32],
+        mask: &[bool],
+        hidden: &mut [f32],
+        scratch: &mut Scratch,
+    ) -> Action {
+        if hidden.is_empty() {
+            self.act_masked(agent, obs, character, mask, scratch)
+        } else {
+            self.act_with_hidden(agent, obs, character, hidden, None, scratch)
+        }
+    }
+
     /// The deterministic action of agent `agent` when only the discrete choices with
     /// `mask[k]` true (value `start + k`) are available now (`Env::action_mask`). Policies with
     /// a discrete head override it to choose among the allowed values; the default ignores the
@@ -105,6 +158,54 @@ pub trait Policy: Send + Sync {
 
     /// The policy as JSON, as the learner's registry entry loads it back.
     fn to_json(&self) -> serde_json::Value;
+}
+
+/// The hidden states of every agent a [`Policy`] acts for, carried between steps by whoever
+/// runs the episode (the runner's [`crate::runner::PolicyAgent`], `eftb eval`, the EFT agent's
+/// observation and thinking episodes). Zero at an agent's episode start ([`Memory::reset`]);
+/// cloned, it is a fork (the EFT agent imagines a step from a copy and keeps its own state). For
+/// a memoryless policy every state is empty and nothing is stored or copied.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Memory {
+    hidden: Vec<Vec<f32>>,
+}
+
+impl Memory {
+    /// Zero states, one of [`Policy::hidden_dim`] values for each of the policy's agents.
+    pub fn for_policy(policy: &dyn Policy) -> Self {
+        Self {
+            hidden: (0..policy.n_agents())
+                .map(|i| vec![0.0; policy.hidden_dim(i)])
+                .collect(),
+        }
+    }
+
+    /// Agent `agent`'s state back to zero (its episode starts).
+    pub fn reset(&mut self, agent: usize) {
+        self.hidden[agent].fill(0.0);
+    }
+
+    /// Every agent's state back to zero.
+    pub fn reset_all(&mut self) {
+        for h in self.hidden.iter_mut() {
+            h.fill(0.0);
+        }
+    }
+
+    /// Number of agents.
+    pub fn n_agents(&self) -> usize {
+        self.hidden.len()
+    }
+
+    /// Agent `agent`'s state (empty for a memoryless policy).
+    pub fn agent(&self, agent: usize) -> &[f32] {
+        &self.hidden[agent]
+    }
+
+    /// Agent `agent`'s state, to hand to [`Policy::act_with_hidden`].
+    pub fn agent_mut(&mut self, agent: usize) -> &mut [f32] {
+        &mut self.hidden[agent]
+    }
 }
 
 /// One agent's observed trajectory: observations and the actions taken on them, in the

@@ -421,20 +421,25 @@ where
 
 /// Deterministic actions of `policy` for every active agent, each with its own character,
 /// among the choices the environment's action mask allows ([`crate::Policy::act_masked`]).
+/// A recurrent policy's hidden states are carried from step to step and reset to zero at each
+/// episode's first step ([`crate::policy::Memory`]); a memoryless policy's are empty.
 pub struct PolicyAgent<'a> {
     /// The policy that acts (deterministically, without exploration).
     pub policy: &'a dyn crate::policy::Policy,
     /// Its reusable acting buffers.
     pub scratch: crate::policy::Scratch,
+    /// Every agent's hidden state (empty for a memoryless policy).
+    pub memory: crate::policy::Memory,
     mask: Vec<bool>,
 }
 
 impl<'a> PolicyAgent<'a> {
-    /// An agent acting with `policy`, its buffers empty.
+    /// An agent acting with `policy`, its buffers empty and its hidden states zero.
     pub fn new(policy: &'a dyn crate::policy::Policy) -> Self {
         Self {
             policy,
             scratch: Default::default(),
+            memory: crate::policy::Memory::for_policy(policy),
             mask: Vec::new(),
         }
     }
@@ -442,33 +447,139 @@ impl<'a> PolicyAgent<'a> {
 
 impl EpisodeAgent for PolicyAgent<'_> {
     fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
+        if view.step == 0 {
+            self.memory.reset_all();
+        }
         let spec = view.env.spec();
         for (i, a) in actions.iter_mut().enumerate() {
             if !view.active[i] {
                 continue;
             }
+            let hidden = self.memory.agent_mut(i);
             *a = match spec.agents[i].action.discrete {
                 Some(d) => {
                     self.mask.clear();
                     self.mask.resize(d.n as usize, true);
                     view.env.action_mask(i, &mut self.mask);
-                    self.policy.act_masked(
+                    self.policy.act_masked_with_hidden(
                         i,
                         &view.obs[i],
                         &view.characters[i],
                         &self.mask,
+                        hidden,
                         &mut self.scratch,
                     )
                 }
-                None => self.policy.act(
+                None => self.policy.act_with_hidden(
                     i,
                     &view.obs[i],
                     &view.characters[i],
+                    hidden,
                     None,
                     &mut self.scratch,
                 ),
             };
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Mutex;
+
+    use eftb_api::toy::LineWorld;
+    use eftb_api::Env;
+
+    use super::*;
+    use crate::policy::{Memory, Policy, Scratch};
+
+    /// A recurrent policy whose one-value hidden state counts its steps; it logs the state it
+    /// was handed, by agent.
+    struct Counting {
+        n: usize,
+        seen: Mutex<Vec<(usize, f32)>>,
+    }
+
+    impl Policy for Counting {
+        fn algo(&self) -> &str {
+            "counting"
+        }
+        fn n_agents(&self) -> usize {
+            self.n
+        }
+        fn obs_dim(&self, _agent: usize) -> usize {
+            2
+        }
+        fn hidden_dim(&self, _agent: usize) -> usize {
+            1
+        }
+        fn act(
+            &self,
+            agent: usize,
+            obs: &[f32],
+            character: &[f32],
+            explore: Option<&mut dyn rand::RngCore>,
+            scratch: &mut Scratch,
+        ) -> Action {
+            let mut h = [0.0];
+            self.act_with_hidden(agent, obs, character, &mut h, explore, scratch)
+        }
+        fn act_with_hidden(
+            &self,
+            agent: usize,
+            _obs: &[f32],
+            _character: &[f32],
+            hidden: &mut [f32],
+            _explore: Option<&mut dyn rand::RngCore>,
+            _scratch: &mut Scratch,
+        ) -> Action {
+            self.seen.lock().unwrap().push((agent, hidden[0]));
+            hidden[0] += 1.0;
+            Action::new(vec![0.0], Some(0))
+        }
+        fn to_json(&self) -> serde_json::Value {
+            serde_json::Value::Null
+        }
+    }
+
+    #[test]
+    fn the_runner_carries_hidden_states_and_resets_them_at_each_episode_start() {
+        let policy = Counting {
+            n: 2,
+            seen: Mutex::new(Vec::new()),
+        };
+        let mut env = LineWorld::new(2, 5);
+        let chars = vec![env.spec().agents[0].default_character.clone(); 2];
+        let mut agent = PolicyAgent::new(&policy);
+        for seed in 0..2 {
+            run_episode(&mut env, seed, 4, &chars, &mut agent).unwrap();
+        }
+        let seen = policy.seen.lock().unwrap();
+        for a in 0..2 {
+            let states: Vec<f32> = seen.iter().filter(|s| s.0 == a).map(|s| s.1).collect();
+            assert_eq!(
+                states,
+                [0.0, 1.0, 2.0, 3.0, 0.0, 1.0, 2.0, 3.0],
+                "agent {a}"
+            );
+        }
+        assert_eq!(agent.memory.agent(1), &[4.0]);
+    }
+
+    #[test]
+    fn a_memoryless_policy_has_empty_states() {
+        let td3 = crate::td3::Td3::new(
+            LineWorld::new(2, 5).spec(),
+            crate::CharacterSpace::new_box(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap(),
+            crate::td3::Td3Config::default(),
+            0,
+        )
+        .unwrap();
+        let p: &dyn Policy = &td3.policy;
+        assert!(!p.is_recurrent());
+        let m = Memory::for_policy(p);
+        assert_eq!(m.n_agents(), 2);
+        assert!(m.agent(0).is_empty() && m.agent(1).is_empty());
     }
 }

@@ -18,7 +18,7 @@ use std::collections::BTreeMap;
 
 use eftb_api::{Action, Env, EnvError};
 use eftb_baselines::runner::{run_episode as run, EpisodeAgent, StepView};
-use eftb_baselines::{CharacterSpace, Policy, Scratch};
+use eftb_baselines::{CharacterSpace, Memory, Policy, Scratch};
 use serde::{Deserialize, Serialize};
 
 use super::infer::{infer_character, InferConfig, Observer};
@@ -216,6 +216,7 @@ impl<'a> Society<'a> {
                 .map(|i| Observer::new(i, self.noise, crate::seed::derive(seed, 1000 + i as u64)))
                 .collect(),
             scratch: Scratch::default(),
+            memory: Memory::for_policy(self.policy),
         };
         run(env, seed, self.observe_steps, &self.characters, &mut watch)?;
         // Pool each observed agent's trajectory: the first thinker that saw it most.
@@ -266,6 +267,10 @@ impl<'a> Society<'a> {
             visible: Vec::new(),
             imagined: Vec::new(),
             scratch: Scratch::default(),
+            memory: Memory::for_policy(self.policy),
+            without_memory: None,
+            fork: Memory::default(),
+            imagined_hidden: Vec::new(),
         };
         let out = run(env, seed, max_steps, &self.characters, &mut agent)?;
         Ok(SocietyResult {
@@ -334,16 +339,18 @@ struct Watch<'s, 'a> {
     soc: &'s Society<'a>,
     observers: Vec<Observer>,
     scratch: Scratch,
+    memory: Memory,
 }
 
 impl EpisodeAgent for Watch<'_, '_> {
     fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
         for (i, a) in actions.iter_mut().enumerate() {
             if view.active[i] {
-                *a = self.soc.policy.act(
+                *a = self.soc.policy.act_with_hidden(
                     i,
                     &view.obs[i],
                     &self.soc.characters[i],
+                    self.memory.agent_mut(i),
                     None,
                     &mut self.scratch,
                 );
@@ -357,6 +364,11 @@ impl EpisodeAgent for Watch<'_, '_> {
 }
 
 /// An evaluated episode: the thinkers think ahead (Algorithm 3), the others act on the policy.
+///
+/// A recurrent policy's hidden states follow what really happens: every agent's state advances
+/// with its plain action on its real observation. A predicted action under an assumed character
+/// and the thinker's action on its imagined observation are mental simulation, so each starts
+/// from a copy of the state before the step (`fork`) and is discarded after.
 struct Think<'s, 'a> {
     soc: &'s Society<'a>,
     inferred: Option<&'s BTreeMap<usize, Vec<f32>>>,
@@ -365,6 +377,14 @@ struct Think<'s, 'a> {
     visible: Vec<usize>,
     imagined: Vec<f32>,
     scratch: Scratch,
+    /// Every agent's hidden state under the shared policy.
+    memory: Memory,
+    /// The would-be thinkers' hidden states under `without_policy`.
+    without_memory: Option<Memory>,
+    /// `memory` before this step.
+    fork: Memory,
+    /// One forked state, advanced by an imagined action and dropped.
+    imagined_hidden: Vec<f32>,
 }
 
 impl EpisodeAgent for Think<'_, '_> {
@@ -376,16 +396,24 @@ impl EpisodeAgent for Think<'_, '_> {
         // Everyone's plain action first: the non-thinkers act on it, and it is also the
         // prediction when the assumed character equals the true one.
         let mut actions = chosen.to_vec();
+        self.fork.clone_from(&self.memory);
         for (i, a) in actions.iter_mut().enumerate() {
             if view.active[i] {
-                *a = soc.policy.act(i, &view.obs[i], &soc.characters[i], None, s);
+                let h = self.memory.agent_mut(i);
+                *a = soc
+                    .policy
+                    .act_with_hidden(i, &view.obs[i], &soc.characters[i], h, None, s);
             }
         }
         chosen.clone_from_slice(&actions);
         if let (Method::Without, Some(wp)) = (soc.method, soc.without_policy) {
+            let wm = self
+                .without_memory
+                .get_or_insert_with(|| Memory::for_policy(wp));
             for (i, a) in chosen.iter_mut().enumerate() {
                 if soc.is_thinker(i) && view.active[i] {
-                    *a = wp.act(i, &view.obs[i], &soc.characters[i], None, s);
+                    let h = wm.agent_mut(i);
+                    *a = wp.act_with_hidden(i, &view.obs[i], &soc.characters[i], h, None, s);
                 }
             }
         }
@@ -415,7 +443,11 @@ impl EpisodeAgent for Think<'_, '_> {
                 let a = if c_hat == soc.characters[j].as_slice() {
                     actions[j].clone()
                 } else {
-                    soc.policy.act(j, &view.obs[j], c_hat, None, s)
+                    self.imagined_hidden.clear();
+                    self.imagined_hidden.extend_from_slice(self.fork.agent(j));
+                    let h = &mut self.imagined_hidden;
+                    soc.policy
+                        .act_with_hidden(j, &view.obs[j], c_hat, h, None, s)
                 };
                 predicted.push((j, a));
             }
@@ -433,9 +465,16 @@ impl EpisodeAgent for Think<'_, '_> {
                     value: self.imagined[k],
                 });
             }
-            chosen[i] = soc
-                .policy
-                .act(i, &self.imagined, &soc.characters[i], None, s);
+            self.imagined_hidden.clear();
+            self.imagined_hidden.extend_from_slice(self.fork.agent(i));
+            chosen[i] = soc.policy.act_with_hidden(
+                i,
+                &self.imagined,
+                &soc.characters[i],
+                &mut self.imagined_hidden,
+                None,
+                s,
+            );
         }
         Ok(())
     }

@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 use eftb_api::{parse_params, Action, Env, EnvError};
 use eftb_baselines::character::parse_character;
 use eftb_baselines::runner::{run_episode, EpisodeAgent, StepView};
-use eftb_baselines::{CharacterSpace, Policy, Scratch};
+use eftb_baselines::{CharacterSpace, Memory, Policy, Scratch};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -116,15 +116,20 @@ pub fn collect_trajectory(
         traj: Trajectory,
         noisy: Vec<f32>,
         scratch: Scratch,
+        memory: Memory,
     }
     impl EpisodeAgent for Record<'_> {
         fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
+            if view.step == 0 {
+                self.memory.reset_all();
+            }
             for (i, a) in actions.iter_mut().enumerate() {
                 if view.active[i] {
-                    *a = self.policy.act(
+                    *a = self.policy.act_with_hidden(
                         i,
                         &view.obs[i],
                         &view.characters[i],
+                        self.memory.agent_mut(i),
                         None,
                         &mut self.scratch,
                     );
@@ -160,6 +165,7 @@ pub fn collect_trajectory(
         traj: Trajectory::for_agent(&env.spec().agents[target]),
         noisy: Vec::new(),
         scratch: Scratch::default(),
+        memory: Memory::for_policy(policy),
     };
     let mut episode = 0u64;
     while rec.traj.len() < steps {
