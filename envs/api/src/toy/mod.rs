@@ -1,4 +1,5 @@
-//! `toy/line`: a small complete backend, used in the contract's docs and in fast learner tests.
+//! `toy/line`: a small complete backend, used in the contract's docs and in fast learner tests;
+//! and [`memory`], `toy/memory`, the task that needs memory (recurrent agents, issue 26).
 //!
 //! `n` agents live on the segment `[-1, 1]`, each with its own goal. Agent `i` observes
 //! `[goal_i - x_i, x_i, x_j - x_i for every other j]` and sees every other agent. Its action is a
@@ -20,6 +21,9 @@
 //! (`abs(goal - x)` after the step). No reward ceiling is given.
 
 use serde::{Deserialize, Serialize};
+
+pub mod memory;
+pub use memory::MemoryWorld;
 
 use crate::{
     Action, ActionSpace, AgentSpec, AgentStatus, Behaviour, BoxSpace, DiscreteSpace, Env, EnvError,
@@ -285,24 +289,27 @@ impl Behaviour for LineWorld {
     }
 }
 
-/// The `toy/line` scenario entry.
+/// The `toy/line` and `toy/memory` scenario entries.
 pub fn scenarios() -> Vec<crate::Scenario> {
-    vec![crate::Scenario {
-        id: "toy/line".into(),
-        description: "agents on a line move to their own goals (contract example, learner tests)"
-            .into(),
-        params: vec![
-            crate::ParamSpec::new("n", 2, "integer in 1..=16", "number of agents"),
-            crate::ParamSpec::new("max_steps", 25, "integer in 1..=100000", "episode length"),
-        ],
-        make: |p| {
-            let specs = &scenarios()[0].params;
-            let mut r = crate::ParamReader::new(p, specs)?;
-            let n = r.usize("n", 1, 16)?;
-            let max_steps = r.usize("max_steps", 1, 100_000)?;
-            Ok(Box::new(LineWorld::new(n, max_steps)))
+    vec![
+        crate::Scenario {
+            id: "toy/line".into(),
+            description:
+                "agents on a line move to their own goals (contract example, learner tests)".into(),
+            params: vec![
+                crate::ParamSpec::new("n", 2, "integer in 1..=16", "number of agents"),
+                crate::ParamSpec::new("max_steps", 25, "integer in 1..=100000", "episode length"),
+            ],
+            make: |p| {
+                let specs = &scenarios()[0].params;
+                let mut r = crate::ParamReader::new(p, specs)?;
+                let n = r.usize("n", 1, 16)?;
+                let max_steps = r.usize("max_steps", 1, 100_000)?;
+                Ok(Box::new(LineWorld::new(n, max_steps)))
+            },
         },
-    }]
+        memory::scenario(),
+    ]
 }
 
 #[cfg(test)]
