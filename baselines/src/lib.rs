@@ -4,7 +4,9 @@
 //!   the gradient with respect to the input), seeded initialisation, soft target updates and
 //!   save/load; [`nn_jacobian`]: the input Jacobian's squared row norms and their exact gradient
 //!   (second derivatives through the MLP), for the errors-in-variables likelihood; [`adam`]: the
-//!   Adam optimiser over a flat parameter vector.
+//!   Adam optimiser over a flat parameter vector; [`rnn`]: GRU and LSTM layers (PyTorch's
+//!   equations and weight layout) with backpropagation through time over batches of sequences,
+//!   episode starts and truncation.
 //! * [`character`]: character spaces given as data (box, union of boxes, finite set), sampling
 //!   and projection.
 //! * [`replay`]: a replay buffer that stores reward components, so a sampled reward is formed from
@@ -50,6 +52,7 @@ pub mod policy;
 pub mod qmix;
 pub mod registry;
 pub mod replay;
+pub mod rnn;
 pub mod runner;
 pub mod state;
 pub mod td3;
@@ -65,6 +68,7 @@ pub use learner::{
 pub use nn::{Activation, Mlp, MlpCache};
 pub use policy::{CharacterModel, Likelihood, Policy, Scratch, Trajectory};
 pub use replay::ReplayBuffer;
+pub use rnn::{Gru, Lstm, Recurrent};
 pub use runner::{run_episode, Characters, EpisodeAgent, EpisodeOutcome, Society};
 pub use td3::{post_process, post_process_w, Td3, Td3Config, Td3Policy, TeamActor};
 
