@@ -244,4 +244,13 @@ impl crate::learner::AlgoEntry {
     pub fn fields(&self) -> Vec<ConfigField> {
         fields(&(self.default_config)(), &(self.config_help)())
     }
+
+    /// Whether the learner has a recurrent variant: a configuration key `agent` whose help
+    /// names `rnn` (issue 26: `--config agent=rnn`). Its default is the memoryless `mlp`.
+    pub fn has_recurrent_variant(&self) -> bool {
+        (self.default_config)().get("agent").is_some()
+            && (self.config_help)()
+                .iter()
+                .any(|(k, h)| *k == "agent" && h.contains("rnn"))
+    }
 }

@@ -22,6 +22,10 @@ pub struct Scratch {
     pub input: Vec<f32>,
     /// The policy's raw output row before it becomes an action.
     pub output: Vec<f32>,
+    /// A recurrent layer's buffers for one step ([`crate::rnn::Recurrent::step`]).
+    pub step: crate::rnn::StepScratch,
+    /// A zero hidden state, for a recurrent policy's [`Policy::act`] (the first step).
+    pub hidden: Vec<f32>,
 }
 
 /// A trained policy `pi(a | o; c)` for every agent of one environment (one network per team).

@@ -315,6 +315,18 @@ impl Checkpoint {
                 p.character_dim()
             )));
         }
+        // A learner with a recurrent variant records it as `agent` (issue 26): its policy must
+        // be the kind the configuration says.
+        if let Some(kind) = self.config.get("agent").and_then(Value::as_str) {
+            let saved = if p.is_recurrent() { "rnn" } else { "mlp" };
+            if kind != saved {
+                return Err(CheckpointError::Invalid(format!(
+                    "config `agent` = \"{kind}\", but the saved policy is {} (`agent` = \"{saved}\"): \
+                     a checkpoint loads only as the agent it was trained with",
+                    if saved == "rnn" { "recurrent" } else { "a memoryless MLP" }
+                )));
+            }
+        }
         Ok(p)
     }
 

@@ -1,5 +1,6 @@
 //! `eftb algos [FILTER]`: every registered learner with the action spaces it supports, whether
-//! its policy is character-conditioned, and its hyperparameters with their defaults.
+//! its policy is character-conditioned, whether it has a recurrent variant, and its
+//! hyperparameters with their defaults.
 
 use anyhow::{bail, Result};
 use eftb_baselines::registry;
@@ -37,6 +38,14 @@ pub fn run(args: Args) -> Result<()> {
                 "centralised"
             } else {
                 "decentralised"
+            }
+        );
+        println!(
+            "  memory: {}",
+            if e.has_recurrent_variant() {
+                "memoryless MLP agent by default; recurrent (GRU) with --config agent=rnn"
+            } else {
+                "memoryless (no recurrent variant)"
             }
         );
         println!("  hyperparameters (--config KEY=VALUE):");

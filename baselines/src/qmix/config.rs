@@ -39,6 +39,17 @@ pub enum BatchUnit {
     Transitions,
 }
 
+/// The agent network (EPyMARL's `agent`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AgentKind {
+    /// A feed-forward MLP over `[o, id]` (`hidden` layers): memoryless.
+    Mlp,
+    /// EPyMARL's `rnn` agent: fc (`rnn_hidden_dim`, ReLU) -> GRU cell -> fc, unrolled over
+    /// whole sampled episodes in updates and carried step to step when acting.
+    Rnn,
+}
+
 /// Hyperparameters (defaults: EPyMARL's QMIX; `iql` changes lr, hidden and the epsilon schedule
 /// to EPyMARL's IQL, see [`QmixConfig::for_mixer`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -46,6 +57,10 @@ pub enum BatchUnit {
 pub struct QmixConfig {
     /// Set by the algorithm (`qmix`, `vdn`, `iql`).
     pub mixer: MixerKind,
+    /// The agent network: `mlp` (the default) or `rnn` (EPyMARL's GRU agent).
+    pub agent: AgentKind,
+    /// Hidden units of the `rnn` agent's fc layer and GRU (EPyMARL's `rnn_hidden_dim`, 64).
+    pub rnn_hidden_dim: usize,
     /// Hidden layers of the per-agent Q network (EPyMARL: fc 64 -> fc 64 without RNN).
     pub hidden: Vec<usize>,
     /// Adam step size of the agent network and mixer (5e-4; IQL 3e-4).
@@ -109,6 +124,8 @@ impl Default for QmixConfig {
         let d = PerSettings::default();
         Self {
             mixer: MixerKind::Qmix,
+            agent: AgentKind::Mlp,
+            rnn_hidden_dim: 64,
             hidden: vec![64, 64],
             lr: 5e-4,
             gamma: None,
@@ -212,6 +229,7 @@ impl QmixConfig {
             ("mixing_embed_dim", self.mixing_embed_dim),
             ("hypernet_embed", self.hypernet_embed),
             ("max_actions", self.max_actions),
+            ("rnn_hidden_dim", self.rnn_hidden_dim),
         ] {
             if v == 0 {
                 return bad(f, "an integer >= 1", "0".into());
@@ -222,6 +240,13 @@ impl QmixConfig {
                 "batch_size",
                 &format!("at most buffer_episodes ({})", self.buffer_episodes),
                 self.batch_size.to_string(),
+            );
+        }
+        if self.agent == AgentKind::Rnn && self.batch_unit != BatchUnit::Episodes {
+            return bad(
+                "batch_unit",
+                "episodes with agent = \"rnn\" (a recurrent agent is unrolled over whole episodes)",
+                "transitions".into(),
             );
         }
         if !(self.grad_norm_clip.is_finite() && self.grad_norm_clip > 0.0) {
@@ -259,7 +284,12 @@ pub fn help() -> Vec<(&'static str, &'static str)> {
             "mixer",
             "set by the algorithm: qmix (hypernetwork mixer), vdn (sum), none (iql)",
         ),
-        ("hidden", "hidden layers of the per-agent Q network (EPyMARL)"),
+        (
+            "agent",
+            "mlp (feed-forward, memoryless) or rnn (EPyMARL's GRU agent: fc -> GRU -> fc over whole episodes)",
+        ),
+        ("rnn_hidden_dim", "units of the rnn agent's fc and GRU (EPyMARL 64)"),
+        ("hidden", "hidden layers of the per-agent Q network (agent = mlp; EPyMARL)"),
         ("lr", "Adam learning rate (EPyMARL: qmix/vdn 5e-4, iql 3e-4)"),
         ("gamma", "discount (none: the environment's)"),
         ("epsilon_start", "epsilon-greedy start, [0, 1] (EPyMARL 1.0)"),

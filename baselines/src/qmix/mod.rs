@@ -28,12 +28,14 @@ mod config;
 mod mixer;
 mod policy;
 mod replay;
+mod rnn;
 mod update;
 
-pub use config::{BatchUnit, MixerKind, QmixConfig, DEFAULT_LEVELS};
+pub use config::{AgentKind, BatchUnit, MixerKind, QmixConfig, DEFAULT_LEVELS};
 pub use mixer::{HyperNets, Mixer, MixerCache};
 pub use policy::{greedy, random_action, ActionGrid, QmixPolicy, TeamQ};
 pub use replay::{Episode, EpisodeBuffer, RunningMeanStd};
+pub use rnn::RnnQ;
 pub use update::UpdateStats;
 
 use eftb_api::{Action, AgentSpec, Env, EnvError, EnvSpec};
@@ -84,6 +86,15 @@ struct UpdateScratch {
     cache_t: MlpCache,
     mcache: MixerCache,
     mcache_t: MixerCache,
+    /// The recurrent agent's sequences: `(episode, first row, steps)`, each row's sequence
+    /// row, one input row, and the online and target passes.
+    seqs: Vec<(usize, usize, usize)>,
+    seq_row: Vec<usize>,
+    seq_rows: usize,
+    row: Vec<f32>,
+    seq_on: rnn::SeqPass,
+    seq_tg: rnn::SeqPass,
+    seq_back: rnn::BackBuffers,
 }
 
 /// One team's target network, mixers, optimisers, replay and the episode being collected.
@@ -99,6 +110,12 @@ struct Team {
     rms: RunningMeanStd,
     scratch: UpdateScratch,
     act_cache: MlpCache,
+    /// The recurrent agent (`agent = "rnn"`): its target copy, optimisers (fc, GRU), the
+    /// members' hidden states in the episode being collected and the acting buffers.
+    target_rnn: Option<RnnQ>,
+    opt_rnn: Vec<Adam>,
+    hidden: Vec<f32>,
+    act_rnn: rnn::StepBuffers,
 }
 
 #[derive(Default)]
@@ -206,8 +223,23 @@ fn team_grid(
 
 /// A team's learning state (target network, mixers, optimisers, empty replay) beside its
 /// agent network `net`.
-fn new_team(members: &[usize], net: &Mlp, mixer: Mixer, config: &QmixConfig) -> Team {
+fn new_team(
+    members: &[usize],
+    net: &Mlp,
+    rnn: Option<&RnnQ>,
+    mixer: Mixer,
+    config: &QmixConfig,
+) -> Team {
     Team {
+        target_rnn: rnn.cloned(),
+        opt_rnn: rnn.map_or_else(Vec::new, |r| {
+            vec![
+                Adam::new(r.fc.n_params(), config.lr),
+                Adam::new(r.gru.n_params(), config.lr),
+            ]
+        }),
+        hidden: Vec::new(),
+        act_rnn: Default::default(),
         agents: members.to_vec(),
         target_net: net.clone(),
         target_mixer: mixer.clone(),
@@ -269,8 +301,16 @@ impl Qmix {
                 crate::seed_for(seed, t)
             };
             let obs_dim = a.observation.dim();
-            let mut sizes = vec![obs_dim + id_dim];
-            sizes.extend_from_slice(&config.hidden);
+            let rnn = (config.agent == AgentKind::Rnn)
+                .then(|| RnnQ::new(obs_dim + id_dim, config.rnn_hidden_dim, ts ^ 0x0A6E));
+            let mut sizes = match &rnn {
+                Some(r) => vec![r.hidden()],
+                None => {
+                    let mut v = vec![obs_dim + id_dim];
+                    v.extend_from_slice(&config.hidden);
+                    v
+                }
+            };
             sizes.push(grid.n_actions());
             // Per joint transition: each member's observation, action, reward, flags and
             // next mask, and the state when the mixer reads it.
@@ -287,9 +327,10 @@ impl Qmix {
                 config.hypernet_embed,
                 ts ^ 0x313C,
             );
-            teams.push(new_team(members, &net, mixer, &config));
+            teams.push(new_team(members, &net, rnn.as_ref(), mixer, &config));
             qs.push(TeamQ {
                 net,
+                rnn,
                 input: InputLayout { obs_dim, id_dim },
                 grid,
             });
@@ -419,13 +460,22 @@ impl EpisodeAgent for Qmix {
         for (t, team) in self.teams.iter_mut().enumerate() {
             let q = &self.policy.teams[t];
             let na = q.grid.n_actions();
+            let m = team.agents.len();
             self.x.clear();
             for &i in &team.agents {
                 q.input(&view.obs[i], i, &mut self.x);
             }
-            let out = q
-                .net
-                .forward(&self.x, team.agents.len(), &mut team.act_cache);
+            let out = match &q.rnn {
+                None => q.net.forward(&self.x, m, &mut team.act_cache),
+                Some(r) => {
+                    if view.step == 0 {
+                        team.hidden.clear();
+                        team.hidden.resize(m * r.gru.state_dim(), 0.0);
+                    }
+                    r.step(&self.x, m, &mut team.hidden, &mut team.act_rnn);
+                    q.net.forward(&team.hidden, m, &mut team.act_cache)
+                }
+            };
             for (r, &i) in team.agents.iter().enumerate() {
                 if !view.active[i] {
                     continue;

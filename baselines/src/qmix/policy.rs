@@ -11,6 +11,8 @@ use crate::nn::Mlp;
 use crate::policy::{Policy, Scratch};
 use crate::team::{ActionLayout, InputLayout, Teams};
 
+use super::rnn::RnnQ;
+
 /// The finite action set of one agent: `levels` evenly spaced values per continuous dimension
 /// (both bounds included; one level is the box's centre) times the discrete choices. Action
 /// index `a = g * n_disc + k`: grid point `g` (dimension 0 the fastest digit), discrete value
@@ -107,8 +109,12 @@ pub fn random_action(grid: &ActionGrid, mask: &[bool], rng: &mut dyn RngCore) ->
 /// One team's Q network `Q(o, id) -> R^{n_actions}` and its action grid.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TeamQ {
-    /// The Q network, `[o, id] ->` one value per action of the grid.
+    /// The Q network, `[o, id] ->` one value per action of the grid; with [`TeamQ::rnn`], the
+    /// last layer, from the GRU's output.
     pub net: Mlp,
+    /// The recurrent agent's fc and GRU (`agent = "rnn"`); absent for an MLP agent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rnn: Option<RnnQ>,
     /// The `[o, id]` input.
     #[serde(flatten)]
     pub input: InputLayout,
@@ -125,6 +131,46 @@ impl TeamQ {
     /// Append the network input `[o, one_hot(agent)]` to `out`.
     pub fn input(&self, obs: &[f32], agent: usize, out: &mut Vec<f32>) {
         self.input.input(obs, agent, out);
+    }
+
+    /// Width of [`TeamQ::net`]'s input: `[o, id]`, or the GRU's output.
+    pub fn net_input_dim(&self) -> usize {
+        self.rnn.as_ref().map_or(self.input_dim(), RnnQ::hidden)
+    }
+
+    /// Length of an agent's hidden state (0 for an MLP agent).
+    pub fn hidden_dim(&self) -> usize {
+        self.rnn.as_ref().map_or(0, |r| r.gru.state_dim())
+    }
+
+    /// The Q values of `agent` on `obs` (kept in `scratch.cache`): the MLP's, or the recurrent
+    /// agent's after advancing `hidden` (from a zero state, discarded, when `hidden` is empty).
+    fn q_values<'s>(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        hidden: &mut [f32],
+        scratch: &'s mut Scratch,
+    ) -> &'s [f32] {
+        scratch.input.clear();
+        self.input(obs, agent, &mut scratch.input);
+        let Some(rnn) = &self.rnn else {
+            return self.net.forward(&scratch.input, 1, &mut scratch.cache);
+        };
+        let z = rnn.fc.forward(&scratch.input, 1, &mut scratch.cache);
+        scratch.output.clear();
+        scratch.output.extend_from_slice(z);
+        let h: &mut [f32] = if hidden.is_empty() {
+            scratch.hidden.clear();
+            scratch.hidden.resize(rnn.gru.state_dim(), 0.0);
+            &mut scratch.hidden
+        } else {
+            hidden
+        };
+        rnn.gru.step(&scratch.output, 1, h, &mut scratch.step);
+        scratch.output.clear();
+        scratch.output.extend_from_slice(&h[..rnn.hidden()]);
+        self.net.forward(&scratch.output, 1, &mut scratch.cache)
     }
 }
 
@@ -153,8 +199,12 @@ impl QmixPolicy {
                 "",
                 "Q network",
                 "team",
-                |q| (&q.net, q.input_dim(), q.grid.n_actions()),
+                |q| (&q.net, q.net_input_dim(), q.grid.n_actions()),
                 |t, q| {
+                    if let Some(r) = &q.rnn {
+                        r.validate(q.input_dim())
+                            .map_err(|e| LearnerError::Checkpoint(format!("team {t}: {e}")))?;
+                    }
                     if q.grid.action.continuous.is_some() && q.grid.levels == 0 {
                         return Err(LearnerError::Checkpoint(format!(
                             "team {t}: a grid with zero levels"
@@ -184,6 +234,10 @@ impl Policy for QmixPolicy {
         self.team_q(agent).input.obs_dim
     }
 
+    fn hidden_dim(&self, agent: usize) -> usize {
+        self.team_q(agent).hidden_dim()
+    }
+
     /// The arg-max action over all actions (see [`Policy::act_masked`] for masked choices), or
     /// with `explore` epsilon-greedy.
     fn act(
@@ -194,15 +248,34 @@ impl Policy for QmixPolicy {
         explore: Option<&mut dyn RngCore>,
         scratch: &mut Scratch,
     ) -> Action {
+        self.act_with_hidden(agent, obs, _character, &mut [], explore, scratch)
+    }
+
+    /// [`Policy::act`] from the hidden state `hidden`, which a recurrent agent advances first
+    /// (every step, exploring or not).
+    fn act_with_hidden(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        _character: &[f32],
+        hidden: &mut [f32],
+        explore: Option<&mut dyn RngCore>,
+        scratch: &mut Scratch,
+    ) -> Action {
         let t = self.team_q(agent);
+        if t.rnn.is_some() && !hidden.is_empty() {
+            t.q_values(agent, obs, hidden, scratch);
+        }
         if let Some(rng) = explore {
             if rng.gen::<f32>() < self.epsilon {
                 return t.grid.action(random_action(&t.grid, &[], rng));
             }
         }
-        scratch.input.clear();
-        t.input(obs, agent, &mut scratch.input);
-        let q = t.net.forward(&scratch.input, 1, &mut scratch.cache);
+        let q = if t.rnn.is_some() && !hidden.is_empty() {
+            scratch.cache.output()
+        } else {
+            t.q_values(agent, obs, hidden, scratch)
+        };
         t.grid.action(greedy(q, &t.grid, &[]))
     }
 
@@ -215,10 +288,21 @@ impl Policy for QmixPolicy {
         mask: &[bool],
         scratch: &mut Scratch,
     ) -> Action {
+        self.act_masked_with_hidden(agent, obs, _character, mask, &mut [], scratch)
+    }
+
+    /// [`Policy::act_masked`] from the hidden state `hidden`, which a recurrent agent advances.
+    fn act_masked_with_hidden(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        _character: &[f32],
+        mask: &[bool],
+        hidden: &mut [f32],
+        scratch: &mut Scratch,
+    ) -> Action {
         let t = self.team_q(agent);
-        scratch.input.clear();
-        t.input(obs, agent, &mut scratch.input);
-        let q = t.net.forward(&scratch.input, 1, &mut scratch.cache);
+        let q = t.q_values(agent, obs, hidden, scratch);
         let mask = if mask.len() == t.grid.n_disc() {
             mask
         } else {

@@ -9,8 +9,10 @@ use rand_chacha::ChaCha8Rng;
 use super::config::{MixerKind, QmixConfig};
 use super::policy::{greedy, TeamQ};
 use super::replay::{EpisodeBuffer, RunningMeanStd};
+use super::rnn::RnnQ;
 use super::{Team, UpdateScratch};
 use crate::nn::{clip_grad_norm, Mlp};
+use crate::rnn::SeqShape;
 
 /// What one update measured.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -55,15 +57,28 @@ pub(super) fn update(
     let na = qnet.grid.n_actions();
     let bs = s.idx.len();
     let rows = bs * m;
+    let recurrent = qnet.rnn.is_some();
     gather(s, &team.buffer, &team.agents, qnet, team.mixer.state_dim());
-    next_utilities(s, &team.target_net, qnet, config.double_q, rows);
+    if let (true, Some(target_rnn)) = (recurrent, &team.target_rnn) {
+        // ---- the recurrent agent: whole episodes unrolled (utilities and next utilities)
+        rnn_utilities(
+            s,
+            &team.buffer,
+            &team.agents,
+            qnet,
+            (target_rnn, &team.target_net),
+            config.double_q,
+        );
+    } else {
+        next_utilities(s, &team.target_net, qnet, config.double_q, rows);
 
-    // ---- utilities of the taken actions (0 for agents that did not act)
-    let qa = qnet.net.forward(&s.x, rows, &mut s.cache);
-    s.chosen.clear();
-    for r in 0..rows {
-        let v = qa[r * na + s.act[r]];
-        s.chosen.push(if s.active[r] { v } else { 0.0 });
+        // ---- utilities of the taken actions (0 for agents that did not act)
+        let qa = qnet.net.forward(&s.x, rows, &mut s.cache);
+        s.chosen.clear();
+        for r in 0..rows {
+            let v = qa[r * na + s.act[r]];
+            s.chosen.push(if s.active[r] { v } else { 0.0 });
+        }
     }
 
     // ---- TD targets and the loss gradient with respect to each chosen utility
@@ -76,8 +91,10 @@ pub(super) fn update(
         s.td_n.resize(bs, 0.0);
     }
     let nq = qnet.net.n_params();
+    let rnn_at = nq + team.mixer.n_params();
     s.grad.clear();
-    s.grad.resize(nq + team.mixer.n_params(), 0.0);
+    s.grad
+        .resize(rnn_at + qnet.rnn.as_ref().map_or(0, RnnQ::n_params), 0.0);
     let (loss, q_taken) = if config.mixer == MixerKind::None {
         independent_td(s, &mut team.rms, config, gamma, prioritized, m)
     } else {
@@ -93,13 +110,17 @@ pub(super) fn update(
     }
 
     // ---- backward through the agent network (only the taken action's output has a gradient)
-    s.dout.clear();
-    s.dout.resize(rows * na, 0.0);
-    for r in 0..rows {
-        s.dout[r * na + s.act[r]] = s.dq[r];
+    if recurrent {
+        rnn_backward(s, qnet, nq, rnn_at);
+    } else {
+        s.dout.clear();
+        s.dout.resize(rows * na, 0.0);
+        for r in 0..rows {
+            s.dout[r * na + s.act[r]] = s.dq[r];
+        }
+        qnet.net
+            .backward(&mut s.cache, &s.dout, Some(&mut s.grad[..nq]), None);
     }
-    qnet.net
-        .backward(&mut s.cache, &s.dout, Some(&mut s.grad[..nq]), None);
 
     // ---- one gradient-norm clip over agent network and mixer together, then Adam
     let grad_norm = clip_grad_norm(&mut s.grad, config.grad_norm_clip);
@@ -111,12 +132,20 @@ pub(super) fn update(
             opt.step(&mut net.params, &s.grad[at..at + np]);
             at += np;
         }
+        if let Some(rnn) = &mut qnet.rnn {
+            let nf = rnn.fc.n_params();
+            team.opt_rnn[0].step(&mut rnn.fc.params, &s.grad[at..at + nf]);
+            team.opt_rnn[1].step(&mut rnn.gru.params, &s.grad[at + nf..]);
+        }
     }
 
     // ---- hard target updates
     if index % config.target_update_interval == 0 {
         team.target_net = qnet.net.clone();
         team.target_mixer = team.mixer.clone();
+        if let (Some(t), Some(online)) = (&mut team.target_rnn, &qnet.rnn) {
+            t.copy_from(online);
+        }
     }
     Some(UpdateStats {
         loss,
@@ -290,12 +319,109 @@ fn mixed_td(
             s.dtot.push(2.0 * td / bs as f32);
         }
     }
+    let nm = team.mixer.n_params();
     team.mixer
-        .backward(&mut s.mcache, &s.dtot, &mut s.grad[nq..], &mut s.dq);
+        .backward(&mut s.mcache, &s.dtot, &mut s.grad[nq..nq + nm], &mut s.dq);
     for r in 0..rows {
         if !s.active[r] {
             s.dq[r] = 0.0;
         }
     }
     ((loss / bs as f64) as f32, (qsum / bs as f64) as f32)
+}
+
+/// The sampled episodes as sequences: each a run of `idx` entries from `t = 0`, as
+/// `(episode, first entry, steps)`.
+fn sequences(idx: &[(usize, usize)], out: &mut Vec<(usize, usize, usize)>) {
+    out.clear();
+    for (k, &(e, t)) in idx.iter().enumerate() {
+        if t == 0 {
+            out.push((e, k, 0));
+        }
+        let last = out
+            .last_mut()
+            .expect("recurrent updates sample whole episodes");
+        debug_assert_eq!((last.0, last.1 + last.2), (e, k));
+        last.2 += 1;
+    }
+}
+
+/// The recurrent agent's utilities (`agent = "rnn"`): every sampled episode unrolled from a
+/// zero state over all its `T + 1` observations, by the online network (the chosen utilities
+/// and, with `double_q`, the next arg-max) and the target network (the next values), into
+/// `s.chosen` and `s.next_u` in the order of the rows of [`gather`].
+fn rnn_utilities(
+    s: &mut UpdateScratch,
+    buffer: &EpisodeBuffer,
+    agents: &[usize],
+    qnet: &TeamQ,
+    target: (&RnnQ, &Mlp),
+    double_q: bool,
+) {
+    let rnn = qnet.rnn.as_ref().expect("a recurrent agent");
+    let m = agents.len();
+    let (na, nd) = (qnet.grid.n_actions(), qnet.grid.n_disc());
+    let id = qnet.input_dim();
+    let od = qnet.input.obs_dim;
+    sequences(&s.idx, &mut s.seqs);
+    let steps = s.seqs.iter().map(|q| q.2).max().unwrap_or(0) + 1;
+    let batch = s.seqs.len() * m;
+    let shape = SeqShape::new(steps, batch);
+    s.seq_rows = shape.rows();
+    // Time-major inputs, zero past each episode's last observation.
+    s.x.clear();
+    s.x.resize(shape.rows() * id, 0.0);
+    for (k, &(e, _, len)) in s.seqs.iter().enumerate() {
+        let ep = &buffer.episodes[e];
+        for t in 0..=len {
+            for (i, &agent) in agents.iter().enumerate() {
+                let o = &ep.obs[(t * m + i) * od..(t * m + i + 1) * od];
+                let at = (t * batch + k * m + i) * id;
+                s.row.clear();
+                qnet.input(o, agent, &mut s.row);
+                s.x[at..at + id].copy_from_slice(&s.row);
+            }
+        }
+    }
+    let q_on = s.seq_on.forward(rnn, &qnet.net, &s.x, shape);
+    let q_tg = s.seq_tg.forward(target.0, target.1, &s.x, shape);
+    s.chosen.clear();
+    s.next_u.clear();
+    s.seq_row.clear();
+    let mut r = 0;
+    for (k, &(_, _, len)) in s.seqs.iter().enumerate() {
+        for t in 0..len {
+            for i in 0..m {
+                let now = t * batch + k * m + i;
+                let next = now + batch;
+                s.seq_row.push(now);
+                let v = q_on[now * na + s.act[r]];
+                s.chosen.push(if s.active[r] { v } else { 0.0 });
+                let mask = &s.mask[r * nd..(r + 1) * nd];
+                let pick = if double_q { q_on } else { q_tg };
+                let a = greedy(&pick[next * na..(next + 1) * na], &qnet.grid, mask);
+                let u = q_tg[next * na + a];
+                s.next_u.push(if s.boot[r] { u } else { 0.0 });
+                r += 1;
+            }
+        }
+    }
+}
+
+/// Backward through the recurrent agent: the chosen utilities' gradients `s.dq` at their
+/// sequence rows, through the head, the GRU over every step and the fc layer, into
+/// `s.grad[..nq]` (the head) and `s.grad[rnn_at..]` (fc, then GRU).
+fn rnn_backward(s: &mut UpdateScratch, qnet: &TeamQ, nq: usize, rnn_at: usize) {
+    let rnn = qnet.rnn.as_ref().expect("a recurrent agent");
+    let na = qnet.grid.n_actions();
+    let rows = s.seq_rows;
+    s.dout.clear();
+    s.dout.resize(rows * na, 0.0);
+    for (r, &row) in s.seq_row.iter().enumerate() {
+        s.dout[row * na + s.act[r]] = s.dq[r];
+    }
+    let (head, rest) = s.grad.split_at_mut(nq);
+    let grad_rnn = &mut rest[rnn_at - nq..];
+    s.seq_on
+        .backward(rnn, &qnet.net, &s.dout, head, grad_rnn, &mut s.seq_back);
 }
