@@ -23,7 +23,10 @@
 //! Without an RNN the agent network is a feed-forward MLP, so transitions are independent and
 //! the replay can also sample single transitions (`batch_unit = transitions`, e.g. 128, with
 //! `update_interval` frames between updates for long episodes such as the driving ring).
+//!
+//! `build.rs` builds each team: its action grid, target network, mixers, optimisers and replay.
 
+mod build;
 mod config;
 mod mixer;
 mod policy;
@@ -36,7 +39,8 @@ pub use policy::{greedy, random_action, ActionGrid, QmixPolicy, TeamQ};
 pub use replay::{Episode, EpisodeBuffer, RunningMeanStd};
 pub use update::UpdateStats;
 
-use eftb_api::{Action, AgentSpec, Env, EnvError, EnvSpec};
+use build::{check_levels, new_team, team_grid};
+use eftb_api::{Action, Env, EnvError, EnvSpec};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::Value;
@@ -47,10 +51,9 @@ use crate::learner::{
     NewLearner, Supports, TrainContext,
 };
 use crate::nn::{Activation, Mlp, MlpCache};
-use crate::per::ReplayKind;
 use crate::policy::Policy;
 use crate::runner::{run_episode, Characters, EpisodeAgent, StepView, TransitionView};
-use crate::team::{ActionLayout, InputLayout, Teams};
+use crate::team::{InputLayout, Teams};
 
 /// Buffers of one update (reused).
 #[derive(Default)]
@@ -126,114 +129,6 @@ pub struct Qmix {
     mask: Vec<bool>,
     x: Vec<f32>,
     sums: Sums,
-}
-
-/// Refuse `levels` where no agent has a continuous action part to quantise.
-fn check_levels(spec: &EnvSpec, config: &QmixConfig, algo: &str) -> Result<(), LearnerError> {
-    let any_continuous = spec.agents.iter().any(|a| a.action.continuous.is_some());
-    if let (Some(l), false) = (config.levels, any_continuous) {
-        return Err(LearnerError::Config {
-            algo: algo.into(),
-            field: "levels".into(),
-            allowed: format!(
-                "none: `{}` has no continuous action part to quantise",
-                spec.id
-            ),
-            value: l.to_string(),
-        });
-    }
-    Ok(())
-}
-
-/// The action grid of a team whose first member is `a`: refused when its continuous box is
-/// unbounded, when the grid has more than `max_actions` actions, or when it is empty.
-fn team_grid(
-    spec: &EnvSpec,
-    a: &AgentSpec,
-    config: &QmixConfig,
-    algo: &str,
-) -> Result<ActionGrid, LearnerError> {
-    let continuous = a.action.continuous.clone();
-    if let Some(b) = &continuous {
-        if !b.is_bounded() {
-            return Err(LearnerError::Unsupported {
-                algo: algo.into(),
-                env: spec.id.clone(),
-                reason: format!(
-                    "agent `{}`: an unbounded continuous action box cannot be quantised",
-                    a.name
-                ),
-            });
-        }
-    }
-    let levels = if continuous.is_some() {
-        config.levels.unwrap_or(DEFAULT_LEVELS)
-    } else {
-        0
-    };
-    let grid = ActionGrid {
-        action: ActionLayout {
-            continuous,
-            discrete: a.action.discrete,
-        },
-        levels,
-    };
-    let n_actions = grid.n_actions();
-    if n_actions > config.max_actions {
-        return Err(LearnerError::Config {
-            algo: algo.into(),
-            field: "levels".into(),
-            allowed: format!(
-                "a grid of at most max_actions = {} joint actions (agent `{}`: {} levels ^ {} dims x {} choices)",
-                config.max_actions,
-                a.name,
-                levels,
-                grid.action.cont_dim(),
-                grid.n_disc()
-            ),
-            value: levels.to_string(),
-        });
-    }
-    if n_actions == 0 || (grid.action.continuous.is_none() && grid.action.discrete.is_none()) {
-        return Err(LearnerError::Unsupported {
-            algo: algo.into(),
-            env: spec.id.clone(),
-            reason: format!("agent `{}` has an empty action space", a.name),
-        });
-    }
-    Ok(grid)
-}
-
-/// A team's learning state (target network, mixers, optimisers, empty replay) beside its
-/// agent network `net`.
-fn new_team(members: &[usize], net: &Mlp, mixer: Mixer, config: &QmixConfig) -> Team {
-    Team {
-        agents: members.to_vec(),
-        target_net: net.clone(),
-        target_mixer: mixer.clone(),
-        opt_q: Adam::new(net.n_params(), config.lr),
-        opt_mix: mixer
-            .mlps()
-            .iter()
-            .map(|m| Adam::new(m.n_params(), config.lr))
-            .collect(),
-        mixer,
-        buffer: match config.replay {
-            ReplayKind::Uniform => {
-                EpisodeBuffer::new(config.buffer_episodes, config.buffer_transitions)
-            }
-            ReplayKind::Prioritized => EpisodeBuffer::prioritized(
-                config.buffer_episodes,
-                config.buffer_transitions,
-                config.batch_unit,
-                config.per(),
-            ),
-        },
-        current: Episode::default(),
-        rms: RunningMeanStd::default(),
-        scratch: UpdateScratch::default(),
-        act_cache: MlpCache::default(),
-    }
 }
 
 impl Qmix {
