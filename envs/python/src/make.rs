@@ -213,9 +213,9 @@ pub(crate) fn build(id: &str, params: &Params) -> Result<PyEnv, EnvError> {
     })
 }
 
-/// The Python adapter of `parsed` (`PzAdapter`, `HighwayAdapter` or, from the SMAX module
-/// `smax`, `SmaxAdapter`), built through the bridge module `m`'s `build` with the environment's
-/// keyword arguments.
+/// The Python adapter of `parsed` (`PzAdapter`, `HighwayAdapter` from the module `eftb_highway`
+/// or, from the SMAX module `smax`, `SmaxAdapter`), built through the bridge module `m`'s `build`
+/// with the environment's keyword arguments.
 fn construct<'py>(
     py: Python<'py>,
     m: &Bound<'py, PyModule>,
@@ -240,7 +240,8 @@ fn construct<'py>(
             split.max_steps,
         )),
         PyEnvId::Highway { gym_id } => {
-            build.call1((m.getattr("HighwayAdapter")?, id, gym_id, kwargs))
+            let highway = PyModule::import(py, "eftb_highway")?;
+            build.call1((highway.getattr("HighwayAdapter")?, id, gym_id, kwargs))
         }
         PyEnvId::Smax { map } => build.call1((
             smax.expect("loaded above for smax ids")

@@ -1,5 +1,6 @@
 //! The embedded interpreter: started once per process, pointed at the venv, with the bridge's
-//! Python half (`bridge.py`) loaded as the module `eftb_bridge`.
+//! Python half (`bridge.py`) loaded as the module `eftb_bridge`, and its highway-env adapter
+//! (`highway.py`) as `eftb_highway`.
 
 use std::ffi::CString;
 use std::sync::OnceLock;
@@ -11,6 +12,9 @@ use pyo3::types::{PyList, PyModule};
 use crate::venv;
 
 const BRIDGE_SRC: &str = include_str!("bridge.py");
+/// The highway-env adapter, loaded as `eftb_highway` right after the bridge (whose base class
+/// and space readers it imports; highway-env itself is imported only when an environment is built).
+const HIGHWAY_SRC: &str = include_str!("highway.py");
 /// The SMAX adapter, loaded as `eftb_smax` only when a `smax/` environment is built (it imports
 /// jax, which the other environments never need).
 const SMAX_SRC: &str = include_str!("smax.py");
@@ -127,6 +131,8 @@ fn setup(py: Python<'_>, venv: &venv::Venv) -> PyResult<Py<PyModule>> {
 
     let code = CString::new(BRIDGE_SRC).expect("bridge.py has no NUL byte");
     let module = PyModule::from_code(py, &code, c"eftb_bridge.py", c"eftb_bridge")?;
+    let code = CString::new(HIGHWAY_SRC).expect("highway.py has no NUL byte");
+    PyModule::from_code(py, &code, c"eftb_highway.py", c"eftb_highway")?;
     Ok(module.unbind())
 }
 
