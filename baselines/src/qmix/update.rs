@@ -125,18 +125,7 @@ pub(super) fn update(
     // ---- one gradient-norm clip over agent network and mixer together, then Adam
     let grad_norm = clip_grad_norm(&mut s.grad, config.grad_norm_clip);
     if loss.is_finite() && grad_norm.is_finite() {
-        team.opt_q.step(&mut qnet.net.params, &s.grad[..nq]);
-        let mut at = nq;
-        for (net, opt) in team.mixer.mlps_mut().into_iter().zip(&mut team.opt_mix) {
-            let np = net.n_params();
-            opt.step(&mut net.params, &s.grad[at..at + np]);
-            at += np;
-        }
-        if let Some(rnn) = &mut qnet.rnn {
-            let nf = rnn.fc.n_params();
-            team.opt_rnn[0].step(&mut rnn.fc.params, &s.grad[at..at + nf]);
-            team.opt_rnn[1].step(&mut rnn.gru.params, &s.grad[at + nf..]);
-        }
+        adam_steps(team, qnet, nq);
     }
 
     // ---- hard target updates
@@ -424,4 +413,22 @@ fn rnn_backward(s: &mut UpdateScratch, qnet: &TeamQ, nq: usize, rnn_at: usize) {
     let grad_rnn = &mut rest[rnn_at - nq..];
     s.seq_on
         .backward(rnn, &qnet.net, &s.dout, head, grad_rnn, &mut s.seq_back);
+}
+
+/// Adam on every part from `team.scratch.grad`: the agent network's head (`..nq`), the mixer's
+/// networks after it, then the recurrent agent's fc and GRU.
+fn adam_steps(team: &mut Team, qnet: &mut TeamQ, nq: usize) {
+    let g = &team.scratch.grad;
+    team.opt_q.step(&mut qnet.net.params, &g[..nq]);
+    let mut at = nq;
+    for (net, opt) in team.mixer.mlps_mut().into_iter().zip(&mut team.opt_mix) {
+        let np = net.n_params();
+        opt.step(&mut net.params, &g[at..at + np]);
+        at += np;
+    }
+    if let Some(rnn) = &mut qnet.rnn {
+        let nf = rnn.fc.n_params();
+        team.opt_rnn[0].step(&mut rnn.fc.params, &g[at..at + nf]);
+        team.opt_rnn[1].step(&mut rnn.gru.params, &g[at + nf..]);
+    }
 }
