@@ -492,7 +492,7 @@ mod tests {
     use eftb_api::Env;
 
     use super::*;
-    use crate::policy::{Memory, Policy, Scratch};
+    use crate::policy::{Policy, Scratch};
 
     /// A recurrent policy whose one-value hidden state counts its steps; it logs the state it
     /// was handed, by agent.
@@ -565,21 +565,5 @@ mod tests {
             );
         }
         assert_eq!(agent.memory.agent(1), &[4.0]);
-    }
-
-    #[test]
-    fn a_memoryless_policy_has_empty_states() {
-        let td3 = crate::td3::Td3::new(
-            LineWorld::new(2, 5).spec(),
-            crate::CharacterSpace::new_box(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap(),
-            crate::td3::Td3Config::default(),
-            0,
-        )
-        .unwrap();
-        let p: &dyn Policy = &td3.policy;
-        assert!(!p.is_recurrent());
-        let m = Memory::for_policy(p);
-        assert_eq!(m.n_agents(), 2);
-        assert!(m.agent(0).is_empty() && m.agent(1).is_empty());
     }
 }

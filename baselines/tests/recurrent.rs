@@ -166,3 +166,19 @@ fn a_loaded_rnn_policy_acts_like_the_trained_one_and_bad_configs_are_refused_by_
         .unwrap()
         .has_recurrent_variant());
 }
+
+#[test]
+fn a_memoryless_policy_has_empty_states() {
+    let td3 = eftb_baselines::td3::Td3::new(
+        eftb_api::toy::LineWorld::new(2, 5).spec(),
+        eftb_baselines::CharacterSpace::new_box(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap(),
+        eftb_baselines::td3::Td3Config::default(),
+        0,
+    )
+    .unwrap();
+    let p: &dyn Policy = &td3.policy;
+    assert!(!p.is_recurrent());
+    let m = eftb_baselines::Memory::for_policy(p);
+    assert_eq!(m.n_agents(), 2);
+    assert!(m.agent(0).is_empty() && m.agent(1).is_empty());
+}

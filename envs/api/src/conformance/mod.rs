@@ -78,6 +78,12 @@ mod tests {
     }
 
     #[test]
+    fn memory_world_conforms() {
+        check_all(&mut crate::toy::MemoryWorld::new(3, 3, 4), 11);
+        check_all(&mut crate::toy::MemoryWorld::new(1, 2, 1), 3);
+    }
+
+    #[test]
     fn discrete_line_world_conforms() {
         let mut env = LineWorld::discrete(3, 30);
         check_all(&mut env, 11);

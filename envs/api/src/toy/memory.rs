@@ -219,13 +219,9 @@ fn params() -> Vec<crate::ParamSpec> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conformance::check_all;
 
-    #[test]
-    fn memory_world_conforms() {
-        check_all(&mut MemoryWorld::new(3, 3, 4), 11);
-        check_all(&mut MemoryWorld::new(1, 2, 1), 3);
-    }
+    // The contract's conformance checks on this world are in `conformance`'s tests (a test
+    // here would make `toy` and `conformance` import each other).
 
     /// Plays `answer(agent, cue)` on the answer step; returns the mean recall over episodes.
     fn play(env: &mut MemoryWorld, episodes: u64, answer: impl Fn(usize, u32) -> i32) -> f32 {
