@@ -102,7 +102,7 @@ pub(crate) fn gemm(
 /// forward pass's `W^T` (`rsb = 1`: `B`'s columns are contiguous), a transpose, done in 8 x 8
 /// blocks in registers where the CPU has AVX (it was a tenth of a training step's time one
 /// element at a time). An exact copy either way.
-fn pack_b(b: &[f32], k: usize, n: usize, rsb: usize, csb: usize, out: &mut Vec<f32>) {
+pub(crate) fn pack_b(b: &[f32], k: usize, n: usize, rsb: usize, csb: usize, out: &mut Vec<f32>) {
     out.clear();
     out.resize(k * n, 0.0);
     if k == 0 || n == 0 {

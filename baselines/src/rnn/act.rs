@@ -90,7 +90,8 @@ pub(crate) fn lane(f: impl FnMut(usize) -> f32) -> V {
 /// Each block is loaded whole before anything is stored, so a block is straight-line code that
 /// the compiler puts in vector registers without proving the slices apart (the loop vectoriser
 /// checks that at run time, and its checks, hoisted over a loop of rows whose slices share a
-/// buffer, sent the GRU's loops down their scalar path: four times slower).
+/// buffer, sent the GRU's loops down their scalar path: four times slower). `f` is called from
+/// one place, so that it is inlined.
 #[inline(always)]
 pub(crate) fn blocks<const K: usize, const M: usize>(
     n: usize,
@@ -99,26 +100,40 @@ pub(crate) fn blocks<const K: usize, const M: usize>(
     f: impl Fn([V; K], [V; M]) -> [V; M],
 ) {
     let full = n / LANES * LANES;
-    let mut j = 0;
-    while j < full {
-        let x: [V; K] = std::array::from_fn(|k| ins[k][j..j + LANES].try_into().expect("block"));
-        let y: [V; M] = std::array::from_fn(|m| io[m][j..j + LANES].try_into().expect("block"));
-        for (out, v) in io.iter_mut().zip(f(x, y)) {
-            out[j..j + LANES].copy_from_slice(&v);
+    let r = n - full;
+    // The partial block, padded, in and out (copied only when there is one).
+    let mut tail_in = [[0.0; LANES]; K];
+    let mut tail_io = [[0.0; LANES]; M];
+    if r > 0 {
+        for (t, s) in tail_in.iter_mut().zip(&ins) {
+            t[..r].copy_from_slice(&s[full..n]);
         }
-        j += LANES;
+        for (t, s) in tail_io.iter_mut().zip(&io) {
+            t[..r].copy_from_slice(&s[full..n]);
+        }
     }
-    if j < n {
-        let r = n - j;
-        let pad = |s: &[f32]| {
-            let mut v = [0.0; LANES];
-            v[..r].copy_from_slice(&s[j..n]);
-            v
+    for j in (0..n).step_by(LANES) {
+        let whole = j < full;
+        let block = |s: &[f32], t: &V| -> V {
+            if whole {
+                s[j..j + LANES].try_into().expect("a whole block")
+            } else {
+                *t
+            }
         };
-        let x: [V; K] = std::array::from_fn(|k| pad(ins[k]));
-        let y: [V; M] = std::array::from_fn(|m| pad(io[m]));
-        for (out, v) in io.iter_mut().zip(f(x, y)) {
-            out[j..n].copy_from_slice(&v[..r]);
+        let x: [V; K] = std::array::from_fn(|k| block(ins[k], &tail_in[k]));
+        let y: [V; M] = std::array::from_fn(|m| block(io[m], &tail_io[m]));
+        for ((out, t), v) in io.iter_mut().zip(tail_io.iter_mut()).zip(f(x, y)) {
+            if whole {
+                out[j..j + LANES].copy_from_slice(&v);
+            } else {
+                *t = v;
+            }
+        }
+    }
+    if r > 0 {
+        for (s, t) in io.iter_mut().zip(&tail_io) {
+            s[full..n].copy_from_slice(&t[..r]);
         }
     }
 }

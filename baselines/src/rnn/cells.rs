@@ -73,6 +73,15 @@ pub trait Kernels {
     );
 }
 
+/// Which build of a kernel body this is: each body is generic over it, so that the AVX2 build
+/// and the portable one have their own copies of the closures inside (one closure shared by
+/// both builds was compiled once, without AVX2, and called block by block).
+trait Build {}
+struct Wide;
+struct Portable;
+impl Build for Wide {}
+impl Build for Portable {}
+
 /// A kernel's portable body, its AVX2 build and the run-time choice between them.
 macro_rules! dispatch {
     ($name:ident, $body:ident, ($($arg:ident: $ty:ty),*)) => {
@@ -83,14 +92,14 @@ macro_rules! dispatch {
                 #[target_feature(enable = "avx2")]
                 #[allow(clippy::too_many_arguments)]
                 unsafe fn wide($($arg: $ty),*) {
-                    $body($($arg),*)
+                    $body::<Wide>($($arg),*)
                 }
                 if has_avx2() {
                     // SAFETY: the CPU has AVX2.
                     return unsafe { wide($($arg),*) };
                 }
             }
-            $body($($arg),*)
+            $body::<Portable>($($arg),*)
         }
     };
 }
@@ -111,9 +120,15 @@ impl Kernels for LstmCell {
         prev: &[f32], d_out: &[f32], carry: &mut [f32], d_gi: &mut [f32], d_gh: &mut [f32]));
 }
 
+/// `a = σ(a + c)` on a block (generic over the build, as the bodies are, for its closure).
+#[inline(always)]
+fn sigmoid_of_sum<B: Build>([c]: [V; 1], [a]: [V; 1]) -> [V; 1] {
+    [lane(|k| sigmoid(a[k] + c[k]))]
+}
+
 /// `r, z = σ(gi + gh)`, `n = tanh(gi_n + r * gh_n)`, `h' = n + z * (h - n)`.
 #[inline(always)]
-fn gru_forward(
+fn gru_forward<B: Build>(
     h: usize,
     rows: usize,
     gates: &mut [f32],
@@ -127,9 +142,7 @@ fn gru_forward(
         let gt = &mut gates[b * g..b * g + g];
         let ght = &gh[b * g..b * g + g];
         let (rz, n) = gt.split_at_mut(2 * h);
-        blocks(2 * h, [&ght[..2 * h]], [rz], |[c], [a]| {
-            [lane(|k| sigmoid(a[k] + c[k]))]
-        });
+        blocks(2 * h, [&ght[..2 * h]], [rz], sigmoid_of_sum::<B>);
         let (r, z) = rz.split_at(h);
         let hn = &mut aux[b * h..b * h + h];
         hn.copy_from_slice(&ght[2 * h..]);
@@ -150,7 +163,7 @@ fn gru_forward(
 /// `d a_z = dz z (1 - z)`; the hidden side's n block is `r d a_n`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn gru_backward(
+fn gru_backward<B: Build>(
     h: usize,
     rows: usize,
     gates: &[f32],
@@ -192,7 +205,7 @@ fn gru_backward(
 
 /// `i, f, o = σ(gi + gh)`, `g = tanh(gi + gh)`, `c' = f c + i g`, `h' = o tanh(c')`.
 #[inline(always)]
-fn lstm_forward(
+fn lstm_forward<B: Build>(
     h: usize,
     rows: usize,
     gates: &mut [f32],
@@ -207,12 +220,11 @@ fn lstm_forward(
         let ght = &gh[b * g..b * g + g];
         let (ifg, o) = gt.split_at_mut(3 * h);
         let (if_, gg) = ifg.split_at_mut(2 * h);
-        let sig = |[c]: [V; 1], [a]: [V; 1]| [lane(|k| sigmoid(a[k] + c[k]))];
-        blocks(2 * h, [&ght[..2 * h]], [if_], sig);
+        blocks(2 * h, [&ght[..2 * h]], [if_], sigmoid_of_sum::<B>);
         blocks(h, [&ght[2 * h..3 * h]], [gg], |[c], [a]| {
             [lane(|k| tanh(a[k] + c[k]))]
         });
-        blocks(h, [&ght[3 * h..]], [o], sig);
+        blocks(h, [&ght[3 * h..]], [o], sigmoid_of_sum::<B>);
         let (i, f) = if_.split_at(h);
         let cp = &prev[b * s + h..b * s + s];
         let (nh, nc) = next[b * s..b * s + s].split_at_mut(h);
@@ -236,7 +248,7 @@ fn lstm_forward(
 /// through its nonlinearity.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn lstm_backward(
+fn lstm_backward<B: Build>(
     h: usize,
     rows: usize,
     gates: &[f32],
@@ -307,25 +319,29 @@ mod tests {
                 let (mut c, mut dgi, mut dgh) =
                     (carry.clone(), vec![0.0; rows * g], vec![0.0; rows * g]);
                 match (cell, portable) {
-                    (0, true) => gru_forward(h, rows, &mut gt, &gh, &prev, &mut aux, &mut next),
+                    (0, true) => {
+                        gru_forward::<Portable>(h, rows, &mut gt, &gh, &prev, &mut aux, &mut next)
+                    }
                     (0, false) => {
                         GruCell::forward_rows(h, rows, &mut gt, &gh, &prev, &mut aux, &mut next)
                     }
-                    (_, true) => lstm_forward(h, rows, &mut gt, &gh, &prev, &mut aux, &mut next),
+                    (_, true) => {
+                        lstm_forward::<Portable>(h, rows, &mut gt, &gh, &prev, &mut aux, &mut next)
+                    }
                     (_, false) => {
                         LstmCell::forward_rows(h, rows, &mut gt, &gh, &prev, &mut aux, &mut next)
                     }
                 }
                 match (cell, portable) {
-                    (0, true) => {
-                        gru_backward(h, rows, &gt, &aux, &prev, &dy, &mut c, &mut dgi, &mut dgh)
-                    }
+                    (0, true) => gru_backward::<Portable>(
+                        h, rows, &gt, &aux, &prev, &dy, &mut c, &mut dgi, &mut dgh,
+                    ),
                     (0, false) => GruCell::backward_rows(
                         h, rows, &gt, &aux, &prev, &dy, &mut c, &mut dgi, &mut dgh,
                     ),
-                    (_, true) => {
-                        lstm_backward(h, rows, &gt, &aux, &prev, &dy, &mut c, &mut dgi, &mut dgh)
-                    }
+                    (_, true) => lstm_backward::<Portable>(
+                        h, rows, &gt, &aux, &prev, &dy, &mut c, &mut dgi, &mut dgh,
+                    ),
                     (_, false) => LstmCell::backward_rows(
                         h, rows, &gt, &aux, &prev, &dy, &mut c, &mut dgi, &mut dgh,
                     ),

@@ -2,7 +2,7 @@
 //! the matrix products and the bookkeeping around the cells' elementwise loops.
 
 use super::{check_bptt, Cell, Recurrent, RnnError};
-use crate::gemm::{gemm, Add};
+use crate::gemm::{gemm, pack_b, Add};
 
 /// The shape of a batch of sequences: `steps` time steps of `batch` rows, time-major.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -99,14 +99,11 @@ pub struct StepScratch {
     aux: Vec<f32>,
 }
 
-/// `out (cols x rows) = w^T` for `w` row-major `rows x cols`.
+/// `out (cols x rows) = w^T` for `w` row-major `rows x cols`: gemm's own packing of a
+/// transposed operand (8 x 8 blocks in registers).
 fn transpose(w: &[f32], rows: usize, cols: usize, out: &mut Vec<f32>) {
-    out.resize(rows * cols, 0.0);
-    for (r, row) in w.chunks_exact(cols).enumerate() {
-        for (c, &v) in row.iter().enumerate() {
-            out[c * rows + r] = v;
-        }
-    }
+    // B = w^T (k = cols, n = rows) has row stride 1 and column stride `cols`.
+    pack_b(w, cols, rows, 1, cols, out);
 }
 
 /// `acc[j] += sum_r m[r * n + j]` over the rows of `m`: the sum formed in `sum` first, so that
