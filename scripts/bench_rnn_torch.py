@@ -16,7 +16,8 @@ thread by default (torch.set_num_threads(1)):
     python3 scripts/bench_rnn_torch.py [--threads 1] [--iters 300] [--repeats 5]
 
 Each figure is the median over `--repeats` timed blocks of `--iters` calls, after a warm-up,
-in microseconds per call.
+in microseconds per call: the process's CPU time (what the Rust bench reports, so that other
+jobs on a shared machine do not count) and wall time.
 """
 import argparse
 import statistics
@@ -29,15 +30,17 @@ T, B, I, H = 25, 32, 64, 64
 
 
 def timed(fn, iters, repeats):
+    """Median microseconds per call over `repeats` blocks: (process CPU time, wall time)."""
     for _ in range(max(iters // 5, 10)):
         fn()
-    blocks = []
+    cpu, wall = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, w0 = time.process_time(), time.perf_counter()
         for _ in range(iters):
             fn()
-        blocks.append((time.perf_counter() - t0) / iters * 1e6)
-    return statistics.median(blocks)
+        cpu.append((time.process_time() - c0) / iters * 1e6)
+        wall.append((time.perf_counter() - w0) / iters * 1e6)
+    return statistics.median(cpu), statistics.median(wall)
 
 
 def bench(name, lstm, iters, repeats):
@@ -97,7 +100,8 @@ def bench(name, lstm, iters, repeats):
         ("step_batch32", step(32)),
         ("step_batch1", step(1)),
     ]:
-        print(f"{name}_{label}: {timed(fn, iters, repeats):.1f} us")
+        cpu, wall = timed(fn, iters, repeats)
+        print(f"{name}_{label}: {cpu:.1f} us CPU ({wall:.1f} us wall)")
 
 
 def main():
