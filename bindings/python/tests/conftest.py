@@ -10,6 +10,8 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 # Every registered Rust backend, with parameters that keep episodes short.
 ENV_CASES = [
     ("toy/line", {}),
+    ("toy/memory", {}),
+    ("toy/memory", {"n": 3, "cues": 3, "delay": 2}),
     ("mpe/simple_spread", {}),
     ("mpe/simple_spread", {"continuous_actions": True, "N": 4}),
     ("mpe/simple_adversary", {}),
