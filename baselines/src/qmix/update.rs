@@ -144,8 +144,8 @@ pub(super) fn update(
 }
 
 /// Gather the batch into `s`: the inputs `[o, id]` at `t` and `t + 1` of every sampled
-/// transition's agents, the states (when the mixer reads `sd > 0` values), actions, rewards,
-/// flags and next-step masks (all allowed where the episode stored none).
+/// transition's agents (MLP agents only), the states (when the mixer reads `sd > 0` values),
+/// actions, rewards, flags and next-step masks (all allowed where the episode stored none).
 fn gather(
     s: &mut UpdateScratch,
     buffer: &EpisodeBuffer,
@@ -168,13 +168,13 @@ fn gather(
     for &(e, t) in &s.idx {
         let ep = &buffer.episodes[e];
         for (i, &agent) in agents.iter().enumerate() {
-            qnet.input(
-                &ep.obs[(t * m + i) * od..(t * m + i + 1) * od],
-                agent,
-                &mut s.x,
-            );
-            let n = (t + 1) * m + i;
-            qnet.input(&ep.obs[n * od..(n + 1) * od], agent, &mut s.xn);
+            // The recurrent agent reads whole episodes, laid out by `rnn_utilities`.
+            if qnet.rnn.is_none() {
+                let now = t * m + i;
+                qnet.input(&ep.obs[now * od..(now + 1) * od], agent, &mut s.x);
+                let n = (t + 1) * m + i;
+                qnet.input(&ep.obs[n * od..(n + 1) * od], agent, &mut s.xn);
+            }
             let k = t * m + i;
             s.act.push(ep.actions[k] as usize);
             s.rew.push(ep.rewards[k]);
