@@ -443,6 +443,23 @@ mod tests {
     }
 
     #[test]
+    fn a_policy_loads_only_as_the_agent_its_config_names() {
+        let env = LineWorld::new(2, 25);
+        let mut ck = ckpt(&env);
+        ck.load_policy().unwrap();
+        // A memoryless policy under a config that says `agent = "rnn"` (an MLP checkpoint
+        // loaded as a recurrent one) is refused, naming the key and both kinds.
+        ck.config["agent"] = "rnn".into();
+        let e = ck.load_policy().err().unwrap().to_string();
+        assert!(
+            e.contains("`agent` = \"rnn\"") && e.contains("`agent` = \"mlp\""),
+            "{e}"
+        );
+        ck.config["agent"] = "mlp".into();
+        ck.load_policy().unwrap();
+    }
+
+    #[test]
     fn round_trips_and_refuses_a_mismatched_env() {
         let env = LineWorld::new(2, 25);
         let ck = ckpt(&env);
