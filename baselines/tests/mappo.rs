@@ -149,6 +149,7 @@ fn samples_follow_the_product_distribution() {
     // part has the right mean and std.
     let actor = PpoActor {
         actor: Mlp::new(&[1, 6], Activation::Relu, Activation::Identity, 1),
+        rnn: None,
         log_std: vec![-0.5],
         input: eftb_baselines::team::InputLayout {
             obs_dim: 1,

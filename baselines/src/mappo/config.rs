@@ -11,11 +11,19 @@
 use serde::{Deserialize, Serialize};
 
 use crate::learner::LearnerError;
+use crate::rnn::AgentKind;
 
 /// Hyperparameters (see the module docs for their sources).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct MappoConfig {
+    /// The actor and critic networks: `mlp` (the default) or `rnn` (the MAPPO paper's recurrent
+    /// variant: the `hidden` fc layers, a GRU as wide as the last of them (recurrent N 1), then
+    /// the output layer; trained on chunks of `data_chunk_length` steps).
+    pub agent: AgentKind,
+    /// Steps per training chunk of `agent = "rnn"` (Yu et al.'s `data_chunk_length`, 10): the
+    /// GRU is unrolled over each chunk from the hidden state stored at its start.
+    pub data_chunk_length: usize,
     /// Hidden layer widths of actor and critic, ReLU (64, 64).
     pub hidden: Vec<usize>,
     /// Adam step size of the actor and its log-std (7e-4).
@@ -65,6 +73,8 @@ pub struct MappoConfig {
 impl Default for MappoConfig {
     fn default() -> Self {
         Self {
+            agent: AgentKind::Mlp,
+            data_chunk_length: 10,
             hidden: vec![64, 64],
             actor_lr: 7e-4,
             critic_lr: 7e-4,
@@ -132,7 +142,11 @@ impl MappoConfig {
                 return bad("huber_delta", "a finite number > 0, or none", v.to_string());
             }
         }
-        for (f, v) in [("n_envs", self.n_envs), ("epochs", self.epochs)] {
+        for (f, v) in [
+            ("n_envs", self.n_envs),
+            ("epochs", self.epochs),
+            ("data_chunk_length", self.data_chunk_length),
+        ] {
             if v == 0 {
                 return bad(f, "an integer >= 1", v.to_string());
             }
@@ -165,31 +179,67 @@ impl MappoConfig {
     /// Samples per minibatch and minibatches per epoch for a team batch of `n` samples; refuses
     /// a minibatch larger than the batch.
     pub fn split(&self, algo: &str, n: usize) -> Result<(usize, usize), LearnerError> {
-        let (size, count) = match self.minibatch_size {
-            Some(m) => (m, n / m.max(1)),
-            None => (n / self.minibatches.max(1), self.minibatches),
-        };
-        if size == 0 || count == 0 || size > n {
-            let (field, value) = match self.minibatch_size {
-                Some(m) => ("minibatch_size", m),
-                None => ("minibatches", self.minibatches),
-            };
-            return Err(LearnerError::Config {
-                algo: algo.into(),
-                field: field.into(),
-                allowed: format!(
-                    "a minibatch no larger than the rollout ({n} agent steps in this team's batch)"
-                ),
-                value: value.to_string(),
-            });
-        }
-        Ok((size, count))
+        split_in(
+            self.minibatch_size,
+            self.minibatches,
+            algo,
+            n,
+            "agent steps",
+        )
     }
+
+    /// `agent = "rnn"`: `(chunks per minibatch, minibatches per epoch)` over a team's `n` data
+    /// chunks; `minibatch_size` (agent steps) rounds down to whole chunks of
+    /// `data_chunk_length`, at least one.
+    pub fn split_chunks(&self, algo: &str, n: usize) -> Result<(usize, usize), LearnerError> {
+        let size = self
+            .minibatch_size
+            .map(|m| (m / self.data_chunk_length).max(1));
+        split_in(size, self.minibatches, algo, n, "data chunks")
+    }
+}
+
+/// `(size, count)` of the minibatches over `n` samples (`unit`): `size` given, or `n` split
+/// into `count`.
+fn split_in(
+    size: Option<usize>,
+    minibatches: usize,
+    algo: &str,
+    n: usize,
+    unit: &str,
+) -> Result<(usize, usize), LearnerError> {
+    let (mb, count) = match size {
+        Some(m) => (m, n / m.max(1)),
+        None => (n / minibatches.max(1), minibatches),
+    };
+    if mb == 0 || count == 0 || mb > n {
+        let (field, value) = match size {
+            Some(m) => ("minibatch_size", m),
+            None => ("minibatches", minibatches),
+        };
+        return Err(LearnerError::Config {
+            algo: algo.into(),
+            field: field.into(),
+            allowed: format!(
+                "a minibatch no larger than the rollout ({n} {unit} in this team's batch)"
+            ),
+            value: value.to_string(),
+        });
+    }
+    Ok((mb, count))
 }
 
 /// Help texts for `eftb algos`.
 pub fn help() -> Vec<(&'static str, &'static str)> {
     vec![
+        (
+            "agent",
+            "mlp (feed-forward, memoryless) or rnn (Yu et al.'s recurrent actor and critic: the hidden fc layers -> GRU (recurrent N 1) -> output, data chunks)",
+        ),
+        (
+            "data_chunk_length",
+            "steps per training chunk of agent = rnn, unrolled from the stored hidden state at its start (Yu et al. 10); at most the longest agent trajectory",
+        ),
         ("hidden", "hidden layer sizes of actor and critic (ReLU)"),
         ("actor_lr", "actor Adam learning rate (Yu et al. 7e-4)"),
         ("critic_lr", "critic Adam learning rate (Yu et al. 7e-4)"),

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::nn::Mlp;
 use crate::policy::{Policy, Scratch};
+use crate::rnn::RnnEncoder;
 use crate::team::{ActionLayout, InputLayout, Teams};
 
 const LN_2PI: f32 = 1.837_877_1;
@@ -21,8 +22,12 @@ const LN_2PI: f32 = 1.837_877_1;
 /// One team's actor and its action spaces. Inputs are `[o, id]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PpoActor {
-    /// The actor network, `[o, id] ->` the Gaussian means, then the logits.
+    /// The actor network, `[o, id] ->` the Gaussian means, then the logits; with
+    /// [`PpoActor::rnn`], the output layer, from the GRU's output.
     pub actor: Mlp,
+    /// The recurrent actor's fc layers and GRU (`agent = "rnn"`); absent for an MLP actor.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rnn: Option<RnnEncoder>,
     /// Log-std of each continuous dimension (empty without a continuous part).
     pub log_std: Vec<f32>,
     /// The `[o, id]` input.
@@ -57,6 +62,41 @@ impl PpoActor {
     /// Append `[o, id]` to `out`.
     pub fn input(&self, obs: &[f32], agent: usize, out: &mut Vec<f32>) {
         self.input.input(obs, agent, out);
+    }
+
+    /// Width of [`PpoActor::actor`]'s input: `[o, id]`, or the GRU's output.
+    pub fn head_input_dim(&self) -> usize {
+        self.rnn
+            .as_ref()
+            .map_or(self.input_dim(), RnnEncoder::hidden)
+    }
+
+    /// Length of an agent's hidden state (0 for an MLP actor).
+    pub fn hidden_dim(&self) -> usize {
+        self.rnn.as_ref().map_or(0, |r| r.gru.state_dim())
+    }
+
+    /// One output row of `agent` on `obs`: the MLP's, or the recurrent actor's after advancing
+    /// `hidden` (from a zero state, discarded, when `hidden` is empty).
+    fn outputs(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        hidden: &mut [f32],
+        scratch: &mut Scratch,
+    ) -> Vec<f32> {
+        scratch.input.clear();
+        self.input(obs, agent, &mut scratch.input);
+        let Some(rnn) = &self.rnn else {
+            return self
+                .actor
+                .forward(&scratch.input, 1, &mut scratch.cache)
+                .to_vec();
+        };
+        rnn.act_step(hidden, scratch);
+        self.actor
+            .forward(&scratch.output, 1, &mut scratch.cache)
+            .to_vec()
     }
 
     /// The environment's action for a Gaussian draw `u` (normalised space) and choice index `k`.
@@ -255,23 +295,35 @@ impl Policy for MappoPolicy {
         self.actor_of(agent).input.obs_dim
     }
 
+    fn hidden_dim(&self, agent: usize) -> usize {
+        self.actor_of(agent).hidden_dim()
+    }
+
     /// Without `explore`: the Gaussian's mean and the arg-max choice; with it, a draw.
     /// (The policy has no environment to ask for an action mask; learners pass theirs.)
     fn act(
         &self,
         agent: usize,
         obs: &[f32],
+        character: &[f32],
+        explore: Option<&mut dyn RngCore>,
+        scratch: &mut Scratch,
+    ) -> Action {
+        self.act_with_hidden(agent, obs, character, &mut [], explore, scratch)
+    }
+
+    /// [`Policy::act`] from the hidden state `hidden`, which a recurrent actor advances.
+    fn act_with_hidden(
+        &self,
+        agent: usize,
+        obs: &[f32],
         _character: &[f32],
+        hidden: &mut [f32],
         explore: Option<&mut dyn RngCore>,
         scratch: &mut Scratch,
     ) -> Action {
         let a = self.actor_of(agent);
-        scratch.input.clear();
-        a.input(obs, agent, &mut scratch.input);
-        let out = a
-            .actor
-            .forward(&scratch.input, 1, &mut scratch.cache)
-            .to_vec();
+        let out = a.outputs(agent, obs, hidden, scratch);
         let k = a.choose(&out, &[], explore, &mut scratch.output);
         a.to_action(&scratch.output, k)
     }
@@ -281,17 +333,25 @@ impl Policy for MappoPolicy {
         &self,
         agent: usize,
         obs: &[f32],
-        _character: &[f32],
+        character: &[f32],
         mask: &[bool],
         scratch: &mut Scratch,
     ) -> Action {
+        self.act_masked_with_hidden(agent, obs, character, mask, &mut [], scratch)
+    }
+
+    /// [`Policy::act_masked`] from the hidden state `hidden`, which a recurrent actor advances.
+    fn act_masked_with_hidden(
+        &self,
+        agent: usize,
+        obs: &[f32],
+        _character: &[f32],
+        mask: &[bool],
+        hidden: &mut [f32],
+        scratch: &mut Scratch,
+    ) -> Action {
         let a = self.actor_of(agent);
-        scratch.input.clear();
-        a.input(obs, agent, &mut scratch.input);
-        let out = a
-            .actor
-            .forward(&scratch.input, 1, &mut scratch.cache)
-            .to_vec();
+        let out = a.outputs(agent, obs, hidden, scratch);
         let k = a.choose(&out, mask, None, &mut scratch.output);
         a.to_action(&scratch.output, k)
     }

@@ -24,10 +24,23 @@
 //! `log_std`, `actor_grad_norm`, `critic_grad_norm`); `updates` is on the batch's last record.
 //! A non-finite loss, gradient norm or log-std stops training with an error naming the update.
 //!
+//! * **Recurrent variant** (`agent = "rnn"`, the MAPPO paper's rMAPPO): actor and critic are the
+//!   `hidden` fc layers, a GRU as wide as the last (recurrent N 1), then the output layer
+//!   ([`crate::rnn::RnnEncoder`]). Acting carries each agent's state (zero at its episode start).
+//!   An update cuts every agent trajectory into data chunks of `data_chunk_length` steps (10),
+//!   shuffles the chunks into minibatches and unrolls each chunk from the hidden states
+//!   *stored* at its start, backpropagating within the chunk only, as Yu et al.'s
+//!   `recurrent_generator`: the actor's states as the rollout produced them; the critic's from
+//!   one pass of the collecting critic over each trajectory, before the update (the rollout's
+//!   weights, so the states the rollout would have stored; Yu et al. store the critic's states
+//!   step by step as they act). The states are not recomputed between epochs. Yu et al.'s
+//!   LayerNorm after the GRU and on the input features is not applied (nor in the MLP variant).
+//!
 //! Defaults ([`MappoConfig`]) follow Yu et al.'s MPE configuration except `n_envs` (32 instead of
 //! 128 rollout threads: the 300k-frame bar of `../shared/BASELINES.md` then gets 375 updates of
 //! the policy rather than 94).
 
+mod chunks;
 mod config;
 mod dist;
 mod rollout;
@@ -51,8 +64,10 @@ use crate::learner::{
 };
 use crate::nn::{Activation, Mlp, MlpCache};
 use crate::policy::Policy;
+use crate::rnn::{AgentKind, EncoderAdam, RnnEncoder};
 use crate::runner::{run_episode, Characters, EpisodeOutcome};
 use crate::team::{ActionLayout, InputLayout, Teams};
+use chunks::recurrent_values;
 use update::{update_team, TeamOpt};
 
 /// One batch of episodes: each episode's outcome and every agent's trajectory.
@@ -116,12 +131,28 @@ impl Mappo {
             }
             let ts = crate::seed_for(seed, t);
             let obs_dim = a.observation.dim();
-            let mut sizes = vec![obs_dim + id_dim];
-            sizes.extend_from_slice(&config.hidden);
-            sizes.push(od);
-            let mut actor = Mlp::new(&sizes, Activation::Relu, Activation::Identity, ts ^ 0xAC7);
+            let recurrent = config.agent == AgentKind::Rnn;
+            // The recurrent variant: the `hidden` fc layers and a GRU as wide as the last, then
+            // the output layer alone (Yu et al.'s MLPBase -> RNNLayer -> ACTLayer / v_out).
+            let width = *config.hidden.last().expect("validated: non-empty");
+            let encoder = |input: usize, salt: u64| {
+                let mut sizes = vec![input];
+                sizes.extend_from_slice(&config.hidden);
+                RnnEncoder::new(&sizes, width, ts ^ salt ^ 0x5EED)
+            };
+            let net = |input: usize, out: usize, salt: u64| {
+                let mut sizes = vec![input];
+                if !recurrent {
+                    sizes.extend_from_slice(&config.hidden);
+                }
+                sizes.push(out);
+                Mlp::new(&sizes, Activation::Relu, Activation::Identity, ts ^ salt)
+            };
+            let head_in = |input: usize| if recurrent { width } else { input };
+            let actor_rnn = recurrent.then(|| encoder(obs_dim + id_dim, 0xAC7));
+            let mut actor = net(head_in(obs_dim + id_dim), od, 0xAC7);
             // Small initial outputs: near-uniform choices and means near the box centre.
-            let last = (sizes[sizes.len() - 2] + 1) * od;
+            let last = (actor.sizes[actor.sizes.len() - 2] + 1) * od;
             let np = actor.params.len();
             for p in &mut actor.params[np - last..] {
                 *p *= config.actor_out_gain;
@@ -131,27 +162,31 @@ impl Mappo {
             } else {
                 obs_dim
             } + id_dim;
-            let mut csizes = vec![critic_in];
-            csizes.extend_from_slice(&config.hidden);
-            csizes.push(1);
-            let critic = Mlp::new(&csizes, Activation::Relu, Activation::Identity, ts ^ 0xC217);
+            let critic_rnn = recurrent.then(|| encoder(critic_in, 0xC217));
+            let critic = net(head_in(critic_in), 1, 0xC217);
             let opt = |n: usize, lr: f32| {
                 let mut o = Adam::new(n, lr);
                 o.eps = config.adam_eps;
                 o
             };
+            let enc_opt = |e: &RnnEncoder, lr: f32| EncoderAdam::new(e, lr, config.adam_eps);
             teams.push(TeamOpt {
                 actor_opt: opt(actor.n_params(), config.actor_lr),
                 log_std_opt: opt(cd, config.actor_lr),
                 critic_opt: opt(critic.n_params(), config.critic_lr),
+                actor_rnn_opt: actor_rnn.as_ref().map(|e| enc_opt(e, config.actor_lr)),
+                critic_rnn_opt: critic_rnn.as_ref().map(|e| enc_opt(e, config.critic_lr)),
                 critic,
+                critic_rnn,
                 vnorm: ValueNorm::new(config.value_norm),
                 cache_a: MlpCache::default(),
                 cache_c: MlpCache::default(),
+                seq: Default::default(),
             });
             members.push(agents.clone());
             actors.push(PpoActor {
                 actor,
+                rnn: actor_rnn,
                 log_std: vec![config.log_std_init; cd],
                 input: InputLayout { obs_dim, id_dim },
                 action: ActionLayout {
@@ -206,12 +241,14 @@ impl Mappo {
     }
 
     /// Team `t`'s batch: inputs, draws and log-probabilities of every agent step, with values
-    /// at collection time, GAE advantages and value targets.
-    fn team_batch(&mut self, t: usize, rollouts: &Rollouts) -> TeamBatch {
+    /// at collection time, GAE advantages and value targets (and, for recurrent networks, the
+    /// data chunks with their stored states).
+    fn team_batch(&mut self, t: usize, rollouts: &Rollouts) -> Result<TeamBatch, LearnerError> {
         let team = &mut self.teams[t];
-        let cin = team.critic.input_dim();
+        let cin = team.critic_input_dim();
         let mut b = TeamBatch::default();
         let mut last_in = Vec::new();
+        let mut has_last = Vec::new();
         let mut spans = Vec::new();
         for (_, trajs) in rollouts {
             for &i in &self.members[t] {
@@ -219,7 +256,7 @@ impl Mappo {
                 if tr.is_empty() {
                     continue;
                 }
-                spans.push((b.n, tr.len(), tr.terminated, &tr.rewards));
+                spans.push((b.n, tr.len(), tr.terminated, &tr.rewards, &tr.h_in));
                 b.n += tr.len();
                 b.actor_in.extend_from_slice(&tr.actor_in);
                 b.critic_in.extend_from_slice(&tr.critic_in);
@@ -229,6 +266,7 @@ impl Mappo {
                 b.logp.extend_from_slice(&tr.logp);
                 // An episode cut by the runner's step cap without `done` has no last input:
                 // bootstrap from the value of its last observed input then (a truncation).
+                has_last.push(tr.last_critic_in.len() == cin);
                 if tr.last_critic_in.len() == cin {
                     last_in.extend_from_slice(&tr.last_critic_in);
                 } else {
@@ -237,18 +275,38 @@ impl Mappo {
             }
         }
         if b.n == 0 {
-            return b;
+            return Ok(b);
         }
-        b.v_old = team
-            .critic
-            .forward(&b.critic_in, b.n, &mut team.cache_c)
-            .to_vec();
-        let last_v = team
-            .critic
-            .forward(&last_in, spans.len(), &mut team.cache_c)
-            .to_vec();
+        let last_v = match &team.critic_rnn {
+            None => {
+                b.v_old = team
+                    .critic
+                    .forward(&b.critic_in, b.n, &mut team.cache_c)
+                    .to_vec();
+                team.critic
+                    .forward(&last_in, spans.len(), &mut team.cache_c)
+                    .to_vec()
+            }
+            Some(_) => {
+                let longest = spans.iter().map(|s| s.1).max().unwrap_or(0);
+                let chunk = self.config.data_chunk_length;
+                if chunk > longest {
+                    return Err(LearnerError::Config {
+                        algo: self.policy.algo.clone(),
+                        field: "data_chunk_length".into(),
+                        allowed: format!(
+                            "1..={longest} (the longest agent trajectory of this batch)"
+                        ),
+                        value: chunk.to_string(),
+                    });
+                }
+                let starts: Vec<(usize, usize, &[f32])> =
+                    spans.iter().map(|s| (s.0, s.1, &s.4[..])).collect();
+                recurrent_values(team, &mut b, &starts, (&last_in, &has_last), chunk)
+            }
+        };
         let (g, l) = (self.config.gamma, self.config.gae_lambda);
-        for (s, &(start, len, terminated, rewards)) in spans.iter().enumerate() {
+        for (s, &(start, len, terminated, rewards, _)) in spans.iter().enumerate() {
             let values: Vec<f32> = b.v_old[start..start + len]
                 .iter()
                 .map(|&v| team.vnorm.denormalise(v))
@@ -258,7 +316,7 @@ impl Mappo {
             b.adv.extend(adv);
             b.ret.extend(ret);
         }
-        b
+        Ok(b)
     }
 
     /// The PPO update of every team on one batch (advancing `updates`); returns the sums of the
@@ -266,11 +324,16 @@ impl Mappo {
     pub fn update(&mut self, rollouts: &Rollouts) -> Result<Stats, LearnerError> {
         let mut total = Stats::default();
         for t in 0..self.teams.len() {
-            let mut batch = self.team_batch(t, rollouts);
+            let mut batch = self.team_batch(t, rollouts)?;
             if batch.n == 0 {
                 continue;
             }
-            let split = self.config.split(&self.policy.algo, batch.n)?;
+            let split = if batch.chunks.is_empty() {
+                self.config.split(&self.policy.algo, batch.n)?
+            } else {
+                self.config
+                    .split_chunks(&self.policy.algo, batch.chunks.len())?
+            };
             let stats = update_team(
                 &mut self.teams[t],
                 &mut self.policy.teams[t],
@@ -376,7 +439,12 @@ impl Learner for Mappo {
     fn state_json(&self) -> Value {
         let critics: Vec<&Mlp> = self.teams.iter().map(|t| &t.critic).collect();
         let norms: Vec<&ValueNorm> = self.teams.iter().map(|t| &t.vnorm).collect();
-        serde_json::json!({ "critics": critics, "value_norm": norms })
+        let mut v = serde_json::json!({ "critics": critics, "value_norm": norms });
+        if self.teams.iter().any(|t| t.critic_rnn.is_some()) {
+            let rnns: Vec<_> = self.teams.iter().map(|t| &t.critic_rnn).collect();
+            v["critic_rnns"] = serde_json::json!(rnns);
+        }
+        v
     }
 
     fn counters(&self) -> Counters {
@@ -421,8 +489,12 @@ fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
         "MAPPO policy: ",
         "actor",
         "team",
-        |a| (&a.actor, a.input_dim(), a.out_dim()),
+        |a| (&a.actor, a.head_input_dim(), a.out_dim()),
         |t, a| {
+            if let Some(r) = &a.rnn {
+                r.validate(a.input_dim())
+                    .map_err(|e| LearnerError::Checkpoint(format!("actor of team {t}: {e}")))?;
+            }
             if a.log_std.len() != a.cont_dim() || a.log_std.iter().any(|v| !v.is_finite()) {
                 return Err(LearnerError::Checkpoint(format!(
                     "actor of team {t}: log_std needs {} finite values, found {:?}",

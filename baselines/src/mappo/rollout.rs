@@ -3,7 +3,9 @@
 //! [`Collector`] is the [`EpisodeAgent`] of one environment copy: it samples every active
 //! agent's action from its team's actor (respecting [`eftb_api::Env::action_mask`]) and keeps,
 //! per agent, the actor and critic inputs, the draw, its log-probability, the reward and how the
-//! agent's trajectory ended. [`gae`] computes generalised advantage estimates for one agent's
+//! agent's trajectory ended; a recurrent actor's hidden state is carried from step to step (zero
+//! at the episode's start) and stored as it entered each step (the MAPPO paper's stored states,
+//! from which an update's data chunks start). [`gae`] computes generalised advantage estimates for one agent's
 //! trajectory: a truncated one bootstraps from the value of its last observation, a terminated
 //! one does not.
 
@@ -12,6 +14,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::dist::{log_prob, MappoPolicy};
 use crate::nn::MlpCache;
+use crate::rnn::StepBuffers;
 use crate::runner::{EpisodeAgent, StepView, TransitionView};
 
 /// One agent's part of one episode.
@@ -35,6 +38,8 @@ pub struct AgentTraj {
     pub last_critic_in: Vec<f32>,
     /// Whether the task terminated the agent (no bootstrap).
     pub terminated: bool,
+    /// `T x H`: a recurrent actor's hidden state entering each step (empty for an MLP actor).
+    pub h_in: Vec<f32>,
 }
 
 impl AgentTraj {
@@ -65,6 +70,10 @@ pub struct Collector<'a> {
     u: Vec<f32>,
     mask: Vec<bool>,
     cache: MlpCache,
+    /// Each agent's hidden state (recurrent actors; empty until the agent first acts).
+    hidden: Vec<Vec<f32>>,
+    states: Vec<f32>,
+    step: StepBuffers,
 }
 
 impl<'a> Collector<'a> {
@@ -85,6 +94,9 @@ impl<'a> Collector<'a> {
             u: Vec::new(),
             mask: Vec::new(),
             cache: MlpCache::default(),
+            hidden: vec![Vec::new(); policy.teams.n_agents()],
+            states: Vec::new(),
+            step: StepBuffers::default(),
         }
     }
 
@@ -115,10 +127,33 @@ impl EpisodeAgent for Collector<'_> {
             for &i in &rows {
                 actor.input(&view.obs[i], i, &mut self.x);
             }
-            let out = actor
-                .actor
-                .forward(&self.x, rows.len(), &mut self.cache)
-                .to_vec();
+            let out = match &actor.rnn {
+                None => actor
+                    .actor
+                    .forward(&self.x, rows.len(), &mut self.cache)
+                    .to_vec(),
+                Some(rnn) => {
+                    // The members' states side by side, one GRU step for all, then back.
+                    let sd = rnn.gru.state_dim();
+                    self.states.clear();
+                    for &i in &rows {
+                        let h = &mut self.hidden[i];
+                        if h.is_empty() {
+                            h.resize(sd, 0.0);
+                        }
+                        self.traj[i].h_in.extend_from_slice(h);
+                        self.states.extend_from_slice(h);
+                    }
+                    rnn.step(&self.x, rows.len(), &mut self.states, &mut self.step);
+                    for (r, &i) in rows.iter().enumerate() {
+                        self.hidden[i].copy_from_slice(&self.states[r * sd..(r + 1) * sd]);
+                    }
+                    actor
+                        .actor
+                        .forward(&self.states, rows.len(), &mut self.cache)
+                        .to_vec()
+                }
+            };
             let (od, nc) = (actor.out_dim(), actor.n_choices());
             // Agents in team order (fixed), each drawing from the collector's own stream.
             for (r, &i) in rows.iter().enumerate() {

@@ -6,10 +6,12 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::chunks::lay_out_chunks;
 use super::config::MappoConfig;
 use super::dist::{backprop, log_prob, PpoActor};
 use crate::adam::Adam;
 use crate::nn::{clip_grad_norm, Mlp, MlpCache};
+use crate::rnn::{BackBuffers, EncoderAdam, RnnEncoder, SeqPass, SeqShape, StepBuffers};
 
 /// Running mean and variance of the value targets (Yu et al.'s `ValueNorm`: exponential moving
 /// averages with `beta = 0.99999` and a debiasing term); the critic predicts normalised values.
@@ -96,13 +98,29 @@ pub struct TeamBatch {
     pub adv: Vec<f32>,
     /// Value targets (not normalised).
     pub ret: Vec<f32>,
+    /// `agent = "rnn"`: the data chunks, `(first row, steps)`, each within one agent trajectory
+    /// (empty for MLP networks).
+    pub chunks: Vec<(usize, usize)>,
+    /// `agent = "rnn"`: the actor's hidden state entering each chunk (`chunks x H`), as the
+    /// rollout stored it.
+    pub actor_h0: Vec<f32>,
+    /// `agent = "rnn"`: the critic's hidden state entering each chunk (`chunks x H`), from the
+    /// pass that gave [`TeamBatch::v_old`].
+    pub critic_h0: Vec<f32>,
 }
 
 /// The optimisation state of one team besides its actor.
 #[derive(Clone, Debug)]
 pub struct TeamOpt {
-    /// The team's value network (outputs in [`ValueNorm`]'s normalised space).
+    /// The team's value network (outputs in [`ValueNorm`]'s normalised space); with
+    /// [`TeamOpt::critic_rnn`], its output layer.
     pub critic: Mlp,
+    /// The recurrent critic's fc layers and GRU (`agent = "rnn"`).
+    pub critic_rnn: Option<RnnEncoder>,
+    /// Adam over the recurrent actor's encoder (`agent = "rnn"`).
+    pub actor_rnn_opt: Option<EncoderAdam>,
+    /// Adam over the recurrent critic's encoder (`agent = "rnn"`).
+    pub critic_rnn_opt: Option<EncoderAdam>,
     /// Adam over the actor's network parameters.
     pub actor_opt: Adam,
     /// Adam over the Gaussian's state-independent log-std (one per continuous dimension).
@@ -115,6 +133,43 @@ pub struct TeamOpt {
     pub cache_a: MlpCache,
     /// The critic's activations of the current minibatch (and of batch building).
     pub cache_c: MlpCache,
+    /// The recurrent networks' passes (`agent = "rnn"`).
+    pub seq: SeqBuffers,
+}
+
+impl TeamOpt {
+    /// Width of the critic's input (`[s, id]` or `[o, id]`), MLP or recurrent.
+    pub fn critic_input_dim(&self) -> usize {
+        self.critic_rnn
+            .as_ref()
+            .map_or(self.critic.input_dim(), |e| e.fc.input_dim())
+    }
+}
+
+/// The recurrent actor's and critic's sequence passes of the current minibatch, and the
+/// buffers of their backward passes and of single steps.
+#[derive(Clone, Debug, Default)]
+pub struct SeqBuffers {
+    /// The actor's pass.
+    pub actor: SeqPass,
+    /// The critic's pass.
+    pub critic: SeqPass,
+    /// Backward buffers, shared by both.
+    pub back: BackBuffers,
+    /// One-step buffers (a bootstrap value).
+    pub step: StepBuffers,
+}
+
+/// One minibatch laid out for the networks: `rows[b]` is the batch row of network row `b`
+/// (`None`: padding of a chunk shorter than the longest, with no loss); for recurrent networks
+/// the rows are time-major sequences (`shape`) entering from the stored states `h0_actor` and
+/// `h0_critic` (`B x H` each).
+struct Minibatch<'a> {
+    rows: &'a [Option<usize>],
+    valid: usize,
+    shape: Option<SeqShape>,
+    h0_actor: &'a [f32],
+    h0_critic: &'a [f32],
 }
 
 /// Means over one team's minibatch updates.
@@ -182,31 +237,43 @@ struct ActorStep {
     grad_norm: f32,
 }
 
-/// One minibatch's actor step: the clipped surrogate minus the entropy bonus over `rows`
-/// (inputs `xa`), backward, norm clip and Adam on the network and the log-std (`grad_a` holds
-/// both: network first). `fault` makes the loss NaN; `name` says where a fault happened.
+/// One minibatch's actor step: the clipped surrogate minus the entropy bonus over the rows of
+/// `mini` (inputs `xa`), backward, norm clip and Adam on the network, the log-std and a recurrent
+/// encoder (`grad_a` holds all three: network, log-std, encoder). `fault` makes the loss NaN;
+/// `name` says where a fault happened.
 #[allow(clippy::too_many_arguments)]
 fn actor_step(
     team: &mut TeamOpt,
     actor: &mut PpoActor,
     batch: &TeamBatch,
     cfg: &MappoConfig,
-    rows: &[usize],
+    mini: &Minibatch,
     xa: &[f32],
     grad_a: &mut [f32],
     probs: &mut Vec<f32>,
     fault: bool,
     name: &dyn Fn(&str) -> String,
 ) -> Result<ActorStep, Fault> {
-    let mb = rows.len();
+    let mb = mini.valid;
     let bf = mb as f32;
     let (cd, nc, od) = (actor.cont_dim(), actor.n_choices(), actor.out_dim());
     let na = actor.actor.n_params();
-    let out = actor.actor.forward(xa, mb, &mut team.cache_a).to_vec();
-    let mut d_out = vec![0.0f32; mb * od];
+    let out = match (&actor.rnn, mini.shape) {
+        (Some(enc), Some(shape)) => team
+            .seq
+            .actor
+            .forward(enc, &actor.actor, xa, shape, Some(mini.h0_actor))
+            .to_vec(),
+        _ => actor
+            .actor
+            .forward(xa, mini.rows.len(), &mut team.cache_a)
+            .to_vec(),
+    };
+    let mut d_out = vec![0.0f32; mini.rows.len() * od];
     grad_a.fill(0.0);
     let (mut surr, mut ent, mut kl, mut clipped) = (0.0f64, 0.0f64, 0.0f64, 0usize);
-    for (b, &r) in rows.iter().enumerate() {
+    for (b, r) in mini.rows.iter().enumerate() {
+        let Some(r) = *r else { continue };
         let row = &out[b * od..(b + 1) * od];
         let mask = &batch.mask[r * nc..(r + 1) * nc];
         let u = &batch.u[r * cd..(r + 1) * cd];
@@ -219,7 +286,7 @@ fn actor_step(
         surr -= s1.min(s2) as f64;
         // d(-min(s1, s2))/d logp: -ratio A on the unclipped branch, 0 on the clipped one.
         let dlp = if s1 <= s2 { -s1 } else { 0.0 };
-        let dls = &mut grad_a[na..];
+        let dls = &mut grad_a[na..na + cd];
         let (_, h) = backprop(
             row,
             &actor.log_std,
@@ -246,9 +313,18 @@ fn actor_step(
             value: surr,
         });
     }
-    actor
-        .actor
-        .backward(&mut team.cache_a, &d_out, Some(&mut grad_a[..na]), None);
+    let (g_net, g_rest) = grad_a.split_at_mut(na);
+    match (&actor.rnn, mini.shape) {
+        (Some(enc), Some(_)) => {
+            let g_enc = &mut g_rest[cd..];
+            let seq = &mut team.seq;
+            seq.actor
+                .backward(enc, &actor.actor, &d_out, g_net, g_enc, &mut seq.back);
+        }
+        _ => actor
+            .actor
+            .backward(&mut team.cache_a, &d_out, Some(g_net), None),
+    }
     let gn_a = clip_grad_norm(grad_a, cfg.max_grad_norm);
     if !gn_a.is_finite() {
         return Err(Fault {
@@ -257,17 +333,21 @@ fn actor_step(
         });
     }
     team.actor_opt.step(&mut actor.actor.params, &grad_a[..na]);
-    team.log_std_opt.step(&mut actor.log_std, &grad_a[na..]);
+    team.log_std_opt
+        .step(&mut actor.log_std, &grad_a[na..na + cd]);
+    if let (Some(enc), Some(opt)) = (&mut actor.rnn, &mut team.actor_rnn_opt) {
+        opt.step(enc, &grad_a[na + cd..]);
+    }
     if let Some(v) = actor.log_std.iter().find(|v| !v.is_finite()) {
         return Err(Fault {
             what: name("log_std"),
             value: *v,
         });
     }
-    if let Some(v) = actor.actor.params.iter().find(|v| !v.is_finite()) {
+    if let Some(value) = non_finite(&actor.actor, actor.rnn.as_ref()) {
         return Err(Fault {
             what: name("actor parameters"),
-            value: *v,
+            value,
         });
     }
     Ok(ActorStep {
@@ -279,27 +359,38 @@ fn actor_step(
     })
 }
 
-/// One minibatch's critic step: the (clipped) Huber loss of the values of `rows` (inputs `xc`)
-/// toward the normalised `targets`, backward, norm clip and Adam. Returns the loss
-/// (`value_coef` included) and the gradient norm before clipping; `name` says where a fault
-/// happened.
+/// One minibatch's critic step: the (clipped) Huber loss of the values of the rows of `mini`
+/// (inputs `xc`) toward the normalised `targets`, backward, norm clip and Adam (`grad_c`: the
+/// network, then a recurrent encoder). Returns the loss (`value_coef` included) and the gradient
+/// norm before clipping; `name` says where a fault happened.
 #[allow(clippy::too_many_arguments)]
 fn critic_step(
     team: &mut TeamOpt,
     batch: &TeamBatch,
     cfg: &MappoConfig,
     targets: &[f32],
-    rows: &[usize],
+    mini: &Minibatch,
     xc: &[f32],
     grad_c: &mut [f32],
     name: &dyn Fn(&str) -> String,
 ) -> Result<(f32, f32), Fault> {
-    let mb = rows.len();
+    let mb = mini.valid;
     let bf = mb as f32;
-    let v = team.critic.forward(xc, mb, &mut team.cache_c).to_vec();
-    let mut dv = vec![0.0f32; mb];
+    let v = match (&team.critic_rnn, mini.shape) {
+        (Some(enc), Some(shape)) => team
+            .seq
+            .critic
+            .forward(enc, &team.critic, xc, shape, Some(mini.h0_critic))
+            .to_vec(),
+        _ => team
+            .critic
+            .forward(xc, mini.rows.len(), &mut team.cache_c)
+            .to_vec(),
+    };
+    let mut dv = vec![0.0f32; mini.rows.len()];
     let mut vloss = 0.0f64;
-    for (b, &r) in rows.iter().enumerate() {
+    for (b, r) in mini.rows.iter().enumerate() {
+        let Some(r) = *r else { continue };
         let (l, g) = huber(targets[r] - v[b], cfg.huber_delta);
         let (l, g) = match cfg.value_clip {
             Some(c) => {
@@ -326,8 +417,18 @@ fn critic_step(
         });
     }
     grad_c.fill(0.0);
-    team.critic
-        .backward(&mut team.cache_c, &dv, Some(grad_c), None);
+    let nc = team.critic.n_params();
+    let (g_net, g_enc) = grad_c.split_at_mut(nc);
+    match (&team.critic_rnn, mini.shape) {
+        (Some(enc), Some(_)) => {
+            let seq = &mut team.seq;
+            seq.critic
+                .backward(enc, &team.critic, &dv, g_net, g_enc, &mut seq.back);
+        }
+        _ => team
+            .critic
+            .backward(&mut team.cache_c, &dv, Some(g_net), None),
+    }
     let gn_c = clip_grad_norm(grad_c, cfg.max_grad_norm);
     if !gn_c.is_finite() {
         return Err(Fault {
@@ -335,19 +436,35 @@ fn critic_step(
             value: gn_c,
         });
     }
-    team.critic_opt.step(&mut team.critic.params, grad_c);
-    if let Some(v) = team.critic.params.iter().find(|v| !v.is_finite()) {
+    team.critic_opt.step(&mut team.critic.params, &grad_c[..nc]);
+    if let (Some(enc), Some(opt)) = (&mut team.critic_rnn, &mut team.critic_rnn_opt) {
+        opt.step(enc, &grad_c[nc..]);
+    }
+    if let Some(value) = non_finite(&team.critic, team.critic_rnn.as_ref()) {
         return Err(Fault {
             what: name("critic parameters"),
-            value: *v,
+            value,
         });
     }
     Ok((vloss, gn_c))
 }
 
-/// All minibatch updates of one team on `batch`, `count` minibatches of `mb` rows per epoch
-/// ([`MappoConfig::split`]). `first_update` numbers the updates (for error
-/// messages); `fault_at` makes that update's actor loss NaN (the tests' fault injection).
+/// The first non-finite parameter of a network and its recurrent encoder, if any.
+fn non_finite(net: &Mlp, enc: Option<&RnnEncoder>) -> Option<f32> {
+    let enc = enc
+        .into_iter()
+        .flat_map(|e| e.fc.params.iter().chain(&e.gru.params));
+    net.params
+        .iter()
+        .chain(enc)
+        .find(|v| !v.is_finite())
+        .copied()
+}
+
+/// All minibatch updates of one team on `batch`, `count` minibatches of `mb` samples per epoch
+/// ([`MappoConfig::split`]: agent steps; [`MappoConfig::split_chunks`] for a recurrent actor:
+/// data chunks). `first_update` numbers the updates (for error messages); `fault_at` makes that
+/// update's actor loss NaN (the tests' fault injection).
 #[allow(clippy::too_many_arguments)]
 pub fn update_team(
     team: &mut TeamOpt,
@@ -359,30 +476,60 @@ pub fn update_team(
     first_update: usize,
     fault_at: Option<usize>,
 ) -> Result<Stats, Fault> {
-    let n = batch.n;
+    let recurrent = actor.rnn.is_some();
     // Targets in the critic's normalised space; advantages normalised over the batch.
     let targets = prepare(team, batch, cfg);
     let batch = &*batch;
-    let (ain, cin, cd) = (actor.input_dim(), team.critic.input_dim(), actor.cont_dim());
-    let na = actor.actor.n_params();
-    let mut order: Vec<usize> = (0..n).collect();
+    let (ain, cin, cd) = (actor.input_dim(), team.critic_input_dim(), actor.cont_dim());
+    let na = actor.actor.n_params() + actor.rnn.as_ref().map_or(0, RnnEncoder::n_params);
+    let nc = team.critic.n_params() + team.critic_rnn.as_ref().map_or(0, RnnEncoder::n_params);
+    // Shuffled units: agent steps, or a recurrent actor's data chunks.
+    let units = if recurrent {
+        batch.chunks.len()
+    } else {
+        batch.n
+    };
+    let mut order: Vec<usize> = (0..units).collect();
     let mut stats = Stats::default();
     let (mut xa, mut xc) = (Vec::new(), Vec::new());
+    let (mut rows, mut h0a, mut h0c) = (Vec::new(), Vec::new(), Vec::new());
     let mut grad_a = vec![0.0f32; na + cd];
-    let mut grad_c = vec![0.0f32; team.critic.n_params()];
+    let mut grad_c = vec![0.0f32; nc];
     let mut probs = Vec::new();
     let mut update = first_update;
     for epoch in 0..cfg.epochs {
         order.shuffle(rng);
         for m in 0..count {
             update += 1;
-            let rows = &order[m * mb..(m + 1) * mb];
+            let picked = &order[m * mb..(m + 1) * mb];
+            let shape = if recurrent {
+                Some(lay_out_chunks(batch, picked, &mut rows, &mut h0a, &mut h0c))
+            } else {
+                rows.clear();
+                rows.extend(picked.iter().map(|&r| Some(r)));
+                None
+            };
             xa.clear();
             xc.clear();
-            for &r in rows {
-                xa.extend_from_slice(&batch.actor_in[r * ain..(r + 1) * ain]);
-                xc.extend_from_slice(&batch.critic_in[r * cin..(r + 1) * cin]);
+            for r in &rows {
+                match *r {
+                    Some(r) => {
+                        xa.extend_from_slice(&batch.actor_in[r * ain..(r + 1) * ain]);
+                        xc.extend_from_slice(&batch.critic_in[r * cin..(r + 1) * cin]);
+                    }
+                    None => {
+                        xa.resize(xa.len() + ain, 0.0);
+                        xc.resize(xc.len() + cin, 0.0);
+                    }
+                }
             }
+            let mini = Minibatch {
+                rows: &rows,
+                valid: rows.iter().flatten().count(),
+                shape,
+                h0_actor: &h0a,
+                h0_critic: &h0c,
+            };
             let name =
                 |what: &str| format!("{what} in update {update} (epoch {epoch}, minibatch {m})");
 
@@ -393,7 +540,7 @@ pub fn update_team(
                 actor,
                 batch,
                 cfg,
-                rows,
+                &mini,
                 &xa,
                 &mut grad_a,
                 &mut probs,
@@ -403,13 +550,14 @@ pub fn update_team(
 
             // ---- critic: (clipped) Huber loss toward the normalised targets ----
             let (vloss, gn_c) =
-                critic_step(team, batch, cfg, &targets, rows, &xc, &mut grad_c, &name)?;
+                critic_step(team, batch, cfg, &targets, &mini, &xc, &mut grad_c, &name)?;
 
+            let mbf = mini.valid as f64;
             stats.actor_loss += a.surr as f64;
             stats.critic_loss += vloss as f64;
-            stats.entropy += a.ent / mb as f64;
-            stats.approx_kl += a.kl / mb as f64;
-            stats.clip_fraction += a.clipped as f64 / mb as f64;
+            stats.entropy += a.ent / mbf;
+            stats.approx_kl += a.kl / mbf;
+            stats.clip_fraction += a.clipped as f64 / mbf;
             stats.actor_grad_norm += a.grad_norm as f64;
             stats.critic_grad_norm += gn_c as f64;
             stats.n += 1;

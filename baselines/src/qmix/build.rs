@@ -4,13 +4,14 @@
 use eftb_api::{AgentSpec, EnvSpec};
 
 use super::{
-    ActionGrid, Episode, EpisodeBuffer, Mixer, QmixConfig, RnnQ, RunningMeanStd, Team,
-    UpdateScratch, DEFAULT_LEVELS,
+    ActionGrid, Episode, EpisodeBuffer, Mixer, QmixConfig, RunningMeanStd, Team, UpdateScratch,
+    DEFAULT_LEVELS,
 };
 use crate::adam::Adam;
 use crate::learner::LearnerError;
 use crate::nn::{Mlp, MlpCache};
 use crate::per::ReplayKind;
+use crate::rnn::RnnEncoder;
 use crate::team::ActionLayout;
 
 /// Refuse `levels` where no agent has a continuous action part to quantise.
@@ -98,7 +99,7 @@ pub(super) fn team_grid(
 pub(super) fn new_team(
     members: &[usize],
     net: &Mlp,
-    rnn: Option<&RnnQ>,
+    rnn: Option<&RnnEncoder>,
     mixer: Mixer,
     config: &QmixConfig,
 ) -> Team {

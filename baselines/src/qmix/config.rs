@@ -39,16 +39,9 @@ pub enum BatchUnit {
     Transitions,
 }
 
-/// The agent network (EPyMARL's `agent`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum AgentKind {
-    /// A feed-forward MLP over `[o, id]` (`hidden` layers): memoryless.
-    Mlp,
-    /// EPyMARL's `rnn` agent: fc (`rnn_hidden_dim`, ReLU) -> GRU cell -> fc, unrolled over
-    /// whole sampled episodes in updates and carried step to step when acting.
-    Rnn,
-}
+/// The agent network (EPyMARL's `agent`): `mlp` or `rnn` (fc `rnn_hidden_dim`, ReLU -> GRU ->
+/// fc, over whole sampled episodes).
+pub use crate::rnn::AgentKind;
 
 /// Hyperparameters (defaults: EPyMARL's QMIX; `iql` changes lr, hidden and the epsilon schedule
 /// to EPyMARL's IQL, see [`QmixConfig::for_mixer`]).

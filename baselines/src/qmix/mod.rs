@@ -31,14 +31,12 @@ mod config;
 mod mixer;
 mod policy;
 mod replay;
-mod rnn;
 mod update;
 
 pub use config::{AgentKind, BatchUnit, MixerKind, QmixConfig, DEFAULT_LEVELS};
 pub use mixer::{HyperNets, Mixer, MixerCache};
 pub use policy::{greedy, random_action, ActionGrid, QmixPolicy, TeamQ};
 pub use replay::{Episode, EpisodeBuffer, RunningMeanStd};
-pub use rnn::RnnQ;
 pub use update::UpdateStats;
 
 use build::{check_levels, new_team, team_grid};
@@ -54,6 +52,7 @@ use crate::learner::{
 };
 use crate::nn::{Activation, Mlp, MlpCache};
 use crate::policy::Policy;
+use crate::rnn::{BackBuffers, RnnEncoder, SeqPass, StepBuffers};
 use crate::runner::{run_episode, Characters, EpisodeAgent, StepView, TransitionView};
 use crate::team::{InputLayout, Teams};
 
@@ -95,9 +94,9 @@ struct UpdateScratch {
     seq_row: Vec<usize>,
     seq_rows: usize,
     row: Vec<f32>,
-    seq_on: rnn::SeqPass,
-    seq_tg: rnn::SeqPass,
-    seq_back: rnn::BackBuffers,
+    seq_on: SeqPass,
+    seq_tg: SeqPass,
+    seq_back: BackBuffers,
 }
 
 /// One team's target network, mixers, optimisers, replay and the episode being collected.
@@ -115,10 +114,10 @@ struct Team {
     act_cache: MlpCache,
     /// The recurrent agent (`agent = "rnn"`): its target copy, optimisers (fc, GRU), the
     /// members' hidden states in the episode being collected and the acting buffers.
-    target_rnn: Option<RnnQ>,
+    target_rnn: Option<RnnEncoder>,
     opt_rnn: Vec<Adam>,
     hidden: Vec<f32>,
-    act_rnn: rnn::StepBuffers,
+    act_rnn: StepBuffers,
 }
 
 #[derive(Default)]
@@ -181,8 +180,13 @@ impl Qmix {
                 crate::seed_for(seed, t)
             };
             let obs_dim = a.observation.dim();
-            let rnn = (config.agent == AgentKind::Rnn)
-                .then(|| RnnQ::new(obs_dim + id_dim, config.rnn_hidden_dim, ts ^ 0x0A6E));
+            let rnn = (config.agent == AgentKind::Rnn).then(|| {
+                RnnEncoder::new(
+                    &[obs_dim + id_dim, config.rnn_hidden_dim],
+                    config.rnn_hidden_dim,
+                    ts ^ 0x0A6E,
+                )
+            });
             let mut sizes = match &rnn {
                 Some(r) => vec![r.hidden()],
                 None => {

@@ -11,7 +11,7 @@ use crate::nn::Mlp;
 use crate::policy::{Policy, Scratch};
 use crate::team::{ActionLayout, InputLayout, Teams};
 
-use super::rnn::RnnQ;
+use crate::rnn::RnnEncoder;
 
 /// The finite action set of one agent: `levels` evenly spaced values per continuous dimension
 /// (both bounds included; one level is the box's centre) times the discrete choices. Action
@@ -114,7 +114,7 @@ pub struct TeamQ {
     pub net: Mlp,
     /// The recurrent agent's fc and GRU (`agent = "rnn"`); absent for an MLP agent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rnn: Option<RnnQ>,
+    pub rnn: Option<RnnEncoder>,
     /// The `[o, id]` input.
     #[serde(flatten)]
     pub input: InputLayout,
@@ -135,7 +135,9 @@ impl TeamQ {
 
     /// Width of [`TeamQ::net`]'s input: `[o, id]`, or the GRU's output.
     pub fn net_input_dim(&self) -> usize {
-        self.rnn.as_ref().map_or(self.input_dim(), RnnQ::hidden)
+        self.rnn
+            .as_ref()
+            .map_or(self.input_dim(), RnnEncoder::hidden)
     }
 
     /// Length of an agent's hidden state (0 for an MLP agent).
@@ -157,19 +159,7 @@ impl TeamQ {
         let Some(rnn) = &self.rnn else {
             return self.net.forward(&scratch.input, 1, &mut scratch.cache);
         };
-        let z = rnn.fc.forward(&scratch.input, 1, &mut scratch.cache);
-        scratch.output.clear();
-        scratch.output.extend_from_slice(z);
-        let h: &mut [f32] = if hidden.is_empty() {
-            scratch.hidden.clear();
-            scratch.hidden.resize(rnn.gru.state_dim(), 0.0);
-            &mut scratch.hidden
-        } else {
-            hidden
-        };
-        rnn.gru.step(&scratch.output, 1, h, &mut scratch.step);
-        scratch.output.clear();
-        scratch.output.extend_from_slice(&h[..rnn.hidden()]);
+        rnn.act_step(hidden, scratch);
         self.net.forward(&scratch.output, 1, &mut scratch.cache)
     }
 }

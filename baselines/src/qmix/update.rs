@@ -9,9 +9,9 @@ use rand_chacha::ChaCha8Rng;
 use super::config::{MixerKind, QmixConfig};
 use super::policy::{greedy, TeamQ};
 use super::replay::{EpisodeBuffer, RunningMeanStd};
-use super::rnn::RnnQ;
 use super::{Team, UpdateScratch};
 use crate::nn::{clip_grad_norm, Mlp};
+use crate::rnn::RnnEncoder;
 use crate::rnn::SeqShape;
 
 /// What one update measured.
@@ -93,8 +93,10 @@ pub(super) fn update(
     let nq = qnet.net.n_params();
     let rnn_at = nq + team.mixer.n_params();
     s.grad.clear();
-    s.grad
-        .resize(rnn_at + qnet.rnn.as_ref().map_or(0, RnnQ::n_params), 0.0);
+    s.grad.resize(
+        rnn_at + qnet.rnn.as_ref().map_or(0, RnnEncoder::n_params),
+        0.0,
+    );
     let (loss, q_taken) = if config.mixer == MixerKind::None {
         independent_td(s, &mut team.rms, config, gamma, prioritized, m)
     } else {
@@ -344,7 +346,7 @@ fn rnn_utilities(
     buffer: &EpisodeBuffer,
     agents: &[usize],
     qnet: &TeamQ,
-    target: (&RnnQ, &Mlp),
+    target: (&RnnEncoder, &Mlp),
     double_q: bool,
 ) {
     let rnn = qnet.rnn.as_ref().expect("a recurrent agent");
@@ -372,8 +374,8 @@ fn rnn_utilities(
             }
         }
     }
-    let q_on = s.seq_on.forward(rnn, &qnet.net, &s.x, shape);
-    let q_tg = s.seq_tg.forward(target.0, target.1, &s.x, shape);
+    let q_on = s.seq_on.forward(rnn, &qnet.net, &s.x, shape, None);
+    let q_tg = s.seq_tg.forward(target.0, target.1, &s.x, shape, None);
     s.chosen.clear();
     s.next_u.clear();
     s.seq_row.clear();

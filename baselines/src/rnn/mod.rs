@@ -52,6 +52,7 @@
 
 mod act;
 mod cells;
+mod encoder;
 mod seq;
 
 use std::marker::PhantomData;
@@ -62,6 +63,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 pub use cells::{GruCell, LstmCell};
+pub use encoder::{AgentKind, BackBuffers, EncoderAdam, RnnEncoder, SeqPass, StepBuffers};
 pub use seq::{SeqCache, SeqGrads, SeqShape, StepScratch};
 
 /// A GRU layer (`torch.nn.GRU`, one layer).
