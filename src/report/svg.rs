@@ -10,11 +10,35 @@ const MR: f64 = 150.0;
 const MT: f64 = 30.0;
 const MB: f64 = 44.0;
 
-/// Series colours (matplotlib's tab10, reordered): series i takes entry `i % len`.
+/// Series colours, colour-blind safe: Okabe & Ito's eight (black last), then Tableau 10's
+/// others. A series' colour follows its name ([`colour`]), so a method or learner has the same
+/// colour in every plot of a report, whichever others a plot shows.
 pub const PALETTE: &[&str] = &[
-    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
-    "#bcbd22", "#17becf",
+    "#0072B2", "#D55E00", "#009E73", "#E69F00", "#CC79A7", "#56B4E9", "#F0E442", "#000000",
+    "#9467BD", "#8C564B", "#7F7F7F", "#BCBD22", "#17BECF", "#E377C2",
 ];
+
+/// The names with a fixed colour: the EFT methods, then the learners of `eftb algos` (the
+/// tables' order); entry `i` takes `PALETTE[i]`.
+const NAMED: &[&str] = &[
+    "proposed", "without", "fce", "oracle", "eft", "td3", "mappo", "qmix", "maddpg", "ippo", "iql",
+    "vdn", "iddpg", "policy",
+];
+
+/// The colour of the series called `name`: its fixed entry for a method or learner of
+/// [`NAMED`] (also as the first word of a longer label, e.g. `proposed n=3`), else one picked
+/// from the palette by a hash of the name (FNV-1a), the same in every plot and every report.
+pub fn colour(name: &str) -> &'static str {
+    let key = name.split([' ', '(', '/']).next().unwrap_or(name);
+    if let Some(i) = NAMED.iter().position(|&n| n == key) {
+        return PALETTE[i % PALETTE.len()];
+    }
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in name.bytes() {
+        h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    PALETTE[(h % PALETTE.len() as u64) as usize]
+}
 
 /// Escape text for SVG/HTML.
 pub fn esc(s: &str) -> String {
@@ -37,7 +61,7 @@ pub struct Pt {
     pub hi: f64,
 }
 
-/// One named line of a chart, its colour from [`PALETTE`] by position.
+/// One named line of a chart, its colour from its name ([`colour`]).
 pub struct Series {
     /// Legend label.
     pub name: String,
@@ -180,7 +204,7 @@ fn frame(
 fn legend(s: &mut String, names: &[String]) {
     for (i, n) in names.iter().enumerate() {
         let y = MT + 8.0 + i as f64 * 16.0;
-        let c = PALETTE[i % PALETTE.len()];
+        let c = colour(n);
         let _ = write!(
             s,
             r#"<rect x="{}" y="{}" width="12" height="10" fill="{c}"/><text x="{}" y="{}">{}</text>"#,
@@ -200,8 +224,8 @@ pub fn line_chart(title: &str, xlabel: &str, ylabel: &str, series: &[Series]) ->
     let ys = Scale::new(pts().flat_map(|p| [p.y, p.lo, p.hi]), H - MB, MT, false);
     let mut s = String::new();
     frame(&mut s, title, xlabel, ylabel, &xs, &ys, true);
-    for (i, se) in series.iter().enumerate() {
-        let c = PALETTE[i % PALETTE.len()];
+    for se in series {
+        let c = colour(&se.name);
         let band: Vec<&Pt> = se
             .points
             .iter()
@@ -286,11 +310,11 @@ pub fn bar_chart(
             H - MB + 14.0,
             esc(cat)
         );
-        for (k, (_, v)) in series.iter().enumerate() {
+        for (k, (name, v)) in series.iter().enumerate() {
             let Some(p) = v.get(g).copied().flatten() else {
                 continue;
             };
-            let c = PALETTE[k % PALETTE.len()];
+            let c = colour(name);
             let x = gx + gw * 0.1 + k as f64 * bw;
             let y = ys.map(p.y);
             let _ = write!(
@@ -347,7 +371,7 @@ pub fn interval_chart(title: &str, xlabel: &str, rows: &[(String, Pt)]) -> Strin
     }
     for (i, (name, p)) in rows.iter().enumerate() {
         let y = MT + 13.0 + i as f64 * 26.0;
-        let c = PALETTE[i % PALETTE.len()];
+        let c = colour(name);
         let _ = write!(
             s,
             r#"<text x="{}" y="{:.1}" text-anchor="end">{}</text>"#,
@@ -381,4 +405,79 @@ pub fn interval_chart(title: &str, xlabel: &str, rows: &[(String, Pt)]) -> Strin
         esc(xlabel)
     );
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The legend's `(name, colour)` pairs of one chart.
+    fn legend_colours(svg: &str) -> Vec<(String, String)> {
+        svg.split(r#"height="10" fill=""#)
+            .skip(1)
+            .map(|part| {
+                let colour = part[..7].to_string();
+                let name = part.split('>').nth(2).unwrap().split('<').next().unwrap();
+                (name.to_string(), colour)
+            })
+            .collect()
+    }
+
+    fn series(names: &[&str]) -> Vec<Series> {
+        names
+            .iter()
+            .map(|n| Series {
+                name: n.to_string(),
+                points: vec![Pt {
+                    x: 0.0,
+                    y: 1.0,
+                    lo: f64::NAN,
+                    hi: f64::NAN,
+                }],
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_method_keeps_its_colour_whichever_others_a_plot_shows() {
+        let all = line_chart(
+            "t",
+            "x",
+            "y",
+            &series(&["proposed", "fce", "without", "oracle"]),
+        );
+        let some = line_chart("t", "x", "y", &series(&["oracle", "without"]));
+        let a = legend_colours(&all);
+        let b = legend_colours(&some);
+        assert_eq!(a.len(), 4);
+        for (name, c) in &b {
+            let (_, ca) = a.iter().find(|(n, _)| n == name).unwrap();
+            assert_eq!(c, ca, "{name}");
+        }
+        // Every named method and learner has its own colour; a longer label keeps the first
+        // word's; an unknown name gets the same colour every time.
+        let mut cs: Vec<&str> = NAMED.iter().map(|n| colour(n)).collect();
+        cs.sort();
+        cs.dedup();
+        assert_eq!(cs.len(), NAMED.len());
+        assert_eq!(colour("proposed n=3"), colour("proposed"));
+        assert_eq!(colour("mappo (rnn)"), colour("mappo"));
+        assert_eq!(colour("my_learner"), colour("my_learner"));
+        assert!(PALETTE.contains(&colour("my_learner")));
+        // The bars and the interval rows use the same colours.
+        let bars = bar_chart(
+            "t",
+            "x",
+            "y",
+            &["n = 1".into()],
+            &[("td3".into(), vec![None]), ("qmix".into(), vec![None])],
+        );
+        assert_eq!(
+            legend_colours(&bars),
+            vec![
+                ("td3".to_string(), colour("td3").to_string()),
+                ("qmix".to_string(), colour("qmix").to_string())
+            ]
+        );
+    }
 }
