@@ -131,6 +131,16 @@ impl Scale {
     }
 }
 
+/// Tick labels: integers when every tick is a whole number below 1e5 (`20`, not `20.0`, on an
+/// axis that counts), else [`fmt_num`]'s.
+fn tick_labels(ticks: &[f64]) -> Vec<String> {
+    let whole = ticks.iter().all(|t| t.fract() == 0.0 && t.abs() < 1e5);
+    ticks
+        .iter()
+        .map(|&t| if whole { format!("{t:.0}") } else { fmt_num(t) })
+        .collect()
+}
+
 /// A tick or cell label with about 3 significant digits: `–` for NaN, `∞`, `12k` from 1e5 up.
 pub fn fmt_num(v: f64) -> String {
     let a = v.abs();
@@ -166,25 +176,27 @@ fn frame(
         (ML + W - MR) / 2.0,
         esc(title)
     );
-    for t in ys.ticks() {
-        let y = ys.map(t);
+    let yt = ys.ticks();
+    for (t, label) in yt.iter().zip(tick_labels(&yt)) {
+        let y = ys.map(*t);
         let _ = write!(
             s,
             r##"<line x1="{ML}" x2="{}" y1="{y:.1}" y2="{y:.1}" stroke="#e5e5e5"/><text x="{}" y="{:.1}" text-anchor="end">{}</text>"##,
             W - MR,
             ML - 4.0,
             y + 4.0,
-            fmt_num(t)
+            label
         );
     }
     if xticks {
-        for t in xs.ticks() {
-            let x = xs.map(t);
+        let xt = xs.ticks();
+        for (t, label) in xt.iter().zip(tick_labels(&xt)) {
+            let x = xs.map(*t);
             let _ = write!(
                 s,
                 r#"<text x="{x:.1}" y="{}" text-anchor="middle">{}</text>"#,
                 H - MB + 14.0,
-                fmt_num(t)
+                label
             );
         }
     }
@@ -359,14 +371,15 @@ pub fn interval_chart(title: &str, xlabel: &str, rows: &[(String, Pt)]) -> Strin
         W / 2.0,
         esc(title)
     );
-    for t in xs.ticks() {
-        let x = xs.map(t);
+    let xt = xs.ticks();
+    for (t, label) in xt.iter().zip(tick_labels(&xt)) {
+        let x = xs.map(*t);
         let _ = write!(
             s,
             r##"<line x1="{x:.1}" x2="{x:.1}" y1="{MT}" y2="{:.1}" stroke="#e5e5e5"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{}</text>"##,
             h - MB,
             h - MB + 14.0,
-            fmt_num(t)
+            label
         );
     }
     for (i, (name, p)) in rows.iter().enumerate() {
@@ -436,6 +449,29 @@ mod tests {
                 }],
             })
             .collect()
+    }
+
+    #[test]
+    fn ticks_that_count_are_labelled_as_integers() {
+        assert_eq!(tick_labels(&[0.0, 20.0, 40.0]), ["0", "20", "40"]);
+        assert_eq!(tick_labels(&[-20.0, -15.0]), ["-20", "-15"]);
+        assert_eq!(tick_labels(&[0.0, 2.5, 5.0]), ["0", "2.5", "5.0"]);
+        assert_eq!(tick_labels(&[0.0, 200_000.0]), ["0", "200k"]);
+        let pt = |x: f64| Pt {
+            x,
+            y: x / 2.0,
+            lo: f64::NAN,
+            hi: f64::NAN,
+        };
+        let counted = Series {
+            name: "td3".into(),
+            points: vec![pt(0.0), pt(20.0), pt(40.0)],
+        };
+        let chart = line_chart("t", "iterations", "y", &[counted]);
+        assert!(
+            chart.contains(">20</text>") && !chart.contains(">20.0<"),
+            "{chart}"
+        );
     }
 
     #[test]
