@@ -3,9 +3,14 @@
 use super::doc::Block;
 use super::svg::esc;
 
-const STYLE: &str = "body{font-family:sans-serif;max-width:1180px;margin:24px auto;color:#222}\
+/// The page's style: up to 1400 px wide; plots two to a row, each scaled to half the page (one
+/// to a row below 900 px), so they fill a wide page at a readable size.
+const STYLE: &str = "body{font-family:sans-serif;max-width:1400px;margin:24px auto;padding:0 12px;color:#222}\
      table{border-collapse:collapse;margin:8px 0 16px}td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}\
-     th:first-child,td:first-child{text-align:left}.plots{display:flex;flex-wrap:wrap;gap:10px}\
+     th:first-child,td:first-child{text-align:left}\
+     .plots{display:grid;grid-template-columns:repeat(2,minmax(0,1fr));gap:10px}\
+     .plots svg{width:100%;height:auto}\
+     @media (max-width:900px){.plots{grid-template-columns:1fr}}\
      .note{color:#555;font-size:90%}";
 
 /// The HTML page of `blocks`, titled `title`.
