@@ -18,11 +18,11 @@ pub const PALETTE: &[&str] = &[
     "#9467BD", "#8C564B", "#7F7F7F", "#BCBD22", "#17BECF", "#E377C2",
 ];
 
-/// The names with a fixed colour: the EFT methods, then the learners of `eftb algos` (the
-/// tables' order); entry `i` takes `PALETTE[i]`.
+/// The names with a fixed colour: the EFT methods, then the learners of `eftb algos`; entry `i`
+/// takes `PALETTE[i]` (the pale yellow goes to `policy`, which no plot draws thin).
 const NAMED: &[&str] = &[
-    "proposed", "without", "fce", "oracle", "eft", "td3", "mappo", "qmix", "maddpg", "ippo", "iql",
-    "vdn", "iddpg", "policy",
+    "proposed", "without", "fce", "oracle", "eft", "td3", "policy", "qmix", "mappo", "maddpg",
+    "ippo", "iql", "vdn", "iddpg",
 ];
 
 /// The colour of the series called `name`: its fixed entry for a method or learner of
