@@ -295,6 +295,9 @@ steps = 5
             ("eval", "steps") | ("render", "steps") | ("diversity", "steps") => {
                 ok(&["--steps", "4"])
             }
+            // A toy/line checkpoint on the base render's driving ring is refused by name; a
+            // trained MPE policy renders in tests/render_cli.rs.
+            ("render", "checkpoint") => Some((s(&["--checkpoint", &self.ck("td3")]), false)),
             ("diversity", "characters") => ok(&["--characters", "[[0.2, 0.4], [0.8, 0.9]]"]),
             ("diversity", "placements") => ok(&["--placements", "3"]),
             ("diversity", "seed") => ok(&["--seed", "7"]),

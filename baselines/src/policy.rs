@@ -28,6 +28,27 @@ pub struct Scratch {
     pub hidden: Vec<f32>,
 }
 
+impl Scratch {
+    /// One agent's step of a recurrent encoder for acting: the input row in `self.input`
+    /// advances `hidden` (from a zero state, discarded, when `hidden` is empty); leaves the
+    /// GRU's output, the head's input, in `self.output`.
+    pub fn encoder_step(&mut self, enc: &crate::rnn::RnnEncoder, hidden: &mut [f32]) {
+        let z = enc.fc.forward(&self.input, 1, &mut self.cache);
+        self.output.clear();
+        self.output.extend_from_slice(z);
+        let h: &mut [f32] = if hidden.is_empty() {
+            self.hidden.clear();
+            self.hidden.resize(enc.gru.state_dim(), 0.0);
+            &mut self.hidden
+        } else {
+            hidden
+        };
+        enc.gru.step(&self.output, 1, h, &mut self.step);
+        self.output.clear();
+        self.output.extend_from_slice(&h[..enc.hidden()]);
+    }
+}
+
 /// A trained policy `pi(a | o; c)` for every agent of one environment (one network per team).
 pub trait Policy: Send + Sync {
     /// The registered name of the learner that made it (`eft`, `td3`, `maddpg`, ...).

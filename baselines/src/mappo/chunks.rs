@@ -1,7 +1,7 @@
 //! The recurrent variant's data chunks (`agent = "rnn"`): every agent trajectory of a team
 //! batch cut into chunks of `data_chunk_length` steps with the hidden states entering each (the
-//! actor's as the rollout stored them, the critic's from one pass of the collecting critic), and
-//! a minibatch of chunks laid out as time-major sequences for the GRUs.
+//! actor's as the rollout stored them, the critic's from one pass of the collecting critic).
+//! (`update.rs` lays a minibatch of chunks out as time-major sequences for the GRUs.)
 
 use super::update::{TeamBatch, TeamOpt};
 use crate::rnn::SeqShape;
@@ -61,34 +61,4 @@ pub(super) fn recurrent_values(
         last_v.push(team.critic.forward(&state[..hc], 1, &mut team.cache_c)[0]);
     }
     last_v
-}
-
-/// Lay the data chunks `picked` out as time-major sequences, as long as the longest of them:
-/// `rows[t * B + b]` is the batch row of chunk `b`'s step `t` (`None` past its end), and
-/// `h0_actor`, `h0_critic` the stored states entering each chunk (`B x H`).
-pub(super) fn lay_out_chunks(
-    batch: &TeamBatch,
-    picked: &[usize],
-    rows: &mut Vec<Option<usize>>,
-    h0_actor: &mut Vec<f32>,
-    h0_critic: &mut Vec<f32>,
-) -> SeqShape {
-    let steps = picked.iter().map(|&c| batch.chunks[c].1).max().unwrap_or(0);
-    let bn = picked.len();
-    rows.clear();
-    for t in 0..steps {
-        for &c in picked {
-            let (start, len) = batch.chunks[c];
-            rows.push((t < len).then_some(start + t));
-        }
-    }
-    let n = batch.chunks.len();
-    let (ha, hc) = (batch.actor_h0.len() / n, batch.critic_h0.len() / n);
-    h0_actor.clear();
-    h0_critic.clear();
-    for &c in picked {
-        h0_actor.extend_from_slice(&batch.actor_h0[c * ha..(c + 1) * ha]);
-        h0_critic.extend_from_slice(&batch.critic_h0[c * hc..(c + 1) * hc]);
-    }
-    SeqShape::new(steps, bn)
 }

@@ -93,7 +93,7 @@ impl PpoActor {
                 .forward(&scratch.input, 1, &mut scratch.cache)
                 .to_vec();
         };
-        rnn.act_step(hidden, scratch);
+        scratch.encoder_step(rnn, hidden);
         self.actor
             .forward(&scratch.output, 1, &mut scratch.cache)
             .to_vec()

@@ -6,7 +6,6 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::chunks::lay_out_chunks;
 use super::config::MappoConfig;
 use super::dist::{backprop, log_prob, PpoActor};
 use crate::adam::Adam;
@@ -564,4 +563,34 @@ pub fn update_team(
         }
     }
     Ok(stats)
+}
+
+/// Lay the data chunks `picked` out as time-major sequences, as long as the longest of them:
+/// `rows[t * B + b]` is the batch row of chunk `b`'s step `t` (`None` past its end), and
+/// `h0_actor`, `h0_critic` the stored states entering each chunk (`B x H`).
+fn lay_out_chunks(
+    batch: &TeamBatch,
+    picked: &[usize],
+    rows: &mut Vec<Option<usize>>,
+    h0_actor: &mut Vec<f32>,
+    h0_critic: &mut Vec<f32>,
+) -> SeqShape {
+    let steps = picked.iter().map(|&c| batch.chunks[c].1).max().unwrap_or(0);
+    let bn = picked.len();
+    rows.clear();
+    for t in 0..steps {
+        for &c in picked {
+            let (start, len) = batch.chunks[c];
+            rows.push((t < len).then_some(start + t));
+        }
+    }
+    let n = batch.chunks.len();
+    let (ha, hc) = (batch.actor_h0.len() / n, batch.critic_h0.len() / n);
+    h0_actor.clear();
+    h0_critic.clear();
+    for &c in picked {
+        h0_actor.extend_from_slice(&batch.actor_h0[c * ha..(c + 1) * ha]);
+        h0_critic.extend_from_slice(&batch.critic_h0[c * hc..(c + 1) * hc]);
+    }
+    SeqShape::new(steps, bn)
 }

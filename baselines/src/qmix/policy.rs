@@ -159,7 +159,7 @@ impl TeamQ {
         let Some(rnn) = &self.rnn else {
             return self.net.forward(&scratch.input, 1, &mut scratch.cache);
         };
-        rnn.act_step(hidden, scratch);
+        scratch.encoder_step(rnn, hidden);
         self.net.forward(&scratch.output, 1, &mut scratch.cache)
     }
 }

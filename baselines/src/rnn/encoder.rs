@@ -12,7 +12,6 @@ use serde::{Deserialize, Serialize};
 use super::{Gru, SeqCache, SeqGrads, SeqShape, StepScratch};
 use crate::adam::Adam;
 use crate::nn::{Activation, Mlp, MlpCache};
-use crate::policy::Scratch;
 
 /// The agent network's kind (the `agent` key of the learners that have a recurrent variant).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -82,25 +81,6 @@ impl RnnEncoder {
         bufs.z.clear();
         bufs.z.extend_from_slice(z);
         self.gru.step(&bufs.z, batch, hidden, &mut bufs.gru);
-    }
-
-    /// One agent's step for acting: the input row in `scratch.input` advances `hidden` (from a
-    /// zero state, discarded, when `hidden` is empty); leaves the GRU's output, the head's
-    /// input, in `scratch.output`.
-    pub fn act_step(&self, hidden: &mut [f32], scratch: &mut Scratch) {
-        let z = self.fc.forward(&scratch.input, 1, &mut scratch.cache);
-        scratch.output.clear();
-        scratch.output.extend_from_slice(z);
-        let h: &mut [f32] = if hidden.is_empty() {
-            scratch.hidden.clear();
-            scratch.hidden.resize(self.gru.state_dim(), 0.0);
-            &mut scratch.hidden
-        } else {
-            hidden
-        };
-        self.gru.step(&scratch.output, 1, h, &mut scratch.step);
-        scratch.output.clear();
-        scratch.output.extend_from_slice(&h[..self.hidden()]);
     }
 
     /// Copy `online`'s weights (a hard target update).

@@ -93,6 +93,7 @@ impl MpeConfig {
     }
 }
 
+mod render;
 pub mod rewards;
 pub mod state;
 
@@ -568,6 +569,10 @@ impl Env for MpeEnv {
         } else {
             Action::discrete(0)
         }
+    }
+
+    fn render(&self) -> Option<&dyn eftb_api::Render> {
+        Some(self)
     }
 
     fn fork(&self) -> Box<dyn Env> {
