@@ -32,6 +32,8 @@ fn envs_lists_capabilities() {
     }
     let (_, out, _) = eftb(&["envs", "mpe/simple_spread"]);
     assert!(out.contains("global state: the agents' observations concatenated (54 values)"));
+    assert!(out.contains("rendering yes"), "{out}");
+    let (_, out, _) = eftb(&["envs", "toy/line"]);
     assert!(out.contains("rendering no"), "{out}");
 }
 
