@@ -459,24 +459,17 @@ impl Core {
         Ok(())
     }
 
-    /// An SVG picture of the current state, for backends that draw (driving), else `None`.
+    /// An SVG picture of the current state, for backends that draw themselves (the render
+    /// capability: driving, MPE), else `None` (also before a reset).
     fn render_svg(&self) -> Option<String> {
         let inner = lock(&self.inner);
-        let driving = inner
-            .env
-            .as_any()?
-            .downcast_ref::<eftb_driving::DrivingEnv>()?;
-        let world = driving.world()?;
-        Some(eftb_driving::svg::frame(world, inner.env.step_count()))
+        let step = inner.env.step_count();
+        inner.env.render()?.svg_frame(step).ok()
     }
 
-    /// Whether `render_svg` can draw this backend (the driving world).
+    /// Whether `render_svg` can draw this backend (it has the render capability).
     fn can_render(&self) -> bool {
-        let inner = lock(&self.inner);
-        inner
-            .env
-            .as_any()
-            .is_some_and(|a| a.is::<eftb_driving::DrivingEnv>())
+        lock(&self.inner).env.render().is_some()
     }
 
     /// The agents `agent` observes now (names).

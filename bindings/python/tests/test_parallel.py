@@ -103,14 +103,18 @@ def test_spaces_and_hybrid_actions():
     assert env.step_count == 1
 
 
-def test_render_svg_for_driving_and_refused_for_mpe():
+def test_render_svg_for_driving_and_mpe_and_refused_for_toy():
     env = eftb.parallel_env("driving/ring", render_mode="svg", horizon=10, warmup_steps=0)
     env.reset(seed=0)
     pic = env.render()
     assert pic.lstrip().startswith("<svg") and "</svg>" in pic
+    spread = eftb.parallel_env("mpe/simple_spread", render_mode="svg")
+    spread.reset(seed=0)
+    pic = spread.render()
+    assert pic.count("<circle ") == 6 and 'data-name="agent_0"' in pic
     with pytest.raises(ValueError, match="render_mode"):
-        eftb.parallel_env("mpe/simple_spread", render_mode="svg")
-    quiet = eftb.parallel_env("mpe/simple_spread")
+        eftb.parallel_env("toy/line", render_mode="svg")
+    quiet = eftb.parallel_env("toy/line")
     quiet.reset(seed=0)
     with pytest.warns(UserWarning):
         assert quiet.render() is None

@@ -35,7 +35,7 @@ class EftbParallelEnv(ParallelEnv):
     * ``characters`` (``[n_agents, K]``) is each agent's character; set it with
       ``set_character``.
     * ``state()`` is the global state (``state_space``), ``render()`` an SVG string for backends
-      that draw (``render_mode="svg"``; the driving ring).
+      that draw (``render_mode="svg"``; the driving scenarios and the MPE ones).
     * ``fork()`` an independent copy, ``state_json()`` / ``set_state_json()`` the exact backend
       state, ``visible_agents(agent)``, ``action_mask(agent)``, ``episode_metrics()``.
     """
