@@ -26,7 +26,7 @@ const NAMED: &[&str] = &[
 ];
 
 /// The colour of the series called `name`: its fixed entry for a method or learner of
-/// [`NAMED`] (also as the first word of a longer label, e.g. `proposed n=3`), else one picked
+/// the fixed list (also as the first word of a longer label, e.g. `proposed n=3`), else one picked
 /// from the palette by a hash of the name (FNV-1a), the same in every plot and every report.
 pub fn colour(name: &str) -> &'static str {
     let key = name.split([' ', '(', '/']).next().unwrap_or(name);
