@@ -3,10 +3,12 @@
 //! VDN and IQL learns it; the MLP agent of the same learner, trained the same way, stays at the
 //! memoryless ceiling `1 / cues`. Fixed seeds, three per learner.
 
+mod common;
+
+use common::memory;
 use eftb_api::toy::MemoryWorld;
 use eftb_api::Env;
 use eftb_baselines::qmix::{AgentKind, MixerKind, Qmix, QmixConfig};
-use eftb_baselines::runner::{run_episode, PolicyAgent};
 use eftb_baselines::{Characters, Policy};
 
 const CUES: usize = 4;
@@ -26,18 +28,6 @@ fn config(mixer: MixerKind, agent: AgentKind) -> QmixConfig {
     }
 }
 
-/// Mean recall per agent of `policy` over 200 evaluation episodes (seeds not trained on).
-fn recall(policy: &dyn Policy, env: &mut MemoryWorld) -> f32 {
-    let chars = vec![vec![1.0]; env.spec().n_agents()];
-    let mut agent = PolicyAgent::new(policy);
-    let mut total = 0.0;
-    for s in 0..200u64 {
-        let out = run_episode(env, 1_000_000 + s, DELAY + 1, &chars, &mut agent).unwrap();
-        total += out.mean_return();
-    }
-    total / 200.0
-}
-
 fn trained(mixer: MixerKind, agent: AgentKind, seed: u64, episodes: u64) -> f32 {
     let mut env = MemoryWorld::new(2, CUES, DELAY);
     let mut learner =
@@ -48,7 +38,7 @@ fn trained(mixer: MixerKind, agent: AgentKind, seed: u64, episodes: u64) -> f32 
             .unwrap();
     }
     assert_eq!(learner.policy.is_recurrent(), agent == AgentKind::Rnn);
-    recall(&learner.policy, &mut env)
+    memory::recall(&learner.policy, &mut env, DELAY + 1)
 }
 
 #[test]
@@ -102,15 +92,7 @@ fn a_loaded_rnn_policy_acts_like_the_trained_one_and_bad_configs_are_refused_by_
     assert!(loaded.is_recurrent());
     assert_eq!(loaded.hidden_dim(0), 32);
     // Same actions on every step of fresh episodes (the hidden state carried by the runner).
-    let chars = vec![vec![1.0]; 2];
-    for s in 0..20u64 {
-        let mut a = PolicyAgent::new(&learner.policy);
-        let mut b = PolicyAgent::new(loaded.as_ref());
-        let ra = run_episode(&mut env, s, DELAY + 1, &chars, &mut a).unwrap();
-        let rb = run_episode(&mut env, s, DELAY + 1, &chars, &mut b).unwrap();
-        assert_eq!(ra.returns, rb.returns);
-        assert_eq!(a.memory, b.memory);
-    }
+    memory::acts_alike(&learner.policy, loaded.as_ref(), &mut env, DELAY + 1);
     // The MLP policy has no hidden state; its JSON has no `rnn` part.
     let mlp = Qmix::build(
         env.spec(),
@@ -122,28 +104,17 @@ fn a_loaded_rnn_policy_acts_like_the_trained_one_and_bad_configs_are_refused_by_
     assert!(!mlp.policy.is_recurrent());
     assert!(!mlp.policy.to_json().to_string().contains("\"rnn\""));
 
-    let refused = |cfg: serde_json::Value, algo: &str| {
-        let e = eftb_baselines::registry::find(algo).unwrap();
-        let mut full = (e.default_config)();
-        for (k, v) in cfg.as_object().unwrap() {
-            full[k] = v.clone();
-        }
-        match (e.check_config)(&full) {
-            Ok(_) => panic!("{algo} accepted {cfg}"),
-            Err(err) => err.to_string(),
-        }
-    };
-    let e = refused(
-        serde_json::json!({"agent": "rnn", "batch_unit": "transitions"}),
+    let e = memory::refused(
         "qmix",
+        serde_json::json!({"agent": "rnn", "batch_unit": "transitions"}),
     );
     assert!(e.contains("batch_unit") && e.contains("episodes"), "{e}");
-    let e = refused(
-        serde_json::json!({"agent": "rnn", "rnn_hidden_dim": 0}),
+    let e = memory::refused(
         "vdn",
+        serde_json::json!({"agent": "rnn", "rnn_hidden_dim": 0}),
     );
     assert!(e.contains("rnn_hidden_dim") && e.contains(">= 1"), "{e}");
-    let e = refused(serde_json::json!({"agent": "lstm"}), "iql");
+    let e = memory::refused("iql", serde_json::json!({"agent": "lstm"}));
     assert!(e.contains("agent"), "{e}");
     // A learner without a recurrent variant has no `agent` key: `--config agent=rnn` is
     // refused by name, with the keys it has.

@@ -4,11 +4,13 @@
 //! stays at the memoryless ceiling `1 / cues`. Fixed seeds, three per learner. Also: a loaded
 //! recurrent policy acts as the trained one, and bad recurrent settings are refused by key.
 
+mod common;
+
+use common::memory;
 use eftb_api::toy::MemoryWorld;
 use eftb_api::Env;
 use eftb_baselines::mappo::{Mappo, MappoConfig};
 use eftb_baselines::rnn::AgentKind;
-use eftb_baselines::runner::{run_episode, PolicyAgent};
 use eftb_baselines::{Characters, Learner, Policy, TrainContext};
 
 const CUES: usize = 4;
@@ -35,18 +37,6 @@ fn ctx(seed: u64) -> TrainContext {
     }
 }
 
-/// Mean recall per agent of `policy` (deterministic) over 200 evaluation episodes.
-fn recall(policy: &dyn Policy, env: &mut MemoryWorld) -> f32 {
-    let chars = vec![vec![1.0]; env.spec().n_agents()];
-    let mut agent = PolicyAgent::new(policy);
-    let mut total = 0.0;
-    for s in 0..200u64 {
-        let out = run_episode(env, 1_000_000 + s, DELAY + 1, &chars, &mut agent).unwrap();
-        total += out.mean_return();
-    }
-    total / 200.0
-}
-
 fn trained(centralised: bool, agent: AgentKind, seed: u64, iterations: usize) -> f32 {
     let mut env = MemoryWorld::new(2, CUES, DELAY);
     let spec = env.spec().clone();
@@ -56,7 +46,7 @@ fn trained(centralised: bool, agent: AgentKind, seed: u64, iterations: usize) ->
         learner.train_iteration(&mut env, &ctx(seed)).unwrap();
     }
     assert_eq!(learner.policy.is_recurrent(), agent == AgentKind::Rnn);
-    recall(&learner.policy, &mut env)
+    memory::recall(&learner.policy, &mut env, DELAY + 1)
 }
 
 #[test]
@@ -113,15 +103,7 @@ fn a_loaded_recurrent_ppo_policy_acts_like_the_trained_one_and_bad_settings_are_
         let loaded = (entry.load_policy)(&learner.policy.to_json()).unwrap();
         assert!(loaded.is_recurrent());
         assert_eq!(loaded.hidden_dim(1), 32);
-        let chars = vec![vec![1.0]; 2];
-        for s in 0..20u64 {
-            let mut a = PolicyAgent::new(&learner.policy);
-            let mut b = PolicyAgent::new(loaded.as_ref());
-            let ra = run_episode(&mut env, s, DELAY + 1, &chars, &mut a).unwrap();
-            let rb = run_episode(&mut env, s, DELAY + 1, &chars, &mut b).unwrap();
-            assert_eq!(ra.returns, rb.returns);
-            assert_eq!(a.memory, b.memory);
-        }
+        memory::acts_alike(&learner.policy, loaded.as_ref(), &mut env, DELAY + 1);
         // The MLP actor's JSON has no `rnn` part and no hidden state.
         let mlp = Mappo::build(
             &spec,
@@ -148,19 +130,12 @@ fn a_loaded_recurrent_ppo_policy_acts_like_the_trained_one_and_bad_settings_are_
             "{e}"
         );
         // Bad values by key, through the registry's check.
-        let refused = |cfg: serde_json::Value| {
-            let mut full = (entry.default_config)();
-            for (k, v) in cfg.as_object().unwrap() {
-                full[k] = v.clone();
-            }
-            match (entry.check_config)(&full) {
-                Ok(_) => panic!("{algo} accepted {cfg}"),
-                Err(err) => err.to_string(),
-            }
-        };
-        let e = refused(serde_json::json!({"agent": "rnn", "data_chunk_length": 0}));
+        let e = memory::refused(
+            algo,
+            serde_json::json!({"agent": "rnn", "data_chunk_length": 0}),
+        );
         assert!(e.contains("data_chunk_length") && e.contains(">= 1"), "{e}");
-        let e = refused(serde_json::json!({"agent": "lstm"}));
+        let e = memory::refused(algo, serde_json::json!({"agent": "lstm"}));
         assert!(e.contains("agent"), "{e}");
     }
 }

@@ -498,7 +498,10 @@ mod tests {
         assert_eq!(cs.len(), NAMED.len());
         assert_eq!(colour("proposed n=3"), colour("proposed"));
         assert_eq!(colour("mappo (rnn)"), colour("mappo"));
-        assert_eq!(colour("my_learner"), colour("my_learner"));
+        // An unknown name: a palette colour that does not depend on the series beside it.
+        let alone = legend_colours(&line_chart("t", "x", "y", &series(&["my_learner"])));
+        let second = legend_colours(&line_chart("t", "x", "y", &series(&["td3", "my_learner"])));
+        assert_eq!(alone[0], second[1]);
         assert!(PALETTE.contains(&colour("my_learner")));
         // The bars and the interval rows use the same colours.
         let bars = bar_chart(

@@ -4,6 +4,8 @@
 //! the same episodes and characters as the evaluation.
 #![allow(dead_code)]
 
+pub mod memory;
+
 use eftb_api::toy::LineWorld;
 use eftb_api::{Action, Env};
 
