@@ -10,6 +10,7 @@ pub mod io;
 pub mod jobs;
 pub mod presets;
 pub mod registry;
+pub mod render;
 pub mod replay;
 pub mod report;
 pub mod rollout;

@@ -298,6 +298,15 @@ steps = 5
             // A toy/line checkpoint on the base render's driving ring is refused by name; a
             // trained MPE policy renders in tests/render_cli.rs.
             ("render", "checkpoint") => Some((s(&["--checkpoint", &self.ck("td3")]), false)),
+            // The society's flags need --checkpoint: without one (the base), each is refused by
+            // name; with an EFT checkpoint they run in tests/render_cli.rs.
+            ("render", "method") => Some((s(&["--method", "proposed"]), false)),
+            ("render", "groups") => Some((s(&["--groups", "2"]), false)),
+            ("render", "thinkers") => Some((s(&["--thinkers", "all"]), false)),
+            ("render", "observe_steps") => Some((s(&["--observe-steps", "5"]), false)),
+            ("render", "iterations") => Some((s(&["--iterations", "3"]), false)),
+            ("render", "imagination") => Some((s(&["--imagination", "kinematic"]), false)),
+            ("render", "format") => ok(&["--format", "png"]),
             ("diversity", "characters") => ok(&["--characters", "[[0.2, 0.4], [0.8, 0.9]]"]),
             ("diversity", "placements") => ok(&["--placements", "3"]),
             ("diversity", "seed") => ok(&["--seed", "7"]),

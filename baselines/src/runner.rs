@@ -419,6 +419,58 @@ where
     }
 }
 
+/// The hook of [`Hooked`]: called with the environment after the reset and after every step.
+pub type OnState<'a> = &'a mut dyn FnMut(&dyn Env) -> Result<(), EnvError>;
+
+/// An agent that acts as `inner` and calls `on_state` with the environment after the reset
+/// (before the first action) and after every step (after `inner` has seen the transition): to
+/// draw or record an episode without changing it.
+pub struct Hooked<'a, A> {
+    /// The agent that acts.
+    pub inner: A,
+    on_state: OnState<'a>,
+}
+
+impl<'a, A> Hooked<'a, A> {
+    /// `inner`, with `on_state` called on every state of the episode.
+    pub fn new(inner: A, on_state: OnState<'a>) -> Self {
+        Self { inner, on_state }
+    }
+}
+
+impl<A: EpisodeAgent> EpisodeAgent for Hooked<'_, A> {
+    fn wants_global_state(&self) -> bool {
+        self.inner.wants_global_state()
+    }
+
+    fn act(&mut self, view: &StepView, actions: &mut [Action]) -> Result<(), EnvError> {
+        if view.step == 0 {
+            (self.on_state)(view.env)?;
+        }
+        self.inner.act(view, actions)
+    }
+
+    fn transition(&mut self, view: &TransitionView) -> Result<(), EnvError> {
+        self.inner.transition(view)?;
+        (self.on_state)(view.env)
+    }
+
+    fn wants_stop(&self) -> bool {
+        self.inner.wants_stop()
+    }
+
+    fn step_beside(
+        &mut self,
+        step_env: &mut (dyn FnMut() -> Result<(), EnvError> + Send),
+    ) -> Result<(), EnvError> {
+        self.inner.step_beside(step_env)
+    }
+
+    fn finish(&mut self) -> Result<(), EnvError> {
+        self.inner.finish()
+    }
+}
+
 /// Deterministic actions of `policy` for every active agent, each with its own character,
 /// among the choices the environment's action mask allows ([`crate::Policy::act_masked`]).
 /// A recurrent policy's hidden states are carried from step to step and reset to zero at each

@@ -17,7 +17,7 @@
 use std::collections::BTreeMap;
 
 use eftb_api::{Action, Env, EnvError};
-use eftb_baselines::runner::{run_episode as run, EpisodeAgent, StepView};
+use eftb_baselines::runner::{run_episode as run, EpisodeAgent, Hooked, OnState, StepView};
 use eftb_baselines::{CharacterSpace, Memory, Policy, Scratch};
 use serde::{Deserialize, Serialize};
 
@@ -255,11 +255,24 @@ impl<'a> Society<'a> {
         max_steps: usize,
         inferred: Option<&BTreeMap<usize, Vec<f32>>>,
     ) -> Result<SocietyResult, EnvError> {
+        self.run_episode_watched(env, seed, max_steps, inferred, &mut |_| Ok(()))
+    }
+
+    /// [`Society::run_episode`], with `on_state` called on the environment after the reset
+    /// and after every step ([`Hooked`]); the episode is the same.
+    pub fn run_episode_watched(
+        &self,
+        env: &mut dyn Env,
+        seed: u64,
+        max_steps: usize,
+        inferred: Option<&BTreeMap<usize, Vec<f32>>>,
+        on_state: OnState<'_>,
+    ) -> Result<SocietyResult, EnvError> {
         let n = env.n_agents();
         let thinking: Vec<bool> = (0..n)
             .map(|i| self.method != Method::Without && self.is_thinker(i))
             .collect();
-        let mut agent = Think {
+        let agent = Think {
             soc: self,
             inferred,
             thinking: &thinking,
@@ -272,7 +285,9 @@ impl<'a> Society<'a> {
             fork: Memory::default(),
             imagined_hidden: Vec::new(),
         };
-        let out = run(env, seed, max_steps, &self.characters, &mut agent)?;
+        let mut hooked = Hooked::new(agent, on_state);
+        let out = run(env, seed, max_steps, &self.characters, &mut hooked)?;
+        let agent = hooked.inner;
         Ok(SocietyResult {
             unseen: agent.unseen.len(),
             returns: out.returns,
@@ -321,13 +336,26 @@ impl Society<'_> {
         seeds: EvalSeeds,
         steps: usize,
     ) -> Result<SocietyResult, EnvError> {
+        self.evaluate_watched(env, seeds, steps, &mut |_| Ok(()))
+    }
+
+    /// [`Society::evaluate`], with `on_state` called on the evaluated episode's states (after
+    /// its reset and after every step; not during the observation episode).
+    pub fn evaluate_watched(
+        &self,
+        env: &mut dyn Env,
+        seeds: EvalSeeds,
+        steps: usize,
+        on_state: OnState<'_>,
+    ) -> Result<SocietyResult, EnvError> {
         let (inferred, flat) = if self.method == Method::Proposed {
             let (c, flat) = self.infer_characters_and_flat(env, seeds.observe, || {})?;
             (Some(c), flat)
         } else {
             (None, Vec::new())
         };
-        let mut r = self.run_episode(env, seeds.episode, steps, inferred.as_ref())?;
+        let mut r =
+            self.run_episode_watched(env, seeds.episode, steps, inferred.as_ref(), on_state)?;
         r.flat = flat;
         Ok(r)
     }

@@ -6,12 +6,12 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use eftb_api::parse_params;
+use eftb_api::{parse_params, Env, EnvError};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use eftb_baselines::runner::{run_episode, PolicyAgent, Society as Groups};
+use eftb_baselines::runner::{run_episode, Hooked, PolicyAgent, Society as Groups};
 use eftb_baselines::Policy;
 
 use crate::eft::checkpoint::FREE_PARAMS;
@@ -120,7 +120,8 @@ impl EvalMethod {
     }
 }
 
-fn parse_thinkers(s: &str) -> Result<Thinkers, String> {
+/// `--thinkers`: `one` or `all`.
+pub fn parse_thinkers(s: &str) -> Result<Thinkers, String> {
     match s {
         "one" => Ok(Thinkers::One),
         "all" => Ok(Thinkers::All),
@@ -135,100 +136,161 @@ type Metrics = Vec<(String, f64)>;
 
 /// Run `eftb eval`: evaluate every seed's society and write the CSV.
 pub fn run(args: Args) -> Result<()> {
-    let ck = Checkpoint::load(&args.checkpoint)?;
-    let params = parse_params(&args.params)?;
-    let env = registry::make(&args.env, &params)?;
-    let policy = ck.policy_for(env.spec(), FREE_PARAMS)?;
-    let method = check_method(&args, &ck, env.as_ref(), policy.as_ref())?;
-    let horizon = env.spec().max_steps;
-    let steps = args.steps.map_or(horizon, |s| s as usize);
-    if steps > horizon {
-        eprintln!(
-            "warning: --steps {steps}: the episodes of {} end at {horizon} steps; each evaluation episode has at most {horizon}",
-            args.env
-        );
-    }
-    let steps = steps.min(horizon);
-    let without_policy: Option<Box<dyn Policy>> = match &args.without_checkpoint {
-        Some(p) if method == Some(Method::Without) => {
-            let w = Checkpoint::load(p)?;
-            Some(
-                w.policy_for(env.spec(), FREE_PARAMS)
-                    .with_context(|| format!("--without-checkpoint {}", p.display()))?,
-            )
-        }
-        Some(_) => bail!("--without-checkpoint is only used with --method without"),
-        None => None,
-    };
-    let kinematic;
-    let imagination: &dyn Imagination = match args.imagination.as_str() {
-        "exact" => &ExactImagination,
-        "kinematic" => {
-            kinematic = KinematicImagination::for_env(env.as_ref())
-                .map_err(|e| anyhow::anyhow!("--imagination kinematic: {e}"))?;
-            &kinematic
-        }
-        other => bail!("--imagination {other}: allowed exact, kinematic"),
-    };
-    let infer = InferConfig {
-        iterations: args.iterations as usize,
-        restarts: args.restarts.max(1) as usize,
-        likelihood: LikelihoodKind::parse(&args.likelihood)
-            .map_err(|e| anyhow::anyhow!("--likelihood {e}"))?,
-        discrete: DiscreteKind::parse(&args.discrete_likelihood)
-            .map_err(|e| anyhow::anyhow!("--discrete-likelihood {e}"))?,
-        obs_noise: args.noise,
-        ..InferConfig::default()
-    };
-    infer.validate().map_err(anyhow::Error::msg)?;
-    // The society of the `policy` method when --groups is not given: the checkpoint's own
-    // (training) society, else each agent's default character.
-    let trained = ck.training_characters();
-    let n_agents = env.n_agents();
-    if args.groups.is_none() && ck.env.n_agents != n_agents && trained.is_some() {
-        bail!(
-            "{} was trained in a society of {} agents and {} has {n_agents}: give --groups n to draw the characters of this one",
-            args.checkpoint.display(),
-            ck.env.n_agents,
-            args.env
-        );
-    }
-    let default_characters = env
-        .spec()
-        .agents
-        .iter()
-        .map(|a| a.default_character.clone())
-        .collect();
-    let space = ck.character_space.clone();
-    let seeds = Seeds {
-        args: &args,
-        ck: &ck,
-        policy: policy.as_ref(),
-        method,
-        imagination,
-        space: space.as_ref(),
-        infer,
-        without_policy: without_policy.as_deref(),
-        trained,
-        default_characters,
-        steps,
-        n_agents,
-        k: env.spec().n_components(),
-    };
+    let (eval, env) = Evaluation::prepare(args)?;
     // One environment, forked for each worker (seeds run in parallel).
-    let (results, metrics, flat) = seeds.run_all(env)?;
+    let (results, metrics, flat) = eval.run_all(env)?;
     let same_episode = one_episode(&results);
-    write_rows(&args, method, &results, same_episode)?;
+    let args = &eval.args;
+    write_rows(args, eval.method, &results, same_episode)?;
     print_summary(
-        &args,
-        &ck,
-        method,
-        steps,
-        imagination,
+        args,
+        &eval.ck,
+        eval.method,
+        eval.steps,
+        eval.imagination.as_ref(),
         (&results, &metrics, flat),
         same_episode,
     );
     Ok(())
+}
+
+impl Evaluation {
+    /// Everything `args` asks for, checked and loaded: the checkpoint, its policy, the method,
+    /// the mental simulator and inference settings; and the environment the societies run on.
+    pub fn prepare(args: Args) -> Result<(Self, Box<dyn Env>)> {
+        let ck = Checkpoint::load(&args.checkpoint)?;
+        let params = parse_params(&args.params)?;
+        let env = registry::make(&args.env, &params)?;
+        let policy = ck.policy_for(env.spec(), FREE_PARAMS)?;
+        let method = check_method(&args, &ck, env.as_ref(), policy.as_ref())?;
+        let horizon = env.spec().max_steps;
+        let steps = args.steps.map_or(horizon, |s| s as usize);
+        if steps > horizon {
+            eprintln!(
+                "warning: --steps {steps}: the episodes of {} end at {horizon} steps; each evaluation episode has at most {horizon}",
+                args.env
+            );
+        }
+        let steps = steps.min(horizon);
+        let without_policy: Option<Box<dyn Policy>> = match &args.without_checkpoint {
+            Some(p) if method == Some(Method::Without) => {
+                let w = Checkpoint::load(p)?;
+                Some(
+                    w.policy_for(env.spec(), FREE_PARAMS)
+                        .with_context(|| format!("--without-checkpoint {}", p.display()))?,
+                )
+            }
+            Some(_) => bail!("--without-checkpoint is only used with --method without"),
+            None => None,
+        };
+        let imagination: Box<dyn Imagination> = match args.imagination.as_str() {
+            "exact" => Box::new(ExactImagination),
+            "kinematic" => Box::new(
+                KinematicImagination::for_env(env.as_ref())
+                    .map_err(|e| anyhow::anyhow!("--imagination kinematic: {e}"))?,
+            ),
+            other => bail!("--imagination {other}: allowed exact, kinematic"),
+        };
+        let infer = InferConfig {
+            iterations: args.iterations as usize,
+            restarts: args.restarts.max(1) as usize,
+            likelihood: LikelihoodKind::parse(&args.likelihood)
+                .map_err(|e| anyhow::anyhow!("--likelihood {e}"))?,
+            discrete: DiscreteKind::parse(&args.discrete_likelihood)
+                .map_err(|e| anyhow::anyhow!("--discrete-likelihood {e}"))?,
+            obs_noise: args.noise,
+            ..InferConfig::default()
+        };
+        infer.validate().map_err(anyhow::Error::msg)?;
+        // The society of the `policy` method when --groups is not given: the checkpoint's own
+        // (training) society, else each agent's default character.
+        let trained = ck.training_characters();
+        let n_agents = env.n_agents();
+        if args.groups.is_none() && ck.env.n_agents != n_agents && trained.is_some() {
+            bail!(
+                "{} was trained in a society of {} agents and {} has {n_agents}: give --groups n to draw the characters of this one",
+                args.checkpoint.display(),
+                ck.env.n_agents,
+                args.env
+            );
+        }
+        let default_characters = env
+            .spec()
+            .agents
+            .iter()
+            .map(|a| a.default_character.clone())
+            .collect();
+        let space = ck.character_space.clone();
+        let k = env.spec().n_components();
+        let eval = Evaluation {
+            args,
+            ck,
+            policy,
+            method,
+            imagination,
+            space,
+            infer,
+            without_policy,
+            trained,
+            default_characters,
+            steps,
+            n_agents,
+            k,
+        };
+        Ok((eval, env))
+    }
+
+    /// The arguments it was prepared from.
+    pub fn args(&self) -> &Args {
+        &self.args
+    }
+
+    /// The thinking method (`None` for `--method policy`).
+    pub fn method(&self) -> Option<Method> {
+        self.method
+    }
+
+    /// The character space of the checkpoint, if it records one.
+    pub fn space(&self) -> Option<&eftb_baselines::CharacterSpace> {
+        self.space.as_ref()
+    }
+
+    /// Steps of each evaluated episode.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// The checkpoint's learner.
+    pub fn algo(&self) -> &str {
+        &self.ck.algo
+    }
+
+    /// The characters and groups of evaluation society `s` (those [`Evaluation::watch`] runs).
+    pub fn society_of(&self, s: u64) -> (Vec<Vec<f32>>, Vec<usize>) {
+        self.society(&EvalSeeds::of(self.args.seed, s))
+    }
+
+    /// Which of `n` agents think ahead (none for `--method policy` and `without`).
+    pub fn thinkers_of(&self, n: usize) -> Vec<bool> {
+        (0..n)
+            .map(|i| {
+                matches!(self.method, Some(m) if m != Method::Without)
+                    && is_thinker(self.args.thinkers, i)
+            })
+            .collect()
+    }
+
+    /// Evaluation society `s` (as `eftb eval --seed S` runs its `s`-th seed), with `on_state`
+    /// called on the environment after the evaluated episode's reset and after each of its
+    /// steps (not during `proposed`'s observation episode): what `eftb render --method` draws.
+    pub fn watch(
+        &self,
+        env: &mut dyn Env,
+        s: u64,
+        on_state: &mut dyn FnMut(&dyn Env) -> Result<(), EnvError>,
+    ) -> Result<SocietyEpisode> {
+        self.one(env, s, on_state)
+    }
 }
 
 /// The checks of `args` against the checkpoint, the environment and the policy, in the order a
@@ -289,16 +351,16 @@ fn check_method(
     Ok(method)
 }
 
-/// Everything one evaluation seed needs.
-struct Seeds<'a> {
-    args: &'a Args,
-    ck: &'a Checkpoint,
-    policy: &'a dyn Policy,
+/// An evaluation made ready by [`Evaluation::prepare`]: everything each evaluation seed needs.
+pub struct Evaluation {
+    args: Args,
+    ck: Checkpoint,
+    policy: Box<dyn Policy>,
     method: Option<Method>,
-    imagination: &'a dyn Imagination,
-    space: Option<&'a eftb_baselines::CharacterSpace>,
+    imagination: Box<dyn Imagination>,
+    space: Option<eftb_baselines::CharacterSpace>,
     infer: InferConfig,
-    without_policy: Option<&'a dyn Policy>,
+    without_policy: Option<Box<dyn Policy>>,
     /// The checkpoint's training characters, if it records them.
     trained: Option<Vec<Vec<f32>>>,
     default_characters: Vec<Vec<f32>>,
@@ -308,14 +370,36 @@ struct Seeds<'a> {
     k: usize,
 }
 
+/// One evaluated society and its episode.
+#[derive(Clone, Debug)]
+pub struct SocietyEpisode {
+    /// Every agent's true character.
+    pub characters: Vec<Vec<f32>>,
+    /// Every agent's group.
+    pub group: Vec<usize>,
+    /// Whether each agent thought ahead.
+    pub thinking: Vec<bool>,
+    /// Every agent's return under its own character.
+    pub returns: Vec<f32>,
+    /// Every agent's return under its default character.
+    pub default_returns: Vec<f32>,
+    /// The characters the thinkers assigned to the others (`proposed`: inferred; empty for
+    /// the other methods).
+    pub assumed: std::collections::BTreeMap<usize, Vec<f32>>,
+    /// The backend's episode metrics at the end of the evaluated episode.
+    pub metrics: Metrics,
+    /// Inferences with a flat likelihood.
+    pub flat: usize,
+}
+
 /// One seed's rows, its episode metrics, and its inferences with a flat likelihood.
 type SeedOut = (SeedRows, Metrics, usize);
 
-impl Seeds<'_> {
+impl Evaluation {
     /// Every evaluation seed, in parallel on forks of `env`: the rows and metrics by seed, and
     /// the number of flat inferences.
     fn run_all(&self, env: Box<dyn eftb_api::Env>) -> Result<(Vec<SeedRows>, Vec<Metrics>, usize)> {
-        let args = self.args;
+        let args = &self.args;
         let template = std::sync::Mutex::new(env);
         let pb = super::progress(
             args.seeds,
@@ -330,7 +414,15 @@ impl Seeds<'_> {
             .map_init(
                 || template.lock().unwrap_or_else(|e| e.into_inner()).fork(),
                 |env, s| {
-                    let out = self.one(env.as_mut(), s);
+                    let out = self.one(env.as_mut(), s, &mut |_| Ok(())).map(|e| {
+                        let rows = (0..self.n_agents)
+                            .map(|i| {
+                                let (g, t) = (e.group[i], e.thinking[i]);
+                                (i, g, t, e.returns[i], e.default_returns[i])
+                            })
+                            .collect();
+                        (rows, e.metrics, e.flat)
+                    });
                     pb.inc(1);
                     out
                 },
@@ -350,7 +442,7 @@ impl Seeds<'_> {
     /// The society of evaluation seed `seeds`: each agent's character and group.
     fn society(&self, seeds: &EvalSeeds) -> (Vec<Vec<f32>>, Vec<usize>) {
         let n_agents = self.n_agents;
-        match (self.args.groups, self.space) {
+        match (self.args.groups, &self.space) {
             (Some(g), Some(space)) => {
                 let mut rng = ChaCha8Rng::seed_from_u64(seeds.society);
                 let soc = Groups::draw(n_agents, g as usize, space, &mut rng);
@@ -364,46 +456,72 @@ impl Seeds<'_> {
         }
     }
 
-    /// Evaluation seed `s` on `env`.
-    fn one(&self, env: &mut dyn eftb_api::Env, s: u64) -> Result<SeedOut> {
+    /// Evaluation seed `s` on `env`, `on_state` called on the evaluated episode's states.
+    fn one(
+        &self,
+        env: &mut dyn Env,
+        s: u64,
+        on_state: &mut dyn FnMut(&dyn Env) -> Result<(), EnvError>,
+    ) -> Result<SocietyEpisode> {
         let seeds = EvalSeeds::of(self.args.seed, s);
         let (characters, group) = self.society(&seeds);
         debug_assert!(characters.iter().all(|c| c.len() == self.k));
         let n_agents = self.n_agents;
-        let (returns, default_returns, thinking, flat) = match self.method {
+        let episode = match self.method {
             None => {
-                let mut agent = PolicyAgent::new(self.policy);
+                let mut agent = Hooked::new(PolicyAgent::new(self.policy.as_ref()), on_state);
                 let out = run_episode(env, seeds.episode, self.steps, &characters, &mut agent)
                     .with_context(|| format!("seed {s}"))?;
-                (out.returns, out.default_returns, vec![false; n_agents], 0)
+                SocietyEpisode {
+                    characters,
+                    group,
+                    thinking: vec![false; n_agents],
+                    returns: out.returns,
+                    default_returns: out.default_returns,
+                    assumed: Default::default(),
+                    metrics: Vec::new(),
+                    flat: 0,
+                }
             }
             Some(m) => {
                 let soc = Society {
-                    policy: self.policy,
-                    characters,
+                    policy: self.policy.as_ref(),
+                    characters: characters.clone(),
                     thinkers: self.args.thinkers,
                     method: m,
-                    imagination: self.imagination,
-                    space: self.space.expect("checked: --groups needs a space"),
+                    imagination: self.imagination.as_ref(),
+                    space: self
+                        .space
+                        .as_ref()
+                        .expect("checked: --groups needs a space"),
                     infer: InferConfig {
                         seed: seeds.infer,
                         ..self.infer.clone()
                     },
                     observe_steps: self.args.observe_steps as usize,
                     noise: self.args.noise,
-                    without_policy: self.without_policy,
+                    without_policy: self.without_policy.as_deref(),
                 };
                 let r = soc
-                    .evaluate(env, seeds, self.steps)
+                    .evaluate_watched(env, seeds, self.steps, on_state)
                     .with_context(|| format!("seed {s}"))?;
-                (r.returns, r.default_returns, r.thinking, r.flat.len())
+                SocietyEpisode {
+                    characters,
+                    group,
+                    thinking: r.thinking,
+                    returns: r.returns,
+                    default_returns: r.default_returns,
+                    assumed: r.assumed,
+                    metrics: Vec::new(),
+                    flat: r.flat.len(),
+                }
             }
         };
-        let rows = (0..n_agents)
-            .map(|i| (i, group[i], thinking[i], returns[i], default_returns[i]))
-            .collect();
         // The evaluated episode's metrics (e.g. SMAX's `won`), from the env it ran on.
-        Ok((rows, env.episode_metrics(), flat))
+        Ok(SocietyEpisode {
+            metrics: env.episode_metrics(),
+            ..episode
+        })
     }
 }
 

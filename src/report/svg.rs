@@ -40,12 +40,9 @@ pub fn colour(name: &str) -> &'static str {
     PALETTE[(h % PALETTE.len() as u64) as usize]
 }
 
-/// Escape text for SVG/HTML.
+/// Escape text for SVG/HTML ([`eftb_api::xml_escape`]).
 pub fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
+    eftb_api::xml_escape(s)
 }
 
 /// A point with an optional interval.

@@ -21,6 +21,51 @@ pub trait Render {
     /// Add the current state, captioned with `step`, as the next frame of `anim` (the first
     /// frame also sets the animation's header and static background).
     fn svg_push(&self, anim: &mut SvgAnimation, step: usize) -> Result<(), EnvError>;
+
+    /// [`Render::svg_frame`] with `marks[i]` drawn on agent `i` (a fill colour, a label: what
+    /// the harness knows of the agents and the backend does not, e.g. their character groups).
+    /// The default ignores the marks; a backend that can place them overrides it.
+    fn svg_frame_marked(&self, step: usize, marks: &[AgentMark]) -> Result<String, EnvError> {
+        let _ = marks;
+        self.svg_frame(step)
+    }
+
+    /// [`Render::svg_push`] with the marks of [`Render::svg_frame_marked`].
+    fn svg_push_marked(
+        &self,
+        anim: &mut SvgAnimation,
+        step: usize,
+        marks: &[AgentMark],
+    ) -> Result<(), EnvError> {
+        let _ = marks;
+        self.svg_push(anim, step)
+    }
+}
+
+/// What the harness asks a picture to show on one agent.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct AgentMark {
+    /// The agent's colour in the harness's key (an SVG colour, e.g. `#0072b2`): the backend
+    /// shows it as the agent's fill or, where its own fill means something, as its outline.
+    pub colour: Option<String>,
+    /// A short label drawn on or beside the agent (escaped by the backend).
+    pub label: Option<String>,
+}
+
+/// `text` with `&`, `<`, `>` and `"` escaped, for SVG and HTML text and double-quoted
+/// attributes.
+pub fn xml_escape(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            _ => out.push(c),
+        }
+    }
+    out
 }
 
 /// An animated SVG (SMIL) assembled from frames: each frame is shown for the same time, and the

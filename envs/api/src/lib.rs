@@ -117,7 +117,7 @@ pub mod space;
 mod spec;
 pub mod toy;
 
-pub use capability::{Behaviour, Kinematic, Render, SvgAnimation, Trace};
+pub use capability::{xml_escape, AgentMark, Behaviour, Kinematic, Render, SvgAnimation, Trace};
 pub use error::EnvError;
 pub use params::{parse_params, ParamReader, ParamSpec, Params};
 pub use scenario::{MakeFn, Scenario};

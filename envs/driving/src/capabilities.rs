@@ -33,7 +33,9 @@
 
 use std::io;
 
-use eftb_api::{Action, Behaviour, Env, EnvError, Kinematic, Render, SvgAnimation, Trace};
+use eftb_api::{
+    Action, AgentMark, Behaviour, Env, EnvError, Kinematic, Render, SvgAnimation, Trace,
+};
 
 use crate::env::DrivingEnv;
 use crate::observation::{observation_from_neighbours, OBS_DIM, SAME};
@@ -50,6 +52,22 @@ impl Render for DrivingEnv {
 
     fn svg_push(&self, anim: &mut SvgAnimation, step: usize) -> Result<(), EnvError> {
         crate::svg::push_frame(anim, self.world().ok_or(EnvError::NotReset)?, step);
+        Ok(())
+    }
+
+    fn svg_frame_marked(&self, step: usize, marks: &[AgentMark]) -> Result<String, EnvError> {
+        let world = self.world().ok_or(EnvError::NotReset)?;
+        Ok(crate::svg::frame_marked(world, step, marks))
+    }
+
+    fn svg_push_marked(
+        &self,
+        anim: &mut SvgAnimation,
+        step: usize,
+        marks: &[AgentMark],
+    ) -> Result<(), EnvError> {
+        let world = self.world().ok_or(EnvError::NotReset)?;
+        crate::svg::push_frame_marked(anim, world, step, marks);
         Ok(())
     }
 }

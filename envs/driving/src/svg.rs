@@ -8,7 +8,7 @@
 use std::f64::consts::PI;
 use std::fmt::Write;
 
-use eftb_api::SvgAnimation;
+use eftb_api::{xml_escape, AgentMark, SvgAnimation};
 
 use crate::world::{VehicleKind, World};
 
@@ -91,17 +91,20 @@ fn road(g: &Geometry, out: &mut String) {
     }
 }
 
-/// The vehicles of `world` as SVG elements.
-fn vehicles(world: &World, g: &Geometry, out: &mut String) {
+/// The vehicles of `world` as SVG elements; agent `i` (vehicle `i`) filled and labelled as
+/// `marks[i]` asks, where given.
+fn vehicles(world: &World, g: &Geometry, marks: &[AgentMark], out: &mut String) {
     let c = world.config();
     let (l, w) = (c.vehicle_length * g.scale, c.vehicle_width * g.scale);
     for (i, v) in world.vehicles().iter().enumerate() {
         let (x, y) = world.chart_pose(i);
         let (px, py, heading) = g.screen(x, y);
+        let mark = marks.get(i).filter(|_| v.kind == VehicleKind::Agent);
         let fill = if v.collided {
             "#e02020"
         } else {
-            colour(v.kind)
+            mark.and_then(|m| m.colour.as_deref())
+                .unwrap_or_else(|| colour(v.kind))
         };
         let stroke = if v.intervened { "#e02020" } else { "#101010" };
         let _ = write!(
@@ -113,6 +116,16 @@ fn vehicles(world: &World, g: &Geometry, out: &mut String) {
             v.lane,
             v.speed
         );
+        if let Some(label) = mark.and_then(|m| m.label.as_deref()) {
+            // Beside the vehicle, towards the ring's centre, upright.
+            let (lx, ly, _) = g.screen(x, y + c.lane_width);
+            let _ = write!(
+                out,
+                r##"<text x="{lx:.2}" y="{:.2}" font-family="sans-serif" font-size="10" text-anchor="middle" fill="#101010" stroke="#ffffff" stroke-width="2.5" paint-order="stroke">{}</text>"##,
+                ly + 3.5,
+                xml_escape(label)
+            );
+        }
     }
 }
 
@@ -135,9 +148,16 @@ fn header(out: &mut String) {
     );
 }
 
-fn legend(out: &mut String) {
+/// The key of the vehicle colours; with `marked`, the agents' colour is the harness's (a panel
+/// beside the picture gives its key).
+fn legend(out: &mut String, marked: bool) {
+    let agent = if marked {
+        "agent (colour: see the panel)"
+    } else {
+        "agent"
+    };
     let items = [
-        ("agent", VehicleKind::Agent),
+        (agent, VehicleKind::Agent),
         ("idm human", VehicleKind::Idm),
         ("lane-changing human", VehicleKind::LaneChanger),
     ];
@@ -155,13 +175,18 @@ fn legend(out: &mut String) {
 
 /// One frame: the road and every vehicle of `world`, labelled `step`.
 pub fn frame(world: &World, step: usize) -> String {
+    frame_marked(world, step, &[])
+}
+
+/// [`frame`] with agent `i` filled and labelled as `marks[i]` asks.
+pub fn frame_marked(world: &World, step: usize, marks: &[AgentMark]) -> String {
     let g = Geometry::of(world);
     let mut out = String::with_capacity(4096 + 300 * world.vehicles().len());
     header(&mut out);
     road(&g, &mut out);
-    vehicles(world, &g, &mut out);
+    vehicles(world, &g, marks, &mut out);
     caption(world, step, &mut out);
-    legend(&mut out);
+    legend(&mut out, !marks.is_empty());
     out.push_str("</svg>\n");
     out
 }
@@ -169,17 +194,22 @@ pub fn frame(world: &World, step: usize) -> String {
 /// Add the state of `world` at `step` as the next frame of `anim` (the first frame sets the
 /// header and the background: the road and the legend).
 pub fn push_frame(anim: &mut SvgAnimation, world: &World, step: usize) {
+    push_frame_marked(anim, world, step, &[]);
+}
+
+/// [`push_frame`] with agent `i` filled and labelled as `marks[i]` asks.
+pub fn push_frame_marked(anim: &mut SvgAnimation, world: &World, step: usize, marks: &[AgentMark]) {
     let g = Geometry::of(world);
     if !anim.is_started() {
         let mut head = String::new();
         header(&mut head);
         let mut bg = String::new();
         road(&g, &mut bg);
-        legend(&mut bg);
+        legend(&mut bg, !marks.is_empty());
         anim.start(head, bg);
     }
     let mut f = String::new();
-    vehicles(world, &g, &mut f);
+    vehicles(world, &g, marks, &mut f);
     caption(world, step, &mut f);
     anim.push_frame(f);
 }

@@ -14,7 +14,7 @@
 
 use std::fmt::Write as _;
 
-use eftb_api::{EnvError, Render, SvgAnimation};
+use eftb_api::{xml_escape, AgentMark, EnvError, Render, SvgAnimation};
 
 use super::{Kind, MpeEnv};
 
@@ -58,8 +58,9 @@ impl MpeEnv {
         }
     }
 
-    /// The circles of the current state and its caption.
-    fn frame_body(&self, step: usize) -> Result<String, EnvError> {
+    /// The circles of the current state and its caption; agent `i` filled and labelled as
+    /// `marks[i]` asks, where given.
+    fn frame_body(&self, step: usize, marks: &[AgentMark]) -> Result<String, EnvError> {
         if !self.ready {
             return Err(EnvError::NotReset);
         }
@@ -79,15 +80,30 @@ impl MpeEnv {
             };
             let x = p[0] / cam * half * 0.9 + half;
             let y = -p[1] / cam * half * 0.9 + half;
+            let mark = marks.get(e).filter(|_| e < self.layout.n_agents());
+            // mpe2's fill says what the entity is (adversary, good agent): a mark's colour is
+            // its outline.
+            let (stroke, width) = match mark.and_then(|m| m.colour.as_deref()) {
+                Some(c) => (xml_escape(c), 3),
+                None => ("black".to_string(), 1),
+            };
             let _ = write!(
                 s,
-                r#"<circle cx="{x:.2}" cy="{y:.2}" r="{:.2}" fill="{}" stroke="black" stroke-width="1" data-name="{}" data-x="{}" data-y="{}"/>"#,
+                r#"<circle cx="{x:.2}" cy="{y:.2}" r="{:.2}" fill="{}" stroke="{stroke}" stroke-width="{width}" data-name="{}" data-x="{}" data-y="{}"/>"#,
                 size * 350.0,
                 rgb(self.colour(e)),
                 self.entity_name(e),
                 p[0],
                 p[1]
             );
+            if let Some(label) = mark.and_then(|m| m.label.as_deref()) {
+                let _ = write!(
+                    s,
+                    r#"<text x="{x:.2}" y="{:.2}" font-family="sans-serif" font-size="11" text-anchor="middle" stroke="white" stroke-width="2.5" paint-order="stroke">{}</text>"#,
+                    y - size * 350.0 - 3.0,
+                    xml_escape(label)
+                );
+            }
         }
         let _ = write!(
             s,
@@ -110,7 +126,15 @@ impl MpeEnv {
 
 impl Render for MpeEnv {
     fn svg_frame(&self, step: usize) -> Result<String, EnvError> {
-        let body = self.frame_body(step)?;
+        self.svg_frame_marked(step, &[])
+    }
+
+    fn svg_push(&self, anim: &mut SvgAnimation, step: usize) -> Result<(), EnvError> {
+        self.svg_push_marked(anim, step, &[])
+    }
+
+    fn svg_frame_marked(&self, step: usize, marks: &[AgentMark]) -> Result<String, EnvError> {
+        let body = self.frame_body(step, marks)?;
         Ok(format!(
             "{}{}{body}</svg>\n",
             Self::header(),
@@ -118,8 +142,13 @@ impl Render for MpeEnv {
         ))
     }
 
-    fn svg_push(&self, anim: &mut SvgAnimation, step: usize) -> Result<(), EnvError> {
-        let body = self.frame_body(step)?;
+    fn svg_push_marked(
+        &self,
+        anim: &mut SvgAnimation,
+        step: usize,
+        marks: &[AgentMark],
+    ) -> Result<(), EnvError> {
+        let body = self.frame_body(step, marks)?;
         anim.start(Self::header(), Self::background());
         anim.push_frame(body);
         Ok(())
