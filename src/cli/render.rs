@@ -10,11 +10,11 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use eftb_api::{parse_params, EnvError};
+use eftb_api::parse_params;
 
 use crate::eft::think::Thinkers;
 use crate::jobs::eval::{EvalMethod, Evaluation};
-use crate::render::{society_marks, Format, Frames, SocietyView};
+use crate::render::{Format, Frames};
 use crate::rollout::FixedPolicy;
 
 /// `eftb render`: one episode of a scenario drawn as pictures.
@@ -204,41 +204,5 @@ fn checkpoint_episode(args: &Args, checkpoint: PathBuf) -> Result<(Frames, crate
     };
     let (eval, mut env) = Evaluation::prepare(eval_args)
         .map_err(|e| anyhow::anyhow!("--checkpoint {}: {e:#}", checkpoint.display()))?;
-    draw_society(&eval, env.as_mut(), 0, args.every, usize::MAX)
-}
-
-/// Society `s` of `eval` drawn every `every`-th state (at most `limit` frames), with its panel.
-pub fn draw_society(
-    eval: &Evaluation,
-    env: &mut dyn eftb_api::Env,
-    s: u64,
-    every: u64,
-    limit: usize,
-) -> Result<(Frames, crate::render::Panel)> {
-    let (_, group) = eval.society_of(s);
-    let thinking = eval.thinkers_of(env.n_agents());
-    let mut frames = Frames::new(every, society_marks(&group, &thinking)).with_limit(limit);
-    let episode = eval.watch(
-        env,
-        s,
-        &mut |e: &dyn eftb_api::Env| -> Result<(), EnvError> { frames.on_state(e) },
-    )?;
-    let a = eval.args();
-    let view = SocietyView {
-        title: format!(
-            "{} | {} | method {} | n = {}",
-            a.env,
-            eval.algo(),
-            a.method.name(),
-            a.groups
-                .map_or("the checkpoint's".to_string(), |g| g.to_string()),
-        ),
-        source: format!("the society of `eftb eval --seed {}` seed {s}", a.seed),
-        characters: &episode.characters,
-        group: &episode.group,
-        thinking: &episode.thinking,
-        assumed: &episode.assumed,
-        returns: &episode.returns,
-    };
-    Ok((frames, view.panel()))
+    crate::render::draw_society(&eval, env.as_mut(), 0, args.every, usize::MAX)
 }

@@ -3,7 +3,8 @@
 //! characters (and, for `proposed`, the characters the thinker inferred), written as SVG frames
 //! and an animated SVG, PNG frames, or an animated GIF ([`raster`]).
 //!
-//! `eftb render` ([`crate::cli::render`]) draws through [`Frames`] and [`Panel`].
+//! `eftb render` ([`crate::cli::render`]) and the report's episode ([`crate::report::episode`])
+//! both draw through [`draw_society`].
 
 pub mod raster;
 
@@ -13,6 +14,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use eftb_api::{xml_escape, AgentMark, Env, EnvError, SvgAnimation};
+
+use crate::jobs::eval::Evaluation;
 
 /// What `eftb render` writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -261,7 +264,11 @@ impl SocietyView<'_> {
             .filter(|&i| self.thinking[i])
             .map(|i| self.returns[i] as f64)
             .collect();
-        if !thinkers.is_empty() {
+        if thinkers.is_empty() {
+            if let Some(r) = self.returns.first() {
+                p.line(format!("return of agent 0: {r:.2}"));
+            }
+        } else {
             p.line(format!(
                 "return of the thinker(s): {:.2}",
                 crate::stats::mean(&thinkers)
@@ -275,6 +282,42 @@ impl SocietyView<'_> {
         ));
         p
     }
+}
+
+/// Society `s` of `eval` drawn every `every`-th state (at most `limit` frames), with its panel.
+pub fn draw_society(
+    eval: &Evaluation,
+    env: &mut dyn Env,
+    s: u64,
+    every: u64,
+    limit: usize,
+) -> Result<(Frames, Panel)> {
+    let (_, group) = eval.society_of(s);
+    let thinking = eval.thinkers_of(env.n_agents());
+    let mut frames = Frames::new(every, society_marks(&group, &thinking)).with_limit(limit);
+    let episode = eval.watch(
+        env,
+        s,
+        &mut |e: &dyn eftb_api::Env| -> Result<(), EnvError> { frames.on_state(e) },
+    )?;
+    let a = eval.args();
+    let view = SocietyView {
+        title: format!(
+            "{} | {} | method {} | n = {}",
+            a.env,
+            eval.algo(),
+            a.method.name(),
+            a.groups
+                .map_or("the checkpoint's".to_string(), |g| g.to_string()),
+        ),
+        source: format!("the society of `eftb eval --seed {}` seed {s}", a.seed),
+        characters: &episode.characters,
+        group: &episode.group,
+        thinking: &episode.thinking,
+        assumed: &episode.assumed,
+        returns: &episode.returns,
+    };
+    Ok((frames, view.panel()))
 }
 
 /// Write `frames` under `out` in `format`, the panel (if any) beside each picture: SVG frames

@@ -25,6 +25,14 @@ pub enum Block {
     },
     /// SVG plots: inline in the HTML; the Markdown points to the HTML.
     Plots(Vec<String>),
+    /// One picture the page's width (an episode's animation): inline in the HTML with its
+    /// caption; the Markdown has the caption.
+    Figure {
+        /// The SVG picture.
+        svg: String,
+        /// What it shows (Markdown inline marks).
+        caption: String,
+    },
 }
 
 /// What one experiment's sections add to the report: blocks in reading order, and plots, which

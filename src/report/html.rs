@@ -11,7 +11,8 @@ const STYLE: &str = "body{font-family:sans-serif;max-width:1400px;margin:24px au
      .plots{display:grid;grid-template-columns:repeat(2,minmax(0,1fr));gap:10px}\
      .plots svg{width:100%;height:auto}\
      @media (max-width:900px){.plots{grid-template-columns:1fr}}\
-     .note{color:#555;font-size:90%}";
+     .note{color:#555;font-size:90%}\
+     figure{margin:8px 0 16px}figure svg{width:100%;height:auto}figcaption{color:#333;font-size:90%}";
 
 /// The HTML page of `blocks`, titled `title`.
 pub fn render(title: &str, blocks: &[Block]) -> String {
@@ -48,6 +49,10 @@ pub fn render(title: &str, blocks: &[Block]) -> String {
                 }
                 html.push_str("</table>");
             }
+            Block::Figure { svg, caption } => html.push_str(&format!(
+                "<figure>{svg}<figcaption>{}</figcaption></figure>",
+                inline(caption)
+            )),
             Block::Plots(plots) => {
                 html.push_str("<div class=\"plots\">");
                 for p in plots {

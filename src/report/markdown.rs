@@ -35,6 +35,10 @@ pub fn render(blocks: &[Block]) -> String {
                 }
             }
             Block::Plots(_) => md.push_str("Plots: see `report.html`.\n"),
+            Block::Figure { caption, .. } => {
+                md.push_str(caption);
+                md.push('\n');
+            }
         }
         md.push('\n');
     }

@@ -10,14 +10,16 @@
 //! [`tables`] (`table.csv`), [`paired`](mod@paired) (`paired.csv`), [`aggregate`] (`aggregate.csv`),
 //! [`profiles`] (`profiles.csv`), [`curves`](mod@curves) (`curves.csv`), [`inference`] (`infer_l1.csv`,
 //! `infer_reach.csv`), [`noise`] (`noise.csv`) and [`diversity`] (`diversity.csv`) each compute
-//! their numbers, write their CSV and add their section to the document ([`doc`]), which
-//! [`markdown`] writes as `report.md` and [`html`] as `report.html`; [`marl_eval`] writes
+//! their numbers, write their CSV and add their section to the document ([`doc`]); [`episode`]
+//! draws one evaluation episode per experiment (`episode_<experiment>.svg`). The document
+//! is written by [`markdown`] as `report.md` and by [`html`] as `report.html`; [`marl_eval`] writes
 //! marl-eval's JSON.
 
 pub mod aggregate;
 pub mod curves;
 pub mod diversity;
 pub mod doc;
+pub mod episode;
 pub mod html;
 pub mod inference;
 pub mod load;
@@ -150,8 +152,8 @@ impl Outputs {
         diversity::write_csv(&out.join("diversity.csv"), &data.diversity)
     }
 
-    /// The section of the `i`-th experiment.
-    fn page(&self, data: &Data, i: usize) -> Page {
+    /// The section of the `i`-th experiment; its episode's animation is written into `out`.
+    fn page(&self, data: &Data, i: usize, out: &Path) -> Result<Page> {
         let e = &self.experiments[i];
         let env = data
             .runs
@@ -180,7 +182,8 @@ impl Outputs {
             .filter(|d| &d.experiment == e)
             .collect();
         diversity::section(&mut page, &div);
-        page
+        episode::section(&mut page, out, e, episode::episode(data, e, cells))?;
+        Ok(page)
     }
 }
 
@@ -273,7 +276,7 @@ pub fn build_from(dirs: &[&Path], out: &Path, opts: &Options) -> Result<PathBuf>
     outputs.write_csvs(&data, out)?;
     let mut blocks = header(&data);
     for i in 0..outputs.experiments.len() {
-        blocks.extend(outputs.page(&data, i).into_blocks());
+        blocks.extend(outputs.page(&data, i, out)?.into_blocks());
     }
     let md = markdown::render(&blocks);
     let html = html::render(&format!("Suite {}", data.suite), &blocks);

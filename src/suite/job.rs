@@ -73,7 +73,7 @@ fn train_args(run: &Run, dir: &Path) -> jobs::train::Args {
 /// `eftb eval`'s arguments for an evaluation run: an EFT method in the EFT policy's society,
 /// `without:<learner>` with that learner's checkpoint as the focal agent, or a baseline's own
 /// policy.
-fn eval_args(run: &Run, dir: &Path, runs: &Path) -> Result<jobs::eval::Args> {
+pub(crate) fn eval_args(run: &Run, dir: &Path, runs: &Path) -> Result<jobs::eval::Args> {
     let Job::Eval {
         method,
         groups,
