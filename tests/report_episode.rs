@@ -82,6 +82,11 @@ fn the_report_draws_the_best_methods_episode_at_the_largest_n() {
     assert!(
         html.contains("<figure><svg") && html.contains(&anim[anim.find("<g").unwrap()..][..200])
     );
+    // The page with its animation loads in Chromium without a console message.
+    if let Some((console, dom)) = common::browser::open(&rep.join("report.html")) {
+        assert!(console.is_empty(), "{}", console.join("\n"));
+        assert!(dom.contains("<figure><svg"));
+    }
     // Deterministic: the same folder, the same picture.
     let again = eftb::report::build(&dir, &dir.join("report2")).unwrap();
     assert_eq!(

@@ -692,4 +692,34 @@ fn markdown_and_html_show_the_csv_numbers() {
     assert!(md.contains("final training return") && html.contains("final training return"));
     assert_eq!(md.matches("## line").count(), 1);
     assert_eq!(html.matches("<h2>line").count(), 1);
+    // One inference curve per noise level (the suite infers at noise 0 and 0.2).
+    for noise in ["0", "0.2"] {
+        assert_eq!(
+            html.matches(&format!("line: inference L1 (noise {noise})</text>"))
+                .count(),
+            1,
+            "noise {noise}"
+        );
+    }
+}
+
+#[test]
+fn the_html_loads_in_chromium_without_a_console_message() {
+    let (_, rep) = folder();
+    let page = rep.join("report.html");
+    let Some((console, dom)) = common::browser::open(&page) else {
+        return;
+    };
+    assert!(
+        console.is_empty(),
+        "console of {}:\n{}",
+        page.display(),
+        console.join("\n")
+    );
+    // Every table and plot of the file is in the page Chromium built.
+    let html = std::fs::read_to_string(&page).unwrap();
+    for tag in ["<table", "<svg", "<h2"] {
+        assert_eq!(dom.matches(tag).count(), html.matches(tag).count(), "{tag}");
+    }
+    assert!(html.matches("<svg").count() > 5);
 }

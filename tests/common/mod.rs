@@ -3,6 +3,7 @@
 //! Each test binary uses some of them; the others would be dead code in that binary.
 #![allow(dead_code)]
 
+pub mod browser;
 pub mod report_suite;
 
 use std::path::{Path, PathBuf};

@@ -393,27 +393,31 @@ pub fn write_reach_csv(path: &Path, reach_data: &[(String, Vec<Reach>)]) -> Resu
     )
 }
 
-/// The inference section of experiment `e`: the L1 plot at the lowest noise level and the
+/// The inference section of experiment `e`: one L1 plot per noise level (a line per T) and the
 /// table of final L1, convergence and chance baselines per (T, noise).
 pub fn section(page: &mut Page, e: &str, l1: &L1Curves, reach_rows: &[Reach], thr: f64) {
     if l1.is_empty() {
         return;
     }
-    let min_noise = l1.iter().map(|g| g.1).fold(f64::INFINITY, f64::min);
-    let series: Vec<Series> = l1
-        .iter()
-        .filter(|g| g.1 == min_noise)
-        .map(|(t, _, pts)| Series {
-            name: format!("T = {t}"),
-            points: pts.iter().map(|p| p.1).collect(),
-        })
-        .collect();
-    page.plot(svg::line_chart(
-        &format!("{e}: inference L1 (noise {min_noise})"),
-        "iteration",
-        "L1(c_hat, c)",
-        &series,
-    ));
+    let mut noises: Vec<f64> = l1.iter().map(|g| g.1).collect();
+    noises.sort_by(f64::total_cmp);
+    noises.dedup();
+    for noise in noises {
+        let series: Vec<Series> = l1
+            .iter()
+            .filter(|g| g.1 == noise)
+            .map(|(t, _, pts)| Series {
+                name: format!("T = {t}"),
+                points: pts.iter().map(|p| p.1).collect(),
+            })
+            .collect();
+        page.plot(svg::line_chart(
+            &format!("{e}: inference L1 (noise {noise})"),
+            "iteration",
+            "L1(c_hat, c)",
+            &series,
+        ));
+    }
     let intro = format!(
         "Character inference: final L1 (`infer_l1.csv`, mean and 95% t interval, cut at \
          0); of the runs, those whose L1 passed the convergence criterion L1 <= {thr} \
