@@ -53,6 +53,12 @@ pub struct RunRecord {
     pub config: Value,
     /// `--checkpoint-every N`: episodes between two state files.
     pub checkpoint_every: u64,
+    /// `--eval-every N` (0: no evaluation during training; absent from older states).
+    #[serde(default)]
+    pub eval_every: u64,
+    /// `--eval-episodes` (0 when not given).
+    #[serde(default)]
+    pub eval_episodes: u64,
 }
 
 /// The JSON header of `train_state.bin`, after the magic and the file version.

@@ -439,6 +439,22 @@ fn absurd_counts_are_refused_naming_the_flag_and_range() {
         ),
         (
             vec![
+                "train", "--env", "toy/line", "--algo", "eft", "--seed", "0", "--out", out,
+                "--eval-every", "0",
+            ],
+            "--eval-every",
+            "1..=10000000",
+        ),
+        (
+            vec![
+                "train", "--env", "toy/line", "--algo", "eft", "--seed", "0", "--out", out,
+                "--eval-episodes", "3",
+            ],
+            "--eval-episodes",
+            "only with --eval-every",
+        ),
+        (
+            vec![
                 "eval",
                 "--checkpoint",
                 ck,

@@ -257,6 +257,8 @@ steps = 5
             ("train", "config") => ok(&["--config", "tau=0.01"]),
             ("train", "relabel") => Some((s(&["--relabel", "0.5"]), false)), // td3: refused
             ("train", "checkpoint_every") => ok(&["--checkpoint-every", "1"]),
+            ("train", "eval_every") => ok(&["--eval-every", "1"]),
+            ("train", "eval_episodes") => ok(&["--eval-every", "1", "--eval-episodes", "2"]),
             // Required unless --resume gives them: given again, they must agree with the run.
             ("train", "env") => ok(&["--env", "toy/line"]),
             ("train", "algo") => ok(&["--algo", "eft"]),

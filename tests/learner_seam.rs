@@ -213,6 +213,8 @@ fn train_args(out: &std::path::Path, episodes: u64, config: Vec<String>) -> trai
         relabel: None,
         checkpoint_every: None,
         resume: None,
+        eval_every: None,
+        eval_episodes: None,
     }
 }
 

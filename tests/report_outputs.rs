@@ -395,6 +395,50 @@ fn curves_csv_recomputed() {
     }
 }
 
+#[test]
+fn eval_curves_csv_recomputed() {
+    let (dir, rep) = folder();
+    let got = rows(&rep.join("eval_curves.csv"));
+    for (learner, n_runs) in [("eft", 3), ("td3", 6)] {
+        let evals: Vec<Vec<Row>> = runs(dir)
+            .into_iter()
+            .filter(|(_, run, _)| run["job"]["kind"] == "train" && run["job"]["algo"] == learner)
+            .map(|(_, _, p)| rows(&p.join("train_eval.csv")))
+            .collect();
+        assert_eq!(evals.len(), n_runs, "{learner}");
+        // Every 12 of 30 episodes, then the final policy: after episodes 12, 24 and 30.
+        for e in &evals {
+            let at: Vec<&str> = e.iter().map(|r| r["episode"].as_str()).collect();
+            assert_eq!(at, ["12", "24", "30"], "{learner}");
+            assert!(e.iter().all(|r| r["eval_episodes"] == "3"));
+        }
+        let mine: Vec<&Row> = got.iter().filter(|r| r["learner"] == learner).collect();
+        assert_eq!(mine.len(), 3, "{learner}");
+        for (k, r) in mine.iter().enumerate() {
+            let xs: Vec<f64> = evals.iter().map(|c| num(&c[k], "mean_return")).collect();
+            let s = stats::ci95(&xs);
+            assert_eq!(r["episode"], evals[0][k]["episode"]);
+            close(s.mean, num(r, "mean_return"), "eval mean");
+            close(s.low(), num(r, "ci95_low"), "eval low");
+            close(s.high(), num(r, "ci95_high"), "eval high");
+            let frames = stats::mean(
+                &evals
+                    .iter()
+                    .map(|c| num(&c[k], "frames"))
+                    .collect::<Vec<_>>(),
+            );
+            close(frames, num(r, "frames"), "eval frames");
+            assert_eq!(r["runs"], n_runs.to_string());
+        }
+    }
+    let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    let html = std::fs::read_to_string(rep.join("report.html")).unwrap();
+    assert!(
+        md.contains("`eft`: final evaluation return") && html.contains("final evaluation return")
+    );
+    assert!(html.contains("evaluation return during training"));
+}
+
 /// One inference run as read from its own files.
 struct Infer {
     steps: u64,

@@ -41,19 +41,34 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// The files a finished run leaves, byte for byte.
+/// The files a finished run leaves, byte for byte (`train_eval.csv` where the run evaluates
+/// during training).
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    ["train.csv", "checkpoint.json", "train_state.bin"]
-        .iter()
-        .map(|f| {
-            let b = std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
-            (f.to_string(), b)
-        })
-        .collect()
+    [
+        "train.csv",
+        "checkpoint.json",
+        "train_state.bin",
+        "train_eval.csv",
+    ]
+    .iter()
+    .filter(|f| **f != "train_eval.csv" || dir.join(f).is_file())
+    .map(|f| {
+        let b = std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        (f.to_string(), b)
+    })
+    .collect()
 }
 
 fn assert_same(a: &Path, b: &Path) {
-    for ((f, x), (_, y)) in files(a).into_iter().zip(files(b)) {
+    let (fa, fb) = (files(a), files(b));
+    assert_eq!(
+        fa.len(),
+        fb.len(),
+        "{} and {} leave other files",
+        a.display(),
+        b.display()
+    );
+    for ((f, x), (_, y)) in fa.into_iter().zip(fb) {
         assert!(
             x == y,
             "{f} differs between {} and {}",
@@ -75,6 +90,11 @@ const LINE: &[&str] = &[
     "5",
     "--config",
     r#"{"learning_starts":32,"batch_size":16,"hidden":[16,16],"buffer_size":600}"#,
+    // Evaluation during training: its rows survive the interruption and the extension.
+    "--eval-every",
+    "7",
+    "--eval-episodes",
+    "2",
 ];
 
 fn line(out: &Path, episodes: &str, every: &str) -> Vec<String> {
@@ -156,6 +176,10 @@ fn a_finished_mpe_run_extends_to_the_longer_run_bit_for_bit() {
             "--config",
             r#"{"batch_size":8,"hidden":[16]}"#,
             "--checkpoint-every",
+            "2",
+            // The short run's final evaluation (episode 3) is not the long run's: dropped on
+            // the extension.
+            "--eval-every",
             "2",
             "--episodes",
             episodes,

@@ -910,6 +910,24 @@ hidden = [8]
         e.contains("train.checkpoint_every") && e.contains("at least 1"),
         "{e}"
     );
+    // train.eval_every is part of the fingerprint (the run's outputs gain train_eval.csv);
+    // 0, and eval_episodes without it, are refused by name.
+    let with_eval = text(400).replace(
+        "checkpoint_every = 2",
+        "checkpoint_every = 2\neval_every = 5",
+    );
+    let evaluated = Suite::parse(&file, &with_eval).unwrap();
+    assert_ne!(expand(&evaluated)[0].fingerprint(), run.fingerprint());
+    let e = parse(&with_eval.replace("eval_every = 5", "eval_every = 0")).unwrap_err();
+    assert!(
+        e.contains("train.eval_every") && e.contains("at least 1"),
+        "{e}"
+    );
+    let e = parse(&text(4).replace("checkpoint_every = 2", "eval_episodes = 3")).unwrap_err();
+    assert!(
+        e.contains("train.eval_episodes") && e.contains("train.eval_every"),
+        "{e}"
+    );
 
     let final_files = |dir: &Path| -> BTreeMap<String, Vec<u8>> {
         let d = dir.join("runs").join(&run.id);

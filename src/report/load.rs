@@ -49,6 +49,9 @@ pub struct Curve {
     pub seed: u64,
     /// `(episode, frames, mean_return)`.
     pub rows: Vec<(u64, u64, f64)>,
+    /// The evaluations during training (`train_eval.csv` of `train.eval_every`; empty without
+    /// it): `(episode, frames, mean_return)`.
+    pub eval: Vec<(u64, u64, f64)>,
 }
 
 /// One inference run's trace.
@@ -250,7 +253,8 @@ fn read_suite_keys(dir: &Path, data: &mut Data) {
     }
 }
 
-/// A training run's `train.csv`: `(episode, env_steps, mean_return)` per row.
+/// A training run's `train.csv`: `(episode, env_steps, mean_return)` per row, and its
+/// `train_eval.csv` where it has one.
 fn load_curve(rd: &Path, run: &Run, algo: &str) -> Result<Curve> {
     let p = rd.join("train.csv");
     let (h, rows) = read_csv(&p)?;
@@ -267,11 +271,29 @@ fn load_curve(rd: &Path, run: &Run, algo: &str) -> Result<Curve> {
             num(&r[cr], &p)?,
         ));
     }
+    let pe = rd.join(crate::jobs::train::evaluate::FILE);
+    let mut eval = Vec::new();
+    if pe.is_file() {
+        let (h, rows) = read_csv(&pe)?;
+        let (ce, cf, cr) = (
+            col(&h, "episode", &pe)?,
+            col(&h, "frames", &pe)?,
+            col(&h, "mean_return", &pe)?,
+        );
+        for r in rows {
+            eval.push((
+                num(&r[ce], &pe)? as u64,
+                num(&r[cf], &pe)? as u64,
+                num(&r[cr], &pe)?,
+            ));
+        }
+    }
     Ok(Curve {
         experiment: run.experiment.clone(),
         learner: algo.to_string(),
         seed: run.seed,
         rows: out,
+        eval,
     })
 }
 

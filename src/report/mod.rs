@@ -117,6 +117,7 @@ struct Outputs {
     aggregates: Vec<(String, Vec<Aggregate>)>,
     profiles: Vec<(String, Vec<profiles::Profile>)>,
     curves: Vec<(String, Curves)>,
+    eval_curves: Vec<(String, Curves)>,
     l1: Vec<(String, L1Curves)>,
     reach: Vec<(String, Vec<Reach>)>,
     noise: Vec<(String, Vec<NoiseRow>)>,
@@ -131,6 +132,7 @@ impl Outputs {
             aggregates: per_experiment(&experiments, data, aggregates),
             profiles: per_experiment(&experiments, data, profiles::profiles),
             curves: per_experiment(&experiments, data, curves),
+            eval_curves: per_experiment(&experiments, data, curves::eval_curves),
             l1: per_experiment(&experiments, data, l1_curves),
             reach: per_experiment(&experiments, data, reach),
             noise: per_experiment(&experiments, data, noise_study),
@@ -146,6 +148,15 @@ impl Outputs {
         aggregate::write_csv(&out.join("aggregate.csv"), data, &self.aggregates)?;
         profiles::write_csv(&out.join("profiles.csv"), &self.profiles)?;
         curves::write_csv(&out.join("curves.csv"), &self.curves)?;
+        // Only where some training run evaluated during training (`train.eval_every`); a file
+        // left by an earlier report of the folder is removed, not left stale.
+        let eval_path = out.join("eval_curves.csv");
+        if self.eval_curves.iter().any(|(_, c)| !c.is_empty()) {
+            curves::write_csv(&eval_path, &self.eval_curves)?;
+        } else if eval_path.is_file() {
+            std::fs::remove_file(&eval_path)
+                .with_context(|| format!("removing the stale {}", eval_path.display()))?;
+        }
         inference::write_l1_csv(&out.join("infer_l1.csv"), &self.l1)?;
         inference::write_reach_csv(&out.join("infer_reach.csv"), &self.reach)?;
         noise::write_csv(&out.join("noise.csv"), &self.noise)?;
@@ -172,7 +183,7 @@ impl Outputs {
         }
         aggregate::section(&mut page, e, &reference, &self.aggregates[i].1);
         profiles::section(&mut page, e, &self.profiles[i].1);
-        curves::section(&mut page, e, &self.curves[i].1);
+        curves::section(&mut page, e, &self.curves[i].1, &self.eval_curves[i].1);
         let thr = converge_l1(data, e);
         inference::section(&mut page, e, &self.l1[i].1, &self.reach[i].1, thr);
         noise::section(&mut page, e, &self.noise[i].1);

@@ -150,6 +150,14 @@ pub struct Train {
     /// one bit for bit), so adding it to a started suite changes no run.
     #[serde(default)]
     pub checkpoint_every: Option<Spanned<u64>>,
+    /// Evaluate each training run's policy every N episodes and after the last (`eftb train
+    /// --eval-every`): `train_eval.csv` in the run, the report's evaluation curves. Part of
+    /// the training runs' fingerprints (their outputs gain the file).
+    #[serde(default)]
+    pub eval_every: Option<Spanned<u64>>,
+    /// Episodes of each of those evaluations (`eftb train --eval-episodes`; default 10).
+    #[serde(default)]
+    pub eval_episodes: Option<Spanned<u64>>,
     /// How baselines (learners without a character input) train: `"society"` (default, the
     /// paper's way, BASELINES.md): once per n and seed in the n-group society they are
     /// evaluated in; `"space"`: once per seed as the EFT policy does, every agent drawing its

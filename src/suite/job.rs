@@ -42,6 +42,8 @@ fn train_args(run: &Run, dir: &Path) -> jobs::train::Args {
         config,
         groups,
         checkpoint_every,
+        eval_every,
+        eval_episodes,
     } = &run.job
     else {
         unreachable!("train_args of a train run")
@@ -60,6 +62,8 @@ fn train_args(run: &Run, dir: &Path) -> jobs::train::Args {
         config: config.iter().cloned().collect(),
         relabel: None,
         checkpoint_every: *checkpoint_every,
+        eval_every: *eval_every,
+        eval_episodes: *eval_episodes,
         // A training state left in the folder by an interrupted suite (see
         // `runner::execute_one`): continue from it. `eftb train --resume` refuses a state
         // from another configuration, naming the difference.

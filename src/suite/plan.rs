@@ -37,6 +37,12 @@ pub enum Job {
         /// [`Run::canonical`] (it changes no result).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         checkpoint_every: Option<u64>,
+        /// `eftb train --eval-every`: evaluations during training (`train_eval.csv`).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        eval_every: Option<u64>,
+        /// `eftb train --eval-episodes`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        eval_episodes: Option<u64>,
     },
     /// `eftb eval` of one method in one society n: `<exp>.eval.<method>.n<n>[.x<noise>].s<seed>`.
     Eval {
@@ -358,6 +364,8 @@ impl<'a> Expansion<'a> {
         let episodes = e.train.episodes.as_ref().map(|v| *v.get_ref());
         let frames = e.train.frames.as_ref().map(|v| *v.get_ref());
         let checkpoint_every = e.train.checkpoint_every.as_ref().map(|v| *v.get_ref());
+        let eval_every = e.train.eval_every.as_ref().map(|v| *v.get_ref());
+        let eval_episodes = e.train.eval_episodes.as_ref().map(|v| *v.get_ref());
         let train_cost = match (episodes, frames) {
             (_, Some(f)) => f,
             (ep, None) => {
@@ -391,6 +399,8 @@ impl<'a> Expansion<'a> {
                         config: config.clone(),
                         groups: n,
                         checkpoint_every,
+                        eval_every,
+                        eval_episodes,
                     };
                     let id = self.train_id(algo, n, seed);
                     runs.push(self.base(seed, id, job, vec![], train_cost));

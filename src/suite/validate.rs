@@ -346,6 +346,19 @@ fn check_train(
     if let Some(s) = &e.train.checkpoint_every {
         positive(cx, s, "train.checkpoint_every")?;
     }
+    if let Some(s) = &e.train.eval_every {
+        positive(cx, s, "train.eval_every")?;
+    }
+    if let Some(s) = &e.train.eval_episodes {
+        positive(cx, s, "train.eval_episodes")?;
+        if e.train.eval_every.is_none() {
+            return Err(cx.err(
+                s.span(),
+                "train.eval_episodes",
+                "used only with train.eval_every (evaluate every N episodes)",
+            ));
+        }
+    }
     if let Some(b) = &e.train.baselines {
         if !BASELINE_TRAINING.contains(&b.get_ref().as_str()) {
             return Err(cx.err(

@@ -8,7 +8,8 @@ use std::sync::OnceLock;
 
 /// toy/line with three training seeds (the seed is the unit of the paired tests), two learners
 /// (two learning curves), every EFT method at two n and two noise levels, and inference of two
-/// characters at two T and two noise levels in a recorded box (chance baselines).
+/// characters at two T and two noise levels in a recorded box (chance baselines); every
+/// training run evaluates its policy every 12 episodes and at the end (`train_eval.csv`).
 pub const SUITE: &str = r#"
 name = "report-outputs"
 
@@ -24,6 +25,8 @@ groups = [1, 2]
 episodes = 30
 steps = 10
 space = { kind = "box", low = [0.0, 0.0], high = [1.0, 2.0] }
+eval_every = 12
+eval_episodes = 3
 
 [experiment.train.config.eft]
 learning_starts = 20

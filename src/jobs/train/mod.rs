@@ -19,7 +19,9 @@ use crate::io::{write_atomic, write_csv_atomic};
 use crate::train_state::{self, RunRecord};
 use crate::{registry as envs, seed};
 
+pub mod evaluate;
 mod resume;
+use evaluate::Evaluator;
 use resume::{check_resolved, merge_recorded};
 
 /// `eftb train`: a learner trained on one environment, written to `--out` as `checkpoint.json` and `train.csv`.
@@ -82,6 +84,15 @@ pub struct Args {
     /// and --checkpoint-every may change, e.g. to extend a finished run).
     #[arg(long, value_name = "DIR")]
     pub resume: Option<PathBuf>,
+    /// Evaluate the policy every N training episodes and after the last: --eval-episodes
+    /// deterministic episodes on an environment of their own, in the society `eftb eval
+    /// --method policy` uses, one row per evaluation in DIR/train_eval.csv
+    /// (episode,frames,eval_episodes,mean_return,std_return). Training is unchanged by it.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::EPISODES))]
+    pub eval_every: Option<u64>,
+    /// Episodes of each evaluation of --eval-every (default 10).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=super::limits::SEEDS))]
+    pub eval_episodes: Option<u64>,
 }
 
 /// Read `s` as JSON text, or the file it names after `@`.
@@ -299,7 +310,12 @@ pub fn run(mut args: Args) -> Result<()> {
         groups: args.groups,
         config: plan.config.clone(),
         checkpoint_every,
+        eval_every: args.eval_every.unwrap_or(0),
+        eval_episodes: args.eval_episodes.unwrap_or(0),
     };
+    if args.eval_episodes.is_some() && args.eval_every.is_none() {
+        bail!("--eval-episodes: used only with --eval-every N (evaluate every N episodes)");
+    }
     if let Some((dir, opened)) = &resumed {
         check_resolved(dir, &opened.header, &spec, &record)?;
     }
@@ -317,6 +333,19 @@ pub fn run(mut args: Args) -> Result<()> {
         rows = h.rows;
         head = (!h.csv_header.is_empty()).then_some(h.csv_header);
     }
+    let mut evaluator = match args.eval_every {
+        Some(every) => Some(Evaluator::new(
+            envs::make(&env_id, &params)?,
+            every,
+            args.eval_episodes.unwrap_or(10),
+            seed,
+            steps,
+            eval_characters(&plan, &spec),
+            &out,
+            learner.episodes(),
+        )?),
+        None => None,
+    };
     if checkpoint_every > 0 && !learner.resumable() {
         eprintln!(
             "note: {} cannot save its training state; this run writes checkpoints but cannot be resumed",
@@ -346,9 +375,12 @@ pub fn run(mut args: Args) -> Result<()> {
         &ctx,
         budget,
         &saver,
-        &mut head,
-        &mut rows,
+        (&mut head, &mut rows),
+        evaluator.as_mut(),
     )?;
+    if let Some(ev) = evaluator.as_mut() {
+        ev.finish(learner.as_ref())?;
+    }
     saver.save(learner.as_ref(), head.as_ref(), &rows)?;
     print_done(
         learner.as_ref(),
@@ -429,8 +461,8 @@ fn train_loop(
     ctx: &TrainContext,
     budget: Budget,
     saver: &Saver,
-    head: &mut Option<Vec<String>>,
-    rows: &mut Vec<Vec<String>>,
+    (head, rows): (&mut Option<Vec<String>>, &mut Vec<Vec<String>>),
+    mut evaluator: Option<&mut Evaluator>,
 ) -> Result<Vec<usize>> {
     let total = budget
         .episodes
@@ -467,6 +499,10 @@ fn train_loop(
         } else {
             pb.set_position(r.env_steps as u64);
         }
+        if let Some(ev) = evaluator.as_deref_mut() {
+            ev.after_episode(l, r.episode, r.env_steps)
+                .map_err(|e| eftb_baselines::LearnerError::Checkpoint(format!("{e:#}")))?;
+        }
         if every > 0 && (r.episode + 1) % every as usize == 0 {
             saver
                 .save(l, Some(h), rows)
@@ -488,6 +524,20 @@ fn train_loop(
         );
     }
     Ok(lengths)
+}
+
+/// The characters of the evaluation during training: those `eftb eval --method policy` gives a
+/// checkpoint of this run (its society, else its fixed characters, else the defaults).
+fn eval_characters(plan: &Plan, spec: &EnvSpec) -> Vec<Vec<f32>> {
+    match (&plan.society, &plan.characters) {
+        (Some(s), _) => s.characters(),
+        (None, Characters::Fixed { characters }) => characters.clone(),
+        _ => spec
+            .agents
+            .iter()
+            .map(|a| a.default_character.clone())
+            .collect(),
+    }
 }
 
 /// The line a finished training run prints.

@@ -82,6 +82,12 @@ pub(super) fn merge_recorded(
     if args.checkpoint_every.is_none() {
         args.checkpoint_every = Some(rec.checkpoint_every);
     }
+    if args.eval_every.is_none() && rec.eval_every > 0 {
+        args.eval_every = Some(rec.eval_every);
+        if args.eval_episodes.is_none() && rec.eval_episodes > 0 {
+            args.eval_episodes = Some(rec.eval_episodes);
+        }
+    }
     Ok(())
 }
 
