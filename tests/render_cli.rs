@@ -255,6 +255,25 @@ fn a_trained_mpe_policy_is_drawn_where_its_rollout_puts_every_entity() {
         n += 1;
     }
     assert_eq!(n, 6, "one GIF frame per drawn step");
+    // A thinking method needs a character-conditioned checkpoint: MAPPO's is refused by name.
+    let (good, _, err) = common::eftb(&[
+        "render",
+        "--env",
+        "mpe/simple_spread",
+        "--checkpoint",
+        ck_path.to_str().unwrap(),
+        "--method",
+        "oracle",
+        "--groups",
+        "2",
+        "--out",
+        dir.join("refused").to_str().unwrap(),
+    ]);
+    assert!(!good);
+    assert!(
+        err.contains("--method oracle needs a character-conditioned checkpoint"),
+        "{err}"
+    );
 }
 
 /// The mean return of all agents and the thinker's return that `eftb render` prints, and the
