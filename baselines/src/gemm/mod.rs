@@ -25,6 +25,14 @@ thread_local! {
 /// Rows of a product below which a strided `B` is read in place rather than copied.
 const PACK_FROM_ROWS: usize = 8;
 
+/// Multiply-adds of a product from which its rows are split between the two cores
+/// ([`crate::pair::join_if_parallel`]; about 40 us of one core, against a join's microsecond). A
+/// split changes no bit: each element is the same chain whichever thread computes it.
+const SPLIT_FROM_MACS: usize = 1 << 21;
+
+/// Rows each half of a split product needs at least (a few register tiles).
+const SPLIT_MIN_ROWS: usize = 16;
+
 /// What the product is added to: `C` scaled (`c = beta * c + acc`, `c = acc` for `beta = 0`),
 /// or a row vector of length `n` (`c = bias[j] + acc`: the bits of `C = bias`, then `beta = 1`).
 #[derive(Clone, Copy)]
@@ -81,7 +89,7 @@ pub(crate) fn gemm(
     };
     if csb == 1 || m < PACK_FROM_ROWS || k == 0 {
         // SAFETY: the asserts above bound every index the kernel touches.
-        unsafe { dispatch(m, k, n, mats) };
+        unsafe { split(m, k, n, mats) };
         return;
     }
     PACKED_B.with(|cell| {
@@ -94,8 +102,71 @@ pub(crate) fn gemm(
             ..mats
         };
         // SAFETY: `packed` is `k x n` row-major; A and C are bounded by the asserts above.
-        unsafe { dispatch(m, k, n, mats) };
+        unsafe { split(m, k, n, mats) };
     });
+}
+
+/// The operands, sendable to the other core for one half of a split product: the halves
+/// write disjoint rows of `C` and only read `A`, `B` and the bias, which outlive the join.
+#[derive(Clone, Copy)]
+struct Half(Mats);
+
+// SAFETY: see `Half`: disjoint writes, shared reads of buffers that outlive the join.
+unsafe impl Send for Half {}
+
+/// [`dispatch`], the rows split between the two cores where the product is large enough
+/// ([`SPLIT_FROM_MACS`]) and rayon's pool has two threads; the same bits either way.
+///
+/// # Safety
+/// As [`dispatch`].
+unsafe fn split(m: usize, k: usize, n: usize, x: Mats) {
+    if m * k * n < SPLIT_FROM_MACS || m < 2 * SPLIT_MIN_ROWS || !may_split() {
+        dispatch(m, k, n, x);
+        return;
+    }
+    // The top half a multiple of 8 rows: whole register tiles on both sides.
+    let top = (m / 2).div_ceil(8) * 8;
+    let (hi, lo) = (Half(x), Half(x.at(top, 0)));
+    crate::pair::join_if_parallel(
+        move || {
+            let h = hi;
+            // SAFETY: rows `0..top` of the caller's bounded product.
+            unsafe { dispatch(top, k, n, h.0) }
+        },
+        move || {
+            let h = lo;
+            // SAFETY: rows `top..m` of the caller's bounded product.
+            unsafe { dispatch(m - top, k, n, h.0) }
+        },
+    );
+}
+
+/// Whether products may be split across threads: always, except in the tests that compare a
+/// split product with the same product on one thread ([`serial`]).
+#[inline(always)]
+fn may_split() -> bool {
+    #[cfg(test)]
+    {
+        !FORCE_SERIAL.with(|f| f.get())
+    }
+    #[cfg(not(test))]
+    {
+        true
+    }
+}
+
+#[cfg(test)]
+thread_local! {
+    static FORCE_SERIAL: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Run `f` with every product on this thread unsplit.
+#[cfg(test)]
+fn serial<T>(f: impl FnOnce() -> T) -> T {
+    FORCE_SERIAL.with(|x| x.set(true));
+    let out = f();
+    FORCE_SERIAL.with(|x| x.set(false));
+    out
 }
 
 /// `out = B` row-major (`out[p * n + j] = b[p * rsb + j * csb]`), `k x n`. The usual case is the

@@ -1,7 +1,7 @@
 //! The kernels against the definition, bit for bit: every shape and layout, the SIMD and the
 //! scalar kernels, the packing copy, the bias, and a row's independence from its neighbours.
 
-use super::{gemm, pack_b, Add};
+use super::{gemm, pack_b, serial, Add};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -216,5 +216,36 @@ fn a_row_does_not_depend_on_the_rows_beside_it() {
             1,
         );
         assert_eq!(one, all[i * n..(i + 1) * n], "row {i}");
+    }
+}
+
+/// A product large enough to be split between the cores gives the bits of the same product on
+/// one thread, and the definition's, for the strided and the contiguous `B` and a bias.
+#[test]
+fn a_split_product_gives_the_bits_of_one_thread() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for (m, k, n, strided) in [(2688, 189, 128, true), (2688, 128, 128, false), (301, 97, 129, true)] {
+        let a: Vec<f32> = (0..m * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let b: Vec<f32> = (0..k * n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let bias: Vec<f32> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        // `B` as `W^T` (columns contiguous) or row-major.
+        let (rsb, csb) = if strided { (1, k) } else { (n, 1) };
+        let run = |c: &mut Vec<f32>| {
+            gemm(m, k, n, &a, k, 1, &b, rsb, csb, Add::Bias(&bias), c, n, 1);
+        };
+        let mut par = vec![0.0f32; m * n];
+        run(&mut par);
+        let mut one = vec![0.0f32; m * n];
+        serial(|| run(&mut one));
+        assert!(
+            par.iter().zip(&one).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "{m}x{k}x{n}: the split product differs"
+        );
+        let mut want = vec![0.0f32; m * n];
+        reference(m, k, n, &a, (k, 1), &b, (rsb, csb), 0.0, &mut want, (n, 1));
+        for (i, w) in want.iter_mut().enumerate() {
+            *w += bias[i % n];
+        }
+        assert!(par.iter().zip(&want).all(|(x, y)| x.to_bits() == y.to_bits()));
     }
 }
