@@ -224,7 +224,11 @@ fn a_row_does_not_depend_on_the_rows_beside_it() {
 #[test]
 fn a_split_product_gives_the_bits_of_one_thread() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    for (m, k, n, strided) in [(2688, 189, 128, true), (2688, 128, 128, false), (301, 97, 129, true)] {
+    for (m, k, n, strided) in [
+        (2688, 189, 128, true),
+        (2688, 128, 128, false),
+        (301, 97, 129, true),
+    ] {
         let a: Vec<f32> = (0..m * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
         let b: Vec<f32> = (0..k * n).map(|_| rng.gen_range(-1.0..1.0)).collect();
         let bias: Vec<f32> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
@@ -238,7 +242,9 @@ fn a_split_product_gives_the_bits_of_one_thread() {
         let mut one = vec![0.0f32; m * n];
         serial(|| run(&mut one));
         assert!(
-            par.iter().zip(&one).all(|(x, y)| x.to_bits() == y.to_bits()),
+            par.iter()
+                .zip(&one)
+                .all(|(x, y)| x.to_bits() == y.to_bits()),
             "{m}x{k}x{n}: the split product differs"
         );
         let mut want = vec![0.0f32; m * n];
@@ -246,6 +252,9 @@ fn a_split_product_gives_the_bits_of_one_thread() {
         for (i, w) in want.iter_mut().enumerate() {
             *w += bias[i % n];
         }
-        assert!(par.iter().zip(&want).all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert!(par
+            .iter()
+            .zip(&want)
+            .all(|(x, y)| x.to_bits() == y.to_bits()));
     }
 }

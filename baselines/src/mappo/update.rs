@@ -249,7 +249,7 @@ fn actor_step(
     mini: &Minibatch,
     xa: &[f32],
     grad_a: &mut [f32],
-    probs: &mut Vec<f32>,
+    bufs: &mut StepBufs,
     fault: bool,
     name: &dyn Fn(&str) -> String,
 ) -> Result<ActorStep, Fault> {
@@ -257,18 +257,20 @@ fn actor_step(
     let bf = mb as f32;
     let (cd, nc, od) = (actor.cont_dim(), actor.n_choices(), actor.out_dim());
     let na = actor.actor.n_params();
-    let out = match (&actor.rnn, mini.shape) {
-        (Some(enc), Some(shape)) => team
-            .seq
-            .actor
-            .forward(enc, &actor.actor, xa, shape, Some(mini.h0_actor))
-            .to_vec(),
-        _ => actor
-            .actor
-            .forward(xa, mini.rows.len(), &mut team.cache_a)
-            .to_vec(),
-    };
-    let mut d_out = vec![0.0f32; mini.rows.len() * od];
+    let StepBufs {
+        out, d_out, probs, ..
+    } = bufs;
+    out.clear();
+    out.extend_from_slice(match (&actor.rnn, mini.shape) {
+        (Some(enc), Some(shape)) => {
+            team.seq
+                .actor
+                .forward(enc, &actor.actor, xa, shape, Some(mini.h0_actor))
+        }
+        _ => actor.actor.forward(xa, mini.rows.len(), &mut team.cache_a),
+    });
+    d_out.clear();
+    d_out.resize(mini.rows.len() * od, 0.0);
     grad_a.fill(0.0);
     let (mut surr, mut ent, mut kl, mut clipped) = (0.0f64, 0.0f64, 0.0f64, 0usize);
     for (b, r) in mini.rows.iter().enumerate() {
@@ -318,11 +320,11 @@ fn actor_step(
             let g_enc = &mut g_rest[cd..];
             let seq = &mut team.seq;
             seq.actor
-                .backward(enc, &actor.actor, &d_out, g_net, g_enc, &mut seq.back);
+                .backward(enc, &actor.actor, d_out, g_net, g_enc, &mut seq.back);
         }
         _ => actor
             .actor
-            .backward(&mut team.cache_a, &d_out, Some(g_net), None),
+            .backward(&mut team.cache_a, d_out, Some(g_net), None),
     }
     let gn_a = clip_grad_norm(grad_a, cfg.max_grad_norm);
     if !gn_a.is_finite() {
@@ -371,22 +373,23 @@ fn critic_step(
     mini: &Minibatch,
     xc: &[f32],
     grad_c: &mut [f32],
+    bufs: &mut StepBufs,
     name: &dyn Fn(&str) -> String,
 ) -> Result<(f32, f32), Fault> {
     let mb = mini.valid;
     let bf = mb as f32;
-    let v = match (&team.critic_rnn, mini.shape) {
-        (Some(enc), Some(shape)) => team
-            .seq
-            .critic
-            .forward(enc, &team.critic, xc, shape, Some(mini.h0_critic))
-            .to_vec(),
-        _ => team
-            .critic
-            .forward(xc, mini.rows.len(), &mut team.cache_c)
-            .to_vec(),
-    };
-    let mut dv = vec![0.0f32; mini.rows.len()];
+    let StepBufs { v, dv, .. } = bufs;
+    v.clear();
+    v.extend_from_slice(match (&team.critic_rnn, mini.shape) {
+        (Some(enc), Some(shape)) => {
+            team.seq
+                .critic
+                .forward(enc, &team.critic, xc, shape, Some(mini.h0_critic))
+        }
+        _ => team.critic.forward(xc, mini.rows.len(), &mut team.cache_c),
+    });
+    dv.clear();
+    dv.resize(mini.rows.len(), 0.0);
     let mut vloss = 0.0f64;
     for (b, r) in mini.rows.iter().enumerate() {
         let Some(r) = *r else { continue };
@@ -422,11 +425,11 @@ fn critic_step(
         (Some(enc), Some(_)) => {
             let seq = &mut team.seq;
             seq.critic
-                .backward(enc, &team.critic, &dv, g_net, g_enc, &mut seq.back);
+                .backward(enc, &team.critic, dv, g_net, g_enc, &mut seq.back);
         }
         _ => team
             .critic
-            .backward(&mut team.cache_c, &dv, Some(g_net), None),
+            .backward(&mut team.cache_c, dv, Some(g_net), None),
     }
     let gn_c = clip_grad_norm(grad_c, cfg.max_grad_norm);
     if !gn_c.is_finite() {
@@ -446,6 +449,23 @@ fn critic_step(
         });
     }
     Ok((vloss, gn_c))
+}
+
+/// A minibatch step's buffers, kept from one minibatch to the next: at a full batch of the
+/// ring (21 agents x 3000 steps x the episodes) they are megabytes, and a fresh allocation
+/// each time cost a sixth of the update in the kernel's page zeroing.
+#[derive(Default)]
+struct StepBufs {
+    /// The actor's outputs.
+    out: Vec<f32>,
+    /// Their gradients.
+    d_out: Vec<f32>,
+    /// The action distribution's probabilities (scratch of `backprop`).
+    probs: Vec<f32>,
+    /// The critic's values.
+    v: Vec<f32>,
+    /// Their gradients.
+    dv: Vec<f32>,
 }
 
 /// The first non-finite parameter of a network and its recurrent encoder, if any.
@@ -494,7 +514,7 @@ pub fn update_team(
     let (mut rows, mut h0a, mut h0c) = (Vec::new(), Vec::new(), Vec::new());
     let mut grad_a = vec![0.0f32; na + cd];
     let mut grad_c = vec![0.0f32; nc];
-    let mut probs = Vec::new();
+    let mut bufs = StepBufs::default();
     let mut update = first_update;
     for epoch in 0..cfg.epochs {
         order.shuffle(rng);
@@ -542,14 +562,23 @@ pub fn update_team(
                 &mini,
                 &xa,
                 &mut grad_a,
-                &mut probs,
+                &mut bufs,
                 fault,
                 &name,
             )?;
 
             // ---- critic: (clipped) Huber loss toward the normalised targets ----
-            let (vloss, gn_c) =
-                critic_step(team, batch, cfg, &targets, &mini, &xc, &mut grad_c, &name)?;
+            let (vloss, gn_c) = critic_step(
+                team,
+                batch,
+                cfg,
+                &targets,
+                &mini,
+                &xc,
+                &mut grad_c,
+                &mut bufs,
+                &name,
+            )?;
 
             let mbf = mini.valid as f64;
             stats.actor_loss += a.surr as f64;
