@@ -1,6 +1,9 @@
 //! The MLP's matrix products at the driving task's sizes (batch 128; the critic
 //! 19 -> 64 -> 64 -> 1, the actor 17 -> 64 -> 64 -> 2), forward and forward + backward, and a
-//! forward of one row (acting). A TD3 update is about five critic and two actor passes.
+//! forward of one row (acting). A TD3 update is about five critic and two actor passes. And
+//! MADDPG's centralised critic on `driving/ring` (189 -> 128 -> 128 -> 1 over 128 joint
+//! transitions x 21 agents = 2,688 rows), the products the gemm splits between the cores
+//! (compare `RAYON_NUM_THREADS=1`).
 //!
 //! `cargo bench -p eftb-baselines --bench mlp -- --warm-up-time 1 --measurement-time 3`
 //! (`Throughput` is multiply-adds, so criterion prints them per second).
@@ -16,10 +19,14 @@ fn macs(sizes: &[usize], batch: usize) -> u64 {
 
 fn bench_mlp(c: &mut Criterion) {
     let mut g = c.benchmark_group("mlp");
-    for (name, sizes) in [("critic", [19usize, 64, 64, 1]), ("actor", [17, 64, 64, 2])] {
+    for (name, sizes, batches) in [
+        ("critic", [19usize, 64, 64, 1], &[1usize, 128][..]),
+        ("actor", [17, 64, 64, 2], &[1, 128][..]),
+        ("maddpg_ring_critic", [189, 128, 128, 1], &[2688][..]),
+    ] {
         let net = Mlp::new(&sizes, Activation::Relu, Activation::Identity, 1);
         let mut rng = ChaCha8Rng::seed_from_u64(2);
-        for batch in [1usize, 128] {
+        for &batch in batches {
             let x: Vec<f32> = (0..batch * sizes[0])
                 .map(|_| rng.gen_range(-1.0..1.0))
                 .collect();
