@@ -61,10 +61,25 @@ pub(super) unsafe fn kernel_strided(m: usize, k: usize, n: usize, x: Mats) {
     super::kernel::<false>(m, k, n, x)
 }
 
+/// Steps of `k` per block of a long reduction ([`blocked`]): a block of `A` and of `B` (a
+/// weight gradient's activations and output gradients, `KC` batch rows of each) stays in L2
+/// while every tile of the product reads it.
+const KC: usize = 256;
+
+thread_local! {
+    /// The accumulators of a blocked product between its blocks (one per thread: the halves of
+    /// a split product run on two).
+    static ACC: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 #[target_feature(enable = "avx2,fma")]
 pub(super) unsafe fn kernel(m: usize, k: usize, n: usize, x: Mats) {
     if n < 8 {
         super::narrow::<true>(m, k, n, x);
+        return;
+    }
+    if k > 2 * KC {
+        ACC.with(|acc| blocked(m, k, n, x, &mut acc.borrow_mut()));
         return;
     }
     let mut i = 0;
@@ -79,6 +94,102 @@ pub(super) unsafe fn kernel(m: usize, k: usize, n: usize, x: Mats) {
     while i < m {
         row_block::<1>(k, n, x.at(i, 0));
         i += 1;
+    }
+}
+
+/// A product with a long reduction (a weight gradient over a big batch: `k` is the batch) in
+/// blocks of [`KC`] steps of `k`: each block runs every tile of the product, each accumulator
+/// resuming from where the last block left it (stored exactly, as `f32`), so every element is
+/// still the one chain over all of `k` in order; the last step writes `C` as the unblocked
+/// kernel does. Without the blocks every tile streamed all of `A` and `B` from memory.
+#[inline(always)]
+unsafe fn blocked(m: usize, k: usize, n: usize, x: Mats, acc: &mut Vec<f32>) {
+    acc.clear();
+    acc.resize(m * n, 0.0);
+    let s = acc.as_mut_ptr();
+    let mut p0 = 0;
+    while p0 < k {
+        let kb = KC.min(k - p0);
+        let xb = Mats {
+            a: x.a.add(p0 * x.csa),
+            b: x.b.add(p0 * x.rsb),
+            ..x
+        };
+        let mut i = 0;
+        while i + 6 <= m {
+            resume_rows::<6>(kb, n, xb.at(i, 0), s.add(i * n), n);
+            i += 6;
+        }
+        while i < m {
+            resume_rows::<1>(kb, n, xb.at(i, 0), s.add(i * n), n);
+            i += 1;
+        }
+        p0 += kb;
+    }
+    for i in 0..m {
+        for j in 0..n {
+            super::store(x.at(i, j), 0, 0, *s.add(i * n + j));
+        }
+    }
+}
+
+/// `MR` rows of a blocked product, all columns, the accumulators read from and written back to
+/// `s` (row stride `rss`).
+#[inline(always)]
+unsafe fn resume_rows<const MR: usize>(k: usize, n: usize, x: Mats, s: *mut f32, rss: usize) {
+    let mut j = 0;
+    while j + 16 <= n {
+        resume_vtile::<MR, 2>(k, x.at(0, j), s.add(j), rss);
+        j += 16;
+    }
+    if j + 8 <= n {
+        resume_vtile::<MR, 1>(k, x.at(0, j), s.add(j), rss);
+        j += 8;
+    }
+    while j < n {
+        for r in 0..MR {
+            let mut a = *s.add(r * rss + j);
+            for p in 0..k {
+                a = (*x.a.add(r * x.rsa + p * x.csa)).mul_add(*x.b.add(p * x.rsb + j), a);
+            }
+            *s.add(r * rss + j) = a;
+        }
+        j += 1;
+    }
+}
+
+/// [`vtile`] resuming its accumulators from `s` and leaving them there.
+#[inline(always)]
+unsafe fn resume_vtile<const MR: usize, const NV: usize>(
+    k: usize,
+    x: Mats,
+    s: *mut f32,
+    rss: usize,
+) {
+    let mut acc = [[_mm256_setzero_ps(); NV]; MR];
+    for (r, row) in acc.iter_mut().enumerate() {
+        for (v, a) in row.iter_mut().enumerate() {
+            *a = _mm256_loadu_ps(s.add(r * rss + 8 * v));
+        }
+    }
+    for p in 0..k {
+        let bp = x.b.add(p * x.rsb);
+        let mut bv = [_mm256_setzero_ps(); NV];
+        for (v, b) in bv.iter_mut().enumerate() {
+            *b = _mm256_loadu_ps(bp.add(8 * v));
+        }
+        let ap = x.a.add(p * x.csa);
+        for (r, row) in acc.iter_mut().enumerate() {
+            let av = _mm256_set1_ps(*ap.add(r * x.rsa));
+            for (a, &b) in row.iter_mut().zip(&bv) {
+                *a = _mm256_fmadd_ps(av, b, *a);
+            }
+        }
+    }
+    for (r, row) in acc.iter().enumerate() {
+        for (v, &a) in row.iter().enumerate() {
+            _mm256_storeu_ps(s.add(r * rss + 8 * v), a);
+        }
     }
 }
 

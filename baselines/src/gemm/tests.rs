@@ -258,3 +258,97 @@ fn a_split_product_gives_the_bits_of_one_thread() {
             .all(|(x, y)| x.to_bits() == y.to_bits()));
     }
 }
+
+/// Long reductions (a weight gradient over a big batch), which the SIMD kernel runs in blocks of
+/// `k`: the definition's bits for every beta, a bias, edge columns and a strided `B`.
+#[test]
+fn a_long_reduction_gives_the_definitions_bits() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    for (m, k, n, strided, beta) in [
+        (64, 3000, 64, false, 0.0),
+        (13, 1300, 23, false, 0.5),
+        (7, 777, 9, true, 1.0),
+        (20, 513, 17, false, 0.0),
+    ] {
+        let a: Vec<f32> = (0..m * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let b: Vec<f32> = (0..k * n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let c0: Vec<f32> = (0..m * n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        // `A` as a transpose (the weight gradient's `X^T`: rows contiguous down the batch).
+        let (rsa, csa) = (1, m);
+        let (rsb, csb) = if strided { (1, k) } else { (n, 1) };
+        let mut got = c0.clone();
+        gemm(
+            m,
+            k,
+            n,
+            &a,
+            rsa,
+            csa,
+            &b,
+            rsb,
+            csb,
+            Add::Scaled(beta),
+            &mut got,
+            n,
+            1,
+        );
+        let mut want = c0.clone();
+        reference(
+            m,
+            k,
+            n,
+            &a,
+            (rsa, csa),
+            &b,
+            (rsb, csb),
+            beta,
+            &mut want,
+            (n, 1),
+        );
+        assert!(
+            got.iter()
+                .zip(&want)
+                .all(|(x, y)| x.to_bits() == y.to_bits()),
+            "{m}x{k}x{n} strided {strided} beta {beta}"
+        );
+        let bias: Vec<f32> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let mut got = vec![0.0f32; m * n];
+        gemm(
+            m,
+            k,
+            n,
+            &a,
+            rsa,
+            csa,
+            &b,
+            rsb,
+            csb,
+            Add::Bias(&bias),
+            &mut got,
+            n,
+            1,
+        );
+        let mut want = vec![0.0f32; m * n];
+        reference(
+            m,
+            k,
+            n,
+            &a,
+            (rsa, csa),
+            &b,
+            (rsb, csb),
+            0.0,
+            &mut want,
+            (n, 1),
+        );
+        for (i, w) in want.iter_mut().enumerate() {
+            *w += bias[i % n];
+        }
+        assert!(
+            got.iter()
+                .zip(&want)
+                .all(|(x, y)| x.to_bits() == y.to_bits()),
+            "bias"
+        );
+    }
+}
