@@ -199,8 +199,10 @@ impl Mixer {
             return;
         };
         let e = self.embed;
-        let w1 = cache.w1.output().to_vec();
-        let wf = cache.wf.output().to_vec();
+        // Borrowed, not copied: at a QMIX batch on the ring (32 episodes x 3000 steps x 21
+        // agents x 32) `w1` is a quarter of a gigabyte.
+        let w1 = cache.w1.output();
+        let wf = cache.wf.output();
         cache.d_w1.clear();
         cache.d_w1.resize(batch * m * e, 0.0);
         cache.d_b1.clear();
