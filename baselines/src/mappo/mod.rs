@@ -40,6 +40,7 @@
 //! 128 rollout threads: the 300k-frame bar of `../shared/BASELINES.md` then gets 375 updates of
 //! the policy rather than 94).
 
+mod bufs;
 mod chunks;
 mod config;
 mod dist;

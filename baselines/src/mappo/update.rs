@@ -6,6 +6,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::bufs::StepBufs;
 use super::config::MappoConfig;
 use super::dist::{backprop, log_prob, PpoActor};
 use crate::adam::Adam;
@@ -449,23 +450,6 @@ fn critic_step(
         });
     }
     Ok((vloss, gn_c))
-}
-
-/// A minibatch step's buffers, kept from one minibatch to the next: at a full batch of the
-/// ring (21 agents x 3000 steps x the episodes) they are megabytes, and a fresh allocation
-/// each time cost a sixth of the update in the kernel's page zeroing.
-#[derive(Default)]
-struct StepBufs {
-    /// The actor's outputs.
-    out: Vec<f32>,
-    /// Their gradients.
-    d_out: Vec<f32>,
-    /// The action distribution's probabilities (scratch of `backprop`).
-    probs: Vec<f32>,
-    /// The critic's values.
-    v: Vec<f32>,
-    /// Their gradients.
-    dv: Vec<f32>,
 }
 
 /// The first non-finite parameter of a network and its recurrent encoder, if any.
