@@ -63,7 +63,9 @@ fn bench_layer<C: Cell>(c: &mut Criterion, name: &str, net: &Recurrent<C>) {
     let d_out = rand_vec(&mut rng, T * B * H);
     let state0 = vec![0.0; B * net.state_dim()];
     // Episodes of 10 steps, staggered: a start somewhere in most rows.
-    let starts: Vec<bool> = (0..T * B).map(|r| (r / B + r % B) % 10 == 0).collect();
+    let starts: Vec<bool> = (0..T * B)
+        .map(|r| (r / B + r % B).is_multiple_of(10))
+        .collect();
     let shape = SeqShape::new(T, B);
     let mut cache = SeqCache::default();
     let mut grad = vec![0.0; net.n_params()];

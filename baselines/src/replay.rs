@@ -530,7 +530,7 @@ mod tests {
                 b.reward[r],
                 eftb_api::reward(&[v(11), v(12)], &[v(5), v(6)], v(7))
             );
-            assert_eq!(b.not_done[r], if t % 3 == 0 { 0.0 } else { 1.0 });
+            assert_eq!(b.not_done[r], if t.is_multiple_of(3) { 0.0 } else { 1.0 });
         }
     }
 

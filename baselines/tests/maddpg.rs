@@ -43,7 +43,7 @@ fn gumbel_softmax_gradient_matches_finite_differences() {
         assert_eq!(hard.iter().filter(|&&h| h == 1.0).count(), 1);
         let k = hard.iter().position(|&h| h == 1.0).unwrap();
         assert!(soft.iter().all(|&s| s <= soft[k]));
-        assert!(m.map_or(true, |m| m[k]) && (soft.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        assert!(m.is_none_or(|m| m[k]) && (soft.iter().sum::<f32>() - 1.0).abs() < 1e-5);
         let mut g = vec![0.0; n];
         gumbel_softmax_backward(&soft, t, &w, &mut g);
         let eps = 1e-2f32;
@@ -131,7 +131,7 @@ fn learns_from(cfg: MaddpgConfig, centralised: bool, episodes: u64, seed: u64) {
     for ep in 0..episodes {
         let r = l.train_episode(&mut env, ep, 25).unwrap();
         assert!(r.critic_loss.is_some_and(f32::is_finite) || r.updates == 0);
-        assert!(r.extra.iter().all(|(_, v)| v.map_or(true, f32::is_finite)));
+        assert!(r.extra.iter().all(|(_, v)| v.is_none_or(f32::is_finite)));
     }
     let trained = eval(&l.policy, &mut env);
     let scripted = common::scripted_return(&mut env, &vec![vec![vec![1.0, 0.1]; 2]; 20], 25);

@@ -98,10 +98,10 @@ fn serve(s: &'static Shared) -> ! {
         }
         std::hint::spin_loop();
         spins = spins.wrapping_add(1);
-        if spins % YIELD_EVERY == 0 {
+        if spins.is_multiple_of(YIELD_EVERY) {
             std::thread::yield_now();
         }
-        if spins % 1024 == 0 && last.elapsed() > SPIN {
+        if spins.is_multiple_of(1024) && last.elapsed() > SPIN {
             s.parked.store(true, Ordering::SeqCst);
             if s.slot.load(Ordering::SeqCst).is_null() {
                 std::thread::park();
@@ -200,7 +200,7 @@ where
             if !run_posted(s) {
                 std::hint::spin_loop();
                 spins = spins.wrapping_add(1);
-                if spins % YIELD_EVERY == 0 {
+                if spins.is_multiple_of(YIELD_EVERY) {
                     std::thread::yield_now();
                 }
             }

@@ -64,7 +64,7 @@ pub(super) unsafe fn kernel_strided(m: usize, k: usize, n: usize, x: Mats) {
 /// Steps of `k` per block of a long reduction ([`blocked`]): a block of `A` and of `B` (a
 /// weight gradient's activations and output gradients, `KC` batch rows of each) stays in L2
 /// while every tile of the product reads it.
-const KC: usize = 256;
+pub(super) const KC: usize = 256;
 
 thread_local! {
     /// The accumulators of a blocked product between its blocks (one per thread: the halves of

@@ -251,9 +251,37 @@ fn simd() -> bool {
     }
 }
 
+/// Whether the AVX-512 kernel may be used where the CPU has it: unless the environment variable
+/// `EFTB_GEMM_AVX2` is set (read once per process: the same bits, for timing the two kernels
+/// against each other), and except in this module's tests that hold the kernels to AVX2
+/// ([`force_avx2`]) or to the scalar ones.
+#[inline(always)]
+fn wide() -> bool {
+    static WIDE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let allowed = *WIDE.get_or_init(|| std::env::var_os("EFTB_GEMM_AVX2").is_none());
+    #[cfg(test)]
+    {
+        allowed && simd() && !FORCE_AVX2.with(|f| f.get())
+    }
+    #[cfg(not(test))]
+    {
+        allowed
+    }
+}
+
 #[cfg(test)]
 thread_local! {
     static FORCE_SCALAR: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    static FORCE_AVX2: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Run `f` with the AVX2 kernels at most on this thread, as on a CPU without AVX-512.
+#[cfg(test)]
+fn force_avx2<T>(f: impl FnOnce() -> T) -> T {
+    FORCE_AVX2.with(|x| x.set(true));
+    let out = f();
+    FORCE_AVX2.with(|x| x.set(false));
+    out
 }
 
 /// Run `f` with the scalar kernels (and the scalar packing) on this thread, as on a CPU
@@ -266,13 +294,17 @@ fn force_scalar<T>(f: impl FnOnce() -> T) -> T {
     out
 }
 
-/// The widest kernel this CPU runs; every one computes the same bits.
+/// The widest kernel this CPU runs (AVX-512, AVX2 + FMA, or the portable one); every one
+/// computes the same bits.
 ///
 /// # Safety
 /// Every index the kernel derives from `m`, `k`, `n` and the strides must lie inside the buffers.
 unsafe fn dispatch(m: usize, k: usize, n: usize, x: Mats) {
     #[cfg(target_arch = "x86_64")]
     {
+        if x.csb == 1 && wide() && std::is_x86_feature_detected!("avx512f") {
+            return avx512::kernel(m, k, n, x);
+        }
         if simd() && std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
             return if x.csb == 1 {
                 avx2::kernel(m, k, n, x)
@@ -380,6 +412,8 @@ unsafe fn store(x: Mats, r: usize, l: usize, s: f32) {
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 
 #[cfg(test)]
 mod tests;

@@ -38,6 +38,14 @@ fn every_shape_and_layout_gives_the_definitions_bits() {
 
 /// The portable kernels (a CPU without AVX2 and FMA, e.g. ARM) against the same
 /// definition: the same bits as the SIMD kernels, which the test above holds to it.
+/// The AVX2 kernels (a CPU without AVX-512) against the same definition.
+#[test]
+fn the_avx2_kernels_give_the_definitions_bits_too() {
+    super::force_avx2(every_shape_and_layout);
+    super::force_avx2(a_long_reduction);
+    assert!(super::wide(), "forcing ends with the closure");
+}
+
 #[test]
 fn the_scalar_kernels_give_the_definitions_bits_too() {
     super::force_scalar(every_shape_and_layout);
@@ -263,6 +271,10 @@ fn a_split_product_gives_the_bits_of_one_thread() {
 /// `k`: the definition's bits for every beta, a bias, edge columns and a strided `B`.
 #[test]
 fn a_long_reduction_gives_the_definitions_bits() {
+    a_long_reduction();
+}
+
+fn a_long_reduction() {
     let mut rng = ChaCha8Rng::seed_from_u64(12);
     for (m, k, n, strided, beta) in [
         (64, 3000, 64, false, 0.0),

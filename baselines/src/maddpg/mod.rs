@@ -364,7 +364,10 @@ impl EpisodeAgent for Maddpg {
             per.insert(row);
         }
         if self.buffer.len() >= self.config.learning_starts
-            && self.count.env_steps % self.config.update_every == 0
+            && self
+                .count
+                .env_steps
+                .is_multiple_of(self.config.update_every)
         {
             let s = self.update();
             self.count.updates += 1;

@@ -28,7 +28,7 @@ pub fn gumbel(rng: &mut (impl RngCore + ?Sized)) -> f32 {
 pub fn argmax_masked(x: &[f32], mask: Option<&[bool]>) -> usize {
     let mut best: Option<(usize, f32)> = None;
     for (k, &v) in x.iter().enumerate() {
-        if allows(mask, k) && best.map_or(true, |(_, b)| v > b) {
+        if allows(mask, k) && best.is_none_or(|(_, b)| v > b) {
             best = Some((k, v));
         }
     }

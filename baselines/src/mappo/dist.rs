@@ -155,7 +155,7 @@ impl PpoActor {
 fn argmax(p: &[f32]) -> Option<usize> {
     let mut best: Option<usize> = None;
     for (k, &v) in p.iter().enumerate() {
-        if v > 0.0 && best.map_or(true, |b| v > p[b]) {
+        if v > 0.0 && best.is_none_or(|b| v > p[b]) {
             best = Some(k);
         }
     }

@@ -411,7 +411,7 @@ impl EpisodeAgent for Qmix {
             self.finish_episode();
         }
         let every = self.config.update_interval;
-        if (every > 0 && self.count.env_steps % every == 0) || (every == 0 && view.last) {
+        if (every > 0 && self.count.env_steps.is_multiple_of(every)) || (every == 0 && view.last) {
             self.update_all();
         }
         Ok(())

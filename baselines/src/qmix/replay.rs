@@ -259,7 +259,7 @@ impl EpisodeBuffer {
                     out.push((e, g - self.prefix[e]));
                 }
             }
-            weights.extend(std::iter::repeat(w).take(out.len() - start));
+            weights.extend(std::iter::repeat_n(w, out.len() - start));
             p.drawn.push((slot, start, out.len() - start));
         }
     }

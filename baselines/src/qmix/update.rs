@@ -131,7 +131,7 @@ pub(super) fn update(
     }
 
     // ---- hard target updates
-    if index % config.target_update_interval == 0 {
+    if index.is_multiple_of(config.target_update_interval) {
         team.target_net = qnet.net.clone();
         team.target_mixer = team.mixer.clone();
         if let (Some(t), Some(online)) = (&mut team.target_rnn, &qnet.rnn) {
@@ -183,7 +183,7 @@ fn gather(
             s.active.push(ep.active[k]);
             s.boot.push(ep.boot[k]);
             if ep.next_mask.is_empty() {
-                s.mask.extend(std::iter::repeat(true).take(nd));
+                s.mask.extend(std::iter::repeat_n(true, nd));
             } else {
                 s.mask
                     .extend_from_slice(&ep.next_mask[k * nd..(k + 1) * nd]);

@@ -86,7 +86,7 @@ pub(super) fn update(
         xbuf.extend_from_slice(&batch.action[r * ad..(r + 1) * ad]);
     }
     debug_assert_eq!(xbuf.len(), bs * qin);
-    let policy_step = index % config.policy_delay == 0;
+    let policy_step = index.is_multiple_of(config.policy_delay);
     let tau = config.tau;
     let [q1, q2] = critics;
     let [t1, t2] = critic_targets;
