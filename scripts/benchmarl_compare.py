@@ -162,6 +162,12 @@ def parse_args(argv=None):
     m = p.add_argument_group("model")
     m.add_argument("--hidden", help="comma-separated layer widths, e.g. 64,64")
     m.add_argument("--activation", help="torch.nn class name, e.g. ReLU, Tanh")
+    m.add_argument("--model", choices=("mlp", "gru"), default="mlp",
+                   help="mlp: BenchMARL's MlpConfig (--hidden widths); gru: SequenceModelConfig of "
+                        "an MlpConfig (--hidden widths but the last, which is the GRU's input) and a "
+                        "GruConfig (--gru-hidden units, then one linear layer to the output): "
+                        "EFT-Bench's agent = \"rnn\" (fc 64 x 2 -> GRU 64 -> output)")
+    m.add_argument("--gru-hidden", type=int, default=64)
     return p.parse_args(argv)
 
 
@@ -304,7 +310,7 @@ def main(argv=None):
     for k, v in args.alg:
         _set(alg, k, v, args.algo)
 
-    # --- models (actor and critic: BenchMARL's default MLP) ------------------------------------
+    # --- models (actor and critic: BenchMARL's default MLP, or an MLP then a GRU) --------------
     model = MlpConfig.get_from_yaml()
     critic = MlpConfig.get_from_yaml()
     for cfg in (model, critic):
@@ -315,6 +321,22 @@ def main(argv=None):
             if not isinstance(cls, type):
                 raise SystemExit(f"benchmarl_compare: torch.nn has no {args.activation!r}")
             cfg.activation_class = cls
+    if args.model == "gru":
+        from benchmarl.models import GruConfig, SequenceModelConfig
+
+        def recurrent(mlp):
+            # The MLP's last width becomes its output (the GRU's input), as EFT-Bench's fc 64 x 2.
+            cells = list(mlp.num_cells)
+            if not cells:
+                raise SystemExit("benchmarl_compare: --model gru needs --hidden with a width")
+            first = MlpConfig(num_cells=cells[:-1], layer_class=mlp.layer_class,
+                              activation_class=mlp.activation_class)
+            gru = GruConfig.get_from_yaml()
+            gru.hidden_size = args.gru_hidden
+            gru.mlp_num_cells = []
+            return SequenceModelConfig(model_configs=[first, gru], intermediate_sizes=[cells[-1]])
+
+        model, critic = recurrent(model), recurrent(critic)
 
     # --- task ----------------------------------------------------------------------------------
     task = PettingZooTask.SIMPLE_SPREAD.get_from_yaml()
