@@ -1,7 +1,9 @@
-//! The same chains in AVX-512 registers, where the CPU has them: `6 x 64` tiles (24
-//! accumulators, four loads of `B` and six broadcasts of `A` per step of `k`), `6 x 32`, `6 x 16`
-//! and the last `n % 16` columns in one masked vector (the lanes past `n` are loaded as zeros and
-//! never stored); then pairs and single rows. On a CPU that executes 512-bit FMAs at full width
+//! The same chains in AVX-512 registers, where the CPU has them: `8 x 32` tiles (16
+//! accumulators, two loads of `B` and eight broadcasts of `A` per step of `k`), `8 x 16` and the
+//! last `n % 16` columns in one masked vector (the lanes past `n` are loaded as zeros and never
+//! stored); then pairs and single rows. (Measured on MADDPG's critic, `benches/mlp.rs`: `6 x 32`
+//! tiles ran 9-17 % slower, `12 x 32` and `6 x 64` spilled their accumulators to the stack and
+//! ran at half speed.) On a CPU that executes 512-bit FMAs at full width
 //! (AMD Zen 5, Intel server cores) it does twice the AVX2 kernel's multiply-adds per cycle; each
 //! lane is the same `fma` chain over `k` in order, so the bits are the AVX2 kernel's and the
 //! scalar definition's. Outputs narrower than 8 columns take the scalar tall tiles, as in AVX2.
@@ -39,9 +41,9 @@ pub(super) unsafe fn kernel(m: usize, k: usize, n: usize, x: Mats) {
         return;
     }
     let mut i = 0;
-    while i + 6 <= m {
-        row_block::<6>(k, n, x.at(i, 0));
-        i += 6;
+    while i + 8 <= m {
+        row_block::<8>(k, n, x.at(i, 0));
+        i += 8;
     }
     while i + 2 <= m {
         row_block::<2>(k, n, x.at(i, 0));
@@ -53,7 +55,7 @@ pub(super) unsafe fn kernel(m: usize, k: usize, n: usize, x: Mats) {
     }
 }
 
-/// `MR` rows, all columns: four, two and one vectors of 16, then the rest in one masked vector.
+/// `MR` rows, all columns: pairs of vectors of 16, one vector, then the rest in one masked vector.
 #[inline(always)]
 unsafe fn row_block<const MR: usize>(k: usize, n: usize, x: Mats) {
     let mut j = 0;
@@ -131,9 +133,9 @@ unsafe fn blocked(m: usize, k: usize, n: usize, x: Mats, acc: &mut Vec<f32>) {
             ..x
         };
         let mut i = 0;
-        while i + 6 <= m {
-            resume_rows::<6>(kb, n, xb.at(i, 0), s.add(i * n), n);
-            i += 6;
+        while i + 8 <= m {
+            resume_rows::<8>(kb, n, xb.at(i, 0), s.add(i * n), n);
+            i += 8;
         }
         while i < m {
             resume_rows::<1>(kb, n, xb.at(i, 0), s.add(i * n), n);
@@ -153,11 +155,7 @@ unsafe fn blocked(m: usize, k: usize, n: usize, x: Mats, acc: &mut Vec<f32>) {
 #[inline(always)]
 unsafe fn resume_rows<const MR: usize>(k: usize, n: usize, x: Mats, s: *mut f32, rss: usize) {
     let mut j = 0;
-    while j + 4 * L <= n {
-        resume_vtile::<MR, 4>(k, x.at(0, j), s.add(j), rss, 0xFFFF);
-        j += 4 * L;
-    }
-    if j + 2 * L <= n {
+    while j + 2 * L <= n {
         resume_vtile::<MR, 2>(k, x.at(0, j), s.add(j), rss, 0xFFFF);
         j += 2 * L;
     }
