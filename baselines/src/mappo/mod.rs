@@ -183,6 +183,7 @@ impl Mappo {
                 cache_a: MlpCache::default(),
                 cache_c: MlpCache::default(),
                 seq: Default::default(),
+                reuse: Default::default(),
             });
             members.push(agents.clone());
             actors.push(PpoActor {
@@ -247,7 +248,8 @@ impl Mappo {
     fn team_batch(&mut self, t: usize, rollouts: &Rollouts) -> Result<TeamBatch, LearnerError> {
         let team = &mut self.teams[t];
         let cin = team.critic_input_dim();
-        let mut b = TeamBatch::default();
+        let mut b = std::mem::take(&mut team.reuse.batch);
+        b.clear();
         let mut last_in = Vec::new();
         let mut has_last = Vec::new();
         let mut spans = Vec::new();
@@ -352,6 +354,7 @@ impl Mappo {
                 episode: self.count.episodes.saturating_sub(1),
                 env_step: self.count.env_steps,
             })?;
+            self.teams[t].reuse.batch = batch;
             self.count.updates += stats.n;
             for (a, b) in [
                 (&mut total.actor_loss, stats.actor_loss),

@@ -6,7 +6,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::bufs::StepBufs;
+use super::bufs::{Reuse, StepBufs};
 use super::config::MappoConfig;
 use super::dist::{backprop, log_prob, PpoActor};
 use crate::adam::Adam;
@@ -109,6 +109,34 @@ pub struct TeamBatch {
     pub critic_h0: Vec<f32>,
 }
 
+impl TeamBatch {
+    /// Empty every field, keeping the allocations (the next batch refills them).
+    pub fn clear(&mut self) {
+        let Self {
+            n,
+            actor_in,
+            critic_in,
+            u,
+            k,
+            mask,
+            logp,
+            v_old,
+            adv,
+            ret,
+            chunks,
+            actor_h0,
+            critic_h0,
+        } = self;
+        *n = 0;
+        for v in [actor_in, critic_in, u, logp, v_old, adv, ret, actor_h0, critic_h0] {
+            v.clear();
+        }
+        k.clear();
+        mask.clear();
+        chunks.clear();
+    }
+}
+
 /// The optimisation state of one team besides its actor.
 #[derive(Clone, Debug)]
 pub struct TeamOpt {
@@ -135,6 +163,8 @@ pub struct TeamOpt {
     pub cache_c: MlpCache,
     /// The recurrent networks' passes (`agent = "rnn"`).
     pub seq: SeqBuffers,
+    /// The update's buffers, kept for the next one.
+    pub(crate) reuse: Reuse,
 }
 
 impl TeamOpt {
@@ -494,11 +524,18 @@ pub fn update_team(
     };
     let mut order: Vec<usize> = (0..units).collect();
     let mut stats = Stats::default();
-    let (mut xa, mut xc) = (Vec::new(), Vec::new());
-    let (mut rows, mut h0a, mut h0c) = (Vec::new(), Vec::new(), Vec::new());
+    let mut reuse = std::mem::take(&mut team.reuse);
+    let Reuse {
+        xa,
+        xc,
+        rows,
+        h0a,
+        h0c,
+        bufs,
+        ..
+    } = &mut reuse;
     let mut grad_a = vec![0.0f32; na + cd];
     let mut grad_c = vec![0.0f32; nc];
-    let mut bufs = StepBufs::default();
     let mut update = first_update;
     for epoch in 0..cfg.epochs {
         order.shuffle(rng);
@@ -506,7 +543,7 @@ pub fn update_team(
             update += 1;
             let picked = &order[m * mb..(m + 1) * mb];
             let shape = if recurrent {
-                Some(lay_out_chunks(batch, picked, &mut rows, &mut h0a, &mut h0c))
+                Some(lay_out_chunks(batch, picked, rows, h0a, h0c))
             } else {
                 rows.clear();
                 rows.extend(picked.iter().map(|&r| Some(r)));
@@ -514,7 +551,7 @@ pub fn update_team(
             };
             xa.clear();
             xc.clear();
-            for r in &rows {
+            for r in rows.iter() {
                 match *r {
                     Some(r) => {
                         xa.extend_from_slice(&batch.actor_in[r * ain..(r + 1) * ain]);
@@ -527,11 +564,11 @@ pub fn update_team(
                 }
             }
             let mini = Minibatch {
-                rows: &rows,
+                rows,
                 valid: rows.iter().flatten().count(),
                 shape,
-                h0_actor: &h0a,
-                h0_critic: &h0c,
+                h0_actor: h0a,
+                h0_critic: h0c,
             };
             let name =
                 |what: &str| format!("{what} in update {update} (epoch {epoch}, minibatch {m})");
@@ -544,9 +581,9 @@ pub fn update_team(
                 batch,
                 cfg,
                 &mini,
-                &xa,
+                xa,
                 &mut grad_a,
-                &mut bufs,
+                bufs,
                 fault,
                 &name,
             )?;
@@ -558,9 +595,9 @@ pub fn update_team(
                 cfg,
                 &targets,
                 &mini,
-                &xc,
+                xc,
                 &mut grad_c,
-                &mut bufs,
+                bufs,
                 &name,
             )?;
 
@@ -575,6 +612,7 @@ pub fn update_team(
             stats.n += 1;
         }
     }
+    team.reuse = reuse;
     Ok(stats)
 }
 
