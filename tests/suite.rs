@@ -7,7 +7,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-use eftb::suite::plan::{expand, shard, Job};
+use eftb::suite::plan::{expand, Job};
+use eftb::suite::shard::shard;
 use eftb::suite::{run_suite, run_suite_with, Options, State, Suite};
 
 /// A small suite on toy/line: every learner and method, two seeds, two societies.
@@ -322,7 +323,7 @@ fn expansion_follows_the_society_rules() {
     let b = shard(&runs, 1, 2);
     assert_eq!(a.len() + b.len(), runs.len());
     assert!(a.iter().all(|r| r.seed == 0) && b.iter().all(|r| r.seed == 1));
-    assert!(eftb::suite::plan::parse_shard("2/2").is_err());
+    assert!(eftb::suite::shard::parse_shard("2/2").is_err());
 }
 
 #[test]

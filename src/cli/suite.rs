@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 
-use crate::suite::{self, plan, Options, Suite};
+use crate::suite::{self, shard, Options, Suite};
 
 /// `eftb suite run|merge`.
 #[derive(clap::Args)]
@@ -37,7 +37,7 @@ pub struct RunArgs {
     pub jobs: Option<u64>,
     /// Run only shard i of N (0-based): whole (experiment, training seed) families, dealt
     /// round-robin.
-    #[arg(long, value_parser = plan::parse_shard)]
+    #[arg(long, value_parser = shard::parse_shard)]
     pub shard: Option<(usize, usize)>,
     /// List the runs, their state and estimated cost; run nothing.
     #[arg(long)]

@@ -11,6 +11,7 @@ pub mod plan;
 mod read;
 pub mod records;
 pub mod runner;
+pub mod shard;
 mod validate;
 
 pub use file::{Suite, SuiteError};

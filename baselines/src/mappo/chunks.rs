@@ -3,7 +3,8 @@
 //! actor's as the rollout stored them, the critic's from one pass of the collecting critic).
 //! (`update.rs` lays a minibatch of chunks out as time-major sequences for the GRUs.)
 
-use super::update::{TeamBatch, TeamOpt};
+use super::batch::TeamBatch;
+use super::update::TeamOpt;
 use crate::rnn::SeqShape;
 
 /// The recurrent critic's values of a team batch: each agent trajectory (`(first row, steps,

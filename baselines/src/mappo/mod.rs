@@ -40,6 +40,7 @@
 //! 128 rollout threads: the 300k-frame bar of `../shared/BASELINES.md` then gets 375 updates of
 //! the policy rather than 94).
 
+mod batch;
 mod bufs;
 mod chunks;
 mod config;
@@ -47,10 +48,11 @@ mod dist;
 mod rollout;
 mod update;
 
+pub use batch::{TeamBatch, ValueNorm};
 pub use config::MappoConfig;
 pub use dist::{backprop, entropy, log_prob, softmax, MappoPolicy, PpoActor};
 pub use rollout::{gae, AgentTraj, Collector};
-pub use update::{Stats, TeamBatch, ValueNorm};
+pub use update::Stats;
 
 use eftb_api::{BoxSpace, Env, EnvError, EnvSpec};
 use rand::SeedableRng;

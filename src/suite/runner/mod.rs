@@ -27,6 +27,7 @@ pub use super::records::{
     check_records, load_plan, plan_diff, runs_dir, state_on_disk, Done, Failure, PlanFile, Records,
     RunRecord, State,
 };
+use super::shard;
 use crate::io::{write_atomic, write_csv_atomic};
 use workers::run_all;
 
@@ -173,7 +174,7 @@ pub fn run_suite_with(
 ) -> Result<Outcome> {
     let all = plan::expand(suite);
     let runs = match opts.shard {
-        Some((i, n)) => plan::shard(&all, i, n),
+        Some((i, n)) => shard::shard(&all, i, n),
         None => all.clone(),
     };
     check_unchanged(suite, out, &all, opts)?;
