@@ -3,6 +3,7 @@
 //! ([`runner`]), the records a folder keeps of its runs ([`records`]) and the joining of shard
 //! folders ([`merge`]).
 
+mod checks;
 pub mod file;
 pub mod job;
 pub mod merge;

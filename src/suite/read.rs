@@ -3,8 +3,9 @@
 
 use std::path::Path;
 
+use super::checks::Ctx;
 use super::file::{Suite, SuiteError, SuiteFile};
-use super::validate::{validate, Ctx};
+use super::validate::validate;
 
 impl Suite {
     /// Read and validate `path`; every error names the file, the line and the key.
