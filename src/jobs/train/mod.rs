@@ -283,39 +283,8 @@ pub fn run(mut args: Args) -> Result<()> {
     let mut env = envs::make(&env_id, &params)?;
     let spec = env.spec().clone();
     let plan = plan(&args, &spec, env.character_space())?;
-    if args.episodes.is_some() && args.frames.is_some() {
-        bail!("--episodes and --frames: give one budget, not both");
-    }
-    let budget = Budget {
-        episodes: match (args.episodes, args.frames) {
-            (None, None) => Some(100),
-            (e, _) => e.map(|e| e as usize),
-        },
-        frames: args.frames.map(|f| f as usize),
-    };
     let steps = args.steps.map_or(spec.max_steps, |s| s as usize);
-    let record = RunRecord {
-        env: env_id.clone(),
-        params: args.params.clone(),
-        algo: plan.entry.name.to_string(),
-        seed,
-        episodes: budget.episodes.map(|e| e as u64),
-        frames: args.frames,
-        steps: steps as u64,
-        space: args
-            .space
-            .as_deref()
-            .map(|s| json_arg(s, "--space"))
-            .transpose()?,
-        groups: args.groups,
-        config: plan.config.clone(),
-        checkpoint_every,
-        eval_every: args.eval_every.unwrap_or(0),
-        eval_episodes: args.eval_episodes.unwrap_or(0),
-    };
-    if args.eval_episodes.is_some() && args.eval_every.is_none() {
-        bail!("--eval-episodes: used only with --eval-every N (evaluate every N episodes)");
-    }
+    let (budget, record) = budget_and_record(&args, &plan, &env_id, seed, steps)?;
     if let Some((dir, opened)) = &resumed {
         check_resolved(dir, &opened.header, &spec, &record)?;
     }
@@ -391,6 +360,51 @@ pub fn run(mut args: Args) -> Result<()> {
         &saver.ck_path,
     );
     Ok(())
+}
+
+/// The run's budget (`--episodes`, `--frames`, 100 episodes by default) and the record of what
+/// it was asked to do (the checkpoint's and `--resume`'s), refusing budgets and evaluation flags
+/// that do not go together.
+fn budget_and_record(
+    args: &Args,
+    plan: &Plan,
+    env_id: &str,
+    seed: u64,
+    steps: usize,
+) -> Result<(Budget, RunRecord)> {
+    if args.episodes.is_some() && args.frames.is_some() {
+        bail!("--episodes and --frames: give one budget, not both");
+    }
+    let budget = Budget {
+        episodes: match (args.episodes, args.frames) {
+            (None, None) => Some(100),
+            (e, _) => e.map(|e| e as usize),
+        },
+        frames: args.frames.map(|f| f as usize),
+    };
+    let record = RunRecord {
+        env: env_id.to_string(),
+        params: args.params.clone(),
+        algo: plan.entry.name.to_string(),
+        seed,
+        episodes: budget.episodes.map(|e| e as u64),
+        frames: args.frames,
+        steps: steps as u64,
+        space: args
+            .space
+            .as_deref()
+            .map(|s| json_arg(s, "--space"))
+            .transpose()?,
+        groups: args.groups,
+        config: plan.config.clone(),
+        checkpoint_every: args.checkpoint_every.unwrap_or(0),
+        eval_every: args.eval_every.unwrap_or(0),
+        eval_episodes: args.eval_episodes.unwrap_or(0),
+    };
+    if args.eval_episodes.is_some() && args.eval_every.is_none() {
+        bail!("--eval-episodes: used only with --eval-every N (evaluate every N episodes)");
+    }
+    Ok((budget, record))
 }
 
 /// Where and how a training run writes its files: `train.csv`, `checkpoint.json` and, with
