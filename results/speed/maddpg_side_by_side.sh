@@ -9,9 +9,10 @@ cd "$(dirname "$0")/../.."
 FRAMES=${FRAMES:-8000}
 OUT=${OUT:-/tmp/maddpg_side_by_side}
 VENV=${VENV:-/work/benchmarl-venv}
+EFTB=${EFTB:-target/release/eftb}
 mkdir -p "$OUT"
 /usr/bin/time -f "%e wall %U user %S sys" -o "$OUT/rust.time" \
-  target/release/eftb train --algo maddpg --env mpe/simple_spread --param continuous_actions=true --frames "$FRAMES" --seed 0 --out "$OUT/rust" > "$OUT/rust.log"
+  "$EFTB" train --algo maddpg --env mpe/simple_spread --param continuous_actions=true --frames "$FRAMES" --seed 0 --out "$OUT/rust" > "$OUT/rust.log"
 /usr/bin/time -f "%e wall %U user %S sys" -o "$OUT/benchmarl.time" \
   "$VENV/bin/python" scripts/benchmarl_compare.py --algo maddpg --frames "$FRAMES" --seed 0 \
   --lr 5e-4 --hidden 128,128 --activation ReLU --batch-size 128 --buffer-size 50000 \

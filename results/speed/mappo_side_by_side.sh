@@ -9,9 +9,10 @@ cd "$(dirname "$0")/../.."
 FRAMES=${FRAMES:-16000}
 OUT=${OUT:-/tmp/mappo_side_by_side}
 VENV=${VENV:-/work/benchmarl-venv}
+EFTB=${EFTB:-target/release/eftb}
 mkdir -p "$OUT"
 /usr/bin/time -f "%e wall %U user %S sys" -o "$OUT/rust.time" \
-  target/release/eftb train --algo mappo --env mpe/simple_spread --frames "$FRAMES" --seed 0 --out "$OUT/rust" > "$OUT/rust.log"
+  "$EFTB" train --algo mappo --env mpe/simple_spread --frames "$FRAMES" --seed 0 --out "$OUT/rust" > "$OUT/rust.log"
 /usr/bin/time -f "%e wall %U user %S sys" -o "$OUT/benchmarl.time" \
   "$VENV/bin/python" scripts/benchmarl_compare.py --algo mappo --discrete --frames "$FRAMES" --seed 0 \
   --lr 7e-4 --adam-eps 1e-5 --clip-grad-val 10 --frames-per-batch 800 --n-envs 32 \

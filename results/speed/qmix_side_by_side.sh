@@ -11,9 +11,10 @@ cd "$(dirname "$0")/../.."
 FRAMES=${FRAMES:-6000}
 OUT=${OUT:-/tmp/qmix_side_by_side}
 VENV=${VENV:-/work/benchmarl-venv}
+EFTB=${EFTB:-target/release/eftb}
 mkdir -p "$OUT"
 /usr/bin/time -f "%e wall %U user %S sys" -o "$OUT/rust.time" \
-  target/release/eftb train --algo qmix --env mpe/simple_spread --frames "$FRAMES" --seed 0 --out "$OUT/rust" > "$OUT/rust.log"
+  "$EFTB" train --algo qmix --env mpe/simple_spread --frames "$FRAMES" --seed 0 --out "$OUT/rust" > "$OUT/rust.log"
 /usr/bin/time -f "%e wall %U user %S sys" -o "$OUT/benchmarl.time" \
   "$VENV/bin/python" scripts/benchmarl_compare.py --algo qmix --discrete --frames "$FRAMES" --seed 0 \
   --lr 5e-4 --hidden 64,64 --activation ReLU --batch-size 800 --buffer-size 125000 \
