@@ -186,6 +186,45 @@ fn table_csv_recomputed() {
     }
 }
 
+/// `paper.csv`: each published number of the suite beside `table.csv`'s cell of the same method
+/// and n, the difference, and whether it lies inside the interval; the report shows the table.
+#[test]
+fn paper_csv_is_the_published_numbers_beside_table_csv() {
+    let (_, rep) = folder();
+    let table = rows(&rep.join("table.csv"));
+    let got = rows(&rep.join("paper.csv"));
+    let published = [
+        ("proposed", 1, 1.5),
+        ("proposed", 2, -2.0),
+        ("td3", 1, 0.25),
+        ("td3", 2, 0.5),
+    ];
+    assert_eq!(got.len(), published.len());
+    for (m, n, p) in published {
+        let r = got
+            .iter()
+            .find(|r| r["method"] == m && num(r, "n") as u64 == n)
+            .unwrap_or_else(|| panic!("{m} n {n} in paper.csv"));
+        let t = table
+            .iter()
+            .find(|r| r["method"] == m && num(r, "n") as u64 == n)
+            .expect("the same cell in table.csv");
+        assert_eq!(num(r, "paper"), p);
+        assert_eq!(r["seeds"], "3");
+        close(num(t, "mean"), num(r, "mean"), "mean");
+        close(num(t, "ci95_low"), num(r, "low"), "low");
+        close(num(t, "ci95_high"), num(r, "high"), "high");
+        close(num(t, "mean") - p, num(r, "diff"), "diff");
+        let inside = num(t, "ci95_low") <= p && p <= num(t, "ci95_high");
+        assert_eq!(r["paper_inside"], inside.to_string());
+    }
+    let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    assert!(
+        md.contains("ours beside the paper's numbers"),
+        "the report has the table"
+    );
+}
+
 #[test]
 fn paired_csv_recomputed() {
     let (dir, rep) = folder();

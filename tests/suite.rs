@@ -168,6 +168,28 @@ fn errors_name_file_line_key_and_allowed() {
         "{e}"
     );
 
+    // Published numbers: a method of the experiment, one value per n of `groups`.
+    let with_paper = |table: &str| {
+        TOY.replace(
+            "[experiment.train]",
+            &format!("{table}\n\n[experiment.train]"),
+        )
+    };
+    let ok = parse(&with_paper("[experiment.paper]\nproposed = [1.0, 2.0]"));
+    assert!(ok.is_ok(), "{:?}", ok.err());
+    let e = parse(&with_paper("[experiment.paper]\npsychic = [1.0, 2.0]")).unwrap_err();
+    assert!(
+        e.contains("`experiment.paper.psychic`")
+            && e.contains("not a method")
+            && e.contains("proposed"),
+        "{e}"
+    );
+    let e = parse(&with_paper("[experiment.paper]\nproposed = [1.0]")).unwrap_err();
+    assert!(
+        e.contains("`experiment.paper.proposed`") && e.contains("one per n of groups (2"),
+        "{e}"
+    );
+
     // The command line says the same, and runs nothing.
     let f = common::tmp("suite", "bad.toml");
     std::fs::write(&f, TOY.replace("toy/line", "toy/nowhere")).unwrap();

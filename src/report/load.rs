@@ -141,6 +141,8 @@ pub struct Data {
     /// Experiment -> the L1 at or below which an inference counts as converged
     /// (`infer.converge_l1`; default [`CONVERGE_L1`](super::CONVERGE_L1), the paper's).
     pub converge_l1: BTreeMap<String, f64>,
+    /// (experiment, method, n) -> the published return (`[experiment.paper]`).
+    pub paper: BTreeMap<(String, String, u64), f64>,
     /// The suite folders read.
     pub dirs: Vec<PathBuf>,
 }
@@ -225,7 +227,8 @@ pub fn load(dir: &Path) -> Result<Data> {
 }
 
 /// The keys of the folder's `suite.toml` the report uses: each experiment's reference method
-/// (`reference`, else `without`, else its first method) and `infer.converge_l1`. A missing or
+/// (`reference`, else `without`, else its first method), `infer.converge_l1` and the published
+/// numbers of `[experiment.paper]`. A missing or
 /// unreadable file leaves them unset.
 fn read_suite_keys(dir: &Path, data: &mut Data) {
     let Ok(t) = std::fs::read_to_string(dir.join("suite.toml")) else {
@@ -249,6 +252,12 @@ fn read_suite_keys(dir: &Path, data: &mut Data) {
         if let Some(c) = e.infer.as_ref().and_then(|i| i.converge_l1.as_ref()) {
             data.converge_l1
                 .insert(e.name.get_ref().clone(), *c.get_ref());
+        }
+        for (m, v) in &e.paper {
+            for (n, p) in e.groups.get_ref().iter().zip(v.get_ref()) {
+                data.paper
+                    .insert((e.name.get_ref().clone(), m.clone(), *n), *p);
+            }
         }
     }
 }
@@ -443,6 +452,7 @@ pub fn load_many(dirs: &[&Path]) -> Result<Data> {
         acc.traces.extend(data.traces);
         acc.diversity.extend(data.diversity);
         acc.reference.extend(data.reference);
+        acc.paper.extend(data.paper);
         for (e, c) in data.converge_l1 {
             acc.converge_l1.entry(e).or_insert(c);
         }

@@ -27,6 +27,7 @@ pub mod markdown;
 pub mod marl_eval;
 pub mod noise;
 pub mod paired;
+pub mod paper;
 pub mod profiles;
 pub mod scores;
 pub mod svg;
@@ -160,7 +161,13 @@ impl Outputs {
         inference::write_l1_csv(&out.join("infer_l1.csv"), &self.l1)?;
         inference::write_reach_csv(&out.join("infer_reach.csv"), &self.reach)?;
         noise::write_csv(&out.join("noise.csv"), &self.noise)?;
-        diversity::write_csv(&out.join("diversity.csv"), &data.diversity)
+        diversity::write_csv(&out.join("diversity.csv"), &data.diversity)?;
+        let beside: Vec<(String, Vec<paper::Beside>)> = self
+            .tables
+            .iter()
+            .map(|(e, cells)| (e.clone(), paper::beside(data, e, cells)))
+            .collect();
+        paper::write_csv(&out.join("paper.csv"), &beside)
     }
 
     /// The section of the `i`-th experiment; its episode's animation is written into `out`.
@@ -177,6 +184,7 @@ impl Outputs {
             .push(Block::Heading(2, format!("{e} (`{env}`)")));
         let cells = &self.tables[i].1;
         tables::section(&mut page, data, e, &reference, cells);
+        paper::section(&mut page, e, &paper::beside(data, e, cells));
         if !cells.is_empty() {
             let ns = tables::levels(cells);
             paired::section(&mut page, &reference, &ns, &self.paired[i].1);

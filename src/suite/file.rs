@@ -90,6 +90,10 @@ pub struct Experiment {
     /// diagonal share and headroom become a section of the report.
     #[serde(default)]
     pub diversity: Option<Diversity>,
+    /// `[experiment.paper]`: published returns to print beside ours, `method = [one value per
+    /// n of groups, in its order]` (the report's "beside the paper" table and `paper.csv`).
+    #[serde(default)]
+    pub paper: BTreeMap<String, Spanned<Vec<f64>>>,
 }
 
 /// `[experiment.diversity]`: the settings of `eftb diversity` (its flags of the same names).

@@ -79,6 +79,40 @@ fn validate_experiment(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
     if let Some(d) = &e.diversity {
         check_diversity(cx, e, d, &env, &learners)?;
     }
+    check_paper(cx, e)
+}
+
+/// `[experiment.paper]`: each key one of the experiment's methods, each list one finite value per
+/// n of `groups`.
+fn check_paper(cx: &Ctx, e: &Experiment) -> Result<(), SuiteError> {
+    let names = method_names(e);
+    let n = e.groups.get_ref().len();
+    for (m, v) in &e.paper {
+        let key = format!("experiment.paper.{m}");
+        if !names.contains(m) {
+            return Err(cx.err(
+                v.span(),
+                &key,
+                format!(
+                    "`{m}` is not a method of this experiment (allowed: {})",
+                    names.join(", ")
+                ),
+            ));
+        }
+        if v.get_ref().len() != n {
+            return Err(cx.err(
+                v.span(),
+                &key,
+                format!(
+                    "{} values: give one per n of groups ({n}, in the order of groups)",
+                    v.get_ref().len()
+                ),
+            ));
+        }
+        if let Some(x) = v.get_ref().iter().find(|x| !x.is_finite()) {
+            return Err(cx.err(v.span(), &key, format!("{x}: allowed finite values")));
+        }
+    }
     Ok(())
 }
 

@@ -9,7 +9,8 @@ use std::sync::OnceLock;
 /// toy/line with three training seeds (the seed is the unit of the paired tests), two learners
 /// (two learning curves), every EFT method at two n and two noise levels, and inference of two
 /// characters at two T and two noise levels in a recorded box (chance baselines); every
-/// training run evaluates its policy every 12 episodes and at the end (`train_eval.csv`).
+/// training run evaluates its policy every 12 episodes and at the end (`train_eval.csv`);
+/// two methods have published numbers beside them (`[experiment.paper]`, `paper.csv`).
 pub const SUITE: &str = r#"
 name = "report-outputs"
 
@@ -20,6 +21,10 @@ seeds = [0, 1, 2]
 learners = ["eft", "td3"]
 methods = ["proposed", "fce", "without", "oracle"]
 groups = [1, 2]
+
+[experiment.paper]
+proposed = [1.5, -2.0]
+td3 = [0.25, 0.5]
 
 [experiment.train]
 episodes = 30
