@@ -94,6 +94,9 @@ pub struct Mappo {
     /// At most this many episodes in the next batch (the rest of the budget;
     /// [`Learner::limit_next_iteration`]).
     batch_limit: usize,
+    /// The last batch's trajectories, emptied, for the next batch's copies to fill (their
+    /// allocations kept: fresh, they were a gigabyte of zeroed pages per batch on the ring).
+    spare: Vec<Vec<AgentTraj>>,
 }
 
 const EXTRA: [&str; 6] = [
@@ -212,6 +215,7 @@ impl Mappo {
             rng: ChaCha8Rng::seed_from_u64(crate::seed_for(seed, 0x99)),
             count: Counters::default(),
             batch_limit: usize::MAX,
+            spare: Vec::new(),
             config,
         })
     }
@@ -230,14 +234,17 @@ impl Mappo {
         let (policy, members, centralised) = (&self.policy, &self.members, self.centralised);
         let first = self.count.episodes as u64;
         let batch = self.config.n_envs.min(self.batch_limit);
+        let mut spare = std::mem::take(&mut self.spare);
+        spare.resize_with(batch, Vec::new);
         self.envs[..batch]
             .par_iter_mut()
+            .zip(spare)
             .enumerate()
-            .map(|(k, e)| {
+            .map(|(k, (e, traj))| {
                 let seed = eftb_api::seed::derive(ctx.seed, first + k as u64);
                 let mut rng = ChaCha8Rng::seed_from_u64(crate::seed_for(seed, 0));
                 let chars = ctx.characters.draw(e.spec(), &mut rng);
-                let mut c = Collector::new(policy, members, centralised, rng);
+                let mut c = Collector::reusing(policy, members, centralised, rng, traj);
                 let out = run_episode(e.as_mut(), seed, ctx.max_steps, &chars, &mut c)?;
                 Ok((out, c.traj))
             })
@@ -405,6 +412,7 @@ impl Learner for Mappo {
             self.count.episodes += 1;
         }
         let total = self.update(&rollouts)?;
+        self.spare = rollouts.into_iter().map(|(_, t)| t).collect();
         let mean = |s: f64| (total.n > 0).then(|| (s / total.n as f64) as f32);
         let log_std: Vec<f32> = self
             .policy

@@ -52,6 +52,28 @@ impl AgentTraj {
     pub fn is_empty(&self) -> bool {
         self.rewards.is_empty()
     }
+
+    /// Empty the trajectory, keeping its allocations.
+    pub fn clear(&mut self) {
+        let Self {
+            actor_in,
+            critic_in,
+            u,
+            k,
+            mask,
+            logp,
+            rewards,
+            last_critic_in,
+            terminated,
+            h_in,
+        } = self;
+        for v in [actor_in, critic_in, u, logp, rewards, last_critic_in, h_in] {
+            v.clear();
+        }
+        k.clear();
+        mask.clear();
+        *terminated = false;
+    }
 }
 
 /// The rollout side of one environment copy.
@@ -84,8 +106,22 @@ impl<'a> Collector<'a> {
         centralised: bool,
         rng: ChaCha8Rng,
     ) -> Self {
+        Self::reusing(policy, members, centralised, rng, Vec::new())
+    }
+
+    /// [`Collector::new`] filling the trajectories `traj` (emptied first; their allocations
+    /// kept), one per agent.
+    pub fn reusing(
+        policy: &'a MappoPolicy,
+        members: &'a [Vec<usize>],
+        centralised: bool,
+        rng: ChaCha8Rng,
+        mut traj: Vec<AgentTraj>,
+    ) -> Self {
+        traj.resize_with(policy.teams.n_agents(), AgentTraj::default);
+        traj.iter_mut().for_each(AgentTraj::clear);
         Self {
-            traj: vec![AgentTraj::default(); policy.teams.n_agents()],
+            traj,
             policy,
             centralised,
             rng,

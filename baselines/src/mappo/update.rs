@@ -108,6 +108,38 @@ pub struct Fault {
     pub value: f32,
 }
 
+/// Rows ahead of the current one whose per-row data the minibatch loops prefetch: the rows are
+/// a shuffled order over a batch of millions of agent steps, so each row's mask, draw,
+/// log-probability and advantage is a cache miss (13 % of MAPPO's samples on the ring) unless
+/// asked for early.
+const AHEAD: usize = 16;
+
+/// Ask the CPU to bring `s[i]`'s cache line in (a hint: nothing is read, nothing changes; no-op
+/// past the end or off x86-64).
+#[inline(always)]
+fn prefetch<T>(s: &[T], i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if i < s.len() {
+        // SAFETY: `i` is in bounds; a prefetch reads nothing and cannot fault.
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                s.as_ptr().add(i) as *const i8
+            )
+        };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (s, i);
+}
+
+/// [`prefetch`] every 64-byte line of `s[start..start + len]`.
+#[inline(always)]
+fn prefetch_span(s: &[f32], start: usize, len: usize) {
+    for i in (start..start + len).step_by(16) {
+        prefetch(s, i);
+    }
+    prefetch(s, start + len.saturating_sub(1));
+}
+
 fn huber(e: f32, delta: Option<f32>) -> (f32, f32) {
     match delta {
         Some(d) if e.abs() > d => (d * (e.abs() - 0.5 * d), d * e.signum()),
@@ -181,6 +213,13 @@ fn actor_step(
     grad_a.fill(0.0);
     let (mut surr, mut ent, mut kl, mut clipped) = (0.0f64, 0.0f64, 0.0f64, 0usize);
     for (b, r) in mini.rows.iter().enumerate() {
+        if let Some(&Some(ahead)) = mini.rows.get(b + AHEAD) {
+            prefetch(&batch.mask, ahead * nc);
+            prefetch(&batch.u, ahead * cd);
+            prefetch(&batch.k, ahead);
+            prefetch(&batch.logp, ahead);
+            prefetch(&batch.adv, ahead);
+        }
         let Some(r) = *r else { continue };
         let row = &out[b * od..(b + 1) * od];
         let mask = &batch.mask[r * nc..(r + 1) * nc];
@@ -299,6 +338,10 @@ fn critic_step(
     dv.resize(mini.rows.len(), 0.0);
     let mut vloss = 0.0f64;
     for (b, r) in mini.rows.iter().enumerate() {
+        if let Some(&Some(ahead)) = mini.rows.get(b + AHEAD) {
+            prefetch(targets, ahead);
+            prefetch(&batch.v_old, ahead);
+        }
         let Some(r) = *r else { continue };
         let (l, g) = huber(targets[r] - v[b], cfg.huber_delta);
         let (l, g) = match cfg.value_clip {
@@ -427,7 +470,11 @@ pub fn update_team(
             };
             xa.clear();
             xc.clear();
-            for r in rows.iter() {
+            for (b, r) in rows.iter().enumerate() {
+                if let Some(&Some(ahead)) = rows.get(b + AHEAD) {
+                    prefetch_span(&batch.actor_in, ahead * ain, ain);
+                    prefetch_span(&batch.critic_in, ahead * cin, cin);
+                }
                 match *r {
                     Some(r) => {
                         xa.extend_from_slice(&batch.actor_in[r * ain..(r + 1) * ain]);
