@@ -54,6 +54,7 @@ pub mod registry;
 pub mod replay;
 pub mod rnn;
 pub mod runner;
+pub mod society;
 pub mod state;
 pub mod td3;
 pub mod team;

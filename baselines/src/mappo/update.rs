@@ -131,6 +131,18 @@ fn prefetch<T>(s: &[T], i: usize) {
     let _ = (s, i);
 }
 
+/// [`prefetch`] what the actor step reads of batch row `ahead` (a minibatch row [`AHEAD`] on,
+/// if any and not padding): its mask, draw, choice, log-probability and advantage.
+#[inline(always)]
+fn prefetch_actor_row(batch: &TeamBatch, ahead: Option<&Option<usize>>, nc: usize, cd: usize) {
+    let Some(&Some(r)) = ahead else { return };
+    prefetch(&batch.mask, r * nc);
+    prefetch(&batch.u, r * cd);
+    prefetch(&batch.k, r);
+    prefetch(&batch.logp, r);
+    prefetch(&batch.adv, r);
+}
+
 /// [`prefetch`] every 64-byte line of `s[start..start + len]`.
 #[inline(always)]
 fn prefetch_span(s: &[f32], start: usize, len: usize) {
@@ -213,13 +225,7 @@ fn actor_step(
     grad_a.fill(0.0);
     let (mut surr, mut ent, mut kl, mut clipped) = (0.0f64, 0.0f64, 0.0f64, 0usize);
     for (b, r) in mini.rows.iter().enumerate() {
-        if let Some(&Some(ahead)) = mini.rows.get(b + AHEAD) {
-            prefetch(&batch.mask, ahead * nc);
-            prefetch(&batch.u, ahead * cd);
-            prefetch(&batch.k, ahead);
-            prefetch(&batch.logp, ahead);
-            prefetch(&batch.adv, ahead);
-        }
+        prefetch_actor_row(batch, mini.rows.get(b + AHEAD), nc, cd);
         let Some(r) = *r else { continue };
         let row = &out[b * od..(b + 1) * od];
         let mask = &batch.mask[r * nc..(r + 1) * nc];
