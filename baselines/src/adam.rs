@@ -33,6 +33,9 @@ pub struct Adam {
     t: u64,
     m: Vec<f32>,
     v: Vec<f32>,
+    /// AMSGrad's running maximum of `v` (empty: plain Adam). See [`Adam::amsgrad`].
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    vmax: Vec<f32>,
 }
 
 impl Adam {
@@ -46,6 +49,19 @@ impl Adam {
             t: 0,
             m: vec![0.0; n],
             v: vec![0.0; n],
+            vmax: Vec::new(),
+        }
+    }
+
+    /// AMSGrad in the form of ToM2C's `SharedAdam` (`UnrealTracking/ToM2C`, `shared_optim.py`
+    /// 90-190, `amsgrad=True`): `vmax = max(vmax, v)` and `params -= lr sqrt(1 - b2^t) / (1 -
+    /// b1^t) * m / (sqrt(vmax) + eps)`, so `eps` is added to the uncorrected root (PyTorch's own
+    /// `Adam` adds it to the corrected one).
+    pub fn amsgrad(n: usize, lr: f32, eps: f32) -> Self {
+        Self {
+            eps,
+            vmax: vec![0.0; n],
+            ..Self::new(n, lr)
         }
     }
 
@@ -58,14 +74,22 @@ impl Adam {
     pub fn save_state(&self, w: &mut StateWriter) -> std::io::Result<()> {
         w.u64(self.t)?;
         w.f32s(&self.m)?;
-        w.f32s(&self.v)
+        w.f32s(&self.v)?;
+        if !self.vmax.is_empty() {
+            w.f32s(&self.vmax)?;
+        }
+        Ok(())
     }
 
     /// Read back what [`Adam::save_state`] wrote; `field` names this optimiser in errors.
     pub fn load_state(&mut self, r: &mut StateReader, field: &str) -> Result<(), StateError> {
         self.t = r.u64(&format!("{field} step"))?;
         r.f32s_exact(&format!("{field} first moment"), &mut self.m)?;
-        r.f32s_exact(&format!("{field} second moment"), &mut self.v)
+        r.f32s_exact(&format!("{field} second moment"), &mut self.v)?;
+        if !self.vmax.is_empty() {
+            r.f32s_exact(&format!("{field} AMSGrad maximum"), &mut self.vmax)?;
+        }
+        Ok(())
     }
 
     /// One descent step: `params -= lr * m_hat / (sqrt(v_hat) + eps)`.
@@ -86,6 +110,10 @@ impl Adam {
         // Indexed over slices of one length so the loop vectorises (sqrt and division are
         // exact per lane: the same bits as one value at a time).
         let n = params.len();
+        if !self.vmax.is_empty() {
+            self.step_amsgrad(params, grad, c1, c2s);
+            return;
+        }
         let (m, v, g) = (&mut self.m[..n], &mut self.v[..n], &grad[..n]);
         for i in 0..n {
             // No subnormal operand or result anywhere below (see `TINY_GRAD`).
@@ -95,6 +123,28 @@ impl Adam {
             m[i] = if mi.abs() < TINY_MOMENT { 0.0 } else { mi };
             v[i] = if vi < TINY_MOMENT { 0.0 } else { vi };
             params[i] -= step * m[i] / (v[i].sqrt() / c2s + eps);
+        }
+    }
+
+    fn step_amsgrad(&mut self, params: &mut [f32], grad: &[f32], c1: f32, c2s: f32) {
+        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
+        let (k1, k2) = (1.0 - b1, 1.0 - b2);
+        let step = self.lr * c2s / c1;
+        let n = params.len();
+        let (m, v, vm, g) = (
+            &mut self.m[..n],
+            &mut self.v[..n],
+            &mut self.vmax[..n],
+            &grad[..n],
+        );
+        for i in 0..n {
+            let gi = if g[i].abs() < TINY_GRAD { 0.0 } else { g[i] };
+            let mi = b1 * m[i] + k1 * gi;
+            let vi = b2 * v[i] + k2 * gi * gi;
+            m[i] = if mi.abs() < TINY_MOMENT { 0.0 } else { mi };
+            v[i] = if vi < TINY_MOMENT { 0.0 } else { vi };
+            vm[i] = vm[i].max(v[i]);
+            params[i] -= step * m[i] / (vm[i].sqrt() + eps);
         }
     }
 }
@@ -137,6 +187,27 @@ mod tests {
         // The 1e-18 gradient moved nothing: its moments were zero throughout.
         assert_eq!(x[1], 0.5);
         assert!(x.iter().all(|p| p.is_normal()));
+    }
+
+    #[test]
+    fn amsgrad_keeps_the_largest_second_moment() {
+        // SharedAdam's form: the first step is lr * g / (|g| + eps) (sqrt(c2)/c1 * (1-b1) g /
+        // (sqrt((1-b2) g^2) + eps) with c1 = 1 - b1, c2 = 1 - b2); after a large gradient a
+        // small one moves the parameter by less than plain Adam would.
+        let mut x = vec![1.0f32];
+        let mut opt = Adam::amsgrad(1, 0.1, 1e-3);
+        opt.step(&mut x, &[2.0]);
+        let c2s = (1.0f32 - 0.999).sqrt();
+        let want = 1.0 - 0.1 * c2s / 0.1 * 0.1 * 2.0 / (c2s * 2.0 + 1e-3);
+        assert!((x[0] - want).abs() < 1e-6, "{} vs {want}", x[0]);
+        let mut plain = Adam::new(1, 0.1);
+        let mut y = vec![1.0f32];
+        plain.step(&mut y, &[2.0]);
+        let (x1, y1) = (x[0], y[0]);
+        opt.step(&mut x, &[1e-3]);
+        plain.step(&mut y, &[1e-3]);
+        assert!(opt.vmax[0] >= opt.v[0] && opt.vmax[0] > 0.0);
+        assert!((x1 - x[0]).abs() <= (y1 - y[0]).abs() + 1e-7);
     }
 
     #[test]

@@ -59,6 +59,7 @@ pub mod runner;
 pub mod society;
 pub mod state;
 pub mod td3;
+pub mod tom2c;
 pub mod team;
 
 pub use adam::Adam;

@@ -21,7 +21,13 @@ pub enum Activation {
     Relu,
     /// `y = tanh(x)`, in `(-1, 1)` (TD3's actor output).
     Tanh,
+    /// `y = x` for `x > 0`, else `0.01 x` (PyTorch's `leaky_relu` default slope; ToM2C's
+    /// `reduce_dim` layer and its actor's logit).
+    LeakyRelu,
 }
+
+/// The negative slope of [`Activation::LeakyRelu`] (`torch.nn.functional.leaky_relu`'s 0.01).
+pub const LEAKY_SLOPE: f32 = 0.01;
 
 impl Activation {
     #[inline]
@@ -30,6 +36,13 @@ impl Activation {
             Activation::Identity => v,
             Activation::Relu => v.max(0.0),
             Activation::Tanh => v.tanh(),
+            Activation::LeakyRelu => {
+                if v > 0.0 {
+                    v
+                } else {
+                    LEAKY_SLOPE * v
+                }
+            }
         }
     }
 
@@ -46,6 +59,14 @@ impl Activation {
                 }
             }
             Activation::Tanh => 1.0 - y * y,
+            // The output has the input's sign (the slope is positive).
+            Activation::LeakyRelu => {
+                if y > 0.0 {
+                    1.0
+                } else {
+                    LEAKY_SLOPE
+                }
+            }
         }
     }
 
@@ -54,7 +75,7 @@ impl Activation {
     #[inline]
     pub(crate) fn second_deriv_from_output(self, y: f32) -> f32 {
         match self {
-            Activation::Identity | Activation::Relu => 0.0,
+            Activation::Identity | Activation::Relu | Activation::LeakyRelu => 0.0,
             Activation::Tanh => -2.0 * y * (1.0 - y * y),
         }
     }

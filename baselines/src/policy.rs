@@ -166,6 +166,46 @@ pub trait Policy: Send + Sync {
         }
     }
 
+    /// Whether the society's actions of a step are chosen together ([`Policy::act_joint`]): a
+    /// communicating policy, where what an agent does depends on what the others send it
+    /// (ToM2C). The default is false: every agent acts on its own observation and state.
+    fn acts_jointly(&self) -> bool {
+        false
+    }
+
+    /// Every active agent's action of one step, chosen together: `env` is the environment
+    /// before the step (who senses whom), `obs` every agent's observation and `memory` every
+    /// agent's hidden state, which the call advances. Whoever runs an episode calls it instead of
+    /// the per-agent methods when [`Policy::acts_jointly`]. The default acts per agent
+    /// ([`Policy::act_with_hidden`]).
+    #[allow(clippy::too_many_arguments)]
+    fn act_joint(
+        &self,
+        env: &dyn eftb_api::Env,
+        obs: &[Vec<f32>],
+        characters: &[Vec<f32>],
+        active: &[bool],
+        memory: &mut Memory,
+        mut explore: Option<&mut dyn RngCore>,
+        scratch: &mut Scratch,
+        actions: &mut [Action],
+    ) {
+        let _ = env;
+        for (i, a) in actions.iter_mut().enumerate() {
+            if active[i] {
+                let rng = explore.as_mut().map(|r| &mut **r as &mut dyn RngCore);
+                *a = self.act_with_hidden(
+                    i,
+                    &obs[i],
+                    &characters[i],
+                    memory.agent_mut(i),
+                    rng,
+                    scratch,
+                );
+            }
+        }
+    }
+
     /// What character inference needs, for character-conditioned policies.
     fn character_model(&self) -> Option<&dyn CharacterModel> {
         None

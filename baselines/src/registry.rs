@@ -24,6 +24,7 @@ pub fn builtin() -> Vec<AlgoEntry> {
         crate::qmix::entry_vdn(),
         crate::qmix::entry_iql(),
         crate::liam::entry(),
+        crate::tom2c::entry(),
     ]
 }
 

@@ -414,6 +414,19 @@ impl EpisodeAgent for PolicyAgent<'_> {
         if view.step == 0 {
             self.memory.reset_all();
         }
+        if self.policy.acts_jointly() {
+            self.policy.act_joint(
+                view.env,
+                view.obs,
+                view.characters,
+                view.active,
+                &mut self.memory,
+                None,
+                &mut self.scratch,
+                actions,
+            );
+            return Ok(());
+        }
         let spec = view.env.spec();
         for (i, a) in actions.iter_mut().enumerate() {
             if !view.active[i] {
