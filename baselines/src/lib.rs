@@ -59,8 +59,8 @@ pub mod runner;
 pub mod society;
 pub mod state;
 pub mod td3;
-pub mod tom2c;
 pub mod team;
+pub mod tom2c;
 
 pub use adam::Adam;
 pub use character::{CharacterSpace, CharacterSpaceError};

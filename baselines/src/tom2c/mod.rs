@@ -25,8 +25,9 @@
 //!   authors' CN reward is one global value, `CN.py:95-112`).
 //! * **Pair inputs of the ToM net**: the authors feed `[pos_j - pos_i, vel_j]` (`model.py:
 //!   813-820`), and `vel_j` is not in agent `i`'s observation there (privileged). Here the second
-//!   half is what `i` can see: the change of `j`'s relative position since `i`'s last decision
-//!   (zero at the first).
+//!   half is what `i` can see: `j`'s displacement since `i`'s last decision, the change of `j`'s
+//!   relative position plus `i`'s own displacement (simple_spread observes both positions;
+//!   zero at the first decision).
 //! * **Sensing range**: a pair, a message and a belief exist only where `j` is among
 //!   `Env::visible_agents(i)` (the authors' `comm_domain`, `model.py:762-763`); on
 //!   simple_spread every agent senses every other, as in CN (`CN.py:126`). An agent acting alone
@@ -76,8 +77,7 @@ use serde_json::Value;
 
 use crate::adam::Adam;
 use crate::learner::{
-    AlgoEntry, Counters, EpisodeRecord, Learner, LearnerError, LearnerSetup, Supports,
-    TrainContext,
+    AlgoEntry, Counters, EpisodeRecord, Learner, LearnerError, LearnerSetup, Supports, TrainContext,
 };
 use crate::policy::Policy;
 use crate::runner::{run_episode, Characters, EpisodeOutcome};
@@ -103,6 +103,7 @@ pub struct Tom2c {
     decisions: usize,
     batch_limit: usize,
     last_tom: Option<TomStats>,
+    pass: PolicyPass,
 }
 
 const EXTRA: [&str; 8] = [
@@ -151,7 +152,13 @@ impl Tom2c {
             .net
             .tom_params_mut()
             .iter()
-            .map(|p| Adam::amsgrad(p.len(), config.tom_lr, config.adam_eps))
+            .map(|p| {
+                if std::env::var("T2C_PLAIN").is_ok() {
+                    Adam::new(p.len(), config.tom_lr)
+                } else {
+                    Adam::amsgrad(p.len(), config.tom_lr, config.adam_eps)
+                }
+            })
             .collect();
         Ok(Self {
             gamma: config.gamma,
@@ -167,6 +174,7 @@ impl Tom2c {
             decisions: 0,
             batch_limit: usize::MAX,
             last_tom: None,
+            pass: PolicyPass::default(),
             config,
         })
     }
@@ -214,10 +222,24 @@ impl Tom2c {
                 let d = r64 - st.1;
                 st.1 += d / st.0;
                 st.2 += d * (r64 - st.1);
-                let std = if st.0 > 1.0 { (st.2 / (st.0 - 1.0)).sqrt() } else { 0.0 };
+                let std = if st.0 > 1.0 {
+                    (st.2 / (st.0 - 1.0)).sqrt()
+                } else {
+                    0.0
+                };
                 ((r64 - st.1) / (std + 1e-8)) as f32
             })
             .collect()
+    }
+
+    /// One ToM update (the learner's own, on its ToM optimisers) on `episodes`.
+    pub fn tom_update_on(&mut self, episodes: &[&EpisodeData]) -> TomStats {
+        tom_update(
+            &mut self.policy.net,
+            &mut self.opt_tom,
+            &self.config,
+            episodes,
+        )
     }
 
     /// The gamma curriculum after an iteration (`train.py:515-529`).
@@ -290,6 +312,7 @@ impl Learner for Tom2c {
         let nan = self.config.fault_nan_at_update == Some(self.count.updates);
         let stats = (!live.is_empty()).then(|| {
             policy_update(
+                &mut self.pass,
                 &mut self.policy.net,
                 &mut self.opt_policy,
                 &self.config,
@@ -307,17 +330,12 @@ impl Learner for Tom2c {
         }
         let mut tom = None;
         if self.iterations.is_multiple_of(self.config.tom_frozen) {
-            let eps: Vec<&EpisodeData> = self.history.iter().flatten().collect();
+            let history = std::mem::take(&mut self.history);
+            let eps: Vec<&EpisodeData> = history.iter().flatten().collect();
             if !eps.is_empty() {
-                tom = Some(tom_update(
-                    &mut self.policy.net,
-                    &mut self.opt_tom,
-                    &self.config,
-                    &eps,
-                ));
+                tom = Some(self.tom_update_on(&eps));
                 updates += 1;
             }
-            self.history.clear();
             self.last_tom = tom;
         }
         self.advance_gamma();
@@ -391,7 +409,7 @@ fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
 pub fn entry() -> AlgoEntry {
     AlgoEntry {
         name: "tom2c",
-        summary: "ToM2C (Wang et al. 2022): target perception + attention, ToM GRU inferring each sensed agent's target (goal and observation-estimation heads, own loss), graph-network sender with hard Gumbel gates per receiver, messages = beliefs about the receiver's goal, per-target actor + scripted executor, centralised attention critic, A2C; targets = simple_spread's landmarks (the authors' CN); defaults: UnrealTracking/ToM2C README CN run",
+        summary: "ToM2C (Wang et al. 2022): target perception + attention, ToM GRU inferring each sensed agent's target (goal and observation-estimation heads, own loss), graph-network sender with hard Gumbel gates per receiver, messages = beliefs about the receiver's goal, per-target actor + scripted executor, centralised attention critic, A2C; defaults: UnrealTracking/ToM2C README CN run. Mapped environments: mpe/simple_spread and pz/mpe2.simple_spread_v3 with discrete actions (targets = landmarks as the authors' CN; a decision picks one, the executor moves toward it for `keep` steps; ToM pair input = the other's relative position and displacement as observed); messages and beliefs only toward agents in Env::visible_agents (all, on simple_spread); other environments are refused",
         supports: Supports {
             continuous: false,
             discrete: true,

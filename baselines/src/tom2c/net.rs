@@ -28,8 +28,8 @@ use crate::mappo::softmax;
 use crate::nn::{Activation, Mlp, MlpCache};
 use crate::rnn::{Gru, SeqCache, SeqGrads, SeqShape};
 
-/// Width of a pair's ToM input: `j`'s position relative to `i` and its change since `i`'s last
-/// decision (see the crate docs of `tom2c`).
+/// Width of a pair's ToM input: `j`'s position relative to `i` and `j`'s displacement since
+/// `i`'s last decision (see the module docs of `tom2c`).
 pub const PAIR_INPUT: usize = 4;
 
 /// ToM2C's weights; see the module docs.
@@ -213,8 +213,11 @@ impl Tom2cNet {
     /// 2`): `att` in [`AttentionCache::z`] (`rows x m x H`), `g` in
     /// [`AttentionCache::global`] (`rows x H`).
     pub fn perceive(&self, rel: &[f32], rows: usize, c: &mut Perception) {
-        let e = self.encoder.forward(rel, rows * self.targets, &mut c.encoder);
-        self.attention.forward(e, rows, self.targets, &mut c.attention);
+        let e = self
+            .encoder
+            .forward(rel, rows * self.targets, &mut c.encoder);
+        self.attention
+            .forward(e, rows, self.targets, &mut c.attention);
     }
 
     /// Backpropagate `d_att` (`rows x m x H`) through the last [`Tom2cNet::perceive`] into the
@@ -255,13 +258,9 @@ impl Tom2cNet {
         let pairs = rows * n;
         c.h_in.resize(pairs * hd, 0.0);
         self.tom_norm.forward(h, &mut c.h_in, &mut c.norm_in);
-        let out = self.tom.forward_seq(
-            x,
-            SeqShape::new(1, pairs),
-            &c.h_in,
-            None,
-            &mut c.gru,
-        );
+        let out = self
+            .tom
+            .forward_seq(x, SeqShape::new(1, pairs), &c.h_in, None, &mut c.gru);
         c.tom.clear();
         c.tom.extend_from_slice(out);
         self.tom_norm.forward(&c.tom, h, &mut c.norm_out);
@@ -271,7 +270,8 @@ impl Tom2cNet {
             for j in 0..n {
                 let t = &c.tom[(a * n + j) * hd..(a * n + j + 1) * hd];
                 for k in 0..m {
-                    c.buf.extend_from_slice(&att[(a * m + k) * hd..(a * m + k + 1) * hd]);
+                    c.buf
+                        .extend_from_slice(&att[(a * m + k) * hd..(a * m + k + 1) * hd]);
                     c.buf.extend_from_slice(t);
                 }
             }
@@ -324,8 +324,12 @@ impl Tom2cNet {
             &mut d_tom,
         );
         let mut d_in = vec![0.0; pairs * m * 2 * hd];
-        self.goal
-            .backward(&mut c.goal, d_logits, Some(&mut g.goal.params), Some(&mut d_in));
+        self.goal.backward(
+            &mut c.goal,
+            d_logits,
+            Some(&mut g.goal.params),
+            Some(&mut d_in),
+        );
         for r in 0..pairs {
             for k in 0..m {
                 let row = &d_in[(r * m + k) * 2 * hd + hd..(r * m + k + 1) * 2 * hd];

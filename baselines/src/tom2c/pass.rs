@@ -125,7 +125,9 @@ impl PolicyPass {
                         .extend_from_slice(&tom[(a * n + j) * h..(a * n + j + 1) * h]);
                 }
             }
-            net.sender.forward(&self.nodes, rows, n, &mut self.prop);
+            let focus: Vec<usize> = (0..rows).map(|a| a % n).collect();
+            net.sender
+                .forward(&self.nodes, rows, n, &focus, &mut self.prop);
             let logits = self.prop.logits();
             for a in 0..rows {
                 let i = a % n;
@@ -133,7 +135,7 @@ impl PolicyPass {
                     if j == i || !x.visible[a * n + j] {
                         continue;
                     }
-                    let e = ((a * n + i) * n + j) * 2;
+                    let e = (a * n + j) * 2;
                     let (g0, g1) = if noise.is_empty() {
                         (0.0, 0.0)
                     } else {
@@ -292,7 +294,7 @@ impl PolicyPass {
         if self.joint {
             // dL/d e_ij = sum over the receiver's row of the message inputs it fed.
             let (msg_col, cnt_col) = (da - 2, da - 1);
-            let mut d_logits = vec![0.0; rows * n * n * 2];
+            let mut d_logits = vec![0.0; rows * n * 2];
             let mut any = false;
             for a in 0..rows {
                 let (inst, i) = (a / n, a % n);
@@ -306,7 +308,7 @@ impl PolicyPass {
                     let d_gate = row[msg_col] * self.beliefs[(a * n + j) * m + k] + row[cnt_col];
                     // Straight through the soft sample's "send" channel.
                     let (y0, y1) = (self.soft[(a * n + j) * 2], self.soft[(a * n + j) * 2 + 1]);
-                    let e = ((a * n + i) * n + j) * 2;
+                    let e = (a * n + j) * 2;
                     let d = straight_through(y0, y1, tau, d_gate);
                     d_logits[e] = d[0];
                     d_logits[e + 1] = d[1];
@@ -314,7 +316,8 @@ impl PolicyPass {
                 }
             }
             if any {
-                net.sender.backward(&mut self.prop, &d_logits, &mut g.sender);
+                net.sender
+                    .backward(&mut self.prop, &d_logits, &mut g.sender);
             }
         }
         net.perceive_backward(&mut self.perception, &d_att, g);

@@ -3,9 +3,10 @@
 //! An agent decides every `keep` steps (its first step included): a ToM step over its pairs,
 //! then, acting with the others ([`Policy::act_joint`]), the sender's gates, the messages and
 //! the actor's choice of one target; between decisions the scripted executor moves it toward
-//! the target chosen last. An agent's hidden state is `[h (n x H), prev (2 (n - 1)), target,
-//! t]`: the ToM GRU's states of its pairs, the other agents' relative positions at its last
-//! decision (the change since is the pair input's second half), the target and the steps taken.
+//! the target chosen last. An agent's hidden state is `[h (n x H), prev (2 (n - 1)), pos (2),
+//! target, t]`: the ToM GRU's states of its pairs, the other agents' relative positions and its
+//! own position at its last decision (from which the pair input's second half, the other's
+//! displacement since, is computed), the target and the steps taken.
 //! Acting alone ([`Policy::act_with_hidden`]) an agent has no messages (`cnt = 0`, as when
 //! nobody sends) and senses every other agent (simple_spread's sensing).
 
@@ -71,7 +72,7 @@ impl Tom2cPolicy {
     /// Length of an agent's hidden state.
     pub fn state_len(&self) -> usize {
         let n = self.agents();
-        n * self.net.hidden() + 2 * (n - 1) + 2
+        n * self.net.hidden() + 2 * (n - 1) + 4
     }
 
     fn steps_taken(&self, hidden: &[f32]) -> usize {
@@ -126,6 +127,11 @@ impl Tom2cPolicy {
             let st = &hidden[r];
             let first = self.steps_taken(st) == 0;
             let prev = &st[n * h..n * h + 2 * (n - 1)];
+            let pos = lay.position(o);
+            let last = &st[n * h + 2 * (n - 1)..n * h + 2 * n];
+            // j's displacement since the last decision: the change of its relative position
+            // plus this agent's own displacement (both observed).
+            let own = [pos[0] - last[0], pos[1] - last[1]];
             for j in 0..n {
                 if j == i || !visible[r * n + j] {
                     out.tom_x.extend_from_slice(&[0.0; PAIR_INPUT]);
@@ -136,7 +142,10 @@ impl Tom2cPolicy {
                 let d = if first {
                     [0.0, 0.0]
                 } else {
-                    [rel[0] - prev[2 * s], rel[1] - prev[2 * s + 1]]
+                    [
+                        rel[0] - prev[2 * s] + own[0],
+                        rel[1] - prev[2 * s + 1] + own[1],
+                    ]
                 };
                 out.tom_x.extend_from_slice(&[rel[0], rel[1], d[0], d[1]]);
             }
@@ -144,8 +153,15 @@ impl Tom2cPolicy {
         }
         self.net.perceive(&x.rel, rows, &mut bufs.perception);
         let pc = &bufs.perception.attention;
-        self.net
-            .tom_step(&out.tom_x, &mut bufs.h, &pc.z, &pc.global, rows, false, &mut bufs.tom);
+        self.net.tom_step(
+            &out.tom_x,
+            &mut bufs.h,
+            &pc.z,
+            &pc.global,
+            rows,
+            false,
+            &mut bufs.tom,
+        );
         out.tom.clone_from(&bufs.tom.tom);
         out.p.clone_from(&bufs.tom.p);
         out.noise.clear();
@@ -201,6 +217,7 @@ impl Tom2cPolicy {
             st[..n * h].copy_from_slice(&bufs.h[r * n * h..(r + 1) * n * h]);
             st[n * h..n * h + 2 * (n - 1)]
                 .copy_from_slice(&x.others[r * 2 * (n - 1)..(r + 1) * 2 * (n - 1)]);
+            st[n * h + 2 * (n - 1)..n * h + 2 * n].copy_from_slice(&lay.position(obs[r]));
             let len = self.state_len();
             st[len - 2] = k as f32;
         }

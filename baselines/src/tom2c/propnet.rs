@@ -16,6 +16,11 @@
 //!
 //! every layer ReLU but the last of `EdgePred` (linear); `EdgeProp_t` a module per step,
 //! `NodeProp` one module shared by the steps (as the code).
+//!
+//! ToM2C reads one row of each graph's logits, the edges `(i, s)` of the reasoning agent `i`
+//! (`model.py:895-896`): [`PropNet::forward`] computes only what those depend on, the same
+//! numbers with less arithmetic. The last step's `EdgeProp` runs on the focus row's edges only,
+//! and the last `NodeProp` (whose output no logit reads) not at all.
 
 use serde::{Deserialize, Serialize};
 
@@ -46,15 +51,41 @@ pub struct PropCache {
     edge_prop: Vec<MlpCache>,
     node_prop: Vec<MlpCache>,
     edge_pred: MlpCache,
-    /// `node_eff^t`, `t = 0..=P`, `graphs x N x D`.
+    /// The focus node of each graph.
+    focus: Vec<usize>,
+    /// `node_eff^t`, `t = 0..P` (the last step's is never needed), `graphs x N x D`.
     node_eff: Vec<Vec<f32>>,
-    /// `edge_eff^t`, `t = 0..=P`, `graphs x N x N x D`.
+    /// `edge_eff^t`, `t = 0..P`, `graphs x N x N x D`; `edge_eff^P` of the focus edges only,
+    /// `graphs x N x D`.
     edge_eff: Vec<Vec<f32>>,
     buf: Vec<f32>,
+    /// The backward pass's buffers, kept so that a repeated pass allocates nothing.
+    back: Back,
+}
+
+#[derive(Clone, Debug, Default)]
+struct Back {
+    d_in: Vec<f32>,
+    d_edge_enc: Vec<f32>,
+    d_last: Vec<f32>,
+    d_ep: Vec<f32>,
+    d_node: Vec<f32>,
+    d_edge: Vec<f32>,
+    d_node_enc: Vec<f32>,
+    d_np: Vec<f32>,
+    d_prev_node: Vec<f32>,
+    d_prev_edge: Vec<f32>,
+}
+
+/// `buf` as `len` zeros, reusing its allocation.
+fn zeroed(buf: &mut Vec<f32>, len: usize) -> &mut Vec<f32> {
+    buf.clear();
+    buf.resize(len, 0.0);
+    buf
 }
 
 impl PropCache {
-    /// Edge logits of the last forward, `graphs x N (r) x N (s) x 2`.
+    /// Logits of the focus edges `(focus_g, s)` of the last forward, `graphs x N (s) x 2`.
     pub fn logits(&self) -> &[f32] {
         self.edge_pred.output()
     }
@@ -131,18 +162,31 @@ impl PropNet {
         }
     }
 
-    /// Forward `nodes` (`graphs x n x F`); the edge logits are [`PropCache::logits`].
-    pub fn forward(&self, nodes: &[f32], graphs: usize, n: usize, c: &mut PropCache) {
+    /// Forward `nodes` (`graphs x n x F`); the logits of the edges `(focus[g], s)` of each
+    /// graph `g` are [`PropCache::logits`].
+    pub fn forward(
+        &self,
+        nodes: &[f32],
+        graphs: usize,
+        n: usize,
+        focus: &[usize],
+        c: &mut PropCache,
+    ) {
         let (f, d, p) = (self.features(), self.hidden(), self.edge_prop.len());
         assert_eq!(nodes.len(), graphs * n * f, "PropNet node features");
+        assert_eq!(focus.len(), graphs, "one focus node per graph");
         c.graphs = graphs;
         c.nodes = n;
+        c.focus.clear();
+        c.focus.extend_from_slice(focus);
         c.edge_prop.resize_with(p, Default::default);
         c.node_prop.resize_with(p, Default::default);
-        c.node_eff.resize_with(p + 1, Vec::new);
+        c.node_eff.resize_with(p, Vec::new);
         c.edge_eff.resize_with(p + 1, Vec::new);
         let (gn, gnn) = (graphs * n, graphs * n * n);
-        c.node_eff[0] = self.node_enc.forward(nodes, gn, &mut c.node_enc).to_vec();
+        let out = self.node_enc.forward(nodes, gn, &mut c.node_enc);
+        c.node_eff[0].clear();
+        c.node_eff[0].extend_from_slice(out);
         // [node_r, node_s] per edge.
         c.buf.clear();
         for g in 0..graphs {
@@ -154,21 +198,38 @@ impl PropNet {
                 }
             }
         }
-        c.edge_eff[0] = self.edge_enc.forward(&c.buf, gnn, &mut c.edge_enc).to_vec();
+        let out = self.edge_enc.forward(&c.buf, gnn, &mut c.edge_enc);
+        c.edge_eff[0].clear();
+        c.edge_eff[0].extend_from_slice(out);
         for t in 0..p {
+            let last = t + 1 == p;
             c.buf.clear();
             for g in 0..graphs {
-                for r in 0..n {
+                let rs: Vec<usize> = if last {
+                    vec![focus[g]]
+                } else {
+                    (0..n).collect()
+                };
+                for r in rs {
                     for s in 0..n {
                         let ne = &c.node_eff[t];
                         let e = ((g * n + r) * n + s) * d;
-                        c.buf.extend_from_slice(&ne[(g * n + r) * d..(g * n + r + 1) * d]);
-                        c.buf.extend_from_slice(&ne[(g * n + s) * d..(g * n + s + 1) * d]);
+                        c.buf
+                            .extend_from_slice(&ne[(g * n + r) * d..(g * n + r + 1) * d]);
+                        c.buf
+                            .extend_from_slice(&ne[(g * n + s) * d..(g * n + s + 1) * d]);
                         c.buf.extend_from_slice(&c.edge_eff[t][e..e + d]);
                     }
                 }
             }
-            let next = self.edge_prop[t].forward(&c.buf, gnn, &mut c.edge_prop[t]).to_vec();
+            let rows = if last { gn } else { gnn };
+            let out = self.edge_prop[t].forward(&c.buf, rows, &mut c.edge_prop[t]);
+            c.edge_eff[t + 1].clear();
+            c.edge_eff[t + 1].extend_from_slice(out);
+            if last {
+                break;
+            }
+            let next = &c.edge_eff[t + 1];
             c.buf.clear();
             for g in 0..graphs {
                 for r in 0..n {
@@ -185,52 +246,98 @@ impl PropNet {
                     }
                 }
             }
-            c.edge_eff[t + 1] = next;
-            c.node_eff[t + 1] = self.node_prop.forward(&c.buf, gn, &mut c.node_prop[t]).to_vec();
+            let out = self.node_prop.forward(&c.buf, gn, &mut c.node_prop[t]);
+            c.node_eff[t + 1].clear();
+            c.node_eff[t + 1].extend_from_slice(out);
         }
         c.buf.clear();
-        for e in 0..gnn {
-            c.buf.extend_from_slice(&c.edge_eff[p][e * d..(e + 1) * d]);
-            c.buf.extend_from_slice(&c.edge_eff[0][e * d..(e + 1) * d]);
+        for g in 0..graphs {
+            for s in 0..n {
+                let e = (g * n + focus[g]) * n + s;
+                let fe = g * n + s;
+                c.buf
+                    .extend_from_slice(&c.edge_eff[p][fe * d..(fe + 1) * d]);
+                c.buf.extend_from_slice(&c.edge_eff[0][e * d..(e + 1) * d]);
+            }
         }
-        self.edge_pred.forward(&c.buf, gnn, &mut c.edge_pred);
+        self.edge_pred.forward(&c.buf, gn, &mut c.edge_pred);
     }
 
-    /// Backpropagate `d_logits` (`graphs x N x N x 2`) through the last forward in `c`, adding
-    /// the parameter gradients into `grads` (a [`PropNet::zeros_like`]). The node features are
-    /// inputs the sender does not train (ToM2C detaches them, `model.py:889-891`): no gradient
-    /// is returned for them.
+    /// Backpropagate `d_logits` (`graphs x N x 2`, the focus edges) through the last forward
+    /// in `c`, adding the parameter gradients into `grads` (a [`PropNet::zeros_like`]). The
+    /// node features are inputs the sender does not train (ToM2C detaches them,
+    /// `model.py:889-891`): no gradient is returned for them.
     pub fn backward(&self, c: &mut PropCache, d_logits: &[f32], grads: &mut PropNet) {
         let (d, p) = (self.hidden(), self.edge_prop.len());
         let (graphs, n) = (c.graphs, c.nodes);
         let (gn, gnn) = (graphs * n, graphs * n * n);
-        let mut d_in = vec![0.0; gnn * 2 * d];
+        let focus = c.focus.clone();
+        let edge = |g: usize, r: usize, s: usize| (g * n + r) * n + s;
+        let mut b = std::mem::take(&mut c.back);
+        let Back {
+            d_in,
+            d_edge_enc,
+            d_last,
+            d_ep,
+            d_node,
+            d_edge,
+            d_node_enc,
+            d_np,
+            d_prev_node,
+            d_prev_edge,
+        } = &mut b;
+        zeroed(d_in, gn * 2 * d);
         self.edge_pred.backward(
             &mut c.edge_pred,
             d_logits,
             Some(&mut grads.edge_pred.params),
-            Some(&mut d_in),
+            Some(d_in),
         );
-        // dL/d edge_eff^P and dL/d edge_enc (which is also edge_eff^0).
-        let mut d_edge = vec![0.0; gnn * d];
-        let mut d_edge_enc = vec![0.0; gnn * d];
-        for e in 0..gnn {
-            d_edge[e * d..(e + 1) * d].copy_from_slice(&d_in[e * 2 * d..e * 2 * d + d]);
-            d_edge_enc[e * d..(e + 1) * d].copy_from_slice(&d_in[e * 2 * d + d..(e + 1) * 2 * d]);
+        // dL/d edge_enc (also edge_eff^0), and dL/d edge_eff^P of the focus edges.
+        zeroed(d_edge_enc, gnn * d);
+        zeroed(d_last, gn * d);
+        for g in 0..graphs {
+            for s in 0..n {
+                let row = &d_in[(g * n + s) * 2 * d..(g * n + s + 1) * 2 * d];
+                d_last[(g * n + s) * d..(g * n + s + 1) * d].copy_from_slice(&row[..d]);
+                let e = edge(g, focus[g], s);
+                d_edge_enc[e * d..(e + 1) * d].copy_from_slice(&row[d..]);
+            }
         }
-        let mut d_node = vec![0.0; gn * d]; // dL/d node_eff^{t+1}
-        let mut d_node_enc = vec![0.0; gn * d];
-        let mut d_np = vec![0.0; gn * 3 * d];
-        let mut d_ep = vec![0.0; gnn * 3 * d];
-        for t in (0..p).rev() {
-            // node_eff^{t+1} = NodeProp([node_enc, node_eff^t, agg]).
+        // The last step: EdgeProp_{P-1} on the focus edges.
+        zeroed(d_ep, gn * 3 * d);
+        self.edge_prop[p - 1].backward(
+            &mut c.edge_prop[p - 1],
+            d_last,
+            Some(&mut grads.edge_prop[p - 1].params),
+            Some(d_ep),
+        );
+        zeroed(d_node, gn * d); // dL/d node_eff^t
+        zeroed(d_edge, gnn * d); // dL/d edge_eff^t
+        for g in 0..graphs {
+            let r = focus[g];
+            for s in 0..n {
+                let row = &d_ep[(g * n + s) * 3 * d..(g * n + s + 1) * 3 * d];
+                let e = edge(g, r, s);
+                for k in 0..d {
+                    d_node[(g * n + r) * d + k] += row[k];
+                    d_node[(g * n + s) * d + k] += row[d + k];
+                    d_edge[e * d + k] = row[2 * d + k];
+                }
+            }
+        }
+        zeroed(d_node_enc, gn * d);
+        zeroed(d_np, gn * 3 * d);
+        zeroed(d_ep, gnn * 3 * d);
+        for t in (0..p - 1).rev() {
+            // node_eff^{t+1} = NodeProp([node_enc, node_eff^t, agg]); d_node is its gradient.
             self.node_prop.backward(
                 &mut c.node_prop[t],
-                &d_node,
+                d_node,
                 Some(&mut grads.node_prop.params),
-                Some(&mut d_np),
+                Some(d_np),
             );
-            let mut d_prev_node = vec![0.0; gn * d];
+            zeroed(d_prev_node, gn * d);
             for r in 0..gn {
                 let row = &d_np[r * 3 * d..(r + 1) * 3 * d];
                 for k in 0..d {
@@ -248,15 +355,15 @@ impl PropNet {
             // edge_eff^{t+1} = EdgeProp_t([node_eff^t_r, node_eff^t_s, edge_eff^t]).
             self.edge_prop[t].backward(
                 &mut c.edge_prop[t],
-                &d_edge,
+                d_edge,
                 Some(&mut grads.edge_prop[t].params),
-                Some(&mut d_ep),
+                Some(d_ep),
             );
-            let mut d_prev_edge = vec![0.0; gnn * d];
+            zeroed(d_prev_edge, gnn * d);
             for g in 0..graphs {
                 for r in 0..n {
                     for s in 0..n {
-                        let e = (g * n + r) * n + s;
+                        let e = edge(g, r, s);
                         let row = &d_ep[e * 3 * d..(e + 1) * 3 * d];
                         for k in 0..d {
                             d_prev_node[(g * n + r) * d + k] += row[k];
@@ -266,27 +373,28 @@ impl PropNet {
                     }
                 }
             }
-            d_node = d_prev_node;
-            d_edge = d_prev_edge;
+            std::mem::swap(d_node, d_prev_node);
+            std::mem::swap(d_edge, d_prev_edge);
         }
         // node_eff^0 = node_enc, edge_eff^0 = edge_enc.
-        for (a, b) in d_node_enc.iter_mut().zip(&d_node) {
-            *a += b;
+        for (a, v) in d_node_enc.iter_mut().zip(d_node.iter()) {
+            *a += v;
         }
-        for (a, b) in d_edge_enc.iter_mut().zip(&d_edge) {
-            *a += b;
+        for (a, v) in d_edge_enc.iter_mut().zip(d_edge.iter()) {
+            *a += v;
         }
         self.node_enc.backward(
             &mut c.node_enc,
-            &d_node_enc,
+            d_node_enc,
             Some(&mut grads.node_enc.params),
             None,
         );
         self.edge_enc.backward(
             &mut c.edge_enc,
-            &d_edge_enc,
+            d_edge_enc,
             Some(&mut grads.edge_enc.params),
             None,
         );
+        c.back = b;
     }
 }

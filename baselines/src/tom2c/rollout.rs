@@ -50,7 +50,9 @@ impl<'a> Collector<'a> {
     fn close_decision(&mut self) {
         if self.data.rewards.len() < self.data.decisions.len() {
             let (s, k) = self.acc;
-            self.data.rewards.push(if k > 0 { s / k as f32 } else { 0.0 });
+            self.data
+                .rewards
+                .push(if k > 0 { s / k as f32 } else { 0.0 });
         }
         self.acc = (0.0, 0);
     }

@@ -75,6 +75,11 @@ impl TargetLayout {
         })
     }
 
+    /// The agent's own position (simple_spread observes it, `obs[2..4]`).
+    pub fn position(&self, obs: &[f32]) -> [f32; 2] {
+        [obs[2], obs[3]]
+    }
+
     /// Target `k`'s position relative to the agent whose observation is `obs`.
     pub fn target(&self, obs: &[f32], k: usize) -> [f32; 2] {
         [obs[4 + 2 * k], obs[5 + 2 * k]]

@@ -42,14 +42,21 @@ where
             let a = g[idx] as f64;
             // f32 differences: a relative and an absolute tolerance (the loss is O(1)).
             if (a - num).abs() > 0.05 * a.abs().max(num.abs()) + 2e-3 {
-                off.push(format!("vector {v} entry {idx}: analytic {a} vs numeric {num}"));
+                off.push(format!(
+                    "vector {v} entry {idx}: analytic {a} vs numeric {num}"
+                ));
             }
             checked += 1;
         }
     }
     // A ReLU kink inside the +-eps step makes an entry's difference meaningless; more than
     // one in twenty is a wrong gradient.
-    assert!(off.len() * 20 <= checked, "{what}: {} of {checked} off:\n{}", off.len(), off.join("\n"));
+    assert!(
+        off.len() * 20 <= checked,
+        "{what}: {} of {checked} off:\n{}",
+        off.len(),
+        off.join("\n")
+    );
     let worst = off.len();
     eprintln!("{what}: {checked} entries, {worst} off (kinks)");
 }
@@ -60,41 +67,50 @@ fn gauss(rng: &mut ChaCha8Rng, len: usize, scale: f32) -> Vec<f32> {
 
 #[test]
 fn propnet_backward_matches_finite_differences() {
-    let net = PropNet::new(6, 8, 2, 3);
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let (graphs, n) = (2, 3);
-    let nodes = gauss(&mut rng, graphs * n * 6, 1.0);
-    let w = gauss(&mut rng, graphs * n * n * 2, 1.0);
-    let loss = |p: &PropNet| -> f64 {
+    for steps in [1, 2, 3] {
+        let net = PropNet::new(6, 8, steps, 3);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let (graphs, n) = (2, 3);
+        let nodes = gauss(&mut rng, graphs * n * 6, 1.0);
+        let w = gauss(&mut rng, graphs * n * 2, 1.0);
+        let focus = [1, 2];
+        let loss = |p: &PropNet| -> f64 {
+            let mut c = PropCache::default();
+            p.forward(&nodes, graphs, n, &focus, &mut c);
+            c.logits().iter().zip(&w).map(|(a, b)| (a * b) as f64).sum()
+        };
         let mut c = PropCache::default();
-        p.forward(&nodes, graphs, n, &mut c);
-        c.logits().iter().zip(&w).map(|(a, b)| (a * b) as f64).sum()
-    };
-    let mut c = PropCache::default();
-    net.forward(&nodes, graphs, n, &mut c);
-    let mut g = net.zeros_like();
-    net.backward(&mut c, &w, &mut g);
-    let mut probe = net.clone();
-    let mut rng = ChaCha8Rng::seed_from_u64(2);
-    let grads: Vec<Vec<f32>> = g.params_mut().into_iter().map(|v| v.clone()).collect();
-    for (v, gv) in grads.iter().enumerate() {
-        assert!(gv.iter().any(|x| *x != 0.0), "vector {v} got no gradient");
-        for _ in 0..8 {
-            let i = rng.gen_range(0..gv.len());
-            let orig = probe.params_mut()[v][i];
-            probe.params_mut()[v][i] = orig + 1e-3;
-            let up = loss(&probe);
-            probe.params_mut()[v][i] = orig - 1e-3;
-            let down = loss(&probe);
-            probe.params_mut()[v][i] = orig;
-            let num = (up - down) / 2e-3;
-
-            let a = gv[i] as f64;
-            assert!(
-                (a - num).abs() <= 0.05 * a.abs().max(num.abs()) + 5e-3,
-                "PropNet vector {v} entry {i}: {a} vs {num}"
+        net.forward(&nodes, graphs, n, &focus, &mut c);
+        let mut g = net.zeros_like();
+        net.backward(&mut c, &w, &mut g);
+        let mut probe = net.clone();
+        let grads: Vec<Vec<f32>> = g.params_mut().into_iter().map(|v| v.clone()).collect();
+        let (mut checked, mut off) = (0, Vec::new());
+        for (v, gv) in grads.iter().enumerate() {
+            // With one step the shared NodeProp's output reaches no logit.
+            let node_prop = v == 2 + steps;
+            assert_eq!(
+                gv.iter().any(|x| *x != 0.0),
+                !(node_prop && steps == 1),
+                "{steps} steps, vector {v}"
             );
+            for _ in 0..8 {
+                let i = rng.gen_range(0..gv.len());
+                let orig = probe.params_mut()[v][i];
+                probe.params_mut()[v][i] = orig + 1e-3;
+                let up = loss(&probe);
+                probe.params_mut()[v][i] = orig - 1e-3;
+                let down = loss(&probe);
+                probe.params_mut()[v][i] = orig;
+                let num = (up - down) / 2e-3;
+                let a = gv[i] as f64;
+                if (a - num).abs() > 0.05 * a.abs().max(num.abs()) + 2e-3 {
+                    off.push(format!("vector {v} entry {i}: {a} vs {num}"));
+                }
+                checked += 1;
+            }
         }
+        assert!(off.len() * 20 <= checked, "{steps} steps: {off:?}");
     }
 }
 
@@ -182,11 +198,17 @@ fn policy_pass_backward_matches_finite_differences() {
     let mut net = net0.clone();
     check(&mut net, &g, non_sender, loss, "policy side");
     assert!(
-        g.sender.params_mut().iter().any(|v| v.iter().any(|x| *x != 0.0)),
+        g.sender
+            .params_mut()
+            .iter()
+            .any(|v| v.iter().any(|x| *x != 0.0)),
         "the messages' gradient reaches the sender"
     );
     // The ToM group gets nothing from the RL loss.
-    assert!(g.tom_params_mut().iter().all(|v| v.iter().all(|x| *x == 0.0)));
+    assert!(g
+        .tom_params_mut()
+        .iter()
+        .all(|v| v.iter().all(|x| *x == 0.0)));
 }
 
 /// The gate's straight-through derivative is that of the soft sample's "send" channel.
@@ -205,7 +227,10 @@ fn straight_through_gradient_is_the_soft_samples() {
         let h = 1e-5;
         let n0 = (soft(l0 + h, l1, g0, g1).1 - soft(l0 - h, l1, g0, g1).1) / (2.0 * h) * dg;
         let n1 = (soft(l0, l1 + h, g0, g1).1 - soft(l0, l1 - h, g0, g1).1) / (2.0 * h) * dg;
-        assert!((d[0] as f64 - n0).abs() < 1e-4 && (d[1] as f64 - n1).abs() < 1e-4, "{d:?} {n0} {n1}");
+        assert!(
+            (d[0] as f64 - n0).abs() < 1e-4 && (d[1] as f64 - n1).abs() < 1e-4,
+            "{d:?} {n0} {n1}"
+        );
     }
 }
 
@@ -227,7 +252,9 @@ fn tom_loss_gradient_matches_finite_differences_through_time() {
     };
     let batch = l.collect(&env, &ctx).unwrap();
     let data: Vec<EpisodeData> = batch.into_iter().map(|(_, d)| d).collect();
-    assert!(data.iter().all(|d| d.decisions.len() == 5 && d.rewards.len() == 5));
+    assert!(data
+        .iter()
+        .all(|d| d.decisions.len() == 5 && d.rewards.len() == 5));
     let eps: Vec<&EpisodeData> = data.iter().collect();
     let (_, g, stats) = tom_loss(&l.policy.net, &config, &eps);
     assert!(stats.goal_loss > 0.0 && stats.obs_loss > 0.0, "{stats:?}");
@@ -236,7 +263,10 @@ fn tom_loss_gradient_matches_finite_differences_through_time() {
     check(&mut net, &g, |t| t.tom_params_mut(), loss, "ToM loss");
     // Perception is read as a constant by the ToM loss.
     let mut g2 = g.clone();
-    assert!(g2.policy_params_mut().iter().all(|v| v.iter().all(|x| *x == 0.0)));
+    assert!(g2
+        .policy_params_mut()
+        .iter()
+        .all(|v| v.iter().all(|x| *x == 0.0)));
 }
 
 #[test]
@@ -257,10 +287,54 @@ fn an_unmapped_environment_is_refused_naming_the_mapped_ones() {
 
 #[test]
 fn bad_config_values_are_refused_by_name() {
-    for (key, v) in [("keep", "0"), ("gumbel_tau", "0"), ("gamma", "1.5"), ("n_envs", "0")] {
+    for (key, v) in [
+        ("keep", "0"),
+        ("gumbel_tau", "0"),
+        ("gamma", "1.5"),
+        ("n_envs", "0"),
+    ] {
         let mut c = serde_json::to_value(Tom2cConfig::default()).unwrap();
         c[key] = serde_json::from_str(v).unwrap();
         let err = check_config(&c).unwrap_err().to_string();
         assert!(err.contains(key), "{key}: {err}");
     }
+}
+
+/// The authors' perception at initialisation: their attention (no residual, no scaling)
+/// mixes an agent's landmarks into nearly the same vector for every landmark, so the ToM heads,
+/// which read it as a constant (`model.py:858, 868`), can tell the landmarks apart only once
+/// the RL loss has shaped it (after 300k frames on simple_spread, seed 0, the share below was
+/// 0.27). The learning test's ToM check therefore runs on a trained perception.
+#[test]
+fn untrained_attention_gives_every_landmark_nearly_the_same_features() {
+    let net = Tom2cNet::new(3, 3, 32, 192, 2, crate::seed_for(3, 0));
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let (rows, m, h) = (200, 3, 32);
+    let rel = gauss(&mut rng, rows * m * 2, 1.5);
+    // Share of the variance of a feature that lies between an agent's landmarks.
+    let within_share = |z: &[f32]| {
+        let all = rows * m;
+        let (mut within, mut total) = (0.0f64, 0.0f64);
+        for d in 0..h {
+            let mean = (0..all).map(|r| z[r * h + d] as f64).sum::<f64>() / all as f64;
+            for a in 0..rows {
+                let ms = (0..m).map(|k| z[(a * m + k) * h + d] as f64).sum::<f64>() / m as f64;
+                for k in 0..m {
+                    let v = z[(a * m + k) * h + d] as f64;
+                    within += (v - ms).powi(2);
+                    total += (v - mean).powi(2);
+                }
+            }
+        }
+        within / total
+    };
+    let mut c = Perception::default();
+    net.perceive(&rel, rows, &mut c);
+    let e = net
+        .encoder
+        .forward(&rel, rows * m, &mut crate::nn::MlpCache::default())
+        .to_vec();
+    let (att, enc) = (within_share(&c.attention.z), within_share(&e));
+    eprintln!("within-set share of the variance: encoder {enc:.3}, attention {att:.4}");
+    assert!(enc > 0.3 && att < 0.05, "{enc} {att}");
 }

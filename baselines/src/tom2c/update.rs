@@ -68,7 +68,12 @@ fn concat(decisions: &[&Decision]) -> (StepInputs, Vec<f32>, Vec<f32>, Vec<f32>)
 }
 
 /// Clip the group's gradient to `max_norm` (one norm over all its vectors) and step.
-pub fn step_group(params: Vec<&mut Vec<f32>>, grads: Vec<&mut Vec<f32>>, opt: &mut [Adam], max_norm: f32) -> f32 {
+pub fn step_group(
+    params: Vec<&mut Vec<f32>>,
+    grads: Vec<&mut Vec<f32>>,
+    opt: &mut [Adam],
+    max_norm: f32,
+) -> f32 {
     let norm = grads
         .iter()
         .flat_map(|g| g.iter())
@@ -91,8 +96,11 @@ pub fn step_group(params: Vec<&mut Vec<f32>>, grads: Vec<&mut Vec<f32>>, opt: &m
     norm
 }
 
-/// The A2C step on `episodes` with their (normalised) rewards at discount `gamma`.
+/// The A2C step on `episodes` with their (normalised) rewards at discount `gamma`; `pass`
+/// holds the buffers (kept between updates so that they are not allocated again).
+#[allow(clippy::too_many_arguments)]
 pub fn policy_update(
+    pass: &mut PolicyPass,
     net: &mut Tom2cNet,
     opt: &mut [Adam],
     cfg: &Tom2cConfig,
@@ -106,7 +114,6 @@ pub fn policy_update(
         .flat_map(|(e, _)| e.decisions.iter())
         .collect();
     let (x, tom, p, noise) = concat(&decisions);
-    let mut pass = PolicyPass::default();
     pass.forward(net, &x, &tom, &p, &noise, cfg.gumbel_tau, true, true);
     let instances = decisions.len();
     let mut d_scores = vec![0.0; instances * n * m];
@@ -120,7 +127,11 @@ pub fn policy_update(
         for t in (0..t_len).rev() {
             let inst = at + t;
             let v = pass.values[inst];
-            let v_next = if t + 1 < t_len { pass.values[inst + 1] } else { 0.0 };
+            let v_next = if t + 1 < t_len {
+                pass.values[inst + 1]
+            } else {
+                0.0
+            };
             r_acc = gamma * r_acc + rewards[t];
             let adv = r_acc - v;
             stats.value_loss += cfg.value_coef * n as f32 * 0.5 * adv * adv * scale;
