@@ -1,7 +1,8 @@
 //! `eftb train --algo tom2c` -> checkpoint -> `eftb eval --method policy` through the binary on
 //! `mpe/simple_spread` (its mapped environment), in a 3-group society too; the same run on 1
 //! and 2 threads writes the same files; the NaN guard keeps the last good checkpoint; an
-//! environment without targets is refused naming the mapped ones.
+//! environment without targets is refused naming the mapped ones, the ring's hybrid actions
+//! naming what the learner takes.
 
 mod common;
 
@@ -98,13 +99,19 @@ fn a_nan_keeps_the_last_good_checkpoint_and_an_env_without_targets_is_refused() 
         &d.join("eval.csv"),
     );
     let _ = std::fs::remove_dir_all(&d);
-    let r = dir("ring");
-    let out = train("driving/ring", &["--episodes", "1"], &r, "1");
+    let r = dir("refused");
+    // Discrete actions but no targets: refused naming the mapped environments.
+    let out = train("mpe/simple_adversary", &["--episodes", "1"], &r, "1");
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("mpe/simple_spread") && err.contains("target"),
+        err.contains("mpe/simple_spread") && err.contains("target-oriented"),
         "{err}"
     );
+    // The ring's hybrid actions: refused naming what the learner takes.
+    let out = train("driving/ring", &["--episodes", "1"], &r, "1");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("tom2c supports discrete"), "{err}");
     let _ = std::fs::remove_dir_all(&r);
 }

@@ -288,6 +288,13 @@ fn a_team_with_two_shapes_is_refused_by_every_learner() {
                 .character_conditioned
                 .then(|| CharacterSpace::new_box(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap()),
         };
+        // ToM2C is defined for target-oriented tasks only; it refuses toy/line for that, naming
+        // the environments it maps (its own tests check its team shapes on simple_spread).
+        if entry.name == "tom2c" {
+            let e = (entry.new)(&base, &setup).err().unwrap().to_string();
+            assert!(e.contains("target-oriented"), "{e}");
+            continue;
+        }
         // The shapes of toy/line itself are fine.
         assert!((entry.new)(&base, &setup).is_ok(), "{}", entry.name);
         for spec in [&wider, &other_action] {
