@@ -176,6 +176,60 @@ mod with_python {
             "{err}"
         );
     }
+    /// ToM2C's target mapping on mpe2's own simple_spread through the bridge: `eftb train`,
+    /// then `eftb eval --method policy` of its checkpoint.
+    #[test]
+    fn tom2c_trains_and_evaluates_on_mpe2_simple_spread() {
+        let dir = std::env::temp_dir().join(format!("eftb-py-tom2c-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
+            .args([
+                "train",
+                "--env",
+                "pz/mpe2.simple_spread_v3",
+                "--algo",
+                "tom2c",
+            ])
+            .args([
+                "--episodes",
+                "8",
+                "--seed",
+                "1",
+                "--config",
+                "n_envs=4",
+                "--out",
+            ])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let csv = std::fs::read_to_string(dir.join("train.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 1 + 8, "{csv}");
+        let eval = dir.join("eval.csv");
+        let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
+            .args(["eval", "--checkpoint"])
+            .arg(dir.join("checkpoint.json"))
+            .args(["--env", "pz/mpe2.simple_spread_v3", "--method", "policy"])
+            .args(["--seeds", "2", "--out"])
+            .arg(&eval)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_eq!(
+            std::fs::read_to_string(&eval).unwrap().lines().count(),
+            1 + 2 * 3
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     /// `eftb replay` on a backend that cannot restore a state: refused before anything is
     /// written, saying what a CLI user can do instead (not only the API calls).
     #[test]
