@@ -88,6 +88,9 @@ fn parse_like(algo: &str, key: &str, like: &Value, text: &str) -> Result<Value, 
             "false" | "0" | "no" | "off" => Ok(Value::Bool(false)),
             _ => Err(bad(algo, key, "true or false", t)),
         },
+        // `none` for a number: the keys that are optional (`Option<f32>` with a numeric
+        // default, e.g. mappo's `huber_delta`) take it; [`parse`] names a key that is not.
+        Value::Number(_) if matches!(t, "none" | "null") => Ok(Value::Null),
         Value::Number(n) => {
             if n.is_f64() {
                 number(t)
@@ -226,8 +229,21 @@ fn json_pairs(algo: &str, text: &str) -> Result<Vec<(String, Value)>, LearnerErr
 
 /// Deserialise a configuration, naming the field serde could not read.
 pub fn parse<C: DeserializeOwned>(algo: &str, v: &Value) -> Result<C, LearnerError> {
-    serde_json::from_value(v.clone())
-        .map_err(|e| bad(algo, "config", e.to_string(), &v.to_string()))
+    serde_json::from_value(v.clone()).map_err(|e| {
+        // A `none` given to a key that must be a number: name the key.
+        if let Value::Object(m) = v {
+            for (k, x) in m.iter().filter(|(_, x)| x.is_null()) {
+                for one in [Value::from(1u64), Value::from(1.0)] {
+                    let mut probe = v.clone();
+                    probe[k] = one;
+                    if serde_json::from_value::<C>(probe).is_ok() {
+                        return bad(algo, k, "a number (this key has no `none`)", &x.to_string());
+                    }
+                }
+            }
+        }
+        bad(algo, "config", e.to_string(), &v.to_string())
+    })
 }
 
 /// The JSON form of a configuration (its keys in declaration order).
@@ -252,5 +268,31 @@ impl crate::learner::AlgoEntry {
             && (self.config_help)()
                 .iter()
                 .any(|(k, h)| *k == "agent" && h.contains("rnn"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn overrides(algo: &str, o: &[&str]) -> Result<Value, LearnerError> {
+        let entry = crate::registry::find(algo).unwrap();
+        let o: Vec<String> = o.iter().map(|s| s.to_string()).collect();
+        let v = apply_overrides(algo, &(entry.default_config)(), &o, &|_| Err("no".into()))?;
+        (entry.check_config)(&v)
+    }
+
+    /// An optional key with a numeric default takes `none` (mappo's `huber_delta`: the squared
+    /// error), and a key that must be a number refuses it by name.
+    #[test]
+    fn none_is_taken_by_optional_numbers_and_refused_by_name_elsewhere() {
+        let v = overrides("mappo", &["huber_delta=none"]).unwrap();
+        assert!(v["huber_delta"].is_null());
+        let v = overrides("mappo", &["{\"huber_delta\": null}"]).unwrap();
+        assert!(v["huber_delta"].is_null());
+        let e = overrides("mappo", &["epochs=none"]).unwrap_err().to_string();
+        assert!(e.contains("`epochs`") && e.contains("no `none`"), "{e}");
+        let e = overrides("mappo", &["actor_lr=null"]).unwrap_err().to_string();
+        assert!(e.contains("`actor_lr`"), "{e}");
     }
 }
