@@ -290,9 +290,13 @@ mod tests {
         assert!(v["huber_delta"].is_null());
         let v = overrides("mappo", &["{\"huber_delta\": null}"]).unwrap();
         assert!(v["huber_delta"].is_null());
-        let e = overrides("mappo", &["epochs=none"]).unwrap_err().to_string();
+        let e = overrides("mappo", &["epochs=none"])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("`epochs`") && e.contains("no `none`"), "{e}");
-        let e = overrides("mappo", &["actor_lr=null"]).unwrap_err().to_string();
+        let e = overrides("mappo", &["actor_lr=null"])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("`actor_lr`"), "{e}");
     }
 }

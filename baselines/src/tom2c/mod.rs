@@ -64,7 +64,7 @@ pub use pass::{straight_through, PolicyPass, StepInputs};
 pub use policy::{DecideBufs, Decision, Tom2cPolicy};
 pub use propnet::{PropCache, PropNet};
 pub use rollout::{Collector, EpisodeData};
-pub use targets::{TargetLayout, MAPPED};
+pub use targets::{TargetLayout, ARRIVED, MAPPED};
 pub use update::{policy_update, step_group, tom_loss, tom_update, PolicyStats, TomStats};
 
 use std::collections::VecDeque;
@@ -397,7 +397,11 @@ fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
     p.net
         .validate()
         .map_err(|e| LearnerError::Checkpoint(format!("ToM2C policy: {e}")))?;
-    if p.keep == 0 || !(p.gumbel_tau > 0.0) || p.layout.agents != p.net.agents {
+    if p.keep == 0
+        || p.gumbel_tau.is_nan()
+        || p.gumbel_tau <= 0.0
+        || p.layout.agents != p.net.agents
+    {
         return Err(LearnerError::Checkpoint(
             "ToM2C policy: keep, gumbel_tau or the target layout out of range".into(),
         ));

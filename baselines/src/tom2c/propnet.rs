@@ -251,9 +251,9 @@ impl PropNet {
             c.node_eff[t + 1].extend_from_slice(out);
         }
         c.buf.clear();
-        for g in 0..graphs {
+        for (g, &fg) in focus.iter().enumerate() {
             for s in 0..n {
-                let e = (g * n + focus[g]) * n + s;
+                let e = (g * n + fg) * n + s;
                 let fe = g * n + s;
                 c.buf
                     .extend_from_slice(&c.edge_eff[p][fe * d..(fe + 1) * d]);
