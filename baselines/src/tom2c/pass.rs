@@ -95,7 +95,6 @@ impl PolicyPass {
         self.beliefs.clear();
         self.beliefs.extend_from_slice(p);
         net.perceive(&x.rel, rows, &mut self.perception);
-        let att = &self.perception.attention.z;
         self.gates.clear();
         self.gates.resize(rows * n, 0.0);
         self.soft.clear();
@@ -103,70 +102,7 @@ impl PolicyPass {
         self.tom_in.clear();
         self.tom_in.resize(rows * m * 3, 0.0);
         if joint {
-            assert_eq!(rows % n, 0, "joint rows are whole instances");
-            // Graph of row a: node j.
-            self.nodes.clear();
-            for a in 0..rows {
-                let i = a % n;
-                for j in 0..n {
-                    let pr = &p[(a * n + j) * m..(a * n + j + 1) * m];
-                    let best = pr.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                    let start = self.nodes.len();
-                    self.nodes.resize(start + h, 0.0);
-                    for k in 0..m {
-                        if j == i || pr[k] == best {
-                            let ak = &att[(a * m + k) * h..(a * m + k + 1) * h];
-                            for (o, v) in self.nodes[start..].iter_mut().zip(ak) {
-                                *o += v;
-                            }
-                        }
-                    }
-                    self.nodes
-                        .extend_from_slice(&tom[(a * n + j) * h..(a * n + j + 1) * h]);
-                }
-            }
-            let focus: Vec<usize> = (0..rows).map(|a| a % n).collect();
-            net.sender
-                .forward(&self.nodes, rows, n, &focus, &mut self.prop);
-            let logits = self.prop.logits();
-            for a in 0..rows {
-                let i = a % n;
-                for j in 0..n {
-                    if j == i || !x.visible[a * n + j] {
-                        continue;
-                    }
-                    let e = (a * n + j) * 2;
-                    let (g0, g1) = if noise.is_empty() {
-                        (0.0, 0.0)
-                    } else {
-                        (noise[(a * n + j) * 2], noise[(a * n + j) * 2 + 1])
-                    };
-                    let z0 = (logits[e] + g0) / tau;
-                    let z1 = (logits[e + 1] + g1) / tau;
-                    let mx = z0.max(z1);
-                    let (e0, e1) = ((z0 - mx).exp(), (z1 - mx).exp());
-                    let s = e0 + e1;
-                    self.soft[(a * n + j) * 2] = e0 / s;
-                    self.soft[(a * n + j) * 2 + 1] = e1 / s;
-                    // Hard: the arg-max channel (ties to "do not send", torch's first max).
-                    self.gates[a * n + j] = if z1 > z0 { 1.0 } else { 0.0 };
-                }
-            }
-            // Receiver row b = (instance, j) gets from every sender row a = (instance, i).
-            for a in 0..rows {
-                let (inst, i) = (a / n, a % n);
-                let k = x.cover[a];
-                for j in 0..n {
-                    let gate = self.gates[a * n + j];
-                    if gate == 0.0 {
-                        continue;
-                    }
-                    let b = inst * n + j;
-                    self.tom_in[(b * m + k) * 3 + 1] += gate * p[(a * n + j) * m + k];
-                    self.tom_in[(b * m + k) * 3 + 2] += gate;
-                    let _ = i;
-                }
-            }
+            self.send(net, x, tom, p, noise, tau);
         }
         for a in 0..rows {
             for k in 0..m {
@@ -182,6 +118,7 @@ impl PolicyPass {
                 self.tom_in[(a * m + k) * 3] = best;
             }
         }
+        let att = &self.perception.attention.z;
         let sf = net.reduce.forward(att, rows * m, &mut self.reduce);
         let oth = 2 * (n - 1);
         let da = Tom2cNet::actor_dim(n, h);
@@ -207,22 +144,111 @@ impl PolicyPass {
         self.values.clear();
         if critic {
             assert!(joint, "the critic reads whole instances");
-            let mut c_in = vec![0.0; rows * da];
-            for a in 0..rows {
+            self.critic_forward(net);
+        }
+    }
+
+    /// The sender's gates of every sensed pair and the messages each receiver gets (see the
+    /// module docs), from the rows' perception and beliefs.
+    fn send(
+        &mut self,
+        net: &Tom2cNet,
+        x: &StepInputs,
+        tom: &[f32],
+        p: &[f32],
+        noise: &[f32],
+        tau: f32,
+    ) {
+        let (n, m, h) = (net.agents, net.targets, net.hidden());
+        let rows = self.rows;
+        let att = &self.perception.attention.z;
+        assert_eq!(rows % n, 0, "joint rows are whole instances");
+        // Graph of row a: node j.
+        self.nodes.clear();
+        for a in 0..rows {
+            let i = a % n;
+            for j in 0..n {
+                let pr = &p[(a * n + j) * m..(a * n + j + 1) * m];
+                let best = pr.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                let start = self.nodes.len();
+                self.nodes.resize(start + h, 0.0);
                 for k in 0..m {
-                    let r = &self.actor_in[(a * m + k) * da..(a * m + k + 1) * da];
-                    for (o, v) in c_in[a * da..(a + 1) * da].iter_mut().zip(r) {
-                        *o += v;
+                    if j == i || pr[k] == best {
+                        let ak = &att[(a * m + k) * h..(a * m + k + 1) * h];
+                        for (o, v) in self.nodes[start..].iter_mut().zip(ak) {
+                            *o += v;
+                        }
                     }
                 }
+                self.nodes
+                    .extend_from_slice(&tom[(a * n + j) * h..(a * n + j + 1) * h]);
             }
-            net.critic_attention
-                .forward(&c_in, rows / n, n, &mut self.critic_att);
-            let v = net
-                .critic
-                .forward(&self.critic_att.global, rows / n, &mut self.critic);
-            self.values.extend_from_slice(v);
         }
+        let focus: Vec<usize> = (0..rows).map(|a| a % n).collect();
+        net.sender
+            .forward(&self.nodes, rows, n, &focus, &mut self.prop);
+        let logits = self.prop.logits();
+        for a in 0..rows {
+            let i = a % n;
+            for j in 0..n {
+                if j == i || !x.visible[a * n + j] {
+                    continue;
+                }
+                let e = (a * n + j) * 2;
+                let (g0, g1) = if noise.is_empty() {
+                    (0.0, 0.0)
+                } else {
+                    (noise[(a * n + j) * 2], noise[(a * n + j) * 2 + 1])
+                };
+                let z0 = (logits[e] + g0) / tau;
+                let z1 = (logits[e + 1] + g1) / tau;
+                let mx = z0.max(z1);
+                let (e0, e1) = ((z0 - mx).exp(), (z1 - mx).exp());
+                let s = e0 + e1;
+                self.soft[(a * n + j) * 2] = e0 / s;
+                self.soft[(a * n + j) * 2 + 1] = e1 / s;
+                // Hard: the arg-max channel (ties to "do not send", torch's first max).
+                self.gates[a * n + j] = if z1 > z0 { 1.0 } else { 0.0 };
+            }
+        }
+        // Receiver row b = (instance, j) gets from every sender row a = (instance, i).
+        for a in 0..rows {
+            let (inst, i) = (a / n, a % n);
+            let k = x.cover[a];
+            for j in 0..n {
+                let gate = self.gates[a * n + j];
+                if gate == 0.0 {
+                    continue;
+                }
+                let b = inst * n + j;
+                self.tom_in[(b * m + k) * 3 + 1] += gate * p[(a * n + j) * m + k];
+                self.tom_in[(b * m + k) * 3 + 2] += gate;
+                let _ = i;
+            }
+        }
+    }
+
+    /// The team values of the instances: the actor rows summed over targets, attention over
+    /// the agents, its summary to one value.
+    fn critic_forward(&mut self, net: &Tom2cNet) {
+        let (n, m, h) = (net.agents, net.targets, net.hidden());
+        let rows = self.rows;
+        let da = Tom2cNet::actor_dim(n, h);
+        let mut c_in = vec![0.0; rows * da];
+        for a in 0..rows {
+            for k in 0..m {
+                let r = &self.actor_in[(a * m + k) * da..(a * m + k + 1) * da];
+                for (o, v) in c_in[a * da..(a + 1) * da].iter_mut().zip(r) {
+                    *o += v;
+                }
+            }
+        }
+        net.critic_attention
+            .forward(&c_in, rows / n, n, &mut self.critic_att);
+        let v = net
+            .critic
+            .forward(&self.critic_att.global, rows / n, &mut self.critic);
+        self.values.extend_from_slice(v);
     }
 
     /// Backpropagate `d_scores` (`rows x m`, the actor's scores before the softmax) and, with

@@ -188,30 +188,7 @@ impl Tom2cPolicy {
         out.targets.clear();
         for r in 0..rows {
             let pi = &bufs.pass.pi[r * m..(r + 1) * m];
-            let k = match rng.as_deref_mut() {
-                Some(g) => {
-                    let u: f32 = g.gen_range(0.0..1.0);
-                    let mut acc = 0.0;
-                    let mut pick = m - 1;
-                    for (k, &q) in pi.iter().enumerate() {
-                        acc += q;
-                        if u < acc {
-                            pick = k;
-                            break;
-                        }
-                    }
-                    pick
-                }
-                None => {
-                    let mut best = 0;
-                    for k in 1..m {
-                        if pi[k] > pi[best] {
-                            best = k;
-                        }
-                    }
-                    best
-                }
-            };
+            let k = choose(pi, rng.as_deref_mut());
             out.targets.push(k);
             let st = &mut hidden[r];
             st[..n * h].copy_from_slice(&bufs.h[r * n * h..(r + 1) * n * h]);
@@ -245,6 +222,25 @@ impl Tom2cPolicy {
                 }
             }
         }
+    }
+}
+
+/// A target from the policy `pi`: drawn with `rng`, else its arg-max (the first of ties).
+fn choose<R: RngCore + ?Sized>(pi: &[f32], rng: Option<&mut R>) -> usize {
+    let m = pi.len();
+    match rng {
+        Some(g) => {
+            let u: f32 = g.gen_range(0.0..1.0);
+            let mut acc = 0.0;
+            for (k, &q) in pi.iter().enumerate() {
+                acc += q;
+                if u < acc {
+                    return k;
+                }
+            }
+            m - 1
+        }
+        None => (1..m).fold(0, |best, k| if pi[k] > pi[best] { k } else { best }),
     }
 }
 

@@ -271,7 +271,7 @@ impl PropNet {
         let (d, p) = (self.hidden(), self.edge_prop.len());
         let (graphs, n) = (c.graphs, c.nodes);
         let (gn, gnn) = (graphs * n, graphs * n * n);
-        let focus = c.focus.clone();
+
         let edge = |g: usize, r: usize, s: usize| (g * n + r) * n + s;
         let mut b = std::mem::take(&mut c.back);
         let Back {
@@ -286,46 +286,9 @@ impl PropNet {
             d_prev_node,
             d_prev_edge,
         } = &mut b;
-        zeroed(d_in, gn * 2 * d);
-        self.edge_pred.backward(
-            &mut c.edge_pred,
-            d_logits,
-            Some(&mut grads.edge_pred.params),
-            Some(d_in),
+        self.back_last(
+            c, d_logits, grads, d_in, d_edge_enc, d_last, d_ep, d_node, d_edge,
         );
-        // dL/d edge_enc (also edge_eff^0), and dL/d edge_eff^P of the focus edges.
-        zeroed(d_edge_enc, gnn * d);
-        zeroed(d_last, gn * d);
-        for g in 0..graphs {
-            for s in 0..n {
-                let row = &d_in[(g * n + s) * 2 * d..(g * n + s + 1) * 2 * d];
-                d_last[(g * n + s) * d..(g * n + s + 1) * d].copy_from_slice(&row[..d]);
-                let e = edge(g, focus[g], s);
-                d_edge_enc[e * d..(e + 1) * d].copy_from_slice(&row[d..]);
-            }
-        }
-        // The last step: EdgeProp_{P-1} on the focus edges.
-        zeroed(d_ep, gn * 3 * d);
-        self.edge_prop[p - 1].backward(
-            &mut c.edge_prop[p - 1],
-            d_last,
-            Some(&mut grads.edge_prop[p - 1].params),
-            Some(d_ep),
-        );
-        zeroed(d_node, gn * d); // dL/d node_eff^t
-        zeroed(d_edge, gnn * d); // dL/d edge_eff^t
-        for g in 0..graphs {
-            let r = focus[g];
-            for s in 0..n {
-                let row = &d_ep[(g * n + s) * 3 * d..(g * n + s + 1) * 3 * d];
-                let e = edge(g, r, s);
-                for k in 0..d {
-                    d_node[(g * n + r) * d + k] += row[k];
-                    d_node[(g * n + s) * d + k] += row[d + k];
-                    d_edge[e * d + k] = row[2 * d + k];
-                }
-            }
-        }
         zeroed(d_node_enc, gn * d);
         zeroed(d_np, gn * 3 * d);
         zeroed(d_ep, gnn * 3 * d);
@@ -396,5 +359,68 @@ impl PropNet {
             None,
         );
         c.back = b;
+    }
+
+    /// The backward pass of `EdgePred` and of the last step's `EdgeProp` (the focus edges):
+    /// leaves `dL/d node_eff^{P-1}` in `d_node`, `dL/d edge_eff^{P-1}` in `d_edge` and the
+    /// `EdgePred` part of `dL/d edge_enc` in `d_edge_enc`.
+    #[allow(clippy::too_many_arguments)]
+    fn back_last(
+        &self,
+        c: &mut PropCache,
+        d_logits: &[f32],
+        grads: &mut PropNet,
+        d_in: &mut Vec<f32>,
+        d_edge_enc: &mut Vec<f32>,
+        d_last: &mut Vec<f32>,
+        d_ep: &mut Vec<f32>,
+        d_node: &mut Vec<f32>,
+        d_edge: &mut Vec<f32>,
+    ) {
+        let (d, p) = (self.hidden(), self.edge_prop.len());
+        let (graphs, n) = (c.graphs, c.nodes);
+        let (gn, gnn) = (graphs * n, graphs * n * n);
+        let focus = c.focus.clone();
+        let edge = |g: usize, r: usize, s: usize| (g * n + r) * n + s;
+        zeroed(d_in, gn * 2 * d);
+        self.edge_pred.backward(
+            &mut c.edge_pred,
+            d_logits,
+            Some(&mut grads.edge_pred.params),
+            Some(d_in),
+        );
+        // dL/d edge_enc (also edge_eff^0), and dL/d edge_eff^P of the focus edges.
+        zeroed(d_edge_enc, gnn * d);
+        zeroed(d_last, gn * d);
+        for g in 0..graphs {
+            for s in 0..n {
+                let row = &d_in[(g * n + s) * 2 * d..(g * n + s + 1) * 2 * d];
+                d_last[(g * n + s) * d..(g * n + s + 1) * d].copy_from_slice(&row[..d]);
+                let e = edge(g, focus[g], s);
+                d_edge_enc[e * d..(e + 1) * d].copy_from_slice(&row[d..]);
+            }
+        }
+        // The last step: EdgeProp_{P-1} on the focus edges.
+        zeroed(d_ep, gn * 3 * d);
+        self.edge_prop[p - 1].backward(
+            &mut c.edge_prop[p - 1],
+            d_last,
+            Some(&mut grads.edge_prop[p - 1].params),
+            Some(d_ep),
+        );
+        zeroed(d_node, gn * d); // dL/d node_eff^t
+        zeroed(d_edge, gnn * d); // dL/d edge_eff^t
+        for g in 0..graphs {
+            let r = focus[g];
+            for s in 0..n {
+                let row = &d_ep[(g * n + s) * 3 * d..(g * n + s + 1) * 3 * d];
+                let e = edge(g, r, s);
+                for k in 0..d {
+                    d_node[(g * n + r) * d + k] += row[k];
+                    d_node[(g * n + s) * d + k] += row[d + k];
+                    d_edge[e * d + k] = row[2 * d + k];
+                }
+            }
+        }
     }
 }
