@@ -270,33 +270,3 @@ impl crate::learner::AlgoEntry {
                 .any(|(k, h)| *k == "agent" && h.contains("rnn"))
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn overrides(algo: &str, o: &[&str]) -> Result<Value, LearnerError> {
-        let entry = crate::registry::find(algo).unwrap();
-        let o: Vec<String> = o.iter().map(|s| s.to_string()).collect();
-        let v = apply_overrides(algo, &(entry.default_config)(), &o, &|_| Err("no".into()))?;
-        (entry.check_config)(&v)
-    }
-
-    /// An optional key with a numeric default takes `none` (mappo's `huber_delta`: the squared
-    /// error), and a key that must be a number refuses it by name.
-    #[test]
-    fn none_is_taken_by_optional_numbers_and_refused_by_name_elsewhere() {
-        let v = overrides("mappo", &["huber_delta=none"]).unwrap();
-        assert!(v["huber_delta"].is_null());
-        let v = overrides("mappo", &["{\"huber_delta\": null}"]).unwrap();
-        assert!(v["huber_delta"].is_null());
-        let e = overrides("mappo", &["epochs=none"])
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("`epochs`") && e.contains("no `none`"), "{e}");
-        let e = overrides("mappo", &["actor_lr=null"])
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("`actor_lr`"), "{e}");
-    }
-}

@@ -423,3 +423,29 @@ fn non_finite_losses_and_log_std_stop_with_the_update_named() {
         other => panic!("expected a non-finite error, got {other:?}"),
     }
 }
+
+/// An optional key with a numeric default takes `none` (`huber_delta`: the squared error, as
+/// `eftb algos` documents; it was refused), and a key that must be a number refuses it by name.
+#[test]
+fn none_is_taken_by_optional_numbers_and_refused_by_name_elsewhere() {
+    use serde_json::Value;
+    let overrides = |o: &[&str]| {
+        let entry = eftb_baselines::registry::find("mappo").unwrap();
+        let o: Vec<String> = o.iter().map(|s| s.to_string()).collect();
+        let v = eftb_baselines::config::apply_overrides(
+            "mappo",
+            &(entry.default_config)(),
+            &o,
+            &|_| Err("no".into()),
+        )?;
+        (entry.check_config)(&v)
+    };
+    let v: Value = overrides(&["huber_delta=none"]).unwrap();
+    assert!(v["huber_delta"].is_null());
+    let v = overrides(&["{\"huber_delta\": null}"]).unwrap();
+    assert!(v["huber_delta"].is_null());
+    let e = overrides(&["epochs=none"]).unwrap_err().to_string();
+    assert!(e.contains("`epochs`") && e.contains("no `none`"), "{e}");
+    let e = overrides(&["actor_lr=null"]).unwrap_err().to_string();
+    assert!(e.contains("`actor_lr`"), "{e}");
+}
