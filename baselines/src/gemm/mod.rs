@@ -92,17 +92,27 @@ pub(crate) fn gemm(
         unsafe { split(m, k, n, mats) };
         return;
     }
+    // The buffer is taken out of the thread's cell for the product, not borrowed across it:
+    // `split` may wait in a join, and a waiting thread helps with other posted work, which can
+    // be another product on this thread (a half of a learner's own join, or another run's in a
+    // suite): with the cell borrowed that product panicked ("RefCell already borrowed", seen
+    // in `eftb suite run suites/quick.toml`, 2 of 270 runs). A nested product now packs into a
+    // buffer of its own.
+    let mut packed = PACKED_B.with(|cell| std::mem::take(&mut *cell.borrow_mut()));
+    pack_b(b, k, n, rsb, csb, &mut packed);
+    let packed_mats = Mats {
+        b: packed.as_ptr(),
+        rsb: n,
+        csb: 1,
+        ..mats
+    };
+    // SAFETY: `packed` is `k x n` row-major; A and C are bounded by the asserts above.
+    unsafe { split(m, k, n, packed_mats) };
     PACKED_B.with(|cell| {
-        let mut packed = cell.borrow_mut();
-        pack_b(b, k, n, rsb, csb, &mut packed);
-        let mats = Mats {
-            b: packed.as_ptr(),
-            rsb: n,
-            csb: 1,
-            ..mats
-        };
-        // SAFETY: `packed` is `k x n` row-major; A and C are bounded by the asserts above.
-        unsafe { split(m, k, n, mats) };
+        let mut kept = cell.borrow_mut();
+        if kept.capacity() < packed.capacity() {
+            *kept = packed;
+        }
     });
 }
 
