@@ -102,7 +102,6 @@ pub struct Tom2c {
     iterations: usize,
     decisions: usize,
     batch_limit: usize,
-    last_tom: Option<TomStats>,
     pass: PolicyPass,
 }
 
@@ -173,7 +172,6 @@ impl Tom2c {
             iterations: 0,
             decisions: 0,
             batch_limit: usize::MAX,
-            last_tom: None,
             pass: PolicyPass::default(),
             config,
         })
@@ -336,7 +334,6 @@ impl Learner for Tom2c {
                 tom = Some(self.tom_update_on(&eps));
                 updates += 1;
             }
-            self.last_tom = tom;
         }
         self.advance_gamma();
         self.count.updates += updates;

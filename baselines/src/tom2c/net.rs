@@ -311,9 +311,8 @@ impl Tom2cNet {
         d_h: &mut [f32],
         g: &mut Tom2cNet,
     ) {
-        let (n, m, hd) = (self.agents, self.targets, self.hidden());
+        let (m, hd) = (self.targets, self.hidden());
         let pairs = c.tom.len() / hd;
-        let rows = pairs / n;
         // dL/d tom from the carried state h' = LN(tom), then from both heads.
         let mut d_tom = vec![0.0; pairs * hd];
         self.tom_norm.backward(
@@ -355,7 +354,6 @@ impl Tom2cNet {
                 }
             }
         }
-        let _ = rows;
         let mut d_hin = vec![0.0; pairs * hd];
         self.tom
             .backward_seq(

@@ -213,7 +213,7 @@ impl PolicyPass {
         }
         // Receiver row b = (instance, j) gets from every sender row a = (instance, i).
         for a in 0..rows {
-            let (inst, i) = (a / n, a % n);
+            let inst = a / n;
             let k = x.cover[a];
             for j in 0..n {
                 let gate = self.gates[a * n + j];
@@ -223,7 +223,6 @@ impl PolicyPass {
                 let b = inst * n + j;
                 self.tom_in[(b * m + k) * 3 + 1] += gate * p[(a * n + j) * m + k];
                 self.tom_in[(b * m + k) * 3 + 2] += gate;
-                let _ = i;
             }
         }
     }

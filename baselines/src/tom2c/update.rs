@@ -182,9 +182,7 @@ pub fn tom_update(
     cfg: &Tom2cConfig,
     episodes: &[&EpisodeData],
 ) -> TomStats {
-    let (loss, mut g, stats) = tom_loss(net, cfg, episodes);
-    let _ = loss;
-    let mut s = stats;
+    let (_, mut g, mut s) = tom_loss(net, cfg, episodes);
     s.grad_norm = step_group(
         net.tom_params_mut(),
         g.tom_params_mut(),
