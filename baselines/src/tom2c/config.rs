@@ -16,9 +16,10 @@ pub struct Tom2cConfig {
     /// Width of every small layer: the target encoder, the attention, the ToM GRU, the heads
     /// (`--lstm-out` 32, `main.py:53`).
     pub hidden: usize,
-    /// Hidden width of the message sender's graph network (`3 x` its 64-wide node input = 192,
-    /// `model.py:358-378`).
-    pub prop_hidden: usize,
+    /// Hidden width of the message sender's graph network; `None`: 3 x its node input, the
+    /// code's rule (`model.py:358-378`: 3 x 64 = 192 on CN, the same on simple_spread here; 3 x
+    /// (H + K) in the character variant).
+    pub prop_hidden: Option<usize>,
     /// Propagation steps of the sender's graph network (2, `model.py:358-378`).
     pub pstep: usize,
     /// Temperature of the sender's hard Gumbel-softmax (0.5, `model.py:386-392`).
@@ -68,6 +69,14 @@ pub struct Tom2cConfig {
     /// Standardise the rewards by a running mean and standard deviation per environment copy
     /// (`--norm-reward`, on: `main.py:44`, `player_util.py:106-107, 200-213`).
     pub reward_norm: bool,
+    /// The character variant (environments without targets): steps per A2C segment, one
+    /// policy update per segment index over the batch's episodes (the code's `--A2C-steps`,
+    /// `train.py:139-269`; CN's 10 is its whole episode; 20 here, the ring's episode being 3000
+    /// steps).
+    pub a2c_steps: usize,
+    /// The character variant: the sensed agents a row keeps at most, the first in agent order
+    /// (6: the ring's leader and follower in three lanes).
+    pub max_pairs: usize,
     /// Testing only: make update N's actor loss NaN (none).
     pub fault_nan_at_update: Option<usize>,
 }
@@ -76,7 +85,7 @@ impl Default for Tom2cConfig {
     fn default() -> Self {
         Self {
             hidden: 32,
-            prop_hidden: 192,
+            prop_hidden: None,
             pstep: 2,
             gumbel_tau: 0.5,
             lr: 1e-3,
@@ -96,12 +105,19 @@ impl Default for Tom2cConfig {
             tom_frozen: 5,
             obs_est_coef: 0.5,
             reward_norm: true,
+            a2c_steps: 20,
+            max_pairs: 6,
             fault_nan_at_update: None,
         }
     }
 }
 
 impl Tom2cConfig {
+    /// The sender's hidden width for nodes `node_width` wide.
+    pub fn prop_hidden_for(&self, node_width: usize) -> usize {
+        self.prop_hidden.unwrap_or(3 * node_width)
+    }
+
     /// Every value in its allowed range, else the key and the range.
     pub fn validate(&self) -> Result<(), LearnerError> {
         let bad = |field: &str, allowed: &str, value: String| {
@@ -114,11 +130,13 @@ impl Tom2cConfig {
         };
         for (f, v, hi) in [
             ("hidden", self.hidden, 4096),
-            ("prop_hidden", self.prop_hidden, 4096),
+            ("prop_hidden", self.prop_hidden.unwrap_or(1), 4096),
             ("pstep", self.pstep, 16),
             ("n_envs", self.n_envs, 4096),
             ("keep", self.keep, 100_000),
             ("tom_frozen", self.tom_frozen, 100_000),
+            ("a2c_steps", self.a2c_steps, 100_000),
+            ("max_pairs", self.max_pairs, 4096),
         ] {
             if !(1..=hi).contains(&v) {
                 return bad(f, &format!("an integer in 1..={hi}"), v.to_string());
@@ -170,14 +188,14 @@ impl Tom2cConfig {
 pub fn help() -> Vec<(&'static str, &'static str)> {
     vec![
         ("hidden", "width of the encoder, attention, ToM GRU and heads (ToM2C --lstm-out 32)"),
-        ("prop_hidden", "hidden width of the sender's graph network (ToM2C PropNet 3 x 64 = 192)"),
+        ("prop_hidden", "hidden width of the sender's graph network; none: 3 x its node input (ToM2C PropNet 3 x 64 = 192 on CN and simple_spread; 3 x (hidden + K) in the character variant)"),
         ("pstep", "propagation steps of the sender's graph network (ToM2C 2)"),
         ("gumbel_tau", "temperature of the sender's hard Gumbel-softmax (ToM2C 0.5)"),
         ("lr", "Adam step of encoder, attention, sender, actor and critic (ToM2C --lr 1e-3)"),
         ("tom_lr", "Adam step of the ToM GRU and its heads (ToM2C lr x 10 = 1e-2)"),
         ("adam_eps", "AMSGrad epsilon, SharedAdam form (ToM2C shared_optim.py 1e-3)"),
         ("n_envs", "environment copies, one episode each per iteration (ToM2C CN --workers 12)"),
-        ("keep", "steps the scripted executor moves toward a chosen target per decision (ToM2C CN 10 of 100; here 5 of simple_spread's 25)"),
+        ("keep", "target variant: steps the scripted executor moves toward a chosen target per decision (ToM2C CN 10 of 100; here 5 of simple_spread's 25); the character variant decides every step"),
         ("gamma", "starting discount of the curriculum (ToM2C --gamma 0.1)"),
         ("gamma_rate", "curriculum growth every tom_frozen iterations, halved above 0.4 (ToM2C --gamma-rate 0.002; 0: fixed)"),
         ("gamma_final", "the curriculum's end (ToM2C --gamma-final 0.9)"),
@@ -187,9 +205,11 @@ pub fn help() -> Vec<(&'static str, &'static str)> {
         ("value_coef", "value-loss weight (ToM2C train.py 0.5)"),
         ("max_grad_norm", "gradient-norm clip of the policy group (ToM2C 5)"),
         ("tom_max_grad_norm", "gradient-norm clip of the ToM group (ToM2C 20)"),
-        ("tom_frozen", "ToM update every N policy updates on the last N iterations' episodes (ToM2C --ToM-frozen 5)"),
+        ("tom_frozen", "ToM update every N policy updates on the last N iterations' episodes (character variant: the last N segments) (ToM2C --ToM-frozen 5)"),
         ("obs_est_coef", "weight of the observation-estimation BCE in the ToM loss (ToM2C 0.5)"),
         ("reward_norm", "running mean/std reward normalisation per environment copy (ToM2C --norm-reward)"),
+        ("a2c_steps", "character variant: steps per A2C segment, one policy update per segment (ToM2C --A2C-steps; CN 10 = its episode; here 20)"),
+        ("max_pairs", "character variant: sensed agents kept per agent, first in agent order (6: the ring's leader and follower in 3 lanes)"),
         ("fault_nan_at_update", "testing only: make update N's actor loss NaN (none)"),
     ]
 }

@@ -32,9 +32,10 @@
 //!   `Env::visible_agents(i)` (the authors' `comm_domain`, `model.py:762-763`); on
 //!   simple_spread every agent senses every other, as in CN (`CN.py:126`). An agent acting alone
 //!   (`Policy::act_with_hidden`, no society around it) receives no messages and senses all.
-//! * **Other backends**: the driving ring and the toy worlds have no targets; the ToM2C paper's
-//!   method is defined by them. They are refused with the list of mapped environments. (The
-//!   character-inferring variant for `driving/ring` that the issue describes is not built yet.)
+//! * **Other backends** (the driving ring, the toy worlds, the other MPE scenarios, the Python
+//!   ones): no targets, so the ToM net infers the sensed agents' **characters** instead, in
+//!   [`character`] (its module docs give the mapping). An environment with neither targets nor
+//!   characters is refused naming both reasons.
 //!
 //! # Where this follows the code, and where it departs
 //!
@@ -49,6 +50,7 @@
 //! out. Communication reduction (`--train-comm`, a separate supervised phase after training,
 //! `train.py:271-382`) and the disabled sparsity prior (`train.py:254`) are not built.
 
+pub mod character;
 mod config;
 mod net;
 mod pass;
@@ -130,7 +132,7 @@ impl Tom2c {
             layout.agents,
             layout.targets,
             config.hidden,
-            config.prop_hidden,
+            config.prop_hidden_for(2 * config.hidden),
             config.pstep,
             crate::seed_for(seed, 0),
         );
@@ -151,13 +153,7 @@ impl Tom2c {
             .net
             .tom_params_mut()
             .iter()
-            .map(|p| {
-                if std::env::var("T2C_PLAIN").is_ok() {
-                    Adam::new(p.len(), config.tom_lr)
-                } else {
-                    Adam::amsgrad(p.len(), config.tom_lr, config.adam_eps)
-                }
-            })
+            .map(|p| Adam::amsgrad(p.len(), config.tom_lr, config.adam_eps))
             .collect();
         Ok(Self {
             gamma: config.gamma,
@@ -205,31 +201,6 @@ impl Tom2c {
             .collect()
     }
 
-    /// The rewards of copy `slot`'s episode, standardised by the copy's running statistics
-    /// (each reward joins them before it is standardised, `player_util.py:106-107, 200-213`).
-    fn normalise(&mut self, slot: usize, rewards: &[f32]) -> Vec<f32> {
-        if !self.config.reward_norm {
-            return rewards.to_vec();
-        }
-        let st = &mut self.reward_stats[slot];
-        rewards
-            .iter()
-            .map(|&r| {
-                let r64 = r as f64;
-                st.0 += 1.0;
-                let d = r64 - st.1;
-                st.1 += d / st.0;
-                st.2 += d * (r64 - st.1);
-                let std = if st.0 > 1.0 {
-                    (st.2 / (st.0 - 1.0)).sqrt()
-                } else {
-                    0.0
-                };
-                ((r64 - st.1) / (std + 1e-8)) as f32
-            })
-            .collect()
-    }
-
     /// One ToM update (the learner's own, on its ToM optimisers) on `episodes`.
     pub fn tom_update_on(&mut self, episodes: &[&EpisodeData]) -> TomStats {
         tom_update(
@@ -239,23 +210,50 @@ impl Tom2c {
             episodes,
         )
     }
+}
 
-    /// The gamma curriculum after an iteration (`train.py:515-529`).
-    fn advance_gamma(&mut self) {
-        let c = &self.config;
-        let start = c.start_eps * 20 * c.n_envs;
-        if c.gamma_rate > 0.0
-            && self.decisions >= start
-            && self.iterations.is_multiple_of(c.tom_frozen)
-            && self.gamma < c.gamma_final
-        {
-            let rate = if self.gamma <= 0.4 {
-                c.gamma_rate
+/// `rewards` standardised by a copy's running statistics `st` (count, mean, M2: Welford; each
+/// reward joins them before it is standardised, `player_util.py:106-107, 200-213`); unchanged
+/// with `on` false.
+pub fn normalise(st: &mut (f64, f64, f64), on: bool, rewards: &[f32]) -> Vec<f32> {
+    if !on {
+        return rewards.to_vec();
+    }
+    rewards
+        .iter()
+        .map(|&r| {
+            let r64 = r as f64;
+            st.0 += 1.0;
+            let d = r64 - st.1;
+            st.1 += d / st.0;
+            st.2 += d * (r64 - st.1);
+            let std = if st.0 > 1.0 {
+                (st.2 / (st.0 - 1.0)).sqrt()
             } else {
-                c.gamma_rate / 2.0
+                0.0
             };
-            self.gamma = (self.gamma * (1.0 + rate)).min(c.gamma_final);
-        }
+            ((r64 - st.1) / (std + 1e-8)) as f32
+        })
+        .collect()
+}
+
+/// The discount after an iteration on the code's curriculum (`train.py:515-529`), from
+/// `gamma` after `decisions` decisions over all copies and `iterations` iterations.
+pub fn advance_gamma(c: &Tom2cConfig, gamma: f32, decisions: usize, iterations: usize) -> f32 {
+    let start = c.start_eps * 20 * c.n_envs;
+    if c.gamma_rate > 0.0
+        && decisions >= start
+        && iterations.is_multiple_of(c.tom_frozen)
+        && gamma < c.gamma_final
+    {
+        let rate = if gamma <= 0.4 {
+            c.gamma_rate
+        } else {
+            c.gamma_rate / 2.0
+        };
+        (gamma * (1.0 + rate)).min(c.gamma_final)
+    } else {
+        gamma
     }
 }
 
@@ -299,7 +297,11 @@ impl Learner for Tom2c {
                     }
                 }
             }
-            normed.push(self.normalise(slot, &d.rewards));
+            normed.push(normalise(
+                &mut self.reward_stats[slot],
+                self.config.reward_norm,
+                &d.rewards,
+            ));
             data.push(d);
         }
         let live: Vec<(&EpisodeData, Vec<f32>)> = data
@@ -335,7 +337,7 @@ impl Learner for Tom2c {
                 updates += 1;
             }
         }
-        self.advance_gamma();
+        self.gamma = advance_gamma(&self.config, self.gamma, self.decisions, self.iterations);
         self.count.updates += updates;
         for r in records.iter_mut() {
             r.extra = EXTRA.iter().map(|n| (n.to_string(), None)).collect();
@@ -380,6 +382,23 @@ fn check_config(v: &Value) -> Result<Value, LearnerError> {
 
 fn new_learner(spec: &EnvSpec, setup: &LearnerSetup) -> Result<Box<dyn Learner>, LearnerError> {
     let config: Tom2cConfig = crate::config::parse("tom2c", &setup.config)?;
+    if !MAPPED.contains(&spec.id.as_str()) {
+        // No targets: the character variant, where the environment has characters.
+        let targets = TargetLayout::of(spec).expect_err("not mapped");
+        return match character::shape_of(spec, config.max_pairs) {
+            Ok(_) => Ok(Box::new(character::Tom2cChar::build(
+                spec,
+                setup.characters.clone(),
+                config,
+                setup.seed,
+            )?)),
+            Err(why) => Err(LearnerError::Unsupported {
+                algo: "tom2c".into(),
+                env: spec.id.clone(),
+                reason: format!("{targets}; and for the character variant: {why}"),
+            }),
+        };
+    }
     Ok(Box::new(Tom2c::build(
         spec,
         setup.characters.clone(),
@@ -389,6 +408,19 @@ fn new_learner(spec: &EnvSpec, setup: &LearnerSetup) -> Result<Box<dyn Learner>,
 }
 
 fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
+    if v.get("variant").and_then(Value::as_str) == Some(character::VARIANT) {
+        let p: character::CharPolicy = serde_json::from_value(v.clone())
+            .map_err(|e| LearnerError::Checkpoint(format!("ToM2C policy: {e}")))?;
+        p.net
+            .validate()
+            .map_err(|e| LearnerError::Checkpoint(format!("ToM2C policy: {e}")))?;
+        if p.gumbel_tau.is_nan() || p.gumbel_tau <= 0.0 {
+            return Err(LearnerError::Checkpoint(
+                "ToM2C policy: gumbel_tau out of range".into(),
+            ));
+        }
+        return Ok(Box::new(p));
+    }
     let p: Tom2cPolicy = serde_json::from_value(v.clone())
         .map_err(|e| LearnerError::Checkpoint(format!("ToM2C policy: {e}")))?;
     p.net
@@ -410,11 +442,11 @@ fn load_policy(v: &Value) -> Result<Box<dyn Policy>, LearnerError> {
 pub fn entry() -> AlgoEntry {
     AlgoEntry {
         name: "tom2c",
-        summary: "ToM2C (Wang et al. 2022): target perception + attention, ToM GRU inferring each sensed agent's target (goal and observation-estimation heads, own loss), graph-network sender with hard Gumbel gates per receiver, messages = beliefs about the receiver's goal, per-target actor + scripted executor, centralised attention critic, A2C; defaults: UnrealTracking/ToM2C README CN run. Mapped environments: mpe/simple_spread and pz/mpe2.simple_spread_v3 with discrete actions (targets = landmarks as the authors' CN; a decision picks one, the executor moves toward it for `keep` steps; ToM pair input = the other's relative position and displacement as observed); messages and beliefs only toward agents in Env::visible_agents (all, on simple_spread); other environments are refused",
+        summary: "ToM2C (Wang et al. 2022): target perception + attention, ToM GRU inferring each sensed agent's target (goal and observation-estimation heads, own loss), graph-network sender with hard Gumbel gates per receiver, messages = beliefs about the receiver's goal, per-target actor + scripted executor, centralised attention critic, A2C; defaults: UnrealTracking/ToM2C README CN run. Mapped environments: mpe/simple_spread and pz/mpe2.simple_spread_v3 with discrete actions (targets = landmarks as the authors' CN; a decision picks one, the executor moves toward it for `keep` steps; ToM pair input = the other's relative position and displacement as observed); messages and beliefs only toward agents in Env::visible_agents (all, on simple_spread). Every other environment with characters (driving/ring and its variants, toy worlds, other MPE scenarios, the Python backends): the character variant (ToM GRU per sensed pair over [o_j, a_j], character head regressed on the society's true characters + action-estimation head; message = the sender's estimate of the receiver's character, summed and counted; hybrid Gaussian x categorical actor every step on [o, reduce(f), mean/max of the beliefs, msg, cnt]; A2C on a2c_steps segments; ToM update every tom_frozen segments; sensing = Env::visible_agents, at most max_pairs per agent: the ring's leaders and followers within sensing range). An environment with neither targets nor characters is refused",
         supports: Supports {
-            continuous: false,
+            continuous: true,
             discrete: true,
-            hybrid: false,
+            hybrid: true,
         },
         character_conditioned: false,
         family: "on-policy",

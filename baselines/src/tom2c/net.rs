@@ -66,7 +66,7 @@ pub struct Tom2cNet {
 
 /// `norm_col_init` (`utils.py:29-32`): Gaussian rows, each rescaled to L2 norm `std`; the
 /// biases zero.
-fn norm_col_init(m: &mut Mlp, std: f32, seed: u64) {
+pub(super) fn norm_col_init(m: &mut Mlp, std: f32, seed: u64) {
     use rand::SeedableRng;
     use rand_distr::{Distribution, StandardNormal};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);

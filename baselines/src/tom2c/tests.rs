@@ -241,7 +241,7 @@ fn tom_loss_gradient_matches_finite_differences_through_time() {
     let config = Tom2cConfig {
         n_envs: 2,
         hidden: 8,
-        prop_hidden: 12,
+        prop_hidden: Some(12),
         ..Tom2cConfig::default()
     };
     let mut l = Tom2c::build(&spec, Characters::Default, config.clone(), 3).unwrap();
