@@ -218,7 +218,8 @@ impl CharPolicy {
         }
     }
 
-    fn to_action(&self, u: &[f32], k: Option<usize>) -> Action {
+    /// The environment's action for a draw `u` (normalised space) and choice index `k`.
+    pub fn to_action(&self, u: &[f32], k: Option<usize>) -> Action {
         let cont = self.action.scale_continuous(u);
         let disc = match (&self.action.discrete, k) {
             (Some(d), Some(k)) => Some(d.value_at(k)),

@@ -24,10 +24,16 @@ pub struct EpisodeData {
     pub characters: Vec<Vec<f32>>,
 }
 
+/// A scripted society, for measuring the ToM net alone: agent `i`'s action (the continuous
+/// part in the normalised space, the choice index) from its character, its observation and the
+/// collector's stream. Its actions replace the policy's (executed and recorded).
+pub type Script = fn(&[f32], &[f32], &mut ChaCha8Rng) -> (Vec<f32>, Option<u32>);
+
 /// The rollout side of one environment copy.
 pub struct Collector<'a> {
     policy: &'a CharPolicy,
     rng: ChaCha8Rng,
+    script: Option<Script>,
     segment: usize,
     states: Vec<Vec<f32>>,
     bufs: StepBufs,
@@ -42,11 +48,20 @@ impl<'a> Collector<'a> {
         Self {
             policy,
             rng,
+            script: None,
             segment,
             states: vec![vec![0.0; policy.state_len()]; n],
             bufs: StepBufs::default(),
             data: EpisodeData::default(),
         }
+    }
+}
+
+impl Collector<'_> {
+    /// The same collector whose agents act by `script` (see [`Script`]).
+    pub fn scripted(mut self, script: Script) -> Self {
+        self.script = Some(script);
+        self
     }
 }
 
@@ -73,6 +88,18 @@ impl EpisodeAgent for Collector<'_> {
             &mut rec,
             actions,
         );
+        if let Some(script) = self.script {
+            let cd = self.policy.net.shape.cont;
+            for i in 0..self.policy.agents() {
+                let (u, k) = script(&view.characters[i], &view.obs[i], &mut self.rng);
+                rec.u[i * cd..(i + 1) * cd].copy_from_slice(&u[..cd]);
+                rec.k[i] = k.unwrap_or(0);
+                self.policy.remember_action(&mut self.states[i], &u, k);
+                if view.active[i] {
+                    actions[i] = self.policy.to_action(&u, k.map(|k| k as usize));
+                }
+            }
+        }
         self.data.steps.push(rec);
         Ok(())
     }
