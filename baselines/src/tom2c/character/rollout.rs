@@ -90,13 +90,13 @@ impl EpisodeAgent for Collector<'_> {
         );
         if let Some(script) = self.script {
             let cd = self.policy.net.shape.cont;
-            for i in 0..self.policy.agents() {
+            for (i, action) in actions.iter_mut().enumerate().take(self.policy.agents()) {
                 let (u, k) = script(&view.characters[i], &view.obs[i], &mut self.rng);
                 rec.u[i * cd..(i + 1) * cd].copy_from_slice(&u[..cd]);
                 rec.k[i] = k.unwrap_or(0);
                 self.policy.remember_action(&mut self.states[i], &u, k);
                 if view.active[i] {
-                    actions[i] = self.policy.to_action(&u, k.map(|k| k as usize));
+                    *action = self.policy.to_action(&u, k.map(|k| k as usize));
                 }
             }
         }
