@@ -230,6 +230,55 @@ mod with_python {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// ToM2C's character variant on highway-env (no targets; two controlled vehicles, each
+    /// sensing the other when in view): `eftb train`, then `eftb eval --method policy`.
+    #[test]
+    fn tom2c_character_variant_trains_and_evaluates_on_highway() {
+        let dir = std::env::temp_dir().join(format!("eftb-py-tom2c-hw-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let env = [
+            "--env",
+            "highway/highway-fast-v0",
+            "--param",
+            "controlled_vehicles=2",
+        ];
+        let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
+            .args(["train", "--algo", "tom2c"])
+            .args(env)
+            .args(["--episodes", "4", "--seed", "1", "--config", "n_envs=2"])
+            .args(["--config", "a2c_steps=10", "--out"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let csv = std::fs::read_to_string(dir.join("train.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 1 + 4, "{csv}");
+        assert!(csv.lines().next().unwrap().contains("tom_char_l1"), "{csv}");
+        let eval = dir.join("eval.csv");
+        let out = Command::new(env!("CARGO_BIN_EXE_eftb"))
+            .args(["eval", "--checkpoint"])
+            .arg(dir.join("checkpoint.json"))
+            .args(env)
+            .args(["--method", "policy", "--seeds", "2", "--out"])
+            .arg(&eval)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_eq!(
+            std::fs::read_to_string(&eval).unwrap().lines().count(),
+            1 + 2 * 2
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     /// `eftb replay` on a backend that cannot restore a state: refused before anything is
     /// written, saying what a CLI user can do instead (not only the API calls).
     #[test]

@@ -8,6 +8,8 @@
 //! (every other agent's, held while unsensed) and its own last action as the others see it (the
 //! continuous part normalised and clamped to `[-1, 1]`, the choice one-hot; zero at the start).
 //! Acting alone ([`Policy::act_with_hidden`]) an agent senses nobody and receives no messages.
+//! Where the environment masks choices (`Env::has_action_masks`), every draw and every
+//! log-probability is over the allowed ones.
 
 use eftb_api::{Action, Env};
 use rand::{Rng, RngCore};
@@ -47,6 +49,19 @@ pub struct StepRecord {
     pub gates: Vec<f32>,
     /// Which agents acted, `n`.
     pub active: Vec<bool>,
+    /// The allowed choices of each agent, `n x nd` (empty: the environment masks nothing).
+    pub masks: Vec<bool>,
+}
+
+impl StepRecord {
+    /// Agent `i`'s allowed choices (empty: all).
+    pub fn mask(&self, i: usize, choices: usize) -> &[bool] {
+        if self.masks.is_empty() {
+            &[]
+        } else {
+            &self.masks[i * choices..(i + 1) * choices]
+        }
+    }
 }
 
 /// Buffers for [`CharPolicy::step`].
@@ -203,12 +218,20 @@ impl CharPolicy {
         rec.active.extend_from_slice(&active[..n]);
         rec.u.clear();
         rec.k.clear();
+        rec.masks.clear();
+        let nd = s.choices;
+        if nd > 0 && env.has_action_masks() {
+            rec.masks.resize(n * nd, true);
+            for i in 0..n {
+                env.action_mask(i, &mut rec.masks[i * nd..(i + 1) * nd]);
+            }
+        }
         let out_dim = s.action();
         let mut u = Vec::new();
         for i in 0..n {
             let out = &bufs.pass.out[i * out_dim..(i + 1) * out_dim];
             let r = rng.as_mut().map(|r| &mut **r as &mut dyn RngCore);
-            let k = choose_product(out, &self.net.log_std, &[], r, &mut u);
+            let k = choose_product(out, &self.net.log_std, rec.mask(i, nd), r, &mut u);
             rec.u.extend_from_slice(&u[..cd]);
             rec.k.push(k.unwrap_or(0) as u32);
             self.remember_action(states[i], &u, k.map(|k| k as u32));

@@ -326,3 +326,26 @@ fn an_environment_with_neither_targets_nor_characters_is_refused() {
         .to_string();
     assert!(err.contains("differ"), "{err}");
 }
+
+/// Where the environment masks choices, the draws keep to the allowed ones (the masked
+/// `toy/line` refuses a masked boost in `step`) and the records keep the masks for the update.
+#[test]
+fn masked_choices_are_never_drawn() {
+    let mut env = eftb_api::toy::LineWorld::with_boost_mask(2, 40);
+    let mut l = learner(&env, &small());
+    let ctx = TrainContext {
+        seed: 1,
+        max_steps: 40,
+        characters: Characters::Default,
+    };
+    for _ in 0..3 {
+        l.train_iteration(&mut env, &ctx).unwrap();
+    }
+    let batch = l.collect(&env, &ctx).unwrap();
+    let masked: usize = batch
+        .iter()
+        .flat_map(|(_, d)| &d.steps)
+        .map(|s| s.masks.iter().filter(|m| !**m).count())
+        .sum();
+    assert!(masked > 0, "some boosts were masked");
+}

@@ -151,7 +151,7 @@ pub fn policy_update(
                 let (lp, h) = backprop(
                     &pass.out[row * od..(row + 1) * od],
                     &net.log_std,
-                    &[],
+                    rec.mask(i, s.choices),
                     &rec.u[i * cd..(i + 1) * cd],
                     k,
                     -gae * scale,
