@@ -169,7 +169,15 @@ fn the_character_variant_round_trips_on_the_ring_and_toy_line() {
     let e = eval(&ck, ring, &ev, &d.join("eval.csv"));
     assert_eq!(e.lines().count(), 1 + 2 * 4, "{e}");
     let l = dir("line");
-    ok(&train("toy/line", &["--episodes", "24"], &l, "2"));
+    ok(&train(
+        "toy/line",
+        &["--episodes", "24", "--config", "agent_id=true"],
+        &l,
+        "2",
+    ));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(l.join("checkpoint.json")).unwrap()).unwrap();
+    assert_eq!(v["policy"]["net"]["shape"]["agent_id"], true);
     let e = eval(
         &l.join("checkpoint.json"),
         "toy/line",

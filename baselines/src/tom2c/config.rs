@@ -77,6 +77,12 @@ pub struct Tom2cConfig {
     /// The character variant: the sensed agents a row keeps at most, the first in agent order
     /// (6: the ring's leader and follower in three lanes).
     pub max_pairs: usize,
+    /// The character variant: the actor (and the critic, which reads the actor's rows) also
+    /// reads a one-hot agent id (off: the code's CN has none, `model.py:691-1008`; BenchMARL and
+    /// EPyMARL offer it for parameter sharing). With it the shared network can behave per
+    /// agent, and so per group of a society, which is what lets the others' characters show in
+    /// their behaviour.
+    pub agent_id: bool,
     /// Testing only: make update N's actor loss NaN (none).
     pub fault_nan_at_update: Option<usize>,
 }
@@ -107,6 +113,7 @@ impl Default for Tom2cConfig {
             reward_norm: true,
             a2c_steps: 20,
             max_pairs: 6,
+            agent_id: false,
             fault_nan_at_update: None,
         }
     }
@@ -210,6 +217,7 @@ pub fn help() -> Vec<(&'static str, &'static str)> {
         ("reward_norm", "running mean/std reward normalisation per environment copy (ToM2C --norm-reward)"),
         ("a2c_steps", "character variant: steps per A2C segment, one policy update per segment (ToM2C --A2C-steps; CN 10 = its episode; here 20)"),
         ("max_pairs", "character variant: sensed agents kept per agent, first in agent order (6: the ring's leader and follower in 3 lanes)"),
+        ("agent_id", "character variant: the actor and critic also read a one-hot agent id (ToM2C: none; BenchMARL/EPyMARL offer it)"),
         ("fault_nan_at_update", "testing only: make update N's actor loss NaN (none)"),
     ]
 }

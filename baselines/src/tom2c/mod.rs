@@ -385,7 +385,7 @@ fn new_learner(spec: &EnvSpec, setup: &LearnerSetup) -> Result<Box<dyn Learner>,
     if !MAPPED.contains(&spec.id.as_str()) {
         // No targets: the character variant, where the environment has characters.
         let targets = TargetLayout::of(spec).expect_err("not mapped");
-        return match character::shape_of(spec, config.max_pairs) {
+        return match character::shape_of(spec, config.max_pairs, config.agent_id) {
             Ok(_) => Ok(Box::new(character::Tom2cChar::build(
                 spec,
                 setup.characters.clone(),

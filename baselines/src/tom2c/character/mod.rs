@@ -56,7 +56,11 @@ use crate::team::ActionLayout;
 pub const VARIANT: &str = "character";
 
 /// The shapes of `spec` for the character variant, or why it has none.
-pub fn shape_of(spec: &EnvSpec, max_pairs: usize) -> Result<(CharShape, ActionLayout), String> {
+pub fn shape_of(
+    spec: &EnvSpec,
+    max_pairs: usize,
+    agent_id: bool,
+) -> Result<(CharShape, ActionLayout), String> {
     let a0 = spec.agents.first().ok_or("an environment with no agents")?;
     if a0.default_character.is_empty() {
         return Err("it has no character (and no targets): ToM2C infers either".into());
@@ -79,6 +83,7 @@ pub fn shape_of(spec: &EnvSpec, max_pairs: usize) -> Result<(CharShape, ActionLa
         choices: action.n_choices(),
         character: a0.default_character.len(),
         pairs: max_pairs.min(n - 1),
+        agent_id,
     };
     Ok((shape, action))
 }
@@ -127,10 +132,12 @@ impl Tom2cChar {
     ) -> Result<Self, LearnerError> {
         config.validate()?;
         let (shape, action) =
-            shape_of(spec, config.max_pairs).map_err(|reason| LearnerError::Unsupported {
-                algo: "tom2c".into(),
-                env: spec.id.clone(),
-                reason,
+            shape_of(spec, config.max_pairs, config.agent_id).map_err(|reason| {
+                LearnerError::Unsupported {
+                    algo: "tom2c".into(),
+                    env: spec.id.clone(),
+                    reason,
+                }
             })?;
         let prop_hidden = config.prop_hidden_for(config.hidden + shape.character);
         let net = CharNet::new(

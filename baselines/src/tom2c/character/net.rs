@@ -40,6 +40,9 @@ pub struct CharShape {
     pub character: usize,
     /// Sensed agents a row keeps at most (`max_pairs`, capped at `n - 1`).
     pub pairs: usize,
+    /// Whether the actor (and so the critic) also reads a one-hot agent id (`agent_id`).
+    #[serde(default)]
+    pub agent_id: bool,
 }
 
 impl CharShape {
@@ -48,9 +51,10 @@ impl CharShape {
         self.cont + self.choices
     }
 
-    /// Width of an actor row `[o, reduce(f), mean c_hat, max c_hat, msg, cnt]`.
+    /// Width of an actor row `[o, reduce(f), mean c_hat, max c_hat, msg, cnt]`, then the
+    /// one-hot agent id with `agent_id`.
     pub fn actor_in(&self, h: usize) -> usize {
-        self.obs + h + 3 * self.character + 1
+        self.obs + h + 3 * self.character + 1 + if self.agent_id { self.agents } else { 0 }
     }
 }
 

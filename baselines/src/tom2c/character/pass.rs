@@ -38,6 +38,8 @@ pub struct CharInputs {
     pub chat: Vec<f32>,
     /// The Gumbel noise of the edges, `rows x P x 2` (empty: the gates are the arg-max).
     pub noise: Vec<f32>,
+    /// Each row's agent index (read with `agent_id`; empty: row `a` is agent `a % n`).
+    pub ids: Vec<u32>,
 }
 
 impl CharInputs {
@@ -53,6 +55,7 @@ impl CharInputs {
         self.tom.extend_from_slice(&other.tom);
         self.chat.extend_from_slice(&other.chat);
         self.noise.extend_from_slice(&other.noise);
+        self.ids.extend_from_slice(&other.ids);
     }
 
     /// How many slots of row `a` are used.
@@ -116,6 +119,10 @@ impl CharPass {
             let row = &mut self.actor_in[a * da..(a + 1) * da];
             row[..s.obs].copy_from_slice(&x.obs[a * s.obs..(a + 1) * s.obs]);
             row[s.obs..s.obs + h].copy_from_slice(&red[a * h..(a + 1) * h]);
+            if s.agent_id {
+                let i = x.ids.get(a).map_or(a % s.agents, |&i| i as usize);
+                row[s.obs + h + 3 * k + 1 + i] = 1.0;
+            }
             let used = x.used(a, p);
             if used > 0 {
                 let (mean, rest) = row[s.obs + h..].split_at_mut(k);

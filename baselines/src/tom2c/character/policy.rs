@@ -283,7 +283,7 @@ impl Policy for CharPolicy {
 
     fn act_with_hidden(
         &self,
-        _agent: usize,
+        agent: usize,
         obs: &[f32],
         _character: &[f32],
         hidden: &mut [f32],
@@ -297,6 +297,7 @@ impl Policy for CharPolicy {
             tom: vec![0.0; p * self.net.hidden()],
             chat: vec![0.0; p * self.net.shape.character],
             noise: Vec::new(),
+            ids: vec![agent as u32],
         };
         let mut pass = CharPass::default();
         pass.forward(&self.net, &x, self.gumbel_tau, false, false);

@@ -72,6 +72,7 @@ fn shape(agents: usize, pairs: usize) -> CharShape {
         choices: 3,
         character: 3,
         pairs,
+        agent_id: false,
     }
 }
 
@@ -95,6 +96,7 @@ fn inputs(net: &CharNet, seed: u64) -> CharInputs {
         tom: gauss(&mut rng, rows * p * h, 1.0),
         chat: gauss(&mut rng, rows * p * k, 1.0),
         noise: gauss(&mut rng, rows * p * 2, 1.0),
+        ids: Vec::new(),
     };
     for a in 0..rows {
         for q in x.used(a, p)..p {
@@ -107,7 +109,22 @@ fn inputs(net: &CharNet, seed: u64) -> CharInputs {
 
 #[test]
 fn pass_backward_matches_finite_differences() {
-    let net0 = CharNet::new(shape(4, 2), 8, 12, 2, 9);
+    for agent_id in [false, true] {
+        pass_backward_matches_finite_differences_with(agent_id);
+    }
+}
+
+fn pass_backward_matches_finite_differences_with(agent_id: bool) {
+    let net0 = CharNet::new(
+        CharShape {
+            agent_id,
+            ..shape(4, 2)
+        },
+        8,
+        12,
+        2,
+        9,
+    );
     net0.validate().unwrap();
     let x = inputs(&net0, 4);
     let rows = 8;
@@ -154,6 +171,17 @@ fn pass_backward_matches_finite_differences() {
             &mut t.critic_attention.v.params,
             &mut t.critic.params,
         ]
+    }
+    if agent_id {
+        // Row a is agent a % n: its id column is set, the others' not.
+        let (s, h) = (&net0.shape, net0.hidden());
+        let (da, id0) = (s.actor_in(h), s.obs + h + 3 * s.character + 1);
+        for a in 0..rows {
+            for i in 0..s.agents {
+                let want = if i == a % s.agents { 1.0 } else { 0.0 };
+                assert_eq!(pass.actor_in[a * da + id0 + i], want);
+            }
+        }
     }
     let mut net = net0.clone();
     check(&mut net, &g, non_sender, loss, "policy side");
