@@ -53,6 +53,7 @@
 pub mod character;
 mod config;
 mod net;
+mod norm_gru;
 mod pass;
 mod policy;
 mod propnet;

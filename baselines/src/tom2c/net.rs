@@ -22,11 +22,12 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::norm_gru::{self, NormGruCache};
 use super::propnet::PropNet;
-use crate::attention::{AttentionCache, AttentionGrads, LayerNorm, NormCache, SetAttention};
+use crate::attention::{AttentionCache, AttentionGrads, LayerNorm, SetAttention};
 use crate::mappo::softmax;
 use crate::nn::{Activation, Mlp, MlpCache};
-use crate::rnn::{Gru, SeqCache, SeqGrads, SeqShape};
+use crate::rnn::Gru;
 
 /// Width of a pair's ToM input: `j`'s position relative to `i` and `j`'s displacement since
 /// `i`'s last decision (see the module docs of `tom2c`).
@@ -256,14 +257,15 @@ impl Tom2cNet {
     ) {
         let (n, m, hd) = (self.agents, self.targets, self.hidden());
         let pairs = rows * n;
-        c.h_in.resize(pairs * hd, 0.0);
-        self.tom_norm.forward(h, &mut c.h_in, &mut c.norm_in);
-        let out = self
-            .tom
-            .forward_seq(x, SeqShape::new(1, pairs), &c.h_in, None, &mut c.gru);
-        c.tom.clear();
-        c.tom.extend_from_slice(out);
-        self.tom_norm.forward(&c.tom, h, &mut c.norm_out);
+        norm_gru::forward(
+            &self.tom,
+            &self.tom_norm,
+            x,
+            h,
+            pairs,
+            &mut c.step,
+            &mut c.tom,
+        );
         // Goal head rows (a, j, k): [att_ak, tom_aj].
         c.buf.clear();
         for a in 0..rows {
@@ -315,13 +317,7 @@ impl Tom2cNet {
         let pairs = c.tom.len() / hd;
         // dL/d tom from the carried state h' = LN(tom), then from both heads.
         let mut d_tom = vec![0.0; pairs * hd];
-        self.tom_norm.backward(
-            &c.norm_out,
-            d_h,
-            &mut g.tom_norm.gamma,
-            &mut g.tom_norm.beta,
-            &mut d_tom,
-        );
+        norm_gru::backward_out(&self.tom_norm, &c.step, d_h, &mut g.tom_norm, &mut d_tom);
         let mut d_in = vec![0.0; pairs * m * 2 * hd];
         self.goal.backward(
             &mut c.goal,
@@ -354,26 +350,13 @@ impl Tom2cNet {
                 }
             }
         }
-        let mut d_hin = vec![0.0; pairs * hd];
-        self.tom
-            .backward_seq(
-                &mut c.gru,
-                &d_tom,
-                None,
-                None,
-                SeqGrads {
-                    params: Some(&mut g.tom.params),
-                    inputs: None,
-                    state0: Some(&mut d_hin),
-                },
-            )
-            .expect("one step never truncates");
-        // h_in = LN(h): the gradient of the carried-in state.
-        self.tom_norm.backward(
-            &c.norm_in,
-            &d_hin,
-            &mut g.tom_norm.gamma,
-            &mut g.tom_norm.beta,
+        norm_gru::backward_in(
+            &self.tom,
+            &self.tom_norm,
+            &mut c.step,
+            &d_tom,
+            &mut g.tom,
+            &mut g.tom_norm,
             d_h,
         );
     }
@@ -391,10 +374,7 @@ pub struct Perception {
 /// [`Tom2cNet::tom_step`]'s buffers and outputs.
 #[derive(Clone, Debug, Default)]
 pub struct TomStep {
-    h_in: Vec<f32>,
-    norm_in: NormCache,
-    norm_out: NormCache,
-    gru: SeqCache,
+    step: NormGruCache,
     goal: MlpCache,
     obs_est: MlpCache,
     buf: Vec<f32>,

@@ -19,15 +19,47 @@
 
 use super::net::{Perception, Tom2cNet};
 use super::propnet::PropCache;
-use crate::attention::{AttentionCache, AttentionGrads};
+use crate::attention::{AttentionCache, AttentionGrads, SetAttention};
 use crate::mappo::softmax;
-use crate::nn::MlpCache;
+use crate::nn::{Mlp, MlpCache};
 
 /// The straight-through gradient of a hard two-channel Gumbel gate (`hard - soft.detach() +
 /// soft`, `gumbel_softmax(hard=True)`): `dL/d logits` of the soft sample `y = softmax((l + g) /
 /// tau)` whose "send" channel `y1` carries `d_gate`.
 pub fn straight_through(y0: f32, y1: f32, tau: f32, d_gate: f32) -> [f32; 2] {
     [-y0 * y1 * d_gate / tau, y1 * (1.0 - y1) * d_gate / tau]
+}
+
+/// Backpropagate `d_values` (one per instance) through the centralised critic (its value
+/// layer and its attention over the agents' rows), adding their gradients into `g`; returns
+/// `dL/d` the rows (`len` values).
+pub fn critic_backward(
+    net: (&Mlp, &SetAttention),
+    cache: (&mut MlpCache, &mut AttentionCache),
+    d_values: &[f32],
+    g: (&mut Mlp, &mut SetAttention),
+    len: usize,
+) -> Vec<f32> {
+    let (critic, att) = net;
+    let (g_critic, g_att) = g;
+    let mut d_glob = vec![0.0; d_values.len() * att.width()];
+    critic.backward(
+        cache.0,
+        d_values,
+        Some(&mut g_critic.params),
+        Some(&mut d_glob),
+    );
+    let mut grads = AttentionGrads {
+        q: std::mem::take(&mut g_att.q.params),
+        k: std::mem::take(&mut g_att.k.params),
+        v: std::mem::take(&mut g_att.v.params),
+    };
+    let mut d_c = vec![0.0; len];
+    att.backward(cache.1, &[], &d_glob, &mut grads, Some(&mut d_c));
+    g_att.q.params = grads.q;
+    g_att.k.params = grads.k;
+    g_att.v.params = grads.v;
+    d_c
 }
 
 /// One step's inputs for `rows` agent rows.
@@ -272,29 +304,13 @@ impl PolicyPass {
             Some(&mut d_actor_in),
         );
         if !d_values.is_empty() {
-            let mut d_glob = vec![0.0; d_values.len() * net.critic_attention.width()];
-            net.critic.backward(
-                &mut self.critic,
+            let d_c = critic_backward(
+                (&net.critic, &net.critic_attention),
+                (&mut self.critic, &mut self.critic_att),
                 d_values,
-                Some(&mut g.critic.params),
-                Some(&mut d_glob),
+                (&mut g.critic, &mut g.critic_attention),
+                rows * da,
             );
-            let mut grads = AttentionGrads {
-                q: std::mem::take(&mut g.critic_attention.q.params),
-                k: std::mem::take(&mut g.critic_attention.k.params),
-                v: std::mem::take(&mut g.critic_attention.v.params),
-            };
-            let mut d_c = vec![0.0; rows * da];
-            net.critic_attention.backward(
-                &mut self.critic_att,
-                &[],
-                &d_glob,
-                &mut grads,
-                Some(&mut d_c),
-            );
-            g.critic_attention.q.params = grads.q;
-            g.critic_attention.k.params = grads.k;
-            g.critic_attention.v.params = grads.v;
             for a in 0..rows {
                 for k in 0..m {
                     let r = &mut d_actor_in[(a * m + k) * da..(a * m + k + 1) * da];

@@ -20,10 +20,11 @@
 use serde::{Deserialize, Serialize};
 
 use super::super::net::norm_col_init;
+use super::super::norm_gru::{self, NormGruCache};
 use super::super::propnet::PropNet;
-use crate::attention::{LayerNorm, NormCache, SetAttention};
+use crate::attention::{LayerNorm, SetAttention};
 use crate::nn::{Activation, Mlp, MlpCache};
-use crate::rnn::{Gru, SeqCache, SeqGrads, SeqShape};
+use crate::rnn::Gru;
 
 /// The shapes of one environment as the character variant sees it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -231,19 +232,20 @@ impl CharNet {
         let hd = self.hidden();
         let pairs = h.len() / hd;
         c.pairs = pairs;
-        c.h_in.resize(pairs * hd, 0.0);
         if pairs == 0 {
             c.tom.clear();
             c.chat.clear();
             return;
         }
-        self.tom_norm.forward(h, &mut c.h_in, &mut c.norm_in);
-        let out = self
-            .tom
-            .forward_seq(x, SeqShape::new(1, pairs), &c.h_in, None, &mut c.gru);
-        c.tom.clear();
-        c.tom.extend_from_slice(out);
-        self.tom_norm.forward(&c.tom, h, &mut c.norm_out);
+        norm_gru::forward(
+            &self.tom,
+            &self.tom_norm,
+            x,
+            h,
+            pairs,
+            &mut c.step,
+            &mut c.tom,
+        );
         c.buf.clear();
         for p in 0..pairs {
             c.buf.extend_from_slice(&f[p * hd..(p + 1) * hd]);
@@ -274,13 +276,7 @@ impl CharNet {
             return;
         }
         let mut d_tom = vec![0.0; pairs * hd];
-        self.tom_norm.backward(
-            &c.norm_out,
-            d_h,
-            &mut g.tom_norm.gamma,
-            &mut g.tom_norm.beta,
-            &mut d_tom,
-        );
+        norm_gru::backward_out(&self.tom_norm, &c.step, d_h, &mut g.tom_norm, &mut d_tom);
         let mut d_in = vec![0.0; pairs * 2 * hd];
         self.char_head.backward(
             &mut c.char_cache,
@@ -306,25 +302,13 @@ impl CharNet {
                 *a += b;
             }
         }
-        let mut d_hin = vec![0.0; pairs * hd];
-        self.tom
-            .backward_seq(
-                &mut c.gru,
-                &d_tom,
-                None,
-                None,
-                SeqGrads {
-                    params: Some(&mut g.tom.params),
-                    inputs: None,
-                    state0: Some(&mut d_hin),
-                },
-            )
-            .expect("one step never truncates");
-        self.tom_norm.backward(
-            &c.norm_in,
-            &d_hin,
-            &mut g.tom_norm.gamma,
-            &mut g.tom_norm.beta,
+        norm_gru::backward_in(
+            &self.tom,
+            &self.tom_norm,
+            &mut c.step,
+            &d_tom,
+            &mut g.tom,
+            &mut g.tom_norm,
             d_h,
         );
     }
@@ -334,10 +318,7 @@ impl CharNet {
 #[derive(Clone, Debug, Default)]
 pub struct CharTomStep {
     pairs: usize,
-    h_in: Vec<f32>,
-    norm_in: NormCache,
-    norm_out: NormCache,
-    gru: SeqCache,
+    step: NormGruCache,
     char_cache: MlpCache,
     act_cache: MlpCache,
     buf: Vec<f32>,

@@ -15,10 +15,10 @@
 //! * **Critic**: the actor rows of an instance's agents, tanh attention over them (`d_a -> 6
 //!   d_a`), summed, to one team value (`model.py:739-741, 981-982`).
 
-use super::super::pass::straight_through;
+use super::super::pass::{critic_backward, straight_through};
 use super::super::propnet::PropCache;
 use super::net::CharNet;
-use crate::attention::{AttentionCache, AttentionGrads};
+use crate::attention::AttentionCache;
 use crate::nn::MlpCache;
 
 /// A padding slot of [`CharInputs::sensed`].
@@ -266,29 +266,13 @@ impl CharPass {
             Some(&mut d_in),
         );
         if !d_values.is_empty() {
-            let mut d_glob = vec![0.0; d_values.len() * net.critic_attention.width()];
-            net.critic.backward(
-                &mut self.critic,
+            let d_c = critic_backward(
+                (&net.critic, &net.critic_attention),
+                (&mut self.critic, &mut self.critic_att),
                 d_values,
-                Some(&mut g.critic.params),
-                Some(&mut d_glob),
+                (&mut g.critic, &mut g.critic_attention),
+                rows * da,
             );
-            let mut grads = AttentionGrads {
-                q: std::mem::take(&mut g.critic_attention.q.params),
-                k: std::mem::take(&mut g.critic_attention.k.params),
-                v: std::mem::take(&mut g.critic_attention.v.params),
-            };
-            let mut d_c = vec![0.0; rows * da];
-            net.critic_attention.backward(
-                &mut self.critic_att,
-                &[],
-                &d_glob,
-                &mut grads,
-                Some(&mut d_c),
-            );
-            g.critic_attention.q.params = grads.q;
-            g.critic_attention.k.params = grads.k;
-            g.critic_attention.v.params = grads.v;
             for (a, b) in d_in.iter_mut().zip(&d_c) {
                 *a += b;
             }
