@@ -36,7 +36,7 @@ mod update;
 pub use net::{CharNet, CharShape, CharTomStep};
 pub use pass::{CharInputs, CharPass, NONE};
 pub use policy::{gumbel, CharPolicy, StepBufs, StepRecord};
-pub use rollout::{Collector, EpisodeData};
+pub use rollout::{Collector, EpisodeData, Script};
 pub use update::{policy_update, tom_loss, tom_update, CharTomStats};
 
 use eftb_api::{Env, EnvError, EnvSpec};
