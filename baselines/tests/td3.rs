@@ -288,25 +288,21 @@ fn a_team_with_two_shapes_is_refused_by_every_learner() {
                 .character_conditioned
                 .then(|| CharacterSpace::new_box(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap()),
         };
-        // ToM2C is defined for target-oriented tasks only; it refuses toy/line for that, naming
-        // the environments it maps (its own tests check its team shapes on simple_spread).
-        if entry.name == "tom2c" {
-            let e = (entry.new)(&base, &setup).err().unwrap().to_string();
-            assert!(e.contains("target-oriented"), "{e}");
-            continue;
-        }
         // The shapes of toy/line itself are fine.
         assert!((entry.new)(&base, &setup).is_ok(), "{}", entry.name);
+        // ToM2C's character variant (toy/line has no targets) shares one network across all
+        // agents, not per team.
+        let want = if entry.name == "tom2c" {
+            "agents `agent_0` and `agent_1` differ in observation, action or character shape"
+        } else {
+            "agents `agent_0` and `agent_1` of team `agent` differ in observation or action space"
+        };
         for spec in [&wider, &other_action] {
             let e = (entry.new)(spec, &setup)
                 .err()
                 .unwrap_or_else(|| panic!("{} accepted two shapes in one team", entry.name))
                 .to_string();
-            assert!(
-                e.contains("agents `agent_0` and `agent_1` of team `agent` differ in observation or action space"),
-                "{}: {e}",
-                entry.name
-            );
+            assert!(e.contains(want), "{}: {e}", entry.name);
         }
     }
 }

@@ -70,8 +70,10 @@ pub fn shape_of(
             || a.action != a0.action
             || a.default_character.len() != a0.default_character.len()
         {
-            return Err(
-                "its agents differ in observation, action or character shape (the character variant shares one network)".into());
+            return Err(format!(
+                "agents `{}` and `{}` differ in observation, action or character shape; the character variant shares one network across all agents",
+                a0.name, a.name
+            ));
         }
     }
     let action = ActionLayout::of(&a0.action);
