@@ -3,6 +3,8 @@
 //! of its own; the default global state is the concatenation of the observations, so it is read
 //! from the observations instead of being stored twice).
 
+use crate::state::{StateError, StateReader, StateWriter};
+
 /// One joint step, as the learner hands it to [`JointBuffer::push`].
 pub struct JointStep<'a> {
     /// The backend's own global state before and after (empty when it is the observations).
@@ -212,6 +214,74 @@ impl JointBuffer {
     /// Whether `agent` acts after row `i`'s step (else its slot of the target joint action is zero).
     pub fn next_active(&self, i: usize, agent: usize) -> bool {
         self.next_active[i * self.w.agents + agent]
+    }
+}
+
+impl JointBuffer {
+    /// Write the stored rows (only the filled part) and the ring position, column by column
+    /// (`eftb train --resume` of the learners that replay joint transitions).
+    pub fn save_state(&self, w: &mut StateWriter) -> std::io::Result<()> {
+        w.usize(self.capacity)?;
+        w.usize(self.len)?;
+        w.usize(self.next)?;
+        for col in [
+            &self.state,
+            &self.next_state,
+            &self.obs,
+            &self.next_obs,
+            &self.act,
+            &self.reward,
+        ] {
+            w.f32s(col)?;
+        }
+        for col in [
+            &self.terminal,
+            &self.active,
+            &self.next_active,
+            &self.mask,
+            &self.next_mask,
+        ] {
+            w.bools(col)?;
+        }
+        Ok(())
+    }
+
+    /// Read back what [`JointBuffer::save_state`] wrote into this (same-shaped) buffer; `field`
+    /// names it in errors.
+    pub fn load_state(&mut self, r: &mut StateReader, field: &str) -> Result<(), StateError> {
+        r.expect_usize(&format!("{field} capacity"), self.capacity)?;
+        let len = r.usize(&format!("{field} length"))?;
+        let next = r.usize(&format!("{field} ring position"))?;
+        if len > self.capacity || next >= self.capacity || (len < self.capacity && next != len) {
+            return Err(StateError::Corrupt(format!(
+                "{field}: length {len} and ring position {next} do not fit capacity {}",
+                self.capacity
+            )));
+        }
+        let w = self.w;
+        let f = |what: &str| format!("{field} {what}");
+        for (what, col, width) in [
+            ("states", &mut self.state, w.state),
+            ("next states", &mut self.next_state, w.state),
+            ("observations", &mut self.obs, w.obs),
+            ("next observations", &mut self.next_obs, w.obs),
+            ("actions", &mut self.act, w.act),
+            ("rewards", &mut self.reward, w.agents),
+        ] {
+            r.f32s_into(&f(what), Some(len * width), col)?;
+        }
+        for (what, col, width) in [
+            ("terminal flags", &mut self.terminal, w.agents),
+            ("active flags", &mut self.active, w.agents),
+            ("next active flags", &mut self.next_active, w.agents),
+            ("masks", &mut self.mask, w.mask),
+            ("next masks", &mut self.next_mask, w.mask),
+        ] {
+            r.bools_into(&f(what), len * width, col)?;
+        }
+        self.len = len;
+        self.next = next;
+        Ok(())
     }
 }
 

@@ -20,7 +20,7 @@ pub(super) fn unsupported(algo: &str, spec: &EnvSpec, reason: String) -> Learner
 
 /// Refuse an agent whose continuous action box is unbounded (`tanh` is scaled onto it) or whose
 /// action space is empty, in agent order.
-pub(super) fn check_actions(spec: &EnvSpec, algo: &str) -> Result<(), LearnerError> {
+pub(crate) fn check_actions(spec: &EnvSpec, algo: &str) -> Result<(), LearnerError> {
     for a in &spec.agents {
         if let Some(b) = &a.action.continuous {
             if !b.is_bounded() {
@@ -68,7 +68,7 @@ pub(super) fn unit_groups(
 
 impl Layout {
     /// The joint-row layout of `spec`'s agents, in agent order.
-    pub(super) fn of(spec: &EnvSpec) -> Self {
+    pub(crate) fn of(spec: &EnvSpec) -> Self {
         let mut lay = Layout {
             obs_off: Vec::new(),
             obs_dim: Vec::new(),

@@ -33,7 +33,8 @@ pub use policy::{
 };
 pub use update::UpdateStats;
 
-use build::{build_units, check_actions, unit_groups};
+pub(crate) use build::check_actions;
+use build::{build_units, unit_groups};
 use eftb_api::{Action, Env, EnvError, EnvSpec};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -65,28 +66,28 @@ struct Unit {
 }
 
 /// Where each agent's parts sit in a joint row.
-struct Layout {
-    obs_off: Vec<usize>,
-    obs_dim: Vec<usize>,
-    act_off: Vec<usize>,
-    act_dim: Vec<usize>,
-    mask_off: Vec<usize>,
-    n_choices: Vec<usize>,
-    total_obs: usize,
-    total_act: usize,
-    total_mask: usize,
+pub(crate) struct Layout {
+    pub(crate) obs_off: Vec<usize>,
+    pub(crate) obs_dim: Vec<usize>,
+    pub(crate) act_off: Vec<usize>,
+    pub(crate) act_dim: Vec<usize>,
+    pub(crate) mask_off: Vec<usize>,
+    pub(crate) n_choices: Vec<usize>,
+    pub(crate) total_obs: usize,
+    pub(crate) total_act: usize,
+    pub(crate) total_mask: usize,
     /// The critic's state width (`spec.state_dim()`).
-    state_dim: usize,
+    pub(crate) state_dim: usize,
     /// Whether the backend has a global state of its own (else it is the observations).
-    own_state: bool,
+    pub(crate) own_state: bool,
 }
 
 impl Layout {
-    fn obs<'a>(&self, joint: &'a [f32], i: usize) -> &'a [f32] {
+    pub(crate) fn obs<'a>(&self, joint: &'a [f32], i: usize) -> &'a [f32] {
         &joint[self.obs_off[i]..self.obs_off[i] + self.obs_dim[i]]
     }
 
-    fn mask<'a>(&self, joint: &'a [bool], i: usize) -> Option<&'a [bool]> {
+    pub(crate) fn mask<'a>(&self, joint: &'a [bool], i: usize) -> Option<&'a [bool]> {
         (self.n_choices[i] > 0)
             .then(|| &joint[self.mask_off[i]..self.mask_off[i] + self.n_choices[i]])
     }
