@@ -15,6 +15,8 @@
 //!   character it is plain TD3, the "without EFT" learner.
 //! * [`maddpg`]: MADDPG and independent DDPG (`iddpg`) with tanh-scaled continuous and
 //!   straight-through Gumbel-softmax discrete action heads, on any action space.
+//! * [`sac`]: SAC, independent SAC (`isac`) and MASAC: twin critics, automatic entropy tuning,
+//!   tanh-squashed Gaussian, categorical (discrete SAC) and hybrid product actions.
 //! * [`mappo`]: MAPPO and IPPO (on-policy; Gaussian, categorical and hybrid product actions),
 //!   rollouts from environment copies stepped in parallel with rayon.
 //! * [`qmix`]: QMIX, VDN and IQL (value decomposition; continuous parts on a grid).
@@ -56,6 +58,7 @@ pub mod registry;
 pub mod replay;
 pub mod rnn;
 pub mod runner;
+pub mod sac;
 pub mod society;
 pub mod state;
 pub mod td3;

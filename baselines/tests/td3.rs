@@ -297,6 +297,17 @@ fn a_team_with_two_shapes_is_refused_by_every_learner() {
         }
         // The shapes of toy/line itself are fine.
         assert!((entry.new)(&base, &setup).is_ok(), "{}", entry.name);
+        // Independent SAC shares nothing inside a team (one network per agent), so two shapes
+        // in one team are fine for it.
+        if entry.name == "isac" {
+            for spec in [&wider, &other_action] {
+                assert!(
+                    (entry.new)(spec, &setup).is_ok(),
+                    "isac refused per-agent shapes"
+                );
+            }
+            continue;
+        }
         for spec in [&wider, &other_action] {
             let e = (entry.new)(spec, &setup)
                 .err()
