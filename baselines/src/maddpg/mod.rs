@@ -93,6 +93,73 @@ impl Layout {
     }
 }
 
+impl Layout {
+    /// Every agent's discrete-action mask now (`env.action_mask`), concatenated into `mask`
+    /// (`total_mask` values; all allowed where the backend masks nothing).
+    pub(crate) fn fill_masks(&self, env: &dyn Env, mask: &mut Vec<bool>) {
+        mask.clear();
+        mask.resize(self.total_mask, true);
+        for i in 0..self.n_choices.len() {
+            if self.n_choices[i] > 0 {
+                let m = self.mask_off[i];
+                env.action_mask(i, &mut mask[m..m + self.n_choices[i]]);
+            }
+        }
+    }
+}
+
+/// Reusable buffers of [`store_step`].
+#[derive(Default)]
+pub(crate) struct StepScratch {
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    next_mask: Vec<bool>,
+    terminal: Vec<bool>,
+    next_active: Vec<bool>,
+}
+
+/// Store the joint step `view` in `buf`: every agent's observations before and after, the
+/// joint action vector `act` and the masks `mask` it was taken under, the masks after it, the
+/// rewards and flags (an agent terminated by the task does not act after the step), and with
+/// `own_state` the backend's global states. Returns the row it went to.
+pub(crate) fn store_step(
+    buf: &mut JointBuffer,
+    lay: &Layout,
+    own_state: bool,
+    view: &TransitionView,
+    act: &[f32],
+    mask: &[bool],
+    s: &mut StepScratch,
+) -> usize {
+    s.obs.clear();
+    s.next_obs.clear();
+    for (o, no) in view.obs.iter().zip(view.next_obs) {
+        s.obs.extend_from_slice(o);
+        s.next_obs.extend_from_slice(no);
+    }
+    lay.fill_masks(view.env, &mut s.next_mask);
+    s.terminal.clear();
+    s.next_active.clear();
+    for i in 0..view.obs.len() {
+        let t = view.terminated(i);
+        s.terminal.push(t);
+        s.next_active.push(view.active[i] && !t);
+    }
+    buf.push(&JointStep {
+        state: if own_state { view.state } else { &[] },
+        next_state: if own_state { view.next_state } else { &[] },
+        obs: &s.obs,
+        next_obs: &s.next_obs,
+        act,
+        reward: view.rewards,
+        terminal: &s.terminal,
+        active: view.active,
+        next_active: &s.next_active,
+        mask,
+        next_mask: &s.next_mask,
+    })
+}
+
 /// Per-episode sums of the update statistics.
 #[derive(Default)]
 struct Sums {
@@ -110,13 +177,9 @@ struct Sums {
 /// Reusable buffers of acting and updating.
 #[derive(Default)]
 struct Work {
-    obs: Vec<f32>,
-    next_obs: Vec<f32>,
+    step: StepScratch,
     acts: Vec<f32>,
     mask: Vec<bool>,
-    next_mask: Vec<bool>,
-    terminal: Vec<bool>,
-    next_active: Vec<bool>,
     cache: MlpCache,
     idx: Vec<usize>,
     next_act: Vec<f32>,
@@ -283,15 +346,7 @@ impl EpisodeAgent for Maddpg {
         let wk = &mut self.work;
         wk.acts.clear();
         wk.acts.resize(lay.total_act, 0.0);
-        wk.mask.clear();
-        wk.mask.resize(lay.total_mask, true);
-        for i in 0..actions.len() {
-            if lay.n_choices[i] > 0 {
-                let m = lay.mask_off[i];
-                view.env
-                    .action_mask(i, &mut wk.mask[m..m + lay.n_choices[i]]);
-            }
-        }
+        lay.fill_masks(view.env, &mut wk.mask);
         for (u, unit) in self.units.iter().enumerate() {
             let actor = &self.policy.units[u];
             let ad = actor.act_dim();
@@ -325,42 +380,16 @@ impl EpisodeAgent for Maddpg {
     fn transition(&mut self, view: &TransitionView) -> Result<(), EnvError> {
         self.count.env_steps += 1;
         let own = self.centralised && self.layout.own_state;
-        let lay = &self.layout;
         let wk = &mut self.work;
-        let n = view.obs.len();
-        wk.obs.clear();
-        wk.next_obs.clear();
-        for i in 0..n {
-            wk.obs.extend_from_slice(&view.obs[i]);
-            wk.next_obs.extend_from_slice(&view.next_obs[i]);
-        }
-        wk.next_mask.clear();
-        wk.next_mask.resize(lay.total_mask, true);
-        wk.terminal.clear();
-        wk.next_active.clear();
-        for i in 0..n {
-            if lay.n_choices[i] > 0 {
-                let m = lay.mask_off[i];
-                view.env
-                    .action_mask(i, &mut wk.next_mask[m..m + lay.n_choices[i]]);
-            }
-            let t = view.terminated(i);
-            wk.terminal.push(t);
-            wk.next_active.push(view.active[i] && !t);
-        }
-        let row = self.buffer.push(&JointStep {
-            state: if own { view.state } else { &[] },
-            next_state: if own { view.next_state } else { &[] },
-            obs: &wk.obs,
-            next_obs: &wk.next_obs,
-            act: &wk.acts,
-            reward: view.rewards,
-            terminal: &wk.terminal,
-            active: view.active,
-            next_active: &wk.next_active,
-            mask: &wk.mask,
-            next_mask: &wk.next_mask,
-        });
+        let row = store_step(
+            &mut self.buffer,
+            &self.layout,
+            own,
+            view,
+            &wk.acts,
+            &wk.mask,
+            &mut wk.step,
+        );
         if let Some(per) = &mut self.per {
             per.insert(row);
         }

@@ -47,7 +47,7 @@ use crate::learner::{
     team_layout, AlgoEntry, Counters, EpisodeRecord, Learner, LearnerError, LearnerSetup, Supports,
     TrainContext,
 };
-use crate::maddpg::{check_actions, JointBuffer, JointStep, Layout, Widths};
+use crate::maddpg::{check_actions, store_step, JointBuffer, Layout, StepScratch, Widths};
 use crate::nn::{Activation, Mlp, MlpCache};
 use crate::policy::Policy;
 use crate::runner::{run_episode, Characters, EpisodeAgent, StepView, TransitionView};
@@ -110,13 +110,9 @@ struct Sums {
 /// Reusable buffers of acting and updating.
 #[derive(Default)]
 struct Work {
-    obs: Vec<f32>,
-    next_obs: Vec<f32>,
+    step: StepScratch,
     acts: Vec<f32>,
     mask: Vec<bool>,
-    next_mask: Vec<bool>,
-    terminal: Vec<bool>,
-    next_active: Vec<bool>,
     cache: MlpCache,
     x: Vec<f32>,
     idx: Vec<usize>,
@@ -364,15 +360,7 @@ impl EpisodeAgent for Sac {
         let wk = &mut self.work;
         wk.acts.clear();
         wk.acts.resize(lay.total_act, 0.0);
-        wk.mask.clear();
-        wk.mask.resize(lay.total_mask, true);
-        for i in 0..actions.len() {
-            if lay.n_choices[i] > 0 {
-                let m = lay.mask_off[i];
-                view.env
-                    .action_mask(i, &mut wk.mask[m..m + lay.n_choices[i]]);
-            }
-        }
+        lay.fill_masks(view.env, &mut wk.mask);
         for (u, unit) in self.units.iter().enumerate() {
             let actor = &self.policy.units[u];
             let (ad, od) = (actor.act_dim(), actor.out_dim());
@@ -404,42 +392,16 @@ impl EpisodeAgent for Sac {
     fn transition(&mut self, view: &TransitionView) -> Result<(), EnvError> {
         self.count.env_steps += 1;
         let own = self.variant.centralised() && self.layout.own_state;
-        let lay = &self.layout;
         let wk = &mut self.work;
-        let n = view.obs.len();
-        wk.obs.clear();
-        wk.next_obs.clear();
-        for i in 0..n {
-            wk.obs.extend_from_slice(&view.obs[i]);
-            wk.next_obs.extend_from_slice(&view.next_obs[i]);
-        }
-        wk.next_mask.clear();
-        wk.next_mask.resize(lay.total_mask, true);
-        wk.terminal.clear();
-        wk.next_active.clear();
-        for i in 0..n {
-            if lay.n_choices[i] > 0 {
-                let m = lay.mask_off[i];
-                view.env
-                    .action_mask(i, &mut wk.next_mask[m..m + lay.n_choices[i]]);
-            }
-            let t = view.terminated(i);
-            wk.terminal.push(t);
-            wk.next_active.push(view.active[i] && !t);
-        }
-        self.buffer.push(&JointStep {
-            state: if own { view.state } else { &[] },
-            next_state: if own { view.next_state } else { &[] },
-            obs: &wk.obs,
-            next_obs: &wk.next_obs,
-            act: &wk.acts,
-            reward: view.rewards,
-            terminal: &wk.terminal,
-            active: view.active,
-            next_active: &wk.next_active,
-            mask: &wk.mask,
-            next_mask: &wk.next_mask,
-        });
+        store_step(
+            &mut self.buffer,
+            &self.layout,
+            own,
+            view,
+            &wk.acts,
+            &wk.mask,
+            &mut wk.step,
+        );
         if self.buffer.len() >= self.config.learning_starts
             && self
                 .count
