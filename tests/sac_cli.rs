@@ -5,73 +5,28 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Output;
 
-fn eftb(args: &[&str], threads: &str) -> Output {
-    common::run(args, Some(threads), None)
-}
+use common::cli::{eval_policy, fresh_dir, ok};
 
-fn ok(out: &Output) -> String {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("eftb_sac_{name}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn dir(name: &str) -> std::path::PathBuf {
+    fresh_dir("sac", name)
 }
 
 /// A small, fast configuration (the defaults' shapes are exercised by the unit tests).
 const SMALL: &str = r#"{"hidden":[32,32],"batch_size":16,"learning_starts":40,"update_every":2}"#;
 
-fn train(
-    algo: &str,
-    env: &str,
-    params: &[&str],
-    extra: &[&str],
-    out: &Path,
-    threads: &str,
-) -> Output {
-    let mut args = vec!["train", "--algo", algo, "--env", env];
-    for p in params {
-        args.extend(["--param", p]);
-    }
-    args.extend([
-        "--seed",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-        "--config",
-        SMALL,
-    ]);
+/// `eftb train` of `algo` on `env` (seed 4) with [`SMALL`] and `extra`.
+fn train(algo: &str, env: &str, extra: &[&str], out: &Path, threads: &str) -> Output {
+    let mut args = vec!["--config", SMALL];
     args.extend_from_slice(extra);
-    eftb(&args, threads)
+    common::cli::train(algo, env, &args, out, threads)
 }
 
-/// Evaluate a checkpoint with `--method policy`; returns the CSV's lines.
-fn eval(ck: &Path, env: &str, params: &[&str], extra: &[&str], out: &Path) -> Vec<String> {
-    let mut args = vec!["eval", "--checkpoint", ck.to_str().unwrap(), "--env", env];
-    for p in params {
-        args.extend(["--param", p]);
-    }
-    args.extend([
-        "--method",
-        "policy",
-        "--seeds",
-        "3",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    args.extend_from_slice(extra);
-    ok(&eftb(&args, "1"));
-    std::fs::read_to_string(out)
-        .unwrap()
+/// `eval --method policy --seeds 2` of the run in `d` on `env`; the CSV's lines.
+fn eval(d: &Path, env: &str, extra: &[&str]) -> Vec<String> {
+    eval_policy(&d.join("checkpoint.json"), env, extra, &d.join("eval.csv"))
         .lines()
         .map(String::from)
         .collect()
@@ -106,8 +61,8 @@ fn train_rows(d: &Path) -> Vec<Vec<String>> {
 fn masac_on_simple_spread_is_bit_identical_on_1_and_2_threads_and_evaluates() {
     let (a, b) = (dir("spread1"), dir("spread2"));
     let budget = ["--frames", "300"];
-    ok(&train("masac", "mpe/simple_spread", &[], &budget, &a, "1"));
-    ok(&train("masac", "mpe/simple_spread", &[], &budget, &b, "2"));
+    ok(&train("masac", "mpe/simple_spread", &budget, &a, "1"));
+    ok(&train("masac", "mpe/simple_spread", &budget, &b, "2"));
     for f in ["train.csv", "checkpoint.json"] {
         assert_eq!(
             std::fs::read(a.join(f)).unwrap(),
@@ -126,18 +81,12 @@ fn masac_on_simple_spread_is_bit_identical_on_1_and_2_threads_and_evaluates() {
     let ck: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(a.join("checkpoint.json")).unwrap()).unwrap();
     assert_eq!(ck["algo"], "masac");
-    let lines = eval(
-        &a.join("checkpoint.json"),
-        "mpe/simple_spread",
-        &[],
-        &[],
-        &a.join("eval.csv"),
-    );
+    let lines = eval(&a, "mpe/simple_spread", &[]);
     assert_eq!(
         lines[0],
         "seed,agent,group,method,return,default_return,note"
     );
-    assert_eq!(lines.len(), 1 + 3 * 3);
+    assert_eq!(lines.len(), 1 + 2 * 3);
     assert!(lines[1..].iter().all(|l| l.contains(",policy,")));
 }
 
@@ -145,7 +94,7 @@ fn masac_on_simple_spread_is_bit_identical_on_1_and_2_threads_and_evaluates() {
 fn sac_and_isac_on_hybrid_tasks_train_and_evaluate() {
     for algo in ["sac", "isac"] {
         let d = dir(&format!("line_{algo}"));
-        ok(&train(algo, "toy/line", &[], &["--episodes", "6"], &d, "1"));
+        ok(&train(algo, "toy/line", &["--episodes", "6"], &d, "1"));
         let rows = train_rows(&d);
         let last = rows.last().unwrap();
         // Hybrid: both temperatures are tuned.
@@ -153,37 +102,31 @@ fn sac_and_isac_on_hybrid_tasks_train_and_evaluate() {
             !last[9].is_empty() && last[9] != "0" && !last[10].is_empty(),
             "{last:?}"
         );
-        let lines = eval(
-            &d.join("checkpoint.json"),
-            "toy/line",
-            &[],
-            &[],
-            &d.join("e.csv"),
-        );
-        assert_eq!(lines.len(), 1 + 3 * 2, "{algo}");
+        let lines = eval(&d, "toy/line", &[]);
+        assert_eq!(lines.len(), 1 + 2 * 2, "{algo}");
     }
     // The 21-agent ring in a three-group society: every action passes the environment's checks.
     let d = dir("ring");
-    let extra = ["--episodes", "1", "--steps", "120", "--groups", "3"];
-    let out = ok(&train(
-        "masac",
-        "driving/ring",
-        &["warmup_steps=0"],
-        &extra,
-        &d,
+    let extra = [
+        "--param",
+        "warmup_steps=0",
+        "--episodes",
         "1",
-    ));
+        "--steps",
+        "120",
+        "--groups",
+        "3",
+    ];
+    let out = ok(&train("masac", "driving/ring", &extra, &d, "1"));
     assert!(out.contains("120 frames"), "{out}");
     let rows = train_rows(&d);
     assert_eq!(rows[0][5].parse::<usize>().unwrap(), (120 - 40) / 2 + 1);
     let lines = eval(
-        &d.join("checkpoint.json"),
+        &d,
         "driving/ring",
-        &["warmup_steps=0"],
-        &["--steps", "30"],
-        &d.join("e.csv"),
+        &["--param", "warmup_steps=0", "--steps", "30"],
     );
-    assert_eq!(lines.len(), 1 + 3 * 21);
+    assert_eq!(lines.len(), 1 + 2 * 21);
 }
 
 #[test]
@@ -194,7 +137,7 @@ fn a_finished_masac_run_extends_to_the_longer_run_bit_for_bit() {
         if resume {
             extra.extend(["--resume", out.to_str().unwrap()]);
         }
-        ok(&train("masac", "mpe/simple_spread", &[], &extra, out, "1"));
+        ok(&train("masac", "mpe/simple_spread", &extra, out, "1"));
     };
     run(&long, "6", false);
     run(&short, "3", false);
@@ -224,24 +167,8 @@ fn bad_configs_are_refused_naming_the_key_and_range() {
         ("epsilon=0.5", "`epsilon`", "one of the keys"),
     ] {
         for algo in ["sac", "isac", "masac"] {
-            let out = eftb(
-                &[
-                    "train",
-                    "--algo",
-                    algo,
-                    "--env",
-                    "mpe/simple_spread",
-                    "--episodes",
-                    "1",
-                    "--seed",
-                    "0",
-                    "--out",
-                    d.to_str().unwrap(),
-                    "--config",
-                    config,
-                ],
-                "1",
-            );
+            let extra = ["--episodes", "1", "--config", config];
+            let out = train(algo, "mpe/simple_spread", &extra, &d, "1");
             assert!(!out.status.success(), "{algo} {config}");
             let err = String::from_utf8_lossy(&out.stderr);
             assert!(

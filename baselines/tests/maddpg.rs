@@ -3,14 +3,15 @@
 
 mod common;
 
+use common::{line_random_return as random_return, line_return as eval};
+
 use eftb_api::toy::LineWorld;
-use eftb_api::{Action, ActionSpace, BoxSpace, Env, EnvSpec};
+use eftb_api::{ActionSpace, BoxSpace, Env, EnvSpec};
 use eftb_baselines::maddpg::{
     gumbel, gumbel_softmax_backward, gumbel_softmax_forward, Maddpg, MaddpgConfig,
 };
 use eftb_baselines::registry;
-use eftb_baselines::runner::{run_episode, Characters, PolicyAgent};
-use eftb_baselines::Policy;
+use eftb_baselines::runner::Characters;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -64,37 +65,6 @@ fn gumbel_softmax_gradient_matches_finite_differences() {
             assert_eq!(g[1], 0.0, "a masked logit gets no gradient ({m:?})");
         }
     }
-}
-
-/// Mean per-agent return of `policy` over 20 fixed episodes of `toy/line` (default characters).
-fn eval(policy: &dyn Policy, env: &mut LineWorld) -> f32 {
-    let chars = vec![vec![1.0, 0.1]; 2];
-    let mut agent = PolicyAgent::new(policy);
-    (0..20)
-        .map(|k| {
-            let out = run_episode(env, 10_000 + k, 25, &chars, &mut agent).unwrap();
-            out.mean_return()
-        })
-        .sum::<f32>()
-        / 20.0
-}
-
-fn random_return(env: &mut LineWorld) -> f32 {
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let mut total = 0.0;
-    for k in 0..20u64 {
-        env.reset(10_000 + k).unwrap();
-        while !env.is_finished() {
-            let acts: Vec<Action> = (0..2)
-                .map(|_| Action::new(vec![rng.gen_range(-1.0..1.0)], Some(rng.gen_range(0..2))))
-                .collect();
-            env.step(&acts).unwrap();
-            for i in 0..2 {
-                total += env.reward_with(i, &[1.0, 0.1]) / 2.0;
-            }
-        }
-    }
-    total / 20.0
 }
 
 fn small() -> MaddpgConfig {

@@ -5,17 +5,18 @@
 
 mod common;
 
+use common::{line_random_return, line_return};
+
 use eftb_api::toy::LineWorld;
-use eftb_api::{Action, Env};
+use eftb_api::Env;
 use eftb_baselines::nn::{Activation, Mlp, MlpCache};
-use eftb_baselines::runner::{run_episode, Characters, PolicyAgent};
+use eftb_baselines::runner::Characters;
 use eftb_baselines::sac::{
     actor_loss, alpha_loss, critic_loss, expectation_backward, log1m_tanh2, masked_softmax,
     squashed_backward, squashed_sample, ActorBatch, ActorScratch, Sac, SacActor, SacConfig,
     Variant,
 };
 use eftb_baselines::team::{ActionLayout, InputLayout};
-use eftb_baselines::Policy;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -292,38 +293,6 @@ fn actor_loss_gradient_matches_finite_differences_for_every_action_kind() {
     check_actor_gradient(0, 4); // discrete
 }
 
-/// Mean per-agent return of `policy` over 20 fixed episodes of `toy/line` (default characters).
-fn eval(policy: &dyn Policy, env: &mut LineWorld) -> f32 {
-    let chars = vec![vec![1.0, 0.1]; 2];
-    let mut agent = PolicyAgent::new(policy);
-    (0..20)
-        .map(|k| {
-            run_episode(env, 10_000 + k, 25, &chars, &mut agent)
-                .unwrap()
-                .mean_return()
-        })
-        .sum::<f32>()
-        / 20.0
-}
-
-fn random_return(env: &mut LineWorld) -> f32 {
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let mut total = 0.0;
-    for k in 0..20u64 {
-        env.reset(10_000 + k).unwrap();
-        while !env.is_finished() {
-            let acts: Vec<Action> = (0..2)
-                .map(|_| Action::new(vec![rng.gen_range(-1.0..1.0)], Some(rng.gen_range(0..2))))
-                .collect();
-            env.step(&acts).unwrap();
-            for i in 0..2 {
-                total += env.reward_with(i, &[1.0, 0.1]) / 2.0;
-            }
-        }
-    }
-    total / 20.0
-}
-
 fn small() -> SacConfig {
     SacConfig {
         hidden: vec![64, 64],
@@ -343,13 +312,13 @@ fn learns_toy(variant: Variant, episodes: u64) {
     for seed in 0..2 {
         let mut env = LineWorld::new(2, 25);
         let mut l = Sac::new(env.spec(), Characters::Default, small(), seed, variant).unwrap();
-        let untrained = eval(&l.policy, &mut env);
-        let random = random_return(&mut env);
+        let untrained = line_return(&l.policy, &mut env);
+        let random = line_random_return(&mut env);
         for ep in 0..episodes {
             let r = l.train_episode(&mut env, ep, 25).unwrap();
             assert!(r.extra.iter().all(|(_, v)| v.is_none_or(f32::is_finite)));
         }
-        let trained = eval(&l.policy, &mut env);
+        let trained = line_return(&l.policy, &mut env);
         let scripted = common::scripted_return(&mut env, &vec![vec![vec![1.0, 0.1]; 2]; 20], 25);
         assert!(
             common::closes_gap(trained, random, scripted, GAP) && trained > untrained + 1.0,
@@ -371,4 +340,79 @@ fn isac_beats_untrained_and_random_on_toy_line() {
 #[test]
 fn masac_beats_untrained_and_random_on_toy_line() {
     learns_toy(Variant::Masac, 60);
+}
+
+/// 800 episodes (20,000 frames, 4,751 updates) of simple_spread at the defaults but for the
+/// initial temperature, 0.05 instead of 1 (from 1, the temperature's Adam steps of 3e-4 per
+/// update leave the policy close to uniform for the first ~20,000 frames: seed 0 then scores the
+/// null action's return): the deterministic policy beats the null action and its untrained self
+/// by a real margin. (Through `eftb train` / `eftb eval` over 100 episodes, masac seed 0 with
+/// `alpha_init=0.05` at 20,000 frames: -20.7 +- 1.1; at the defaults and 300,000 frames: -15.8 +-
+/// 0.9, against the null action's -24.2; results/sac/README.md.)
+fn learns_spread(algo: &str) {
+    let overrides = [("alpha_init", serde_json::json!(0.05))];
+    let (trained, untrained, null, _) = common::spread::learns(algo, &overrides, 0, 800);
+    eprintln!("{algo}: trained {trained:.2}, untrained {untrained:.2}, null {null:.2}");
+    assert!(
+        trained > untrained.max(null) + 1.0,
+        "{algo}: trained {trained}, untrained {untrained}, null {null}"
+    );
+}
+
+#[test]
+fn masac_learns_simple_spread() {
+    learns_spread("masac");
+}
+
+#[test]
+fn sac_learns_simple_spread() {
+    learns_spread("sac");
+}
+
+#[test]
+fn a_run_is_the_same_on_one_and_two_threads_and_resumes_from_its_state() {
+    use eftb_baselines::state::{verify, StateReader, StateWriter};
+    use eftb_baselines::Learner;
+    let run = |threads: usize, episodes: u64, from: Option<&[u8]>| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut env = common::spread::spread();
+            let cfg = SacConfig {
+                learning_starts: 50,
+                batch_size: 32,
+                hidden: vec![32, 32],
+                ..SacConfig::default()
+            };
+            let mut l = Sac::new(env.spec(), Characters::Default, cfg, 3, Variant::Masac).unwrap();
+            if let Some(bytes) = from {
+                let mut r = bytes;
+                let len = verify(&mut r).unwrap();
+                let mut r = bytes;
+                l.load_state(&mut StateReader::new(&mut r, len)).unwrap();
+            }
+            for ep in l.episodes() as u64..episodes {
+                l.train_episode(&mut env, ep, 25).unwrap();
+            }
+            let mut bytes = Vec::new();
+            let mut w = StateWriter::new(&mut bytes);
+            l.save_state(&mut w).unwrap();
+            w.finish().unwrap();
+            (serde_json::to_string(&l.policy).unwrap(), bytes)
+        })
+    };
+    let (one, state_one) = run(1, 8, None);
+    let (two, state_two) = run(2, 8, None);
+    assert!(
+        one == two && state_one == state_two,
+        "1 and 2 threads differ"
+    );
+    let (_, half) = run(1, 4, None);
+    let (resumed, state_resumed) = run(1, 8, Some(&half));
+    assert!(
+        resumed == one && state_resumed == state_one,
+        "a run resumed from its state at episode 4 differs from the whole run"
+    );
 }

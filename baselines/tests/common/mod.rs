@@ -9,6 +9,10 @@ pub mod spread;
 
 use eftb_api::toy::LineWorld;
 use eftb_api::{Action, Env};
+use eftb_baselines::runner::{run_episode, PolicyAgent};
+use eftb_baselines::Policy;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 /// The scripted policy's velocity for an agent `d = goal - x` from its goal with character
 /// `c` (`[progress weight, effort weight]`): a step at speed `s` earns `c_1 s - c_2 s^2`
@@ -51,4 +55,37 @@ pub fn scripted_return(env: &mut LineWorld, chars: &[Vec<Vec<f32>>], steps: usiz
 /// Whether `trained` closes at least `fraction` of the gap from `random` to `scripted`.
 pub fn closes_gap(trained: f32, random: f32, scripted: f32, fraction: f32) -> bool {
     trained - random >= fraction * (scripted - random)
+}
+
+/// Mean per-agent return of `policy` (deterministic) over 20 fixed episodes of `toy/line` (two
+/// agents, 25 steps, the default character `[1, 0.1]`).
+pub fn line_return(policy: &dyn Policy, env: &mut LineWorld) -> f32 {
+    let chars = vec![vec![1.0, 0.1]; 2];
+    let mut agent = PolicyAgent::new(policy);
+    (0..20)
+        .map(|k| {
+            let out = run_episode(env, 10_000 + k, 25, &chars, &mut agent).unwrap();
+            out.mean_return()
+        })
+        .sum::<f32>()
+        / 20.0
+}
+
+/// Mean per-agent return of uniformly random hybrid actions on the same 20 episodes.
+pub fn line_random_return(env: &mut LineWorld) -> f32 {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut total = 0.0;
+    for k in 0..20u64 {
+        env.reset(10_000 + k).unwrap();
+        while !env.is_finished() {
+            let acts: Vec<Action> = (0..2)
+                .map(|_| Action::new(vec![rng.gen_range(-1.0..1.0)], Some(rng.gen_range(0..2))))
+                .collect();
+            env.step(&acts).unwrap();
+            for i in 0..2 {
+                total += env.reward_with(i, &[1.0, 0.1]) / 2.0;
+            }
+        }
+    }
+    total / 20.0
 }
