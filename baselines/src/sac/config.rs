@@ -53,7 +53,8 @@ pub struct SacConfig {
     /// `clip_grad_val: 5`; the SAC paper clips nothing).
     pub grad_clip: f32,
     /// Whether actors and critics also read a one-hot agent id (EPyMARL `obs_agent_id: True`,
-    /// as every parameter-sharing learner here).
+    /// as every parameter-sharing learner here); `isac`, whose networks are each one agent's,
+    /// reads none.
     pub agent_id: bool,
 }
 
@@ -217,7 +218,7 @@ pub fn help() -> Vec<(&'static str, &'static str)> {
         ("grad_clip", "gradient-norm clip (BenchMARL 5)"),
         (
             "agent_id",
-            "one-hot agent id as an extra actor and critic input (EPyMARL)",
+            "one-hot agent id as an extra actor and critic input (EPyMARL; isac, sharing nothing, reads none)",
         ),
     ]
 }
