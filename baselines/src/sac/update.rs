@@ -625,8 +625,9 @@ impl Sac {
 
             st.actor += a.loss / nu;
             st.actor_norm += anorm / nu;
-            st.alpha_c += if cd > 0 { ac } else { 0.0 } / nu;
-            st.alpha_d += if nc > 0 { ad } else { 0.0 } / nu;
+            // A part the unit's actions lack reports 0.
+            st.alpha_c += if cd > 0 { ac / nu } else { 0.0 };
+            st.alpha_d += if nc > 0 { ad / nu } else { 0.0 };
             st.log_prob += a.log_prob / nu;
             st.entropy_d += -a.neg_entropy / nu;
         }
