@@ -148,10 +148,10 @@ pub struct Train {
     /// Character space (as `eftb train --space`), e.g. `{ kind = "box", low = [..], high = [..] }`.
     #[serde(default)]
     pub space: Option<Spanned<toml::Table>>,
-    /// Write a resumable training state every N episodes (learners that can resume: eft, td3):
-    /// an interrupted suite then continues each training run from its last one instead of
-    /// from scratch. Not part of the runs' fingerprints (a resumed run equals an uninterrupted
-    /// one bit for bit), so adding it to a started suite changes no run.
+    /// Write a resumable training state every N episodes (learners that can resume: eft, td3,
+    /// sac, isac, masac): an interrupted suite then continues each training run from its last
+    /// one instead of from scratch. Not part of the runs' fingerprints (a resumed run equals an
+    /// uninterrupted one bit for bit), so adding it to a started suite changes no run.
     #[serde(default)]
     pub checkpoint_every: Option<Spanned<u64>>,
     /// Evaluate each training run's policy every N episodes and after the last (`eftb train

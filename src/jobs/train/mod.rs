@@ -73,8 +73,8 @@ pub struct Args {
     #[arg(long)]
     pub relabel: Option<f32>,
     /// Write the checkpoint and train.csv every N episodes as well as at the end (default 0:
-    /// only at the end). With N > 0, learners that can resume (eft, td3) also write
-    /// DIR/train_state.bin (weights, optimiser state, random streams, counters, the replay
+    /// only at the end). With N > 0, learners that can resume (eft, td3, sac, isac, masac) also
+    /// write DIR/train_state.bin (weights, optimiser state, random streams, counters, the replay
     /// buffer and the rows of train.csv) for --resume.
     #[arg(long)]
     pub checkpoint_every: Option<u64>,
