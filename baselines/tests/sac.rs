@@ -178,7 +178,7 @@ fn critic_loss_gradient_matches_finite_differences() {
     critic_loss(&net, &x, rows, &choice, &y, &w, &mut cache, &mut grad);
     let eps = 1e-3f32;
     let (mut checked, mut nonzero) = (0, 0);
-    for p in 0..net.n_params() {
+    for (p, &gp) in grad.iter().enumerate() {
         let (mut up, mut dn) = (net.clone(), net.clone());
         up.params[p] += eps;
         dn.params[p] -= eps;
@@ -189,9 +189,9 @@ fn critic_loss_gradient_matches_finite_differences() {
         let lu = critic_loss(&up, &x, rows, &choice, &y, &w, &mut cache, &mut g).0;
         let ld = critic_loss(&dn, &x, rows, &choice, &y, &w, &mut cache, &mut g).0;
         let fd = (lu - ld) as f64 / (2.0 * eps as f64);
-        close(grad[p] as f64, fd, &format!("critic param {p}"));
+        close(gp as f64, fd, &format!("critic param {p}"));
         checked += 1;
-        nonzero += usize::from(grad[p] != 0.0);
+        nonzero += usize::from(gp != 0.0);
     }
     assert!(
         checked > net.n_params() / 2 && nonzero > 10,
@@ -262,7 +262,7 @@ fn check_actor_gradient(cd: usize, nc: usize) {
     let eps = 1e-3f32;
     let (mut checked, mut nonzero) = (0, 0);
     let mut g = vec![0.0; grad.len()];
-    for p in 0..grad.len() {
+    for (p, &gp) in grad.iter().enumerate() {
         let (mut up, mut dn) = (actor.clone(), actor.clone());
         up.actor.params[p] += eps;
         dn.actor.params[p] -= eps;
@@ -272,13 +272,9 @@ fn check_actor_gradient(cd: usize, nc: usize) {
         let lu = actor_loss(&up, &critics, &batch, &mut ws, &mut g).loss;
         let ld = actor_loss(&dn, &critics, &batch, &mut ws, &mut g).loss;
         let fd = (lu - ld) as f64 / (2.0 * eps as f64);
-        close(
-            grad[p] as f64,
-            fd,
-            &format!("cd {cd} nc {nc} actor param {p}"),
-        );
+        close(gp as f64, fd, &format!("cd {cd} nc {nc} actor param {p}"));
         checked += 1;
-        nonzero += usize::from(grad[p].abs() > 1e-4);
+        nonzero += usize::from(gp.abs() > 1e-4);
     }
     assert!(
         checked > grad.len() / 2 && nonzero > 10,

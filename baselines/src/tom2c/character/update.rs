@@ -20,7 +20,7 @@ use super::super::update::{step_group, PolicyStats};
 use super::super::Tom2cConfig;
 use super::net::{CharNet, CharTomStep};
 use super::pass::{CharInputs, CharPass};
-use super::policy::{CharPolicy, StepBufs};
+use super::policy::{CharPolicy, StepBufs, StepRecord};
 use super::rollout::EpisodeData;
 use crate::adam::Adam;
 use crate::mappo::{backprop, softmax};
@@ -59,7 +59,6 @@ fn replay(
     t_end: usize,
     bufs: &mut StepBufs,
 ) -> Vec<CharInputs> {
-    let cd = policy.net.shape.cont;
     let mut states = snapshot(policy, e, seg);
     let mut out = Vec::with_capacity(t_end - t0);
     for t in t0..t_end {
@@ -72,9 +71,7 @@ fn replay(
         };
         let mut rows: Vec<&mut [f32]> = states.iter_mut().map(|s| s.as_mut_slice()).collect();
         policy.tom_forward(&mut x, &mut rows, bufs);
-        for (i, s) in states.iter_mut().enumerate() {
-            policy.remember_action(s, &rec.u[i * cd..(i + 1) * cd], policy.choice(rec, i));
-        }
+        remember_actions(policy, rec, &mut states);
         out.push(x);
     }
     out
@@ -206,6 +203,63 @@ pub fn tom_update(
     Some(stats)
 }
 
+/// The squared error, the L1 error and the constant guess's L1 error of one character estimate
+/// `est` against `truth`; `d` gets the squared error's gradient over `count`.
+fn char_error(
+    est: &[f32],
+    truth: &[f32],
+    guess: &[f32],
+    count: f32,
+    d: &mut [f32],
+) -> (f32, f32, f32) {
+    let (mut se, mut l1, mut l1m) = (0.0f32, 0.0f32, 0.0f32);
+    for q in 0..est.len() {
+        let diff = est[q] - truth[q];
+        se += diff * diff;
+        l1 += diff.abs();
+        l1m += (guess[q] - truth[q]).abs();
+        d[q] = 2.0 * diff / count;
+    }
+    (se, l1, l1m)
+}
+
+/// The action-estimation loss of one output row `out` (means, then logits) against the
+/// action taken (`u` clamped to `[-1, 1]`, choice `k`): squared error plus cross-entropy; `d`
+/// gets its gradient times `scale`.
+fn action_error(
+    out: &[f32],
+    u: &[f32],
+    k: Option<usize>,
+    scale: f32,
+    d: &mut [f32],
+    probs: &mut [f32],
+) -> f32 {
+    let cd = u.len();
+    let mut al = 0.0f32;
+    for q in 0..cd {
+        let diff = out[q] - u[q].clamp(-1.0, 1.0);
+        al += diff * diff;
+        d[q] = scale * 2.0 * diff;
+    }
+    if let Some(kj) = k {
+        softmax(&out[cd..], &[], probs);
+        al -= probs[kj].max(1e-30).ln();
+        for (q, &pq) in probs.iter().enumerate() {
+            let ind = if q == kj { 1.0 } else { 0.0 };
+            d[cd + q] = scale * (pq - ind);
+        }
+    }
+    al
+}
+
+/// Record every agent's action of step `rec` in its state (`states`, one per agent).
+fn remember_actions(policy: &CharPolicy, rec: &StepRecord, states: &mut [Vec<f32>]) {
+    let cd = policy.net.shape.cont;
+    for (i, st) in states.iter_mut().enumerate() {
+        policy.remember_action(st, &rec.u[i * cd..(i + 1) * cd], policy.choice(rec, i));
+    }
+}
+
 /// One step's gathered pairs: `(episode, i, j)`.
 type Pairs = Vec<(usize, usize, usize)>;
 
@@ -292,48 +346,32 @@ pub fn tom_loss(
             let e = live[ei];
             let rec = &e.steps[t0 + dt];
             states[ei][i][j * h..(j + 1) * h].copy_from_slice(&hs[r * h..(r + 1) * h]);
-            let truth = &e.characters[j];
-            let est = &c.chat[r * k..(r + 1) * k];
-            let (mut se, mut l1, mut l1m) = (0.0f32, 0.0f32, 0.0f32);
-            for q in 0..k {
-                let diff = est[q] - truth[q];
-                se += diff * diff;
-                l1 += diff.abs();
-                l1m += (mean_c[q] - truth[q]).abs();
-                d_chat[r * k + q] = 2.0 * diff / count;
-            }
+            let (se, l1, l1m) = char_error(
+                &c.chat[r * k..(r + 1) * k],
+                &e.characters[j],
+                &mean_c,
+                count,
+                &mut d_chat[r * k..(r + 1) * k],
+            );
             stats.char_loss += se;
             stats.char_l1 += l1 / k as f32;
             stats.char_l1_mean += l1m / k as f32;
-            let out = &act[r * a_dim..(r + 1) * a_dim];
-            let mut al = 0.0f32;
-            for q in 0..cd {
-                let diff = out[q] - rec.u[j * cd + q].clamp(-1.0, 1.0);
-                al += diff * diff;
-                d_act[r * a_dim + q] = cfg.obs_est_coef * 2.0 * diff / count;
-            }
-            if nd > 0 {
-                softmax(&out[cd..], &[], &mut probs);
-                let kj = rec.k[j] as usize;
-                al -= probs[kj].max(1e-30).ln();
-                for q in 0..nd {
-                    let ind = if q == kj { 1.0 } else { 0.0 };
-                    d_act[r * a_dim + cd + q] = cfg.obs_est_coef * (probs[q] - ind) / count;
-                }
-            }
+            let al = action_error(
+                &act[r * a_dim..(r + 1) * a_dim],
+                &rec.u[j * cd..(j + 1) * cd],
+                (nd > 0).then(|| rec.k[j] as usize),
+                cfg.obs_est_coef / count,
+                &mut d_act[r * a_dim..(r + 1) * a_dim],
+                &mut probs,
+            );
             stats.act_loss += al;
             total += ((se + cfg.obs_est_coef * al) / count) as f64;
             seen += 1;
         }
         for (ei, e) in live.iter().enumerate() {
             let t = t0 + dt;
-            if t >= e.steps.len() || t >= seg1 * seg_len {
-                continue;
-            }
-            let rec = &e.steps[t];
-            for (i, st) in states[ei].iter_mut().enumerate() {
-                let u = &rec.u[i * cd..(i + 1) * cd];
-                policy.remember_action(st, u, policy.choice(rec, i));
+            if t < e.steps.len() && t < seg1 * seg_len {
+                remember_actions(policy, &e.steps[t], &mut states[ei]);
             }
         }
         steps.push((c, pairs, d_chat, d_act));
